@@ -1,0 +1,84 @@
+"""controller_node: computes u_k from the state and, for adaptive laws, the estimates of step k.
+
+Subscribes to ``state`` and ``estimates``; publishes ``control``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+
+from gyro_controller.laws import tracking_errors
+from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for
+from gyro_sim.cdr import CdrError
+from gyro_sim.model import PlantParameters, from_vector
+from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
+
+
+class ControllerNode(LoopNode):
+    """Runs the law named by the ``law`` parameter (``CONTROL_LAWS``)."""
+
+    group = "controller"
+
+    def __init__(self, **kwargs) -> None:
+        """Create the node."""
+        super().__init__("controller_node", **kwargs)
+        self._states: dict[int, tuple[float, ...]] = {}
+        self._estimates: dict[int, PlantParameters] = {}
+        self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
+        self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
+        if self.cfg.law.adaptive:
+            self.create_subscription(JointState, ESTIMATES, self._on_estimates, LOOP_QOS, raw=True)
+        self.progressed(f"'{STATE}' from the plant")
+
+    def _decode(self, codec, raw: bytes, topic: str):
+        try:
+            stamp, values = codec.decode(raw)
+        except CdrError as exc:
+            self.fail(f"bad message on '{topic}': {exc}")
+            return None, None
+        k, rest = divmod(stamp, self.cfg.dt_ns)
+        if rest or not 0 <= k < self.cfg.steps:
+            self.fail(f"'{topic}' stamped {stamp} ns is not a step of this run")
+            return None, None
+        return k, values
+
+    def _on_state(self, raw: bytes) -> None:
+        k, values = self._decode(STATE_CODEC, raw, STATE)
+        if k is not None:
+            self._states[k] = values
+            self._step(k)
+
+    def _on_estimates(self, raw: bytes) -> None:
+        k, values = self._decode(ESTIMATES_CODEC, raw, ESTIMATES)
+        if k is not None:
+            self._estimates[k] = from_vector(values)
+            self._step(k)
+
+    def _step(self, k: int) -> None:
+        cfg = self.cfg
+        if k not in self._states or (cfg.law.adaptive and k not in self._estimates):
+            self.progressed(f"'{ESTIMATES}' of step {k} from the estimator" if k in self._states
+                            else f"'{STATE}' of step {k} from the plant")
+            return
+        if self.apply_pending(k):
+            cfg = self.cfg
+        values = self._states.pop(k)
+        q, dq = np.array(values[:2]), np.array(values[2:])
+        model = self._estimates.pop(k) if cfg.law.adaptive else cfg.nominal
+        err = tracking_errors(q, dq, cfg.reference.at(cfg.time(k)), cfg.control_gains.c1)
+        u = cfg.law.compute(q, dq, err, model, cfg.control_gains)
+        self._control_pub.publish(CONTROL_CODEC.encode(k * cfg.dt_ns, u))
+        self.progressed(f"'{STATE}' of step {k + 1} from the plant")
+        if k == cfg.steps - 1:
+            self.finish()
+
+
+def main(args=None) -> int:
+    """Run the controller in its own process."""
+    return main_for(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,129 @@
+"""Control laws for the gyroscope, as functions of state, reference, estimates and gains.
+
+Every law has the signature of ``ControlLaw.compute``; ``CONTROL_LAWS`` maps the
+``law`` parameter of the controller node to it. To add a law, write the function
+and add one entry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gyro_sim.model import PlantParameters
+from gyro_sim.reference import ReferenceSample
+
+Vector = NDArray[np.float64]
+Matrix = NDArray[np.float64]
+
+
+class TrackingErrors(NamedTuple):
+    """Backstepping error signals of eq. (8)-(10).
+
+    Attributes:
+        e1: Tracking error q − q_d.
+        alpha1: Virtual control α1 = −c1 e1 + q̇_d.
+        e2: Velocity error q̇ − α1 (equal to Park's s = ė + λ e with λ = c1).
+        alpha1_dot: α̇1 = −c1 (q̇ − q̇_d) + q̈_d.
+    """
+
+    e1: Vector
+    alpha1: Vector
+    e2: Vector
+    alpha1_dot: Vector
+
+
+@dataclass(frozen=True)
+class ControlGains:
+    """Gains shared by the laws (non-dimensional).
+
+    Attributes:
+        c1: Symmetric positive definite 2×2 gain of the virtual control (Park's λ).
+        c2: Symmetric positive definite 2×2 gain of the second step (Park's K_v).
+        rho: Robust gain ρ ≥ 0 of −ρ·sgn(e2); 0 turns the robust term off.
+        boundary_layer: Width φ ≥ 0; φ > 0 replaces sgn(e2) by sat(e2/φ).
+    """
+
+    c1: Matrix
+    c2: Matrix
+    rho: float = 0.0
+    boundary_layer: float = 0.0
+
+
+def tracking_errors(q: Vector, dq: Vector, ref: ReferenceSample, c1: Matrix) -> TrackingErrors:
+    """Return e1, α1, e2 and α̇1 for state (q, q̇) and reference sample ``ref``."""
+    e1 = q - ref.position
+    alpha1 = ref.velocity - c1 @ e1
+    e2 = dq - alpha1
+    alpha1_dot = ref.acceleration - c1 @ (dq - ref.velocity)
+    return TrackingErrors(e1, alpha1, e2, alpha1_dot)
+
+
+def robust_term(e2: Vector, rho: float, boundary_layer: float) -> Vector:
+    """Return ρ·sgn(e2), or ρ·sat(e2/φ) with a boundary layer φ > 0."""
+    if rho == 0.0:
+        return np.zeros(2)
+    if boundary_layer > 0.0:
+        return rho * np.clip(e2 / boundary_layer, -1.0, 1.0)
+    return rho * np.sign(e2)
+
+
+def backstepping_control(
+    q: Vector, dq: Vector, err: TrackingErrors, model: PlantParameters, gains: ControlGains
+) -> Vector:
+    """Adaptive backstepping control, eq. (15) in the form of NOTES.md.
+
+    u = −c2 e2 − e1 + (D̂ + 2Ω̂) q̇ + K̂ q + α̇1 − ρ sgn(e2).
+
+    Args:
+        q: Position [x, y] (non-dimensional).
+        dq: Velocity [ẋ, ẏ].
+        err: Tracking errors of this step.
+        model: D̂, K̂, Ω̂_z used by the law (estimates, or nominal for the dull law).
+        gains: c2, ρ and the boundary layer (c1 is already in ``err``).
+
+    Returns:
+        Control force u = [u_x, u_y] (non-dimensional).
+    """
+    coriolis = model.damping + 2.0 * model.rate_matrix
+    u = coriolis @ dq + model.stiffness @ q + err.alpha1_dot - gains.c2 @ err.e2 - err.e1
+    return u - robust_term(err.e2, gains.rho, gains.boundary_layer)
+
+
+def park_control(
+    q: Vector, dq: Vector, err: TrackingErrors, model: PlantParameters, gains: ControlGains
+) -> Vector:
+    """Park's model-reference adaptive control (ref. [2], NOTES.md form).
+
+    u = D̂ q̇ + K̂ q + 2Ω̂ q̇ + q̈_m − λ ė − K_v s, with λ = c1, K_v = c2,
+    e = q − q_m, s = ė + λ e. With q_m = q_d: q̈_m − λ ė = α̇1 and s = e2,
+    so this is ``backstepping_control`` without −e1 and without the robust term.
+    """
+    coriolis = model.damping + 2.0 * model.rate_matrix
+    return coriolis @ dq + model.stiffness @ q + err.alpha1_dot - gains.c2 @ err.e2
+
+
+@dataclass(frozen=True)
+class ControlLaw:
+    """A control law and whether it uses the estimator's output.
+
+    Attributes:
+        name: Value of the controller's ``law`` parameter.
+        adaptive: True if ``model`` comes from the estimator; False if it is the
+            nominal plant D0, K0, Ω0 (no adaptation).
+        compute: u = compute(q, q̇, errors, model, gains).
+    """
+
+    name: str
+    adaptive: bool
+    compute: Callable[[Vector, Vector, TrackingErrors, PlantParameters, ControlGains], Vector]
+
+
+CONTROL_LAWS: dict[str, ControlLaw] = {
+    "abc": ControlLaw("abc", True, backstepping_control),
+    "dull": ControlLaw("dull", False, backstepping_control),
+    "park": ControlLaw("park", True, park_control),
+}

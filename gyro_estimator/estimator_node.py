@@ -1,0 +1,62 @@
+"""estimator_node: publishes θ_k = (D̂, K̂, Ω̂) on each state x_k, then advances to θ_{k+1}.
+
+Subscribes to ``state``; publishes ``estimates``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sensor_msgs.msg import JointState
+
+from gyro_controller.laws import tracking_errors
+from gyro_estimator.adaptive import update_estimates
+from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for
+from gyro_sim.cdr import CdrError
+from gyro_sim.model import to_vector
+from gyro_sim.topics import ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
+
+
+class EstimatorNode(LoopNode):
+    """The adaptive laws of eq. (16) driven by the tracking error e2."""
+
+    group = "estimator"
+
+    def __init__(self, **kwargs) -> None:
+        """Create the node with θ_0 from ``initial_estimate.*``."""
+        super().__init__("estimator_node", **kwargs)
+        self._estimate = self.cfg.initial_estimate
+        self._k = 0
+        self._estimates_pub = self.create_publisher(JointState, ESTIMATES, LOOP_QOS)
+        self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
+        self.progressed(f"'{STATE}' from the plant")
+
+    def _on_state(self, raw: bytes) -> None:
+        if self.finished.done():
+            return
+        try:
+            stamp, values = STATE_CODEC.decode(raw)
+        except CdrError as exc:
+            return self.fail(f"bad message on '{STATE}': {exc}")
+        k = self._k
+        cfg = self.cfg
+        if stamp != k * cfg.dt_ns:
+            return self.fail(f"'{STATE}' stamped {stamp} ns while step {k} ({k * cfg.dt_ns} ns) is due")
+        if self.apply_pending(k):
+            cfg = self.cfg
+        self._estimates_pub.publish(ESTIMATES_CODEC.encode(stamp, to_vector(self._estimate)))
+        q, dq = np.array(values[:2]), np.array(values[2:])
+        err = tracking_errors(q, dq, cfg.reference.at(cfg.time(k)), cfg.control_gains.c1)
+        self._estimate = update_estimates(self._estimate, q, dq, err.e2, cfg.adaptation_gains, cfg.dt)
+        self._k = k + 1
+        self.progressed(f"'{STATE}' of step {k + 1} from the plant")
+        if self._k == cfg.steps:
+            self.finish()
+
+
+def main(args=None) -> int:
+    """Run the estimator in its own process."""
+    return main_for(EstimatorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

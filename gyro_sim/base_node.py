@@ -1,0 +1,210 @@
+"""What every loop node shares: parameters from the schema, QoS, watchdog, main()."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from typing import Callable, Sequence
+
+import rclpy
+import yaml
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from rclpy.utilities import remove_ros_args
+from std_msgs.msg import String
+
+from gyro_sim.config import LoopConfig
+from gyro_sim.parameters import SCHEMA, SPECS, ParameterError, ParameterSpec, Value, check_value, specs_for
+from gyro_sim.topics import PARAMETERS
+
+LOOP_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""Reliable and transient-local, so a message sent before a late peer matched still
+reaches it; depth 1000 covers what a lockstep peer can have in flight."""
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_PARAMETER, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    d = ParameterDescriptor(
+        name=spec.name,
+        description=spec.description,
+        additional_constraints=f"allowed: {spec.allowed}",
+        read_only=spec.read_only,
+    )
+    scalar = spec.default
+    if isinstance(scalar, float) and (spec.minimum is not None or spec.maximum is not None):
+        d.floating_point_range = [FloatingPointRange(
+            from_value=-math.inf if spec.minimum is None else float(spec.minimum),
+            to_value=math.inf if spec.maximum is None else float(spec.maximum))]
+    elif isinstance(scalar, int) and not isinstance(scalar, bool) and spec.minimum is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.minimum),
+                                        to_value=int(spec.maximum if spec.maximum is not None else 2**62))]
+    return d
+
+
+def declare_loop_parameters(node: Node, group: str) -> dict[str, Value]:
+    """Declare the shared parameters and those of ``group``; return validated values.
+
+    Raises:
+        ParameterError: naming the first bad parameter and its allowed range.
+    """
+    values: dict[str, Value] = {s.name: s.default for s in SCHEMA}
+    for spec in specs_for(group):
+        try:
+            value = node.declare_parameter(spec.name, spec.default, _descriptor(spec)).value
+        except Exception as exc:  # rclpy's type and range exceptions
+            raise ParameterError(f"parameter '{spec.name}': {exc}; allowed: {spec.allowed}") from None
+        values[spec.name] = check_value(spec, value)
+    return values
+
+
+class LoopNode(Node):
+    """Base of the loop's nodes: validated parameters, watchdog and exit status.
+
+    Subclasses call ``finish`` when their part of the run is over and ``fail``
+    on an error; ``finished`` then holds the process exit code.
+    """
+
+    group = ""
+
+    def __init__(self, node_name: str, **kwargs) -> None:
+        """Create the node; raises ParameterError before any step on a bad value."""
+        super().__init__(node_name, **kwargs)
+        self.values = declare_loop_parameters(self, self.group)
+        self.cfg = LoopConfig.from_values(self.values)
+        self.finished = Future()
+        self._pending: dict[str, Value] = {}
+        self._last_progress = time.monotonic()
+        self._waiting_for = "the first message"
+        self._params_pub = self.create_publisher(String, PARAMETERS, LOOP_QOS)
+        self._params_pub.publish(String(data=yaml.safe_dump(
+            {"node": self.get_fully_qualified_name(),
+             "parameters": {s.name: self.values[s.name] for s in specs_for(self.group)}},
+            sort_keys=False)))
+        self._watchdog = self.create_timer(0.25, self._check_progress)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    def progressed(self, waiting_for: str) -> None:
+        """Note that the lockstep advanced and what the node waits for next."""
+        self._last_progress = time.monotonic()
+        self._waiting_for = waiting_for
+
+    def _check_progress(self) -> None:
+        if self.finished.done():
+            return
+        started = getattr(self, "started", True)
+        limit = self.values["lockstep.timeout" if started else "lockstep.startup_timeout"]
+        if time.monotonic() - self._last_progress > limit:
+            self.fail(f"lockstep timeout: no progress for {limit:g} s while waiting for {self._waiting_for}")
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        try:
+            for p in params:
+                spec = SPECS.get(p.name)
+                if spec is not None:
+                    check_value(spec, p.value)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._pending.update({p.name: p.value for p in params if p.name in SPECS})
+        return SetParametersResult(successful=True)
+
+    def apply_pending(self, k: int) -> bool:
+        """Apply accepted run-time parameter changes before step k; True if any."""
+        if not self._pending:
+            return False
+        for name, value in self._pending.items():
+            self.get_logger().info(f"parameter '{name}' = {value!r} takes effect at step {k}")
+        self.values.update(self._pending)
+        self._pending.clear()
+        self.cfg = LoopConfig.from_values(self.values)
+        return True
+
+    def finish(self) -> None:
+        """End this node's part of the run with exit code 0."""
+        if not self.finished.done():
+            self.finished.set_result(EXIT_OK)
+
+    def fail(self, message: str, code: int = EXIT_FAILURE) -> None:
+        """Log ``message`` once and end the run with a non-zero exit code."""
+        if not self.finished.done():
+            self.get_logger().error(message)
+            self.finished.set_result(code)
+
+
+def make_executor(kind: str, context=None):
+    """Return the EventsExecutor (``events``, the fast default) or a SingleThreadedExecutor."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"unknown executor {kind!r}; allowed: 'events', 'single'")
+
+
+def spin_until_finished(executor, nodes: Sequence[LoopNode], tick: Callable[[], None] | None = None) -> None:
+    """Spin until every node is finished or one failed.
+
+    The EventsExecutor of rclpy 7.1.6 can hang in a spin without timeout, so
+    this spins in slices of 0.1 s and calls ``tick`` (if given) after each.
+    """
+    while True:
+        waiting = [n.finished for n in nodes if not n.finished.done()]
+        if not waiting or any(n.finished.done() and n.finished.result() != EXIT_OK for n in nodes):
+            return
+        executor.spin_until_future_complete(waiting[0], timeout_sec=0.1)
+        if tick is not None:
+            tick()
+
+
+def wait_for_acks(nodes: Sequence[Node], timeout_s: float = 5.0) -> None:
+    """Block until every publisher's messages are acknowledged (reliable QoS)."""
+    from rclpy.duration import Duration
+
+    for node in nodes:
+        for pub in node.publishers:
+            pub.wait_for_all_acked(Duration(seconds=timeout_s))
+
+
+def main_for(node_class: Callable[..., LoopNode], argv: Sequence[str] | None = None) -> int:
+    """The Jazzy ``main()`` of one loop node in its own process; returns the exit code.
+
+    Args:
+        node_class: The node to run.
+        argv: Command line (default ``sys.argv``); ``--executor events|single``
+            chooses the executor, ROS arguments follow ``--ros-args``.
+    """
+    argv = list(sys.argv if argv is None else argv)
+    parser = argparse.ArgumentParser(prog=node_class.__name__)
+    parser.add_argument("--executor", choices=("events", "single"), default="events",
+                        help="executor (default: events, the fast one)")
+    opts = parser.parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = None
+    try:
+        try:
+            node = node_class()
+        except ParameterError as exc:
+            print(f"[{node_class.__name__}] error: {exc}", file=sys.stderr)
+            return EXIT_BAD_PARAMETER
+        executor = make_executor(opts.executor)
+        executor.add_node(node)
+        spin_until_finished(executor, [node])
+        wait_for_acks([node])
+        return node.finished.result()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return EXIT_INTERRUPTED
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,234 @@
+"""Fast CDR codecs for the loop's fixed-layout messages, in numpy and struct.
+
+The loop's messages (sensor_msgs/JointState with fixed names, geometry_msgs/
+WrenchStamped, rosgraph_msgs/Clock) always have the same byte layout, so each
+codec builds a template once and then only packs or unpacks the stamp and the
+doubles: 1-2 µs a message instead of 7-14 µs for rclpy's generic path. Bytes
+are little-endian XCDR1 with the 4-byte encapsulation header, exactly what
+``rclpy.serialization.serialize_message`` produces (tested).
+"""
+
+from __future__ import annotations
+
+import operator
+import struct
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+ENCAPSULATION = b"\x00\x01\x00\x00"
+_STAMP = struct.Struct("<iI")
+
+
+class CdrError(ValueError):
+    """Bytes that do not have the layout a codec expects."""
+
+
+def split_stamp(stamp_ns: int) -> tuple[int, int]:
+    """Return (sec, nanosec) of a time in nanoseconds."""
+    return stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
+
+
+class _Layout:
+    """Byte template of one fixed-layout message: constant bytes, stamp and doubles.
+
+    Fields are appended in order, aligned relative to the end of the
+    encapsulation header. Padding bytes are written as zero and never checked:
+    Fast CDR leaves them uninitialised. Like Fast CDR, an empty double sequence
+    gets no alignment in the content, but its alignment still counts in the
+    buffer size, which ends in that many padding bytes.
+    """
+
+    def __init__(self, frame_id: str | None = "") -> None:
+        self.buf = bytearray(ENCAPSULATION)
+        self.significant = bytearray(b"\x01" * 4)
+        self.regions: list[tuple[int, int]] = []  # (offset, count) of double fields
+        self.estimate = 0  # Fast CDR's serialized-size walk, relative to the header's end
+        if frame_id is not None:
+            self._raw(b"\x00" * 8, 0)  # stamp, packed per message
+            self.string(frame_id)
+
+    def _raw(self, data: bytes, significant: int = 1) -> None:
+        self.estimate += len(data)
+        self.buf += data
+        self.significant += bytes([significant]) * len(data)
+
+    def align(self, n: int) -> None:
+        self.estimate += -self.estimate % n - (-(len(self.buf) - 4) % n)
+        self._raw(b"\x00" * (-(len(self.buf) - 4) % n), 0)
+
+    def u32(self, v: int) -> None:
+        self.align(4)
+        self._raw(struct.pack("<I", v))
+
+    def string(self, s: str) -> None:
+        data = s.encode() + b"\x00"
+        self.u32(len(data))
+        self._raw(data)
+
+    def doubles(self, n: int) -> None:
+        if n == 0:
+            self.estimate += -self.estimate % 8
+        else:
+            self.align(8)
+        self.regions.append((len(self.buf), n))
+        self._raw(b"\x00" * (8 * n), 0)
+
+    def sequence(self, n: int) -> None:
+        self.u32(n)
+        self.doubles(n)
+
+    def finish(self) -> None:
+        """Pad to the buffer size Fast CDR reports."""
+        self.buf += b"\x00" * (self.estimate + 4 - len(self.buf))
+        self.significant += b"\x00" * (len(self.buf) - len(self.significant))
+
+
+class _FixedCodec:
+    """Packs and unpacks a stamp and the double fields of a fixed layout."""
+
+    msgtype = ""
+
+    def __init__(self, layout: _Layout, description: str) -> None:
+        layout.finish()
+        self.template = bytes(layout.buf)
+        self.size = len(self.template)
+        self.description = description
+        fmt, segments, pos = "<4siI", [], 12
+        for offset, count in layout.regions:
+            segments.append(self.template[pos:offset])
+            fmt += f"{offset - pos}s{count}d"
+            pos = offset + 8 * count
+        segments.append(self.template[pos:])
+        fmt += f"{self.size - pos}s"
+        self._struct = struct.Struct(fmt)
+        self._segments = segments
+        self.regions = list(layout.regions)
+        self.values = sum(c for _, c in self.regions)
+        index, float_fields = 3, []
+        for _, count in self.regions:
+            float_fields += range(index + 1, index + 1 + count)
+            index += 1 + count
+        self._floats = operator.itemgetter(*float_fields) if len(float_fields) > 1 else (
+            lambda f: tuple(f[i] for i in float_fields))
+        # Runs of significant constant bytes after the stamp, checked on decode.
+        sig = layout.significant
+        self._checks: list[tuple[int, bytes]] = []
+        j = 12
+        while j < self.size:
+            if sig[j]:
+                k = j
+                while k < self.size and sig[k]:
+                    k += 1
+                self._checks.append((j, self.template[j:k]))
+                j = k
+            else:
+                j += 1
+        self._significant = np.frombuffer(bytes(sig), dtype=bool)
+        self.padding = ~self._significant
+        """True at the padding bytes, whose content Fast CDR leaves undefined."""
+
+    def _encode(self, stamp_ns: int, values: Sequence[float]) -> bytes:
+        args: list = [ENCAPSULATION, *split_stamp(stamp_ns)]
+        start = 0
+        for piece, (_, count) in zip(self._segments, self.regions):
+            args.append(piece)
+            args.extend(values[start : start + count])
+            start += count
+        args.append(self._segments[-1])
+        return self._struct.pack(*args)
+
+    def decode(self, raw: bytes) -> tuple[int, tuple[float, ...]]:
+        """Return (stamp_ns, all double fields in order).
+
+        Raises:
+            CdrError: if ``raw`` does not have this codec's layout.
+        """
+        if len(raw) != self.size or raw[:4] != ENCAPSULATION or any(
+            raw[o : o + len(b)] != b for o, b in self._checks
+        ):
+            raise CdrError(f"not a {self.msgtype} {self.description}")
+        fields = self._struct.unpack(raw)
+        return fields[1] * 1_000_000_000 + fields[2], self._floats(fields)
+
+    def decode_many(self, raws: Sequence[bytes]) -> tuple[NDArray[np.int64], Array]:
+        """Decode a batch at once: (stamps [ns], values of shape (n, values))."""
+        n = len(raws)
+        blob = b"".join(raws)
+        if len(blob) != n * self.size:
+            raise CdrError(f"batch is not made of {self.msgtype} messages of {self.size} bytes")
+        rows = np.frombuffer(blob, dtype=np.uint8).reshape(n, self.size)
+        template = np.frombuffer(self.template, dtype=np.uint8)
+        mask = self._significant.copy()
+        mask[4:12] = False
+        if n and not (rows[:, mask] == template[mask]).all():
+            raise CdrError(f"batch has messages that are not {self.msgtype} {self.description}")
+        stamp = rows[:, 4:12].copy().view(np.dtype([("sec", "<i4"), ("nsec", "<u4")])).reshape(n)
+        stamps = stamp["sec"].astype(np.int64) * 1_000_000_000 + stamp["nsec"]
+        cols = [rows[:, o : o + 8 * c].copy().view("<f8").reshape(n, c) for o, c in self.regions]
+        return stamps, np.hstack(cols)
+
+
+class JointStateCodec(_FixedCodec):
+    """sensor_msgs/msg/JointState with fixed names, one position per name.
+
+    Args:
+        names: Joint names (the ``name`` field).
+        velocity: True if ``velocity`` has one entry per name, False if empty.
+        frame_id: Header frame id.
+    """
+
+    msgtype = "sensor_msgs/msg/JointState"
+
+    def __init__(self, names: Sequence[str], velocity: bool = True, frame_id: str = "") -> None:
+        n = len(names)
+        layout = _Layout(frame_id)
+        layout.u32(n)
+        for name in names:
+            layout.string(name)
+        layout.sequence(n)
+        layout.sequence(n if velocity else 0)
+        layout.sequence(0)  # effort
+        self.names = tuple(names)
+        super().__init__(layout, f"with names {list(names)}, {n} positions and {n if velocity else 0} velocities")
+
+    def encode(self, stamp_ns: int, values: Sequence[float]) -> bytes:
+        """Serialize positions then velocities, given as one flat sequence."""
+        return self._encode(stamp_ns, values)
+
+
+class WrenchStampedCodec(_FixedCodec):
+    """geometry_msgs/msg/WrenchStamped; decode returns (fx, fy, fz, tx, ty, tz)."""
+
+    msgtype = "geometry_msgs/msg/WrenchStamped"
+
+    def __init__(self, frame_id: str = "") -> None:
+        layout = _Layout(frame_id)
+        layout.doubles(6)
+        super().__init__(layout, f"with frame id {frame_id!r}")
+
+    def encode(self, stamp_ns: int, force: Sequence[float], torque: Sequence[float] = (0.0, 0.0, 0.0)) -> bytes:
+        """Serialize force [x, y] (z = 0) or [x, y, z] and torque."""
+        fz = force[2] if len(force) > 2 else 0.0
+        return self._struct.pack(ENCAPSULATION, *split_stamp(stamp_ns), self._segments[0],
+                                 force[0], force[1], fz, *torque, self._segments[1])
+
+
+class ClockCodec:
+    """rosgraph_msgs/msg/Clock."""
+
+    msgtype = "rosgraph_msgs/msg/Clock"
+    size = 12
+
+    def encode(self, stamp_ns: int) -> bytes:
+        """Serialize a clock message."""
+        return ENCAPSULATION + _STAMP.pack(*split_stamp(stamp_ns))
+
+    def decode(self, raw: bytes) -> int:
+        """Return the time in nanoseconds."""
+        if len(raw) != self.size or raw[:4] != ENCAPSULATION:
+            raise CdrError(f"not a {self.msgtype}")
+        sec, nsec = _STAMP.unpack_from(raw, 4)
+        return sec * 1_000_000_000 + nsec

@@ -1,0 +1,119 @@
+"""Runs the loop's nodes in one process, on one executor, with a private Context."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import rclpy
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+
+from gyro_controller.controller_node import ControllerNode
+from gyro_estimator.estimator_node import EstimatorNode
+from gyro_sim.base_node import EXIT_OK, LoopNode, make_executor, spin_until_finished, wait_for_acks
+from gyro_sim.config import LoopConfig
+from gyro_sim.core_loop import Trajectory
+from gyro_sim.plant_node import PlantNode
+from gyro_sim.recorder_node import RecorderNode
+from gyro_sim.trajectory import trajectory_from_raw
+
+
+@dataclass(frozen=True)
+class GraphRun:
+    """Result of one run of the graph.
+
+    Attributes:
+        trajectory: What went over the topics, as the recorder received it.
+        exit_codes: {node name: exit code}.
+        wall_time: Wall time from the first to the last step [s].
+        steps_per_second: Closed-loop steps per wall-clock second.
+    """
+
+    trajectory: Trajectory
+    exit_codes: dict[str, int]
+    wall_time: float
+    steps_per_second: float
+
+
+class GraphError(RuntimeError):
+    """A node of the graph failed; the message names it and its error."""
+
+
+def run_graph(
+    param_files: Sequence[str | Path],
+    *,
+    overrides: Mapping[str, object] | None = None,
+    bag: str | Path | None = None,
+    storage: str = "mcap",
+    executor: str = "events",
+    domain_id: int | None = None,
+    progress: Callable[[int, int, float], None] | None = None,
+) -> GraphRun:
+    """Run plant, controller, estimator (adaptive laws) and recorder in this process.
+
+    Args:
+        param_files: ROS 2 parameter YAML files, as for ``--params-file``.
+        overrides: Extra parameter values for every node {name: value}.
+        bag: Bag directory to write, or None to keep the run in memory only.
+        storage: ``mcap`` or ``sqlite3``.
+        executor: ``events`` (fast) or ``single``.
+        domain_id: ROS domain id; None takes ROS_DOMAIN_ID.
+        progress: Called about once a second with (steps done, steps, steps/s).
+
+    Returns:
+        The recorded trajectory and the nodes' exit codes.
+
+    Raises:
+        GraphError: if a node exits non-zero.
+        ParameterError: on a bad parameter, before any step.
+    """
+    cfg = LoopConfig.from_files(*param_files, overrides=dict(overrides or {}))
+    adaptive = cfg.law.adaptive
+    topics = ["state", "control", "/clock"] + (["estimates"] if adaptive else [])
+    common = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
+    per_node: dict[type, list[Parameter]] = {
+        PlantNode: [Parameter("lockstep.subscribers", value=3 if adaptive else 2),
+                    Parameter("lockstep.recorder_window", value=256)],
+        ControllerNode: [],
+        EstimatorNode: [],
+        RecorderNode: [Parameter("recorder.path", value=str(bag or "")),
+                       Parameter("recorder.storage", value=storage),
+                       Parameter("recorder.topics", value=topics)],
+    }
+    classes = [PlantNode, ControllerNode] + ([EstimatorNode] if adaptive else []) + [RecorderNode]
+    cli = ["--ros-args"] + [a for f in param_files for a in ("--params-file", str(f))]
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    nodes: list[LoopNode] = []
+    try:
+        for cls in classes:
+            nodes.append(cls(context=context, cli_args=cli, parameter_overrides=common + per_node[cls]))
+        plant, recorder = nodes[0], nodes[-1]
+        ex = make_executor(executor, context)
+        for node in nodes:
+            ex.add_node(node)
+        t0 = last = time.monotonic()
+
+        def tick() -> None:
+            nonlocal last
+            now = time.monotonic()
+            if progress is not None and now - last >= 1.0:
+                progress(plant.step, cfg.steps, plant.step / (now - t0))
+                last = now
+
+        spin_until_finished(ex, nodes, tick)
+        wall = time.monotonic() - t0
+        codes = {n.get_name(): (n.finished.result() if n.finished.done() else -1) for n in nodes}
+        failed = {k: v for k, v in codes.items() if v != EXIT_OK}
+        if failed:
+            raise GraphError(f"nodes failed: {failed} (see their log lines above)")
+        wait_for_acks(nodes)
+        traj = trajectory_from_raw(recorder.raw, cfg, plant.final_state)
+        return GraphRun(traj, codes, wall, cfg.steps / wall)
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)

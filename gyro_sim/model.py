@@ -1,0 +1,125 @@
+"""Plant model of a z-axis MEMS vibratory gyroscope, eq. (2)-(6) of the paper.
+
+All matrices are non-dimensional: damping ``D = d/(m ω0)``, stiffness
+``K = k/(m ω0²)``, angular rate ``Ω_z ← Ω_z/ω0``, time ``← ω0 t`` and length
+``← q/q0``. One non-dimensional time unit is ``1/ω0`` of physical time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Matrix = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PhysicalParameters:
+    """Lumped physical parameters of the gyroscope (section 5 of the paper).
+
+    Attributes:
+        mass: Proof mass m [kg].
+        k_xx: Spring coefficient of the x axis [N/m].
+        k_yy: Spring coefficient of the y axis [N/m].
+        k_xy: Coupling spring coefficient (quadrature error) [N/m].
+        d_xx: Damping coefficient of the x axis [N·s/m].
+        d_yy: Damping coefficient of the y axis [N·s/m].
+        d_xy: Coupling damping coefficient [N·s/m].
+        q0: Reference length [m].
+        omega0: Reference frequency ω0 [rad/s].
+        omega_z: Angular rate of the frame about z [rad/s].
+    """
+
+    mass: float = 1.8e-7
+    k_xx: float = 63.955
+    k_yy: float = 95.92
+    k_xy: float = 12.776
+    d_xx: float = 1.8e-6
+    d_yy: float = 1.8e-6
+    d_xy: float = 3.6e-7
+    q0: float = 1e-6
+    omega0: float = 1000.0
+    omega_z: float = 10.0
+
+
+@dataclass(frozen=True)
+class PlantParameters:
+    """Non-dimensional plant matrices of eq. (6).
+
+    Attributes:
+        damping: Symmetric damping matrix D (2×2, non-dimensional).
+        stiffness: Symmetric stiffness matrix K (2×2, non-dimensional).
+        omega_z: Angular rate Ω_z in units of ω0 (non-dimensional).
+    """
+
+    damping: Matrix
+    stiffness: Matrix
+    omega_z: float
+
+    @property
+    def rate_matrix(self) -> Matrix:
+        """The skew matrix Ω = [[0, −Ω_z], [Ω_z, 0]]."""
+        return rate_matrix(self.omega_z)
+
+
+def rate_matrix(omega_z: float) -> Matrix:
+    """Return the skew-symmetric angular-rate matrix Ω of eq. (4)."""
+    return np.array([[0.0, -omega_z], [omega_z, 0.0]])
+
+
+def nondimensionalize(p: PhysicalParameters) -> PlantParameters:
+    """Convert physical parameters to the non-dimensional matrices of eq. (3).
+
+    Args:
+        p: Physical parameters in SI units.
+
+    Returns:
+        D = d/(m ω0), K = k/(m ω0²), Ω_z/ω0.
+    """
+    d_scale = p.mass * p.omega0
+    k_scale = p.mass * p.omega0**2
+    damping = np.array([[p.d_xx, p.d_xy], [p.d_xy, p.d_yy]]) / d_scale
+    stiffness = np.array([[p.k_xx, p.k_xy], [p.k_xy, p.k_yy]]) / k_scale
+    return PlantParameters(damping, stiffness, p.omega_z / p.omega0)
+
+
+def with_variation(
+    nominal: PlantParameters, spring: float, damping: float, coupling: float
+) -> PlantParameters:
+    """Return the plant with relative parameter variations (the paper's ±20 %).
+
+    Args:
+        nominal: Nominal plant D0, K0, Ω0.
+        spring: Relative change of k_xx and k_yy (0.2 is +20 %).
+        damping: Relative change of d_xx and d_yy.
+        coupling: Relative change of the coupling terms k_xy and d_xy.
+
+    Returns:
+        The plant's true parameters; Ω_z is unchanged (it is the quantity to estimate).
+    """
+    diag = np.eye(2)
+    off = 1.0 - diag
+    d = nominal.damping * (diag * (1.0 + damping) + off * (1.0 + coupling))
+    k = nominal.stiffness * (diag * (1.0 + spring) + off * (1.0 + coupling))
+    return PlantParameters(d, k, nominal.omega_z)
+
+
+ESTIMATE_NAMES: tuple[str, ...] = ("D_xx", "D_xy", "D_yy", "K_xx", "K_xy", "K_yy", "Omega_z")
+"""Names of the seven independent entries of (D, K, Ω_z), in message order."""
+
+
+def to_vector(p: PlantParameters) -> list[float]:
+    """Flatten (D, K, Ω_z) to the seven values named by ``ESTIMATE_NAMES``."""
+    d, k = p.damping, p.stiffness
+    return [d[0, 0], d[0, 1], d[1, 1], k[0, 0], k[0, 1], k[1, 1], p.omega_z]
+
+
+def from_vector(v) -> PlantParameters:
+    """Inverse of ``to_vector``: exact, so a round trip over a message changes no bit."""
+    return PlantParameters(
+        np.array([[v[0], v[1]], [v[1], v[2]]]),
+        np.array([[v[3], v[4]], [v[4], v[5]]]),
+        float(v[6]),
+    )

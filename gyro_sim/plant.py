@@ -1,0 +1,61 @@
+"""Closed-form RK4 step of the gyroscope plant over one control period.
+
+With the control u and disturbance d held over the period (zero-order hold), the
+plant ẋ = A x + B (u + d), x = [q, q̇], is linear time-invariant. Classic RK4
+applied to such a system is exactly the map x ← Φ x + Γ w with
+Φ = Σ_{i≤4} (hA)^i/i! and Γ = h Σ_{i≤3} (hA)^i/(i+1)! B; we apply it as one
+pre-computed matrix pair, ``substeps`` times per period.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gyro_sim.model import PlantParameters
+
+Vector = NDArray[np.float64]
+
+
+def state_matrices(plant: PlantParameters) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return A (4×4) and B (4×2) of ẋ = A x + B w for x = [x, y, ẋ, ẏ].
+
+    Eq. (6): q̈ = −(D + 2Ω) q̇ − K q + w with w = u + d.
+    """
+    a = np.zeros((4, 4))
+    a[:2, 2:] = np.eye(2)
+    a[2:, :2] = -plant.stiffness
+    a[2:, 2:] = -(plant.damping + 2.0 * plant.rate_matrix)
+    b = np.zeros((4, 2))
+    b[2:] = np.eye(2)
+    return a, b
+
+
+def rk4_matrices(
+    plant: PlantParameters, dt: float, substeps: int = 1
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return (Φ, Γ) of RK4 with ``substeps`` steps of dt/substeps over one period."""
+    a, b = state_matrices(plant)
+    h = dt / substeps
+    ha = h * a
+    eye = np.eye(4)
+    ha2 = ha @ ha
+    ha3 = ha2 @ ha
+    phi = eye + ha + ha2 / 2.0 + ha3 / 6.0 + ha3 @ ha / 24.0
+    gamma = h * (eye + ha / 2.0 + ha2 / 6.0 + ha3 / 24.0) @ b
+    phi_n, gamma_n = eye, np.zeros((4, 2))
+    for _ in range(substeps):
+        phi_n, gamma_n = phi @ phi_n, phi @ gamma_n + gamma
+    return phi_n, gamma_n
+
+
+class Propagator:
+    """Advances the plant state by one control period with u + d held."""
+
+    def __init__(self, plant: PlantParameters, dt: float, substeps: int = 1) -> None:
+        """Pre-compute the RK4 matrices for ``plant`` and control period ``dt``."""
+        self.phi, self.gamma = rk4_matrices(plant, dt, substeps)
+
+    def step(self, x: Vector, force: Vector) -> Vector:
+        """Return x_{k+1} from x_k = [q, q̇] and the held force w = u + d."""
+        return self.phi @ x + self.gamma @ force

@@ -1,0 +1,107 @@
+"""plant_node: integrates the gyroscope over each control period once u_k arrived.
+
+Publishes ``state`` (q, q̇ at t_k) and ``/clock`` (t_k); subscribes to ``control``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt64
+
+from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for
+from gyro_sim.cdr import CdrError
+from gyro_sim.disturbance import disturbance_sequence
+from gyro_sim.plant import Propagator
+from gyro_sim.topics import CLOCK, CLOCK_CODEC, CONTROL, CONTROL_CODEC, PROGRESS, STATE, STATE_CODEC
+
+
+class PlantNode(LoopNode):
+    """The plant of eq. (6) with the true D, K, Ω and the disturbance d."""
+
+    group = "plant"
+
+    def __init__(self, **kwargs) -> None:
+        """Create the node; it starts step 0 once its peers are matched."""
+        super().__init__("plant_node", **kwargs)
+        cfg = self.cfg
+        self.started = False
+        self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps)
+        self._disturbance = disturbance_sequence(cfg.disturbance, cfg.steps, cfg.dt)
+        self._x = cfg.initial_state.copy()
+        self._k = 0
+        self._recorded = -1
+        self._window = int(self.values["lockstep.recorder_window"])
+        self.final_state: np.ndarray | None = None
+        self._state_pub = self.create_publisher(JointState, STATE, LOOP_QOS)
+        self._clock_pub = self.create_publisher(Clock, CLOCK, LOOP_QOS)
+        self._control_sub = self.create_subscription(WrenchStamped, CONTROL, self._on_control, LOOP_QOS, raw=True)
+        if self._window:
+            self._progress_sub = self.create_subscription(UInt64, PROGRESS, self._on_progress, LOOP_QOS)
+        self.progressed(f"{self.values['lockstep.subscribers']} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
+        self._start_timer = self.create_timer(0.01, self._try_start)
+
+    @property
+    def step(self) -> int:
+        """Index of the step whose control the plant waits for."""
+        return self._k
+
+    def _try_start(self) -> None:
+        if (self._state_pub.get_subscription_count() < self.values["lockstep.subscribers"]
+                or self._control_sub.get_publisher_count() < 1
+                or (self._window and self._progress_sub.get_publisher_count() < 1)):
+            return
+        self._start_timer.cancel()
+        self.started = True
+        self._publish_state()
+
+    def _publish_state(self) -> None:
+        k = self._k
+        if self._window and k - self._window > self._recorded:
+            self.progressed(f"'{PROGRESS}' from the recorder (step {k - self._window})")
+            return
+        self.apply_pending(k)
+        stamp = k * self.cfg.dt_ns
+        self._clock_pub.publish(CLOCK_CODEC.encode(stamp))
+        self._state_pub.publish(STATE_CODEC.encode(stamp, self._x))
+        self.progressed(f"'{CONTROL}' (u at step {k}) from the controller")
+
+    def _on_progress(self, msg: UInt64) -> None:
+        waiting = self._k - self._window > self._recorded
+        self._recorded = max(self._recorded, int(msg.data) - 1)
+        if waiting and self.started and not self.finished.done():
+            self._publish_state()
+
+    def _on_control(self, raw: bytes) -> None:
+        if self.finished.done():
+            return
+        try:
+            stamp, force = CONTROL_CODEC.decode(raw)
+        except CdrError as exc:
+            return self.fail(f"bad message on '{CONTROL}': {exc}")
+        k = self._k
+        if stamp != k * self.cfg.dt_ns:
+            return self.fail(f"'{CONTROL}' stamped {stamp} ns while step {k} ({k * self.cfg.dt_ns} ns) is due")
+        u = np.array(force[:2])
+        if not np.isfinite(u).all():
+            return self.fail(f"non-finite control {u.tolist()} at step {k}: refusing to integrate")
+        self._x = self._propagator.step(self._x, u + self._disturbance[k])
+        if not np.isfinite(self._x).all():
+            return self.fail(f"the state diverged at step {k + 1}: {self._x.tolist()}")
+        self._k = k + 1
+        if self._k == self.cfg.steps:
+            self.final_state = self._x
+            self.finish()
+        else:
+            self._publish_state()
+
+
+def main(args=None) -> int:
+    """Run the plant in its own process."""
+    return main_for(PlantNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

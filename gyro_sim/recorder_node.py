@@ -1,0 +1,110 @@
+"""recorder_node: writes every loop message, as received, to a rosbag2 bag.
+
+Subscribes with ``raw=True`` to the loop topics and ``run_parameters`` and hands
+the CDR bytes to rosbags' Writer (no deserialisation); the bag's timestamps are
+the messages' sim-time stamps. It takes part in the lockstep: every
+``recorder.progress_every`` steps it publishes on ``recorder/progress`` how many
+steps are complete, and a plant with ``lockstep.recorder_window`` > 0 does not
+run ahead of that by more than the window, so no message can be dropped.
+"""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from std_msgs.msg import String, UInt64
+
+from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for
+from gyro_sim.topics import LOOP_TOPICS, PARAMETERS, PROGRESS, TopicInfo
+from gyro_sim.ros_types import message_class
+
+_STAMP = struct.Struct("<iI")
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+class RecorderNode(LoopNode):
+    """Records the loop; keeps the raw messages in memory too (``raw``)."""
+
+    group = "recorder"
+
+    def __init__(self, **kwargs) -> None:
+        """Create the node and open the bag, if ``recorder.path`` is set."""
+        super().__init__("recorder_node", **kwargs)
+        self.started = False
+        self.raw: dict[str, list[bytes]] = {}
+        self.parameters: list[str] = []
+        self._expected = [t for t in LOOP_TOPICS if t.name in self.values["recorder.topics"]]
+        self._every = int(self.values["recorder.progress_every"])
+        self._complete = 0
+        self._writer: Writer | None = None
+        self._connections = {}
+        path = str(self.values["recorder.path"])
+        if path:
+            storage = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[self.values["recorder.storage"]]
+            self._writer = Writer(Path(path), version=9, storage_plugin=storage)
+            self._writer.open()
+            for topic in (*self._expected, TopicInfo(PARAMETERS, "std_msgs/msg/String")):
+                self._connections[topic.name] = self._writer.add_connection(
+                    topic.name, topic.msgtype, typestore=TYPESTORE)
+        self._progress_pub = self.create_publisher(UInt64, PROGRESS, LOOP_QOS)
+        for topic in self._expected:
+            self.raw[topic.name] = []
+            self.create_subscription(message_class(topic.msgtype), topic.name,
+                                     self._recorder_for(topic.name), LOOP_QOS, raw=True)
+        self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
+        self.progressed("the loop's first step")
+
+    def _recorder_for(self, topic: str):
+        store = self.raw[topic].append
+        conn = self._connections.get(topic)
+        writer = self._writer
+
+        def on_message(raw: bytes) -> None:
+            store(raw)
+            if writer is not None:
+                sec, nsec = _STAMP.unpack_from(raw, 4)
+                writer.write(conn, sec * 1_000_000_000 + nsec, raw)
+            self._on_recorded()
+
+        return on_message
+
+    def _on_parameters(self, raw: bytes) -> None:
+        self.parameters.append(raw)
+        if self._writer is not None:
+            self._writer.write(self._connections[PARAMETERS], 0, raw)
+
+    def _on_recorded(self) -> None:
+        self.started = True
+        complete = min(len(self.raw[t.name]) for t in self._expected)
+        if complete == self._complete:
+            return
+        self._complete = complete
+        self.progressed(f"step {complete} of {', '.join(t.name for t in self._expected)}")
+        if complete % self._every == 0 or complete == self.cfg.steps:
+            self._progress_pub.publish(UInt64(data=complete))
+        if complete == self.cfg.steps:
+            self.close()
+            self.finish()
+
+    def close(self) -> None:
+        """Finalise the bag (metadata included); safe to call twice."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def destroy_node(self) -> None:
+        """Close the bag, then destroy the node."""
+        self.close()
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Run the recorder in its own process."""
+    return main_for(RecorderNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

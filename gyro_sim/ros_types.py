@@ -1,0 +1,11 @@
+"""Message classes of the loop's topics, by ROS type name."""
+
+from __future__ import annotations
+
+import importlib
+
+
+def message_class(msgtype: str) -> type:
+    """Return the rclpy message class of e.g. ``sensor_msgs/msg/JointState``."""
+    package, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)

@@ -1,0 +1,32 @@
+"""ament_python package gyro_loop: the node graph, the core math and the offline tools."""
+
+from glob import glob
+
+from setuptools import setup
+
+package_name = "gyro_loop"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=["gyro_sim", "gyro_controller", "gyro_estimator"],
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="gyro_loop developers",
+    maintainer_email="gyro-loop@example.com",
+    description="Adaptive backstepping control of a MEMS gyroscope as a ROS 2 Jazzy node graph.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "plant_node = gyro_sim.plant_node:main",
+            "controller_node = gyro_controller.controller_node:main",
+            "estimator_node = gyro_estimator.estimator_node:main",
+            "gyro_run = gyro_sim.run:main",
+        ],
+    },
+)
