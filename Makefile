@@ -1,0 +1,33 @@
+# The two set-up commands: `make run` and `make test`. Both create .venv/ when
+# missing, install the pinned ROS 2 Jazzy wheels and build this ament_python
+# package into the venv with colcon (so the venv is the ROS prefix:
+# .venv/lib/gyro_loop/<executable>, .venv/share/gyro_loop/...).
+VENV   := .venv
+PY     := $(VENV)/bin/python
+export AMENT_PREFIX_PATH := $(abspath $(VENV))
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export MPLBACKEND := Agg
+
+.PHONY: run test install bench clean
+
+$(VENV)/.requirements: requirements.txt
+	@test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	@touch $@
+
+install: $(VENV)/.requirements
+	@$(VENV)/bin/colcon --log-base $(VENV)/colcon-log build --paths . --merge-install \
+	  --install-base $(VENV) --build-base $(VENV)/colcon-build \
+	  --event-handlers console_direct- console_start_end- >/dev/null
+
+run: install
+	$(VENV)/lib/gyro_loop/gyro_run $(ARGS)
+
+test: install
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+bench: install
+	$(PY) bench/loop.py
+
+clean:
+	rm -rf $(VENV) build install log out

@@ -1,0 +1,51 @@
+"""Test isolation: a fresh ROS domain per test run, localhost-only discovery."""
+
+from __future__ import annotations
+
+import os
+import random
+import sys
+from pathlib import Path
+
+import pytest
+
+# Before anything imports rclpy: DDS of this run sees no other run.
+os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 100))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("MPLBACKEND", "Agg")
+# `make` builds the package into the venv, which is then the ROS prefix.
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "config"
+
+
+@pytest.fixture
+def abc_yaml() -> Path:
+    """The main job's parameter file."""
+    return CONFIG / "abc.yaml"
+
+
+@pytest.fixture
+def prefix() -> Path:
+    """The install prefix of gyro_loop, as ament_index finds it."""
+    from ament_index_python.packages import get_package_prefix
+
+    return Path(get_package_prefix("gyro_loop"))
+
+
+@pytest.fixture
+def mplcleanup():
+    """Close every matplotlib figure a test opened (python-control's fixture)."""
+    import matplotlib.pyplot as plt
+
+    yield
+    plt.close("all")
+
+
+def write_params(path: Path, text: str) -> Path:
+    """Write a parameter YAML file and return its path."""
+    path.write_text(text)
+    return path
+
+

@@ -1,0 +1,60 @@
+"""The graph equals the pure-numpy loop bit for bit: in one process and across processes."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gyro_sim.config import LoopConfig
+from gyro_sim.core_loop import simulate
+from gyro_sim.graph import run_graph
+from gyro_sim.trajectory import trajectory_from_raw
+from helpers import finish, record, start_node
+
+SHORT = {"horizon": 1.5}  # 1,500 steps
+
+
+def assert_same(a, b):
+    assert a.state.shape == b.state.shape
+    assert np.array_equal(a.state, b.state)
+    assert np.array_equal(a.control, b.control)
+    if a.estimates is None:
+        assert b.estimates is None
+    else:
+        assert np.array_equal(a.estimates, b.estimates)
+
+
+@pytest.mark.parametrize("executor", ["events", "single"])
+def test_one_process_graph_equals_core_loop(abc_yaml, executor):
+    overrides = dict(SHORT, **{"disturbance.noise_std": 1.0, "robust.rho": 2.0, "robust.boundary_layer": 0.05})
+    core = simulate(LoopConfig.from_files(abc_yaml, overrides=overrides))
+    run = run_graph([abc_yaml], overrides=overrides, executor=executor)
+    assert set(run.exit_codes.values()) == {0}
+    assert_same(core, run.trajectory)
+    assert np.array_equal(core.final_state, run.trajectory.final_state)
+
+
+def test_dull_controller_runs_without_estimator(abc_yaml):
+    overrides = dict(SHORT, law="dull")
+    run = run_graph([abc_yaml], overrides=overrides)
+    assert "estimator_node" not in run.exit_codes
+    assert_same(simulate(LoopConfig.from_files(abc_yaml, overrides=overrides)), run.trajectory)
+
+
+def test_three_processes_equal_core_loop(abc_yaml, prefix, tmp_path: Path):
+    extra = tmp_path / "multi.yaml"
+    extra.write_text(
+        "/**:\n  ros__parameters:\n    horizon: 1.5\n"
+        "plant_node:\n  ros__parameters:\n    lockstep:\n      subscribers: 3\n      recorder_window: 256\n"
+        "    disturbance:\n      noise_std: 1.0\n"
+    )
+    params = [abc_yaml, extra]
+    procs = [start_node(prefix, exe, params) for exe in ("plant_node", "controller_node", "estimator_node")]
+    try:
+        recorder = record(params)
+    finally:
+        results = finish(procs)
+    assert [code for code, _ in results] == [0, 0, 0], [err for _, err in results]
+    cfg = LoopConfig.from_files(*params)
+    assert cfg.steps == 1500
+    assert_same(simulate(cfg), trajectory_from_raw(recorder.raw, cfg))
