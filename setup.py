@@ -26,7 +26,9 @@ setup(
             "plant_node = gyro_sim.plant_node:main",
             "controller_node = gyro_controller.controller_node:main",
             "estimator_node = gyro_estimator.estimator_node:main",
+            "recorder_node = gyro_sim.recorder_node:main",
             "gyro_run = gyro_sim.run:main",
+            "gyro_analyze = gyro_sim.analysis:main",
         ],
     },
 )

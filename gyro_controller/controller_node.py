@@ -20,10 +20,11 @@ class ControllerNode(LoopNode):
     """Runs the law named by the ``law`` parameter (``CONTROL_LAWS``)."""
 
     group = "controller"
+    node_name = "controller_node"
 
     def __init__(self, **kwargs) -> None:
         """Create the node."""
-        super().__init__("controller_node", **kwargs)
+        super().__init__(**kwargs)
         self._states: dict[int, tuple[float, ...]] = {}
         self._estimates: dict[int, PlantParameters] = {}
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)

@@ -20,10 +20,11 @@ class EstimatorNode(LoopNode):
     """The adaptive laws of eq. (16) driven by the tracking error e2."""
 
     group = "estimator"
+    node_name = "estimator_node"
 
     def __init__(self, **kwargs) -> None:
         """Create the node with θ_0 from ``initial_estimate.*``."""
-        super().__init__("estimator_node", **kwargs)
+        super().__init__(**kwargs)
         self._estimate = self.cfg.initial_estimate
         self._k = 0
         self._estimates_pub = self.create_publisher(JointState, ESTIMATES, LOOP_QOS)

@@ -31,7 +31,7 @@ LOOP_QOS = QoSProfile(
 """Reliable and transient-local, so a message sent before a late peer matched still
 reaches it; depth 1000 covers what a lockstep peer can have in flight."""
 
-EXIT_OK, EXIT_FAILURE, EXIT_BAD_PARAMETER, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_PARAMETER = 0, 1, 2
 
 
 def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -76,10 +76,11 @@ class LoopNode(Node):
     """
 
     group = ""
+    node_name = ""
 
-    def __init__(self, node_name: str, **kwargs) -> None:
+    def __init__(self, **kwargs) -> None:
         """Create the node; raises ParameterError before any step on a bad value."""
-        super().__init__(node_name, **kwargs)
+        super().__init__(self.node_name, **kwargs)
         self.values = declare_loop_parameters(self, self.group)
         self.cfg = LoopConfig.from_values(self.values)
         self.finished = Future()
@@ -162,6 +163,8 @@ def spin_until_finished(executor, nodes: Sequence[LoopNode], tick: Callable[[], 
         waiting = [n.finished for n in nodes if not n.finished.done()]
         if not waiting or any(n.finished.done() and n.finished.result() != EXIT_OK for n in nodes):
             return
+        if not nodes[0].context.ok():  # SIGINT/SIGTERM: rclpy's handler shut the context down
+            raise ExternalShutdownException()
         executor.spin_until_future_complete(waiting[0], timeout_sec=0.1)
         if tick is not None:
             tick()
@@ -195,7 +198,7 @@ def main_for(node_class: Callable[..., LoopNode], argv: Sequence[str] | None = N
         try:
             node = node_class()
         except ParameterError as exc:
-            print(f"[{node_class.__name__}] error: {exc}", file=sys.stderr)
+            print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
             return EXIT_BAD_PARAMETER
         executor = make_executor(opts.executor)
         executor.add_node(node)
@@ -203,7 +206,9 @@ def main_for(node_class: Callable[..., LoopNode], argv: Sequence[str] | None = N
         wait_for_acks([node])
         return node.finished.result()
     except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_INTERRUPTED
+        # A requested stop, as in ros2/demos: outputs are closed in `finally`, exit 0.
+        print(f"[{node_class.node_name}] stopped by signal", file=sys.stderr)
+        return EXIT_OK
     finally:
         if node is not None:
             node.destroy_node()

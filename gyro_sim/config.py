@@ -16,10 +16,11 @@ from gyro_sim.parameters import SPECS, ParameterError, Value, check_value, load_
 from gyro_sim.reference import Reference
 
 
-def _whole(ratio: float, what: str) -> int:
+def _whole(ratio: float, name: str, value: float, unit: str) -> int:
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-6 * max(1.0, abs(ratio)):
-        raise ParameterError(f"{what} (= {ratio:.9g}); allowed: a whole number >= 1")
+        raise ParameterError(f"parameter '{name}' = {value!r} is not a whole number of {unit} "
+                             f"(ratio {ratio:.9g}); allowed: a whole multiple >= 1 of {unit}")
     return n
 
 
@@ -66,10 +67,10 @@ class LoopConfig:
     def from_values(cls, v: Mapping[str, Value]) -> "LoopConfig":
         """Build from validated values (``parameters.load_parameters`` or a node's)."""
         dt = float(v["dt"])
-        steps = _whole(float(v["horizon"]) / dt, "horizon/dt must be whole")
-        dt_ns = _whole(dt * 1e9, "dt must be a whole number of nanoseconds; dt*1e9")
+        steps = _whole(float(v["horizon"]) / dt, "horizon", v["horizon"], f"dt = {dt:g}")
+        dt_ns = _whole(dt * 1e9, "dt", dt, "nanoseconds")
         sample_time = float(v["disturbance.sample_time"]) or dt
-        sample_steps = _whole(sample_time / dt, "disturbance.sample_time/dt must be whole")
+        sample_steps = _whole(sample_time / dt, "disturbance.sample_time", sample_time, f"dt = {dt:g}")
         physical = PhysicalParameters(**{f: float(v[f"physical.{f}"]) for f in PhysicalParameters.__dataclass_fields__})
         nominal = nondimensionalize(physical)
         plant = with_variation(nominal, float(v["variation.spring"]), float(v["variation.damping"]),

@@ -47,7 +47,7 @@ def summarize(traj: Trajectory, cfg: LoopConfig) -> dict[str, Any]:
     e1 = tracking_error(traj, cfg)
     tail = e1[3 * len(e1) // 4 :]
     out: dict[str, Any] = {
-        "steps": int(cfg.steps),
+        "steps": len(traj.time),
         "dt": cfg.dt,
         "rms_e1": _rms(e1),
         "max_e1": np.abs(e1).max(axis=0).tolist(),

@@ -22,10 +22,11 @@ class PlantNode(LoopNode):
     """The plant of eq. (6) with the true D, K, Ω and the disturbance d."""
 
     group = "plant"
+    node_name = "plant_node"
 
     def __init__(self, **kwargs) -> None:
         """Create the node; it starts step 0 once its peers are matched."""
-        super().__init__("plant_node", **kwargs)
+        super().__init__(**kwargs)
         cfg = self.cfg
         self.started = False
         self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps)

@@ -11,8 +11,11 @@ run ahead of that by more than the window, so no message can be dropped.
 from __future__ import annotations
 
 import struct
+import time
 from pathlib import Path
 
+import yaml
+from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import String, UInt64
@@ -29,13 +32,15 @@ class RecorderNode(LoopNode):
     """Records the loop; keeps the raw messages in memory too (``raw``)."""
 
     group = "recorder"
+    node_name = "recorder_node"
 
     def __init__(self, **kwargs) -> None:
         """Create the node and open the bag, if ``recorder.path`` is set."""
-        super().__init__("recorder_node", **kwargs)
+        super().__init__(**kwargs)
         self.started = False
         self.raw: dict[str, list[bytes]] = {}
-        self.parameters: list[str] = []
+        self.parameters: list[bytes] = []
+        self._parameter_nodes: set[str] = set()
         self._expected = [t for t in LOOP_TOPICS if t.name in self.values["recorder.topics"]]
         self._every = int(self.values["recorder.progress_every"])
         self._complete = 0
@@ -73,6 +78,7 @@ class RecorderNode(LoopNode):
 
     def _on_parameters(self, raw: bytes) -> None:
         self.parameters.append(raw)
+        self._parameter_nodes.add(yaml.safe_load(deserialize_message(raw, String).data)["node"])
         if self._writer is not None:
             self._writer.write(self._connections[PARAMETERS], 0, raw)
 
@@ -86,8 +92,21 @@ class RecorderNode(LoopNode):
         if complete % self._every == 0 or complete == self.cfg.steps:
             self._progress_pub.publish(UInt64(data=complete))
         if complete == self.cfg.steps:
-            self.close()
-            self.finish()
+            self._drain_timer = self.create_timer(0.01, self._drain)
+            self._drain_deadline = time.monotonic() + 2.0
+
+    def _drain(self) -> None:
+        """Close once every publisher of the loop topics has sent its parameters (≤ 2 s)."""
+        missing = {info.node_namespace.rstrip("/") + "/" + info.node_name
+                   for topic in self._expected for info in self.get_publishers_info_by_topic(
+                       self.resolve_topic_name(topic.name))} - self._parameter_nodes
+        if missing and time.monotonic() < self._drain_deadline:
+            return
+        if missing:
+            self.get_logger().warning(f"no '{PARAMETERS}' from {sorted(missing)}: the bag lacks their parameters")
+        self._drain_timer.cancel()
+        self.close()
+        self.finish()
 
     def close(self) -> None:
         """Finalise the bag (metadata included); safe to call twice."""

@@ -10,11 +10,19 @@ from gyro_sim.metrics import format_summary, summarize
 from gyro_sim.parameters import ParameterError
 
 
-def default_config() -> Path:
-    """The installed ``config/abc.yaml`` of the gyro_loop package."""
-    from ament_index_python.packages import get_package_share_directory
+def default_config(name: str = "abc.yaml") -> Path:
+    """An installed ``config/`` file of the gyro_loop package.
 
-    return Path(get_package_share_directory("gyro_loop")) / "config" / "abc.yaml"
+    Found via ament_index; without AMENT_PREFIX_PATH, in this interpreter's prefix
+    (where `make` installs the package).
+    """
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        share = Path(get_package_share_directory("gyro_loop"))
+    except (OSError, LookupError):
+        share = Path(sys.prefix) / "share" / "gyro_loop"
+    return share / "config" / name
 
 
 def main(argv: list[str] | None = None) -> int:

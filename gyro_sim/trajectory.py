@@ -12,20 +12,29 @@ from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, 
 
 
 def trajectory_from_raw(raw: Mapping[str, Sequence[bytes]], cfg: LoopConfig,
-                        final_state: np.ndarray | None = None) -> Trajectory:
+                        final_state: np.ndarray | None = None, complete: bool = True) -> Trajectory:
     """Build a trajectory from the CDR bytes of ``state``, ``control`` and ``estimates``.
 
+    Args:
+        raw: Messages per topic, in order.
+        cfg: The run's configuration.
+        final_state: x_N, if known.
+        complete: If True, every topic must hold one message per step of the run;
+            if False (a run that was stopped), the steps present on every topic.
+
     Raises:
-        ValueError: if a topic does not hold exactly one message per step, in order.
+        ValueError: if a topic does not hold one message per step, in order.
     """
-    expected = np.arange(cfg.steps, dtype=np.int64) * cfg.dt_ns
-    decoded = {STATE: STATE_CODEC.decode_many(raw[STATE]), CONTROL: CONTROL_CODEC.decode_many(raw[CONTROL])}
-    if raw.get(ESTIMATES):
-        decoded[ESTIMATES] = ESTIMATES_CODEC.decode_many(raw[ESTIMATES])
-    for topic, (stamps, _) in decoded.items():
+    topics = [STATE, CONTROL] + ([ESTIMATES] if raw.get(ESTIMATES) else [])
+    steps = cfg.steps if complete else min(len(raw[t]) for t in topics)
+    codecs = {STATE: STATE_CODEC, CONTROL: CONTROL_CODEC, ESTIMATES: ESTIMATES_CODEC}
+    expected = np.arange(steps, dtype=np.int64) * cfg.dt_ns
+    decoded = {}
+    for topic in topics:
+        stamps, values = codecs[topic].decode_many(raw[topic][:steps])
         if not np.array_equal(stamps, expected):
             raise ValueError(f"'{topic}' does not hold one message per step in order "
-                             f"({len(stamps)} messages for {cfg.steps} steps)")
-    estimates = decoded[ESTIMATES][1] if ESTIMATES in decoded else None
-    return Trajectory(np.arange(cfg.steps) * cfg.dt, decoded[STATE][1], decoded[CONTROL][1][:, :2].copy(),
-                      estimates, np.full(4, np.nan) if final_state is None else final_state)
+                             f"({len(raw[topic])} messages for {steps} steps)")
+        decoded[topic] = values
+    return Trajectory(np.arange(steps) * cfg.dt, decoded[STATE], decoded[CONTROL][:, :2].copy(),
+                      decoded.get(ESTIMATES), np.full(4, np.nan) if final_state is None else final_state)

@@ -61,3 +61,11 @@ def finish(procs: Sequence[subprocess.Popen], timeout: float = 30.0) -> list[tup
             _, err = p.communicate()
         out.append((p.returncode, err))
     return out
+
+
+def write_yaml(path: Path, blocks: dict) -> Path:
+    """Write {node or '/**': {dotted.param: value}} as a ROS 2 parameter file."""
+    import yaml
+
+    path.write_text(yaml.safe_dump({node: {"ros__parameters": params} for node, params in blocks.items()}))
+    return path

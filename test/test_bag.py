@@ -1,0 +1,131 @@
+"""Recorder and offline analysis: complete bags, signals, replay = live, independent readers."""
+
+import json
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from gyro_sim.analysis import analyze, load_run
+from gyro_sim.config import LoopConfig
+from gyro_sim.core_loop import simulate
+from gyro_sim.graph import run_graph
+from gyro_sim.metrics import summarize
+from gyro_sim.topics import CLOCK, CONTROL, ESTIMATES, PARAMETERS, STATE
+from helpers import finish, start_node, write_yaml
+
+OVERRIDES = {"horizon": 2.0, "disturbance.noise_std": 1.0}
+LOOP = (STATE, ESTIMATES, CONTROL, CLOCK)
+
+
+@pytest.fixture(scope="module", params=["mcap", "sqlite3"])
+def recorded(request, tmp_path_factory):
+    """One graph run recorded in each storage, with the core loop of the same config."""
+    abc = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
+    bag = tmp_path_factory.mktemp(request.param) / "run"
+    run_graph([abc], overrides=OVERRIDES, bag=bag, storage=request.param)
+    cfg = LoopConfig.from_files(abc, overrides=OVERRIDES)
+    return bag, cfg, simulate(cfg), request.param
+
+
+def test_bag_holds_every_message_with_sim_time_stamps(recorded):
+    bag, cfg, _, storage = recorded
+    with AnyReader([bag]) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        stamps = {t: [] for t in topics}
+        for conn, timestamp, _ in reader.messages():
+            stamps[conn.topic].append(timestamp)
+    assert topics[STATE] == "sensor_msgs/msg/JointState"
+    assert topics[CONTROL] == "geometry_msgs/msg/WrenchStamped"
+    assert topics[CLOCK] == "rosgraph_msgs/msg/Clock"
+    expected = list(np.arange(cfg.steps) * cfg.dt_ns)
+    for topic in LOOP:
+        assert stamps[topic] == expected, topic
+    assert len(stamps[PARAMETERS]) == 4  # plant, controller, estimator, recorder
+    meta = (bag / "metadata.yaml").read_text()
+    assert "version: 9" in meta and f"storage_identifier: {storage}" in meta
+
+
+def test_replayed_metrics_equal_live_core_loop(recorded):
+    bag, cfg, core, _ = recorded
+    run = load_run(bag)
+    assert run.complete
+    assert np.array_equal(run.cfg.plant.stiffness, cfg.plant.stiffness) and run.cfg.law == cfg.law
+    assert np.array_equal(run.trajectory.state, core.state)
+    assert np.array_equal(run.trajectory.estimates, core.estimates)
+    live = summarize(core, cfg)
+    replay = analyze(bag)
+    replay.pop("bag")
+    assert json.dumps(replay, sort_keys=True) == json.dumps(live, sort_keys=True)
+
+
+@pytest.mark.parametrize("recorded", ["mcap"], indirect=True)
+def test_mcap_bag_is_readable_without_rosbags(recorded):
+    bag, cfg, core, _ = recorded
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    counts, first, last = {}, None, None
+    [path] = bag.glob("*.mcap")
+    with open(path, "rb") as f:
+        for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == STATE:
+                first = first or msg
+                last = msg
+    assert {t: counts[t] for t in LOOP} == {t: cfg.steps for t in LOOP}
+    assert list(first.position) + list(first.velocity) == core.state[0].tolist()
+    assert list(last.position) + list(last.velocity) == core.state[-1].tolist()
+    assert list(last.name) == ["x", "y"]
+
+
+def test_gyro_analyze_writes_table_json_and_figures(recorded, tmp_path, mplcleanup):
+    from gyro_sim.analysis import main
+
+    bag, cfg, _, _ = recorded
+    assert main([str(bag), "--out", str(tmp_path)]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["steps"] == cfg.steps
+    assert metrics["omega_z"]["estimate_rad_s"] == pytest.approx(metrics["omega_z"]["estimate"] * 1000.0)
+    for name in ("tracking_error.png", "estimates.png", "control.png"):
+        data = (tmp_path / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, name
+
+
+SIGNAL_CASES = [("mcap", signal.SIGINT, "recorder"), ("sqlite3", signal.SIGTERM, "recorder"),
+                ("mcap", signal.SIGTERM, "run"), ("sqlite3", signal.SIGINT, "run")]
+
+
+@pytest.mark.parametrize("storage,sig,target", SIGNAL_CASES,
+                         ids=[f"{s}-{g.name}-{t}" for s, g, t in SIGNAL_CASES])
+def test_bag_is_complete_after_signal(abc_yaml, prefix, tmp_path, storage, sig, target):
+    bag = tmp_path / "bag"
+    params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {
+        "/**": {"horizon": 1000.0, "lockstep.timeout": 3.0},
+        "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": 256},
+        "recorder_node": {"recorder.path": str(bag), "recorder.storage": storage},
+    })]
+    procs = [start_node(prefix, n, params) for n in ("recorder_node", "plant_node", "controller_node",
+                                                      "estimator_node")]
+    try:
+        deadline = time.monotonic() + 20
+        while not list(bag.glob("*.mcap")) + list(bag.glob("*.db3")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.0)  # let it record a few thousand steps
+        for p in procs if target == "run" else procs[:1]:
+            p.send_signal(sig)
+    finally:
+        results = finish(procs)
+    code, err = results[0]
+    assert code == 0 and "Traceback" not in err, err
+    run = load_run(bag)  # raises if metadata or messages are missing
+    assert not run.complete
+    counts = [run.counts[t] for t in LOOP]
+    assert min(counts) >= 100 and max(counts) - min(counts) <= 1, counts
+    # Every step up to the last complete one is there, in order.
+    assert len(run.trajectory.time) == min(counts)
+    core = simulate(LoopConfig.from_files(*params, overrides={"horizon": min(counts) * 1e-3}))
+    assert np.array_equal(run.trajectory.state, core.state)

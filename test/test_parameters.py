@@ -1,0 +1,47 @@
+"""Bad parameters: the node exits non-zero before any step, naming the parameter and the range."""
+
+from pathlib import Path
+
+import pytest
+
+from gyro_sim.config import LoopConfig
+from gyro_sim.parameters import ParameterError
+from helpers import finish, start_node
+
+CASES = [
+    # (node, YAML block, parameter named in the error)
+    ("plant_node", "/**", "dt: 0.0", "dt"),
+    ("controller_node", "/**", "dt: -0.001", "dt"),
+    ("plant_node", "/**", "dt: 1", "dt"),  # an int where a double is declared
+    ("estimator_node", "/**", "gains:\n      c1: [20.0, 1.0, 0.0, 20.0]", "gains.c1"),  # not symmetric
+    ("controller_node", "controller_node", "gains:\n      c2: [-20.0, 0.0, 0.0, 20.0]", "gains.c2"),  # negative
+    ("controller_node", "controller_node", "robust:\n      rho: -1.0", "robust.rho"),
+    ("estimator_node", "estimator_node", "adaptation:\n      gamma_k: -5.0", "adaptation.gamma_k"),
+    ("plant_node", "/**", "reference:\n      frequency: [6.17, .nan]", "reference.frequency"),
+    ("plant_node", "plant_node", "initial:\n      position: [0.0, 0.0, 0.0]", "initial.position"),
+    ("plant_node", "plant_node", "variation:\n      spring: .nan", "variation.spring"),
+    ("controller_node", "controller_node", "law: pid", "law"),
+    ("plant_node", "/**", "horizon: 1.0005\n    dt: 0.001", "horizon"),
+]
+
+
+def _bad_file(tmp_path: Path, block: str, body: str) -> Path:
+    key = "/**" if block == "/**" else block
+    path = tmp_path / "bad.yaml"
+    path.write_text(f"{key}:\n  ros__parameters:\n    {body}\n")
+    return path
+
+
+@pytest.mark.parametrize("node,block,body,name", CASES, ids=[c[3] + ":" + c[2].split()[-1] for c in CASES])
+def test_node_rejects_bad_parameter(abc_yaml, prefix, tmp_path, node, block, body, name):
+    proc = start_node(prefix, node, [abc_yaml, _bad_file(tmp_path, block, body)])
+    [(code, err)] = finish([proc], timeout=20)
+    assert code == 2, err
+    assert f"'{name}'" in err and "allowed:" in err, err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("node,block,body,name", CASES, ids=[c[3] for c in CASES])
+def test_core_loop_rejects_the_same_files(abc_yaml, tmp_path, node, block, body, name):
+    with pytest.raises(ParameterError, match=f"'{name}'|{name}"):
+        LoopConfig.from_files(abc_yaml, _bad_file(tmp_path, block, body))
