@@ -20,6 +20,8 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 ENCAPSULATION = b"\x00\x01\x00\x00"
 _STAMP = struct.Struct("<iI")
+MAX_SLACK = 8
+"""Trailing bytes Fast CDR may add past the content (4 per empty double sequence)."""
 
 
 class CdrError(ValueError):
@@ -37,26 +39,24 @@ class _Layout:
     Fields are appended in order, aligned relative to the end of the
     encapsulation header. Padding bytes are written as zero and never checked:
     Fast CDR leaves them uninitialised. Like Fast CDR, an empty double sequence
-    gets no alignment in the content, but its alignment still counts in the
-    buffer size, which ends in that many padding bytes.
+    gets no alignment. Fast CDR's buffers end in up to ``MAX_SLACK`` bytes of slack (its
+    size estimate aligns empty sequences); we write none, since rosbags'
+    deserialiser rejects more than 3, and accept them on decode.
     """
 
     def __init__(self, frame_id: str | None = "") -> None:
         self.buf = bytearray(ENCAPSULATION)
         self.significant = bytearray(b"\x01" * 4)
         self.regions: list[tuple[int, int]] = []  # (offset, count) of double fields
-        self.estimate = 0  # Fast CDR's serialized-size walk, relative to the header's end
         if frame_id is not None:
             self._raw(b"\x00" * 8, 0)  # stamp, packed per message
             self.string(frame_id)
 
     def _raw(self, data: bytes, significant: int = 1) -> None:
-        self.estimate += len(data)
         self.buf += data
         self.significant += bytes([significant]) * len(data)
 
     def align(self, n: int) -> None:
-        self.estimate += -self.estimate % n - (-(len(self.buf) - 4) % n)
         self._raw(b"\x00" * (-(len(self.buf) - 4) % n), 0)
 
     def u32(self, v: int) -> None:
@@ -69,9 +69,7 @@ class _Layout:
         self._raw(data)
 
     def doubles(self, n: int) -> None:
-        if n == 0:
-            self.estimate += -self.estimate % 8
-        else:
+        if n:
             self.align(8)
         self.regions.append((len(self.buf), n))
         self._raw(b"\x00" * (8 * n), 0)
@@ -80,11 +78,6 @@ class _Layout:
         self.u32(n)
         self.doubles(n)
 
-    def finish(self) -> None:
-        """Pad to the buffer size Fast CDR reports."""
-        self.buf += b"\x00" * (self.estimate + 4 - len(self.buf))
-        self.significant += b"\x00" * (len(self.buf) - len(self.significant))
-
 
 class _FixedCodec:
     """Packs and unpacks a stamp and the double fields of a fixed layout."""
@@ -92,7 +85,6 @@ class _FixedCodec:
     msgtype = ""
 
     def __init__(self, layout: _Layout, description: str) -> None:
-        layout.finish()
         self.template = bytes(layout.buf)
         self.size = len(self.template)
         self.description = description
@@ -146,19 +138,21 @@ class _FixedCodec:
         Raises:
             CdrError: if ``raw`` does not have this codec's layout.
         """
-        if len(raw) != self.size or raw[:4] != ENCAPSULATION or any(
+        if not 0 <= len(raw) - self.size <= MAX_SLACK or raw[:4] != ENCAPSULATION or any(
             raw[o : o + len(b)] != b for o, b in self._checks
         ):
             raise CdrError(f"not a {self.msgtype} {self.description}")
-        fields = self._struct.unpack(raw)
+        fields = self._struct.unpack_from(raw)
         return fields[1] * 1_000_000_000 + fields[2], self._floats(fields)
 
     def decode_many(self, raws: Sequence[bytes]) -> tuple[NDArray[np.int64], Array]:
         """Decode a batch at once: (stamps [ns], values of shape (n, values))."""
         n = len(raws)
         blob = b"".join(raws)
-        if len(blob) != n * self.size:
-            raise CdrError(f"batch is not made of {self.msgtype} messages of {self.size} bytes")
+        if len(blob) != n * self.size:  # Fast CDR's trailing slack: trim it per message
+            if not all(0 <= len(r) - self.size <= MAX_SLACK for r in raws):
+                raise CdrError(f"batch is not made of {self.msgtype} messages of {self.size} bytes")
+            blob = b"".join(r[: self.size] for r in raws)
         rows = np.frombuffer(blob, dtype=np.uint8).reshape(n, self.size)
         template = np.frombuffer(self.template, dtype=np.uint8)
         mask = self._significant.copy()

@@ -7,11 +7,13 @@ import pytest
 from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
+from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 
 from gyro_sim.cdr import CdrError
 from gyro_sim.topics import CLOCK_CODEC, CONTROL_CODEC, ESTIMATES_CODEC, STATE_CODEC
 
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 SPECIAL = [math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, 1.7976931348623157e308]
 
 
@@ -25,9 +27,10 @@ def _same_bits(a, b):
     return np.array_equal(np.array(a, dtype=float).view(np.uint64), np.array(b, dtype=float).view(np.uint64))
 
 
-def _significant_equal(codec, a: bytes, b: bytes) -> bool:
-    x, y = np.frombuffer(a, np.uint8), np.frombuffer(b, np.uint8)
-    return len(a) == len(b) and np.array_equal(x[~codec.padding], y[~codec.padding])
+def _significant_equal(codec, ours: bytes, theirs: bytes) -> bool:
+    """Equal but for padding; Fast CDR may end in up to 8 bytes of slack we do not write."""
+    x, y = np.frombuffer(ours, np.uint8), np.frombuffer(theirs[: len(ours)], np.uint8)
+    return 0 <= len(theirs) - len(ours) <= 8 and np.array_equal(x[~codec.padding], y[~codec.padding])
 
 
 @pytest.mark.parametrize("codec,velocity", [(STATE_CODEC, True), (ESTIMATES_CODEC, False)])
@@ -43,6 +46,8 @@ def test_joint_state_round_trip_against_rclpy(codec, velocity):
         assert _significant_equal(codec, ours, theirs)
         back = deserialize_message(ours, JointState)
         assert _same_bits(list(back.position) + list(back.velocity), values)
+        generic = TYPESTORE.deserialize_cdr(ours, codec.msgtype)  # rosbags accepts our bytes
+        assert _same_bits(list(generic.position) + list(generic.velocity), values)
         got_stamp, got = codec.decode(theirs)
         assert got_stamp == stamp and _same_bits(got, values)
         stamps, batch = codec.decode_many([theirs, ours])
@@ -58,7 +63,9 @@ def test_wrench_and_clock_round_trip_against_rclpy():
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
         (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z,
          msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z) = f
-        assert _significant_equal(CONTROL_CODEC, CONTROL_CODEC.encode(stamp, f[:3], f[3:]), serialize_message(msg))
+        ours = CONTROL_CODEC.encode(stamp, f[:3], f[3:])
+        assert _significant_equal(CONTROL_CODEC, ours, serialize_message(msg))
+        assert _same_bits(TYPESTORE.deserialize_cdr(ours, CONTROL_CODEC.msgtype).wrench.force.x, f[0])
         got_stamp, got = CONTROL_CODEC.decode(serialize_message(msg))
         assert got_stamp == stamp and _same_bits(got, f)
         clock = Clock()
