@@ -10,7 +10,7 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
 from gyro_controller.laws import tracking_errors
-from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for
+from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for, raw_publisher
 from gyro_sim.cdr import CdrError
 from gyro_sim.model import PlantParameters, from_vector
 from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
@@ -28,6 +28,7 @@ class ControllerNode(LoopNode):
         self._states: dict[int, tuple[float, ...]] = {}
         self._estimates: dict[int, PlantParameters] = {}
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
+        self._publish_control = raw_publisher(self._control_pub)
         self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
         if self.cfg.law.adaptive:
             self.create_subscription(JointState, ESTIMATES, self._on_estimates, LOOP_QOS, raw=True)
@@ -60,8 +61,10 @@ class ControllerNode(LoopNode):
     def _step(self, k: int) -> None:
         cfg = self.cfg
         if k not in self._states or (cfg.law.adaptive and k not in self._estimates):
-            self.progressed(f"'{ESTIMATES}' of step {k} from the estimator" if k in self._states
-                            else f"'{STATE}' of step {k} from the plant")
+            if k in self._states:
+                self.progressed("'{}' of step {} from the estimator", ESTIMATES, k)
+            else:
+                self.progressed("'{}' of step {} from the plant", STATE, k)
             return
         if self.apply_pending(k):
             cfg = self.cfg
@@ -70,8 +73,8 @@ class ControllerNode(LoopNode):
         model = self._estimates.pop(k) if cfg.law.adaptive else cfg.nominal
         err = tracking_errors(q, dq, cfg.reference.at(cfg.time(k)), cfg.control_gains.c1)
         u = cfg.law.compute(q, dq, err, model, cfg.control_gains)
-        self._control_pub.publish(CONTROL_CODEC.encode(k * cfg.dt_ns, u))
-        self.progressed(f"'{STATE}' of step {k + 1} from the plant")
+        self._publish_control(CONTROL_CODEC.encode(k * cfg.dt_ns, u))
+        self.progressed("'{}' of step {} from the plant", STATE, k + 1)
         if k == cfg.steps - 1:
             self.finish()
 

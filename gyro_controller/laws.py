@@ -90,6 +90,8 @@ def backstepping_control(
     """
     coriolis = model.damping + 2.0 * model.rate_matrix
     u = coriolis @ dq + model.stiffness @ q + err.alpha1_dot - gains.c2 @ err.e2 - err.e1
+    if gains.rho == 0.0:
+        return u
     return u - robust_term(err.e2, gains.rho, gains.boundary_layer)
 
 

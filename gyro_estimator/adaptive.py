@@ -49,8 +49,8 @@ def update_estimates(
     Returns:
         The estimates at step k + 1.
     """
-    d_rate = np.outer(dq, sigma)
-    k_rate = np.outer(q, sigma)
+    d_rate = dq[:, None] * sigma  # outer products q̇ σᵀ and q σᵀ
+    k_rate = q[:, None] * sigma
     omega_rate = sigma[0] * dq[1] - sigma[1] * dq[0]
     return PlantParameters(
         estimate.damping - (0.5 * gains.gamma_d * dt) * (d_rate + d_rate.T),

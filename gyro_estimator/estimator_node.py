@@ -1,6 +1,9 @@
-"""estimator_node: publishes θ_k = (D̂, K̂, Ω̂) on each state x_k, then advances to θ_{k+1}.
+"""estimator_node: on each state x_k, advances θ_k → θ_{k+1} and publishes θ_{k+1} at once.
 
-Subscribes to ``state``; publishes ``estimates``.
+Subscribes to ``state``; publishes ``estimates`` θ_k = (D̂, K̂, Ω̂), stamped t_k.
+θ_{k+1} depends only on x_k and θ_k, so it is sent one step ahead: the
+controller has it before x_{k+1} arrives, and the estimator is off the critical
+path of the lockstep (plant → controller → plant). θ_0 goes out with x_0.
 """
 
 from __future__ import annotations
@@ -10,7 +13,7 @@ from sensor_msgs.msg import JointState
 
 from gyro_controller.laws import tracking_errors
 from gyro_estimator.adaptive import update_estimates
-from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for
+from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for, raw_publisher
 from gyro_sim.cdr import CdrError
 from gyro_sim.model import to_vector
 from gyro_sim.topics import ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
@@ -28,8 +31,9 @@ class EstimatorNode(LoopNode):
         self._estimate = self.cfg.initial_estimate
         self._k = 0
         self._estimates_pub = self.create_publisher(JointState, ESTIMATES, LOOP_QOS)
+        self._publish_raw = raw_publisher(self._estimates_pub)
         self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
-        self.progressed(f"'{STATE}' from the plant")
+        self.progressed("'{}' from the plant", STATE)
 
     def _on_state(self, raw: bytes) -> None:
         if self.finished.done():
@@ -44,14 +48,20 @@ class EstimatorNode(LoopNode):
             return self.fail(f"'{STATE}' stamped {stamp} ns while step {k} ({k * cfg.dt_ns} ns) is due")
         if self.apply_pending(k):
             cfg = self.cfg
-        self._estimates_pub.publish(ESTIMATES_CODEC.encode(stamp, to_vector(self._estimate)))
+        if k == 0:
+            self._publish(0)
         q, dq = np.array(values[:2]), np.array(values[2:])
         err = tracking_errors(q, dq, cfg.reference.at(cfg.time(k)), cfg.control_gains.c1)
         self._estimate = update_estimates(self._estimate, q, dq, err.e2, cfg.adaptation_gains, cfg.dt)
         self._k = k + 1
-        self.progressed(f"'{STATE}' of step {k + 1} from the plant")
         if self._k == cfg.steps:
             self.finish()
+        else:
+            self._publish(self._k)
+            self.progressed("'{}' of step {} from the plant", STATE, self._k)
+
+    def _publish(self, k: int) -> None:
+        self._publish_raw(ESTIMATES_CODEC.encode(k * self.cfg.dt_ns, to_vector(self._estimate)))
 
 
 def main(args=None) -> int:

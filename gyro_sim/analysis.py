@@ -74,7 +74,7 @@ def read_raw(path: Path) -> tuple[dict[str, list[bytes]], dict[str, str]]:
             types = {c.topic: c.msgtype for c in reader.connections}
             lists = {c.id: raw.setdefault(c.topic, []) for c in reader.connections}
             for conn, _, data in reader.messages():
-                lists[conn.id].append(bytes(data))
+                lists[conn.id].append(data if data.__class__ is bytes else bytes(data))
     except (AnyReaderError, ReaderError, OSError, ValueError, KeyError) as exc:
         raise BagError(f"{path}: cannot read the bag: {exc}") from None
     except Exception as exc:  # rosbags' storage readers raise assorted errors on corrupt files

@@ -85,8 +85,10 @@ class LoopNode(Node):
         self.cfg = LoopConfig.from_values(self.values)
         self.finished = Future()
         self._pending: dict[str, Value] = {}
+        self._progress_count = 0
+        self._seen_count = -1
         self._last_progress = time.monotonic()
-        self._waiting_for = "the first message"
+        self._waiting_for: tuple = ("the first message",)
         self._params_pub = self.create_publisher(String, PARAMETERS, LOOP_QOS)
         self._params_pub.publish(String(data=yaml.safe_dump(
             {"node": self.get_fully_qualified_name(),
@@ -95,18 +97,29 @@ class LoopNode(Node):
         self._watchdog = self.create_timer(0.25, self._check_progress)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-    def progressed(self, waiting_for: str) -> None:
-        """Note that the lockstep advanced and what the node waits for next."""
-        self._last_progress = time.monotonic()
+    def progressed(self, *waiting_for) -> None:
+        """Note that the lockstep advanced and what the node waits for next.
+
+        Args:
+            waiting_for: A format string and its arguments, formatted only on a timeout
+                (this runs several times a step).
+        """
+        self._progress_count += 1
         self._waiting_for = waiting_for
 
     def _check_progress(self) -> None:
         if self.finished.done():
             return
+        now = time.monotonic()
+        if self._progress_count != self._seen_count:
+            self._seen_count, self._last_progress = self._progress_count, now
+            return
         started = getattr(self, "started", True)
         limit = self.values["lockstep.timeout" if started else "lockstep.startup_timeout"]
-        if time.monotonic() - self._last_progress > limit:
-            self.fail(f"lockstep timeout: no progress for {limit:g} s while waiting for {self._waiting_for}")
+        if now - self._last_progress > limit:
+            what = self._waiting_for[0].format(*self._waiting_for[1:]) if len(self._waiting_for) > 1 \
+                else self._waiting_for[0]
+            self.fail(f"lockstep timeout: no progress for {limit:g} s while waiting for {what}")
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         try:
@@ -140,6 +153,16 @@ class LoopNode(Node):
         if not self.finished.done():
             self.get_logger().error(message)
             self.finished.set_result(code)
+
+
+def raw_publisher(publisher) -> Callable[[bytes], None]:
+    """Return a function that publishes serialized bytes on ``publisher``.
+
+    It calls the rclpy C++ publisher directly (``Publisher.handle``), skipping
+    ``Publisher.publish``'s type dispatch and handle lock: ~1 µs a message.
+    The node must not destroy the publisher while it is in use.
+    """
+    return publisher.handle.publish_raw
 
 
 def make_executor(kind: str, context=None):

@@ -118,6 +118,10 @@ class _FixedCodec:
                 j = k
             else:
                 j += 1
+        self._constant = operator.itemgetter(*(slice(o, o + len(b)) for o, b in self._checks))
+        self._constant_bytes = tuple(b for _, b in self._checks)
+        if len(self._checks) == 1:
+            self._constant_bytes = self._constant_bytes[0]
         self._significant = np.frombuffer(bytes(sig), dtype=bool)
         self.padding = ~self._significant
         """True at the padding bytes, whose content Fast CDR leaves undefined."""
@@ -138,9 +142,8 @@ class _FixedCodec:
         Raises:
             CdrError: if ``raw`` does not have this codec's layout.
         """
-        if not 0 <= len(raw) - self.size <= MAX_SLACK or raw[:4] != ENCAPSULATION or any(
-            raw[o : o + len(b)] != b for o, b in self._checks
-        ):
+        if (not 0 <= len(raw) - self.size <= MAX_SLACK or raw[:4] != ENCAPSULATION
+                or self._constant(raw) != self._constant_bytes):
             raise CdrError(f"not a {self.msgtype} {self.description}")
         fields = self._struct.unpack_from(raw)
         return fields[1] * 1_000_000_000 + fields[2], self._floats(fields)

@@ -28,7 +28,7 @@ class GraphRun:
     Attributes:
         trajectory: What went over the topics, as the recorder received it.
         exit_codes: {node name: exit code}.
-        wall_time: Wall time from the first to the last step [s].
+        wall_time: Wall time from the plant's step 0 to its last step [s] (no start-up).
         steps_per_second: Closed-loop steps per wall-clock second.
     """
 
@@ -105,7 +105,7 @@ def run_graph(
                 last = now
 
         spin_until_finished(ex, nodes, tick)
-        wall = time.monotonic() - t0
+        wall = plant.finished_at - plant.started_at if plant.finished.done() else time.monotonic() - t0
         codes = {n.get_name(): (n.finished.result() if n.finished.done() else -1) for n in nodes}
         failed = {k: v for k, v in codes.items() if v != EXIT_OK}
         if failed:

@@ -5,13 +5,15 @@ Publishes ``state`` (q, q̇ at t_k) and ``/clock`` (t_k); subscribes to ``contro
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt64
 
-from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for
+from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for, raw_publisher
 from gyro_sim.cdr import CdrError
 from gyro_sim.disturbance import disturbance_sequence
 from gyro_sim.plant import Propagator
@@ -38,6 +40,7 @@ class PlantNode(LoopNode):
         self.final_state: np.ndarray | None = None
         self._state_pub = self.create_publisher(JointState, STATE, LOOP_QOS)
         self._clock_pub = self.create_publisher(Clock, CLOCK, LOOP_QOS)
+        self._publish_state, self._publish_clock = raw_publisher(self._state_pub), raw_publisher(self._clock_pub)
         self._control_sub = self.create_subscription(WrenchStamped, CONTROL, self._on_control, LOOP_QOS, raw=True)
         if self._window:
             self._progress_sub = self.create_subscription(UInt64, PROGRESS, self._on_progress, LOOP_QOS)
@@ -56,24 +59,25 @@ class PlantNode(LoopNode):
             return
         self._start_timer.cancel()
         self.started = True
-        self._publish_state()
+        self.started_at = time.monotonic()
+        self._advance()
 
-    def _publish_state(self) -> None:
+    def _advance(self) -> None:
         k = self._k
         if self._window and k - self._window > self._recorded:
-            self.progressed(f"'{PROGRESS}' from the recorder (step {k - self._window})")
+            self.progressed("'{}' from the recorder (step {})", PROGRESS, k - self._window)
             return
         self.apply_pending(k)
         stamp = k * self.cfg.dt_ns
-        self._clock_pub.publish(CLOCK_CODEC.encode(stamp))
-        self._state_pub.publish(STATE_CODEC.encode(stamp, self._x))
-        self.progressed(f"'{CONTROL}' (u at step {k}) from the controller")
+        self._publish_clock(CLOCK_CODEC.encode(stamp))
+        self._publish_state(STATE_CODEC.encode(stamp, self._x))
+        self.progressed("'{}' (u at step {}) from the controller", CONTROL, k)
 
     def _on_progress(self, msg: UInt64) -> None:
         waiting = self._k - self._window > self._recorded
         self._recorded = max(self._recorded, int(msg.data) - 1)
         if waiting and self.started and not self.finished.done():
-            self._publish_state()
+            self._advance()
 
     def _on_control(self, raw: bytes) -> None:
         if self.finished.done():
@@ -94,9 +98,10 @@ class PlantNode(LoopNode):
         self._k = k + 1
         if self._k == self.cfg.steps:
             self.final_state = self._x
+            self.finished_at = time.monotonic()
             self.finish()
         else:
-            self._publish_state()
+            self._advance()
 
 
 def main(args=None) -> int:

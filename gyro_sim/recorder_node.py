@@ -60,6 +60,8 @@ class RecorderNode(LoopNode):
             self.create_subscription(message_class(topic.msgtype), topic.name,
                                      self._recorder_for(topic.name), LOOP_QOS, raw=True)
         self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
+        self._lists = [self.raw[t.name] for t in self._expected]
+        self._topic_names = ", ".join(t.name for t in self._expected)
         self.progressed("the loop's first step")
 
     def _recorder_for(self, topic: str):
@@ -83,12 +85,14 @@ class RecorderNode(LoopNode):
             self._writer.write(self._connections[PARAMETERS], 0, raw)
 
     def _on_recorded(self) -> None:
-        self.started = True
-        complete = min(len(self.raw[t.name]) for t in self._expected)
+        complete = min(map(len, self._lists))
         if complete == self._complete:
             return
+        self.last_at = time.monotonic()
+        if not self.started:
+            self.started, self.first_at = True, self.last_at
         self._complete = complete
-        self.progressed(f"step {complete} of {', '.join(t.name for t in self._expected)}")
+        self.progressed("step {} of {}", complete, self._topic_names)
         if complete % self._every == 0 or complete == self.cfg.steps:
             self._progress_pub.publish(UInt64(data=complete))
         if complete == self.cfg.steps:

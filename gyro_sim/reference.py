@@ -37,6 +37,9 @@ class Reference:
         """Evaluate the reference and its first two derivatives at time t."""
         arg = self.frequency * t + self.phase
         c = self.amplitude * np.cos(arg)
-        s = self.amplitude * np.sin(arg)
-        w = self.frequency
-        return ReferenceSample(c, -w * s, -w * w * c)
+        return ReferenceSample(c, self._minus_w * (self.amplitude * np.sin(arg)), self._minus_w2 * c)
+
+    def __post_init__(self) -> None:
+        # −ω and −ω², computed once: at() runs twice a step in the loop.
+        object.__setattr__(self, "_minus_w", -self.frequency)
+        object.__setattr__(self, "_minus_w2", -self.frequency * self.frequency)
