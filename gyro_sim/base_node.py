@@ -193,13 +193,24 @@ def spin_until_finished(executor, nodes: Sequence[LoopNode], tick: Callable[[], 
             tick()
 
 
-def wait_for_acks(nodes: Sequence[Node], timeout_s: float = 5.0) -> None:
-    """Block until every publisher's messages are acknowledged (reliable QoS)."""
+def wait_for_acks(nodes: Sequence[Node], timeout_s: float = 2.0) -> None:
+    """Wait, at most ``timeout_s`` in all, until the loop topics' last messages are acknowledged.
+
+    A node that exits right after its last publish could otherwise take that
+    message with it (reliable QoS delivers only while the writer lives).
+    """
     from rclpy.duration import Duration
 
+    from gyro_sim.topics import LOOP_TOPICS
+
+    deadline = time.monotonic() + timeout_s
     for node in nodes:
+        loop = {node.resolve_topic_name(t.name) for t in LOOP_TOPICS}
         for pub in node.publishers:
-            pub.wait_for_all_acked(Duration(seconds=timeout_s))
+            if pub.topic_name in loop:
+                left = max(deadline - time.monotonic(), 0.0)
+                if not pub.wait_for_all_acked(Duration(seconds=left)):
+                    node.get_logger().warning(f"last messages on '{pub.topic_name}' not acknowledged")
 
 
 def main_for(node_class: Callable[..., LoopNode], argv: Sequence[str] | None = None) -> int:

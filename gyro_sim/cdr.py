@@ -88,23 +88,27 @@ class _FixedCodec:
         self.template = bytes(layout.buf)
         self.size = len(self.template)
         self.description = description
+        # Struct: header, stamp, then constant byte runs around the non-empty double fields.
+        self.regions = [(offset, count) for offset, count in layout.regions if count]
+        if not 1 <= len(self.regions) <= 2:
+            raise ValueError("a fixed layout needs one or two non-empty double fields")
         fmt, segments, pos = "<4siI", [], 12
-        for offset, count in layout.regions:
+        for offset, count in self.regions:
             segments.append(self.template[pos:offset])
             fmt += f"{offset - pos}s{count}d"
             pos = offset + 8 * count
         segments.append(self.template[pos:])
         fmt += f"{self.size - pos}s"
-        self._struct = struct.Struct(fmt)
+        self._pack = struct.Struct(fmt).pack
+        self._unpack = struct.Struct(fmt).unpack_from
         self._segments = segments
-        self.regions = list(layout.regions)
         self.values = sum(c for _, c in self.regions)
-        index, float_fields = 3, []
-        for _, count in self.regions:
-            float_fields += range(index + 1, index + 1 + count)
-            index += 1 + count
-        self._floats = operator.itemgetter(*float_fields) if len(float_fields) > 1 else (
-            lambda f: tuple(f[i] for i in float_fields))
+        self._split = self.regions[0][1] if len(self.regions) == 2 else None
+        first = self.regions[0][1]
+        float_fields = list(range(4, 4 + first))
+        if self._split is not None:
+            float_fields += range(5 + first, 5 + first + self.regions[1][1])
+        self._floats = operator.itemgetter(*float_fields)
         # Runs of significant constant bytes after the stamp, checked on decode.
         sig = layout.significant
         self._checks: list[tuple[int, bytes]] = []
@@ -127,14 +131,12 @@ class _FixedCodec:
         """True at the padding bytes, whose content Fast CDR leaves undefined."""
 
     def _encode(self, stamp_ns: int, values: Sequence[float]) -> bytes:
-        args: list = [ENCAPSULATION, *split_stamp(stamp_ns)]
-        start = 0
-        for piece, (_, count) in zip(self._segments, self.regions):
-            args.append(piece)
-            args.extend(values[start : start + count])
-            start += count
-        args.append(self._segments[-1])
-        return self._struct.pack(*args)
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        seg = self._segments
+        if self._split is None:
+            return self._pack(ENCAPSULATION, sec, nsec, seg[0], *values, seg[1])
+        n = self._split
+        return self._pack(ENCAPSULATION, sec, nsec, seg[0], *values[:n], seg[1], *values[n:], seg[2])
 
     def decode(self, raw: bytes) -> tuple[int, tuple[float, ...]]:
         """Return (stamp_ns, all double fields in order).
@@ -145,7 +147,7 @@ class _FixedCodec:
         if (not 0 <= len(raw) - self.size <= MAX_SLACK or raw[:4] != ENCAPSULATION
                 or self._constant(raw) != self._constant_bytes):
             raise CdrError(f"not a {self.msgtype} {self.description}")
-        fields = self._struct.unpack_from(raw)
+        fields = self._unpack(raw)
         return fields[1] * 1_000_000_000 + fields[2], self._floats(fields)
 
     def decode_many(self, raws: Sequence[bytes]) -> tuple[NDArray[np.int64], Array]:
@@ -208,9 +210,10 @@ class WrenchStampedCodec(_FixedCodec):
 
     def encode(self, stamp_ns: int, force: Sequence[float], torque: Sequence[float] = (0.0, 0.0, 0.0)) -> bytes:
         """Serialize force [x, y] (z = 0) or [x, y, z] and torque."""
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
         fz = force[2] if len(force) > 2 else 0.0
-        return self._struct.pack(ENCAPSULATION, *split_stamp(stamp_ns), self._segments[0],
-                                 force[0], force[1], fz, *torque, self._segments[1])
+        return self._pack(ENCAPSULATION, sec, nsec, self._segments[0], force[0], force[1], fz, *torque,
+                          self._segments[1])
 
 
 class ClockCodec:

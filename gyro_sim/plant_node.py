@@ -5,6 +5,7 @@ Publishes ``state`` (q, q̇ at t_k) and ``/clock`` (t_k); subscribes to ``contro
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -89,11 +90,10 @@ class PlantNode(LoopNode):
         k = self._k
         if stamp != k * self.cfg.dt_ns:
             return self.fail(f"'{CONTROL}' stamped {stamp} ns while step {k} ({k * self.cfg.dt_ns} ns) is due")
-        u = np.array(force[:2])
-        if not np.isfinite(u).all():
-            return self.fail(f"non-finite control {u.tolist()} at step {k}: refusing to integrate")
-        self._x = self._propagator.step(self._x, u + self._disturbance[k])
-        if not np.isfinite(self._x).all():
+        if not (math.isfinite(force[0]) and math.isfinite(force[1])):
+            return self.fail(f"non-finite control {list(force[:2])} at step {k}: refusing to integrate")
+        self._x = self._propagator.step(self._x, np.array(force[:2]) + self._disturbance[k])
+        if not math.isfinite(self._x @ self._x):  # also catches overflow to inf
             return self.fail(f"the state diverged at step {k + 1}: {self._x.tolist()}")
         self._k = k + 1
         if self._k == self.cfg.steps:
