@@ -64,7 +64,7 @@ def _run_three(steps: int) -> dict:
         extra = Path(tmp) / "three.yaml"
         extra.write_text(yaml.safe_dump({
             "/**": {"ros__parameters": {"horizon": steps * 1e-3}},
-            "plant_node": {"ros__parameters": {"lockstep.subscribers": 3, "lockstep.recorder_window": 256}},
+            "plant_node": {"ros__parameters": {"lockstep.subscribers": 3, "lockstep.recorder_window": 48}},
         }))
         procs = {}
         for exe in ("plant_node", "controller_node", "estimator_node"):

@@ -24,12 +24,14 @@ from gyro_sim.topics import PARAMETERS
 
 LOOP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
+    depth=64,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 """Reliable and transient-local, so a message sent before a late peer matched still
-reaches it; depth 1000 covers what a lockstep peer can have in flight."""
+reaches it. Depth 64 covers what can be in flight: one or two messages between
+lockstep peers, at most ``lockstep.recorder_window`` (<= 48) to the recorder.
+(Depth 1000 cost ~10 % of the loop's speed.)"""
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_PARAMETER = 0, 1, 2
 

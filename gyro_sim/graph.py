@@ -76,7 +76,7 @@ def run_graph(
     common = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
     per_node: dict[type, list[Parameter]] = {
         PlantNode: [Parameter("lockstep.subscribers", value=3 if adaptive else 2),
-                    Parameter("lockstep.recorder_window", value=256)],
+                    Parameter("lockstep.recorder_window", value=48)],
         ControllerNode: [],
         EstimatorNode: [],
         RecorderNode: [Parameter("recorder.path", value=str(bag or "")),

@@ -127,8 +127,10 @@ SCHEMA: tuple[ParameterSpec, ...] = (
                   "subscribers of 'state' to wait for before step 0 (controller, estimator, recorder)",
                   minimum=1, maximum=64),
     ParameterSpec("lockstep.recorder_window", "plant", 0,
-                  "if > 0, state k waits for the recorder to confirm step k - window; 0 = no recorder",
-                  minimum=0, maximum=100000),
+                  "if > 0, state k waits for the recorder to confirm step k - window; 0 = no recorder. "
+                  "At least 16 (the recorder confirms every 16 steps) and at most 48 (the loop topics "
+                  "keep 64 messages, so the recorder can lag 48 steps without a loss)",
+                  minimum=0, maximum=48),
     # Controller.
     ParameterSpec("law", "controller", "abc", "control law", choices=("abc", "dull", "park")),
     _pd("gains.c2", "controller", "c2 of the second step (Park's K_v), row-major 2x2", read_only=False),
@@ -152,8 +154,6 @@ SCHEMA: tuple[ParameterSpec, ...] = (
     ParameterSpec("recorder.storage", "recorder", "mcap", "bag storage plugin", choices=("mcap", "sqlite3")),
     ParameterSpec("recorder.topics", "recorder", ["state", "estimates", "control", "/clock"],
                   "loop topics a step must have on all of them to count as recorded"),
-    ParameterSpec("recorder.progress_every", "recorder", 64,
-                  "steps between two messages on 'recorder/progress'", minimum=1, maximum=100000),
 )
 
 SPECS: dict[str, ParameterSpec] = {s.name: s for s in SCHEMA}

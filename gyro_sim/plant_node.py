@@ -17,8 +17,9 @@ from std_msgs.msg import UInt64
 from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for, raw_publisher
 from gyro_sim.cdr import CdrError
 from gyro_sim.disturbance import disturbance_sequence
+from gyro_sim.parameters import ParameterError
 from gyro_sim.plant import Propagator
-from gyro_sim.topics import CLOCK, CLOCK_CODEC, CONTROL, CONTROL_CODEC, PROGRESS, STATE, STATE_CODEC
+from gyro_sim.topics import CLOCK, CLOCK_CODEC, CONTROL, CONTROL_CODEC, PROGRESS, PROGRESS_EVERY, STATE, STATE_CODEC
 
 
 class PlantNode(LoopNode):
@@ -38,6 +39,9 @@ class PlantNode(LoopNode):
         self._k = 0
         self._recorded = -1
         self._window = int(self.values["lockstep.recorder_window"])
+        if 0 < self._window < PROGRESS_EVERY:
+            raise ParameterError(f"parameter 'lockstep.recorder_window' = {self._window} is below "
+                                 f"{PROGRESS_EVERY}; allowed: 0 or {PROGRESS_EVERY} to 48")
         self.final_state: np.ndarray | None = None
         self._state_pub = self.create_publisher(JointState, STATE, LOOP_QOS)
         self._clock_pub = self.create_publisher(Clock, CLOCK, LOOP_QOS)

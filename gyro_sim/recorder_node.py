@@ -3,7 +3,7 @@
 Subscribes with ``raw=True`` to the loop topics and ``run_parameters`` and hands
 the CDR bytes to rosbags' Writer (no deserialisation); the bag's timestamps are
 the messages' sim-time stamps. It takes part in the lockstep: every
-``recorder.progress_every`` steps it publishes on ``recorder/progress`` how many
+``PROGRESS_EVERY`` steps it publishes on ``recorder/progress`` how many
 steps are complete, and a plant with ``lockstep.recorder_window`` > 0 does not
 run ahead of that by more than the window, so no message can be dropped.
 """
@@ -21,11 +21,12 @@ from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import String, UInt64
 
 from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for
-from gyro_sim.topics import LOOP_TOPICS, PARAMETERS, PROGRESS, TopicInfo
+from gyro_sim.topics import LOOP_TOPICS, PARAMETERS, PROGRESS, PROGRESS_EVERY, TopicInfo
 from gyro_sim.ros_types import message_class
 
 _STAMP = struct.Struct("<iI")
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
 
 
 class RecorderNode(LoopNode):
@@ -42,7 +43,6 @@ class RecorderNode(LoopNode):
         self.parameters: list[bytes] = []
         self._parameter_nodes: set[str] = set()
         self._expected = [t for t in LOOP_TOPICS if t.name in self.values["recorder.topics"]]
-        self._every = int(self.values["recorder.progress_every"])
         self._complete = 0
         self._writer: Writer | None = None
         self._connections = {}
@@ -93,7 +93,7 @@ class RecorderNode(LoopNode):
             self.started, self.first_at = True, self.last_at
         self._complete = complete
         self.progressed("step {} of {}", complete, self._topic_names)
-        if complete % self._every == 0 or complete == self.cfg.steps:
+        if complete % PROGRESS_EVERY == 0 or complete == self.cfg.steps:
             self._progress_pub.publish(UInt64(data=complete))
         if complete == self.cfg.steps:
             self._drain_timer = self.create_timer(0.01, self._drain)

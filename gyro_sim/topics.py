@@ -17,6 +17,8 @@ ESTIMATES = "estimates"
 CLOCK = "/clock"
 PARAMETERS = "run_parameters"
 PROGRESS = "recorder/progress"
+PROGRESS_EVERY = 16
+"""Steps between two messages on ``recorder/progress``; a plant's recorder window must be >= this."""
 
 STATE_NAMES = ("x", "y")
 

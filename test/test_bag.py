@@ -105,7 +105,7 @@ def test_bag_is_complete_after_signal(abc_yaml, prefix, tmp_path, storage, sig, 
     bag = tmp_path / "bag"
     params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {
         "/**": {"horizon": 1000.0, "lockstep.timeout": 3.0},
-        "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": 256},
+        "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": 48},
         "recorder_node": {"recorder.path": str(bag), "recorder.storage": storage},
     })]
     procs = [start_node(prefix, n, params) for n in ("recorder_node", "plant_node", "controller_node",
@@ -124,7 +124,8 @@ def test_bag_is_complete_after_signal(abc_yaml, prefix, tmp_path, storage, sig, 
     run = load_run(bag)  # raises if metadata or messages are missing
     assert not run.complete
     counts = [run.counts[t] for t in LOOP]
-    assert min(counts) >= 100 and max(counts) - min(counts) <= 1, counts
+    # A stop falls between messages of a step; θ_{k+1} goes out with x_k, so topics differ by <= 2.
+    assert min(counts) >= 100 and max(counts) - min(counts) <= 2, counts
     # Every step up to the last complete one is there, in order.
     assert len(run.trajectory.time) == min(counts)
     core = simulate(LoopConfig.from_files(*params, overrides={"horizon": min(counts) * 1e-3}))

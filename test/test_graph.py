@@ -45,7 +45,7 @@ def test_three_processes_equal_core_loop(abc_yaml, prefix, tmp_path: Path):
     extra = tmp_path / "multi.yaml"
     extra.write_text(
         "/**:\n  ros__parameters:\n    horizon: 1.5\n"
-        "plant_node:\n  ros__parameters:\n    lockstep:\n      subscribers: 3\n      recorder_window: 256\n"
+        "plant_node:\n  ros__parameters:\n    lockstep:\n      subscribers: 3\n      recorder_window: 48\n"
         "    disturbance:\n      noise_std: 1.0\n"
     )
     params = [abc_yaml, extra]
