@@ -8,7 +8,9 @@ process, median of ``--repeat`` runs of ``--steps`` steps; peak RSS per process
 from the kernel (wait4). Writes bench/results.json.
 
 The graph's steps/s are timed from step 0 to the last step (no start-up or
-discovery); the recorder that collects the trajectory is part of every graph run.
+discovery). In one process the recorder that collects the trajectory is part of
+the run; across processes the loop runs alone ("three", timed by the plant) and
+with a recorder in a fourth process ("three+recorder", timed by the recorder).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import time
 from pathlib import Path
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
-MODES = ("core", "single", "events", "three")
+MODES = ("core", "single", "events", "three", "three+recorder")
 
 
 def run_one(mode: str, steps: int) -> dict:
@@ -45,14 +47,20 @@ def run_one(mode: str, steps: int) -> dict:
 
         run = run_graph([CONFIG], overrides=overrides, executor=mode)
         return {"steps_per_s": run.steps_per_second, "rss_mib": {"graph": _self_rss()}}
-    return _run_three(steps)
+    return _run_three(steps, recorder=mode == "three+recorder")
 
 
 def _self_rss() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def _run_three(steps: int) -> dict:
+def _run_three(steps: int, recorder: bool) -> dict:
+    """Plant, controller, estimator as processes; with ``recorder``, a recorder in this process.
+
+    Without the recorder the rate is the plant's own (logged at its end, step 0 to N).
+    """
+    import re
+
     import yaml
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
@@ -64,14 +72,15 @@ def _run_three(steps: int) -> dict:
         extra = Path(tmp) / "three.yaml"
         extra.write_text(yaml.safe_dump({
             "/**": {"ros__parameters": {"horizon": steps * 1e-3}},
-            "plant_node": {"ros__parameters": {"lockstep.subscribers": 3, "lockstep.recorder_window": 48}},
+            "plant_node": {"ros__parameters": {"lockstep.subscribers": 3 if recorder else 2,
+                                               "lockstep.recorder_window": 48 if recorder else 0}},
         }))
         procs = {}
         for exe in ("plant_node", "controller_node", "estimator_node"):
             cmd = [str(prefix / "lib" / "gyro_loop" / exe), "--ros-args",
                    "--params-file", str(CONFIG), "--params-file", str(extra)]
             procs[exe] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        recorder = record([CONFIG, extra], timeout=600)
+        rec = record([CONFIG, extra], timeout=600) if recorder else None
         rss = {}
         for name, p in procs.items():
             _, status, usage = os.wait4(p.pid, 0)
@@ -79,8 +88,13 @@ def _run_three(steps: int) -> dict:
             if p.returncode != 0:
                 raise RuntimeError(f"{name} exited {p.returncode}: {p.stderr.read().decode()}")
             rss[name] = usage.ru_maxrss / 1024
-        rss["recorder (bench process)"] = _self_rss()
-        rate = (steps - 1) / (recorder.last_at - recorder.first_at)
+            if name == "plant_node":
+                plant_log = p.stderr.read().decode()
+        if rec is None:
+            rate = float(re.search(r"= (\d+) steps/s", plant_log).group(1))
+        else:
+            rss["recorder (bench process)"] = _self_rss()
+            rate = (steps - 1) / (rec.last_at - rec.first_at)
         return {"steps_per_s": rate, "rss_mib": rss}
 
 
@@ -107,7 +121,8 @@ def main() -> int:
                          "peak_rss_mib": {k: max(r["rss_mib"][k] for r in runs) for k in runs[0]["rss_mib"]}}
     core = results.get("core", {}).get("median_steps_per_s")
     labels = {"core": "pure numpy core loop", "single": "1 process, SingleThreadedExecutor",
-              "events": "1 process, EventsExecutor (default)", "three": "3 processes, EventsExecutor"}
+              "events": "1 process, EventsExecutor (default)", "three": "3 processes, EventsExecutor",
+              "three+recorder": "3 processes + recorder process"}
     print(f"\n{args.steps} steps, median of {args.repeat}")
     print(f"{'configuration':38s} {'steps/s':>10s} {'us/step':>9s} {'graph/core':>11s}  peak RSS [MiB]")
     for mode, r in results.items():

@@ -72,7 +72,8 @@ def run_graph(
     """
     cfg = LoopConfig.from_files(*param_files, overrides=dict(overrides or {}))
     adaptive = cfg.law.adaptive
-    topics = ["state", "control", "/clock"] + (["estimates"] if adaptive else [])
+    # In memory, /clock adds nothing to the trajectory; a bag records it (it is the sim clock).
+    topics = ["state", "control"] + (["estimates"] if adaptive else []) + (["/clock"] if bag else [])
     common = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
     per_node: dict[type, list[Parameter]] = {
         PlantNode: [Parameter("lockstep.subscribers", value=3 if adaptive else 2),

@@ -103,6 +103,8 @@ class PlantNode(LoopNode):
         if self._k == self.cfg.steps:
             self.final_state = self._x
             self.finished_at = time.monotonic()
+            wall = self.finished_at - self.started_at
+            self.get_logger().info(f"{self._k} steps in {wall:.3f} s = {self._k / wall:.0f} steps/s")
             self.finish()
         else:
             self._advance()
