@@ -21,7 +21,7 @@ install: $(VENV)/.requirements
 	  --event-handlers console_direct- console_start_end- >/dev/null
 
 run: install
-	$(VENV)/lib/gyro_loop/gyro_run $(ARGS)
+	$(VENV)/lib/gyro_loop/gyro_reproduce --out out $(ARGS)
 
 test: install
 	$(PY) -m pytest $(PYTEST_ARGS)

@@ -14,6 +14,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+        ("share/" + package_name + "/config/scenarios", sorted(glob("config/scenarios/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -29,6 +30,7 @@ setup(
             "recorder_node = gyro_sim.recorder_node:main",
             "gyro_run = gyro_sim.run:main",
             "gyro_analyze = gyro_sim.analysis:main",
+            "gyro_reproduce = gyro_sim.study:main",
         ],
     },
 )

@@ -147,20 +147,37 @@ def _zoom_after_transient(ax, series: list[np.ndarray], true: float) -> None:
         ax.text(0.01, 0.02, "initial transient clipped", transform=ax.transAxes, fontsize=7, color="0.4")
 
 
-def plot_tracking(traj: Trajectory, cfg: LoopConfig, title: str = "Tracking errors"):
-    """Figure like the paper's Figs 3, 4, 7, 8: e1 per axis, linear and |e1| on a log scale."""
+def _mark_step(axes, cfg: LoopConfig) -> None:
+    if any(cfg.disturbance.step_amplitude):
+        for ax in axes:
+            ax.axvline(cfg.disturbance.step_time, color="0.5", ls=":", lw=1.0)
+        axes[0].text(cfg.disturbance.step_time, 1.0, f" step d = {list(cfg.disturbance.step_amplitude)}",
+                     transform=axes[0].get_xaxis_transform(), va="bottom", fontsize=8, color="0.3")
+
+
+def plot_tracking(traj: Trajectory, cfg: LoopConfig, title: str = "Tracking errors",
+                  compare: Trajectory | None = None, labels: tuple[str, str] = ("", "")):
+    """Figure like the paper's Figs 3, 4, 7, 8, 9: e1 per axis, linear and |e1| on a log scale.
+
+    ``compare`` (same reference) is drawn dashed in grey, named by ``labels[1]``.
+    """
     import matplotlib.pyplot as plt
 
     e1 = tracking_error(traj, cfg)
+    other = tracking_error(compare, cfg) if compare is not None else None
     fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True, constrained_layout=True)
     for i, axis in enumerate("xy"):
-        axes[i].plot(traj.time, e1[:, i], lw=0.8, color=f"C{i}")
+        axes[i].plot(traj.time, e1[:, i], lw=0.8, color=f"C{i}", label=labels[0] or None)
+        if other is not None:
+            axes[i].plot(compare.time, other[:, i], lw=0.8, ls="--", color="0.4", label=labels[1])
+            axes[i].legend(loc="upper right", fontsize=8)
         _style(axes[i], f"e1,{axis} = {axis} − {axis}_d  [q0 = 1 µm]")
     for i, axis in enumerate("xy"):
         axes[2].semilogy(traj.time, np.maximum(np.abs(e1[:, i]), 1e-12), lw=0.6, color=f"C{i}", label=f"|e1,{axis}|")
     axes[2].legend(loc="upper right")
     _style(axes[2], "|e1|  [q0], log scale")
     axes[-1].set_xlabel(TIME_LABEL)
+    _mark_step(axes, cfg)
     fig.suptitle(title)
     return fig
 
@@ -196,7 +213,7 @@ def plot_estimates(traj: Trajectory, cfg: LoopConfig, title: str = "Parameter es
 
 
 def plot_control(traj: Trajectory, title: str = "Control forces"):
-    """Figure like the paper's Figs 6 and 11: u_x and u_y."""
+    """Figure like the paper's Figs 6 and 11: u_x and u_y (a short-time inset shows the start)."""
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, constrained_layout=True)

@@ -9,6 +9,7 @@ from typing import Callable, Mapping, Sequence
 
 import rclpy
 from rclpy.context import Context
+from rclpy.logging import LoggingSeverity
 from rclpy.parameter import Parameter
 
 from gyro_controller.controller_node import ControllerNode
@@ -93,6 +94,7 @@ def run_graph(
         for cls in classes:
             nodes.append(cls(context=context, cli_args=cli, parameter_overrides=common + per_node[cls]))
         plant, recorder = nodes[0], nodes[-1]
+        plant.get_logger().set_level(LoggingSeverity.WARN)  # its rate line would repeat ours
         ex = make_executor(executor, context)
         for node in nodes:
             ex.add_node(node)

@@ -31,6 +31,12 @@ def settling_time(time: NDArray[np.float64], error: NDArray[np.float64], band: f
     return float(time[outside[-1] + 1])
 
 
+def overshoot(error: NDArray[np.float64]) -> float:
+    """Largest excursion of ``error`` past zero, opposite to its initial sign (0 if none)."""
+    sign = np.sign(error[0]) or 1.0
+    return float(max(0.0, (-sign * error).max()))
+
+
 def _rms(a: NDArray[np.float64]) -> list[float]:
     return np.sqrt(np.mean(a * a, axis=0)).tolist()
 
@@ -55,8 +61,14 @@ def summarize(traj: Trajectory, cfg: LoopConfig) -> dict[str, Any]:
         "max_e1_last_quarter": np.abs(tail).max(axis=0).tolist(),
         "settling_time": [settling_time(traj.time, e1[:, i]) for i in range(2)],
         "settling_band": SETTLING_BAND,
+        "overshoot": [overshoot(e1[:, i]) for i in range(2)],
         "peak_u": np.abs(traj.control).max(axis=0).tolist(),
     }
+    step_from = int(np.ceil(cfg.disturbance.step_time / cfg.dt - 1e-9))
+    if any(cfg.disturbance.step_amplitude) and step_from < len(e1):
+        after = e1[step_from:]
+        out["after_step"] = {"time": cfg.disturbance.step_time, "rms_e1": _rms(after),
+                             "max_e1": np.abs(after).max(axis=0).tolist()}
     if traj.estimates is not None:
         final = traj.estimates[-1]
         true = np.array(to_vector(cfg.plant), dtype=float)
@@ -85,6 +97,7 @@ def format_summary(m: dict[str, Any]) -> str:
         ("RMS e1 (last quarter)", m["rms_e1_last_quarter"]),
         ("max |e1| (last quarter)", m["max_e1_last_quarter"]),
         (f"settling time (|e1| < {m['settling_band']:g})", m["settling_time"]),
+        ("overshoot of e1", m["overshoot"]),
         ("peak |u|", m["peak_u"]),
     ]
     lines = [f"{'metric':34s} {'x':>12s} {'y':>12s}"]

@@ -1,0 +1,8 @@
+# Figs 4-6 with the random disturbance d = [randn, randn]: standard deviation 1,
+# a new sample every control period (sample time = dt = 0.001), seed 1.
+plant_node:
+  ros__parameters:
+    disturbance:
+      noise_std: 1.0
+      sample_time: 0.001
+      seed: 1

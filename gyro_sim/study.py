@@ -1,0 +1,286 @@
+"""gyro_reproduce: the paper's simulation study (section 5) through the node graph.
+
+Each scenario is config/abc.yaml with an overlay from config/scenarios/. Every
+scenario runs through the ROS graph in one process, is recorded to a bag, and is
+analysed from that bag; the study writes fig03.png … fig11.png in the paper's
+arrangement and report.md with the metrics and the paper's claims checked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gyro_sim.analysis import RecordedRun, load_run, plot_control, plot_estimates, plot_tracking
+from gyro_sim.metrics import summarize
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One run of the study: ``config/scenarios/<name>.yaml`` over ``config/abc.yaml``."""
+
+    name: str
+    label: str
+
+
+SCENARIOS = (
+    Scenario("fig03_dull", "dull controller (nominal D0, K0, Ω0, no adaptation)"),
+    Scenario("fig04_abc", "ABC, no disturbance"),
+    Scenario("fig04_abc_noise", "ABC, random disturbance d = randn"),
+    Scenario("fig07_step", "ABC, step of 100 at t = 20, no robust term (ρ = 0)"),
+    Scenario("fig08_step_robust", "ABC, step of 100 at t = 20, robust term ρ = 150"),
+    Scenario("fig09_park", "Park's adaptive controller, random disturbance"),
+)
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A claim of the paper, checked against the study's numbers."""
+
+    text: str
+    holds: bool | None  # None: the runs cannot decide it (e.g. the horizon ends before the step)
+    evidence: str
+
+    @property
+    def verdict(self) -> str:
+        """``holds``, ``does not hold`` or ``not assessed``."""
+        return "not assessed" if self.holds is None else "holds" if self.holds else "does not hold"
+
+
+def config_dir() -> Path:
+    """The installed config directory (see ``gyro_sim.run.default_config``)."""
+    from gyro_sim.run import default_config
+
+    return default_config().parent
+
+
+def run_scenarios(out: Path, configs: Path, horizon: float | None = None,
+                  names: list[str] | None = None) -> dict[str, RecordedRun]:
+    """Run, record and read back each scenario; print progress per scenario."""
+    from gyro_sim.graph import run_graph
+
+    runs: dict[str, RecordedRun] = {}
+    overrides = {} if horizon is None else {"horizon": horizon}
+    chosen = [s for s in SCENARIOS if names is None or s.name in names]
+    for i, sc in enumerate(chosen, 1):
+        bag = out / "bags" / sc.name
+        if bag.exists():
+            import shutil
+
+            shutil.rmtree(bag)
+        bag.parent.mkdir(parents=True, exist_ok=True)
+
+        def progress(done: int, steps: int, rate: float, sc=sc) -> None:
+            print(f"    {sc.name}: step {done:>6d}/{steps}  {rate:7.0f} steps/s", file=sys.stderr, flush=True)
+
+        print(f"[{i}/{len(chosen)}] {sc.name}: {sc.label}", file=sys.stderr, flush=True)
+        result = run_graph([configs / "abc.yaml", configs / "scenarios" / f"{sc.name}.yaml"],
+                           overrides=overrides, bag=bag, progress=progress)
+        print(f"    {sc.name}: {len(result.trajectory.time)} steps in {result.wall_time:.1f} s = "
+              f"{result.steps_per_second:.0f} steps/s, bag {bag}", file=sys.stderr, flush=True)
+        runs[sc.name] = load_run(bag)
+    return runs
+
+
+def write_figures(runs: dict[str, RecordedRun], out: Path) -> list[Path]:
+    """fig03 … fig11 in the paper's arrangement (+ fig04–06 of the disturbed ABC run)."""
+    import matplotlib.pyplot as plt
+
+    figs = {}
+    r = runs.get
+    if r("fig03_dull"):
+        figs["fig03.png"] = plot_tracking(r("fig03_dull").trajectory, r("fig03_dull").cfg,
+                                          "Fig 3 — tracking errors, dull controller (+20 % plant)")
+    for name, suffix, what in (("fig04_abc", "", "no disturbance"), ("fig04_abc_noise", "_noise", "d = randn")):
+        run = r(name)
+        if run:
+            figs[f"fig04{suffix}.png"] = plot_tracking(run.trajectory, run.cfg, f"Fig 4 — tracking errors, ABC, {what}")
+            figs[f"fig05{suffix}.png"] = plot_estimates(run.trajectory, run.cfg,
+                                                        f"Fig 5 — parameter estimates, ABC, {what}")
+            figs[f"fig06{suffix}.png"] = plot_control(run.trajectory, f"Fig 6 — control forces, ABC, {what}")
+    if r("fig07_step"):
+        figs["fig07.png"] = plot_tracking(r("fig07_step").trajectory, r("fig07_step").cfg,
+                                          "Fig 7 — tracking errors under a step, ABC without robust term")
+    if r("fig08_step_robust"):
+        figs["fig08.png"] = plot_tracking(r("fig08_step_robust").trajectory, r("fig08_step_robust").cfg,
+                                          "Fig 8 — tracking errors under a step, ABC with robust term ρ = 150")
+    park, abc = r("fig09_park"), r("fig04_abc_noise")
+    if park:
+        figs["fig09.png"] = plot_tracking(park.trajectory, park.cfg, "Fig 9 — tracking errors, Park's controller",
+                                          compare=abc.trajectory if abc else None, labels=("Park", "ABC"))
+        figs["fig10.png"] = plot_estimates(park.trajectory, park.cfg, "Fig 10 — parameter estimates, Park's controller",
+                                           compare=abc.trajectory if abc else None, labels=("Park", "ABC"))
+        figs["fig11.png"] = plot_control(park.trajectory, "Fig 11 — control forces, Park's controller")
+    paths = []
+    for name, fig in figs.items():
+        fig.savefig(out / name, dpi=100)
+        plt.close(fig)
+        paths.append(out / name)
+    return paths
+
+
+def _rel(m: dict, names: tuple[str, ...]) -> float:
+    return max(abs(m["estimate_errors"][n]) for n in names)
+
+
+def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun]) -> list[Claim]:
+    """The paper's claims with the numbers that decide them."""
+    claims = []
+    abc, dull = metrics.get("fig04_abc"), metrics.get("fig03_dull")
+    if abc and dull:
+        a, d = max(abc["rms_e1_last_quarter"]), min(dull["rms_e1_last_quarter"])
+        claims.append(Claim(
+            "ABC's tracking error converges near zero and is far below the dull controller's (Figs 3, 4).",
+            a < 1e-3 and a < 0.01 * d,
+            f"RMS e1 over the last quarter: ABC {a:.2e}, dull {d:.2e} (ratio {d / a:.0f}); "
+            f"criterion: ABC < 1e-3 and < 1 % of dull."))
+    if abc:
+        w = abc["omega_z"]
+        claims.append(Claim(
+            "Ω̂ converges to the true Ω_z (within 5 % at the end of the undisturbed ABC run, Fig 5).",
+            abs(w["relative_error"]) < 0.05,
+            f"Ω̂ = {w['estimate_rad_s']:.4f} rad/s vs {w['true_rad_s']:.4f} rad/s ({100 * w['relative_error']:+.2f} %)."))
+        k = _rel(abc, ("K_xx", "K_xy", "K_yy"))
+        claims.append(Claim("K̂ converges to the plant's K (Fig 5).", k < 0.01,
+                            f"largest relative error of K̂: {100 * k:.3f} % (criterion < 1 %)."))
+        dmax = _rel(abc, ("D_xx", "D_xy", "D_yy"))
+        run = runs["fig04_abc"]
+        cfg = run.cfg
+        w2 = np.diag(cfg.reference.frequency**2)
+        predicted = cfg.plant.damping + 0.5 * cfg.dt * (cfg.plant.stiffness - w2)
+        got = np.array([[abc["final_estimates"]["D_xx"], abc["final_estimates"]["D_xy"]],
+                        [abc["final_estimates"]["D_xy"], abc["final_estimates"]["D_yy"]]])
+        dev = np.abs(got / predicted - 1).max()
+        claims.append(Claim(
+            "D̂ converges to the plant's D (Fig 5).", dmax < 0.1,
+            f"largest relative error of D̂: {100 * dmax:.0f} %. Reason: u is held over each period h = "
+            f"{cfg.dt:g} (zero-order hold); the half-period lag acts as extra damping and D̂ converges to "
+            f"D + (h/2)(K − diag(ω1², ω2²)) = [[{predicted[0, 0]:.4f}, {predicted[0, 1]:.4f}], "
+            f"[{predicted[1, 0]:.4f}, {predicted[1, 1]:.4f}]] (derived); measured D̂ is within "
+            f"{100 * dev:.1f} % of that. The paper's continuous-time analysis has no hold."))
+    noise = metrics.get("fig04_abc_noise")
+    if noise:
+        w = noise["omega_z"]
+        claims.append(Claim(
+            "With the random disturbance the estimates still converge, Ω̂ included (Figs 4–6).",
+            abs(w["relative_error"]) < 0.05,
+            f"Ω̂ ends at {w['estimate_rad_s']:.2f} rad/s vs {w['true_rad_s']:.2f} ({100 * w['relative_error']:+.0f} %); "
+            f"K̂ within {100 * _rel(noise, ('K_xx', 'K_xy', 'K_yy')):.3f} %. The Coriolis force 2Ω_z q̇ ≈ 0.12 is "
+            f"about a tenth of the noise (std 1.0), which the γ_Ω-law integrates; RMS e1 still "
+            f"{max(noise['rms_e1_last_quarter']):.1e}."))
+    step, robust = metrics.get("fig07_step"), metrics.get("fig08_step_robust")
+    step_claim = ("With the robust term the tracking error stays small after the step, clearly smaller than "
+                  "without (Figs 7, 8).")
+    if step and robust and not ("after_step" in step and "after_step" in robust):
+        claims.append(Claim(step_claim, None, "the horizon ends before the step at t = 20."))
+    elif step and robust:
+        s, r_ = max(step["after_step"]["rms_e1"]), max(robust["after_step"]["rms_e1"])
+        sm, rm = max(step["after_step"]["max_e1"]), max(robust["after_step"]["max_e1"])
+        claims.append(Claim(
+            step_claim, r_ < 0.5 * s,
+            f"after t = 20: RMS e1 {r_:.2e} with ρ = 150 vs {s:.2e} without ({s / r_:.1f}× smaller); "
+            f"max |e1| {rm:.3f} vs {sm:.3f}. Both runs lose Ω̂ after the step "
+            f"(final error {100 * robust['omega_z']['relative_error']:+.0f} % with ρ, "
+            f"{100 * step['omega_z']['relative_error']:+.0f} % without): ρ·sgn(e2) chatters under the hold "
+            f"and the adaptive laws integrate it; see the README on the boundary layer."))
+    park, abcn = metrics.get("fig09_park"), metrics.get("fig04_abc_noise")
+    if park and abcn:
+        po, ao = max(park["overshoot"]), max(abcn["overshoot"])
+        ps, as_ = max(park["settling_time"]), max(abcn["settling_time"])
+        pu, au = max(park["peak_u"]), max(abcn["peak_u"])
+        holds = po > 1.1 * ao or ps > 1.1 * as_
+        claims.append(Claim(
+            "Park's controller shows a larger transient or slower settling than ABC under the same conditions "
+            "(Figs 9–11).", holds,
+            f"overshoot of e1: Park {po:.3f} vs ABC {ao:.3f}; settling time (|e1| < 0.02): {ps:.2f} vs {as_:.2f}; "
+            f"peak |u| {pu:.0f} vs {au:.0f}. With like-for-like gains (λ = c1, K_v = c2, same γ) the two laws "
+            f"differ only by ABC's −e1 term (and ρ = 0 here), so the responses nearly coincide; criterion: "
+            f"Park > 1.1× ABC in overshoot or settling."))
+    return claims
+
+
+def _fmt(v: list[float], f: str = ".2e") -> str:
+    return " / ".join(format(x, f) for x in v)
+
+
+def write_report(runs: dict[str, RecordedRun], metrics: dict, claims: list[Claim], out: Path,
+                 wall: float, figures: list[Path]) -> Path:
+    """report.md: settings, metrics table, claims."""
+    cfg = runs[next(iter(runs))].cfg
+    lines = ["# gyro_loop — the paper's simulation study through the ROS 2 graph", "",
+             f"Every scenario ran through plant, controller, estimator and recorder nodes (one process, "
+             f"EventsExecutor, deterministic lockstep), was recorded to an mcap bag and analysed from the bag. "
+             f"dt = {cfg.dt:g}, horizon = {cfg.steps * cfg.dt:g} (non-dimensional; 1 = 1/ω0 = 1 ms), "
+             f"{cfg.steps} steps per scenario; whole study {wall:.0f} s wall time.", "",
+             "## Metrics", "",
+             "Per axis x / y. e1 = q − q_d in units of q0 = 1 µm; u non-dimensional; settling: first time after "
+             "which |e1| < 0.02 for good (nan: never); Ω̂ at the end, in rad/s (true 10 rad/s).", "",
+             "| scenario | RMS e1 whole run | RMS e1 last quarter | max abs e1 last quarter | settling time "
+             "| overshoot | peak abs u | Ω̂ [rad/s] (error) | K̂ max error | D̂ max error |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for sc in SCENARIOS:
+        m = metrics.get(sc.name)
+        if m is None:
+            continue
+        est = ("—", "—", "—")
+        if "omega_z" in m:
+            w = m["omega_z"]
+            est = (f"{w['estimate_rad_s']:.3f} ({100 * w['relative_error']:+.1f} %)",
+                   f"{100 * _rel(m, ('K_xx', 'K_xy', 'K_yy')):.3f} %",
+                   f"{100 * _rel(m, ('D_xx', 'D_xy', 'D_yy')):.0f} %")
+        lines.append(f"| {sc.name}: {sc.label} | {_fmt(m['rms_e1'])} | {_fmt(m['rms_e1_last_quarter'])} | "
+                     f"{_fmt(m['max_e1_last_quarter'])} | {_fmt(m['settling_time'], '.2f')} | "
+                     f"{_fmt(m['overshoot'], '.3f')} | {_fmt(m['peak_u'], '.0f')} | {est[0]} | {est[1]} | {est[2]} |")
+    lines += ["", "## The paper's claims", ""]
+    for c in claims:
+        lines.append(f"- **{c.verdict}** — {c.text} {c.evidence}")
+    lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def reproduce(out: Path, configs: Path | None = None, horizon: float | None = None,
+              names: list[str] | None = None) -> tuple[dict, list[Claim]]:
+    """Run the whole study into ``out``; return (metrics per scenario, claims)."""
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    runs = run_scenarios(out, configs or config_dir(), horizon, names)
+    metrics = {name: summarize(run.trajectory, run.cfg) for name, run in runs.items()}
+    claims = check_claims(metrics, runs)
+    figures = write_figures(runs, out)
+    wall = time.monotonic() - t0
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    write_report(runs, metrics, claims, out, wall, figures)
+    return metrics, claims
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``gyro_reproduce``."""
+    parser = argparse.ArgumentParser(prog="gyro_reproduce", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("out"), help="output directory (default: out)")
+    parser.add_argument("--horizon", type=float, help="override every scenario's run length")
+    parser.add_argument("--only", nargs="*", choices=[s.name for s in SCENARIOS], help="run only these")
+    args = parser.parse_args(argv)
+    t0 = time.monotonic()
+    metrics, claims = reproduce(args.out, horizon=args.horizon, names=args.only)
+    print(f"\n{'scenario':20s} {'RMS e1 last quarter (x / y)':>30s} {'peak |u|':>9s} {'Ω̂ [rad/s]':>12s}")
+    for name, m in metrics.items():
+        w = f"{m['omega_z']['estimate_rad_s']:12.4f}" if "omega_z" in m else f"{'—':>12s}"
+        print(f"{name:20s} {m['rms_e1_last_quarter'][0]:14.3e} / {m['rms_e1_last_quarter'][1]:.3e} "
+              f"{max(m['peak_u']):9.0f} {w}")
+    print(f"\n{args.out}/report.md, metrics.json and figures written in {time.monotonic() - t0:.1f} s")
+    for c in claims:
+        print(f"  [{c.verdict}] {c.text}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,126 @@
+"""The study's scenarios on the graph's output, at short horizons, and gyro_reproduce end to end."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gyro_controller.laws import tracking_errors
+from gyro_estimator.adaptive import AdaptationGains, lyapunov, update_estimates
+from gyro_sim.config import LoopConfig
+from gyro_sim.core_loop import simulate
+from gyro_sim.graph import run_graph
+from gyro_sim.metrics import summarize
+from gyro_sim.model import from_vector
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+
+
+def graph_metrics(scenario: str, **overrides):
+    files = [CONFIG / "abc.yaml", CONFIG / "scenarios" / f"{scenario}.yaml"]
+    run = run_graph(files, overrides=overrides)
+    cfg = LoopConfig.from_files(*files, overrides=overrides)
+    return summarize(run.trajectory, cfg), run
+
+
+def test_fig03_fig04_abc_tracks_far_better_than_dull():
+    dull, _ = graph_metrics("fig03_dull", horizon=10.0)
+    abc, _ = graph_metrics("fig04_abc", horizon=10.0)
+    assert max(abc["rms_e1_last_quarter"]) < 0.1 * min(dull["rms_e1_last_quarter"])
+    assert min(dull["rms_e1_last_quarter"]) > 0.05  # the +20 % error is visible without adaptation
+
+
+def test_fig05_estimates_converge_to_the_plant_without_disturbance():
+    """The full 40 time units: Ω̂ within 5 % and K̂ within 1 % of the plant's values."""
+    m, _ = graph_metrics("fig04_abc")
+    assert abs(m["omega_z"]["relative_error"]) < 0.05, m["omega_z"]
+    assert max(abs(m["estimate_errors"][k]) for k in ("K_xx", "K_xy", "K_yy")) < 0.01
+
+
+def test_fig07_fig08_robust_term_keeps_the_error_small_after_a_step():
+    step = {"horizon": 8.0, "disturbance.step_time": 4.0}
+    without, _ = graph_metrics("fig07_step", **step)
+    robust, _ = graph_metrics("fig08_step_robust", **step)
+    assert max(robust["after_step"]["rms_e1"]) < 0.5 * max(without["after_step"]["rms_e1"])
+    assert max(robust["after_step"]["max_e1"]) < 0.5 * max(without["after_step"]["max_e1"])
+
+
+def test_fig09_park_tracks_and_nearly_coincides_with_abc_at_like_for_like_gains():
+    """The finding the report states: with λ = c1 and K_v = c2 the laws differ only by −e1."""
+    park, run = graph_metrics("fig09_park", horizon=10.0)
+    abc, _ = graph_metrics("fig04_abc_noise", horizon=10.0)
+    assert run.exit_codes.keys() >= {"plant_node", "controller_node", "estimator_node"}
+    assert max(park["rms_e1_last_quarter"]) < 1e-2
+    np.testing.assert_allclose(park["overshoot"], abc["overshoot"], rtol=0.1)
+    np.testing.assert_allclose(park["rms_e1_last_quarter"], abc["rms_e1_last_quarter"], rtol=0.1)
+
+
+def _park_lyapunov(cfg: LoopConfig) -> np.ndarray:
+    """V = ½ sᵀs + ½ Σ tr(X̃X̃ᵀ)/γ_X along a run of Park's law (s = e2 with λ = c1)."""
+    traj = simulate(cfg)
+    v = []
+    for k in range(cfg.steps):
+        x = traj.state[k]
+        err = tracking_errors(x[:2], x[2:], cfg.reference.at(traj.time[k]), cfg.control_gains.c1)
+        v.append(lyapunov(np.zeros(2), err.e2, from_vector(traj.estimates[k]), cfg.plant, cfg.adaptation_gains))
+    return np.array(v)
+
+
+def test_park_lyapunov_derivative_is_non_positive_without_disturbance():
+    """V̇ = −sᵀK_v s ≤ 0 in continuous time; with the hold, same tolerance as the ABC test:
+    V sampled every 0.01 never rises at h = 1e-4, one-step rises < 5e-4 V(0), O(h²)."""
+    rises = {}
+    for dt in (1e-4, 5e-5):
+        cfg = LoopConfig.from_files(CONFIG / "abc.yaml", CONFIG / "scenarios" / "fig09_park.yaml",
+                                    overrides={"dt": dt, "horizon": 1.0, "disturbance.noise_std": 0.0})
+        v = _park_lyapunov(cfg)
+        rises[dt] = np.diff(v).max()
+        if dt == 1e-4:
+            assert np.diff(v[:: round(0.01 / dt)]).max() <= 0.0
+            assert rises[dt] <= 5e-4 * v[0]
+            assert v[-1] < 0.2 * v[0]
+    assert rises[1e-4] >= 3.5 * rises[5e-5], rises
+
+
+def test_park_lyapunov_derivative_matches_minus_s_kv_s_pointwise():
+    """Continuous-time check of V̇ = −sᵀK_v s with the exact plant derivative (random states)."""
+    cfg = LoopConfig.from_files(CONFIG / "abc.yaml", overrides={"law": "park"})
+    gains = AdaptationGains(7.0, 3.0, 5.0)
+    plant, rng = cfg.plant, np.random.default_rng(5)
+    for _ in range(50):
+        q, dq = rng.standard_normal((2, 2))
+        t = rng.uniform(0, 10)
+        est = from_vector(np.array([*cfg.nominal.damping.ravel()[[0, 1, 3]], *cfg.nominal.stiffness.ravel()[[0, 1, 3]],
+                                    rng.normal(0, 0.02)]))
+        h = 1e-6  # V̇ by a central difference of the continuous flow of (x, θ)
+
+        def flow(s):
+            q_, dq_, th = s
+            err = tracking_errors(q_, dq_, cfg.reference.at(t), cfg.control_gains.c1)
+            u = cfg.law.compute(q_, dq_, err, th, cfg.control_gains)
+            ddq = u - (plant.damping + 2 * plant.rate_matrix) @ dq_ - plant.stiffness @ q_
+            return ddq, err
+
+        def v_at(dt_):
+            ddq, err = flow((q, dq, est))
+            q2, dq2 = q + dt_ * dq, dq + dt_ * ddq
+            th2 = update_estimates(est, q, dq, err.e2, gains, dt_)
+            e = tracking_errors(q2, dq2, cfg.reference.at(t + dt_), cfg.control_gains.c1)
+            return lyapunov(np.zeros(2), e.e2, th2, plant, gains)
+
+        vdot = (v_at(h) - v_at(-h)) / (2 * h)
+        _, err = flow((q, dq, est))
+        expected = -err.e2 @ cfg.control_gains.c2 @ err.e2
+        assert vdot == pytest.approx(expected, rel=1e-4, abs=1e-6)
+
+
+def test_gyro_reproduce_writes_figures_and_report(tmp_path, mplcleanup):
+    from gyro_sim.study import main
+
+    assert main(["--out", str(tmp_path), "--horizon", "2.0"]) == 0
+    for n in range(3, 12):
+        assert (tmp_path / f"fig{n:02d}.png").stat().st_size > 20_000
+    report = (tmp_path / "report.md").read_text()
+    verdicts = [report.count(f"**{v}**") for v in ("holds", "does not hold", "not assessed")]
+    assert sum(verdicts) == 7 and verdicts[2] == 1  # the step at t = 20 lies beyond this horizon
+    assert "fig09_park" in report and (tmp_path / "bags" / "fig09_park" / "metadata.yaml").is_file()
