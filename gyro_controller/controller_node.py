@@ -13,6 +13,7 @@ from gyro_controller.laws import tracking_errors
 from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for, raw_publisher
 from gyro_sim.cdr import CdrError
 from gyro_sim.model import PlantParameters, from_vector
+from gyro_sim.reference import ReferenceTable
 from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
 
 
@@ -27,6 +28,7 @@ class ControllerNode(LoopNode):
         super().__init__(**kwargs)
         self._states: dict[int, tuple[float, ...]] = {}
         self._estimates: dict[int, PlantParameters] = {}
+        self._reference = ReferenceTable(self.cfg.reference, self.cfg.dt)
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
         self._publish_control = raw_publisher(self._control_pub)
         self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
@@ -71,7 +73,7 @@ class ControllerNode(LoopNode):
         values = self._states.pop(k)
         q, dq = np.array(values[:2]), np.array(values[2:])
         model = self._estimates.pop(k) if cfg.law.adaptive else cfg.nominal
-        err = tracking_errors(q, dq, cfg.reference.at(cfg.time(k)), cfg.control_gains.c1)
+        err = tracking_errors(q, dq, self._reference.at_step(k), cfg.control_gains.c1)
         u = cfg.law.compute(q, dq, err, model, cfg.control_gains)
         self._publish_control(CONTROL_CODEC.encode(k * cfg.dt_ns, u))
         self.progressed("'{}' of step {} from the plant", STATE, k + 1)

@@ -16,6 +16,7 @@ from gyro_estimator.adaptive import update_estimates
 from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for, raw_publisher
 from gyro_sim.cdr import CdrError
 from gyro_sim.model import to_vector
+from gyro_sim.reference import ReferenceTable
 from gyro_sim.topics import ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
 
 
@@ -30,6 +31,7 @@ class EstimatorNode(LoopNode):
         super().__init__(**kwargs)
         self._estimate = self.cfg.initial_estimate
         self._k = 0
+        self._reference = ReferenceTable(self.cfg.reference, self.cfg.dt)
         self._estimates_pub = self.create_publisher(JointState, ESTIMATES, LOOP_QOS)
         self._publish_raw = raw_publisher(self._estimates_pub)
         self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
@@ -51,7 +53,7 @@ class EstimatorNode(LoopNode):
         if k == 0:
             self._publish(0)
         q, dq = np.array(values[:2]), np.array(values[2:])
-        err = tracking_errors(q, dq, cfg.reference.at(cfg.time(k)), cfg.control_gains.c1)
+        err = tracking_errors(q, dq, self._reference.at_step(k), cfg.control_gains.c1)
         self._estimate = update_estimates(self._estimate, q, dq, err.e2, cfg.adaptation_gains, cfg.dt)
         self._k = k + 1
         if self._k == cfg.steps:

@@ -20,6 +20,7 @@ from gyro_sim.config import LoopConfig
 from gyro_sim.disturbance import disturbance_sequence
 from gyro_sim.model import to_vector
 from gyro_sim.plant import Propagator
+from gyro_sim.reference import ReferenceTable
 
 Array = NDArray[np.float64]
 
@@ -63,9 +64,10 @@ def simulate(cfg: LoopConfig, progress: Callable[[int], None] | None = None) -> 
     x = cfg.initial_state.copy()
     model = cfg.initial_estimate if cfg.law.adaptive else cfg.nominal
     c1 = cfg.control_gains.c1
+    reference = ReferenceTable(cfg.reference, cfg.dt)
     for k in range(n):
         q, dq = x[:2], x[2:]
-        err = tracking_errors(q, dq, cfg.reference.at(cfg.time(k)), c1)
+        err = tracking_errors(q, dq, reference.at_step(k), c1)
         u = cfg.law.compute(q, dq, err, model, cfg.control_gains)
         state[k], control[k] = x, u
         if estimates is not None:

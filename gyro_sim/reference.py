@@ -43,3 +43,37 @@ class Reference:
         # −ω and −ω², computed once: at() runs twice a step in the loop.
         object.__setattr__(self, "_minus_w", -self.frequency)
         object.__setattr__(self, "_minus_w2", -self.frequency * self.frequency)
+
+
+class ReferenceTable:
+    """The reference on the control grid t_k = k·dt, evaluated in vectorised blocks.
+
+    The loop needs q_d at every step in two nodes; a block of ``BLOCK`` steps at
+    once costs about what two single evaluations do. Every user (the pure loop
+    and each node) computes the same blocks, so all see the same bits.
+    """
+
+    BLOCK = 4096
+
+    def __init__(self, reference: Reference, dt: float) -> None:
+        """Tabulate ``reference`` for control period ``dt``."""
+        self._reference = reference
+        self._dt = dt
+        self._block = -1
+        self._rows: tuple[Vector, Vector, Vector] = (np.empty(0), np.empty(0), np.empty(0))
+
+    def at_step(self, k: int) -> ReferenceSample:
+        """q_d, q̇_d, q̈_d at t_k = k·dt."""
+        block, i = divmod(k, self.BLOCK)
+        if block != self._block:
+            self._fill(block)
+        pos, vel, acc = self._rows
+        return ReferenceSample(pos[i], vel[i], acc[i])
+
+    def _fill(self, block: int) -> None:
+        ref = self._reference
+        t = np.arange(block * self.BLOCK, (block + 1) * self.BLOCK) * self._dt
+        arg = t[:, None] * ref.frequency + ref.phase
+        c = ref.amplitude * np.cos(arg)
+        self._rows = (c, ref._minus_w * (ref.amplitude * np.sin(arg)), ref._minus_w2 * c)
+        self._block = block

@@ -98,3 +98,14 @@ def test_disturbance_is_seeded_held_and_stepped():
     assert not np.array_equal(d, disturbance_sequence(DisturbanceSpec(2.0, 5, 8), 40, 1e-3))
     big = disturbance_sequence(DisturbanceSpec(noise_std=2.0, seed=3), 200_000, 1e-3)
     assert big.std() == pytest.approx(2.0, rel=0.01)
+
+
+def test_reference_table_matches_the_reference_across_blocks():
+    from gyro_sim.reference import ReferenceTable
+
+    ref = Reference(np.array([1.0, 0.7]), np.array([6.17, 5.11]), np.array([0.1, -0.2]))
+    table = ReferenceTable(ref, 1e-3)
+    for k in (0, 1, ReferenceTable.BLOCK - 1, ReferenceTable.BLOCK, 3 * ReferenceTable.BLOCK + 17, 5):
+        got, want = table.at_step(k), ref.at(k * 1e-3)
+        for a, b in zip(got, want):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
