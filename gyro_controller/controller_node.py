@@ -5,6 +5,8 @@ Subscribes to ``state`` and ``estimates``; publishes ``control``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
@@ -20,12 +22,14 @@ from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, 
 class ControllerNode(LoopNode):
     """Runs the law named by the ``law`` parameter (``CONTROL_LAWS``)."""
 
+    watch_topics = ((STATE, JointState), (ESTIMATES, JointState))
     group = "controller"
     node_name = "controller_node"
 
     def __init__(self, **kwargs) -> None:
         """Create the node."""
         super().__init__(**kwargs)
+        self._next = 0  # the step whose control is due
         self._states: dict[int, tuple[float, ...]] = {}
         self._estimates: dict[int, PlantParameters] = {}
         self._reference = ReferenceTable(self.cfg.reference, self.cfg.dt)
@@ -36,29 +40,40 @@ class ControllerNode(LoopNode):
             self.create_subscription(JointState, ESTIMATES, self._on_estimates, LOOP_QOS, raw=True)
         self.progressed(f"'{STATE}' from the plant")
 
-    def _decode(self, codec, raw: bytes, topic: str):
+    def _accept(self, codec, raw: bytes, topic: str, latest: int):
+        """Return (k, values) of a valid message for a step in [next, latest], else None (rejected)."""
         try:
             stamp, values = codec.decode(raw)
         except CdrError as exc:
-            self.fail(f"bad message on '{topic}': {exc}")
-            return None, None
+            return self.reject(topic, "wrong layout", str(exc))
         k, rest = divmod(stamp, self.cfg.dt_ns)
         if rest or not 0 <= k < self.cfg.steps:
-            self.fail(f"'{topic}' stamped {stamp} ns is not a step of this run")
-            return None, None
+            return self.reject(topic, "stamp off the run's grid", f"{stamp} ns")
+        if k < self._next:
+            return self.reject(topic, "stale stamp", f"step {k}, now at step {self._next}")
+        if k > latest:
+            return self.reject(topic, "future stamp", f"step {k}, now at step {self._next}")
+        if not all(map(math.isfinite, values)):
+            return self.reject(topic, "non-finite values", f"step {k}: {list(values)}")
         return k, values
 
     def _on_state(self, raw: bytes) -> None:
-        k, values = self._decode(STATE_CODEC, raw, STATE)
-        if k is not None:
-            self._states[k] = values
-            self._step(k)
+        got = self._accept(STATE_CODEC, raw, STATE, self._next)
+        if got is not None:
+            self._states[got[0]] = got[1]
+            self._step(got[0])
 
     def _on_estimates(self, raw: bytes) -> None:
-        k, values = self._decode(ESTIMATES_CODEC, raw, ESTIMATES)
-        if k is not None:
-            self._estimates[k] = from_vector(values)
-            self._step(k)
+        got = self._accept(ESTIMATES_CODEC, raw, ESTIMATES, self._next + 1)  # θ_{k+1} comes early
+        if got is not None:
+            self._estimates[got[0]] = from_vector(got[1])
+            self._step(got[0])
+
+    def peers_report(self) -> str:
+        """Name the plant or the estimator if it is gone."""
+        missing = [f"no node publishes '{t}' ({who})" for t, who in ((STATE, "the plant"), (ESTIMATES, "the estimator"))
+                   if (t == STATE or self.cfg.law.adaptive) and not self.publisher_nodes(t)]
+        return "".join(f"; {m}" for m in missing)
 
     def _step(self, k: int) -> None:
         cfg = self.cfg
@@ -76,6 +91,7 @@ class ControllerNode(LoopNode):
         err = tracking_errors(q, dq, self._reference.at_step(k), cfg.control_gains.c1)
         u = cfg.law.compute(q, dq, err, model, cfg.control_gains)
         self._publish_control(CONTROL_CODEC.encode(k * cfg.dt_ns, u))
+        self._next = k + 1
         self.progressed("'{}' of step {} from the plant", STATE, k + 1)
         if k == cfg.steps - 1:
             self.finish()

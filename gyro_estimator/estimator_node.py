@@ -8,6 +8,8 @@ path of the lockstep (plant → controller → plant). θ_0 goes out with x_0.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from sensor_msgs.msg import JointState
 
@@ -15,7 +17,7 @@ from gyro_controller.laws import tracking_errors
 from gyro_estimator.adaptive import update_estimates
 from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for, raw_publisher
 from gyro_sim.cdr import CdrError
-from gyro_sim.model import to_vector
+from gyro_sim.model import ESTIMATE_NAMES, to_vector
 from gyro_sim.reference import ReferenceTable
 from gyro_sim.topics import ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
 
@@ -23,6 +25,7 @@ from gyro_sim.topics import ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
 class EstimatorNode(LoopNode):
     """The adaptive laws of eq. (16) driven by the tracking error e2."""
 
+    watch_topics = ((STATE, JointState),)
     group = "estimator"
     node_name = "estimator_node"
 
@@ -43,11 +46,14 @@ class EstimatorNode(LoopNode):
         try:
             stamp, values = STATE_CODEC.decode(raw)
         except CdrError as exc:
-            return self.fail(f"bad message on '{STATE}': {exc}")
+            return self.reject(STATE, "wrong layout", str(exc))
         k = self._k
         cfg = self.cfg
         if stamp != k * cfg.dt_ns:
-            return self.fail(f"'{STATE}' stamped {stamp} ns while step {k} ({k * cfg.dt_ns} ns) is due")
+            return self.reject(STATE, "stale stamp" if stamp < k * cfg.dt_ns else "future stamp",
+                               f"stamped {stamp} ns while step {k} ({k * cfg.dt_ns} ns) is due")
+        if not all(map(math.isfinite, values)):
+            return self.reject(STATE, "non-finite values", f"step {k}: {list(values)}")
         if self.apply_pending(k):
             cfg = self.cfg
         if k == 0:
@@ -55,6 +61,11 @@ class EstimatorNode(LoopNode):
         q, dq = np.array(values[:2]), np.array(values[2:])
         err = tracking_errors(q, dq, self._reference.at_step(k), cfg.control_gains.c1)
         self._estimate = update_estimates(self._estimate, q, dq, err.e2, cfg.adaptation_gains, cfg.dt)
+        theta = to_vector(self._estimate)
+        bound = self.values["safety.max_estimate"]
+        if not all(abs(v) <= bound for v in theta):  # also catches NaN and inf
+            return self.fail(f"the estimates diverged at step {k + 1}: {dict(zip(ESTIMATE_NAMES, theta))} "
+                             f"(bound safety.max_estimate = {bound:g})")
         self._k = k + 1
         if self._k == cfg.steps:
             self.finish()
@@ -64,6 +75,10 @@ class EstimatorNode(LoopNode):
 
     def _publish(self, k: int) -> None:
         self._publish_raw(ESTIMATES_CODEC.encode(k * self.cfg.dt_ns, to_vector(self._estimate)))
+
+    def peers_report(self) -> str:
+        """Name the plant if it is gone."""
+        return "" if self.publisher_nodes(STATE) else f"; no node publishes '{STATE}' (the plant)"
 
 
 def main(args=None) -> int:

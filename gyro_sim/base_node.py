@@ -79,6 +79,9 @@ class LoopNode(Node):
 
     group = ""
     node_name = ""
+    watch_topics: tuple[tuple[str, type], ...] = ()
+    """(topic, message class) of the peers' topics to probe when the lockstep times out."""
+    PROBE_TIME = 0.5
 
     def __init__(self, **kwargs) -> None:
         """Create the node; raises ParameterError before any step on a bad value."""
@@ -96,6 +99,11 @@ class LoopNode(Node):
             {"node": self.get_fully_qualified_name(),
              "parameters": {s.name: self.values[s.name] for s in specs_for(self.group)}},
             sort_keys=False)))
+        self._probe: dict[str, int] | None = None
+        self._probe_started = 0.0
+        self._probe_subs: list = []
+        self.rejected: dict[str, int] = {}
+        """Rejected incoming messages, by kind ("'state': non-finite values", …)."""
         self._watchdog = self.create_timer(0.25, self._check_progress)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -109,6 +117,19 @@ class LoopNode(Node):
         self._progress_count += 1
         self._waiting_for = waiting_for
 
+    def reject(self, topic: str, kind: str, detail: str) -> None:
+        """Count a rejected message; log the first of each kind (the loop does not advance on it)."""
+        key = f"'{topic}': {kind}"
+        n = self.rejected.get(key, 0)
+        self.rejected[key] = n + 1
+        if n == 0:
+            self.get_logger().warning(f"rejected a message on {key} ({detail}); "
+                                      f"further ones of this kind are only counted")
+
+    def peers_report(self) -> str:
+        """What is missing among the peers, for error messages (subclasses add to it)."""
+        return ""
+
     def _check_progress(self) -> None:
         if self.finished.done():
             return
@@ -119,9 +140,51 @@ class LoopNode(Node):
         started = getattr(self, "started", True)
         limit = self.values["lockstep.timeout" if started else "lockstep.startup_timeout"]
         if now - self._last_progress > limit:
+            if self._probe is None and started and self.watch_topics:
+                self._start_probe(now)
+                return
+            if self._probe is not None and now - self._probe_started < self.PROBE_TIME:
+                return
             what = self._waiting_for[0].format(*self._waiting_for[1:]) if len(self._waiting_for) > 1 \
                 else self._waiting_for[0]
-            self.fail(f"lockstep timeout: no progress for {limit:g} s while waiting for {what}")
+            kind = "lockstep" if started else "startup"
+            self.fail(f"{kind} timeout: no progress for {limit:g} s while waiting for {what}"
+                      f"{self.peers_report()}{self._probe_report()}")
+
+    def _start_probe(self, now: float) -> None:
+        """Subscribe afresh to the peers' topics: a live writer re-sends its latest
+        (transient-local) samples, a killed one cannot, even while DDS still lists it."""
+        self._probe, self._probe_started = {}, now
+        for topic, msg_class in self.watch_topics:
+            def got(raw: bytes, topic=topic) -> None:
+                sec, nsec = int.from_bytes(raw[4:8], "little", signed=True), int.from_bytes(raw[8:12], "little")
+                step = (sec * 1_000_000_000 + nsec) // self.cfg.dt_ns
+                self._probe[topic] = max(step, self._probe.get(topic, -1))
+            self._probe_subs.append(self.create_subscription(msg_class, topic, got, LOOP_QOS, raw=True))
+
+    def _probe_report(self) -> str:
+        if self._probe is None:
+            return ""
+        parts = []
+        for topic, _ in self.watch_topics:
+            nodes = ", ".join(self.publisher_nodes(topic))
+            if topic in self._probe:
+                who = f"{nodes} answers" if nodes else "answered, then its publisher left"
+                parts.append(f"'{topic}': {who}, last at step {self._probe[topic]}")
+            elif nodes:
+                parts.append(f"'{topic}': {nodes} listed but not answering in {self.PROBE_TIME:g} s "
+                             f"(killed or hung)")
+        return "".join(f"; {p}" for p in parts)
+
+    def publisher_nodes(self, topic: str) -> list[str]:
+        """Fully qualified names of the nodes publishing ``topic`` now."""
+        return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                      for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topic)))
+
+    def subscriber_nodes(self, topic: str) -> list[str]:
+        """Fully qualified names of the nodes subscribed to ``topic`` now."""
+        return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                      for i in self.get_subscriptions_info_by_topic(self.resolve_topic_name(topic)))
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         try:
@@ -195,6 +258,16 @@ def spin_until_finished(executor, nodes: Sequence[LoopNode], tick: Callable[[], 
             tick()
 
 
+def close_all(executor, nodes: Sequence[Node], context=None) -> None:
+    """Tear down in the order that frees every DDS entity now: the executor first
+    (it holds the nodes' handles), then the nodes, then the context."""
+    if executor is not None:
+        executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
 def wait_for_acks(nodes: Sequence[Node], timeout_s: float = 2.0) -> None:
     """Wait, at most ``timeout_s`` in all, until the loop topics' last messages are acknowledged.
 
@@ -229,7 +302,7 @@ def main_for(node_class: Callable[..., LoopNode], argv: Sequence[str] | None = N
                         help="executor (default: events, the fast one)")
     opts = parser.parse_args(remove_ros_args(argv)[1:])
     rclpy.init(args=argv)
-    node = None
+    node = executor = None
     try:
         try:
             node = node_class()
@@ -246,6 +319,4 @@ def main_for(node_class: Callable[..., LoopNode], argv: Sequence[str] | None = N
         print(f"[{node_class.node_name}] stopped by signal", file=sys.stderr)
         return EXIT_OK
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        close_all(executor, [node] if node is not None else [])

@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter
 
 from gyro_controller.controller_node import ControllerNode
 from gyro_estimator.estimator_node import EstimatorNode
-from gyro_sim.base_node import EXIT_OK, LoopNode, make_executor, spin_until_finished, wait_for_acks
+from gyro_sim.base_node import EXIT_OK, LoopNode, close_all, make_executor, spin_until_finished, wait_for_acks
 from gyro_sim.config import LoopConfig
 from gyro_sim.core_loop import Trajectory
 from gyro_sim.plant_node import PlantNode
@@ -90,9 +90,11 @@ def run_graph(
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
     nodes: list[LoopNode] = []
+    ex = None
     try:
         for cls in classes:
-            nodes.append(cls(context=context, cli_args=cli, parameter_overrides=common + per_node[cls]))
+            extra = {"keep": True} if cls is RecorderNode else {}
+            nodes.append(cls(context=context, cli_args=cli, parameter_overrides=common + per_node[cls], **extra))
         plant, recorder = nodes[0], nodes[-1]
         plant.get_logger().set_level(LoggingSeverity.WARN)  # its rate line would repeat ours
         ex = make_executor(executor, context)
@@ -108,7 +110,7 @@ def run_graph(
                 last = now
 
         spin_until_finished(ex, nodes, tick)
-        wall = plant.finished_at - plant.started_at if plant.finished.done() else time.monotonic() - t0
+        wall = (plant.finished_at or time.monotonic()) - (plant.started_at or t0)
         codes = {n.get_name(): (n.finished.result() if n.finished.done() else -1) for n in nodes}
         failed = {k: v for k, v in codes.items() if v != EXIT_OK}
         if failed:
@@ -117,6 +119,4 @@ def run_graph(
         traj = trajectory_from_raw(recorder.raw, cfg, plant.final_state)
         return GraphRun(traj, codes, wall, cfg.steps / wall)
     finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        close_all(ex, nodes, context)

@@ -105,6 +105,12 @@ SCHEMA: tuple[ParameterSpec, ...] = (
                   minimum=0.0, open_minimum=True, read_only=False),
     ParameterSpec("lockstep.startup_timeout", "shared", 30.0,
                   "wall time [s] to wait for the peers to appear", minimum=0.0, open_minimum=True),
+    ParameterSpec("safety.max_state", "shared", 1e6,
+                  "the run stops if the state norm |[x, y, dx/dt, dy/dt]| exceeds this (non-dimensional)",
+                  minimum=0.0, open_minimum=True, read_only=False),
+    ParameterSpec("safety.max_estimate", "shared", 1e9,
+                  "the run stops if an entry of D^, K^ or Omega^_z exceeds this in magnitude",
+                  minimum=0.0, open_minimum=True, read_only=False),
     # Plant.
     ParameterSpec("variation.spring", "plant", 0.2, "relative change of k_xx, k_yy in the true plant",
                   minimum=-0.9, maximum=10.0),

@@ -19,12 +19,14 @@ from gyro_sim.cdr import CdrError
 from gyro_sim.disturbance import disturbance_sequence
 from gyro_sim.parameters import ParameterError
 from gyro_sim.plant import Propagator
-from gyro_sim.topics import CLOCK, CLOCK_CODEC, CONTROL, CONTROL_CODEC, PROGRESS, PROGRESS_EVERY, STATE, STATE_CODEC
+from gyro_sim.topics import (CLOCK, CLOCK_CODEC, CONTROL, CONTROL_CODEC, ESTIMATES, PROGRESS, PROGRESS_EVERY, STATE,
+                             STATE_CODEC)
 
 
 class PlantNode(LoopNode):
     """The plant of eq. (6) with the true D, K, Ω and the disturbance d."""
 
+    watch_topics = ((CONTROL, WrenchStamped), (ESTIMATES, JointState))
     group = "plant"
     node_name = "plant_node"
 
@@ -38,11 +40,14 @@ class PlantNode(LoopNode):
         self._x = cfg.initial_state.copy()
         self._k = 0
         self._recorded = -1
+        self._peers_at_start: dict[str, list[str]] = {}
         self._window = int(self.values["lockstep.recorder_window"])
         if 0 < self._window < PROGRESS_EVERY:
             raise ParameterError(f"parameter 'lockstep.recorder_window' = {self._window} is below "
                                  f"{PROGRESS_EVERY}; allowed: 0 or {PROGRESS_EVERY} to 48")
         self.final_state: np.ndarray | None = None
+        self.started_at: float | None = None  # monotonic time of step 0 and of the last step
+        self.finished_at: float | None = None
         self._state_pub = self.create_publisher(JointState, STATE, LOOP_QOS)
         self._clock_pub = self.create_publisher(Clock, CLOCK, LOOP_QOS)
         self._publish_state, self._publish_clock = raw_publisher(self._state_pub), raw_publisher(self._clock_pub)
@@ -57,12 +62,29 @@ class PlantNode(LoopNode):
         """Index of the step whose control the plant waits for."""
         return self._k
 
+    def peers_report(self) -> str:
+        """Which peers are gone or missing, named by node and topic."""
+        parts = []
+        for topic, role in ((CONTROL, "the controller"), (ESTIMATES, "the estimator")):
+            now, before = self.publisher_nodes(topic), self._peers_at_start.get(topic, [])
+            gone = [n for n in before if n not in now]
+            if gone:
+                parts.append(f"{', '.join(gone)} (publisher of '{topic}') is gone")
+            elif not now and (topic == CONTROL or before):
+                parts.append(f"no node publishes '{topic}' ({role})")
+        if not self.started:
+            subs = self.subscriber_nodes(STATE)
+            parts.append(f"subscribers of '{STATE}': {', '.join(subs) or 'none'} "
+                         f"({len(subs)} of {self.values['lockstep.subscribers']})")
+        return "".join(f"; {p}" for p in parts)
+
     def _try_start(self) -> None:
         if (self._state_pub.get_subscription_count() < self.values["lockstep.subscribers"]
                 or self._control_sub.get_publisher_count() < 1
                 or (self._window and self._progress_sub.get_publisher_count() < 1)):
             return
         self._start_timer.cancel()
+        self._peers_at_start = {t: self.publisher_nodes(t) for t in (CONTROL, ESTIMATES)}
         self.started = True
         self.started_at = time.monotonic()
         self._advance()
@@ -78,6 +100,11 @@ class PlantNode(LoopNode):
         self._publish_state(STATE_CODEC.encode(stamp, self._x))
         self.progressed("'{}' (u at step {}) from the controller", CONTROL, k)
 
+    def _refuse(self, k: int, kind: str, detail: str) -> None:
+        """In lockstep a bad control cannot be skipped: count it and stop the run."""
+        self.reject(CONTROL, kind, detail)
+        self.fail(f"rejected '{CONTROL}' at step {k}: {kind} ({detail}); refusing to integrate it")
+
     def _on_progress(self, msg: UInt64) -> None:
         waiting = self._k - self._window > self._recorded
         self._recorded = max(self._recorded, int(msg.data) - 1)
@@ -87,18 +114,21 @@ class PlantNode(LoopNode):
     def _on_control(self, raw: bytes) -> None:
         if self.finished.done():
             return
+        k = self._k
         try:
             stamp, force = CONTROL_CODEC.decode(raw)
         except CdrError as exc:
-            return self.fail(f"bad message on '{CONTROL}': {exc}")
-        k = self._k
+            return self._refuse(k, "wrong layout", str(exc))
         if stamp != k * self.cfg.dt_ns:
-            return self.fail(f"'{CONTROL}' stamped {stamp} ns while step {k} ({k * self.cfg.dt_ns} ns) is due")
+            return self._refuse(k, "stale stamp" if stamp < k * self.cfg.dt_ns else "future stamp",
+                                f"stamped {stamp} ns while step {k} ({k * self.cfg.dt_ns} ns) is due")
         if not (math.isfinite(force[0]) and math.isfinite(force[1])):
-            return self.fail(f"non-finite control {list(force[:2])} at step {k}: refusing to integrate")
+            return self._refuse(k, "non-finite values", f"u = {list(force[:2])}")
         self._x = self._propagator.step(self._x, np.array(force[:2]) + self._disturbance[k])
-        if not math.isfinite(self._x @ self._x):  # also catches overflow to inf
-            return self.fail(f"the state diverged at step {k + 1}: {self._x.tolist()}")
+        norm2 = self._x @ self._x
+        if not norm2 <= self.values["safety.max_state"] ** 2:  # also catches NaN and inf
+            return self.fail(f"the state diverged at step {k + 1}: x = {self._x.tolist()} "
+                             f"(norm bound safety.max_state = {self.values['safety.max_state']:g})")
         self._k = k + 1
         if self._k == self.cfg.steps:
             self.final_state = self._x

@@ -30,14 +30,21 @@ TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
 class RecorderNode(LoopNode):
-    """Records the loop; keeps the raw messages in memory too (``raw``)."""
+    """Records the loop; with ``keep=True`` also keeps the raw messages in memory (``raw``)."""
 
     group = "recorder"
     node_name = "recorder_node"
 
-    def __init__(self, **kwargs) -> None:
-        """Create the node and open the bag, if ``recorder.path`` is set."""
+    def __init__(self, keep: bool = False, **kwargs) -> None:
+        """Create the node and open the bag, if ``recorder.path`` is set.
+
+        Args:
+            keep: Keep every message in ``raw`` (for in-process runs); a process
+                recording a long run keeps nothing, so its memory stays flat.
+            kwargs: Passed to ``rclpy.node.Node``.
+        """
         super().__init__(**kwargs)
+        self._keep = keep
         self.started = False
         self.raw: dict[str, list[bytes]] = {}
         self.parameters: list[bytes] = []
@@ -55,22 +62,25 @@ class RecorderNode(LoopNode):
                 self._connections[topic.name] = self._writer.add_connection(
                     topic.name, topic.msgtype, typestore=TYPESTORE)
         self._progress_pub = self.create_publisher(UInt64, PROGRESS, LOOP_QOS)
-        for topic in self._expected:
+        self._counts = [0] * len(self._expected)
+        for index, topic in enumerate(self._expected):
             self.raw[topic.name] = []
             self.create_subscription(message_class(topic.msgtype), topic.name,
-                                     self._recorder_for(topic.name), LOOP_QOS, raw=True)
+                                     self._recorder_for(index, topic.name), LOOP_QOS, raw=True)
         self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
-        self._lists = [self.raw[t.name] for t in self._expected]
         self._topic_names = ", ".join(t.name for t in self._expected)
         self.progressed("the loop's first step")
 
-    def _recorder_for(self, topic: str):
-        store = self.raw[topic].append
+    def _recorder_for(self, index: int, topic: str):
+        store = self.raw[topic].append if self._keep else None
         conn = self._connections.get(topic)
         writer = self._writer
+        counts = self._counts
 
         def on_message(raw: bytes) -> None:
-            store(raw)
+            counts[index] += 1
+            if store is not None:
+                store(raw)
             if writer is not None:
                 sec, nsec = _STAMP.unpack_from(raw, 4)
                 writer.write(conn, sec * 1_000_000_000 + nsec, raw)
@@ -85,7 +95,7 @@ class RecorderNode(LoopNode):
             self._writer.write(self._connections[PARAMETERS], 0, raw)
 
     def _on_recorded(self) -> None:
-        complete = min(map(len, self._lists))
+        complete = min(self._counts)
         if complete == self._complete:
             return
         self.last_at = time.monotonic()

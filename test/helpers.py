@@ -12,7 +12,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
-from gyro_sim.base_node import make_executor, spin_until_finished
+from gyro_sim.base_node import close_all, make_executor, spin_until_finished
 from gyro_sim.recorder_node import RecorderNode
 
 
@@ -29,10 +29,10 @@ def record(params: Sequence[Path], overrides: dict | None = None, timeout: float
     """Run a recorder in this process, with a private Context, until the run is recorded."""
     context = Context()
     rclpy.init(context=context)
-    node = None
+    node = executor = None
     try:
         cli = ["--ros-args"] + [a for p in params for a in ("--params-file", str(p))]
-        node = RecorderNode(context=context, cli_args=cli,
+        node = RecorderNode(keep=True, context=context, cli_args=cli,
                             parameter_overrides=[Parameter(k, value=v) for k, v in (overrides or {}).items()])
         executor = make_executor("events", context)
         executor.add_node(node)
@@ -45,9 +45,7 @@ def record(params: Sequence[Path], overrides: dict | None = None, timeout: float
         spin_until_finished(executor, [node], tick)
         return node
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        close_all(executor, [node] if node is not None else [], context)
 
 
 def finish(procs: Sequence[subprocess.Popen], timeout: float = 30.0) -> list[tuple[int, str]]:

@@ -1,0 +1,335 @@
+"""Faults: dead peers, signals, bad messages, divergence, run-time parameters, bad bags, isolation."""
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from gyro_controller.controller_node import ControllerNode
+from gyro_controller.laws import tracking_errors
+from gyro_estimator.estimator_node import EstimatorNode
+from gyro_sim.analysis import load_run
+from gyro_sim.base_node import LOOP_QOS, close_all, make_executor
+from gyro_sim.config import LoopConfig
+from gyro_sim.core_loop import simulate
+from gyro_sim.graph import GraphError, run_graph
+from gyro_sim.plant_node import PlantNode
+from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
+from helpers import finish, start_node, write_yaml
+
+LOOP = ("state", "estimates", "control", "/clock")
+
+
+def _long_run(tmp_path: Path, abc: Path, **extra) -> list[Path]:
+    bag = tmp_path / "bag"
+    return [abc, write_yaml(tmp_path / "p.yaml", {
+        "/**": {"horizon": 1000.0, "lockstep.timeout": 1.5, **extra},
+        "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": 48},
+        "recorder_node": {"recorder.path": str(bag)},
+    })], bag
+
+
+@pytest.mark.parametrize("victim,topic", [("controller_node", "control"), ("estimator_node", "estimates")])
+def test_killed_peer_stops_the_plant_naming_it_and_the_bag_is_kept(abc_yaml, prefix, tmp_path, victim, topic):
+    params, bag = _long_run(tmp_path, abc_yaml)
+    names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
+    procs = dict(zip(names, (start_node(prefix, n, params) for n in names)))
+    try:
+        deadline = time.monotonic() + 20
+        while not list(bag.glob("*.mcap")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.0)
+        procs[victim].kill()
+    finally:
+        results = dict(zip(names, finish(list(procs.values()))))
+    code, err = results["plant_node"]
+    assert code == 1, err
+    assert "lockstep timeout" in err and f"/{victim}" in err and f"'{topic}'" in err, err
+    assert "Traceback" not in err
+    assert results["recorder_node"][0] == 1  # its own lockstep timeout, after closing the bag
+    run = load_run(bag)
+    assert not run.complete and min(run.counts[t] for t in LOOP) > 100
+    core = simulate(LoopConfig.from_files(*params, overrides={"horizon": len(run.trajectory.time) * 1e-3}))
+    assert np.array_equal(run.trajectory.state, core.state)
+
+
+def test_peer_that_never_appears_gives_a_startup_timeout(abc_yaml, prefix, tmp_path):
+    params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {"/**": {"lockstep.startup_timeout": 1.0}})]
+    [(code, err)] = finish([start_node(prefix, "plant_node", params)])
+    assert code == 1
+    assert "startup timeout" in err and "no node publishes 'control' (the controller)" in err, err
+    assert "subscribers of 'state': none (0 of 2)" in err, err
+
+
+@pytest.mark.parametrize("node", ["plant_node", "controller_node", "estimator_node"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_gives_a_clean_exit(abc_yaml, prefix, node, sig):
+    proc = start_node(prefix, node, [abc_yaml])
+    time.sleep(1.5)  # spinning, waiting for its peers
+    proc.send_signal(sig)
+    [(code, err)] = finish([proc], timeout=10)
+    assert code == 0, err
+    assert "Traceback" not in err and "stopped by signal" in err
+
+
+class Harness:
+    """Nodes under test plus a probe node in one private context and executor."""
+
+    def __init__(self, *nodes_and_overrides):
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = make_executor("events", self.context)
+        self.nodes = []
+        for cls, overrides in nodes_and_overrides:
+            node = cls(context=self.context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+            self.nodes.append(node)
+            self.executor.add_node(node)
+        self.probe = rclpy.create_node("probe", context=self.context)
+        self.executor.add_node(self.probe)
+        self.received: dict[str, list[bytes]] = {}
+
+    def publisher(self, msg_class, topic):
+        return self.probe.create_publisher(msg_class, topic, LOOP_QOS)
+
+    def listen(self, msg_class, topic):
+        self.received[topic] = []
+        self.probe.create_subscription(msg_class, topic, self.received[topic].append, LOOP_QOS, raw=True)
+
+    def spin(self, seconds: float, until=lambda: False):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not until():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        close_all(self.executor, self.nodes + [self.probe], self.context)
+        self.executor = self.nodes = self.probe = None
+
+
+@pytest.fixture
+def harness():
+    made = []
+
+    def make(*nodes):
+        made.append(Harness(*nodes))
+        return made[-1]
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def test_controller_rejects_bad_messages_and_does_not_advance(harness, abc_yaml):
+    h = harness((ControllerNode, {}))
+    ctl = h.nodes[0]
+    state, est = h.publisher(JointState, STATE), h.publisher(JointState, ESTIMATES)
+    h.listen(WrenchStamped, CONTROL)
+    h.spin(1.0, until=lambda: state.get_subscription_count() and est.get_subscription_count())
+    dt = ctl.cfg.dt_ns
+    good_theta = ESTIMATES_CODEC.encode(0, [0.01, 0.002, 0.01, 355.3, 71.0, 532.9, 0.0])
+    bad = [
+        (state, STATE_CODEC.encode(0, [np.nan, 0.0, 0.0, 0.0]), "'state': non-finite values"),
+        (state, STATE_CODEC.encode(0, [np.inf, 0.0, 0.0, 0.0]), "'state': non-finite values"),
+        (state, JointStateCodecWrongNames().encode(0, [0.0] * 4), "'state': wrong layout"),
+        (state, STATE_CODEC.encode(5 * dt, [0.0] * 4), "'state': future stamp"),
+        (state, STATE_CODEC.encode(dt // 2, [0.0] * 4), "'state': stamp off the run's grid"),
+        (est, ESTIMATES_CODEC.encode(0, [0.0] * 6 + [np.nan]), "'estimates': non-finite values"),
+        (est, STATE_CODEC.encode(0, [0.0] * 4), "'estimates': wrong layout"),
+    ]
+    for pub, raw, _ in bad:
+        pub.publish(raw)
+    h.spin(1.0, until=lambda: sum(ctl.rejected.values()) >= len(bad))
+    assert ctl.rejected == {"'state': non-finite values": 2, "'state': wrong layout": 1, "'state': future stamp": 1,
+                            "'state': stamp off the run's grid": 1, "'estimates': non-finite values": 1,
+                            "'estimates': wrong layout": 1}
+    assert h.received[CONTROL] == []  # nothing advanced
+    state.publish(STATE_CODEC.encode(0, [0.0] * 4))
+    est.publish(good_theta)
+    h.spin(2.0, until=lambda: h.received[CONTROL])
+    assert len(h.received[CONTROL]) == 1 and CONTROL_CODEC.decode(h.received[CONTROL][0])[0] == 0
+    state.publish(STATE_CODEC.encode(0, [0.0] * 4))  # step 0 again: stale now
+    h.spin(1.0, until=lambda: "'state': stale stamp" in ctl.rejected)
+    assert ctl.rejected["'state': stale stamp"] == 1 and len(h.received[CONTROL]) == 1
+
+
+class JointStateCodecWrongNames:
+    """A state message with other joint names."""
+
+    def encode(self, stamp, values):
+        from gyro_sim.cdr import JointStateCodec
+
+        return JointStateCodec(("a", "b")).encode(stamp, values)
+
+
+def test_estimator_rejects_bad_state(harness):
+    h = harness((EstimatorNode, {}))
+    est = h.nodes[0]
+    state = h.publisher(JointState, STATE)
+    h.listen(JointState, ESTIMATES)
+    h.spin(1.0, until=lambda: state.get_subscription_count())
+    state.publish(STATE_CODEC.encode(0, [0.0, np.nan, 0.0, 0.0]))
+    state.publish(STATE_CODEC.encode(3 * est.cfg.dt_ns, [0.0] * 4))
+    h.spin(1.0, until=lambda: sum(est.rejected.values()) >= 2)
+    assert est.rejected == {"'state': non-finite values": 1, "'state': future stamp": 1}
+    assert h.received[ESTIMATES] == []
+    state.publish(STATE_CODEC.encode(0, [0.0] * 4))
+    h.spin(2.0, until=lambda: len(h.received[ESTIMATES]) >= 2)
+    assert [ESTIMATES_CODEC.decode(r)[0] for r in h.received[ESTIMATES]] == [0, est.cfg.dt_ns]
+
+
+@pytest.mark.parametrize("control,kind", [
+    (lambda k: CONTROL_CODEC.encode(k, [np.nan, 0.0]), "non-finite values"),
+    (lambda k: CONTROL_CODEC.encode(k + 7_000_000, [0.0, 0.0]), "future stamp"),
+    (lambda k: STATE_CODEC.encode(k, [0.0] * 4), "wrong layout"),
+])
+def test_plant_stops_on_a_rejected_control(harness, control, kind):
+    h = harness((PlantNode, {"lockstep.subscribers": 1}))
+    plant = h.nodes[0]
+    ctl = h.publisher(WrenchStamped, CONTROL)
+    h.listen(JointState, STATE)
+    h.spin(3.0, until=lambda: h.received[STATE])
+    assert len(h.received[STATE]) == 1
+    ctl.publish(control(0))
+    h.spin(2.0, until=lambda: plant.finished.done())
+    assert plant.finished.result() == 1
+    assert plant.rejected == {f"'control': {kind}": 1}
+    assert len(h.received[STATE]) == 1  # it did not integrate
+
+
+def test_divergence_stops_the_run_and_keeps_the_bag(abc_yaml, tmp_path):
+    bag = tmp_path / "bag"
+    with pytest.raises(GraphError, match="plant_node"):
+        run_graph([abc_yaml], overrides={"horizon": 2.0, "safety.max_state": 1.5}, bag=bag)
+    run = load_run(bag)
+    assert 0 < len(run.trajectory.time) < run.cfg.steps
+    assert np.sqrt((run.trajectory.state[-1] ** 2).sum()) <= 1.5
+    with pytest.raises(GraphError, match="estimator_node"):
+        run_graph([abc_yaml], overrides={"horizon": 2.0, "safety.max_estimate": 500.0})  # K0_yy = 532.9
+
+
+def test_run_time_parameter_changes(harness):
+    h = harness((ControllerNode, {}))
+    ctl = h.nodes[0]
+    state, est = h.publisher(JointState, STATE), h.publisher(JointState, ESTIMATES)
+    h.listen(WrenchStamped, CONTROL)
+    h.spin(1.0, until=lambda: state.get_subscription_count() and est.get_subscription_count())
+    theta = [0.01, 0.002, 0.01, 355.3, 71.0, 532.9, 0.0]
+    x = [0.2, -0.1, 0.5, 0.3]
+    dt = ctl.cfg.dt_ns
+
+    def step(k):
+        state.publish(STATE_CODEC.encode(k * dt, x))
+        est.publish(ESTIMATES_CODEC.encode(k * dt, theta))
+        h.spin(2.0, until=lambda: len(h.received[CONTROL]) > k)
+        return np.array(CONTROL_CODEC.decode(h.received[CONTROL][k])[1][:2])
+
+    u0 = step(0)
+    ok = ctl.set_parameters([Parameter("robust.rho", value=3.0)])[0]
+    assert ok.successful
+    out_of_range = ctl.set_parameters([Parameter("robust.rho", value=-1.0)])[0]
+    assert not out_of_range.successful and "robust.rho" in out_of_range.reason and "range" in out_of_range.reason
+    not_symmetric = ctl.set_parameters([Parameter("gains.c2", value=[20.0, 1.0, 0.0, 20.0])])[0]
+    assert not not_symmetric.successful and "'gains.c2'" in not_symmetric.reason and "symmetric" in not_symmetric.reason
+    read_only = ctl.set_parameters([Parameter("dt", value=0.002)])[0]
+    assert not read_only.successful
+    assert ctl.get_parameter("robust.rho").value == 3.0 and ctl.get_parameter("dt").value == 0.001
+    assert list(ctl.get_parameter("gains.c2").value) == [20.0, 0.0, 0.0, 20.0]
+    u1 = step(1)
+    from gyro_sim.model import from_vector
+    from gyro_sim.reference import ReferenceTable
+
+    cfg = ctl.cfg
+    q, dq = np.array(x[:2]), np.array(x[2:])
+    for k, u, rho in ((0, u0, 0.0), (1, u1, 3.0)):
+        err = tracking_errors(q, dq, ReferenceTable(cfg.reference, cfg.dt).at_step(k), cfg.control_gains.c1)
+        gains = type(cfg.control_gains)(cfg.control_gains.c1, cfg.control_gains.c2, rho, 0.0)
+        assert np.array_equal(u, cfg.law.compute(q, dq, err, from_vector(theta), gains)), k
+
+
+def _analyze(path) -> tuple[int, str]:
+    from ament_index_python.packages import get_package_prefix
+
+    exe = Path(get_package_prefix("gyro_loop")) / "lib" / "gyro_loop" / "gyro_analyze"
+    proc = subprocess.run([str(exe), str(path)], capture_output=True, text=True, timeout=60)
+    return proc.returncode, proc.stderr
+
+
+@pytest.fixture(scope="module")
+def good_bag(tmp_path_factory):
+    abc = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
+    bag = tmp_path_factory.mktemp("good") / "bag"
+    run_graph([abc], overrides={"horizon": 1.0}, bag=bag)
+    return bag
+
+
+def _one_error_line(code, err):
+    assert code == 1, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("gyro_analyze: error:"), err
+    return lines[0]
+
+
+def test_analysis_rejects_bad_input(good_bag, tmp_path):
+    import shutil
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    assert "no such bag" in _one_error_line(*_analyze(tmp_path / "missing"))
+    (tmp_path / "notabag").mkdir()
+    (tmp_path / "notabag" / "x.txt").write_text("hello")
+    assert "not a rosbag2 bag" in _one_error_line(*_analyze(tmp_path / "notabag"))
+    other = tmp_path / "other"
+    with Writer(other, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/chatter", "std_msgs/msg/String", typestore=get_typestore(Stores.ROS2_JAZZY))
+        w.write(conn, 1, b"\x00\x01\x00\x00\x03\x00\x00\x00hi\x00")
+    line = _one_error_line(*_analyze(other))
+    assert "'run_parameters'" in line and "'state'" in line and "/chatter" in line
+    for name, damage in (("truncated", "truncate"), ("corrupt", "corrupt")):
+        bad = tmp_path / name
+        shutil.copytree(good_bag, bad)
+        [mcap] = bad.glob("*.mcap")
+        data = bytearray(mcap.read_bytes())
+        if damage == "truncate":
+            data = data[: len(data) // 2]
+        else:
+            data[len(data) // 3 : len(data) // 3 + 4096] = b"\xff" * 4096
+        mcap.write_bytes(bytes(data))
+        line = _one_error_line(*_analyze(bad))
+        assert str(bad) in line
+
+
+def test_two_runs_at_once_in_different_domains_do_not_see_each_other(abc_yaml, prefix, tmp_path):
+    import os
+    import random
+
+    runs = []
+    base = int(os.environ["ROS_DOMAIN_ID"])
+    for i, domain in enumerate((base, (base + 1 + random.randrange(100)) % 101 + 1)):
+        bag = tmp_path / f"bag{i}"
+        params = [abc_yaml, write_yaml(tmp_path / f"p{i}.yaml", {
+            "/**": {"horizon": 1.5},
+            "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": 48,
+                           "disturbance.noise_std": 1.0, "disturbance.seed": i},
+            "recorder_node": {"recorder.path": str(bag)},
+        })]
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+        procs = [subprocess.Popen([str(prefix / "lib" / "gyro_loop" / n), "--ros-args",
+                                   *[a for p in params for a in ("--params-file", str(p))]],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                 for n in ("recorder_node", "plant_node", "controller_node", "estimator_node")]
+        runs.append((params, bag, procs))
+    for params, bag, procs in runs:
+        results = finish(procs, timeout=60)
+        assert [c for c, _ in results] == [0, 0, 0, 0], [e for _, e in results]
+        run = load_run(bag)
+        assert run.complete and run.counts["state"] == 1500  # no messages of the other run
+        assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)
