@@ -31,6 +31,8 @@ setup(
             "gyro_run = gyro_sim.run:main",
             "gyro_analyze = gyro_sim.analysis:main",
             "gyro_reproduce = gyro_sim.study:main",
+            "player_node = gyro_sim.player_node:main",
+            "gyro_replay = gyro_sim.replay:main",
         ],
     },
 )

@@ -227,8 +227,11 @@ def plot_control(traj: Trajectory, title: str = "Control forces"):
     return fig
 
 
-def analyze(path: str | Path, out: str | Path | None = None) -> dict[str, Any]:
+def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path | None = None) -> dict[str, Any]:
     """Metrics of a bag; with ``out``, also write ``metrics.json`` and three PNG figures.
+
+    With ``compare`` (another bag of the same reference, e.g. a re-estimation),
+    also ``estimates_compare.png`` with both estimate trajectories.
 
     Returns:
         ``metrics.summarize`` of the recorded trajectory, plus ``bag`` facts.
@@ -247,6 +250,11 @@ def analyze(path: str | Path, out: str | Path | None = None) -> dict[str, Any]:
                 "control.png": plot_control(run.trajectory)}
         if run.trajectory.estimates is not None:
             figs["estimates.png"] = plot_estimates(run.trajectory, run.cfg)
+            if compare is not None:
+                other = load_run(compare)
+                figs["estimates_compare.png"] = plot_estimates(
+                    run.trajectory, run.cfg, f"Estimates: {Path(path).name} vs {Path(compare).name}",
+                    compare=other.trajectory, labels=(Path(path).name, Path(compare).name))
         for name, fig in figs.items():
             fig.savefig(out / name, dpi=110)
             plt.close(fig)
@@ -258,9 +266,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="gyro_analyze", description=__doc__.splitlines()[0])
     parser.add_argument("bag", type=Path, help="bag directory (mcap or sqlite3)")
     parser.add_argument("--out", type=Path, help="directory for metrics.json and the figures")
+    parser.add_argument("--compare", type=Path, help="another bag whose estimates to draw beside (needs --out)")
     args = parser.parse_args(argv)
     try:
-        metrics = analyze(args.bag, args.out)
+        metrics = analyze(args.bag, args.out, args.compare)
     except BagError as exc:
         print(f"gyro_analyze: error: {exc}", file=sys.stderr)
         return 1

@@ -1,0 +1,170 @@
+"""gyro_replay: play a recorded run over ROS, or re-estimate it with other estimator gains.
+
+    gyro_replay BAG [--mode fast|realtime|lockstep] [--rate R] [--topics T …] [--start S] [--stop S]
+    gyro_replay BAG --reestimate --out DIR [-p NAME=VALUE …]
+    gyro_replay BAG --params-out FILE
+
+The second form replays the bag's state (with its control and clock) in lockstep
+into a fresh estimator_node that has the recorded parameters plus the ``-p``
+overrides, records the result to DIR/bag, and writes DIR/estimates_compare.png
+with the recorded and the new estimates. With no overrides the new estimates
+equal the recorded ones bit for bit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from gyro_sim.analysis import BagError, load_run, plot_estimates, read_raw, recorded_parameters
+from gyro_sim.parameters import NODE_GROUPS, SPECS, ParameterError, check_value
+from gyro_sim.topics import PARAMETERS
+
+
+def parameter_file(bag: Path, path: Path) -> Path:
+    """Write the bag's recorded parameters as a ROS 2 parameter file, one block per node."""
+    raw, _ = read_raw(bag)
+    if not raw.get(PARAMETERS):
+        raise BagError(f"{bag}: the bag has no '{PARAMETERS}'")
+    blocks = {}
+    for node, params in recorded_parameters(raw[PARAMETERS]).items():
+        name = node.rsplit("/", 1)[-1]
+        if name in NODE_GROUPS:
+            blocks[name] = {"ros__parameters": params}
+    path.write_text(yaml.safe_dump(blocks, sort_keys=False))
+    return path
+
+
+def _override(text: str) -> tuple[str, object]:
+    name, _, value = text.partition("=")
+    if name not in SPECS:
+        raise ParameterError(f"unknown parameter '{name}'")
+    return name, check_value(SPECS[name], yaml.safe_load(value))
+
+
+def run_nodes(nodes_spec, timeout: float = 600.0) -> dict[str, int]:
+    """Create nodes in a private context, spin until all finish; return exit codes by name."""
+    import time
+
+    import rclpy
+    from rclpy.context import Context
+
+    from gyro_sim.base_node import close_all, make_executor, spin_until_finished
+
+    context = Context()
+    rclpy.init(context=context)
+    nodes, executor = [], None
+    try:
+        for make in nodes_spec:
+            nodes.append(make(context))
+        executor = make_executor("events", context)
+        for node in nodes:
+            executor.add_node(node)
+        deadline = time.monotonic() + timeout
+
+        def tick() -> None:
+            if time.monotonic() > deadline:
+                raise TimeoutError("replay did not finish in time")
+
+        spin_until_finished(executor, nodes, tick)
+        return {n.get_name(): (n.finished.result() if n.finished.done() else -1) for n in nodes}
+    finally:
+        close_all(executor, nodes, context)
+
+
+def reestimate(bag: Path, out: Path, overrides: dict[str, object]) -> tuple[Path, dict]:
+    """Replay ``bag`` into a fresh estimator with ``overrides``; return (new bag, summary)."""
+    from rclpy.parameter import Parameter
+
+    from gyro_estimator.estimator_node import EstimatorNode
+    from gyro_sim.player_node import PlayerNode
+    from gyro_sim.recorder_node import RecorderNode
+
+    recorded = load_run(bag)
+    if not recorded.complete:
+        raise BagError(f"{bag}: the bag is incomplete; re-estimation needs every step")
+    out.mkdir(parents=True, exist_ok=True)
+    params = parameter_file(bag, out / "recorded_parameters.yaml")
+    new_bag = out / "bag"
+    if new_bag.exists():
+        import shutil
+
+        shutil.rmtree(new_bag)
+    cli = ["--ros-args", "--params-file", str(params)]
+    played = ["state", "control", "/clock"]
+    codes = run_nodes([
+        lambda c: RecorderNode(context=c, cli_args=cli, parameter_overrides=[
+            Parameter("recorder.path", value=str(new_bag)),
+            Parameter("recorder.topics", value=["state", "estimates", "control", "/clock"])]),
+        lambda c: EstimatorNode(context=c, cli_args=cli,
+                                parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]),
+        lambda c: PlayerNode(context=c, parameter_overrides=[
+            Parameter("player.bag", value=str(bag)), Parameter("player.mode", value="lockstep"),
+            Parameter("player.topics", value=played), Parameter("player.lockstep_topic", value="estimates")]),
+    ])
+    if any(codes.values()):
+        raise RuntimeError(f"re-estimation failed: exit codes {codes}")
+    new = load_run(new_bag)
+    import matplotlib.pyplot as plt
+
+    label = ", ".join(f"{k} = {v}" for k, v in overrides.items()) or "same gains"
+    fig = plot_estimates(new.trajectory, new.cfg, f"Re-estimation from {bag.name}: {label}",
+                         compare=recorded.trajectory, labels=(f"re-estimated ({label})", "recorded"))
+    fig.savefig(out / "estimates_compare.png", dpi=100)
+    plt.close(fig)
+    summary = {
+        "identical": bool(np.array_equal(new.trajectory.estimates, recorded.trajectory.estimates)),
+        "recorded_omega_z_rad_s": float(recorded.trajectory.estimates[-1, 6] * recorded.cfg.physical.omega0),
+        "new_omega_z_rad_s": float(new.trajectory.estimates[-1, 6] * new.cfg.physical.omega0),
+        "true_omega_z_rad_s": float(new.cfg.physical.omega_z),
+    }
+    return new_bag, summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``gyro_replay``."""
+    parser = argparse.ArgumentParser(prog="gyro_replay", description=__doc__.splitlines()[0])
+    parser.add_argument("bag", type=Path)
+    parser.add_argument("--mode", choices=("fast", "realtime", "lockstep"), default="realtime")
+    parser.add_argument("--rate", type=float, default=1.0, help="realtime: sim seconds per wall second")
+    parser.add_argument("--topics", nargs="*", default=["state", "estimates", "control", "/clock"])
+    parser.add_argument("--start", type=float, default=0.0, help="first sim time [s]")
+    parser.add_argument("--stop", type=float, default=-1.0, help="last sim time [s]")
+    parser.add_argument("--reestimate", action="store_true", help="replay into a fresh estimator")
+    parser.add_argument("--out", type=Path, default=Path("out/reestimate"))
+    parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
+                        help="estimator parameter for --reestimate, e.g. adaptation.gamma_omega=10.0")
+    parser.add_argument("--params-out", type=Path, help="write the recorded parameters as a ROS parameter file")
+    args = parser.parse_args(argv)
+    try:
+        if args.params_out:
+            print(f"wrote {parameter_file(args.bag, args.params_out)}")
+            return 0
+        if args.reestimate:
+            new_bag, summary = reestimate(args.bag, args.out, dict(map(_override, args.overrides)))
+            print(f"new bag {new_bag}; figure {args.out / 'estimates_compare.png'}")
+            print(f"final Ω̂: recorded {summary['recorded_omega_z_rad_s']:.4f} rad/s, re-estimated "
+                  f"{summary['new_omega_z_rad_s']:.4f} rad/s (true {summary['true_omega_z_rad_s']:.4f}); "
+                  f"identical to the recording: {summary['identical']}")
+            return 0
+        from rclpy.parameter import Parameter
+
+        from gyro_sim.player_node import PlayerNode
+
+        codes = run_nodes([lambda c: PlayerNode(context=c, parameter_overrides=[
+            Parameter("player.bag", value=str(args.bag)), Parameter("player.mode", value=args.mode),
+            Parameter("player.rate", value=args.rate), Parameter("player.topics", value=args.topics),
+            Parameter("player.start_time", value=args.start), Parameter("player.stop_time", value=args.stop)])],
+            timeout=1e9)
+        return max(codes.values())
+    except (BagError, ParameterError, RuntimeError) as exc:
+        print(f"gyro_replay: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

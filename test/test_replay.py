@@ -1,0 +1,142 @@
+"""Bag replay: bit-for-bit re-estimation, counts and order, real-time spacing, mismatch errors."""
+
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+
+from gyro_sim.analysis import load_run, read_raw
+from gyro_sim.base_node import LOOP_QOS, close_all, make_executor
+from gyro_sim.graph import run_graph
+from gyro_sim.player_node import PlayerNode
+from gyro_sim.replay import reestimate
+from gyro_sim.ros_types import message_class
+from gyro_sim.topics import LOOP_TOPICS
+
+TOPICS = [t.name for t in LOOP_TOPICS]
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory):
+    abc = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
+    path = tmp_path_factory.mktemp("replay") / "bag"
+    run_graph([abc], overrides={"horizon": 1.5, "disturbance.noise_std": 1.0}, bag=path)
+    return path
+
+
+def test_reestimation_reproduces_the_recorded_estimates_bit_for_bit(bag, tmp_path):
+    new_bag, summary = reestimate(bag, tmp_path / "same", {})
+    assert summary["identical"]
+    assert np.array_equal(load_run(new_bag).trajectory.estimates, load_run(bag).trajectory.estimates)
+
+
+def test_reestimation_with_other_gains_gives_a_new_trajectory_and_a_figure(bag, tmp_path, mplcleanup):
+    out = tmp_path / "gamma10"
+    new_bag, summary = reestimate(bag, out, {"adaptation.gamma_omega": 10.0})
+    assert not summary["identical"]
+    new, old = load_run(new_bag), load_run(bag)
+    assert new.cfg.adaptation_gains.gamma_omega == 10.0 and old.cfg.adaptation_gains.gamma_omega == 100.0
+    assert np.array_equal(new.trajectory.state, old.trajectory.state)  # open loop: the state is replayed
+    # Open loop, Ω̂ is linear in γ_Ω (its law does not involve Ω̂): 10x smaller, to rounding.
+    np.testing.assert_allclose(new.trajectory.estimates[:, 6], old.trajectory.estimates[:, 6] / 10, rtol=1e-9,
+                               atol=1e-15)
+    assert (out / "estimates_compare.png").stat().st_size > 20_000
+    from gyro_sim.analysis import main
+
+    assert main([str(new_bag), "--compare", str(bag), "--out", str(tmp_path / "cmp")]) == 0
+    assert (tmp_path / "cmp" / "estimates_compare.png").stat().st_size > 20_000
+
+
+def _play(bag: Path, **params) -> tuple[dict[str, list[int]], dict[str, list[float]], int]:
+    """Play in this process with a probe subscribed to every topic; return stamps and arrival times."""
+    context = Context()
+    rclpy.init(context=context)
+    nodes, executor = [], None
+    stamps = {t: [] for t in params.get("topics", TOPICS)}
+    arrivals = {t: [] for t in stamps}
+    try:
+        probe = rclpy.create_node("probe", context=context)
+        for t in LOOP_TOPICS:
+            if t.name in stamps:
+                def got(raw, topic=t.name):
+                    arrivals[topic].append(time.monotonic())
+                    stamps[topic].append(int.from_bytes(raw[4:8], "little") * 10**9 + int.from_bytes(raw[8:12], "little"))
+                probe.create_subscription(message_class(t.msgtype), t.name, got, LOOP_QOS, raw=True)
+        player = PlayerNode(context=context, parameter_overrides=[
+            Parameter("player.bag", value=str(bag))] + [Parameter(f"player.{k}", value=v) for k, v in params.items()])
+        nodes = [probe, player]
+        executor = make_executor("events", context)
+        for n in nodes:
+            executor.add_node(n)
+        deadline = time.monotonic() + 60
+        while not player.finished.done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + 1.0  # let the last messages arrive
+        while time.monotonic() < end and sum(map(len, stamps.values())) < sum(player.played.values()):
+            executor.spin_once(timeout_sec=0.05)
+        return stamps, arrivals, player.finished.result()
+    finally:
+        close_all(executor, nodes, context)
+
+
+def _bag_stamps(bag: Path) -> dict[str, list[int]]:
+    raw, _ = read_raw(bag)
+    return {t: [int.from_bytes(r[4:8], "little") * 10**9 + int.from_bytes(r[8:12], "little") for r in raw[t]]
+            for t in TOPICS}
+
+
+def test_fast_replay_preserves_counts_and_order(bag):
+    stamps, _, code = _play(bag, mode="fast")
+    assert code == 0
+    assert stamps == _bag_stamps(bag)  # every message, each topic in the recorded order
+
+
+def test_start_and_stop_select_a_time_window(bag):
+    stamps, _, code = _play(bag, mode="fast", topics=["state"], start_time=0.5, stop_time=0.7)
+    assert code == 0
+    expected = [s for s in _bag_stamps(bag)["state"] if 500_000_000 <= s <= 700_000_000]
+    assert stamps["state"] == expected and len(expected) == 201
+
+
+def test_realtime_replay_keeps_the_recorded_spacing(bag):
+    """rate 0.5: 0.4 s of sim time take 0.8 s; stated tolerance: total within 5 %, each message
+    within 10 ms of its due time (timer tick 1 ms, plus scheduling on a loaded 2-core machine)."""
+    stamps, arrivals, code = _play(bag, mode="realtime", rate=0.5, topics=["/clock"], stop_time=0.4)
+    assert code == 0
+    t = np.array(arrivals["/clock"])
+    s = (np.array(stamps["/clock"]) - stamps["/clock"][0]) * 1e-9
+    assert len(t) == 401
+    assert abs((t[-1] - t[0]) - 0.8) < 0.04
+    lateness = (t - t[0]) - s / 0.5
+    assert np.abs(lateness - np.median(lateness)).max() < 0.010
+
+
+def _replay_cli(*args) -> tuple[int, str]:
+    from ament_index_python.packages import get_package_prefix
+
+    exe = Path(get_package_prefix("gyro_loop")) / "lib" / "gyro_loop" / "gyro_replay"
+    proc = subprocess.run([str(exe), *map(str, args)], capture_output=True, text=True, timeout=60)
+    return proc.returncode, proc.stderr
+
+
+def test_a_bag_without_what_the_consumer_needs_is_one_clear_error(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    other = tmp_path / "other"
+    with Writer(other, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("state", "std_msgs/msg/String", typestore=get_typestore(Stores.ROS2_JAZZY))
+        w.write(conn, 1, b"\x00\x01\x00\x00\x03\x00\x00\x00hi\x00")
+    code, err = _replay_cli(other, "--mode", "fast")
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1, err
+    assert "'state'" in lines[0] and "std_msgs/msg/String" in lines[0] and "sensor_msgs/msg/JointState" in lines[0]
+    code, err = _replay_cli(other, "--mode", "fast", "--topics", "estimates")
+    assert code == 2 and "no topic 'estimates' (sensor_msgs/msg/JointState)" in err, err
+    code, err = _replay_cli(other, "--reestimate", "--out", tmp_path / "x")
+    assert code == 2 and "gyro_replay: error:" in err and "Traceback" not in err, err
