@@ -16,13 +16,33 @@ from gyro_sim.base_node import close_all, make_executor, spin_until_finished
 from gyro_sim.recorder_node import RecorderNode
 
 
-def start_node(prefix: Path, executable: str, params: Sequence[Path], *extra: str) -> subprocess.Popen:
+_used_domains: set[int] = set()
+
+
+def fresh_domain() -> int:
+    """A ROS domain id no other test of this run has used (the run's own id excluded).
+
+    Tests that SIGKILL nodes, or that run two loops at once, take one: a killed
+    participant stays listed, and its shared-memory port stays, for ~20 s.
+    """
+    base = int(os.environ["ROS_DOMAIN_ID"])
+    _used_domains.add(base)
+    domain = next(d for d in [*range(base + 1, 102), *range(1, base)] if d not in _used_domains)
+    _used_domains.add(domain)
+    return domain
+
+
+def start_node(prefix: Path, executable: str, params: Sequence[Path], *extra: str,
+               domain: int | None = None) -> subprocess.Popen:
     """Start ``<prefix>/lib/gyro_loop/<executable> --ros-args --params-file …`` as `ros2 run` does."""
     cmd = [str(prefix / "lib" / "gyro_loop" / executable), *extra, "--ros-args"]
     for p in params:
         cmd += ["--params-file", str(p)]
+    env = dict(os.environ)
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = str(domain)
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ), start_new_session=True)
+                            env=env, start_new_session=True)
 
 
 def record(params: Sequence[Path], overrides: dict | None = None, timeout: float = 60.0) -> RecorderNode:
@@ -67,3 +87,22 @@ def write_yaml(path: Path, blocks: dict) -> Path:
 
     path.write_text(yaml.safe_dump({node: {"ros__parameters": params} for node, params in blocks.items()}))
     return path
+
+
+def lyapunov_along(cfg, with_e1: bool = True):
+    """V along a core-loop run: eq. (18) for ABC; without the ½ e1ᵀe1 term for Park (s = e2)."""
+    import numpy as np
+
+    from gyro_controller.laws import tracking_errors
+    from gyro_estimator.adaptive import lyapunov
+    from gyro_sim.core_loop import simulate
+    from gyro_sim.model import from_vector
+
+    traj = simulate(cfg)
+    v = []
+    for k in range(cfg.steps):
+        x = traj.state[k]
+        err = tracking_errors(x[:2], x[2:], cfg.reference.at(traj.time[k]), cfg.control_gains.c1)
+        e1 = err.e1 if with_e1 else np.zeros(2)
+        v.append(lyapunov(e1, err.e2, from_vector(traj.estimates[k]), cfg.plant, cfg.adaptation_gains))
+    return np.array(v)

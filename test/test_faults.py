@@ -2,7 +2,6 @@
 
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -24,7 +23,7 @@ from gyro_sim.core_loop import simulate
 from gyro_sim.graph import GraphError, run_graph
 from gyro_sim.plant_node import PlantNode
 from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
-from helpers import finish, start_node, write_yaml
+from helpers import finish, fresh_domain, start_node, write_yaml
 
 LOOP = ("state", "estimates", "control", "/clock")
 
@@ -42,7 +41,8 @@ def _long_run(tmp_path: Path, abc: Path, **extra) -> list[Path]:
 def test_killed_peer_stops_the_plant_naming_it_and_the_bag_is_kept(abc_yaml, prefix, tmp_path, victim, topic):
     params, bag = _long_run(tmp_path, abc_yaml)
     names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
-    procs = dict(zip(names, (start_node(prefix, n, params) for n in names)))
+    domain = fresh_domain()  # the killed node's participant lingers ~20 s: keep it away from other tests
+    procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names)))
     try:
         deadline = time.monotonic() + 20
         while not list(bag.glob("*.mcap")) and time.monotonic() < deadline:
@@ -308,12 +308,8 @@ def test_analysis_rejects_bad_input(good_bag, tmp_path):
 
 
 def test_two_runs_at_once_in_different_domains_do_not_see_each_other(abc_yaml, prefix, tmp_path):
-    import os
-    import random
-
     runs = []
-    base = int(os.environ["ROS_DOMAIN_ID"])
-    for i, domain in enumerate((base, (base + 1 + random.randrange(100)) % 101 + 1)):
+    for i in range(2):
         bag = tmp_path / f"bag{i}"
         params = [abc_yaml, write_yaml(tmp_path / f"p{i}.yaml", {
             "/**": {"horizon": 1.5},
@@ -321,10 +317,8 @@ def test_two_runs_at_once_in_different_domains_do_not_see_each_other(abc_yaml, p
                            "disturbance.noise_std": 1.0, "disturbance.seed": i},
             "recorder_node": {"recorder.path": str(bag)},
         })]
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-        procs = [subprocess.Popen([str(prefix / "lib" / "gyro_loop" / n), "--ros-args",
-                                   *[a for p in params for a in ("--params-file", str(p))]],
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        domain = fresh_domain()
+        procs = [start_node(prefix, n, params, domain=domain)
                  for n in ("recorder_node", "plant_node", "controller_node", "estimator_node")]
         runs.append((params, bag, procs))
     for params, bag, procs in runs:

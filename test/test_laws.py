@@ -1,24 +1,14 @@
 """Control and adaptive laws: Lyapunov decrease, symmetry, the robust term."""
 
 import numpy as np
-import pytest
 
 from gyro_controller.laws import CONTROL_LAWS, ControlGains, robust_term, tracking_errors
-from gyro_estimator.adaptive import lyapunov, update_estimates
+from gyro_estimator.adaptive import update_estimates
 from gyro_sim.config import LoopConfig
 from gyro_sim.core_loop import simulate
 from gyro_sim.metrics import tracking_error
 from gyro_sim.model import from_vector
-
-
-def _lyapunov_along(cfg: LoopConfig) -> np.ndarray:
-    traj = simulate(cfg)
-    v = []
-    for k in range(cfg.steps):
-        x = traj.state[k]
-        err = tracking_errors(x[:2], x[2:], cfg.reference.at(traj.time[k]), cfg.control_gains.c1)
-        v.append(lyapunov(err.e1, err.e2, from_vector(traj.estimates[k]), cfg.plant, cfg.adaptation_gains))
-    return np.array(v)
+from helpers import lyapunov_along
 
 
 def test_lyapunov_function_is_non_increasing_without_disturbance(abc_yaml):
@@ -33,7 +23,7 @@ def test_lyapunov_function_is_non_increasing_without_disturbance(abc_yaml):
     rises = {}
     for dt in (1e-4, 5e-5):
         cfg = LoopConfig.from_files(abc_yaml, overrides={"dt": dt, "horizon": 1.0})
-        v = _lyapunov_along(cfg)
+        v = lyapunov_along(cfg)
         rises[dt] = np.diff(v).max()
         if dt == 1e-4:
             assert np.diff(v[:: round(0.01 / dt)]).max() <= 0.0

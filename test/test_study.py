@@ -8,10 +8,10 @@ import pytest
 from gyro_controller.laws import tracking_errors
 from gyro_estimator.adaptive import AdaptationGains, lyapunov, update_estimates
 from gyro_sim.config import LoopConfig
-from gyro_sim.core_loop import simulate
 from gyro_sim.graph import run_graph
 from gyro_sim.metrics import summarize
 from gyro_sim.model import from_vector
+from helpers import lyapunov_along
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 
@@ -55,17 +55,6 @@ def test_fig09_park_tracks_and_nearly_coincides_with_abc_at_like_for_like_gains(
     np.testing.assert_allclose(park["rms_e1_last_quarter"], abc["rms_e1_last_quarter"], rtol=0.1)
 
 
-def _park_lyapunov(cfg: LoopConfig) -> np.ndarray:
-    """V = ½ sᵀs + ½ Σ tr(X̃X̃ᵀ)/γ_X along a run of Park's law (s = e2 with λ = c1)."""
-    traj = simulate(cfg)
-    v = []
-    for k in range(cfg.steps):
-        x = traj.state[k]
-        err = tracking_errors(x[:2], x[2:], cfg.reference.at(traj.time[k]), cfg.control_gains.c1)
-        v.append(lyapunov(np.zeros(2), err.e2, from_vector(traj.estimates[k]), cfg.plant, cfg.adaptation_gains))
-    return np.array(v)
-
-
 def test_park_lyapunov_derivative_is_non_positive_without_disturbance():
     """V̇ = −sᵀK_v s ≤ 0 in continuous time; with the hold, same tolerance as the ABC test:
     V sampled every 0.01 never rises at h = 1e-4, one-step rises < 5e-4 V(0), O(h²)."""
@@ -73,7 +62,7 @@ def test_park_lyapunov_derivative_is_non_positive_without_disturbance():
     for dt in (1e-4, 5e-5):
         cfg = LoopConfig.from_files(CONFIG / "abc.yaml", CONFIG / "scenarios" / "fig09_park.yaml",
                                     overrides={"dt": dt, "horizon": 1.0, "disturbance.noise_std": 0.0})
-        v = _park_lyapunov(cfg)
+        v = lyapunov_along(cfg, with_e1=False)
         rises[dt] = np.diff(v).max()
         if dt == 1e-4:
             assert np.diff(v[:: round(0.01 / dt)]).max() <= 0.0
