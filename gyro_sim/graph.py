@@ -110,6 +110,11 @@ def run_graph(
                 last = now
 
         spin_until_finished(ex, nodes, tick)
+        # A run that failed early may stop before every node's latched run_parameters reached
+        # the recorder; the bag needs them to be analysable, so wait for them (at most 1 s).
+        deadline = time.monotonic() + 1.0
+        while len(recorder.parameters) < len(nodes) and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
         wall = (plant.finished_at or time.monotonic()) - (plant.started_at or t0)
         codes = {n.get_name(): (n.finished.result() if n.finished.done() else -1) for n in nodes}
         failed = {k: v for k, v in codes.items() if v != EXIT_OK}
