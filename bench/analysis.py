@@ -19,7 +19,7 @@ from rosbags.highlevel import AnyReader
 
 from gyro_sim.analysis import load_run, read_raw
 from gyro_sim.config import LoopConfig
-from gyro_sim.graph import run_graph
+from gyro_sim.loop_nodes import run_graph
 from gyro_sim.trajectory import trajectory_from_raw
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"

@@ -43,7 +43,7 @@ def run_one(mode: str, steps: int) -> dict:
         rate = steps / (time.perf_counter() - t0)
         return {"steps_per_s": rate, "rss_mib": {"core": _self_rss()}}
     if mode in ("single", "events"):
-        from gyro_sim.graph import run_graph
+        from gyro_sim.loop_nodes import run_graph
 
         run = run_graph([CONFIG], overrides=overrides, executor=mode)
         return {"steps_per_s": run.steps_per_second, "rss_mib": {"graph": _self_rss()}}

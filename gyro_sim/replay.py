@@ -46,43 +46,9 @@ def _override(text: str) -> tuple[str, object]:
     return name, check_value(SPECS[name], yaml.safe_load(value))
 
 
-def run_nodes(nodes_spec, timeout: float = 600.0) -> dict[str, int]:
-    """Create nodes in a private context, spin until all finish; return exit codes by name."""
-    import time
-
-    import rclpy
-    from rclpy.context import Context
-
-    from gyro_sim.base_node import close_all, make_executor, spin_until_finished
-
-    context = Context()
-    rclpy.init(context=context)
-    nodes, executor = [], None
-    try:
-        for make in nodes_spec:
-            nodes.append(make(context))
-        executor = make_executor("events", context)
-        for node in nodes:
-            executor.add_node(node)
-        deadline = time.monotonic() + timeout
-
-        def tick() -> None:
-            if time.monotonic() > deadline:
-                raise TimeoutError("replay did not finish in time")
-
-        spin_until_finished(executor, nodes, tick)
-        return {n.get_name(): (n.finished.result() if n.finished.done() else -1) for n in nodes}
-    finally:
-        close_all(executor, nodes, context)
-
-
 def reestimate(bag: Path, out: Path, overrides: dict[str, object]) -> tuple[Path, dict]:
     """Replay ``bag`` into a fresh estimator with ``overrides``; return (new bag, summary)."""
-    from rclpy.parameter import Parameter
-
-    from gyro_estimator.estimator_node import EstimatorNode
-    from gyro_sim.player_node import PlayerNode
-    from gyro_sim.recorder_node import RecorderNode
+    from gyro_sim.loop_nodes import run_reestimation
 
     recorded = load_run(bag)
     if not recorded.complete:
@@ -94,18 +60,7 @@ def reestimate(bag: Path, out: Path, overrides: dict[str, object]) -> tuple[Path
         import shutil
 
         shutil.rmtree(new_bag)
-    cli = ["--ros-args", "--params-file", str(params)]
-    played = ["state", "control", "/clock"]
-    codes = run_nodes([
-        lambda c: RecorderNode(context=c, cli_args=cli, parameter_overrides=[
-            Parameter("recorder.path", value=str(new_bag)),
-            Parameter("recorder.topics", value=["state", "estimates", "control", "/clock"])]),
-        lambda c: EstimatorNode(context=c, cli_args=cli,
-                                parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]),
-        lambda c: PlayerNode(context=c, parameter_overrides=[
-            Parameter("player.bag", value=str(bag)), Parameter("player.mode", value="lockstep"),
-            Parameter("player.topics", value=played), Parameter("player.lockstep_topic", value="estimates")]),
-    ])
+    codes = run_reestimation(bag, params, new_bag, overrides)
     if any(codes.values()):
         raise RuntimeError(f"re-estimation failed: exit codes {codes}")
     new = load_run(new_bag)
@@ -151,16 +106,10 @@ def main(argv: list[str] | None = None) -> int:
                   f"{summary['new_omega_z_rad_s']:.4f} rad/s (true {summary['true_omega_z_rad_s']:.4f}); "
                   f"identical to the recording: {summary['identical']}")
             return 0
-        from rclpy.parameter import Parameter
+        from gyro_sim.loop_nodes import play
 
-        from gyro_sim.player_node import PlayerNode
-
-        codes = run_nodes([lambda c: PlayerNode(context=c, parameter_overrides=[
-            Parameter("player.bag", value=str(args.bag)), Parameter("player.mode", value=args.mode),
-            Parameter("player.rate", value=args.rate), Parameter("player.topics", value=args.topics),
-            Parameter("player.start_time", value=args.start), Parameter("player.stop_time", value=args.stop)])],
-            timeout=1e9)
-        return max(codes.values())
+        return play(args.bag, mode=args.mode, rate=args.rate, topics=args.topics, start_time=args.start,
+                    stop_time=args.stop)
     except (BagError, ParameterError, RuntimeError) as exc:
         print(f"gyro_replay: error: {exc}", file=sys.stderr)
         return 2

@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     args = parser.parse_args(argv)
 
-    from gyro_sim.graph import GraphError, run_graph
+    from gyro_sim.loop_nodes import GraphError, run_graph
 
     files = args.config or [default_config()]
     overrides = {} if args.horizon is None else {"horizon": args.horizon}

@@ -64,7 +64,7 @@ def config_dir() -> Path:
 def run_scenarios(out: Path, configs: Path, horizon: float | None = None,
                   names: list[str] | None = None) -> dict[str, RecordedRun]:
     """Run, record and read back each scenario; print progress per scenario."""
-    from gyro_sim.graph import run_graph
+    from gyro_sim.loop_nodes import run_graph
 
     runs: dict[str, RecordedRun] = {}
     overrides = {} if horizon is None else {"horizon": horizon}

@@ -8,11 +8,10 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-import rclpy
-from rclpy.context import Context
 from rclpy.parameter import Parameter
 
-from gyro_sim.base_node import close_all, make_executor, spin_until_finished
+from gyro_sim.base_node import spin_until_finished
+from gyro_sim.loop_nodes import node_graph
 from gyro_sim.recorder_node import RecorderNode
 
 
@@ -47,15 +46,10 @@ def start_node(prefix: Path, executable: str, params: Sequence[Path], *extra: st
 
 def record(params: Sequence[Path], overrides: dict | None = None, timeout: float = 60.0) -> RecorderNode:
     """Run a recorder in this process, with a private Context, until the run is recorded."""
-    context = Context()
-    rclpy.init(context=context)
-    node = executor = None
-    try:
-        cli = ["--ros-args"] + [a for p in params for a in ("--params-file", str(p))]
-        node = RecorderNode(keep=True, context=context, cli_args=cli,
-                            parameter_overrides=[Parameter(k, value=v) for k, v in (overrides or {}).items()])
-        executor = make_executor("events", context)
-        executor.add_node(node)
+    cli = ["--ros-args"] + [a for p in params for a in ("--params-file", str(p))]
+    make = lambda c: RecorderNode(keep=True, context=c, cli_args=cli,  # noqa: E731
+                                  parameter_overrides=[Parameter(k, value=v) for k, v in (overrides or {}).items()])
+    with node_graph([make]) as (executor, [node]):
         deadline = time.monotonic() + timeout
 
         def tick() -> None:
@@ -64,8 +58,6 @@ def record(params: Sequence[Path], overrides: dict | None = None, timeout: float
 
         spin_until_finished(executor, [node], tick)
         return node
-    finally:
-        close_all(executor, [node] if node is not None else [], context)
 
 
 def finish(procs: Sequence[subprocess.Popen], timeout: float = 30.0) -> list[tuple[int, str]]:

@@ -12,7 +12,7 @@ from rosbags.highlevel import AnyReader
 from gyro_sim.analysis import analyze, load_run
 from gyro_sim.config import LoopConfig
 from gyro_sim.core_loop import simulate
-from gyro_sim.graph import run_graph
+from gyro_sim.loop_nodes import run_graph
 from gyro_sim.metrics import summarize
 from gyro_sim.topics import CLOCK, CONTROL, ESTIMATES, PARAMETERS, STATE
 from helpers import finish, start_node, write_yaml

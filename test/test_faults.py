@@ -20,7 +20,7 @@ from gyro_sim.analysis import load_run
 from gyro_sim.base_node import LOOP_QOS, close_all, make_executor
 from gyro_sim.config import LoopConfig
 from gyro_sim.core_loop import simulate
-from gyro_sim.graph import GraphError, run_graph
+from gyro_sim.loop_nodes import GraphError, run_graph
 from gyro_sim.plant_node import PlantNode
 from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
 from helpers import finish, fresh_domain, start_node, write_yaml

@@ -7,7 +7,7 @@ import pytest
 
 from gyro_sim.config import LoopConfig
 from gyro_sim.core_loop import simulate
-from gyro_sim.graph import run_graph
+from gyro_sim.loop_nodes import run_graph
 from gyro_sim.trajectory import trajectory_from_raw
 from helpers import finish, record, start_node
 

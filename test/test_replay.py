@@ -12,7 +12,7 @@ from rclpy.parameter import Parameter
 
 from gyro_sim.analysis import load_run, read_raw
 from gyro_sim.base_node import LOOP_QOS, close_all, make_executor
-from gyro_sim.graph import run_graph
+from gyro_sim.loop_nodes import run_graph
 from gyro_sim.player_node import PlayerNode
 from gyro_sim.replay import reestimate
 from gyro_sim.ros_types import message_class

@@ -8,7 +8,7 @@ import pytest
 from gyro_controller.laws import tracking_errors
 from gyro_estimator.adaptive import AdaptationGains, lyapunov, update_estimates
 from gyro_sim.config import LoopConfig
-from gyro_sim.graph import run_graph
+from gyro_sim.loop_nodes import run_graph
 from gyro_sim.metrics import summarize
 from gyro_sim.model import from_vector
 from helpers import lyapunov_along

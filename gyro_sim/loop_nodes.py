@@ -1,20 +1,26 @@
-"""Runs the loop's nodes in one process, on one executor, with a private Context."""
+"""The loop's nodes in one process, on one executor, with a private Context.
+
+``node_graph`` is the one place that sets up and tears down such a graph;
+``run_graph`` (the closed loop), the replay tools and the tests use it.
+"""
 
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Iterator, Mapping, Sequence
 
 import rclpy
 from rclpy.context import Context
 from rclpy.logging import LoggingSeverity
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from gyro_controller.controller_node import ControllerNode
 from gyro_estimator.estimator_node import EstimatorNode
-from gyro_sim.base_node import EXIT_OK, LoopNode, close_all, make_executor, spin_until_finished, wait_for_acks
+from gyro_sim.base_node import EXIT_OK, close_all, make_executor, spin_until_finished, wait_for_acks
 from gyro_sim.config import LoopConfig
 from gyro_sim.core_loop import Trajectory
 from gyro_sim.plant_node import PlantNode
@@ -41,6 +47,39 @@ class GraphRun:
 
 class GraphError(RuntimeError):
     """A node of the graph failed; the message names it and its error."""
+
+
+@contextmanager
+def node_graph(factories: Sequence[Callable[[Context], Node]], *, executor: str = "events",
+               domain_id: int | None = None) -> Iterator[tuple[object, list]]:
+    """Create nodes in a private Context on one executor; tear all down on exit.
+
+    Args:
+        factories: One callable per node, given the Context.
+        executor: ``events`` or ``single``.
+        domain_id: ROS domain id; None takes ROS_DOMAIN_ID.
+
+    Yields:
+        (executor, nodes), the nodes already added to the executor.
+    """
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    nodes: list = []
+    ex = None
+    try:
+        for make in factories:
+            nodes.append(make(context))
+        ex = make_executor(executor, context)
+        for node in nodes:
+            ex.add_node(node)
+        yield ex, nodes
+    finally:
+        close_all(ex, nodes, context)
+
+
+def exit_codes(nodes: Sequence[Node]) -> dict[str, int]:
+    """{node name: exit code}, -1 for a node that had not finished."""
+    return {n.get_name(): (n.finished.result() if n.finished.done() else -1) for n in nodes}
 
 
 def run_graph(
@@ -87,19 +126,14 @@ def run_graph(
     }
     classes = [PlantNode, ControllerNode] + ([EstimatorNode] if adaptive else []) + [RecorderNode]
     cli = ["--ros-args"] + [a for f in param_files for a in ("--params-file", str(f))]
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    nodes: list[LoopNode] = []
-    ex = None
-    try:
-        for cls in classes:
-            extra = {"keep": True} if cls is RecorderNode else {}
-            nodes.append(cls(context=context, cli_args=cli, parameter_overrides=common + per_node[cls], **extra))
+
+    def factory(cls):
+        extra = {"keep": True} if cls is RecorderNode else {}
+        return lambda c: cls(context=c, cli_args=cli, parameter_overrides=common + per_node[cls], **extra)
+
+    with node_graph([factory(cls) for cls in classes], executor=executor, domain_id=domain_id) as (ex, nodes):
         plant, recorder = nodes[0], nodes[-1]
         plant.get_logger().set_level(LoggingSeverity.WARN)  # its rate line would repeat ours
-        ex = make_executor(executor, context)
-        for node in nodes:
-            ex.add_node(node)
         t0 = last = time.monotonic()
 
         def tick() -> None:
@@ -116,12 +150,56 @@ def run_graph(
         while len(recorder.parameters) < len(nodes) and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
         wall = (plant.finished_at or time.monotonic()) - (plant.started_at or t0)
-        codes = {n.get_name(): (n.finished.result() if n.finished.done() else -1) for n in nodes}
+        codes = exit_codes(nodes)
         failed = {k: v for k, v in codes.items() if v != EXIT_OK}
         if failed:
             raise GraphError(f"nodes failed: {failed} (see their log lines above)")
         wait_for_acks(nodes)
         traj = trajectory_from_raw(recorder.raw, cfg, plant.final_state)
         return GraphRun(traj, codes, wall, cfg.steps / wall)
-    finally:
-        close_all(ex, nodes, context)
+
+
+def play(bag: Path, **player: object) -> int:
+    """Play ``bag`` with a player_node in this process; ``player`` sets ``player.*`` parameters."""
+    from gyro_sim.player_node import PlayerNode
+
+    overrides = [Parameter("player.bag", value=str(bag))] + [Parameter(f"player.{k}", value=v)
+                                                             for k, v in player.items()]
+    with node_graph([lambda c: PlayerNode(context=c, parameter_overrides=overrides)]) as (ex, nodes):
+        spin_until_finished(ex, nodes)
+        return max(exit_codes(nodes).values())
+
+
+def run_reestimation(bag: Path, params_file: Path, new_bag: Path, overrides: Mapping[str, object],
+                     timeout: float = 600.0) -> dict[str, int]:
+    """Replay ``bag``'s state, control and clock in lockstep into a fresh estimator.
+
+    The estimator gets ``params_file`` (the recorded parameters) and ``overrides``;
+    a recorder writes state, the new estimates, control and clock to ``new_bag``.
+
+    Returns:
+        The nodes' exit codes.
+    """
+    from gyro_sim.player_node import PlayerNode
+
+    cli = ["--ros-args", "--params-file", str(params_file)]
+    factories = [
+        lambda c: RecorderNode(context=c, cli_args=cli, parameter_overrides=[
+            Parameter("recorder.path", value=str(new_bag)),
+            Parameter("recorder.topics", value=["state", "estimates", "control", "/clock"])]),
+        lambda c: EstimatorNode(context=c, cli_args=cli,
+                                parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]),
+        lambda c: PlayerNode(context=c, parameter_overrides=[
+            Parameter("player.bag", value=str(bag)), Parameter("player.mode", value="lockstep"),
+            Parameter("player.topics", value=["state", "control", "/clock"]),
+            Parameter("player.lockstep_topic", value="estimates")]),
+    ]
+    deadline = time.monotonic() + timeout
+
+    def tick() -> None:
+        if time.monotonic() > deadline:
+            raise TimeoutError("the re-estimation did not finish in time")
+
+    with node_graph(factories) as (ex, nodes):
+        spin_until_finished(ex, nodes, tick)
+        return exit_codes(nodes)
