@@ -108,7 +108,3 @@ class LoopConfig:
                 raise ParameterError(f"unknown parameter '{name}'")
             values[name] = check_value(SPECS[name], value)
         return cls.from_values(values)
-
-    def time(self, k: int) -> float:
-        """Non-dimensional time of step k."""
-        return k * self.dt

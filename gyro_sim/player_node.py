@@ -76,7 +76,6 @@ class PlayerNode(Node):
                                                             "parameters": dict(p)})))
         self.played: dict[str, int] = {t: 0 for t in p["player.topics"]}
         self._next = 0
-        self._answered = -1
         self._waiting_since = time.monotonic()
         if mode == "lockstep":
             reply = p["player.lockstep_topic"]
