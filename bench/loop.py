@@ -101,7 +101,7 @@ def _run_three(steps: int, recorder: bool) -> dict:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--mode", choices=MODES, help="run one configuration once (internal)")
     parser.add_argument("--modes", nargs="*", choices=MODES, default=list(MODES))
     args = parser.parse_args()
