@@ -82,15 +82,18 @@ def read_raw(path: Path) -> tuple[dict[str, list[bytes]], dict[str, str]]:
     return raw, types
 
 
+def parameters_doc(raw: bytes) -> dict[str, Any]:
+    """Decode one ``run_parameters`` message: {"node": name, "parameters": {…}}.
+
+    The message is a std_msgs/String: 4-byte header, uint32 length (with NUL), UTF-8 YAML.
+    """
+    n = int.from_bytes(raw[4:8], "little")
+    return yaml.safe_load(raw[8 : 8 + n - 1].decode())
+
+
 def recorded_parameters(raw: list[bytes]) -> dict[str, dict[str, Any]]:
-    """Decode the ``run_parameters`` messages (std_msgs/String with a YAML document)."""
-    out = {}
-    for data in raw:
-        # std_msgs/String: 4-byte header, uint32 length (with NUL), UTF-8 text.
-        n = int.from_bytes(data[4:8], "little")
-        doc = yaml.safe_load(data[8 : 8 + n - 1].decode())
-        out[doc["node"]] = doc["parameters"]
-    return out
+    """{node: parameters} from the ``run_parameters`` messages of a bag."""
+    return {doc["node"]: doc["parameters"] for doc in map(parameters_doc, raw)}
 
 
 def config_from_parameters(params: dict[str, dict[str, Any]]) -> LoopConfig:

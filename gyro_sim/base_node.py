@@ -18,6 +18,7 @@ from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 
+from gyro_sim.cdr import stamp_ns
 from gyro_sim.config import LoopConfig
 from gyro_sim.parameters import SCHEMA, SPECS, ParameterError, ParameterSpec, Value, check_value, specs_for
 from gyro_sim.topics import PARAMETERS
@@ -79,6 +80,8 @@ class LoopNode(Node):
 
     group = ""
     node_name = ""
+    started = True
+    """False while a node waits for its peers before step 0 (the startup timeout applies)."""
     watch_topics: tuple[tuple[str, type], ...] = ()
     """(topic, message class) of the peers' topics to probe when the lockstep times out."""
     PROBE_TIME = 0.5
@@ -137,7 +140,7 @@ class LoopNode(Node):
         if self._progress_count != self._seen_count:
             self._seen_count, self._last_progress = self._progress_count, now
             return
-        started = getattr(self, "started", True)
+        started = self.started
         limit = self.values["lockstep.timeout" if started else "lockstep.startup_timeout"]
         if now - self._last_progress > limit:
             if self._probe is None and started and self.watch_topics:
@@ -157,9 +160,7 @@ class LoopNode(Node):
         self._probe, self._probe_started = {}, now
         for topic, msg_class in self.watch_topics:
             def got(raw: bytes, topic=topic) -> None:
-                sec, nsec = int.from_bytes(raw[4:8], "little", signed=True), int.from_bytes(raw[8:12], "little")
-                step = (sec * 1_000_000_000 + nsec) // self.cfg.dt_ns
-                self._probe[topic] = max(step, self._probe.get(topic, -1))
+                self._probe[topic] = max(stamp_ns(raw) // self.cfg.dt_ns, self._probe.get(topic, -1))
             self._probe_subs.append(self.create_subscription(msg_class, topic, got, LOOP_QOS, raw=True))
 
     def _probe_report(self) -> str:

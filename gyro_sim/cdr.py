@@ -28,6 +28,13 @@ class CdrError(ValueError):
     """Bytes that do not have the layout a codec expects."""
 
 
+def stamp_ns(raw: bytes) -> int:
+    """The header stamp [ns] of any stamped message (or a Clock): the first field after the
+    encapsulation, sec (int32) and nanosec (uint32)."""
+    sec, nsec = _STAMP.unpack_from(raw, 4)
+    return sec * 1_000_000_000 + nsec
+
+
 def split_stamp(stamp_ns: int) -> tuple[int, int]:
     """Return (sec, nanosec) of a time in nanoseconds."""
     return stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000

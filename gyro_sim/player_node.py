@@ -19,8 +19,9 @@ from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import String
 
-from gyro_sim.analysis import BagError
+from gyro_sim.analysis import BagError, parameters_doc
 from gyro_sim.base_node import LOOP_QOS, main_for, raw_publisher
+from gyro_sim.cdr import stamp_ns
 from gyro_sim.parameters import ParameterError
 from gyro_sim.ros_types import message_class
 from gyro_sim.topics import LOOP_TOPICS, PARAMETERS
@@ -70,7 +71,7 @@ class PlayerNode(Node):
         self._params_pub = self.create_publisher(String, PARAMETERS, LOOP_QOS)
         replaced = set(p["player.replaced_nodes"])
         for raw in params:
-            if _parameters_node(raw) not in replaced:
+            if parameters_doc(raw)["node"] not in replaced:
                 self._params_pub.publish(raw)
         self._params_pub.publish(String(data=yaml.safe_dump({"node": self.get_fully_qualified_name(),
                                                             "parameters": dict(p)})))
@@ -142,8 +143,7 @@ class PlayerNode(Node):
         self._waiting_since = time.monotonic()
 
     def _on_reply(self, raw: bytes) -> None:
-        sec, nsec = int.from_bytes(raw[4:8], "little", signed=True), int.from_bytes(raw[8:12], "little")
-        stamp = sec * 1_000_000_000 + nsec
+        stamp = stamp_ns(raw)
         answered = stamp > self._step_stamp if self.values["player.reply_ahead"] else stamp >= self._step_stamp
         if self._started and not self.finished.done() and answered:
             self._play_step()
@@ -151,11 +151,6 @@ class PlayerNode(Node):
     def _fail(self, message: str) -> None:
         self.get_logger().error(message)
         self.finished.set_result(1)
-
-
-def _parameters_node(raw: bytes) -> str:
-    n = int.from_bytes(raw[4:8], "little")
-    return yaml.safe_load(raw[8 : 8 + n - 1].decode())["node"]
 
 
 def read_messages(bag: Path, topics: list[str], start: float = 0.0, stop: float = -1.0):

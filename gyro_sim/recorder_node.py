@@ -10,21 +10,19 @@ run ahead of that by more than the window, so no message can be dropped.
 
 from __future__ import annotations
 
-import struct
 import time
 from pathlib import Path
 
-import yaml
-from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import String, UInt64
 
+from gyro_sim.analysis import parameters_doc
 from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for
+from gyro_sim.cdr import stamp_ns
 from gyro_sim.topics import LOOP_TOPICS, PARAMETERS, PROGRESS, PROGRESS_EVERY, TopicInfo
 from gyro_sim.ros_types import message_class
 
-_STAMP = struct.Struct("<iI")
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -82,15 +80,14 @@ class RecorderNode(LoopNode):
             if store is not None:
                 store(raw)
             if writer is not None:
-                sec, nsec = _STAMP.unpack_from(raw, 4)
-                writer.write(conn, sec * 1_000_000_000 + nsec, raw)
+                writer.write(conn, stamp_ns(raw), raw)
             self._on_recorded()
 
         return on_message
 
     def _on_parameters(self, raw: bytes) -> None:
         self.parameters.append(raw)
-        self._parameter_nodes.add(yaml.safe_load(deserialize_message(raw, String).data)["node"])
+        self._parameter_nodes.add(parameters_doc(raw)["node"])
         if self._writer is not None:
             self._writer.write(self._connections[PARAMETERS], 0, raw)
 

@@ -12,6 +12,7 @@ from rclpy.parameter import Parameter
 
 from gyro_sim.analysis import load_run, read_raw
 from gyro_sim.base_node import LOOP_QOS, close_all, make_executor
+from gyro_sim.cdr import stamp_ns
 from gyro_sim.loop_nodes import run_graph
 from gyro_sim.player_node import PlayerNode
 from gyro_sim.replay import reestimate
@@ -65,7 +66,7 @@ def _play(bag: Path, **params) -> tuple[dict[str, list[int]], dict[str, list[flo
             if t.name in stamps:
                 def got(raw, topic=t.name):
                     arrivals[topic].append(time.monotonic())
-                    stamps[topic].append(int.from_bytes(raw[4:8], "little") * 10**9 + int.from_bytes(raw[8:12], "little"))
+                    stamps[topic].append(stamp_ns(raw))
                 probe.create_subscription(message_class(t.msgtype), t.name, got, LOOP_QOS, raw=True)
         player = PlayerNode(context=context, parameter_overrides=[
             Parameter("player.bag", value=str(bag))] + [Parameter(f"player.{k}", value=v) for k, v in params.items()])
@@ -86,8 +87,7 @@ def _play(bag: Path, **params) -> tuple[dict[str, list[int]], dict[str, list[flo
 
 def _bag_stamps(bag: Path) -> dict[str, list[int]]:
     raw, _ = read_raw(bag)
-    return {t: [int.from_bytes(r[4:8], "little") * 10**9 + int.from_bytes(r[8:12], "little") for r in raw[t]]
-            for t in TOPICS}
+    return {t: [stamp_ns(r) for r in raw[t]] for t in TOPICS}
 
 
 def test_fast_replay_preserves_counts_and_order(bag):
