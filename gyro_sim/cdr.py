@@ -35,11 +35,6 @@ def stamp_ns(raw: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
-def split_stamp(stamp_ns: int) -> tuple[int, int]:
-    """Return (sec, nanosec) of a time in nanoseconds."""
-    return stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
-
-
 class _Layout:
     """Byte template of one fixed-layout message: constant bytes, stamp and doubles.
 
@@ -134,6 +129,8 @@ class _FixedCodec:
         if len(self._checks) == 1:
             self._constant_bytes = self._constant_bytes[0]
         self._significant = np.frombuffer(bytes(sig), dtype=bool)
+        self._constant_mask = self._significant.copy()
+        self._constant_mask[4:12] = False  # the stamp varies
         self.padding = ~self._significant
         """True at the padding bytes, whose content Fast CDR leaves undefined."""
 
@@ -167,8 +164,7 @@ class _FixedCodec:
             blob = b"".join(r[: self.size] for r in raws)
         rows = np.frombuffer(blob, dtype=np.uint8).reshape(n, self.size)
         template = np.frombuffer(self.template, dtype=np.uint8)
-        mask = self._significant.copy()
-        mask[4:12] = False
+        mask = self._constant_mask
         if n and not (rows[:, mask] == template[mask]).all():
             raise CdrError(f"batch has messages that are not {self.msgtype} {self.description}")
         stamp = rows[:, 4:12].copy().view(np.dtype([("sec", "<i4"), ("nsec", "<u4")])).reshape(n)
@@ -217,10 +213,8 @@ class WrenchStampedCodec(_FixedCodec):
 
     def encode(self, stamp_ns: int, force: Sequence[float], torque: Sequence[float] = (0.0, 0.0, 0.0)) -> bytes:
         """Serialize force [x, y] (z = 0) or [x, y, z] and torque."""
-        sec, nsec = divmod(stamp_ns, 1_000_000_000)
         fz = force[2] if len(force) > 2 else 0.0
-        return self._pack(ENCAPSULATION, sec, nsec, self._segments[0], force[0], force[1], fz, *torque,
-                          self._segments[1])
+        return self._encode(stamp_ns, (force[0], force[1], fz, *torque))
 
 
 class ClockCodec:
@@ -231,11 +225,10 @@ class ClockCodec:
 
     def encode(self, stamp_ns: int) -> bytes:
         """Serialize a clock message."""
-        return ENCAPSULATION + _STAMP.pack(*split_stamp(stamp_ns))
+        return ENCAPSULATION + _STAMP.pack(*divmod(stamp_ns, 1_000_000_000))
 
     def decode(self, raw: bytes) -> int:
         """Return the time in nanoseconds."""
         if len(raw) != self.size or raw[:4] != ENCAPSULATION:
             raise CdrError(f"not a {self.msgtype}")
-        sec, nsec = _STAMP.unpack_from(raw, 4)
-        return sec * 1_000_000_000 + nsec
+        return stamp_ns(raw)
