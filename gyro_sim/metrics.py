@@ -17,8 +17,7 @@ SETTLING_BAND = 0.02
 
 def tracking_error(traj: Trajectory, cfg: LoopConfig) -> NDArray[np.float64]:
     """Return e1 = q − q_d at every step, shape (N, 2)."""
-    arg = np.outer(traj.time, cfg.reference.frequency) + cfg.reference.phase
-    return traj.state[:, :2] - cfg.reference.amplitude * np.cos(arg)
+    return traj.state[:, :2] - cfg.reference.at(traj.time).position
 
 
 def settling_time(time: NDArray[np.float64], error: NDArray[np.float64], band: float = SETTLING_BAND) -> float:

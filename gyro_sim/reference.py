@@ -33,9 +33,12 @@ class Reference:
     frequency: Vector
     phase: Vector
 
-    def at(self, t: float) -> ReferenceSample:
-        """Evaluate the reference and its first two derivatives at time t."""
-        arg = self.frequency * t + self.phase
+    def at(self, t: float | NDArray[np.float64]) -> ReferenceSample:
+        """Evaluate the reference and its first two derivatives at time t.
+
+        With an array of n times, each field has shape (n, 2).
+        """
+        arg = np.multiply.outer(t, self.frequency) + self.phase
         c = self.amplitude * np.cos(arg)
         return ReferenceSample(c, self._minus_w * (self.amplitude * np.sin(arg)), self._minus_w2 * c)
 
@@ -71,9 +74,5 @@ class ReferenceTable:
         return ReferenceSample(pos[i], vel[i], acc[i])
 
     def _fill(self, block: int) -> None:
-        ref = self._reference
-        t = np.arange(block * self.BLOCK, (block + 1) * self.BLOCK) * self._dt
-        arg = t[:, None] * ref.frequency + ref.phase
-        c = ref.amplitude * np.cos(arg)
-        self._rows = (c, ref._minus_w * (ref.amplitude * np.sin(arg)), ref._minus_w2 * c)
+        self._rows = tuple(self._reference.at(np.arange(block * self.BLOCK, (block + 1) * self.BLOCK) * self._dt))
         self._block = block
