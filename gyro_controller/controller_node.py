@@ -5,15 +5,12 @@ Subscribes to ``state`` and ``estimates``; publishes ``control``.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
 from gyro_controller.laws import tracking_errors
-from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for, raw_publisher
-from gyro_sim.cdr import CdrError
+from gyro_sim.base_node import LOOP_QOS, LoopNode, Rejected, main_for, raw_publisher
 from gyro_sim.model import PlantParameters, from_vector
 from gyro_sim.reference import ReferenceTable
 from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
@@ -40,34 +37,21 @@ class ControllerNode(LoopNode):
             self.create_subscription(JointState, ESTIMATES, self._on_estimates, LOOP_QOS, raw=True)
         self.progressed(f"'{STATE}' from the plant")
 
-    def _accept(self, codec, raw: bytes, topic: str, latest: int):
-        """Return (k, values) of a valid message for a step in [next, latest], else None (rejected)."""
-        try:
-            stamp, values = codec.decode(raw)
-        except CdrError as exc:
-            return self.reject(topic, "wrong layout", str(exc))
-        k, rest = divmod(stamp, self.cfg.dt_ns)
-        if rest or not 0 <= k < self.cfg.steps:
-            return self.reject(topic, "stamp off the run's grid", f"{stamp} ns")
-        if k < self._next:
-            return self.reject(topic, "stale stamp", f"step {k}, now at step {self._next}")
-        if k > latest:
-            return self.reject(topic, "future stamp", f"step {k}, now at step {self._next}")
-        if not all(map(math.isfinite, values)):
-            return self.reject(topic, "non-finite values", f"step {k}: {list(values)}")
-        return k, values
-
     def _on_state(self, raw: bytes) -> None:
-        got = self._accept(STATE_CODEC, raw, STATE, self._next)
-        if got is not None:
-            self._states[got[0]] = got[1]
-            self._step(got[0])
+        try:
+            k, values = self.decode_step(STATE_CODEC, raw, self._next, self._next)
+        except Rejected as r:
+            return self.reject(STATE, r.kind, r.detail)
+        self._states[k] = values
+        self._step(k)
 
     def _on_estimates(self, raw: bytes) -> None:
-        got = self._accept(ESTIMATES_CODEC, raw, ESTIMATES, self._next + 1)  # θ_{k+1} comes early
-        if got is not None:
-            self._estimates[got[0]] = from_vector(got[1])
-            self._step(got[0])
+        try:  # θ_{k+1} may come before x_k
+            k, values = self.decode_step(ESTIMATES_CODEC, raw, self._next, self._next + 1)
+        except Rejected as r:
+            return self.reject(ESTIMATES, r.kind, r.detail)
+        self._estimates[k] = from_vector(values)
+        self._step(k)
 
     def peers_report(self) -> str:
         """Name the plant or the estimator if it is gone."""

@@ -8,15 +8,12 @@ path of the lockstep (plant → controller → plant). θ_0 goes out with x_0.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from sensor_msgs.msg import JointState
 
 from gyro_controller.laws import tracking_errors
 from gyro_estimator.adaptive import update_estimates
-from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for, raw_publisher
-from gyro_sim.cdr import CdrError
+from gyro_sim.base_node import LOOP_QOS, LoopNode, Rejected, main_for, raw_publisher
 from gyro_sim.model import ESTIMATE_NAMES, to_vector
 from gyro_sim.reference import ReferenceTable
 from gyro_sim.topics import ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
@@ -43,17 +40,12 @@ class EstimatorNode(LoopNode):
     def _on_state(self, raw: bytes) -> None:
         if self.finished.done():
             return
-        try:
-            stamp, values = STATE_CODEC.decode(raw)
-        except CdrError as exc:
-            return self.reject(STATE, "wrong layout", str(exc))
         k = self._k
+        try:
+            _, values = self.decode_step(STATE_CODEC, raw, k, k)
+        except Rejected as r:
+            return self.reject(STATE, r.kind, r.detail)
         cfg = self.cfg
-        if stamp != k * cfg.dt_ns:
-            return self.reject(STATE, "stale stamp" if stamp < k * cfg.dt_ns else "future stamp",
-                               f"stamped {stamp} ns while step {k} ({k * cfg.dt_ns} ns) is due")
-        if not all(map(math.isfinite, values)):
-            return self.reject(STATE, "non-finite values", f"step {k}: {list(values)}")
         if self.apply_pending(k):
             cfg = self.cfg
         if k == 0:

@@ -18,7 +18,7 @@ from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 
-from gyro_sim.cdr import stamp_ns
+from gyro_sim.cdr import CdrError, stamp_ns
 from gyro_sim.config import LoopConfig
 from gyro_sim.parameters import SCHEMA, SPECS, ParameterError, ParameterSpec, Value, check_value, specs_for
 from gyro_sim.topics import PARAMETERS
@@ -71,6 +71,14 @@ def declare_loop_parameters(node: Node, group: str) -> dict[str, Value]:
     return values
 
 
+class Rejected(Exception):
+    """An incoming loop message a node does not accept; ``kind`` says why (counted per kind)."""
+
+    def __init__(self, kind: str, detail: str) -> None:
+        super().__init__(f"{kind} ({detail})")
+        self.kind, self.detail = kind, detail
+
+
 class LoopNode(Node):
     """Base of the loop's nodes: validated parameters, watchdog and exit status.
 
@@ -119,6 +127,29 @@ class LoopNode(Node):
         """
         self._progress_count += 1
         self._waiting_for = waiting_for
+
+    def decode_step(self, codec, raw: bytes, first: int, last: int) -> tuple[int, tuple[float, ...]]:
+        """Decode a loop message that must belong to a step k in [first, last], with finite values.
+
+        Returns:
+            (k, the message's doubles).
+
+        Raises:
+            Rejected: wrong layout, a stamp off the run's grid, stale (k < first) or
+                future (k > last), or non-finite values.
+        """
+        try:
+            stamp, values = codec.decode(raw)
+        except CdrError as exc:
+            raise Rejected("wrong layout", str(exc)) from None
+        k, rest = divmod(stamp, self.cfg.dt_ns)
+        if rest or not 0 <= k < self.cfg.steps:
+            raise Rejected("stamp off the run's grid", f"{stamp} ns")
+        if not first <= k <= last:
+            raise Rejected("stale stamp" if k < first else "future stamp", f"step {k} while step {first} is due")
+        if not all(map(math.isfinite, values)):
+            raise Rejected("non-finite values", f"step {k}: {list(values)}")
+        return k, values
 
     def reject(self, topic: str, kind: str, detail: str) -> None:
         """Count a rejected message; log the first of each kind (the loop does not advance on it)."""

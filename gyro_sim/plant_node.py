@@ -5,7 +5,6 @@ Publishes ``state`` (q, q̇ at t_k) and ``/clock`` (t_k); subscribes to ``contro
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -14,8 +13,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt64
 
-from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for, raw_publisher
-from gyro_sim.cdr import CdrError
+from gyro_sim.base_node import LOOP_QOS, LoopNode, Rejected, main_for, raw_publisher
 from gyro_sim.disturbance import disturbance_sequence
 from gyro_sim.parameters import ParameterError
 from gyro_sim.plant import Propagator
@@ -116,14 +114,9 @@ class PlantNode(LoopNode):
             return
         k = self._k
         try:
-            stamp, force = CONTROL_CODEC.decode(raw)
-        except CdrError as exc:
-            return self._refuse(k, "wrong layout", str(exc))
-        if stamp != k * self.cfg.dt_ns:
-            return self._refuse(k, "stale stamp" if stamp < k * self.cfg.dt_ns else "future stamp",
-                                f"stamped {stamp} ns while step {k} ({k * self.cfg.dt_ns} ns) is due")
-        if not (math.isfinite(force[0]) and math.isfinite(force[1])):
-            return self._refuse(k, "non-finite values", f"u = {list(force[:2])}")
+            _, force = self.decode_step(CONTROL_CODEC, raw, k, k)
+        except Rejected as r:
+            return self._refuse(k, r.kind, r.detail)
         self._x = self._propagator.step(self._x, np.array(force[:2]) + self._disturbance[k])
         norm2 = self._x @ self._x
         if not norm2 <= self.values["safety.max_state"] ** 2:  # also catches NaN and inf
