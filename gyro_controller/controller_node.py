@@ -19,7 +19,7 @@ from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, 
 class ControllerNode(LoopNode):
     """Runs the law named by the ``law`` parameter (``CONTROL_LAWS``)."""
 
-    watch_topics = ((STATE, JointState), (ESTIMATES, JointState))
+    watch_topics = ((STATE, JointState, "the plant", True), (ESTIMATES, JointState, "the estimator", True))
     group = "controller"
     node_name = "controller_node"
 
@@ -33,7 +33,9 @@ class ControllerNode(LoopNode):
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
         self._publish_control = raw_publisher(self._control_pub)
         self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
-        if self.cfg.law.adaptive:
+        if not self.cfg.law.adaptive:
+            self.watch_topics = self.watch_topics[:1]  # no estimator in the loop
+        else:
             self.create_subscription(JointState, ESTIMATES, self._on_estimates, LOOP_QOS, raw=True)
         self.progressed(f"'{STATE}' from the plant")
 
@@ -52,12 +54,6 @@ class ControllerNode(LoopNode):
             return self.reject(ESTIMATES, r.kind, r.detail)
         self._estimates[k] = from_vector(values)
         self._step(k)
-
-    def peers_report(self) -> str:
-        """Name the plant or the estimator if it is gone."""
-        missing = [f"no node publishes '{t}' ({who})" for t, who in ((STATE, "the plant"), (ESTIMATES, "the estimator"))
-                   if (t == STATE or self.cfg.law.adaptive) and not self.publisher_nodes(t)]
-        return "".join(f"; {m}" for m in missing)
 
     def _step(self, k: int) -> None:
         cfg = self.cfg

@@ -22,7 +22,7 @@ from gyro_sim.topics import ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
 class EstimatorNode(LoopNode):
     """The adaptive laws of eq. (16) driven by the tracking error e2."""
 
-    watch_topics = ((STATE, JointState),)
+    watch_topics = ((STATE, JointState, "the plant", True),)
     group = "estimator"
     node_name = "estimator_node"
 
@@ -67,10 +67,6 @@ class EstimatorNode(LoopNode):
 
     def _publish(self, k: int) -> None:
         self._publish_raw(ESTIMATES_CODEC.encode(k * self.cfg.dt_ns, to_vector(self._estimate)))
-
-    def peers_report(self) -> str:
-        """Name the plant if it is gone."""
-        return "" if self.publisher_nodes(STATE) else f"; no node publishes '{STATE}' (the plant)"
 
 
 def main(args=None) -> int:

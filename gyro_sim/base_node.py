@@ -90,8 +90,9 @@ class LoopNode(Node):
     node_name = ""
     started = True
     """False while a node waits for its peers before step 0 (the startup timeout applies)."""
-    watch_topics: tuple[tuple[str, type], ...] = ()
-    """(topic, message class) of the peers' topics to probe when the lockstep times out."""
+    watch_topics: tuple[tuple[str, type, str, bool], ...] = ()
+    """(topic, message class, publishing peer, required) of the peers' topics: reported, and
+    probed, when the lockstep times out; a required topic without a publisher is named."""
     PROBE_TIME = 0.5
 
     def __init__(self, **kwargs) -> None:
@@ -110,6 +111,7 @@ class LoopNode(Node):
             {"node": self.get_fully_qualified_name(),
              "parameters": {s.name: self.values[s.name] for s in specs_for(self.group)}},
             sort_keys=False)))
+        self._publishers_seen: dict[str, list[str]] | None = None
         self._probe: dict[str, int] | None = None
         self._probe_started = 0.0
         self._probe_subs: list = []
@@ -161,7 +163,7 @@ class LoopNode(Node):
                                       f"further ones of this kind are only counted")
 
     def peers_report(self) -> str:
-        """What is missing among the peers, for error messages (subclasses add to it)."""
+        """Node-specific additions to the timeout message (none by default)."""
         return ""
 
     def _check_progress(self) -> None:
@@ -170,6 +172,8 @@ class LoopNode(Node):
         now = time.monotonic()
         if self._progress_count != self._seen_count:
             self._seen_count, self._last_progress = self._progress_count, now
+            if self._publishers_seen is None and self.started:  # to tell later who is gone
+                self._publishers_seen = {t[0]: self.publisher_nodes(t[0]) for t in self.watch_topics}
             return
         started = self.started
         limit = self.values["lockstep.timeout" if started else "lockstep.startup_timeout"]
@@ -183,29 +187,34 @@ class LoopNode(Node):
                 else self._waiting_for[0]
             kind = "lockstep" if started else "startup"
             self.fail(f"{kind} timeout: no progress for {limit:g} s while waiting for {what}"
-                      f"{self.peers_report()}{self._probe_report()}")
+                      f"{self._peers_report()}{self.peers_report()}")
 
     def _start_probe(self, now: float) -> None:
         """Subscribe afresh to the peers' topics: a live writer re-sends its latest
         (transient-local) samples, a killed one cannot, even while DDS still lists it."""
         self._probe, self._probe_started = {}, now
-        for topic, msg_class in self.watch_topics:
+        for topic, msg_class, _, _ in self.watch_topics:
             def got(raw: bytes, topic=topic) -> None:
                 self._probe[topic] = max(stamp_ns(raw) // self.cfg.dt_ns, self._probe.get(topic, -1))
             self._probe_subs.append(self.create_subscription(msg_class, topic, got, LOOP_QOS, raw=True))
 
-    def _probe_report(self) -> str:
-        if self._probe is None:
-            return ""
+    def _peers_report(self) -> str:
+        """One clause per watched topic: who answers, who is listed but silent, who is gone,
+        or that no node publishes a required topic."""
         parts = []
-        for topic, _ in self.watch_topics:
-            nodes = ", ".join(self.publisher_nodes(topic))
-            if topic in self._probe:
-                who = f"{nodes} answers" if nodes else "answered, then its publisher left"
+        for topic, _, peer, required in self.watch_topics:
+            now = self.publisher_nodes(topic)
+            before = (self._publishers_seen or {}).get(topic, [])
+            if self._probe is not None and topic in self._probe:
+                who = f"{', '.join(now)} answers" if now else "answered, then its publisher left"
                 parts.append(f"'{topic}': {who}, last at step {self._probe[topic]}")
-            elif nodes:
-                parts.append(f"'{topic}': {nodes} listed but not answering in {self.PROBE_TIME:g} s "
+            elif now and self._probe is not None:
+                parts.append(f"'{topic}': {', '.join(now)} listed but not answering in {self.PROBE_TIME:g} s "
                              f"(killed or hung)")
+            elif not now and before:
+                parts.append(f"{', '.join(before)} (publisher of '{topic}') is gone")
+            elif not now and required:
+                parts.append(f"no node publishes '{topic}' ({peer})")
         return "".join(f"; {p}" for p in parts)
 
     def publisher_nodes(self, topic: str) -> list[str]:

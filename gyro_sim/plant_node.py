@@ -24,7 +24,7 @@ from gyro_sim.topics import (CLOCK, CLOCK_CODEC, CONTROL, CONTROL_CODEC, ESTIMAT
 class PlantNode(LoopNode):
     """The plant of eq. (6) with the true D, K, Ω and the disturbance d."""
 
-    watch_topics = ((CONTROL, WrenchStamped), (ESTIMATES, JointState))
+    watch_topics = ((CONTROL, WrenchStamped, "the controller", True), (ESTIMATES, JointState, "the estimator", False))
     group = "plant"
     node_name = "plant_node"
 
@@ -38,7 +38,6 @@ class PlantNode(LoopNode):
         self._x = cfg.initial_state.copy()
         self._k = 0
         self._recorded = -1
-        self._peers_at_start: dict[str, list[str]] = {}
         self._window = int(self.values["lockstep.recorder_window"])
         if 0 < self._window < PROGRESS_EVERY:
             raise ParameterError(f"parameter 'lockstep.recorder_window' = {self._window} is below "
@@ -61,20 +60,12 @@ class PlantNode(LoopNode):
         return self._k
 
     def peers_report(self) -> str:
-        """Which peers are gone or missing, named by node and topic."""
-        parts = []
-        for topic, role in ((CONTROL, "the controller"), (ESTIMATES, "the estimator")):
-            now, before = self.publisher_nodes(topic), self._peers_at_start.get(topic, [])
-            gone = [n for n in before if n not in now]
-            if gone:
-                parts.append(f"{', '.join(gone)} (publisher of '{topic}') is gone")
-            elif not now and (topic == CONTROL or before):
-                parts.append(f"no node publishes '{topic}' ({role})")
-        if not self.started:
-            subs = self.subscriber_nodes(STATE)
-            parts.append(f"subscribers of '{STATE}': {', '.join(subs) or 'none'} "
-                         f"({len(subs)} of {self.values['lockstep.subscribers']})")
-        return "".join(f"; {p}" for p in parts)
+        """Before step 0: which subscribers of 'state' are there."""
+        if self.started:
+            return ""
+        subs = self.subscriber_nodes(STATE)
+        return (f"; subscribers of '{STATE}': {', '.join(subs) or 'none'} "
+                f"({len(subs)} of {self.values['lockstep.subscribers']})")
 
     def _try_start(self) -> None:
         if (self._state_pub.get_subscription_count() < self.values["lockstep.subscribers"]
@@ -82,7 +73,6 @@ class PlantNode(LoopNode):
                 or (self._window and self._progress_sub.get_publisher_count() < 1)):
             return
         self._start_timer.cancel()
-        self._peers_at_start = {t: self.publisher_nodes(t) for t in (CONTROL, ESTIMATES)}
         self.started = True
         self.started_at = time.monotonic()
         self._advance()
