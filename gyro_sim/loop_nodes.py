@@ -147,7 +147,8 @@ def run_graph(
         # A run that failed early may stop before every node's latched run_parameters reached
         # the recorder; the bag needs them to be analysable, so wait for them (at most 1 s).
         deadline = time.monotonic() + 1.0
-        while len(recorder.parameters) < len(nodes) and time.monotonic() < deadline:
+        names = [n.get_fully_qualified_name() for n in nodes]
+        while recorder.missing_parameters(names) and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
         wall = (plant.finished_at or time.monotonic()) - (plant.started_at or t0)
         codes = exit_codes(nodes)

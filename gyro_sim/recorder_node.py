@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Iterable
 
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
@@ -106,11 +107,16 @@ class RecorderNode(LoopNode):
             self._drain_timer = self.create_timer(0.01, self._drain)
             self._drain_deadline = time.monotonic() + 2.0
 
+    def missing_parameters(self, nodes: Iterable[str] | None = None) -> set[str]:
+        """Which of ``nodes`` (default: the publishers of the recorded topics) have not sent
+        their ``run_parameters`` yet."""
+        if nodes is None:
+            nodes = {n for topic in self._expected for n in self.publisher_nodes(topic.name)}
+        return set(nodes) - self._parameter_nodes
+
     def _drain(self) -> None:
         """Close once every publisher of the loop topics has sent its parameters (≤ 2 s)."""
-        missing = {info.node_namespace.rstrip("/") + "/" + info.node_name
-                   for topic in self._expected for info in self.get_publishers_info_by_topic(
-                       self.resolve_topic_name(topic.name))} - self._parameter_nodes
+        missing = self.missing_parameters()
         if missing and time.monotonic() < self._drain_deadline:
             return
         if missing:
