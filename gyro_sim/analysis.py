@@ -11,9 +11,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable, Iterator
 
 import numpy as np
 import yaml
@@ -54,11 +55,11 @@ class RecordedRun:
     complete: bool
 
 
-def read_raw(path: Path) -> tuple[dict[str, list[bytes]], dict[str, str]]:
-    """Return ({topic: raw CDR messages in bag order}, {topic: msgtype}).
+@contextmanager
+def open_bag(path: str | Path) -> Iterator[Any]:
+    """Open a bag with rosbags' AnyReader; any read error becomes one BagError naming the bag.
 
-    Raises:
-        BagError: if ``path`` is not a readable rosbag2 bag.
+    BagError and ParameterError raised by the caller's block pass through unchanged.
     """
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.rosbag2 import ReaderError
@@ -68,18 +69,48 @@ def read_raw(path: Path) -> tuple[dict[str, list[bytes]], dict[str, str]]:
         raise BagError(f"{path}: no such bag")
     if not (path / "metadata.yaml").is_file():
         raise BagError(f"{path} is not a rosbag2 bag (no metadata.yaml)")
-    raw: dict[str, list[bytes]] = {}
     try:
         with AnyReader([path]) as reader:
-            types = {c.topic: c.msgtype for c in reader.connections}
-            lists = {c.id: raw.setdefault(c.topic, []) for c in reader.connections}
-            for conn, _, data in reader.messages():
-                lists[conn.id].append(data if data.__class__ is bytes else bytes(data))
+            yield reader
+    except (BagError, ParameterError):
+        raise
     except (AnyReaderError, ReaderError, OSError, ValueError, KeyError) as exc:
         raise BagError(f"{path}: cannot read the bag: {exc}") from None
     except Exception as exc:  # rosbags' storage readers raise assorted errors on corrupt files
         raise BagError(f"{path}: the bag is corrupt or truncated: {type(exc).__name__}: {exc}") from None
+
+
+def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> tuple[dict[str, list[bytes]], dict[str, str]]:
+    """Return ({topic: raw CDR messages in bag order}, {topic: msgtype of every topic in the bag}).
+
+    Args:
+        path: The bag directory.
+        topics: Read only these topics (default: all).
+
+    Raises:
+        BagError: if ``path`` is not a readable rosbag2 bag.
+    """
+    raw: dict[str, list[bytes]] = {}
+    with open_bag(path) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        wanted = [c for c in reader.connections if topics is None or c.topic in topics]
+        lists = {c.id: raw.setdefault(c.topic, []) for c in wanted}
+        if wanted:
+            for conn, _, data in reader.messages(connections=wanted):
+                lists[conn.id].append(data if data.__class__ is bytes else bytes(data))
     return raw, types
+
+
+def read_parameters(path: str | Path) -> dict[str, dict[str, Any]]:
+    """{node: parameters} recorded in a bag, reading only ``run_parameters``.
+
+    Raises:
+        BagError: if the bag is unreadable or has no ``run_parameters``.
+    """
+    raw, _ = read_raw(path, [PARAMETERS])
+    if not raw.get(PARAMETERS):
+        raise BagError(f"{path}: the bag has no '{PARAMETERS}'")
+    return recorded_parameters(raw[PARAMETERS])
 
 
 def parameters_doc(raw: bytes) -> dict[str, Any]:

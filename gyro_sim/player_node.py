@@ -159,35 +159,32 @@ def read_messages(bag: Path, topics: list[str], start: float = 0.0, stop: float 
     Raises:
         ParameterError: if the bag is unreadable or lacks a topic, naming it and its type.
     """
-    from rosbags.highlevel import AnyReader
+    from gyro_sim.analysis import open_bag
 
-    from gyro_sim.analysis import read_raw
-
-    try:
-        _, types = read_raw(bag)  # checks the bag is readable, with a clear error
-    except BagError as exc:
-        raise ParameterError(f"parameter 'player.bag': {exc}") from None
     expected = {t.name: t.msgtype for t in LOOP_TOPICS}
-    for topic in topics:
-        if topic not in types:
-            want = f" ({expected[topic]})" if topic in expected else ""
-            raise ParameterError(f"bag {bag} has no topic '{topic}'{want}, which is to be played; "
-                                 f"topics in the bag: {sorted(types)}")
-        if topic in expected and types[topic] != expected[topic]:
-            raise ParameterError(f"bag {bag}: topic '{topic}' has type {types[topic]}, "
-                                 f"the loop needs {expected[topic]}")
     lo = int(round(start * 1e9))
     hi = None if stop < 0 else int(round(stop * 1e9))
     messages, params = [], []
-    with AnyReader([bag]) as reader:
-        wanted = [c for c in reader.connections if c.topic in topics or c.topic == PARAMETERS]
-        for conn, stamp, data in reader.messages(connections=wanted):
-            if conn.topic == PARAMETERS:
-                params.append(bytes(data))
-            elif stamp >= lo and (hi is None or stamp <= hi):
-                messages.append((stamp, conn.topic, bytes(data)))
+    try:
+        with open_bag(bag) as reader:
+            types = {c.topic: c.msgtype for c in reader.connections}
+            for topic in topics:
+                if topic not in types:
+                    want = f" ({expected[topic]})" if topic in expected else ""
+                    raise ParameterError(f"bag {bag} has no topic '{topic}'{want}, which is to be played; "
+                                         f"topics in the bag: {sorted(types)}")
+                if topic in expected and types[topic] != expected[topic]:
+                    raise ParameterError(f"bag {bag}: topic '{topic}' has type {types[topic]}, "
+                                         f"the loop needs {expected[topic]}")
+            wanted = [c for c in reader.connections if c.topic in topics or c.topic == PARAMETERS]
+            for conn, stamp, data in reader.messages(connections=wanted):
+                if conn.topic == PARAMETERS:
+                    params.append(bytes(data))
+                elif stamp >= lo and (hi is None or stamp <= hi):
+                    messages.append((stamp, conn.topic, bytes(data)))
+    except BagError as exc:
+        raise ParameterError(f"parameter 'player.bag': {exc}") from None
     return messages, types, params
-
 
 def main(args=None) -> int:
     """Run the player in its own process."""

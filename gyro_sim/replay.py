@@ -20,18 +20,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from gyro_sim.analysis import BagError, load_run, plot_estimates, read_raw, recorded_parameters
+from gyro_sim.analysis import BagError, load_run, plot_estimates, read_parameters
 from gyro_sim.parameters import NODE_GROUPS, SPECS, ParameterError, check_value
-from gyro_sim.topics import PARAMETERS
 
 
-def parameter_file(bag: Path, path: Path) -> Path:
-    """Write the bag's recorded parameters as a ROS 2 parameter file, one block per node."""
-    raw, _ = read_raw(bag)
-    if not raw.get(PARAMETERS):
-        raise BagError(f"{bag}: the bag has no '{PARAMETERS}'")
+def parameter_file(recorded: dict[str, dict], path: Path) -> Path:
+    """Write recorded parameters {node: parameters} as a ROS 2 parameter file, one block per loop node."""
     blocks = {}
-    for node, params in recorded_parameters(raw[PARAMETERS]).items():
+    for node, params in recorded.items():
         name = node.rsplit("/", 1)[-1]
         if name in NODE_GROUPS:
             blocks[name] = {"ros__parameters": params}
@@ -54,7 +50,7 @@ def reestimate(bag: Path, out: Path, overrides: dict[str, object]) -> tuple[Path
     if not recorded.complete:
         raise BagError(f"{bag}: the bag is incomplete; re-estimation needs every step")
     out.mkdir(parents=True, exist_ok=True)
-    params = parameter_file(bag, out / "recorded_parameters.yaml")
+    params = parameter_file(recorded.parameters, out / "recorded_parameters.yaml")
     new_bag = out / "bag"
     if new_bag.exists():
         import shutil
@@ -97,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.params_out:
-            print(f"wrote {parameter_file(args.bag, args.params_out)}")
+            print(f"wrote {parameter_file(read_parameters(args.bag), args.params_out)}")
             return 0
         if args.reestimate:
             new_bag, summary = reestimate(args.bag, args.out, dict(map(_override, args.overrides)))
