@@ -107,6 +107,10 @@ class PlayerNode(Node):
             self._stamp0 = self.messages[0][0] if self.messages else 0
             if self.values["player.mode"] == "lockstep":
                 self._play_step()
+        elif self._next >= len(self.messages):  # done on the tick after the last publish
+            self.get_logger().info(f"played {sum(self.played.values())} messages: {self.played}")
+            self.finished.set_result(0)
+            return
         mode = self.values["player.mode"]
         if mode == "fast":
             # A batch below the QoS depth per 1 ms tick: a consumer on the same executor keeps up.
@@ -120,9 +124,6 @@ class PlayerNode(Node):
         elif time.monotonic() - self._waiting_since > self.values["player.lockstep_timeout"]:
             self._fail(f"lockstep timeout: no reply on '{self.values['player.lockstep_topic']}' for the step "
                        f"at {self.messages[self._next - 1][0]} ns")
-        if self._next >= len(self.messages):
-            self.get_logger().info(f"played {sum(self.played.values())} messages: {self.played}")
-            self.finished.set_result(0)
 
     def _play_until(self, end: int) -> None:
         for stamp, topic, raw in self.messages[self._next:end]:

@@ -75,10 +75,10 @@ def _play(bag: Path, **params) -> tuple[dict[str, list[int]], dict[str, list[flo
         for n in nodes:
             executor.add_node(n)
         deadline = time.monotonic() + 60
-        while not player.finished.done() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        end = time.monotonic() + 1.0  # let the last messages arrive
-        while time.monotonic() < end and sum(map(len, stamps.values())) < sum(player.played.values()):
+        # One loop until the player is done and every message it played has arrived, so that
+        # arrival times are never taken by a second, later loop.
+        while time.monotonic() < deadline and (
+                not player.finished.done() or sum(map(len, stamps.values())) < sum(player.played.values())):
             executor.spin_once(timeout_sec=0.05)
         return stamps, arrivals, player.finished.result()
     finally:
