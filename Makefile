@@ -8,14 +8,16 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export MPLBACKEND := Agg
 
-.PHONY: run test install bench clean
+.PHONY: run test lint install bench clean
 
 $(VENV)/.requirements: requirements.txt
 	@test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	@touch $@
 
+# The installed copy is removed first, so a module moved or deleted in the tree cannot linger there.
 install: $(VENV)/.requirements
+	@rm -rf $(VENV)/colcon-build $(addprefix $(shell $(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/,gyro_sim gyro_controller gyro_estimator)
 	@$(VENV)/bin/colcon --log-base $(VENV)/colcon-log build --paths . --merge-install \
 	  --install-base $(VENV) --build-base $(VENV)/colcon-build \
 	  --event-handlers console_direct- console_start_end- >/dev/null
@@ -25,6 +27,11 @@ run: install
 
 test: install
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+# ruff (rules in pyproject.toml) over everything, mypy --strict over the three packages.
+lint: $(VENV)/.requirements
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
 
 bench: install
 	$(PY) bench/loop.py

@@ -9,7 +9,8 @@ package_name = "gyro_loop"
 setup(
     name=package_name,
     version="0.1.0",
-    packages=["gyro_sim", "gyro_controller", "gyro_estimator"],
+    packages=["gyro_sim", "gyro_sim.core", "gyro_sim.loop", "gyro_sim.ros", "gyro_sim.bag", "gyro_sim.tools",
+              "gyro_controller", "gyro_estimator"],
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -27,12 +28,12 @@ setup(
             "plant_node = gyro_sim.plant_node:main",
             "controller_node = gyro_controller.controller_node:main",
             "estimator_node = gyro_estimator.estimator_node:main",
-            "recorder_node = gyro_sim.recorder_node:main",
-            "gyro_run = gyro_sim.run:main",
-            "gyro_analyze = gyro_sim.analysis:main",
-            "gyro_reproduce = gyro_sim.study:main",
-            "player_node = gyro_sim.player_node:main",
-            "gyro_replay = gyro_sim.replay:main",
+            "recorder_node = gyro_sim.bag.recorder_node:main",
+            "player_node = gyro_sim.bag.player_node:main",
+            "gyro_run = gyro_sim.tools.run:main",
+            "gyro_analyze = gyro_sim.tools.analyze:main",
+            "gyro_reproduce = gyro_sim.tools.reproduce:main",
+            "gyro_replay = gyro_sim.tools.replay:main",
         ],
     },
 )

@@ -17,10 +17,10 @@ from pathlib import Path
 
 from rosbags.highlevel import AnyReader
 
-from gyro_sim.analysis import load_run, read_raw
-from gyro_sim.config import LoopConfig
-from gyro_sim.loop_nodes import run_graph
-from gyro_sim.trajectory import trajectory_from_raw
+from gyro_sim.bag.reader import load_run, read_raw
+from gyro_sim.bag.trajectory import trajectory_from_raw
+from gyro_sim.graph import run_graph
+from gyro_sim.loop.config import LoopConfig
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
 
@@ -48,13 +48,13 @@ def main() -> int:
             bag = Path(tmp) / storage
             print(f"recording {args.steps} steps to {storage} ...", file=sys.stderr, flush=True)
             run_graph([CONFIG], overrides=overrides, bag=bag, storage=storage)
-            t_read, (raw, _) = best_of(args.repeat, lambda: read_raw(bag))
+            t_read, (raw, _) = best_of(args.repeat, lambda bag=bag: read_raw(bag))
             n = sum(len(v) for v in raw.values())
             loop_msgs = sum(len(raw[t]) for t in ("state", "control", "estimates"))
-            t_decode, _ = best_of(args.repeat, lambda: trajectory_from_raw(raw, cfg))
-            t_load, _ = best_of(args.repeat, lambda: load_run(bag))
+            t_decode, _ = best_of(args.repeat, lambda raw=raw: trajectory_from_raw(raw, cfg))
+            t_load, _ = best_of(args.repeat, lambda bag=bag: load_run(bag))
 
-            def generic():
+            def generic(bag=bag):
                 with AnyReader([bag]) as reader:
                     for conn, _, data in reader.messages():
                         reader.deserialize(data, conn.msgtype)

@@ -34,8 +34,8 @@ def run_one(mode: str, steps: int) -> dict:
     """Run one configuration in this process; return steps/s and peak RSS [MiB]."""
     overrides = {"horizon": steps * 1e-3}
     if mode == "core":
-        from gyro_sim.config import LoopConfig
-        from gyro_sim.core_loop import simulate
+        from gyro_sim.loop.config import LoopConfig
+        from gyro_sim.loop.simulate import simulate
 
         cfg = LoopConfig.from_files(CONFIG, overrides=overrides)
         t0 = time.perf_counter()
@@ -43,7 +43,7 @@ def run_one(mode: str, steps: int) -> dict:
         rate = steps / (time.perf_counter() - t0)
         return {"steps_per_s": rate, "rss_mib": {"core": _self_rss()}}
     if mode in ("single", "events"):
-        from gyro_sim.loop_nodes import run_graph
+        from gyro_sim.graph import run_graph
 
         run = run_graph([CONFIG], overrides=overrides, executor=mode)
         return {"steps_per_s": run.steps_per_second, "rss_mib": {"graph": _self_rss()}}
@@ -62,10 +62,9 @@ def _run_three(steps: int, recorder: bool) -> dict:
     import re
 
     import yaml
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
-    from helpers import record  # the tests' in-process recorder
     from ament_index_python.packages import get_package_prefix
+
+    from gyro_sim.graph import record
 
     prefix = Path(get_package_prefix("gyro_loop"))
     with tempfile.TemporaryDirectory() as tmp:

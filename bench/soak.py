@@ -37,7 +37,7 @@ def main() -> int:
     args = parser.parse_args()
     from ament_index_python.packages import get_package_prefix
 
-    from gyro_sim.analysis import load_run
+    from gyro_sim.bag.reader import load_run
 
     lib = Path(get_package_prefix("gyro_loop")) / "lib" / "gyro_loop"
     with tempfile.TemporaryDirectory() as tmp:

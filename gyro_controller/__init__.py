@@ -1,0 +1,1 @@
+"""Control laws of the gyroscope (``laws``, numpy only) and the controller node."""

@@ -5,25 +5,30 @@ Subscribes to ``state`` and ``estimates``; publishes ``control``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from gyro_controller.laws import tracking_errors
-from gyro_sim.base_node import LOOP_QOS, LoopNode, Rejected, main_for, raw_publisher
-from gyro_sim.model import PlantParameters, from_vector
-from gyro_sim.reference import ReferenceTable
-from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
+from gyro_sim.core.error_signals import tracking_errors
+from gyro_sim.core.model import PlantParameters, from_vector
+from gyro_sim.core.reference import ReferenceTable
+from gyro_sim.ros.loop_node import LoopNode, Rejected
+from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.runtime import main_for, raw_publisher
+from gyro_sim.ros.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
+from gyro_sim.ros.watchdog import WatchedTopic
 
 
 class ControllerNode(LoopNode):
     """Runs the law named by the ``law`` parameter (``CONTROL_LAWS``)."""
 
-    watch_topics = ((STATE, JointState, "the plant", True), (ESTIMATES, JointState, "the estimator", True))
     group = "controller"
     node_name = "controller_node"
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         """Create the node."""
         super().__init__(**kwargs)
         self._next = 0  # the step whose control is due
@@ -33,17 +38,23 @@ class ControllerNode(LoopNode):
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
         self._publish_control = raw_publisher(self._control_pub)
         self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
-        if not self.cfg.law.adaptive:
-            self.watch_topics = self.watch_topics[:1]  # no estimator in the loop
-        else:
+        if self.cfg.law.adaptive:
             self.create_subscription(JointState, ESTIMATES, self._on_estimates, LOOP_QOS, raw=True)
-        self.progressed(f"'{STATE}' from the plant")
+        self.watchdog.progressed(f"'{STATE}' from the plant")
+
+    def watched(self) -> tuple[WatchedTopic, ...]:
+        """The plant's ``state`` and, for an adaptive law, the estimator's ``estimates``."""
+        state = WatchedTopic(STATE, JointState, "the plant", True)
+        if not self.cfg.law.adaptive:  # no estimator in the loop
+            return (state,)
+        return (state, WatchedTopic(ESTIMATES, JointState, "the estimator", True))
 
     def _on_state(self, raw: bytes) -> None:
         try:
             k, values = self.decode_step(STATE_CODEC, raw, self._next, self._next)
         except Rejected as r:
-            return self.reject(STATE, r.kind, r.detail)
+            self.reject(STATE, r.kind, r.detail)
+            return
         self._states[k] = values
         self._step(k)
 
@@ -51,7 +62,8 @@ class ControllerNode(LoopNode):
         try:  # θ_{k+1} may come before x_k
             k, values = self.decode_step(ESTIMATES_CODEC, raw, self._next, self._next + 1)
         except Rejected as r:
-            return self.reject(ESTIMATES, r.kind, r.detail)
+            self.reject(ESTIMATES, r.kind, r.detail)
+            return
         self._estimates[k] = from_vector(values)
         self._step(k)
 
@@ -59,9 +71,9 @@ class ControllerNode(LoopNode):
         cfg = self.cfg
         if k not in self._states or (cfg.law.adaptive and k not in self._estimates):
             if k in self._states:
-                self.progressed("'{}' of step {} from the estimator", ESTIMATES, k)
+                self.watchdog.progressed("'{}' of step {} from the estimator", ESTIMATES, k)
             else:
-                self.progressed("'{}' of step {} from the plant", STATE, k)
+                self.watchdog.progressed("'{}' of step {} from the plant", STATE, k)
             return
         if self.apply_pending(k):
             cfg = self.cfg
@@ -72,12 +84,12 @@ class ControllerNode(LoopNode):
         u = cfg.law.compute(q, dq, err, model, cfg.control_gains)
         self._publish_control(CONTROL_CODEC.encode(k * cfg.dt_ns, u))
         self._next = k + 1
-        self.progressed("'{}' of step {} from the plant", STATE, k + 1)
+        self.watchdog.progressed("'{}' of step {} from the plant", STATE, k + 1)
         if k == cfg.steps - 1:
             self.finish()
 
 
-def main(args=None) -> int:
+def main(args: Sequence[str] | None = None) -> int:
     """Run the controller in its own process."""
     return main_for(ControllerNode, args)
 

@@ -1,39 +1,20 @@
 """Control laws for the gyroscope, as functions of state, reference, estimates and gains.
 
 Every law has the signature of ``ControlLaw.compute``; ``CONTROL_LAWS`` maps the
-``law`` parameter of the controller node to it. To add a law, write the function
-and add one entry.
+``law`` parameter of the controller node to it and is the only list of law names
+(the parameter schema takes its choices from it). To add a law, write the
+function and add one entry.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
 
-from gyro_sim.model import PlantParameters
-from gyro_sim.reference import ReferenceSample
-
-Vector = NDArray[np.float64]
-Matrix = NDArray[np.float64]
-
-
-class TrackingErrors(NamedTuple):
-    """Backstepping error signals of eq. (8)-(10).
-
-    Attributes:
-        e1: Tracking error q − q_d.
-        alpha1: Virtual control α1 = −c1 e1 + q̇_d.
-        e2: Velocity error q̇ − α1 (equal to Park's s = ė + λ e with λ = c1).
-        alpha1_dot: α̇1 = −c1 (q̇ − q̇_d) + q̈_d.
-    """
-
-    e1: Vector
-    alpha1: Vector
-    e2: Vector
-    alpha1_dot: Vector
+from gyro_sim.core.error_signals import TrackingErrors
+from gyro_sim.core.model import Matrix, PlantParameters, Vector
 
 
 @dataclass(frozen=True)
@@ -51,15 +32,6 @@ class ControlGains:
     c2: Matrix
     rho: float = 0.0
     boundary_layer: float = 0.0
-
-
-def tracking_errors(q: Vector, dq: Vector, ref: ReferenceSample, c1: Matrix) -> TrackingErrors:
-    """Return e1, α1, e2 and α̇1 for state (q, q̇) and reference sample ``ref``."""
-    e1 = q - ref.position
-    alpha1 = ref.velocity - c1 @ e1
-    e2 = dq - alpha1
-    alpha1_dot = ref.acceleration - c1 @ (dq - ref.velocity)
-    return TrackingErrors(e1, alpha1, e2, alpha1_dot)
 
 
 def robust_term(e2: Vector, rho: float, boundary_layer: float) -> Vector:

@@ -1,0 +1,1 @@
+"""Adaptive laws and the Lyapunov function (``adaptive``, numpy only) and the estimator node."""

@@ -12,11 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
-from gyro_sim.model import PlantParameters
-
-Vector = NDArray[np.float64]
+from gyro_sim.core.model import PlantParameters, Vector
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,8 @@ Publishes ``state`` (q, q̇ at t_k) and ``/clock`` (t_k); subscribes to ``contro
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
@@ -13,22 +15,34 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt64
 
-from gyro_sim.base_node import LOOP_QOS, LoopNode, Rejected, main_for, raw_publisher
-from gyro_sim.disturbance import disturbance_sequence
-from gyro_sim.parameters import ParameterError
-from gyro_sim.plant import Propagator
-from gyro_sim.topics import (CLOCK, CLOCK_CODEC, CONTROL, CONTROL_CODEC, ESTIMATES, PROGRESS, PROGRESS_EVERY, STATE,
-                             STATE_CODEC)
+from gyro_sim.core.disturbance import disturbance_sequence
+from gyro_sim.core.model import Vector
+from gyro_sim.core.parameters import ParameterError, as_float, as_int
+from gyro_sim.core.plant import Propagator
+from gyro_sim.ros.loop_node import LoopNode, Rejected
+from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.runtime import main_for, raw_publisher
+from gyro_sim.ros.topics import (
+    CLOCK,
+    CLOCK_CODEC,
+    CONTROL,
+    CONTROL_CODEC,
+    ESTIMATES,
+    PROGRESS,
+    PROGRESS_EVERY,
+    STATE,
+    STATE_CODEC,
+)
+from gyro_sim.ros.watchdog import WatchedTopic
 
 
 class PlantNode(LoopNode):
     """The plant of eq. (6) with the true D, K, Ω and the disturbance d."""
 
-    watch_topics = ((CONTROL, WrenchStamped, "the controller", True), (ESTIMATES, JointState, "the estimator", False))
     group = "plant"
     node_name = "plant_node"
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         """Create the node; it starts step 0 once its peers are matched."""
         super().__init__(**kwargs)
         cfg = self.cfg
@@ -38,21 +52,28 @@ class PlantNode(LoopNode):
         self._x = cfg.initial_state.copy()
         self._k = 0
         self._recorded = -1
-        self._window = int(self.values["lockstep.recorder_window"])
+        self._window = as_int(self.values["lockstep.recorder_window"])
+        self._subscribers = as_int(self.values["lockstep.subscribers"])
+        self._max_state = as_float(self.values["safety.max_state"])
         if 0 < self._window < PROGRESS_EVERY:
             raise ParameterError(f"parameter 'lockstep.recorder_window' = {self._window} is below "
                                  f"{PROGRESS_EVERY}; allowed: 0 or {PROGRESS_EVERY} to 48")
-        self.final_state: np.ndarray | None = None
+        self.final_state: Vector | None = None
         self.started_at: float | None = None  # monotonic time of step 0 and of the last step
         self.finished_at: float | None = None
         self._state_pub = self.create_publisher(JointState, STATE, LOOP_QOS)
         self._clock_pub = self.create_publisher(Clock, CLOCK, LOOP_QOS)
         self._publish_state, self._publish_clock = raw_publisher(self._state_pub), raw_publisher(self._clock_pub)
         self._control_sub = self.create_subscription(WrenchStamped, CONTROL, self._on_control, LOOP_QOS, raw=True)
-        if self._window:
-            self._progress_sub = self.create_subscription(UInt64, PROGRESS, self._on_progress, LOOP_QOS)
-        self.progressed(f"{self.values['lockstep.subscribers']} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
+        self._progress_sub = (self.create_subscription(UInt64, PROGRESS, self._on_progress, LOOP_QOS)
+                              if self._window else None)
+        self.watchdog.progressed(f"{self._subscribers} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
         self._start_timer = self.create_timer(0.01, self._try_start)
+
+    def watched(self) -> tuple[WatchedTopic, ...]:
+        """The controller's ``control`` (required) and the estimator's ``estimates``."""
+        return (WatchedTopic(CONTROL, WrenchStamped, "the controller", True),
+                WatchedTopic(ESTIMATES, JointState, "the estimator", False))
 
     @property
     def step(self) -> int:
@@ -65,12 +86,12 @@ class PlantNode(LoopNode):
             return ""
         subs = self.subscriber_nodes(STATE)
         return (f"; subscribers of '{STATE}': {', '.join(subs) or 'none'} "
-                f"({len(subs)} of {self.values['lockstep.subscribers']})")
+                f"({len(subs)} of {self._subscribers})")
 
     def _try_start(self) -> None:
-        if (self._state_pub.get_subscription_count() < self.values["lockstep.subscribers"]
+        if (self._state_pub.get_subscription_count() < self._subscribers
                 or self._control_sub.get_publisher_count() < 1
-                or (self._window and self._progress_sub.get_publisher_count() < 1)):
+                or (self._progress_sub is not None and self._progress_sub.get_publisher_count() < 1)):
             return
         self._start_timer.cancel()
         self.started = True
@@ -80,13 +101,14 @@ class PlantNode(LoopNode):
     def _advance(self) -> None:
         k = self._k
         if self._window and k - self._window > self._recorded:
-            self.progressed("'{}' from the recorder (step {})", PROGRESS, k - self._window)
+            self.watchdog.progressed("'{}' from the recorder (step {})", PROGRESS, k - self._window)
             return
-        self.apply_pending(k)
+        if self.apply_pending(k):
+            self._max_state = as_float(self.values["safety.max_state"])
         stamp = k * self.cfg.dt_ns
         self._publish_clock(CLOCK_CODEC.encode(stamp))
         self._publish_state(STATE_CODEC.encode(stamp, self._x))
-        self.progressed("'{}' (u at step {}) from the controller", CONTROL, k)
+        self.watchdog.progressed("'{}' (u at step {}) from the controller", CONTROL, k)
 
     def _refuse(self, k: int, kind: str, detail: str) -> None:
         """In lockstep a bad control cannot be skipped: count it and stop the run."""
@@ -106,24 +128,27 @@ class PlantNode(LoopNode):
         try:
             _, force = self.decode_step(CONTROL_CODEC, raw, k, k)
         except Rejected as r:
-            return self._refuse(k, r.kind, r.detail)
+            self._refuse(k, r.kind, r.detail)
+            return
         self._x = self._propagator.step(self._x, np.array(force[:2]) + self._disturbance[k])
         norm2 = self._x @ self._x
-        if not norm2 <= self.values["safety.max_state"] ** 2:  # also catches NaN and inf
-            return self.fail(f"the state diverged at step {k + 1}: x = {self._x.tolist()} "
-                             f"(norm bound safety.max_state = {self.values['safety.max_state']:g})")
+        if not norm2 <= self._max_state ** 2:  # also catches NaN and inf
+            self.fail(f"the state diverged at step {k + 1}: x = {self._x.tolist()} "
+                      f"(norm bound safety.max_state = {self._max_state:g})")
+            return
         self._k = k + 1
         if self._k == self.cfg.steps:
             self.final_state = self._x
             self.finished_at = time.monotonic()
+            assert self.started_at is not None  # set at step 0
             wall = self.finished_at - self.started_at
-            self.get_logger().info(f"{self._k} steps in {wall:.3f} s = {self._k / wall:.0f} steps/s")
+            self.logger.info(f"{self._k} steps in {wall:.3f} s = {self._k / wall:.0f} steps/s")
             self.finish()
         else:
             self._advance()
 
 
-def main(args=None) -> int:
+def main(args: Sequence[str] | None = None) -> int:
     """Run the plant in its own process."""
     return main_for(PlantNode, args)
 

@@ -1,19 +1,11 @@
-"""Helpers for the tests: processes started like `ros2 run`, an in-process recorder."""
+"""Helpers for the tests: processes started like `ros2 run`, fresh domains, parameter files."""
 
 from __future__ import annotations
 
 import os
 import subprocess
-import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
-
-from rclpy.parameter import Parameter
-
-from gyro_sim.base_node import spin_until_finished
-from gyro_sim.loop_nodes import node_graph
-from gyro_sim.recorder_node import RecorderNode
-
 
 _used_domains: set[int] = set()
 
@@ -44,22 +36,6 @@ def start_node(prefix: Path, executable: str, params: Sequence[Path], *extra: st
                             env=env, start_new_session=True)
 
 
-def record(params: Sequence[Path], overrides: dict | None = None, timeout: float = 60.0) -> RecorderNode:
-    """Run a recorder in this process, with a private Context, until the run is recorded."""
-    cli = ["--ros-args"] + [a for p in params for a in ("--params-file", str(p))]
-    make = lambda c: RecorderNode(keep=True, context=c, cli_args=cli,  # noqa: E731
-                                  parameter_overrides=[Parameter(k, value=v) for k, v in (overrides or {}).items()])
-    with node_graph([make]) as (executor, [node]):
-        deadline = time.monotonic() + timeout
-
-        def tick() -> None:
-            if time.monotonic() > deadline:
-                node.fail("test timeout")
-
-        spin_until_finished(executor, [node], tick)
-        return node
-
-
 def finish(procs: Sequence[subprocess.Popen], timeout: float = 30.0) -> list[tuple[int, str]]:
     """Wait for processes; return (exit code, stderr) of each, killing any still running."""
     out = []
@@ -85,10 +61,10 @@ def lyapunov_along(cfg, with_e1: bool = True):
     """V along a core-loop run: eq. (18) for ABC; without the ½ e1ᵀe1 term for Park (s = e2)."""
     import numpy as np
 
-    from gyro_controller.laws import tracking_errors
     from gyro_estimator.adaptive import lyapunov
-    from gyro_sim.core_loop import simulate
-    from gyro_sim.model import from_vector
+    from gyro_sim.core.error_signals import tracking_errors
+    from gyro_sim.core.model import from_vector
+    from gyro_sim.loop.simulate import simulate
 
     traj = simulate(cfg)
     v = []

@@ -7,15 +7,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import finish, start_node, write_yaml
 from rosbags.highlevel import AnyReader
 
-from gyro_sim.analysis import analyze, load_run
-from gyro_sim.config import LoopConfig
-from gyro_sim.core_loop import simulate
-from gyro_sim.loop_nodes import run_graph
-from gyro_sim.metrics import summarize
-from gyro_sim.topics import CLOCK, CONTROL, ESTIMATES, PARAMETERS, STATE
-from helpers import finish, start_node, write_yaml
+from gyro_sim.bag.reader import load_run
+from gyro_sim.graph import run_graph
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.metrics import summarize
+from gyro_sim.loop.simulate import simulate
+from gyro_sim.ros.topics import CLOCK, CONTROL, ESTIMATES, PARAMETERS, STATE
+from gyro_sim.tools.analyze import analyze
 
 OVERRIDES = {"horizon": 2.0, "disturbance.noise_std": 1.0}
 LOOP = (STATE, ESTIMATES, CONTROL, CLOCK)
@@ -83,7 +84,7 @@ def test_mcap_bag_is_readable_without_rosbags(recorded):
 
 
 def test_gyro_analyze_writes_table_json_and_figures(recorded, tmp_path, mplcleanup):
-    from gyro_sim.analysis import main
+    from gyro_sim.tools.analyze import main
 
     bag, cfg, _, _ = recorded
     assert main([str(bag), "--out", str(tmp_path)]) == 0

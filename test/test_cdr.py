@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
-from rosgraph_msgs.msg import Clock
 from rosbags.typesys import Stores, get_typestore
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from gyro_sim.cdr import CdrError
-from gyro_sim.topics import CLOCK_CODEC, CONTROL_CODEC, ESTIMATES_CODEC, STATE_CODEC
+from gyro_sim.ros.cdr import CdrError
+from gyro_sim.ros.topics import CLOCK_CODEC, CONTROL_CODEC, ESTIMATES_CODEC, STATE_CODEC
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 SPECIAL = [math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, 1.7976931348623157e308]

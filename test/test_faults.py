@@ -9,21 +9,22 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import WrenchStamped
+from helpers import finish, fresh_domain, start_node, write_yaml
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from gyro_controller.controller_node import ControllerNode
-from gyro_controller.laws import tracking_errors
 from gyro_estimator.estimator_node import EstimatorNode
-from gyro_sim.analysis import load_run
-from gyro_sim.base_node import LOOP_QOS, close_all, make_executor
-from gyro_sim.config import LoopConfig
-from gyro_sim.core_loop import simulate
-from gyro_sim.loop_nodes import GraphError, run_graph
+from gyro_sim.bag.reader import load_run
+from gyro_sim.core.error_signals import tracking_errors
+from gyro_sim.graph import GraphError, run_graph
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.simulate import simulate
 from gyro_sim.plant_node import PlantNode
-from gyro_sim.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
-from helpers import finish, fresh_domain, start_node, write_yaml
+from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.runtime import close_all, make_executor
+from gyro_sim.ros.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
 
 LOOP = ("state", "estimates", "control", "/clock")
 
@@ -42,7 +43,7 @@ def test_killed_peer_stops_the_plant_naming_it_and_the_bag_is_kept(abc_yaml, pre
     params, bag = _long_run(tmp_path, abc_yaml)
     names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
     domain = fresh_domain()  # the killed node's participant lingers ~20 s: keep it away from other tests
-    procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names)))
+    procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
     try:
         deadline = time.monotonic() + 20
         while not list(bag.glob("*.mcap")) and time.monotonic() < deadline:
@@ -50,7 +51,7 @@ def test_killed_peer_stops_the_plant_naming_it_and_the_bag_is_kept(abc_yaml, pre
         time.sleep(1.0)
         procs[victim].kill()
     finally:
-        results = dict(zip(names, finish(list(procs.values()))))
+        results = dict(zip(names, finish(list(procs.values())), strict=True))
     code, err = results["plant_node"]
     assert code == 1, err
     assert "lockstep timeout" in err and f"/{victim}" in err and f"'{topic}'" in err, err
@@ -164,7 +165,7 @@ class JointStateCodecWrongNames:
     """A state message with other joint names."""
 
     def encode(self, stamp, values):
-        from gyro_sim.cdr import JointStateCodec
+        from gyro_sim.ros.cdr import JointStateCodec
 
         return JointStateCodec(("a", "b")).encode(stamp, values)
 
@@ -243,8 +244,8 @@ def test_run_time_parameter_changes(harness):
     assert ctl.get_parameter("robust.rho").value == 3.0 and ctl.get_parameter("dt").value == 0.001
     assert list(ctl.get_parameter("gains.c2").value) == [20.0, 0.0, 0.0, 20.0]
     u1 = step(1)
-    from gyro_sim.model import from_vector
-    from gyro_sim.reference import ReferenceTable
+    from gyro_sim.core.model import from_vector
+    from gyro_sim.core.reference import ReferenceTable
 
     cfg = ctl.cfg
     q, dq = np.array(x[:2]), np.array(x[2:])
@@ -271,7 +272,7 @@ def good_bag(tmp_path_factory):
 
 
 def _one_error_line(code, err):
-    assert code == 1, err
+    assert code == 2, err  # bad input: the exit-code convention of every executable
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("gyro_analyze: error:"), err
     return lines[0]

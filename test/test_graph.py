@@ -4,12 +4,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import finish, start_node
 
-from gyro_sim.config import LoopConfig
-from gyro_sim.core_loop import simulate
-from gyro_sim.loop_nodes import run_graph
-from gyro_sim.trajectory import trajectory_from_raw
-from helpers import finish, record, start_node
+from gyro_sim.bag.trajectory import trajectory_from_raw
+from gyro_sim.graph import record, run_graph
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.simulate import simulate
 
 SHORT = {"horizon": 1.5}  # 1,500 steps
 

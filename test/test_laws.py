@@ -1,14 +1,15 @@
 """Control and adaptive laws: Lyapunov decrease, symmetry, the robust term."""
 
 import numpy as np
-
-from gyro_controller.laws import CONTROL_LAWS, ControlGains, robust_term, tracking_errors
-from gyro_estimator.adaptive import update_estimates
-from gyro_sim.config import LoopConfig
-from gyro_sim.core_loop import simulate
-from gyro_sim.metrics import tracking_error
-from gyro_sim.model import from_vector
 from helpers import lyapunov_along
+
+from gyro_controller.laws import CONTROL_LAWS, ControlGains, robust_term
+from gyro_estimator.adaptive import update_estimates
+from gyro_sim.core.error_signals import tracking_errors
+from gyro_sim.core.model import from_vector
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.metrics import tracking_error
+from gyro_sim.loop.simulate import simulate
 
 
 def test_lyapunov_function_is_non_increasing_without_disturbance(abc_yaml):
@@ -63,8 +64,8 @@ def test_abc_beats_the_dull_controller(abc_yaml):
 
 def test_laws_reduce_to_the_known_parameter_law():
     """With exact parameters and rho = 0, ABC's u cancels the plant: e2' = -c2 e2 - e1."""
-    from gyro_sim.model import PhysicalParameters, nondimensionalize
-    from gyro_sim.reference import ReferenceSample
+    from gyro_sim.core.model import PhysicalParameters, nondimensionalize
+    from gyro_sim.core.reference import ReferenceSample
 
     plant = nondimensionalize(PhysicalParameters())
     gains = ControlGains(20 * np.eye(2), 20 * np.eye(2))

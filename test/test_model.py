@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from gyro_sim.disturbance import DisturbanceSpec, disturbance_sequence
-from gyro_sim.model import PhysicalParameters, from_vector, nondimensionalize, to_vector, with_variation
-from gyro_sim.plant import Propagator, state_matrices
-from gyro_sim.reference import Reference
+from gyro_sim.core.disturbance import DisturbanceSpec, disturbance_sequence
+from gyro_sim.core.model import PhysicalParameters, from_vector, nondimensionalize, to_vector, with_variation
+from gyro_sim.core.plant import Propagator, state_matrices
+from gyro_sim.core.reference import Reference
 
 PAPER_D = np.array([[0.01, 0.002], [0.002, 0.01]])
 PAPER_K = np.array([[355.3, 70.99], [70.99, 532.9]])
@@ -101,11 +101,11 @@ def test_disturbance_is_seeded_held_and_stepped():
 
 
 def test_reference_table_matches_the_reference_across_blocks():
-    from gyro_sim.reference import ReferenceTable
+    from gyro_sim.core.reference import ReferenceTable
 
     ref = Reference(np.array([1.0, 0.7]), np.array([6.17, 5.11]), np.array([0.1, -0.2]))
     table = ReferenceTable(ref, 1e-3)
     for k in (0, 1, ReferenceTable.BLOCK - 1, ReferenceTable.BLOCK, 3 * ReferenceTable.BLOCK + 17, 5):
         got, want = table.at_step(k), ref.at(k * 1e-3)
-        for a, b in zip(got, want):
+        for a, b in zip(got, want, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)

@@ -3,10 +3,10 @@
 from pathlib import Path
 
 import pytest
-
-from gyro_sim.config import LoopConfig
-from gyro_sim.parameters import ParameterError
 from helpers import finish, start_node
+
+from gyro_sim.core.parameters import ParameterError
+from gyro_sim.loop.config import LoopConfig
 
 CASES = [
     # (node, YAML block, parameter named in the error)

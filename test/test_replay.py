@@ -10,14 +10,15 @@ import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
-from gyro_sim.analysis import load_run, read_raw
-from gyro_sim.base_node import LOOP_QOS, close_all, make_executor
-from gyro_sim.cdr import stamp_ns
-from gyro_sim.loop_nodes import run_graph
-from gyro_sim.player_node import PlayerNode
-from gyro_sim.replay import reestimate
-from gyro_sim.ros_types import message_class
-from gyro_sim.topics import LOOP_TOPICS
+from gyro_sim.bag.player_node import PlayerNode
+from gyro_sim.bag.reader import load_run, read_raw
+from gyro_sim.graph import run_graph
+from gyro_sim.ros.cdr import stamp_ns
+from gyro_sim.ros.messages import message_class
+from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.runtime import close_all, make_executor
+from gyro_sim.ros.topics import LOOP_TOPICS
+from gyro_sim.tools.replay import reestimate
 
 TOPICS = [t.name for t in LOOP_TOPICS]
 
@@ -47,7 +48,7 @@ def test_reestimation_with_other_gains_gives_a_new_trajectory_and_a_figure(bag, 
     np.testing.assert_allclose(new.trajectory.estimates[:, 6], old.trajectory.estimates[:, 6] / 10, rtol=1e-9,
                                atol=1e-15)
     assert (out / "estimates_compare.png").stat().st_size > 20_000
-    from gyro_sim.analysis import main
+    from gyro_sim.tools.analyze import main
 
     assert main([str(new_bag), "--compare", str(bag), "--out", str(tmp_path / "cmp")]) == 0
     assert (tmp_path / "cmp" / "estimates_compare.png").stat().st_size > 20_000
@@ -104,8 +105,11 @@ def test_start_and_stop_select_a_time_window(bag):
 
 
 def test_realtime_replay_keeps_the_recorded_spacing(bag):
-    """rate 0.5: 0.4 s of sim time take 0.8 s; stated tolerance: total within 5 %, each message
-    within 10 ms of its due time (timer tick 1 ms, plus scheduling on a loaded 2-core machine)."""
+    """Rate 0.5: 0.4 s of sim time take 0.8 s.
+
+    Stated tolerance: total within 5 %, each message within 10 ms of its due time (timer tick
+    1 ms, plus scheduling on a loaded 2-core machine).
+    """
     stamps, arrivals, code = _play(bag, mode="realtime", rate=0.5, topics=["/clock"], stop_time=0.4)
     assert code == 0
     t = np.array(arrivals["/clock"])

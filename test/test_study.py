@@ -4,14 +4,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from gyro_controller.laws import tracking_errors
-from gyro_estimator.adaptive import AdaptationGains, lyapunov, update_estimates
-from gyro_sim.config import LoopConfig
-from gyro_sim.loop_nodes import run_graph
-from gyro_sim.metrics import summarize
-from gyro_sim.model import from_vector
 from helpers import lyapunov_along
+
+from gyro_estimator.adaptive import AdaptationGains, lyapunov, update_estimates
+from gyro_sim.core.error_signals import tracking_errors
+from gyro_sim.core.model import from_vector
+from gyro_sim.graph import run_graph
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.metrics import summarize
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 
@@ -56,8 +56,11 @@ def test_fig09_park_tracks_and_nearly_coincides_with_abc_at_like_for_like_gains(
 
 
 def test_park_lyapunov_derivative_is_non_positive_without_disturbance():
-    """V̇ = −sᵀK_v s ≤ 0 in continuous time; with the hold, same tolerance as the ABC test:
-    V sampled every 0.01 never rises at h = 1e-4, one-step rises < 5e-4 V(0), O(h²)."""
+    """V̇ = −sᵀK_v s ≤ 0 in continuous time.
+
+    With the hold, same tolerance as the ABC test: V sampled every 0.01 never rises at
+    h = 1e-4, one-step rises < 5e-4 V(0), O(h²).
+    """
     rises = {}
     for dt in (1e-4, 5e-5):
         cfg = LoopConfig.from_files(CONFIG / "abc.yaml", CONFIG / "scenarios" / "fig09_park.yaml",
@@ -83,14 +86,14 @@ def test_park_lyapunov_derivative_matches_minus_s_kv_s_pointwise():
                                     rng.normal(0, 0.02)]))
         h = 1e-6  # V̇ by a central difference of the continuous flow of (x, θ)
 
-        def flow(s):
+        def flow(s, t=t):
             q_, dq_, th = s
             err = tracking_errors(q_, dq_, cfg.reference.at(t), cfg.control_gains.c1)
             u = cfg.law.compute(q_, dq_, err, th, cfg.control_gains)
             ddq = u - (plant.damping + 2 * plant.rate_matrix) @ dq_ - plant.stiffness @ q_
             return ddq, err
 
-        def v_at(dt_):
+        def v_at(dt_, q=q, dq=dq, est=est, t=t):
             ddq, err = flow((q, dq, est))
             q2, dq2 = q + dt_ * dq, dq + dt_ * ddq
             th2 = update_estimates(est, q, dq, err.e2, gains, dt_)
@@ -104,7 +107,7 @@ def test_park_lyapunov_derivative_matches_minus_s_kv_s_pointwise():
 
 
 def test_gyro_reproduce_writes_figures_and_report(tmp_path, mplcleanup):
-    from gyro_sim.study import main
+    from gyro_sim.tools.reproduce import main
 
     assert main(["--out", str(tmp_path), "--horizon", "2.0"]) == 0
     for n in range(3, 12):

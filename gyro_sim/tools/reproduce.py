@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -17,9 +18,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.figure import Figure
 
-from gyro_sim.analysis import RecordedRun, load_run, plot_control, plot_estimates, plot_tracking
-from gyro_sim.metrics import summarize
+from gyro_sim.bag.reader import BagError, RecordedRun, load_run
+from gyro_sim.core.exit_codes import ExitCode
+from gyro_sim.core.parameters import ParameterError
+from gyro_sim.graph import GraphError, run_graph
+from gyro_sim.loop.metrics import summarize
+from gyro_sim.tools.cli import default_config, error
+from gyro_sim.tools.plots import plot_control, plot_estimates, plot_tracking
 
 
 @dataclass(frozen=True)
@@ -55,29 +62,23 @@ class Claim:
 
 
 def config_dir() -> Path:
-    """The installed config directory (see ``gyro_sim.run.default_config``)."""
-    from gyro_sim.run import default_config
-
+    """The installed config directory (see ``gyro_sim.tools.cli.default_config``)."""
     return default_config().parent
 
 
 def run_scenarios(out: Path, configs: Path, horizon: float | None = None,
                   names: list[str] | None = None) -> dict[str, RecordedRun]:
     """Run, record and read back each scenario; print progress per scenario."""
-    from gyro_sim.loop_nodes import run_graph
-
     runs: dict[str, RecordedRun] = {}
     overrides = {} if horizon is None else {"horizon": horizon}
     chosen = [s for s in SCENARIOS if names is None or s.name in names]
     for i, sc in enumerate(chosen, 1):
         bag = out / "bags" / sc.name
         if bag.exists():
-            import shutil
-
             shutil.rmtree(bag)
         bag.parent.mkdir(parents=True, exist_ok=True)
 
-        def progress(done: int, steps: int, rate: float, sc=sc) -> None:
+        def progress(done: int, steps: int, rate: float, sc: Scenario = sc) -> None:
             print(f"    {sc.name}: step {done:>6d}/{steps}  {rate:7.0f} steps/s", file=sys.stderr, flush=True)
 
         print(f"[{i}/{len(chosen)}] {sc.name}: {sc.label}", file=sys.stderr, flush=True)
@@ -93,10 +94,10 @@ def write_figures(runs: dict[str, RecordedRun], out: Path) -> list[Path]:
     """fig03 … fig11 in the paper's arrangement (+ fig04–06 of the disturbed ABC run)."""
     import matplotlib.pyplot as plt
 
-    figs = {}
+    figs: dict[str, Figure] = {}
     r = runs.get
-    if r("fig03_dull"):
-        figs["fig03.png"] = plot_tracking(r("fig03_dull").trajectory, r("fig03_dull").cfg,
+    if run := r("fig03_dull"):
+        figs["fig03.png"] = plot_tracking(run.trajectory, run.cfg,
                                           "Fig 3 — tracking errors, dull controller (+20 % plant)")
     for name, suffix, what in (("fig04_abc", "", "no disturbance"), ("fig04_abc_noise", "_noise", "d = randn")):
         run = r(name)
@@ -105,11 +106,11 @@ def write_figures(runs: dict[str, RecordedRun], out: Path) -> list[Path]:
             figs[f"fig05{suffix}.png"] = plot_estimates(run.trajectory, run.cfg,
                                                         f"Fig 5 — parameter estimates, ABC, {what}")
             figs[f"fig06{suffix}.png"] = plot_control(run.trajectory, f"Fig 6 — control forces, ABC, {what}")
-    if r("fig07_step"):
-        figs["fig07.png"] = plot_tracking(r("fig07_step").trajectory, r("fig07_step").cfg,
+    if run := r("fig07_step"):
+        figs["fig07.png"] = plot_tracking(run.trajectory, run.cfg,
                                           "Fig 7 — tracking errors under a step, ABC without robust term")
-    if r("fig08_step_robust"):
-        figs["fig08.png"] = plot_tracking(r("fig08_step_robust").trajectory, r("fig08_step_robust").cfg,
+    if run := r("fig08_step_robust"):
+        figs["fig08.png"] = plot_tracking(run.trajectory, run.cfg,
                                           "Fig 8 — tracking errors under a step, ABC with robust term ρ = 150")
     park, abc = r("fig09_park"), r("fig04_abc_noise")
     if park:
@@ -126,8 +127,9 @@ def write_figures(runs: dict[str, RecordedRun], out: Path) -> list[Path]:
     return paths
 
 
-def _rel(m: dict, names: tuple[str, ...]) -> float:
-    return max(abs(m["estimate_errors"][n]) for n in names)
+def _rel(m: dict[str, Any], names: tuple[str, ...]) -> float:
+    """Largest relative error of the estimates ``names`` in metrics ``m``."""
+    return max(abs(float(m["estimate_errors"][n])) for n in names)
 
 
 def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun]) -> list[Claim]:
@@ -146,7 +148,8 @@ def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun
         claims.append(Claim(
             "Ω̂ converges to the true Ω_z (within 5 % at the end of the undisturbed ABC run, Fig 5).",
             abs(w["relative_error"]) < 0.05,
-            f"Ω̂ = {w['estimate_rad_s']:.4f} rad/s vs {w['true_rad_s']:.4f} rad/s ({100 * w['relative_error']:+.2f} %)."))
+            f"Ω̂ = {w['estimate_rad_s']:.4f} rad/s vs {w['true_rad_s']:.4f} rad/s "
+            f"({100 * w['relative_error']:+.2f} %)."))
         k = _rel(abc, ("K_xx", "K_xy", "K_yy"))
         claims.append(Claim("K̂ converges to the plant's K (Fig 5).", k < 0.01,
                             f"largest relative error of K̂: {100 * k:.3f} % (criterion < 1 %)."))
@@ -210,7 +213,7 @@ def _fmt(v: list[float], f: str = ".2e") -> str:
     return " / ".join(format(x, f) for x in v)
 
 
-def write_report(runs: dict[str, RecordedRun], metrics: dict, claims: list[Claim], out: Path,
+def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]], claims: list[Claim], out: Path,
                  wall: float, figures: list[Path]) -> Path:
     """report.md: settings, metrics table, claims."""
     cfg = runs[next(iter(runs))].cfg
@@ -248,7 +251,7 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict, claims: list[Claim
 
 
 def reproduce(out: Path, configs: Path | None = None, horizon: float | None = None,
-              names: list[str] | None = None) -> tuple[dict, list[Claim]]:
+              names: list[str] | None = None) -> tuple[dict[str, dict[str, Any]], list[Claim]]:
     """Run the whole study into ``out``; return (metrics per scenario, claims)."""
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
@@ -264,13 +267,18 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``gyro_reproduce``."""
-    parser = argparse.ArgumentParser(prog="gyro_reproduce", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="gyro_reproduce", description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("out"), help="output directory (default: out)")
     parser.add_argument("--horizon", type=float, help="override every scenario's run length")
     parser.add_argument("--only", nargs="*", choices=[s.name for s in SCENARIOS], help="run only these")
     args = parser.parse_args(argv)
     t0 = time.monotonic()
-    metrics, claims = reproduce(args.out, horizon=args.horizon, names=args.only)
+    try:
+        metrics, claims = reproduce(args.out, horizon=args.horizon, names=args.only)
+    except (ParameterError, BagError) as exc:
+        return error("gyro_reproduce", exc, ExitCode.BAD_INPUT)
+    except GraphError as exc:
+        return error("gyro_reproduce", exc, ExitCode.FAILURE)
     print(f"\n{'scenario':20s} {'RMS e1 last quarter (x / y)':>30s} {'peak |u|':>9s} {'Ω̂ [rad/s]':>12s}")
     for name, m in metrics.items():
         w = f"{m['omega_z']['estimate_rad_s']:12.4f}" if "omega_z" in m else f"{'—':>12s}"
@@ -279,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{args.out}/report.md, metrics.json and figures written in {time.monotonic() - t0:.1f} s")
     for c in claims:
         print(f"  [{c.verdict}] {c.text}")
-    return 0
+    return ExitCode.OK
 
 
 if __name__ == "__main__":

@@ -12,9 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.model import PlantParameters
-
-Vector = NDArray[np.float64]
+from gyro_sim.core.model import PlantParameters, Vector
 
 
 def state_matrices(plant: PlantParameters) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

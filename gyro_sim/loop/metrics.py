@@ -7,9 +7,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.config import LoopConfig
-from gyro_sim.core_loop import Trajectory
-from gyro_sim.model import ESTIMATE_NAMES, to_vector
+from gyro_sim.core.model import ESTIMATE_NAMES, to_vector
+from gyro_sim.core.trajectory import Trajectory
+from gyro_sim.loop.config import LoopConfig
 
 SETTLING_BAND = 0.02
 """|e1| band for the settling time: 2 % of the unit reference amplitude."""
@@ -37,7 +37,8 @@ def overshoot(error: NDArray[np.float64]) -> float:
 
 
 def _rms(a: NDArray[np.float64]) -> list[float]:
-    return np.sqrt(np.mean(a * a, axis=0)).tolist()
+    rms: list[float] = np.sqrt(np.mean(a * a, axis=0)).tolist()
+    return rms
 
 
 def summarize(traj: Trajectory, cfg: LoopConfig) -> dict[str, Any]:
@@ -63,7 +64,7 @@ def summarize(traj: Trajectory, cfg: LoopConfig) -> dict[str, Any]:
         "overshoot": [overshoot(e1[:, i]) for i in range(2)],
         "peak_u": np.abs(traj.control).max(axis=0).tolist(),
     }
-    step_from = int(np.ceil(cfg.disturbance.step_time / cfg.dt - 1e-9))
+    step_from = cfg.disturbance.step_index(cfg.dt)
     if any(cfg.disturbance.step_amplitude) and step_from < len(e1):
         after = e1[step_from:]
         out["after_step"] = {"time": cfg.disturbance.step_time, "rms_e1": _rms(after),
@@ -73,9 +74,9 @@ def summarize(traj: Trajectory, cfg: LoopConfig) -> dict[str, Any]:
         true = np.array(to_vector(cfg.plant), dtype=float)
         omega0 = cfg.physical.omega0
         out.update({
-            "final_estimates": dict(zip(ESTIMATE_NAMES, final.tolist())),
-            "true_values": dict(zip(ESTIMATE_NAMES, true.tolist())),
-            "estimate_errors": dict(zip(ESTIMATE_NAMES, ((final - true) / np.abs(true)).tolist())),
+            "final_estimates": dict(zip(ESTIMATE_NAMES, final.tolist(), strict=True)),
+            "true_values": dict(zip(ESTIMATE_NAMES, true.tolist(), strict=True)),
+            "estimate_errors": dict(zip(ESTIMATE_NAMES, ((final - true) / np.abs(true)).tolist(), strict=True)),
             "omega_z": {
                 "estimate": float(final[6]),
                 "true": float(true[6]),

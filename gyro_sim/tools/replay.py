@@ -1,4 +1,4 @@
-"""gyro_replay: play a recorded run over ROS, or re-estimate it with other estimator gains.
+"""gyro_replay: play a recorded run over ROS, or re-estimate it with other estimator parameters.
 
     gyro_replay BAG [--mode fast|realtime|lockstep] [--rate R] [--topics T …] [--start S] [--stop S]
     gyro_replay BAG --reestimate --out DIR [-p NAME=VALUE …]
@@ -14,17 +14,23 @@ equal the recorded ones bit for bit.
 from __future__ import annotations
 
 import argparse
-import sys
+import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
 
-from gyro_sim.analysis import BagError, load_run, plot_estimates, read_parameters
-from gyro_sim.parameters import NODE_GROUPS, SPECS, ParameterError, check_value
+from gyro_sim.bag.reader import BagError, load_run, read_parameters
+from gyro_sim.core.exit_codes import ExitCode
+from gyro_sim.core.parameters import LOOP_TOPIC_NAMES, NODE_GROUPS, ParameterError, Value
+from gyro_sim.graph import play, run_reestimation
+from gyro_sim.loop.schema import SCHEMA
+from gyro_sim.tools.cli import error
+from gyro_sim.tools.plots import plot_estimates
 
 
-def parameter_file(recorded: dict[str, dict], path: Path) -> Path:
+def parameter_file(recorded: dict[str, dict[str, Any]], path: Path) -> Path:
     """Write recorded parameters {node: parameters} as a ROS 2 parameter file, one block per loop node."""
     blocks = {}
     for node, params in recorded.items():
@@ -35,33 +41,34 @@ def parameter_file(recorded: dict[str, dict], path: Path) -> Path:
     return path
 
 
-def _override(text: str) -> tuple[str, object]:
-    name, _, value = text.partition("=")
-    if name not in SPECS:
-        raise ParameterError(f"unknown parameter '{name}'")
-    return name, check_value(SPECS[name], yaml.safe_load(value))
+def parse_overrides(texts: list[str]) -> dict[str, Value]:
+    """``NAME=VALUE`` strings (VALUE in YAML) → validated {name: value}.
+
+    Raises:
+        ParameterError: on an unknown name or a bad value.
+    """
+    pairs = [(name, yaml.safe_load(value)) for name, _, value in (t.partition("=") for t in texts)]
+    checked = SCHEMA.resolve(pairs)
+    return {name: checked[name] for name, _ in pairs}
 
 
-def reestimate(bag: Path, out: Path, overrides: dict[str, object]) -> tuple[Path, dict]:
+def reestimate(bag: Path, out: Path, overrides: dict[str, Value]) -> tuple[Path, dict[str, Any]]:
     """Replay ``bag`` into a fresh estimator with ``overrides``; return (new bag, summary)."""
-    from gyro_sim.loop_nodes import run_reestimation
+    import matplotlib.pyplot as plt
 
     recorded = load_run(bag)
-    if not recorded.complete:
-        raise BagError(f"{bag}: the bag is incomplete; re-estimation needs every step")
+    if not recorded.complete or recorded.trajectory.estimates is None:
+        raise BagError(f"{bag}: the bag is incomplete or has no estimates; re-estimation needs every step")
     out.mkdir(parents=True, exist_ok=True)
     params = parameter_file(recorded.parameters, out / "recorded_parameters.yaml")
     new_bag = out / "bag"
     if new_bag.exists():
-        import shutil
-
         shutil.rmtree(new_bag)
     codes = run_reestimation(bag, params, new_bag, overrides)
     if any(codes.values()):
         raise RuntimeError(f"re-estimation failed: exit codes {codes}")
     new = load_run(new_bag)
-    import matplotlib.pyplot as plt
-
+    assert new.trajectory.estimates is not None  # the estimator ran
     label = ", ".join(f"{k} = {v}" for k, v in overrides.items()) or "same gains"
     fig = plot_estimates(new.trajectory, new.cfg, f"Re-estimation from {bag.name}: {label}",
                          compare=recorded.trajectory, labels=(f"re-estimated ({label})", "recorded"))
@@ -78,11 +85,11 @@ def reestimate(bag: Path, out: Path, overrides: dict[str, object]) -> tuple[Path
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``gyro_replay``."""
-    parser = argparse.ArgumentParser(prog="gyro_replay", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="gyro_replay", description=(__doc__ or "").splitlines()[0])
     parser.add_argument("bag", type=Path)
     parser.add_argument("--mode", choices=("fast", "realtime", "lockstep"), default="realtime")
     parser.add_argument("--rate", type=float, default=1.0, help="realtime: sim seconds per wall second")
-    parser.add_argument("--topics", nargs="*", default=["state", "estimates", "control", "/clock"])
+    parser.add_argument("--topics", nargs="*", default=LOOP_TOPIC_NAMES)
     parser.add_argument("--start", type=float, default=0.0, help="first sim time [s]")
     parser.add_argument("--stop", type=float, default=-1.0, help="last sim time [s]")
     parser.add_argument("--reestimate", action="store_true", help="replay into a fresh estimator")
@@ -94,21 +101,20 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.params_out:
             print(f"wrote {parameter_file(read_parameters(args.bag), args.params_out)}")
-            return 0
+            return ExitCode.OK
         if args.reestimate:
-            new_bag, summary = reestimate(args.bag, args.out, dict(map(_override, args.overrides)))
+            new_bag, summary = reestimate(args.bag, args.out, parse_overrides(args.overrides))
             print(f"new bag {new_bag}; figure {args.out / 'estimates_compare.png'}")
             print(f"final Ω̂: recorded {summary['recorded_omega_z_rad_s']:.4f} rad/s, re-estimated "
                   f"{summary['new_omega_z_rad_s']:.4f} rad/s (true {summary['true_omega_z_rad_s']:.4f}); "
                   f"identical to the recording: {summary['identical']}")
-            return 0
-        from gyro_sim.loop_nodes import play
-
+            return ExitCode.OK
         return play(args.bag, mode=args.mode, rate=args.rate, topics=args.topics, start_time=args.start,
                     stop_time=args.stop)
-    except (BagError, ParameterError, RuntimeError) as exc:
-        print(f"gyro_replay: error: {exc}", file=sys.stderr)
-        return 2
+    except (BagError, ParameterError) as exc:
+        return error("gyro_replay", exc, ExitCode.BAD_INPUT)
+    except RuntimeError as exc:
+        return error("gyro_replay", exc, ExitCode.FAILURE)
 
 
 if __name__ == "__main__":

@@ -7,12 +7,16 @@ All matrices are non-dimensional: damping ``D = d/(m ω0)``, stiffness
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 Matrix = NDArray[np.float64]
+"""A 2-D float array (a 2×2 matrix, or a trajectory of shape (N, n))."""
+Vector = NDArray[np.float64]
+"""A 1-D float array (e.g. q = [x, y])."""
 
 
 @dataclass(frozen=True)
@@ -116,7 +120,7 @@ def to_vector(p: PlantParameters) -> list[float]:
     return [d[0, 0], d[0, 1], d[1, 1], k[0, 0], k[0, 1], k[1, 1], p.omega_z]
 
 
-def from_vector(v) -> PlantParameters:
+def from_vector(v: Sequence[float] | Vector) -> PlantParameters:
     """Inverse of ``to_vector``: exact, so a round trip over a message changes no bit."""
     return PlantParameters(
         np.array([[v[0], v[1]], [v[1], v[2]]]),

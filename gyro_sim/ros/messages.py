@@ -8,4 +8,5 @@ import importlib
 def message_class(msgtype: str) -> type:
     """Return the rclpy message class of e.g. ``sensor_msgs/msg/JointState``."""
     package, _, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{package}.msg"), name)
+    cls: type = getattr(importlib.import_module(f"{package}.msg"), name)
+    return cls

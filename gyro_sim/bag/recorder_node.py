@@ -11,21 +11,34 @@ run ahead of that by more than the window, so no message can be dropped.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import Iterable
+from typing import Any
 
+from rclpy.node import Node
+from rclpy.timer import Timer
+from rosbags.interfaces import Connection
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import String, UInt64
 
-from gyro_sim.analysis import parameters_doc
-from gyro_sim.base_node import LOOP_QOS, LoopNode, main_for
-from gyro_sim.cdr import stamp_ns
-from gyro_sim.topics import LOOP_TOPICS, PARAMETERS, PROGRESS, PROGRESS_EVERY, TopicInfo
-from gyro_sim.ros_types import message_class
+from gyro_sim.core.parameters import as_str, as_strs
+from gyro_sim.ros.cdr import CdrError, stamp_ns
+from gyro_sim.ros.loop_node import LoopNode
+from gyro_sim.ros.messages import message_class
+from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.runtime import main_for
+from gyro_sim.ros.topics import (
+    LOOP_TOPICS,
+    PARAMETERS,
+    PARAMETERS_TYPE,
+    PROGRESS,
+    PROGRESS_EVERY,
+    TopicInfo,
+    parse_run_parameters,
+)
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-
 
 
 class RecorderNode(LoopNode):
@@ -34,7 +47,7 @@ class RecorderNode(LoopNode):
     group = "recorder"
     node_name = "recorder_node"
 
-    def __init__(self, keep: bool = False, **kwargs) -> None:
+    def __init__(self, keep: bool = False, **kwargs: Any) -> None:
         """Create the node and open the bag, if ``recorder.path`` is set.
 
         Args:
@@ -48,16 +61,20 @@ class RecorderNode(LoopNode):
         self.raw: dict[str, list[bytes]] = {}
         self.parameters: list[bytes] = []
         self._parameter_nodes: set[str] = set()
-        self._expected = [t for t in LOOP_TOPICS if t.name in self.values["recorder.topics"]]
+        self._expected = [t for t in LOOP_TOPICS if t.name in as_strs(self.values["recorder.topics"])]
         self._complete = 0
+        self.first_at = self.last_at = 0.0
         self._writer: Writer | None = None
-        self._connections = {}
-        path = str(self.values["recorder.path"])
+        self._connections: dict[str, Connection] = {}
+        self._drain_timer: Timer | None = None
+        self._drain_deadline = 0.0
+        path = as_str(self.values["recorder.path"])
         if path:
-            storage = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[self.values["recorder.storage"]]
+            storage = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[
+                as_str(self.values["recorder.storage"])]
             self._writer = Writer(Path(path), version=9, storage_plugin=storage)
             self._writer.open()
-            for topic in (*self._expected, TopicInfo(PARAMETERS, "std_msgs/msg/String")):
+            for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE)):
                 self._connections[topic.name] = self._writer.add_connection(
                     topic.name, topic.msgtype, typestore=TYPESTORE)
         self._progress_pub = self.create_publisher(UInt64, PROGRESS, LOOP_QOS)
@@ -68,9 +85,9 @@ class RecorderNode(LoopNode):
                                      self._recorder_for(index, topic.name), LOOP_QOS, raw=True)
         self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
         self._topic_names = ", ".join(t.name for t in self._expected)
-        self.progressed("the loop's first step")
+        self.watchdog.progressed("the loop's first step")
 
-    def _recorder_for(self, index: int, topic: str):
+    def _recorder_for(self, index: int, topic: str) -> Callable[[bytes], None]:
         store = self.raw[topic].append if self._keep else None
         conn = self._connections.get(topic)
         writer = self._writer
@@ -80,15 +97,20 @@ class RecorderNode(LoopNode):
             counts[index] += 1
             if store is not None:
                 store(raw)
-            if writer is not None:
+            if writer is not None and conn is not None:
                 writer.write(conn, stamp_ns(raw), raw)
             self._on_recorded()
 
         return on_message
 
     def _on_parameters(self, raw: bytes) -> None:
+        try:
+            node = parse_run_parameters(raw)["node"]
+        except CdrError as exc:
+            self.reject(PARAMETERS, "not a run_parameters document", str(exc))
+            return
         self.parameters.append(raw)
-        self._parameter_nodes.add(parameters_doc(raw)["node"])
+        self._parameter_nodes.add(node)
         if self._writer is not None:
             self._writer.write(self._connections[PARAMETERS], 0, raw)
 
@@ -100,7 +122,7 @@ class RecorderNode(LoopNode):
         if not self.started:
             self.started, self.first_at = True, self.last_at
         self._complete = complete
-        self.progressed("step {} of {}", complete, self._topic_names)
+        self.watchdog.progressed("step {} of {}", complete, self._topic_names)
         if complete % PROGRESS_EVERY == 0 or complete == self.cfg.steps:
             self._progress_pub.publish(UInt64(data=complete))
         if complete == self.cfg.steps:
@@ -108,8 +130,7 @@ class RecorderNode(LoopNode):
             self._drain_deadline = time.monotonic() + 2.0
 
     def missing_parameters(self, nodes: Iterable[str] | None = None) -> set[str]:
-        """Which of ``nodes`` (default: the publishers of the recorded topics) have not sent
-        their ``run_parameters`` yet."""
+        """Which of ``nodes`` (default: the recorded topics' publishers) have not sent ``run_parameters`` yet."""
         if nodes is None:
             nodes = {n for topic in self._expected for n in self.publisher_nodes(topic.name)}
         return set(nodes) - self._parameter_nodes
@@ -120,8 +141,9 @@ class RecorderNode(LoopNode):
         if missing and time.monotonic() < self._drain_deadline:
             return
         if missing:
-            self.get_logger().warning(f"no '{PARAMETERS}' from {sorted(missing)}: the bag lacks their parameters")
-        self._drain_timer.cancel()
+            self.logger.warning(f"no '{PARAMETERS}' from {sorted(missing)}: the bag lacks their parameters")
+        if self._drain_timer is not None:
+            self._drain_timer.cancel()
         self.close()
         self.finish()
 
@@ -134,10 +156,10 @@ class RecorderNode(LoopNode):
     def destroy_node(self) -> None:
         """Close the bag, then destroy the node."""
         self.close()
-        super().destroy_node()
+        Node.destroy_node(self)
 
 
-def main(args=None) -> int:
+def main(args: Sequence[str] | None = None) -> int:
     """Run the recorder in its own process."""
     return main_for(RecorderNode, args)
 

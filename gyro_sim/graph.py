@@ -1,31 +1,40 @@
 """The loop's nodes in one process, on one executor, with a private Context.
 
 ``node_graph`` is the one place that sets up and tears down such a graph;
-``run_graph`` (the closed loop), the replay tools and the tests use it.
+``run_graph`` (the closed loop), ``play`` and ``run_reestimation`` (the replay
+tools) and the tests use it.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator, Mapping, Sequence
+from typing import TypeVar
 
 import rclpy
 from rclpy.context import Context
-from rclpy.logging import LoggingSeverity
-from rclpy.node import Node
+from rclpy.executors import Executor
+from rclpy.impl.logging_severity import LoggingSeverity
 from rclpy.parameter import Parameter
 
 from gyro_controller.controller_node import ControllerNode
 from gyro_estimator.estimator_node import EstimatorNode
-from gyro_sim.base_node import EXIT_OK, close_all, make_executor, spin_until_finished, wait_for_acks
-from gyro_sim.config import LoopConfig
-from gyro_sim.core_loop import Trajectory
+from gyro_sim.bag.player_node import PlayerNode
+from gyro_sim.bag.recorder_node import RecorderNode
+from gyro_sim.bag.trajectory import trajectory_from_raw
+from gyro_sim.core.exit_codes import ExitCode
+from gyro_sim.core.parameters import LOOP_TOPIC_NAMES, Value
+from gyro_sim.core.trajectory import Trajectory
+from gyro_sim.loop.config import LoopConfig
 from gyro_sim.plant_node import PlantNode
-from gyro_sim.recorder_node import RecorderNode
-from gyro_sim.trajectory import trajectory_from_raw
+from gyro_sim.ros.loop_node import LoopNode
+from gyro_sim.ros.runtime import ProcessNode, close_all, make_executor, spin_until_finished, wait_for_acks
+from gyro_sim.ros.topics import CLOCK, CONTROL, ESTIMATES, STATE
+
+NodeT = TypeVar("NodeT", bound=ProcessNode)
 
 
 @dataclass(frozen=True)
@@ -33,12 +42,14 @@ class GraphRun:
     """Result of one run of the graph.
 
     Attributes:
+        cfg: The run's configuration, as the nodes built it from the files and overrides.
         trajectory: What went over the topics, as the recorder received it.
         exit_codes: {node name: exit code}.
         wall_time: Wall time from the plant's step 0 to its last step [s] (no start-up).
         steps_per_second: Closed-loop steps per wall-clock second.
     """
 
+    cfg: LoopConfig
     trajectory: Trajectory
     exit_codes: dict[str, int]
     wall_time: float
@@ -50,8 +61,8 @@ class GraphError(RuntimeError):
 
 
 @contextmanager
-def node_graph(factories: Sequence[Callable[[Context], Node]], *, executor: str = "events",
-               domain_id: int | None = None) -> Iterator[tuple[object, list]]:
+def node_graph(factories: Sequence[Callable[[Context], NodeT]], *, executor: str = "events",
+               domain_id: int | None = None) -> Iterator[tuple[Executor, list[NodeT]]]:
     """Create nodes in a private Context on one executor; tear all down on exit.
 
     Args:
@@ -64,7 +75,7 @@ def node_graph(factories: Sequence[Callable[[Context], Node]], *, executor: str 
     """
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
-    nodes: list = []
+    nodes: list[NodeT] = []
     ex = None
     try:
         for make in factories:
@@ -77,15 +88,15 @@ def node_graph(factories: Sequence[Callable[[Context], Node]], *, executor: str 
         close_all(ex, nodes, context)
 
 
-def exit_codes(nodes: Sequence[Node]) -> dict[str, int]:
+def exit_codes(nodes: Sequence[ProcessNode]) -> dict[str, int]:
     """{node name: exit code}, -1 for a node that had not finished."""
-    return {n.get_name(): (n.finished.result() if n.finished.done() else -1) for n in nodes}
+    return {n.get_name(): n.exit_code() for n in nodes}
 
 
 def run_graph(
     param_files: Sequence[str | Path],
     *,
-    overrides: Mapping[str, object] | None = None,
+    overrides: Mapping[str, Value] | None = None,
     bag: str | Path | None = None,
     storage: str = "mcap",
     executor: str = "events",
@@ -104,7 +115,7 @@ def run_graph(
         progress: Called about once a second with (steps done, steps, steps/s).
 
     Returns:
-        The recorded trajectory and the nodes' exit codes.
+        The configuration, the recorded trajectory and the nodes' exit codes.
 
     Raises:
         GraphError: if a node exits non-zero.
@@ -113,9 +124,9 @@ def run_graph(
     cfg = LoopConfig.from_files(*param_files, overrides=dict(overrides or {}))
     adaptive = cfg.law.adaptive
     # In memory, /clock adds nothing to the trajectory; a bag records it (it is the sim clock).
-    topics = ["state", "control"] + (["estimates"] if adaptive else []) + (["/clock"] if bag else [])
+    topics = [STATE, CONTROL] + ([ESTIMATES] if adaptive else []) + ([CLOCK] if bag else [])
     common = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
-    per_node: dict[type, list[Parameter]] = {
+    per_node: dict[type[LoopNode], list[Parameter]] = {
         PlantNode: [Parameter("lockstep.subscribers", value=3 if adaptive else 2),
                     Parameter("lockstep.recorder_window", value=48)],
         ControllerNode: [],
@@ -124,16 +135,17 @@ def run_graph(
                        Parameter("recorder.storage", value=storage),
                        Parameter("recorder.topics", value=topics)],
     }
-    classes = [PlantNode, ControllerNode] + ([EstimatorNode] if adaptive else []) + [RecorderNode]
+    classes: list[type[LoopNode]] = [PlantNode, ControllerNode, *([EstimatorNode] if adaptive else []), RecorderNode]
     cli = ["--ros-args"] + [a for f in param_files for a in ("--params-file", str(f))]
 
-    def factory(cls):
+    def factory(cls: type[LoopNode]) -> Callable[[Context], LoopNode]:
         extra = {"keep": True} if cls is RecorderNode else {}
         return lambda c: cls(context=c, cli_args=cli, parameter_overrides=common + per_node[cls], **extra)
 
     with node_graph([factory(cls) for cls in classes], executor=executor, domain_id=domain_id) as (ex, nodes):
         plant, recorder = nodes[0], nodes[-1]
-        plant.get_logger().set_level(LoggingSeverity.WARN)  # its rate line would repeat ours
+        assert isinstance(plant, PlantNode) and isinstance(recorder, RecorderNode)
+        plant.logger.set_level(LoggingSeverity.WARN)  # its rate line would repeat ours
         t0 = last = time.monotonic()
 
         def tick() -> None:
@@ -152,18 +164,43 @@ def run_graph(
             ex.spin_once(timeout_sec=0.05)
         wall = (plant.finished_at or time.monotonic()) - (plant.started_at or t0)
         codes = exit_codes(nodes)
-        failed = {k: v for k, v in codes.items() if v != EXIT_OK}
+        failed = {k: v for k, v in codes.items() if v != ExitCode.OK}
         if failed:
             raise GraphError(f"nodes failed: {failed} (see their log lines above)")
         wait_for_acks(nodes)
         traj = trajectory_from_raw(recorder.raw, cfg, plant.final_state)
-        return GraphRun(traj, codes, wall, cfg.steps / wall)
+        return GraphRun(cfg, traj, codes, wall, cfg.steps / wall)
 
 
-def play(bag: Path, **player: object) -> int:
+def record(param_files: Sequence[str | Path], overrides: Mapping[str, Value] | None = None,
+           timeout: float = 60.0) -> RecorderNode:
+    """Record a loop that runs elsewhere (other processes) with a recorder in this process.
+
+    The recorder keeps every message in memory (``RecorderNode.raw``) and ends when
+    the run is recorded, fails, or ``timeout`` seconds of wall time have passed.
+
+    Returns:
+        The finished recorder node (already destroyed: read its ``raw``, ``first_at``, ``last_at``).
+    """
+    cli = ["--ros-args"] + [a for p in param_files for a in ("--params-file", str(p))]
+    params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
+
+    def make(c: Context) -> RecorderNode:
+        return RecorderNode(keep=True, context=c, cli_args=cli, parameter_overrides=params)
+
+    with node_graph([make]) as (executor, [node]):
+        deadline = time.monotonic() + timeout
+
+        def tick() -> None:
+            if time.monotonic() > deadline:
+                node.fail(f"no complete recording after {timeout:g} s")
+
+        spin_until_finished(executor, [node], tick)
+        return node
+
+
+def play(bag: Path, **player: Value) -> int:
     """Play ``bag`` with a player_node in this process; ``player`` sets ``player.*`` parameters."""
-    from gyro_sim.player_node import PlayerNode
-
     overrides = [Parameter("player.bag", value=str(bag))] + [Parameter(f"player.{k}", value=v)
                                                              for k, v in player.items()]
     with node_graph([lambda c: PlayerNode(context=c, parameter_overrides=overrides)]) as (ex, nodes):
@@ -171,7 +208,7 @@ def play(bag: Path, **player: object) -> int:
         return max(exit_codes(nodes).values())
 
 
-def run_reestimation(bag: Path, params_file: Path, new_bag: Path, overrides: Mapping[str, object],
+def run_reestimation(bag: Path, params_file: Path, new_bag: Path, overrides: Mapping[str, Value],
                      timeout: float = 600.0) -> dict[str, int]:
     """Replay ``bag``'s state, control and clock in lockstep into a fresh estimator.
 
@@ -181,19 +218,17 @@ def run_reestimation(bag: Path, params_file: Path, new_bag: Path, overrides: Map
     Returns:
         The nodes' exit codes.
     """
-    from gyro_sim.player_node import PlayerNode
-
     cli = ["--ros-args", "--params-file", str(params_file)]
-    factories = [
+    factories: list[Callable[[Context], ProcessNode]] = [
         lambda c: RecorderNode(context=c, cli_args=cli, parameter_overrides=[
             Parameter("recorder.path", value=str(new_bag)),
-            Parameter("recorder.topics", value=["state", "estimates", "control", "/clock"])]),
+            Parameter("recorder.topics", value=LOOP_TOPIC_NAMES)]),
         lambda c: EstimatorNode(context=c, cli_args=cli,
                                 parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]),
         lambda c: PlayerNode(context=c, parameter_overrides=[
             Parameter("player.bag", value=str(bag)), Parameter("player.mode", value="lockstep"),
-            Parameter("player.topics", value=["state", "control", "/clock"]),
-            Parameter("player.lockstep_topic", value="estimates")]),
+            Parameter("player.topics", value=[STATE, CONTROL, CLOCK]),
+            Parameter("player.lockstep_topic", value=ESTIMATES)]),
     ]
     deadline = time.monotonic() + timeout
 

@@ -8,41 +8,18 @@ x_k → x_{k+1} with u_k + d_k held over the period.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
-from numpy.typing import NDArray
 
-from gyro_controller.laws import tracking_errors
 from gyro_estimator.adaptive import update_estimates
-from gyro_sim.config import LoopConfig
-from gyro_sim.disturbance import disturbance_sequence
-from gyro_sim.model import to_vector
-from gyro_sim.plant import Propagator
-from gyro_sim.reference import ReferenceTable
-
-Array = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """One run, sampled at the control instants t_k = k·dt, k = 0 … N−1.
-
-    Attributes:
-        time: t_k (non-dimensional), shape (N,).
-        state: [x, y, ẋ, ẏ] at t_k, shape (N, 4).
-        control: u_k = [u_x, u_y], shape (N, 2).
-        estimates: θ_k = (D̂_xx, D̂_xy, D̂_yy, K̂_xx, K̂_xy, K̂_yy, Ω̂_z), shape (N, 7),
-            or None for a law without adaptation.
-        final_state: x_N after the last period, shape (4,).
-    """
-
-    time: Array
-    state: Array
-    control: Array
-    estimates: Array | None
-    final_state: Array
+from gyro_sim.core.disturbance import disturbance_sequence
+from gyro_sim.core.error_signals import tracking_errors
+from gyro_sim.core.model import to_vector
+from gyro_sim.core.plant import Propagator
+from gyro_sim.core.reference import ReferenceTable
+from gyro_sim.core.trajectory import Trajectory
+from gyro_sim.loop.config import LoopConfig
 
 
 def simulate(cfg: LoopConfig, progress: Callable[[int], None] | None = None) -> Trajectory:
@@ -76,4 +53,4 @@ def simulate(cfg: LoopConfig, progress: Callable[[int], None] | None = None) -> 
         x = prop.step(x, u + disturbance[k])
         if progress is not None and k % 10000 == 0:
             progress(k)
-    return Trajectory(np.arange(n) * cfg.dt, state, control, estimates, x)
+    return Trajectory(np.arange(n, dtype=np.float64) * cfg.dt, state, control, estimates, x)

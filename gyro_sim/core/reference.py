@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import NamedTuple
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-Vector = NDArray[np.float64]
+from gyro_sim.core.model import Vector
 
 
 class ReferenceSample(NamedTuple):
@@ -32,8 +32,10 @@ class Reference:
     amplitude: Vector
     frequency: Vector
     phase: Vector
+    _minus_w: Vector = field(init=False, repr=False, compare=False)
+    _minus_w2: Vector = field(init=False, repr=False, compare=False)
 
-    def at(self, t: float | NDArray[np.float64]) -> ReferenceSample:
+    def at(self, t: float | NDArray[np.floating[Any]]) -> ReferenceSample:
         """Evaluate the reference and its first two derivatives at time t.
 
         With an array of n times, each field has shape (n, 2).
@@ -43,7 +45,7 @@ class Reference:
         return ReferenceSample(c, self._minus_w * (self.amplitude * np.sin(arg)), self._minus_w2 * c)
 
     def __post_init__(self) -> None:
-        # −ω and −ω², computed once: at() runs twice a step in the loop.
+        """Compute −ω and −ω² once: ``at`` runs twice a step in the loop."""
         object.__setattr__(self, "_minus_w", -self.frequency)
         object.__setattr__(self, "_minus_w2", -self.frequency * self.frequency)
 
@@ -74,5 +76,6 @@ class ReferenceTable:
         return ReferenceSample(pos[i], vel[i], acc[i])
 
     def _fill(self, block: int) -> None:
-        self._rows = tuple(self._reference.at(np.arange(block * self.BLOCK, (block + 1) * self.BLOCK) * self._dt))
+        pos, vel, acc = self._reference.at(np.arange(block * self.BLOCK, (block + 1) * self.BLOCK) * self._dt)
+        self._rows = (pos, vel, acc)
         self._block = block

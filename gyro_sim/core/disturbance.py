@@ -7,8 +7,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-Vector = NDArray[np.float64]
-
 
 @dataclass(frozen=True)
 class DisturbanceSpec:
@@ -28,12 +26,16 @@ class DisturbanceSpec:
     step_amplitude: tuple[float, float] = (0.0, 0.0)
     step_time: float = 0.0
 
+    def step_index(self, dt: float) -> int:
+        """Index of the first control period the step acts in (step_time rounded up to the grid)."""
+        return max(int(np.ceil(self.step_time / dt - 1e-9)), 0)
+
 
 def disturbance_sequence(spec: DisturbanceSpec, steps: int, dt: float) -> NDArray[np.float64]:
     """Return d_k for k = 0 … steps-1, held constant over each control period.
 
     Holding d on the control grid keeps the plant linear time-invariant within a
-    period, so its RK4 step is one matrix product (see ``plant.Propagator``).
+    period, so its RK4 step is one matrix product (see ``gyro_sim.core.plant.Propagator``).
 
     Args:
         spec: The disturbance.
@@ -48,6 +50,5 @@ def disturbance_sequence(spec: DisturbanceSpec, steps: int, dt: float) -> NDArra
         samples = -(-steps // spec.sample_steps)
         noise = np.random.default_rng(spec.seed).standard_normal((samples, 2))
         d += spec.noise_std * np.repeat(noise, spec.sample_steps, axis=0)[:steps]
-    step_from = int(np.ceil(spec.step_time / dt - 1e-9))
-    d[max(step_from, 0):] += np.asarray(spec.step_amplitude, dtype=float)
+    d[spec.step_index(dt):] += np.asarray(spec.step_amplitude, dtype=float)
     return d

@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import operator
 import struct
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
+Floats = Sequence[float] | NDArray[np.float64]
+"""Doubles to pack: a sequence or a 1-D array."""
 ENCAPSULATION = b"\x00\x01\x00\x00"
 _STAMP = struct.Struct("<iI")
 MAX_SLACK = 8
@@ -29,10 +31,31 @@ class CdrError(ValueError):
 
 
 def stamp_ns(raw: bytes) -> int:
-    """The header stamp [ns] of any stamped message (or a Clock): the first field after the
-    encapsulation, sec (int32) and nanosec (uint32)."""
+    """The header stamp [ns] of any stamped message (or a Clock).
+
+    It is the first field after the encapsulation: sec (int32) and nanosec (uint32).
+    """
+    sec: int
+    nsec: int
     sec, nsec = _STAMP.unpack_from(raw, 4)
     return sec * 1_000_000_000 + nsec
+
+
+def decode_string(raw: bytes) -> str:
+    """The ``data`` of a std_msgs/msg/String: uint32 length (with the NUL), then UTF-8.
+
+    Raises:
+        CdrError: if the bytes are not a String.
+    """
+    if len(raw) < 9 or raw[:4] != ENCAPSULATION:
+        raise CdrError("not a std_msgs/msg/String")
+    n = int.from_bytes(raw[4:8], "little")
+    if n < 1 or len(raw) < 8 + n:
+        raise CdrError("not a std_msgs/msg/String (bad length)")
+    try:
+        return raw[8 : 8 + n - 1].decode()
+    except UnicodeDecodeError:
+        raise CdrError("std_msgs/msg/String that is not UTF-8") from None
 
 
 class _Layout:
@@ -125,16 +148,17 @@ class _FixedCodec:
             else:
                 j += 1
         self._constant = operator.itemgetter(*(slice(o, o + len(b)) for o, b in self._checks))
-        self._constant_bytes = tuple(b for _, b in self._checks)
+        # itemgetter returns a bare value for one key, a tuple for several.
+        self._constant_bytes: bytes | tuple[bytes, ...] = tuple(b for _, b in self._checks)
         if len(self._checks) == 1:
-            self._constant_bytes = self._constant_bytes[0]
+            self._constant_bytes = self._checks[0][1]
         self._significant = np.frombuffer(bytes(sig), dtype=bool)
         self._constant_mask = self._significant.copy()
         self._constant_mask[4:12] = False  # the stamp varies
         self.padding = ~self._significant
         """True at the padding bytes, whose content Fast CDR leaves undefined."""
 
-    def _encode(self, stamp_ns: int, values: Sequence[float]) -> bytes:
+    def _encode(self, stamp_ns: int, values: Floats) -> bytes:
         sec, nsec = divmod(stamp_ns, 1_000_000_000)
         seg = self._segments
         if self._split is None:
@@ -196,7 +220,7 @@ class JointStateCodec(_FixedCodec):
         self.names = tuple(names)
         super().__init__(layout, f"with names {list(names)}, {n} positions and {n if velocity else 0} velocities")
 
-    def encode(self, stamp_ns: int, values: Sequence[float]) -> bytes:
+    def encode(self, stamp_ns: int, values: Floats) -> bytes:
         """Serialize positions then velocities, given as one flat sequence."""
         return self._encode(stamp_ns, values)
 
@@ -211,7 +235,7 @@ class WrenchStampedCodec(_FixedCodec):
         layout.doubles(6)
         super().__init__(layout, f"with frame id {frame_id!r}")
 
-    def encode(self, stamp_ns: int, force: Sequence[float], torque: Sequence[float] = (0.0, 0.0, 0.0)) -> bytes:
+    def encode(self, stamp_ns: int, force: Floats, torque: Floats = (0.0, 0.0, 0.0)) -> bytes:
         """Serialize force [x, y] (z = 0) or [x, y, z] and torque."""
         fz = force[2] if len(force) > 2 else 0.0
         return self._encode(stamp_ns, (force[0], force[1], fz, *torque))

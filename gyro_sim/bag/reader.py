@@ -1,0 +1,161 @@
+"""Reading a recorded run back from its bag (no rclpy).
+
+Reads a rosbag2 bag (mcap or sqlite3) with rosbags, decodes the loop's
+fixed-layout messages in batches and rebuilds the run's configuration from the
+``run_parameters`` the nodes published.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag2 import ReaderError
+
+from gyro_sim.bag.trajectory import trajectory_from_raw
+from gyro_sim.core.parameters import ParameterError
+from gyro_sim.core.trajectory import Trajectory
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.schema import SCHEMA
+from gyro_sim.ros.cdr import CdrError
+from gyro_sim.ros.topics import CONTROL, ESTIMATES, PARAMETERS, STATE, parse_run_parameters
+
+
+class BagError(RuntimeError):
+    """A path that is not a readable bag of a gyro_loop run; the message says why."""
+
+
+@dataclass(frozen=True)
+class RecordedRun:
+    """A run as read back from its bag.
+
+    Attributes:
+        path: The bag directory.
+        cfg: Configuration rebuilt from the recorded parameters.
+        trajectory: The recorded trajectory (the steps present on every topic).
+        parameters: {node: {parameter: value}} as each node published them.
+        counts: Messages per topic.
+        complete: True if the bag holds every step of the configured horizon.
+    """
+
+    path: Path
+    cfg: LoopConfig
+    trajectory: Trajectory
+    parameters: dict[str, dict[str, Any]]
+    counts: dict[str, int]
+    complete: bool
+
+
+@contextmanager
+def open_bag(path: str | Path) -> Iterator[AnyReader]:
+    """Open a bag with rosbags' AnyReader; any read error becomes one BagError naming the bag.
+
+    BagError and ParameterError raised by the caller's block pass through unchanged.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f"{path}: no such bag")
+    if not (path / "metadata.yaml").is_file():
+        raise BagError(f"{path} is not a rosbag2 bag (no metadata.yaml)")
+    try:
+        with AnyReader([path]) as reader:
+            yield reader
+    except (BagError, ParameterError):
+        raise
+    except (AnyReaderError, ReaderError, OSError, ValueError, KeyError) as exc:
+        raise BagError(f"{path}: cannot read the bag: {exc}") from None
+    except Exception as exc:  # rosbags' storage readers raise assorted errors on corrupt files
+        raise BagError(f"{path}: the bag is corrupt or truncated: {type(exc).__name__}: {exc}") from None
+
+
+def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> tuple[dict[str, list[bytes]], dict[str, str]]:
+    """Return ({topic: raw CDR messages in bag order}, {topic: msgtype of every topic in the bag}).
+
+    Args:
+        path: The bag directory.
+        topics: Read only these topics (default: all).
+
+    Raises:
+        BagError: if ``path`` is not a readable rosbag2 bag.
+    """
+    raw: dict[str, list[bytes]] = {}
+    with open_bag(path) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        wanted = [c for c in reader.connections if topics is None or c.topic in topics]
+        lists = {c.id: raw.setdefault(c.topic, []) for c in wanted}
+        if wanted:
+            for conn, _, data in reader.messages(connections=wanted):
+                lists[conn.id].append(data if data.__class__ is bytes else bytes(data))
+    return raw, types
+
+
+def read_parameters(path: str | Path) -> dict[str, dict[str, Any]]:
+    """{node: parameters} recorded in a bag, reading only ``run_parameters``.
+
+    Raises:
+        BagError: if the bag is unreadable or has no ``run_parameters``.
+    """
+    raw, _ = read_raw(path, [PARAMETERS])
+    if not raw.get(PARAMETERS):
+        raise BagError(f"{path}: the bag has no '{PARAMETERS}'")
+    try:
+        return recorded_parameters(raw[PARAMETERS])
+    except BagError as exc:
+        raise BagError(f"{path}: {exc}") from None
+
+
+def recorded_parameters(raw: list[bytes]) -> dict[str, dict[str, Any]]:
+    """{node: parameters} from the ``run_parameters`` messages of a bag.
+
+    Raises:
+        BagError: if a message is not a run_parameters document.
+    """
+    try:
+        docs = [parse_run_parameters(r) for r in raw]
+    except CdrError as exc:
+        raise BagError(str(exc)) from None
+    return {doc["node"]: doc["parameters"] for doc in docs}
+
+
+def config_from_parameters(params: dict[str, dict[str, Any]]) -> LoopConfig:
+    """Rebuild the run's configuration from every node's recorded parameters.
+
+    Names that are not in the schema (another node's, a newer version's) are passed over.
+    """
+    pairs = [(n, v) for node_params in params.values() for n, v in node_params.items() if n in SCHEMA.specs]
+    return LoopConfig.from_values(SCHEMA.resolve(pairs))
+
+
+def load_run(path: str | Path) -> RecordedRun:
+    """Read a bag of a gyro_loop run.
+
+    Raises:
+        BagError: naming what is missing or unreadable.
+    """
+    path = Path(path)
+    raw, types = read_raw(path)
+    missing = [t for t in (PARAMETERS, STATE, CONTROL) if not raw.get(t)]
+    if missing:
+        raise BagError(f"{path}: the bag has no messages on {', '.join(repr(t) for t in missing)} "
+                       f"(topics found: {sorted(types) or 'none'})")
+    try:
+        params = recorded_parameters(raw[PARAMETERS])
+        cfg = config_from_parameters(params)
+    except BagError as exc:
+        raise BagError(f"{path}: {exc}") from None
+    except ParameterError as exc:
+        raise BagError(f"{path}: recorded parameters are invalid: {exc}") from None
+    if cfg.law.adaptive and not raw.get(ESTIMATES):
+        raise BagError(f"{path}: law '{cfg.law.name}' is adaptive but the bag has no '{ESTIMATES}'")
+    try:
+        traj = trajectory_from_raw(raw, cfg, complete=False)
+    except ValueError as exc:
+        raise BagError(f"{path}: {exc}") from None
+    counts = {t: len(v) for t, v in raw.items()}
+    return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps)
+
+

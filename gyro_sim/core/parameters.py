@@ -1,0 +1,404 @@
+"""Parameter declarations and the one validator every node, file reader and tool uses.
+
+A ``ParameterSpec`` declares one ROS parameter (type by its default, range, unit,
+whether it may change mid-run). Specs are declared beside the code they
+configure (this module: the shared, plant, recorder and player ones;
+``gyro_controller.parameters`` and ``gyro_estimator.parameters`` theirs) and
+gathered into one ``Schema`` (``gyro_sim.loop.schema.SCHEMA``). ``Schema.resolve``
+is the only place a value is checked, so a file the graph rejects is rejected
+by the pure loop and by the offline tools, with the same message.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+Value = bool | int | float | str | list[float] | list[str]
+"""A validated parameter value, in the Python type of its spec's default."""
+
+NODE_GROUPS: dict[str, str] = {
+    "plant_node": "plant",
+    "controller_node": "controller",
+    "estimator_node": "estimator",
+    "recorder_node": "recorder",
+    "player_node": "player",
+}
+"""Parameter group of each node (``shared`` is every loop node's, from ``/**``)."""
+
+LOOP_GROUPS = ("plant", "controller", "estimator", "recorder")
+"""Groups whose nodes take part in the lockstep and declare the ``shared`` parameters."""
+
+
+class ParameterError(ValueError):
+    """A parameter value that is malformed, out of its allowed range, or unknown."""
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """Declaration of one parameter.
+
+    Attributes:
+        name: Dotted parameter name.
+        group: ``shared`` (every loop node, from the ``/**`` block) or a node group.
+        default: Default value; its Python type fixes the ROS type.
+        description: Meaning and unit.
+        minimum: Smallest allowed value (elementwise for arrays), or None.
+        maximum: Largest allowed value, or None.
+        open_minimum: True if ``minimum`` itself is excluded.
+        length: Required array length, for arrays.
+        matrix: ``symmetric_pd`` for a 2×2 gain or plant matrix stored row-major.
+        choices: Allowed strings.
+        read_only: True where a change mid-run makes no sense.
+    """
+
+    name: str
+    group: str
+    default: Value
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    open_minimum: bool = False
+    length: int | None = None
+    matrix: str | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = True
+
+    @property
+    def allowed(self) -> str:
+        """Human-readable statement of the allowed values."""
+        parts = []
+        if self.choices:
+            parts.append("one of " + ", ".join(repr(c) for c in self.choices))
+        if self.length is not None:
+            parts.append(f"{self.length} finite doubles")
+        lo = "" if self.minimum is None else f"{'>' if self.open_minimum else '>='} {self.minimum:g}"
+        hi = "" if self.maximum is None else f"<= {self.maximum:g}"
+        if lo or hi:
+            parts.append(" and ".join(p for p in (lo, hi) if p))
+        if self.matrix == "symmetric_pd":
+            parts.append("a symmetric positive definite 2x2 matrix, row-major")
+        if not parts:
+            parts.append("list of strings" if isinstance(self.default, list) else type(self.default).__name__)
+        return ", ".join(parts)
+
+
+def symmetric_pd(name: str, group: str, description: str, diag: float = 20.0,
+                 read_only: bool = True) -> ParameterSpec:
+    """A 2×2 symmetric positive definite gain, row-major, defaulting to ``diag`` · I."""
+    return ParameterSpec(name, group, [diag, 0.0, 0.0, diag], description, length=4,
+                         matrix="symmetric_pd", read_only=read_only)
+
+
+def check_value(spec: ParameterSpec, value: object) -> Value:
+    """Validate ``value`` against ``spec`` and return it in canonical form.
+
+    Arrays may come as lists, tuples, numpy arrays or ``array.array`` (what rclpy
+    delivers from the parameter service).
+
+    Raises:
+        ParameterError: naming the parameter, the value and the allowed range.
+    """
+    def fail(why: str) -> ParameterError:
+        shown = list(value) if isinstance(value, (array.array, np.ndarray)) else value
+        return ParameterError(f"parameter '{spec.name}' = {shown!r} {why}; allowed: {spec.allowed}")
+
+    default = spec.default
+    if isinstance(default, list):
+        items = list(value) if isinstance(value, (list, tuple, array.array, np.ndarray)) else None
+        if default and isinstance(default[0], str):
+            if items is None or not all(isinstance(v, str) for v in items):
+                raise fail("is not an array of strings")
+            return [str(v) for v in items]
+        if items is None or not all(isinstance(v, (float, np.floating)) for v in items):
+            raise fail("is not an array of doubles (write 1.0, not 1)")
+        if spec.length is not None and len(items) != spec.length:
+            raise fail(f"has length {len(items)}")
+        floats = [float(v) for v in items]
+        if not all(math.isfinite(v) for v in floats):
+            raise fail("is not finite")
+        _check_range(spec, floats, fail)
+        if spec.matrix == "symmetric_pd":
+            m = np.array(floats).reshape(2, 2)
+            if m[0, 1] != m[1, 0]:
+                raise fail("is not symmetric")
+            if np.linalg.eigvalsh(m).min() <= 0.0:
+                raise fail("is not positive definite")
+        return floats
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise fail("is not a bool")
+        return value
+    if isinstance(default, int):
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise fail("is not an integer")
+        _check_range(spec, [float(value)], fail)
+        return value
+    if isinstance(default, float):
+        if not isinstance(value, float):
+            raise fail("is not a double (write 1.0, not 1)")
+        if not math.isfinite(value):
+            raise fail("is not finite")
+        _check_range(spec, [value], fail)
+        return value
+    if not isinstance(value, str):
+        raise fail("is not a string")
+    if spec.choices and value not in spec.choices:
+        raise fail("is not allowed")
+    return value
+
+
+def _check_range(spec: ParameterSpec, values: list[float], fail: Callable[[str], ParameterError]) -> None:
+    for v in values:
+        if spec.minimum is not None and (v < spec.minimum or (spec.open_minimum and v == spec.minimum)):
+            raise fail("is out of range")
+        if spec.maximum is not None and v > spec.maximum:
+            raise fail("is out of range")
+
+
+class Schema:
+    """An ordered, name-unique set of parameter specs: the one validator.
+
+    Args:
+        groups: Sequences of specs, concatenated in order.
+    """
+
+    def __init__(self, *groups: Iterable[ParameterSpec]) -> None:
+        self._specs = [s for g in groups for s in g]
+        self.specs: dict[str, ParameterSpec] = {s.name: s for s in self._specs}
+        if len(self.specs) != len(self._specs):
+            raise ValueError("a parameter is declared twice")
+
+    def __iter__(self) -> Iterator[ParameterSpec]:
+        """The specs in declaration order."""
+        return iter(self._specs)
+
+    def for_group(self, group: str) -> list[ParameterSpec]:
+        """The specs a node of ``group`` declares: its own, and the shared ones for a loop node."""
+        shared = ("shared",) if group in LOOP_GROUPS else ()
+        return [s for s in self._specs if s.group == group or s.group in shared]
+
+    def defaults(self) -> dict[str, Value]:
+        """{name: default} of every spec."""
+        return {s.name: s.default for s in self._specs}
+
+    def resolve(self, updates: Iterable[tuple[str, object]], base: Mapping[str, Value] | None = None,
+                where: str = "") -> dict[str, Value]:
+        """Return ``base`` (default: the defaults) with ``updates`` validated and applied in order.
+
+        Args:
+            updates: (name, value) pairs.
+            base: Already validated values to start from.
+            where: Prefix for error messages (e.g. the file's path).
+
+        Raises:
+            ParameterError: on an unknown name or a bad value.
+        """
+        values = dict(self.defaults() if base is None else base)
+        for name, value in updates:
+            spec = self.specs.get(name)
+            if spec is None:
+                raise ParameterError(f"{where}unknown parameter '{name}'")
+            values[name] = check_value(spec, value)
+        return values
+
+    def load_files(self, *paths: str | Path) -> dict[str, Value]:
+        """Merge ROS 2 parameter files as the loop's nodes see them, and validate.
+
+        Later files override earlier ones; ``/**`` applies to every node and a node's
+        own block to its group. Unknown names are rejected; a name of another group in
+        a node's block, and ``use_sim_time`` (rclpy's), are passed over, as the node does.
+
+        Returns:
+            {name: value} for every spec, defaults filled in.
+        """
+        values = self.defaults()
+        for path in paths:
+            for node, block in read_parameter_file(path).items():
+                group = NODE_GROUPS.get(node)
+                if node != "/**" and group is None:
+                    continue  # blocks of nodes that are not gyro_loop's
+                own = None if group is None else {s.name for s in self.for_group(group)}
+                # Another group's parameter in a node's block is not that node's: it ignores it.
+                pairs = [(n, v) for n, v in block.items()
+                         if n != "use_sim_time" and (own is None or n in own or n not in self.specs)]
+                values = self.resolve(pairs, values, where=f"{path}: {node}: ")
+        return values
+
+
+def _flatten(block: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in block.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def read_parameter_file(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Read a ROS 2 parameter YAML file into {node name: {parameter: value}}.
+
+    Node names are given without leading slash; ``/**`` stays ``/**``.
+
+    Raises:
+        ParameterError: if the file is missing, not YAML, or not a mapping of
+            ``ros__parameters`` blocks.
+    """
+    try:
+        with open(path, encoding="utf-8") as f:
+            doc = yaml.safe_load(f) or {}
+    except OSError as exc:
+        raise ParameterError(f"{path}: cannot read the parameter file: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"{path}: not a YAML file: {exc}") from None
+    if not isinstance(doc, Mapping):
+        raise ParameterError(f"{path}: a parameter file is a mapping of node names, not a {type(doc).__name__}")
+    nodes: dict[str, dict[str, Any]] = {}
+    for key, block in doc.items():
+        if not isinstance(block, Mapping) or not isinstance(block.get("ros__parameters"), Mapping):
+            raise ParameterError(f"{path}: '{key}' has no 'ros__parameters' block")
+        name = key if key == "/**" else str(key).lstrip("/")
+        nodes[name] = _flatten(block["ros__parameters"])
+    return nodes
+
+
+def as_float(value: Value) -> float:
+    """A validated double parameter as ``float``."""
+    if isinstance(value, float):
+        return value
+    raise TypeError(f"not a double: {value!r}")
+
+
+def as_int(value: Value) -> int:
+    """A validated integer parameter as ``int``."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    raise TypeError(f"not an integer: {value!r}")
+
+
+def as_str(value: Value) -> str:
+    """A validated string parameter as ``str``."""
+    if isinstance(value, str):
+        return value
+    raise TypeError(f"not a string: {value!r}")
+
+
+def as_floats(value: Value) -> list[float]:
+    """A validated double-array parameter as ``list[float]``."""
+    if isinstance(value, list) and all(isinstance(v, float) for v in value):
+        return [float(v) for v in value]
+    raise TypeError(f"not an array of doubles: {value!r}")
+
+
+def as_strs(value: Value) -> list[str]:
+    """A validated string-array parameter as ``list[str]``."""
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        return [str(v) for v in value]
+    raise TypeError(f"not an array of strings: {value!r}")
+
+
+def as_bool(value: Value) -> bool:
+    """A validated bool parameter as ``bool``."""
+    if isinstance(value, bool):
+        return value
+    raise TypeError(f"not a bool: {value!r}")
+
+
+LOOP_TOPIC_NAMES = ["state", "estimates", "control", "/clock"]
+"""Default of the topic lists below; ``gyro_sim.ros.topics.LOOP_TOPICS`` holds the same names."""
+
+CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
+    # Shared by every node of the loop (the ``/**`` block).
+    ParameterSpec("dt", "shared", 0.001, "control period h (non-dimensional time; 1 = 1/omega0)",
+                  minimum=0.0, open_minimum=True, maximum=1.0),
+    ParameterSpec("horizon", "shared", 40.0, "run length T (non-dimensional time); steps = T/dt",
+                  minimum=0.0, open_minimum=True, maximum=1e6),
+    ParameterSpec("reference.amplitude", "shared", [1.0, 1.0], "[A1, A2] of q_d (units of q0)", length=2,
+                  minimum=0.0),
+    ParameterSpec("reference.frequency", "shared", [6.17, 5.11], "[w1, w2] of q_d (units of omega0)",
+                  length=2, minimum=0.0),
+    ParameterSpec("reference.phase", "shared", [0.0, 0.0], "[phi1, phi2] of q_d [rad]", length=2),
+    symmetric_pd("gains.c1", "shared", "c1 of the virtual control alpha1 (Park's lambda), row-major 2x2"),
+    ParameterSpec("physical.mass", "shared", 1.8e-7, "proof mass m [kg]", minimum=0.0, open_minimum=True),
+    ParameterSpec("physical.k_xx", "shared", 63.955, "spring k_xx [N/m]", minimum=0.0, open_minimum=True),
+    ParameterSpec("physical.k_yy", "shared", 95.92, "spring k_yy [N/m]", minimum=0.0, open_minimum=True),
+    ParameterSpec("physical.k_xy", "shared", 12.776, "coupling spring k_xy [N/m]"),
+    ParameterSpec("physical.d_xx", "shared", 1.8e-6, "damping d_xx [N s/m]", minimum=0.0),
+    ParameterSpec("physical.d_yy", "shared", 1.8e-6, "damping d_yy [N s/m]", minimum=0.0),
+    ParameterSpec("physical.d_xy", "shared", 3.6e-7, "coupling damping d_xy [N s/m]"),
+    ParameterSpec("physical.q0", "shared", 1e-6, "reference length q0 [m]", minimum=0.0, open_minimum=True),
+    ParameterSpec("physical.omega0", "shared", 1000.0, "reference frequency omega0 [rad/s]",
+                  minimum=0.0, open_minimum=True),
+    ParameterSpec("physical.omega_z", "shared", 10.0, "true angular rate Omega_z [rad/s]"),
+    ParameterSpec("lockstep.timeout", "shared", 10.0,
+                  "wall time [s] a node waits for the next message of the lockstep before it fails",
+                  minimum=0.0, open_minimum=True, read_only=False),
+    ParameterSpec("lockstep.startup_timeout", "shared", 30.0,
+                  "wall time [s] to wait for the peers to appear", minimum=0.0, open_minimum=True),
+    ParameterSpec("safety.max_state", "shared", 1e6,
+                  "the run stops if the state norm |[x, y, dx/dt, dy/dt]| exceeds this (non-dimensional)",
+                  minimum=0.0, open_minimum=True, read_only=False),
+    ParameterSpec("safety.max_estimate", "shared", 1e9,
+                  "the run stops if an entry of D^, K^ or Omega^_z exceeds this in magnitude",
+                  minimum=0.0, open_minimum=True, read_only=False),
+    # Plant.
+    ParameterSpec("variation.spring", "plant", 0.2, "relative change of k_xx, k_yy in the true plant",
+                  minimum=-0.9, maximum=10.0),
+    ParameterSpec("variation.damping", "plant", 0.2, "relative change of d_xx, d_yy in the true plant",
+                  minimum=-0.9, maximum=10.0),
+    ParameterSpec("variation.coupling", "plant", 0.2, "relative change of k_xy, d_xy in the true plant",
+                  minimum=-10.0, maximum=10.0),
+    ParameterSpec("initial.position", "plant", [0.0, 0.0], "q(0) (units of q0)", length=2),
+    ParameterSpec("initial.velocity", "plant", [0.0, 0.0], "dq/dt(0)", length=2),
+    ParameterSpec("substeps", "plant", 1, "RK4 steps per control period", minimum=1, maximum=1000),
+    ParameterSpec("disturbance.noise_std", "plant", 0.0, "standard deviation of d (1.0 = randn)",
+                  minimum=0.0),
+    ParameterSpec("disturbance.sample_time", "plant", 0.0,
+                  "time one random sample of d is held (a whole number of dt; 0 = dt)", minimum=0.0),
+    ParameterSpec("disturbance.seed", "plant", 0, "seed of the disturbance generator", minimum=0),
+    ParameterSpec("disturbance.step_amplitude", "plant", [0.0, 0.0], "[d_x, d_y] of the step", length=2),
+    ParameterSpec("disturbance.step_time", "plant", 20.0, "start of the step (non-dimensional time)",
+                  minimum=0.0),
+    ParameterSpec("lockstep.subscribers", "plant", 2,
+                  "subscribers of 'state' to wait for before step 0 (controller, estimator, recorder)",
+                  minimum=1, maximum=64),
+    ParameterSpec("lockstep.recorder_window", "plant", 0,
+                  "if > 0, state k waits for the recorder to confirm step k - window; 0 = no recorder. "
+                  "At least 16 (the recorder confirms every 16 steps) and at most 48 (the loop topics "
+                  "keep 64 messages, so the recorder can lag 48 steps without a loss)",
+                  minimum=0, maximum=48),
+    # Recorder.
+    ParameterSpec("recorder.path", "recorder", "", "bag directory to write (must not exist); '' = none"),
+    ParameterSpec("recorder.storage", "recorder", "mcap", "bag storage plugin", choices=("mcap", "sqlite3")),
+    ParameterSpec("recorder.topics", "recorder", LOOP_TOPIC_NAMES,
+                  "loop topics a step must have on all of them to count as recorded"),
+    # Player (not a lockstep node: no shared parameters).
+    ParameterSpec("player.bag", "player", "", "bag directory to play"),
+    ParameterSpec("player.mode", "player", "lockstep", "how to pace the messages",
+                  choices=("fast", "realtime", "lockstep")),
+    ParameterSpec("player.rate", "player", 1.0, "realtime mode: sim seconds per wall second",
+                  minimum=0.0, open_minimum=True),
+    ParameterSpec("player.topics", "player", LOOP_TOPIC_NAMES, "recorded topics to play"),
+    ParameterSpec("player.start_time", "player", 0.0, "first sim time to play [s]", minimum=0.0),
+    ParameterSpec("player.stop_time", "player", -1.0, "last sim time to play [s]; < 0: to the end"),
+    ParameterSpec("player.lockstep_topic", "player", "estimates", "lockstep mode: the consumer's reply topic"),
+    ParameterSpec("player.lockstep_timeout", "player", 10.0, "lockstep mode: wall time [s] to wait for a reply",
+                  minimum=0.0, open_minimum=True),
+    ParameterSpec("player.reply_ahead", "player", True,
+                  "lockstep mode: the reply to step k is stamped after t_k (the estimator answers x_k with "
+                  "theta_(k+1)); False: stamped t_k (a controller's u_k)"),
+    ParameterSpec("player.subscribers", "player", 1,
+                  "subscribers each played topic must have before the first message", minimum=0, maximum=64),
+    ParameterSpec("player.replaced_nodes", "player", ["/estimator_node", "/recorder_node"],
+                  "nodes whose recorded run_parameters are not replayed (they run anew)"),
+)
+"""The parameters of the plant, the recorder, the player and those every loop node shares."""

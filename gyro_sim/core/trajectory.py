@@ -1,0 +1,27 @@
+"""One closed-loop run sampled on the control grid."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from gyro_sim.core.model import Matrix, Vector
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One run, sampled at the control instants t_k = k·dt, k = 0 … N−1.
+
+    Attributes:
+        time: t_k (non-dimensional), shape (N,).
+        state: [x, y, ẋ, ẏ] at t_k, shape (N, 4).
+        control: u_k = [u_x, u_y], shape (N, 2).
+        estimates: θ_k = (D̂_xx, D̂_xy, D̂_yy, K̂_xx, K̂_xy, K̂_yy, Ω̂_z), shape (N, 7),
+            or None for a law without adaptation.
+        final_state: x_N after the last period, shape (4,).
+    """
+
+    time: Vector
+    state: Matrix
+    control: Matrix
+    estimates: Matrix | None
+    final_state: Vector

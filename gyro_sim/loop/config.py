@@ -1,0 +1,118 @@
+"""Typed run configuration built from the validated parameters."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from gyro_controller.laws import CONTROL_LAWS, ControlGains, ControlLaw
+from gyro_estimator.adaptive import AdaptationGains
+from gyro_sim.core.disturbance import DisturbanceSpec
+from gyro_sim.core.model import PhysicalParameters, PlantParameters, Vector, nondimensionalize, with_variation
+from gyro_sim.core.parameters import ParameterError, Value, as_float, as_floats, as_int, as_str
+from gyro_sim.core.reference import Reference
+from gyro_sim.loop.schema import SCHEMA
+
+
+def _whole(ratio: float, name: str, value: float, unit: str) -> int:
+    """``ratio`` as a whole number >= 1, or a ParameterError naming ``name``."""
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-6 * max(1.0, abs(ratio)):
+        raise ParameterError(f"parameter '{name}' = {value!r} is not a whole number of {unit} "
+                             f"(ratio {ratio:.9g}); allowed: a whole multiple >= 1 of {unit}")
+    return n
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Everything one closed-loop run needs, non-dimensional unless stated.
+
+    Attributes:
+        dt: Control period h.
+        steps: Number of control periods N = horizon/dt.
+        dt_ns: Control period as a sim-clock duration [ns] (1 s of sim clock = one
+            non-dimensional time unit).
+        reference: Reference trajectory q_d.
+        physical: Physical parameters (SI).
+        nominal: Nominal plant D0, K0, Ω0 (from ``physical``).
+        plant: True plant (nominal with the variations).
+        initial_state: [x, y, ẋ, ẏ] at t = 0.
+        substeps: RK4 steps per control period.
+        disturbance: External disturbance.
+        law: Control law.
+        control_gains: c1, c2, ρ, boundary layer.
+        adaptation_gains: γ_D, γ_K, γ_Ω.
+        initial_estimate: D̂(0), K̂(0), Ω̂_z(0).
+        values: The validated parameter values this was built from.
+    """
+
+    dt: float
+    steps: int
+    dt_ns: int
+    reference: Reference
+    physical: PhysicalParameters
+    nominal: PlantParameters
+    plant: PlantParameters
+    initial_state: Vector
+    substeps: int
+    disturbance: DisturbanceSpec
+    law: ControlLaw
+    control_gains: ControlGains
+    adaptation_gains: AdaptationGains
+    initial_estimate: PlantParameters
+    values: Mapping[str, Value]
+
+    @classmethod
+    def from_values(cls, v: Mapping[str, Value]) -> LoopConfig:
+        """Build from validated values (``SCHEMA.resolve``, ``SCHEMA.load_files`` or a node's)."""
+        def f(name: str) -> float:
+            return as_float(v[name])
+
+        def floats(name: str) -> list[float]:
+            return as_floats(v[name])
+
+        dt = f("dt")
+        steps = _whole(f("horizon") / dt, "horizon", f("horizon"), f"dt = {dt:g}")
+        dt_ns = _whole(dt * 1e9, "dt", dt, "nanoseconds")
+        sample_time = f("disturbance.sample_time") or dt
+        sample_steps = _whole(sample_time / dt, "disturbance.sample_time", sample_time, f"dt = {dt:g}")
+        physical = PhysicalParameters(**{p.name: f(f"physical.{p.name}") for p in fields(PhysicalParameters)})
+        nominal = nondimensionalize(physical)
+        plant = with_variation(nominal, f("variation.spring"), f("variation.damping"), f("variation.coupling"))
+        scale = f("initial_estimate.scale")
+        step = floats("disturbance.step_amplitude")
+        return cls(
+            dt=dt,
+            steps=steps,
+            dt_ns=dt_ns,
+            reference=Reference(*(np.array(floats(f"reference.{p}")) for p in ("amplitude", "frequency", "phase"))),
+            physical=physical,
+            nominal=nominal,
+            plant=plant,
+            initial_state=np.array(floats("initial.position") + floats("initial.velocity")),
+            substeps=as_int(v["substeps"]),
+            disturbance=DisturbanceSpec(f("disturbance.noise_std"), sample_steps, as_int(v["disturbance.seed"]),
+                                        (step[0], step[1]), f("disturbance.step_time")),
+            law=CONTROL_LAWS[as_str(v["law"])],
+            control_gains=ControlGains(np.array(floats("gains.c1")).reshape(2, 2),
+                                       np.array(floats("gains.c2")).reshape(2, 2),
+                                       f("robust.rho"), f("robust.boundary_layer")),
+            adaptation_gains=AdaptationGains(f("adaptation.gamma_d"), f("adaptation.gamma_k"),
+                                             f("adaptation.gamma_omega")),
+            initial_estimate=PlantParameters(scale * nominal.damping, scale * nominal.stiffness,
+                                             f("initial_estimate.omega_z")),
+            values=dict(v),
+        )
+
+    @classmethod
+    def from_files(cls, *paths: str | Path, overrides: Mapping[str, object] | None = None) -> LoopConfig:
+        """Load ROS parameter YAML files as the loop's nodes would, then ``overrides``.
+
+        Raises:
+            ParameterError: on a bad file, an unknown name or a bad value.
+        """
+        values = SCHEMA.resolve((overrides or {}).items(), SCHEMA.load_files(*paths))
+        return cls.from_values(values)

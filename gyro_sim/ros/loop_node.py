@@ -1,0 +1,123 @@
+"""Base of the lockstep nodes: parameters from the schema, the latched run_parameters, message checks.
+
+The watchdog (``watchdog``) and the process around a node (``runtime``) are their own modules.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Protocol
+
+from std_msgs.msg import String
+
+from gyro_sim.core.parameters import Value
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.schema import SCHEMA
+from gyro_sim.ros.cdr import CdrError
+from gyro_sim.ros.parameters import ParameterChanges, declare_parameters
+from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.runtime import ProcessNode
+from gyro_sim.ros.topics import PARAMETERS, run_parameters_text
+from gyro_sim.ros.watchdog import Watchdog, WatchedTopic
+
+
+class StepCodec(Protocol):
+    """What ``LoopNode.decode_step`` needs of a codec."""
+
+    def decode(self, raw: bytes) -> tuple[int, tuple[float, ...]]:
+        """(stamp [ns], the message's doubles)."""
+
+
+class Rejected(Exception):
+    """An incoming loop message a node does not accept; ``kind`` says why (counted per kind)."""
+
+    def __init__(self, kind: str, detail: str) -> None:
+        """Say why (``kind``, counted) and about what (``detail``, logged once)."""
+        super().__init__(f"{kind} ({detail})")
+        self.kind, self.detail = kind, detail
+
+
+class LoopNode(ProcessNode):
+    """Base of the loop's nodes: validated parameters, watchdog, message checks.
+
+    Subclasses set ``group`` and ``node_name``, override ``watched`` to name the
+    peers' topics they wait on, and call ``watchdog.progressed`` on every advance.
+    """
+
+    group = ""
+    started = True
+    """False while a node waits for its peers before step 0 (the startup timeout applies)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Create the node; raises ParameterError before any step on a bad value."""
+        super().__init__(**kwargs)
+        self.values: dict[str, Value] = declare_parameters(self, SCHEMA, self.group)
+        self.cfg = LoopConfig.from_values(self.values)
+        self._changes = ParameterChanges(self, SCHEMA)
+        self._params_pub = self.create_publisher(String, PARAMETERS, LOOP_QOS)
+        own = {s.name: self.values[s.name] for s in SCHEMA.for_group(self.group)}
+        self._params_pub.publish(String(data=run_parameters_text(self.get_fully_qualified_name(), own)))
+        self.rejected: dict[str, int] = {}
+        """Rejected incoming messages, by kind ("'state': non-finite values", …)."""
+        self.watchdog = Watchdog(self, self.watched())
+
+    def watched(self) -> tuple[WatchedTopic, ...]:
+        """The peers' topics this node waits on (reported on a timeout); none by default."""
+        return ()
+
+    def decode_step(self, codec: StepCodec, raw: bytes, first: int, last: int) -> tuple[int, tuple[float, ...]]:
+        """Decode a loop message that must belong to a step k in [first, last], with finite values.
+
+        Returns:
+            (k, the message's doubles).
+
+        Raises:
+            Rejected: wrong layout, a stamp off the run's grid, stale (k < first) or
+                future (k > last), or non-finite values.
+        """
+        try:
+            stamp, values = codec.decode(raw)
+        except CdrError as exc:
+            raise Rejected("wrong layout", str(exc)) from None
+        k, rest = divmod(stamp, self.cfg.dt_ns)
+        if rest or not 0 <= k < self.cfg.steps:
+            raise Rejected("stamp off the run's grid", f"{stamp} ns")
+        if not first <= k <= last:
+            raise Rejected("stale stamp" if k < first else "future stamp", f"step {k} while step {first} is due")
+        if not all(map(math.isfinite, values)):
+            raise Rejected("non-finite values", f"step {k}: {list(values)}")
+        return k, values
+
+    def reject(self, topic: str, kind: str, detail: str) -> None:
+        """Count a rejected message; log the first of each kind (the loop does not advance on it)."""
+        key = f"'{topic}': {kind}"
+        n = self.rejected.get(key, 0)
+        self.rejected[key] = n + 1
+        if n == 0:
+            self.logger.warning(f"rejected a message on {key} ({detail}); "
+                                      f"further ones of this kind are only counted")
+
+    def peers_report(self) -> str:
+        """Node-specific additions to the timeout message (none by default)."""
+        return ""
+
+    def publisher_nodes(self, topic: str) -> list[str]:
+        """Fully qualified names of the nodes publishing ``topic`` now."""
+        return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                      for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topic)))
+
+    def subscriber_nodes(self, topic: str) -> list[str]:
+        """Fully qualified names of the nodes subscribed to ``topic`` now."""
+        return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                      for i in self.get_subscriptions_info_by_topic(self.resolve_topic_name(topic)))
+
+    def apply_pending(self, k: int) -> bool:
+        """Apply accepted run-time parameter changes before step k; True if any."""
+        changes = self._changes.take()
+        if not changes:
+            return False
+        for name, value in changes.items():
+            self.logger.info(f"parameter '{name}' = {value!r} takes effect at step {k}")
+        self.values.update(changes)
+        self.cfg = LoopConfig.from_values(self.values)
+        return True

@@ -1,0 +1,79 @@
+"""ROS parameters from the schema: declaration with descriptors, and validated run-time changes."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from gyro_sim.core.parameters import ParameterError, ParameterSpec, Schema, Value
+
+
+def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    """The ROS descriptor of ``spec``: description, allowed values, range, read-only flag."""
+    d = ParameterDescriptor(
+        name=spec.name,
+        description=spec.description,
+        additional_constraints=f"allowed: {spec.allowed}",
+        read_only=spec.read_only,
+    )
+    default = spec.default
+    if isinstance(default, float) and (spec.minimum is not None or spec.maximum is not None):
+        d.floating_point_range = [FloatingPointRange(
+            from_value=-math.inf if spec.minimum is None else float(spec.minimum),
+            to_value=math.inf if spec.maximum is None else float(spec.maximum))]
+    elif isinstance(default, int) and not isinstance(default, bool) and spec.minimum is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.minimum),
+                                        to_value=int(spec.maximum if spec.maximum is not None else 2**62))]
+    return d
+
+
+def declare_parameters(node: Node, schema: Schema, group: str) -> dict[str, Value]:
+    """Declare the parameters of ``group`` on ``node``; return every schema value, validated.
+
+    Values of other groups keep their defaults.
+
+    Raises:
+        ParameterError: naming the first bad parameter and its allowed range.
+    """
+    declared: list[tuple[str, object]] = []
+    for spec in schema.for_group(group):
+        try:
+            value = node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
+        except Exception as exc:  # rclpy's type and range exceptions
+            raise ParameterError(f"parameter '{spec.name}': {exc}; allowed: {spec.allowed}") from None
+        declared.append((spec.name, value))
+    return schema.resolve(declared)
+
+
+class ParameterChanges:
+    """Run-time changes over the parameter service: validated when set, applied at a step boundary.
+
+    Args:
+        node: The node whose parameters change.
+        schema: The schema that validates them.
+    """
+
+    def __init__(self, node: Node, schema: Schema) -> None:
+        self._schema = schema
+        self._pending: dict[str, Value] = {}
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, params: Iterable[Parameter]) -> SetParametersResult:
+        params = list(params)
+        try:
+            checked = self._schema.resolve((p.name, p.value) for p in params if p.name in self._schema.specs)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._pending.update({p.name: checked[p.name] for p in params if p.name in self._schema.specs})
+        return SetParametersResult(successful=True)
+
+    def take(self) -> dict[str, Value]:
+        """The accepted changes since the last call (empty if none)."""
+        if not self._pending:
+            return {}
+        changes, self._pending = self._pending, {}
+        return changes

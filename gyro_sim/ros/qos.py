@@ -1,0 +1,16 @@
+"""The QoS of every loop topic."""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+LOOP_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=64,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""Reliable and transient-local, so a message sent before a late peer matched still
+reaches it. Depth 64 covers what can be in flight: one or two messages between
+lockstep peers, at most ``lockstep.recorder_window`` (<= 48) to the recorder.
+(Depth 1000 cost ~10 % of the loop's speed.)"""

@@ -1,0 +1,166 @@
+"""The process around a node: exit status, executor, spinning, teardown and the Jazzy ``main()``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar
+
+import rclpy
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.rcutils_logger import RcutilsLogger
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.task import Future
+from rclpy.utilities import remove_ros_args, try_shutdown
+
+from gyro_sim.core.exit_codes import ExitCode
+from gyro_sim.core.parameters import ParameterError
+from gyro_sim.ros.topics import LOOP_TOPICS
+
+EXECUTORS = ("events", "single")
+
+
+class ProcessNode(Node):
+    """A node that ends by itself: ``finished`` holds its exit code once its part of the run is over.
+
+    Subclasses set ``node_name`` and call ``finish`` at the end or ``fail`` on an error.
+    """
+
+    node_name: ClassVar[str] = ""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Create the node named ``node_name``; ``kwargs`` go to ``rclpy.node.Node``."""
+        super().__init__(self.node_name, **kwargs)
+        self.finished = Future()
+
+    @property
+    def logger(self) -> RcutilsLogger:
+        """This node's logger (``Node.get_logger``, which rclpy leaves unannotated)."""
+        logger: RcutilsLogger = Node.get_logger(self)
+        return logger
+
+    def finish(self) -> None:
+        """End this node's part of the run with exit code 0."""
+        if not self.finished.done():
+            self.finished.set_result(ExitCode.OK)
+
+    def fail(self, message: str, code: ExitCode = ExitCode.FAILURE) -> None:
+        """Log ``message`` once and end the run with a non-zero exit code."""
+        if not self.finished.done():
+            self.logger.error(message)
+            self.finished.set_result(code)
+
+    def exit_code(self) -> int:
+        """The exit code, or -1 while the node has not finished."""
+        return int(self.finished.result()) if self.finished.done() else -1
+
+
+def raw_publisher(publisher: Publisher) -> Callable[[bytes], None]:
+    """Return a function that publishes serialized bytes on ``publisher``.
+
+    It calls the rclpy C++ publisher directly (``Publisher.handle``), skipping
+    ``Publisher.publish``'s type dispatch and handle lock: ~1 µs a message.
+    The node must not destroy the publisher while it is in use.
+    """
+    publish: Callable[[bytes], None] = publisher.handle.publish_raw
+    return publish
+
+
+def make_executor(kind: str, context: Context | None = None) -> Executor:
+    """Return the EventsExecutor (``events``, the fast default) or a SingleThreadedExecutor."""
+    if kind == "events":
+        from rclpy.experimental.events_executor import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"unknown executor {kind!r}; allowed: 'events', 'single'")
+
+
+def spin_until_finished(executor: Executor, nodes: Sequence[ProcessNode],
+                        tick: Callable[[], None] | None = None) -> None:
+    """Spin until every node is finished or one failed.
+
+    The EventsExecutor of rclpy 7.1.6 can hang in a spin without timeout, so
+    this spins in slices of 0.1 s and calls ``tick`` (if given) after each.
+
+    Raises:
+        ExternalShutdownException: if SIGINT/SIGTERM shut the context down.
+    """
+    while True:
+        waiting = [n.finished for n in nodes if not n.finished.done()]
+        if not waiting or any(n.exit_code() not in (-1, ExitCode.OK) for n in nodes):
+            return
+        if not nodes[0].context.ok():  # SIGINT/SIGTERM: rclpy's handler shut the context down
+            raise ExternalShutdownException()
+        executor.spin_until_future_complete(waiting[0], timeout_sec=0.1)
+        if tick is not None:
+            tick()
+
+
+def close_all(executor: Executor | None, nodes: Sequence[Node], context: Context | None = None) -> None:
+    """Tear down in the order that frees every DDS entity now.
+
+    The executor first (it holds the nodes' handles), then the nodes, then the context.
+    """
+    if executor is not None:
+        executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
+    try_shutdown(context=context)
+
+
+def wait_for_acks(nodes: Sequence[Node], timeout_s: float = 2.0) -> None:
+    """Wait, at most ``timeout_s`` in all, until the loop topics' last messages are acknowledged.
+
+    A node that exits right after its last publish could otherwise take that
+    message with it (reliable QoS delivers only while the writer lives).
+    """
+    deadline = time.monotonic() + timeout_s
+    for node in nodes:
+        loop = {node.resolve_topic_name(t.name) for t in LOOP_TOPICS}
+        for pub in node.publishers:
+            if pub.topic_name in loop:
+                left = max(deadline - time.monotonic(), 0.0)
+                if not pub.wait_for_all_acked(Duration(seconds=left)):
+                    Node.get_logger(node).warning(f"last messages on '{pub.topic_name}' not acknowledged")
+
+
+def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -> int:
+    """The Jazzy ``main()`` of one node in its own process; returns the exit code.
+
+    Args:
+        node_class: The node to run.
+        argv: Command line (default ``sys.argv``); ``--executor events|single``
+            chooses the executor, ROS arguments follow ``--ros-args``.
+    """
+    args = list(sys.argv if argv is None else argv)
+    parser = argparse.ArgumentParser(prog=node_class.node_name)
+    parser.add_argument("--executor", choices=EXECUTORS, default="events",
+                        help="executor (default: events, the fast one)")
+    opts = parser.parse_args(remove_ros_args(args)[1:])
+    rclpy.init(args=args)
+    node: ProcessNode | None = None
+    executor = None
+    try:
+        try:
+            node = node_class()
+        except ParameterError as exc:
+            print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
+            return ExitCode.BAD_INPUT
+        executor = make_executor(opts.executor)
+        executor.add_node(node)
+        spin_until_finished(executor, [node])
+        wait_for_acks([node])
+        return node.exit_code()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        # A requested stop, as in ros2/demos: outputs are closed in `finally`, exit 0.
+        print(f"[{node_class.node_name}] stopped by signal", file=sys.stderr)
+        return ExitCode.OK
+    finally:
+        close_all(executor, [node] if node is not None else [])

@@ -1,0 +1,77 @@
+"""Topics of the loop: names, message types, the codecs of their fixed layouts.
+
+Names are relative, so a namespace moves the whole loop; ``/clock`` is absolute
+by ROS convention. Units are non-dimensional (see README, "Topics"). No rclpy
+here: the offline tools decode bags with these codecs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import yaml
+
+from gyro_sim.core.model import ESTIMATE_NAMES
+from gyro_sim.core.parameters import LOOP_TOPIC_NAMES
+from gyro_sim.ros.cdr import CdrError, ClockCodec, JointStateCodec, WrenchStampedCodec, decode_string
+
+STATE = "state"
+CONTROL = "control"
+ESTIMATES = "estimates"
+CLOCK = "/clock"
+PARAMETERS = "run_parameters"
+PROGRESS = "recorder/progress"
+PROGRESS_EVERY = 16
+"""Steps between two messages on ``recorder/progress``; a plant's recorder window must be >= this."""
+
+STATE_NAMES = ("x", "y")
+
+STATE_CODEC = JointStateCodec(STATE_NAMES, velocity=True)
+"""position = q = [x, y], velocity = q̇ = [ẋ, ẏ]."""
+ESTIMATES_CODEC = JointStateCodec(ESTIMATE_NAMES, velocity=False)
+"""position = (D̂_xx, D̂_xy, D̂_yy, K̂_xx, K̂_xy, K̂_yy, Ω̂_z)."""
+CONTROL_CODEC = WrenchStampedCodec()
+"""force.x = u_x, force.y = u_y; the other fields are zero."""
+CLOCK_CODEC = ClockCodec()
+PARAMETERS_TYPE = "std_msgs/msg/String"
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """A loop topic as a bag stores it."""
+
+    name: str
+    msgtype: str
+
+
+LOOP_TOPICS: tuple[TopicInfo, ...] = (
+    TopicInfo(STATE, STATE_CODEC.msgtype),
+    TopicInfo(ESTIMATES, ESTIMATES_CODEC.msgtype),
+    TopicInfo(CONTROL, CONTROL_CODEC.msgtype),
+    TopicInfo(CLOCK, CLOCK_CODEC.msgtype),
+)
+"""The topics of one step, in the order of ``LOOP_TOPIC_NAMES``."""
+LOOP_TYPES: dict[str, str] = {t.name: t.msgtype for t in LOOP_TOPICS}
+assert [t.name for t in LOOP_TOPICS] == LOOP_TOPIC_NAMES
+
+
+def run_parameters_text(node: str, parameters: Mapping[str, object]) -> str:
+    """The YAML of one ``run_parameters`` message: {node: name, parameters: {…}}."""
+    return yaml.safe_dump({"node": node, "parameters": dict(parameters)}, sort_keys=False)
+
+
+def parse_run_parameters(raw: bytes) -> dict[str, Any]:
+    """Decode one ``run_parameters`` message: {"node": name, "parameters": {…}}.
+
+    Raises:
+        CdrError: if it is not a String holding such a YAML mapping.
+    """
+    try:
+        doc = yaml.safe_load(decode_string(raw))
+    except yaml.YAMLError as exc:
+        raise CdrError(f"'{PARAMETERS}' message is not YAML: {exc}") from None
+    if not (isinstance(doc, dict) and isinstance(doc.get("node"), str) and isinstance(doc.get("parameters"), dict)):
+        raise CdrError(f"'{PARAMETERS}' message is not a mapping with 'node' and 'parameters'")
+    return doc

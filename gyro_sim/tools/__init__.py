@@ -1,0 +1,1 @@
+"""The command-line tools, one module per executable, and their figures."""

@@ -1,0 +1,118 @@
+"""The study's and the analysis' figures: tracking errors, estimates, control (matplotlib)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from gyro_sim.core.model import ESTIMATE_NAMES, Vector, to_vector
+from gyro_sim.core.trajectory import Trajectory
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.metrics import tracking_error
+
+TIME_LABEL = "time t  [1/ω0 = 1 ms]"
+
+
+def _style(ax: Axes, ylabel: str) -> None:
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+
+
+def _zoom_after_transient(ax: Axes, series: list[Vector], true: float) -> None:
+    """Limit y to the last three quarters of the run and the true value.
+
+    So the convergence is visible; the clipped initial transient is noted on the axes.
+    """
+    tail = np.concatenate([s[len(s) // 4 :] for s in series] + [[true]])
+    lo, hi = float(tail.min()), float(tail.max())
+    pad = 0.15 * (hi - lo) or 0.05 * abs(true) or 1e-3
+    full = np.concatenate(series)
+    if full.min() < lo - pad or full.max() > hi + pad:
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.text(0.01, 0.02, "initial transient clipped", transform=ax.transAxes, fontsize=7, color="0.4")
+
+
+def _mark_step(axes: Sequence[Axes], cfg: LoopConfig) -> None:
+    if any(cfg.disturbance.step_amplitude):
+        for ax in axes:
+            ax.axvline(cfg.disturbance.step_time, color="0.5", ls=":", lw=1.0)
+        axes[0].text(cfg.disturbance.step_time, 1.0, f" step d = {list(cfg.disturbance.step_amplitude)}",
+                     transform=axes[0].get_xaxis_transform(), va="bottom", fontsize=8, color="0.3")
+
+
+def plot_tracking(traj: Trajectory, cfg: LoopConfig, title: str = "Tracking errors",
+                  compare: Trajectory | None = None, labels: tuple[str, str] = ("", "")) -> Figure:
+    """Figure like the paper's Figs 3, 4, 7, 8, 9: e1 per axis, linear and |e1| on a log scale.
+
+    ``compare`` (same reference) is drawn dashed in grey, named by ``labels[1]``.
+    """
+    import matplotlib.pyplot as plt
+
+    e1 = tracking_error(traj, cfg)
+    other = tracking_error(compare, cfg) if compare is not None else None
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True, constrained_layout=True)
+    for i, axis in enumerate("xy"):
+        axes[i].plot(traj.time, e1[:, i], lw=0.8, color=f"C{i}", label=labels[0] or None)
+        if compare is not None and other is not None:
+            axes[i].plot(compare.time, other[:, i], lw=0.8, ls="--", color="0.4", label=labels[1])
+            axes[i].legend(loc="upper right", fontsize=8)
+        _style(axes[i], f"e1,{axis} = {axis} − {axis}_d  [q0 = 1 µm]")
+    for i, axis in enumerate("xy"):
+        axes[2].semilogy(traj.time, np.maximum(np.abs(e1[:, i]), 1e-12), lw=0.6, color=f"C{i}", label=f"|e1,{axis}|")
+    axes[2].legend(loc="upper right")
+    _style(axes[2], "|e1|  [q0], log scale")
+    axes[-1].set_xlabel(TIME_LABEL)
+    _mark_step(axes, cfg)
+    fig.suptitle(title)
+    return fig
+
+
+def plot_estimates(traj: Trajectory, cfg: LoopConfig, title: str = "Parameter estimates",
+                   compare: Trajectory | None = None, labels: tuple[str, str] = ("estimate", "other")) -> Figure:
+    """Figure like the paper's Figs 5 and 10: D̂, K̂ entries and Ω̂_z, true values dashed."""
+    import matplotlib.pyplot as plt
+
+    if traj.estimates is None:
+        raise ValueError("the run has no estimates (a law without adaptation)")
+    estimates = traj.estimates
+    true = to_vector(cfg.plant)
+    fig = plt.figure(figsize=(11, 8), constrained_layout=True)
+    grid = fig.add_gridspec(3, 3)
+    axes = [fig.add_subplot(grid[r, c]) for r in range(2) for c in range(3)] + [fig.add_subplot(grid[2, :])]
+    omega0 = cfg.physical.omega0
+    for i, (ax, name) in enumerate(zip(axes, ESTIMATE_NAMES, strict=True)):
+        scale = omega0 if name == "Omega_z" else 1.0
+        series = [estimates[:, i] * scale]
+        ax.plot(traj.time, series[0], lw=0.9, label=labels[0])
+        if compare is not None and compare.estimates is not None:
+            series.append(compare.estimates[:, i] * scale)
+            ax.plot(compare.time, series[1], lw=0.9, label=labels[1])
+        ax.axhline(true[i] * scale, color="k", ls="--", lw=1.0, label="true (plant)")
+        _zoom_after_transient(ax, series, true[i] * scale)
+        pretty = {"Omega_z": "Ω̂_z  [rad/s]"}.get(name, f"{name[0]}̂_{name[2:]}  [non-dim]")
+        _style(ax, pretty)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel(TIME_LABEL)
+    for ax in axes[3:6]:
+        ax.set_xlabel(TIME_LABEL)
+    fig.suptitle(title)
+    return fig
+
+
+def plot_control(traj: Trajectory, title: str = "Control forces") -> Figure:
+    """Figure like the paper's Figs 6 and 11: u_x and u_y (a short-time inset shows the start)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, constrained_layout=True)
+    for i, axis in enumerate("xy"):
+        axes[i].plot(traj.time, traj.control[:, i], lw=0.6, color=f"C{i}")
+        peak = np.abs(traj.control[:, i]).max()
+        _style(axes[i], f"u_{axis}  [non-dim force]")
+        axes[i].set_title(f"peak |u_{axis}| = {peak:.4g}", fontsize=9, loc="right")
+    axes[-1].set_xlabel(TIME_LABEL)
+    fig.suptitle(title)
+    return fig
