@@ -1,13 +1,17 @@
 """Print the core loop's trajectory digest: sha256 of state + estimates + control bytes.
 
-A noisy 10-unit ABC run (10,000 steps, disturbance std 1.0, seed 0). A refactor that
-claims to change no number must leave this digest as it was (see the issue notes).
+A noisy 10-unit ABC run with the gradient estimator (10,000 steps, disturbance std 1.0,
+seed 0). A change that claims to leave the paper's loop alone must leave this digest as
+it was (3fc31b4f…, see the issue notes). The estimates are the seven of the paper
+(D̂, K̂, Ω̂_z): the d̂ columns added later are zero for the gradient law.
 """
 
 from __future__ import annotations
 
 import hashlib
 from pathlib import Path
+
+import numpy as np
 
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.simulate import simulate
@@ -21,7 +25,8 @@ def digest() -> str:
     traj = simulate(cfg)
     assert traj.estimates is not None
     h = hashlib.sha256()
-    for array in (traj.state, traj.estimates, traj.control):
+    assert not traj.estimates[:, 7:].any()
+    for array in (traj.state, np.ascontiguousarray(traj.estimates[:, :7]), traj.control):
         h.update(array.tobytes())
     return h.hexdigest()
 

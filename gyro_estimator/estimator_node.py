@@ -1,7 +1,8 @@
 """estimator_node: on each state x_k, advances θ_k → θ_{k+1} and publishes θ_{k+1} at once.
 
-Subscribes to ``state``; publishes ``estimates`` θ_k = (D̂, K̂, Ω̂), stamped t_k.
-θ_{k+1} depends only on x_k and θ_k, so it is sent one step ahead: the
+Subscribes to ``state`` (and to ``control`` for an estimator that uses u); publishes
+``estimates``: position = θ_k = (D̂, K̂, Ω̂, d̂), velocity = their 1σ, stamped t_k.
+θ_{k+1} depends only on x_k, θ_k (and u_{k−1}), so it is sent one step ahead: the
 controller has it before x_{k+1} arrives, and the estimator is off the critical
 path of the lockstep (plant → controller → plant). θ_0 goes out with x_0.
 """
@@ -12,22 +13,24 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from gyro_estimator.adaptive import update_estimates
 from gyro_sim.core.error_signals import tracking_errors
-from gyro_sim.core.model import ESTIMATE_NAMES, to_vector
+from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, Vector, to_vector
 from gyro_sim.core.parameters import as_float
 from gyro_sim.core.reference import ReferenceTable
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import main_for, raw_publisher
-from gyro_sim.ros.topics import ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
+from gyro_sim.ros.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
 from gyro_sim.ros.watchdog import WatchedTopic
+
+NO_UNCERTAINTY = [NO_STDDEV] * len(ESTIMATE_NAMES)
 
 
 class EstimatorNode(LoopNode):
-    """The adaptive laws of eq. (16) driven by the tracking error e2."""
+    """The estimator named by ``estimator.method``: eq. (16) driven by e2, or least squares on (x, u)."""
 
     group = "estimator"
     node_name = "estimator_node"
@@ -35,36 +38,67 @@ class EstimatorNode(LoopNode):
     def __init__(self, **kwargs: Any) -> None:
         """Create the node with θ_0 from ``initial_estimate.*``."""
         super().__init__(**kwargs)
-        self._estimate = self.cfg.initial_estimate
+        self._estimator = self.cfg.make_estimator()
         self._k = 0
+        self._states: dict[int, tuple[float, ...]] = {}
+        self._controls: dict[int, Vector] = {}
         self._reference = ReferenceTable(self.cfg.reference, self.cfg.dt)
         self._estimates_pub = self.create_publisher(JointState, ESTIMATES, LOOP_QOS)
         self._publish_raw = raw_publisher(self._estimates_pub)
         self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
+        if self._estimator.needs_control:
+            self.create_subscription(WrenchStamped, CONTROL, self._on_control, LOOP_QOS, raw=True)
         self.watchdog.progressed("'{}' from the plant", STATE)
 
     def watched(self) -> tuple[WatchedTopic, ...]:
-        """The plant's ``state``."""
-        return (WatchedTopic(STATE, JointState, "the plant", True),)
+        """The plant's ``state`` (and the controller's ``control`` for least squares)."""
+        state = WatchedTopic(STATE, JointState, "the plant", True)
+        if self.cfg.estimator_method == "gradient":
+            return (state,)
+        return (state, WatchedTopic(CONTROL, WrenchStamped, "the controller", True))
 
     def _on_state(self, raw: bytes) -> None:
         if self.finished.done():
             return
-        k = self._k
         try:
-            _, values = self.decode_step(STATE_CODEC, raw, k, k)
+            k, values = self.decode_step(STATE_CODEC, raw, self._k, self._k)
         except Rejected as r:
             self.reject(STATE, r.kind, r.detail)
             return
+        self._states[k] = values
+        self._step()
+
+    def _on_control(self, raw: bytes) -> None:
+        if self.finished.done():
+            return
+        try:  # u_{k-1} is needed with x_k; u_k may already come while x_k is processed
+            k, values = self.decode_step(CONTROL_CODEC, raw, self._k - 1, self._k)
+        except Rejected as r:
+            self.reject(CONTROL, r.kind, r.detail)
+            return
+        self._controls[k] = np.array(values[:2])
+        self._step()
+
+    def _step(self) -> None:
+        k = self._k
+        if k not in self._states:
+            return
+        needs_u = self._estimator.needs_control and k > 0
+        if needs_u and k - 1 not in self._controls:
+            self.watchdog.progressed("'{}' of step {} from the controller", CONTROL, k - 1)
+            return
+        values = self._states.pop(k)
+        u_prev = self._controls.pop(k - 1) if needs_u else None
         cfg = self.cfg
         if self.apply_pending(k):
             cfg = self.cfg
+            self._estimator.retune(cfg.adaptation_gains)
         if k == 0:
-            self._publish(0)
+            self._publish(0, to_vector(self._estimator.estimate()))
         q, dq = np.array(values[:2]), np.array(values[2:])
         err = tracking_errors(q, dq, self._reference.at_step(k), cfg.control_gains.c1)
-        self._estimate = update_estimates(self._estimate, q, dq, err.e2, cfg.adaptation_gains, cfg.dt)
-        theta = to_vector(self._estimate)
+        self._estimator.update(q, dq, err.e2, u_prev)
+        theta = to_vector(self._estimator.estimate())
         bound = as_float(self.values["safety.max_estimate"])
         if not all(abs(v) <= bound for v in theta):  # also catches NaN and inf
             self.fail(f"the estimates diverged at step {k + 1}: {dict(zip(ESTIMATE_NAMES, theta, strict=True))} "
@@ -74,11 +108,13 @@ class EstimatorNode(LoopNode):
         if self._k == cfg.steps:
             self.finish()
         else:
-            self._publish(self._k)
+            self._publish(self._k, theta)
             self.watchdog.progressed("'{}' of step {} from the plant", STATE, self._k)
 
-    def _publish(self, k: int) -> None:
-        self._publish_raw(ESTIMATES_CODEC.encode(k * self.cfg.dt_ns, to_vector(self._estimate)))
+    def _publish(self, k: int, theta: list[float]) -> None:
+        sd = self._estimator.stddev()
+        uncertainty = NO_UNCERTAINTY if sd is None else sd.tolist()
+        self._publish_raw(ESTIMATES_CODEC.encode(k * self.cfg.dt_ns, theta + uncertainty))
 
 
 def main(args: Sequence[str] | None = None) -> int:

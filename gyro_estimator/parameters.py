@@ -2,9 +2,25 @@
 
 from __future__ import annotations
 
+from gyro_estimator.estimators import ESTIMATORS
 from gyro_sim.core.parameters import ParameterSpec
 
 ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("estimator.method", "estimator", "gradient",
+                  "estimator family: the paper's gradient law (eq. 16) or least squares on the sampled-data "
+                  "model (D, K, Omega_z and a constant disturbance, with 1 sigma)", choices=tuple(ESTIMATORS)),
+    ParameterSpec("estimator.prior_stddev", "estimator", [1.0, 1.0, 0.1, 100.0],
+                  "least squares: 1 sigma of the initial estimate [D and K relative to the largest nominal "
+                  "diagonal entry, Omega_z (units of omega0), d (non-dim force)]", length=4, minimum=0.0,
+                  open_minimum=True),
+    ParameterSpec("estimator.prior_time", "estimator", 1.0,
+                  "least squares: time the prior holds the estimate (non-dimensional); then it is dropped and the "
+                  "estimate is plain least squares", minimum=0.0, maximum=1e3),
+    ParameterSpec("estimator.forgetting", "estimator", 1.0,
+                  "least squares: forgetting factor lambda; 1 = constant parameters", minimum=0.9, maximum=1.0),
+    ParameterSpec("estimator.jump_threshold", "estimator", 100.0,
+                  "least squares: reset the disturbance's covariance when an innovation's chi-square exceeds "
+                  "this many times the noise variance; 0 = never", minimum=0.0),
     ParameterSpec("adaptation.gamma_d", "estimator", 100.0, "gamma_D", minimum=0.0, open_minimum=True,
                   read_only=False),
     ParameterSpec("adaptation.gamma_k", "estimator", 100.0, "gamma_K", minimum=0.0, open_minimum=True,

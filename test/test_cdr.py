@@ -11,7 +11,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from gyro_sim.ros.cdr import CdrError
-from gyro_sim.ros.topics import CLOCK_CODEC, CONTROL_CODEC, ESTIMATES_CODEC, STATE_CODEC
+from gyro_sim.ros.topics import CLOCK_CODEC, CONTROL_CODEC, ESTIMATES_CODEC, LEGACY_ESTIMATES_CODEC, STATE_CODEC
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 SPECIAL = [math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, 1.7976931348623157e308]
@@ -33,7 +33,8 @@ def _significant_equal(codec, ours: bytes, theirs: bytes) -> bool:
     return 0 <= len(theirs) - len(ours) <= 8 and np.array_equal(x[~codec.padding], y[~codec.padding])
 
 
-@pytest.mark.parametrize("codec,velocity", [(STATE_CODEC, True), (ESTIMATES_CODEC, False)])
+@pytest.mark.parametrize("codec,velocity", [(STATE_CODEC, True), (ESTIMATES_CODEC, True),
+                                            (LEGACY_ESTIMATES_CODEC, False)])
 def test_joint_state_round_trip_against_rclpy(codec, velocity):
     rng = np.random.default_rng(0)
     n = len(codec.names)

@@ -135,14 +135,14 @@ def test_controller_rejects_bad_messages_and_does_not_advance(harness, abc_yaml)
     h.listen(WrenchStamped, CONTROL)
     h.spin(1.0, until=lambda: state.get_subscription_count() and est.get_subscription_count())
     dt = ctl.cfg.dt_ns
-    good_theta = ESTIMATES_CODEC.encode(0, [0.01, 0.002, 0.01, 355.3, 71.0, 532.9, 0.0])
+    good_theta = ESTIMATES_CODEC.encode(0, [0.01, 0.002, 0.01, 355.3, 71.0, 532.9, 0.0, 0.0, 0.0] + [-1.0] * 9)
     bad = [
         (state, STATE_CODEC.encode(0, [np.nan, 0.0, 0.0, 0.0]), "'state': non-finite values"),
         (state, STATE_CODEC.encode(0, [np.inf, 0.0, 0.0, 0.0]), "'state': non-finite values"),
         (state, JointStateCodecWrongNames().encode(0, [0.0] * 4), "'state': wrong layout"),
         (state, STATE_CODEC.encode(5 * dt, [0.0] * 4), "'state': future stamp"),
         (state, STATE_CODEC.encode(dt // 2, [0.0] * 4), "'state': stamp off the run's grid"),
-        (est, ESTIMATES_CODEC.encode(0, [0.0] * 6 + [np.nan]), "'estimates': non-finite values"),
+        (est, ESTIMATES_CODEC.encode(0, [0.0] * 6 + [np.nan] + [0.0] * 11), "'estimates': non-finite values"),
         (est, STATE_CODEC.encode(0, [0.0] * 4), "'estimates': wrong layout"),
     ]
     for pub, raw, _ in bad:
@@ -222,13 +222,13 @@ def test_run_time_parameter_changes(harness):
     state, est = h.publisher(JointState, STATE), h.publisher(JointState, ESTIMATES)
     h.listen(WrenchStamped, CONTROL)
     h.spin(1.0, until=lambda: state.get_subscription_count() and est.get_subscription_count())
-    theta = [0.01, 0.002, 0.01, 355.3, 71.0, 532.9, 0.0]
+    theta = [0.01, 0.002, 0.01, 355.3, 71.0, 532.9, 0.0, 0.0, 0.0]
     x = [0.2, -0.1, 0.5, 0.3]
     dt = ctl.cfg.dt_ns
 
     def step(k):
         state.publish(STATE_CODEC.encode(k * dt, x))
-        est.publish(ESTIMATES_CODEC.encode(k * dt, theta))
+        est.publish(ESTIMATES_CODEC.encode(k * dt, theta + [-1.0] * 9))
         h.spin(2.0, until=lambda: len(h.received[CONTROL]) > k)
         return np.array(CONTROL_CODEC.decode(h.received[CONTROL][k])[1][:2])
 

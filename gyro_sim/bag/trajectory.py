@@ -6,10 +6,19 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from gyro_sim.core.model import Matrix, Vector
+from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, Matrix, Vector
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
-from gyro_sim.ros.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
+from gyro_sim.ros.cdr import CdrError
+from gyro_sim.ros.topics import (
+    CONTROL,
+    CONTROL_CODEC,
+    ESTIMATES,
+    ESTIMATES_CODEC,
+    LEGACY_ESTIMATES_CODEC,
+    STATE,
+    STATE_CODEC,
+)
 
 
 def trajectory_from_raw(raw: Mapping[str, Sequence[bytes]], cfg: LoopConfig,
@@ -23,8 +32,12 @@ def trajectory_from_raw(raw: Mapping[str, Sequence[bytes]], cfg: LoopConfig,
         complete: If True, every topic must hold one message per step of the run;
             if False (a run that was stopped), the steps present on every topic.
 
+    Estimates recorded in the older 7-value layout (no d̂, no 1σ) are read with d̂ = 0
+    and 1σ = ``NO_STDDEV``.
+
     Raises:
         ValueError: if a topic does not hold one message per step, in order.
+        CdrError: if a topic's messages do not have the loop's layout.
     """
     topics = [STATE, CONTROL] + ([ESTIMATES] if raw.get(ESTIMATES) else [])
     steps = cfg.steps if complete else min(len(raw[t]) for t in topics)
@@ -32,10 +45,20 @@ def trajectory_from_raw(raw: Mapping[str, Sequence[bytes]], cfg: LoopConfig,
     expected = np.arange(steps, dtype=np.int64) * cfg.dt_ns
     decoded: dict[str, Matrix] = {}
     for topic in topics:
-        stamps, values = codecs[topic].decode_many(raw[topic][:steps])
+        try:
+            stamps, values = codecs[topic].decode_many(raw[topic][:steps])
+        except CdrError:
+            if topic != ESTIMATES:
+                raise
+            stamps, old = LEGACY_ESTIMATES_CODEC.decode_many(raw[topic][:steps])
+            values = np.hstack([old, np.zeros((len(old), 2)), np.full((len(old), len(ESTIMATE_NAMES)), NO_STDDEV)])
         if not np.array_equal(stamps, expected):
             raise ValueError(f"'{topic}' does not hold one message per step in order "
                              f"({len(raw[topic])} messages for {steps} steps)")
         decoded[topic] = values
+    n = len(ESTIMATE_NAMES)
+    est = decoded.get(ESTIMATES)
     return Trajectory(np.arange(steps, dtype=np.float64) * cfg.dt, decoded[STATE], decoded[CONTROL][:, :2].copy(),
-                      decoded.get(ESTIMATES), np.full(4, np.nan) if final_state is None else final_state)
+                      None if est is None else est[:, :n].copy(),
+                      np.full(4, np.nan) if final_state is None else final_state,
+                      None if est is None else est[:, n:].copy())

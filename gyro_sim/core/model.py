@@ -56,16 +56,26 @@ class PlantParameters:
         damping: Symmetric damping matrix D (2×2, non-dimensional).
         stiffness: Symmetric stiffness matrix K (2×2, non-dimensional).
         omega_z: Angular rate Ω_z in units of ω0 (non-dimensional).
+        disturbance: A constant external force d̄ [d_x, d_y] (non-dimensional) in the model,
+            q̈ + (D + 2Ω) q̇ + K q = u + d̄, as an estimator may estimate it; None if not modelled.
     """
 
     damping: Matrix
     stiffness: Matrix
     omega_z: float
+    disturbance: Vector | None = None
 
     @property
     def rate_matrix(self) -> Matrix:
         """The skew matrix Ω = [[0, −Ω_z], [Ω_z, 0]]."""
         return rate_matrix(self.omega_z)
+
+
+def solve2(m: Matrix, v: Vector) -> Vector:
+    """m⁻¹ v for a 2×2 m, by Cramer's rule (a tenth of ``np.linalg.solve``'s cost at this size)."""
+    a, b, c, d = m[0, 0], m[0, 1], m[1, 0], m[1, 1]
+    det = a * d - b * c
+    return np.array([(d * v[0] - b * v[1]) / det, (a * v[1] - c * v[0]) / det])
 
 
 def rate_matrix(omega_z: float) -> Matrix:
@@ -110,20 +120,31 @@ def with_variation(
     return PlantParameters(d, k, nominal.omega_z)
 
 
-ESTIMATE_NAMES: tuple[str, ...] = ("D_xx", "D_xy", "D_yy", "K_xx", "K_xy", "K_yy", "Omega_z")
-"""Names of the seven independent entries of (D, K, Ω_z), in message order."""
+ESTIMATE_NAMES: tuple[str, ...] = ("D_xx", "D_xy", "D_yy", "K_xx", "K_xy", "K_yy", "Omega_z", "d_x", "d_y")
+"""Names of the independent entries of (D, K, Ω_z, d̄), in message order."""
+OMEGA_INDEX = 6
+"""Index of Ω_z in ``ESTIMATE_NAMES``."""
+NO_STDDEV = -1.0
+"""The 1σ an estimator without uncertainty (the gradient law) reports: "not available" (as REP 145's −1)."""
 
 
 def to_vector(p: PlantParameters) -> list[float]:
-    """Flatten (D, K, Ω_z) to the seven values named by ``ESTIMATE_NAMES``."""
-    d, k = p.damping, p.stiffness
-    return [d[0, 0], d[0, 1], d[1, 1], k[0, 0], k[0, 1], k[1, 1], p.omega_z]
+    """Flatten (D, K, Ω_z, d̄) to the values named by ``ESTIMATE_NAMES`` (d̄ = 0 if not modelled)."""
+    d, k, f = p.damping, p.stiffness, p.disturbance
+    return [d[0, 0], d[0, 1], d[1, 1], k[0, 0], k[0, 1], k[1, 1], p.omega_z,
+            0.0 if f is None else f[0], 0.0 if f is None else f[1]]
 
 
 def from_vector(v: Sequence[float] | Vector) -> PlantParameters:
-    """Inverse of ``to_vector``: exact, so a round trip over a message changes no bit."""
+    """Inverse of ``to_vector``: exact, so a round trip over a message changes no bit.
+
+    d̄ = (0, 0) (or absent, 7 values) becomes None: the laws then skip the term, which
+    changes no bit either (u − 0.0 = u).
+    """
+    bias = None if len(v) < 9 or (v[7] == 0.0 and v[8] == 0.0) else np.array([v[7], v[8]])
     return PlantParameters(
         np.array([[v[0], v[1]], [v[1], v[2]]]),
         np.array([[v[3], v[4]], [v[4], v[5]]]),
         float(v[6]),
+        bias,
     )

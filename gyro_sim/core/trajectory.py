@@ -18,6 +18,8 @@ class Trajectory:
         estimates: θ_k = (D̂_xx, D̂_xy, D̂_yy, K̂_xx, K̂_xy, K̂_yy, Ω̂_z), shape (N, 7),
             or None for a law without adaptation.
         final_state: x_N after the last period, shape (4,).
+        estimate_stddev: 1σ of each estimate, shape (N, 9), ``NO_STDDEV`` where the estimator
+            gives none; None for a law without adaptation.
     """
 
     time: Vector
@@ -25,3 +27,4 @@ class Trajectory:
     control: Matrix
     estimates: Matrix | None
     final_state: Vector
+    estimate_stddev: Matrix | None = None

@@ -10,9 +10,11 @@ import numpy as np
 
 from gyro_controller.laws import CONTROL_LAWS, ControlGains, ControlLaw
 from gyro_estimator.adaptive import AdaptationGains
+from gyro_estimator.estimators import ESTIMATORS, Estimator
+from gyro_estimator.least_squares import LeastSquaresSettings
 from gyro_sim.core.disturbance import DisturbanceSpec
 from gyro_sim.core.model import PhysicalParameters, PlantParameters, Vector, nondimensionalize, with_variation
-from gyro_sim.core.parameters import ParameterError, Value, as_float, as_floats, as_int, as_str
+from gyro_sim.core.parameters import ParameterError, Value, as_bool, as_float, as_floats, as_int, as_str
 from gyro_sim.core.reference import Reference
 from gyro_sim.loop.schema import SCHEMA
 
@@ -46,6 +48,8 @@ class LoopConfig:
         control_gains: c1, c2, ρ, boundary layer.
         adaptation_gains: γ_D, γ_K, γ_Ω.
         initial_estimate: D̂(0), K̂(0), Ω̂_z(0).
+        estimator_method: ``estimator.method`` (a key of ``ESTIMATORS``).
+        least_squares: Settings of the least-squares estimator.
         values: The validated parameter values this was built from.
     """
 
@@ -63,6 +67,8 @@ class LoopConfig:
     control_gains: ControlGains
     adaptation_gains: AdaptationGains
     initial_estimate: PlantParameters
+    estimator_method: str
+    least_squares: LeastSquaresSettings
     values: Mapping[str, Value]
 
     @classmethod
@@ -84,6 +90,11 @@ class LoopConfig:
         plant = with_variation(nominal, f("variation.spring"), f("variation.damping"), f("variation.coupling"))
         scale = f("initial_estimate.scale")
         step = floats("disturbance.step_amplitude")
+        prior = floats("estimator.prior_stddev")
+        law = CONTROL_LAWS[as_str(v["law"])]
+        if v["hold_compensation"] is True and law.name != "abc":
+            raise ParameterError(f"parameter 'hold_compensation' = True is for law 'abc' only (law is "
+                                 f"'{law.name}'); allowed: False with this law")
         return cls(
             dt=dt,
             steps=steps,
@@ -96,16 +107,28 @@ class LoopConfig:
             substeps=as_int(v["substeps"]),
             disturbance=DisturbanceSpec(f("disturbance.noise_std"), sample_steps, as_int(v["disturbance.seed"]),
                                         (step[0], step[1]), f("disturbance.step_time")),
-            law=CONTROL_LAWS[as_str(v["law"])],
+            law=law,
             control_gains=ControlGains(np.array(floats("gains.c1")).reshape(2, 2),
                                        np.array(floats("gains.c2")).reshape(2, 2),
-                                       f("robust.rho"), f("robust.boundary_layer")),
+                                       f("robust.rho"), f("robust.boundary_layer"),
+                                       as_bool(v["hold_compensation"])),
             adaptation_gains=AdaptationGains(f("adaptation.gamma_d"), f("adaptation.gamma_k"),
                                              f("adaptation.gamma_omega")),
             initial_estimate=PlantParameters(scale * nominal.damping, scale * nominal.stiffness,
                                              f("initial_estimate.omega_z")),
+            estimator_method=as_str(v["estimator.method"]),
+            least_squares=LeastSquaresSettings(
+                prior_stddev=(prior[0], prior[1], prior[2], prior[3]),
+                prior_periods=round(f("estimator.prior_time") / dt),
+                forgetting=f("estimator.forgetting"),
+                jump_threshold=f("estimator.jump_threshold")),
             values=dict(v),
         )
+
+    def make_estimator(self) -> Estimator:
+        """A fresh estimator of ``estimator_method`` at θ̂_0 = ``initial_estimate``."""
+        return ESTIMATORS[self.estimator_method](self.initial_estimate, self.adaptation_gains, self.least_squares,
+                                                 self.dt)
 
     @classmethod
     def from_files(cls, *paths: str | Path, overrides: Mapping[str, object] | None = None) -> LoopConfig:

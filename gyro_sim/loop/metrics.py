@@ -7,12 +7,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.model import ESTIMATE_NAMES, to_vector
+from gyro_sim.core.model import ESTIMATE_NAMES, OMEGA_INDEX, Matrix, Vector, to_vector
 from gyro_sim.core.trajectory import Trajectory
+from gyro_sim.loop.bound import cramer_rao
 from gyro_sim.loop.config import LoopConfig
 
 SETTLING_BAND = 0.02
 """|e1| band for the settling time: 2 % of the unit reference amplitude."""
+OMEGA_SETTLING = 0.01
+"""Ω̂ settles when it stays within 1 % of the true rate (or 2× the bound, if that is wider)."""
 
 
 def tracking_error(traj: Trajectory, cfg: LoopConfig) -> NDArray[np.float64]:
@@ -70,23 +73,71 @@ def summarize(traj: Trajectory, cfg: LoopConfig) -> dict[str, Any]:
         out["after_step"] = {"time": cfg.disturbance.step_time, "rms_e1": _rms(after),
                              "max_e1": np.abs(after).max(axis=0).tolist()}
     if traj.estimates is not None:
-        final = traj.estimates[-1]
-        true = np.array(to_vector(cfg.plant), dtype=float)
-        omega0 = cfg.physical.omega0
-        out.update({
-            "final_estimates": dict(zip(ESTIMATE_NAMES, final.tolist(), strict=True)),
-            "true_values": dict(zip(ESTIMATE_NAMES, true.tolist(), strict=True)),
-            "estimate_errors": dict(zip(ESTIMATE_NAMES, ((final - true) / np.abs(true)).tolist(), strict=True)),
-            "omega_z": {
-                "estimate": float(final[6]),
-                "true": float(true[6]),
-                "estimate_rad_s": float(final[6] * omega0),
-                "estimate_deg_s": float(np.degrees(final[6] * omega0)),
-                "true_rad_s": float(true[6] * omega0),
-                "relative_error": float((final[6] - true[6]) / abs(true[6])),
-            },
-        })
+        out.update(_estimate_metrics(traj, traj.estimates, cfg))
     return out
+
+
+def true_estimates(cfg: LoopConfig, time: float) -> Vector:
+    """What a perfect estimator reports at ``time``: the plant's D, K, Ω_z and the step then acting."""
+    true = np.array(to_vector(cfg.plant), dtype=float)
+    if time >= cfg.disturbance.step_index(cfg.dt) * cfg.dt:
+        true[7:] = cfg.disturbance.step_amplitude
+    return true
+
+
+def _relative(error: Vector, true: Vector) -> list[float]:
+    """Error / |true|, NaN where the true value is 0 (d̄ without a step, a zero rate)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel: list[float] = np.where(true != 0.0, error / np.abs(true), np.nan).tolist()
+    return rel
+
+
+def _estimate_metrics(traj: Trajectory, estimates: Matrix, cfg: LoopConfig) -> dict[str, Any]:
+    """Final estimates against the truth, Ω̂ with its 1σ, the Cramér–Rao bound and Ω̂'s settling time."""
+    final = estimates[-1]
+    true = true_estimates(cfg, float(traj.time[-1]))
+    omega0 = cfg.physical.omega0
+    w = OMEGA_INDEX
+    bound = cramer_rao(traj, cfg)
+    sd = None if traj.estimate_stddev is None else traj.estimate_stddev[-1]
+    has_sd = sd is not None and sd[w] >= 0.0
+    bound_w = None if bound.stddev is None else float(bound.stddev[w])
+    band = max(OMEGA_SETTLING * abs(true[w]), 2.0 * (bound_w or 0.0))
+    error = final - true
+    return {
+        "final_estimates": dict(zip(ESTIMATE_NAMES, final.tolist(), strict=True)),
+        "true_values": dict(zip(ESTIMATE_NAMES, true.tolist(), strict=True)),
+        "estimate_errors": dict(zip(ESTIMATE_NAMES, _relative(error, true), strict=True)),
+        "absolute_errors": dict(zip(ESTIMATE_NAMES, error.tolist(), strict=True)),
+        "final_stddev": None if sd is None else dict(zip(ESTIMATE_NAMES, sd.tolist(), strict=True)),
+        "bound": None if bound.stddev is None else dict(zip(ESTIMATE_NAMES, bound.stddev.tolist(), strict=True)),
+        "bound_note": bound.reason,
+        "omega_z": {
+            "estimate": float(final[w]),
+            "true": float(true[w]),
+            "estimate_rad_s": float(final[w] * omega0),
+            "estimate_deg_s": float(np.degrees(final[w] * omega0)),
+            "true_rad_s": float(true[w] * omega0),
+            "relative_error": _relative(error[w:w + 1], true[w:w + 1])[0],
+            "error_rad_s": float(error[w] * omega0),
+            "stddev_rad_s": float(sd[w] * omega0) if has_sd and sd is not None else None,
+            "bound_rad_s": None if bound_w is None else bound_w * omega0,
+            "settling_time": settling_time(traj.time, estimates[:, w] - true[w], band) if band > 0 else float("nan"),
+            "settling_band_rad_s": band * omega0,
+        },
+    }
+
+
+def format_omega(w: dict[str, Any]) -> str:
+    """Ω̂ as ``9.97 ± 0.44 rad/s (1σ; bound 0.44)``, with the truth and the error."""
+    sd = w["stddev_rad_s"]
+    bound = w["bound_rad_s"]
+    text = f"{w['estimate_rad_s']:.5g}"
+    text += f" ± {sd:.2g} rad/s (1σ; " if sd is not None else " rad/s (no 1σ from this estimator; "
+    text += f"bound {bound:.2g})" if bound is not None else "no bound)"
+    rel = w["relative_error"]
+    err = f"{100 * rel:+.3g} %" if np.isfinite(rel) else f"{w['error_rad_s']:+.3g} rad/s"
+    return f"{text}; true {w['true_rad_s']:.5g} rad/s ({err})"
 
 
 def format_summary(m: dict[str, Any]) -> str:
@@ -104,13 +155,16 @@ def format_summary(m: dict[str, Any]) -> str:
     lines += [f"{name:34s} {v[0]:12.4g} {v[1]:12.4g}" for name, v in rows]
     if "final_estimates" in m:
         lines.append("")
-        lines.append(f"{'estimate':34s} {'final':>12s} {'true':>12s} {'rel. error':>11s}")
+        lines.append(f"{'estimate (non-dimensional)':34s} {'final':>12s} {'true':>12s} {'error':>12s} "
+                     f"{'1 sigma':>10s} {'CR bound':>10s}")
+        sd, bound = m["final_stddev"] or {}, m["bound"] or {}
         for name, value in m["final_estimates"].items():
-            lines.append(f"{name:34s} {value:12.6g} {m['true_values'][name]:12.6g} "
-                         f"{100 * m['estimate_errors'][name]:10.3f}%")
-        w = m["omega_z"]
+            rel = m["estimate_errors"][name]
+            err = f"{100 * rel:11.3f}%" if np.isfinite(rel) else f"{m['absolute_errors'][name]:12.4g}"
+            s = sd.get(name, -1.0)
+            lines.append(f"{name:34s} {value:12.6g} {m['true_values'][name]:12.6g} {err} "
+                         f"{f'{s:10.3g}' if s >= 0 else f'{chr(8212):>10s}'} "
+                         f"{f'{bound[name]:10.3g}' if name in bound else f'{chr(8212):>10s}'}")
         lines.append("")
-        lines.append(f"angular rate estimate: {w['estimate']:.6g} (non-dim) = {w['estimate_rad_s']:.5g} rad/s"
-                     f" = {w['estimate_deg_s']:.5g} deg/s; true {w['true_rad_s']:.5g} rad/s"
-                     f" ({100 * w['relative_error']:+.2f} %)")
+        lines.append(f"angular rate estimate: {format_omega(m['omega_z'])}")
     return "\n".join(lines)

@@ -12,10 +12,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from gyro_estimator.adaptive import update_estimates
+from gyro_controller.controller import Controller
 from gyro_sim.core.disturbance import disturbance_sequence
 from gyro_sim.core.error_signals import tracking_errors
-from gyro_sim.core.model import to_vector
+from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, Vector, to_vector
 from gyro_sim.core.plant import Propagator
 from gyro_sim.core.reference import ReferenceTable
 from gyro_sim.core.trajectory import Trajectory
@@ -37,20 +37,30 @@ def simulate(cfg: LoopConfig, progress: Callable[[int], None] | None = None) -> 
     disturbance = disturbance_sequence(cfg.disturbance, n, cfg.dt)
     state = np.empty((n, 4))
     control = np.empty((n, 2))
-    estimates = np.empty((n, 7)) if cfg.law.adaptive else None
+    adaptive = cfg.law.adaptive
+    estimates = np.empty((n, len(ESTIMATE_NAMES))) if adaptive else None
+    stddev = np.full((n, len(ESTIMATE_NAMES)), NO_STDDEV) if adaptive else None
+    estimator = cfg.make_estimator() if adaptive else None
+    sd = estimator.stddev() if estimator is not None else None
     x = cfg.initial_state.copy()
-    model = cfg.initial_estimate if cfg.law.adaptive else cfg.nominal
+    model = cfg.initial_estimate if adaptive else cfg.nominal
     c1 = cfg.control_gains.c1
     reference = ReferenceTable(cfg.reference, cfg.dt)
+    controller = Controller(cfg.law, cfg.reference, cfg.dt)
+    u_prev: Vector | None = None
     for k in range(n):
         q, dq = x[:2], x[2:]
         err = tracking_errors(q, dq, reference.at_step(k), c1)
-        u = cfg.law.compute(q, dq, err, model, cfg.control_gains)
+        u = controller.control(k, q, dq, err, model, cfg.control_gains)
         state[k], control[k] = x, u
-        if estimates is not None:
+        if estimator is not None and estimates is not None and stddev is not None:
             estimates[k] = to_vector(model)
-            model = update_estimates(model, q, dq, err.e2, cfg.adaptation_gains, cfg.dt)
+            if sd is not None:
+                stddev[k] = sd
+            estimator.update(q, dq, err.e2, u_prev)
+            model, sd = estimator.estimate(), estimator.stddev()
+        u_prev = u
         x = prop.step(x, u + disturbance[k])
         if progress is not None and k % 10000 == 0:
             progress(k)
-    return Trajectory(np.arange(n, dtype=np.float64) * cfg.dt, state, control, estimates, x)
+    return Trajectory(np.arange(n, dtype=np.float64) * cfg.dt, state, control, estimates, x, stddev)

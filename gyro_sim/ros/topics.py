@@ -30,8 +30,11 @@ STATE_NAMES = ("x", "y")
 
 STATE_CODEC = JointStateCodec(STATE_NAMES, velocity=True)
 """position = q = [x, y], velocity = q̇ = [ẋ, ẏ]."""
-ESTIMATES_CODEC = JointStateCodec(ESTIMATE_NAMES, velocity=False)
-"""position = (D̂_xx, D̂_xy, D̂_yy, K̂_xx, K̂_xy, K̂_yy, Ω̂_z)."""
+ESTIMATES_CODEC = JointStateCodec(ESTIMATE_NAMES, velocity=True)
+"""position = θ̂ = (D̂_xx, D̂_xy, D̂_yy, K̂_xx, K̂_xy, K̂_yy, Ω̂_z, d̂_x, d̂_y); velocity = their 1σ
+(``NO_STDDEV`` = −1: the estimator gives none)."""
+LEGACY_ESTIMATES_CODEC = JointStateCodec(ESTIMATE_NAMES[:7], velocity=False)
+"""The layout of bags recorded before d̂ and 1σ were added: position = the first seven."""
 CONTROL_CODEC = WrenchStampedCodec()
 """force.x = u_x, force.y = u_y; the other fields are zero."""
 CLOCK_CODEC = ClockCodec()

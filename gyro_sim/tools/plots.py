@@ -8,10 +8,10 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from gyro_sim.core.model import ESTIMATE_NAMES, Vector, to_vector
+from gyro_sim.core.model import ESTIMATE_NAMES, OMEGA_INDEX, Vector
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
-from gyro_sim.loop.metrics import tracking_error
+from gyro_sim.loop.metrics import tracking_error, true_estimates
 
 TIME_LABEL = "time t  [1/ω0 = 1 ms]"
 
@@ -72,33 +72,62 @@ def plot_tracking(traj: Trajectory, cfg: LoopConfig, title: str = "Tracking erro
 
 def plot_estimates(traj: Trajectory, cfg: LoopConfig, title: str = "Parameter estimates",
                    compare: Trajectory | None = None, labels: tuple[str, str] = ("estimate", "other")) -> Figure:
-    """Figure like the paper's Figs 5 and 10: D̂, K̂ entries and Ω̂_z, true values dashed."""
+    """Figure like the paper's Figs 5 and 10: D̂, K̂, d̂ and Ω̂_z, true values dashed.
+
+    Ω̂_z gets the bottom row: zoomed on its convergence with the ±1σ band of estimators that
+    give one, and beside it |Ω̂_z − Ω_z| on a log scale over the whole run (the transient).
+    """
     import matplotlib.pyplot as plt
 
     if traj.estimates is None:
         raise ValueError("the run has no estimates (a law without adaptation)")
-    estimates = traj.estimates
-    true = to_vector(cfg.plant)
-    fig = plt.figure(figsize=(11, 8), constrained_layout=True)
-    grid = fig.add_gridspec(3, 3)
-    axes = [fig.add_subplot(grid[r, c]) for r in range(2) for c in range(3)] + [fig.add_subplot(grid[2, :])]
+    runs = [(traj, labels[0])] + ([(compare, labels[1])] if compare is not None and compare.estimates is not None
+                                  else [])
+    true = true_estimates(cfg, float(traj.time[-1]))
+    k_step = cfg.disturbance.step_index(cfg.dt)
+    fig = plt.figure(figsize=(13, 8.5), constrained_layout=True)
+    grid = fig.add_gridspec(3, 4)
+    panels = {name: fig.add_subplot(grid[row, col]) for row, names in enumerate(
+        (("D_xx", "D_xy", "D_yy", "d_x"), ("K_xx", "K_xy", "K_yy", "d_y"))) for col, name in enumerate(names)}
+    omega_ax, log_ax = fig.add_subplot(grid[2, :3]), fig.add_subplot(grid[2, 3])
     omega0 = cfg.physical.omega0
-    for i, (ax, name) in enumerate(zip(axes, ESTIMATE_NAMES, strict=True)):
-        scale = omega0 if name == "Omega_z" else 1.0
-        series = [estimates[:, i] * scale]
-        ax.plot(traj.time, series[0], lw=0.9, label=labels[0])
-        if compare is not None and compare.estimates is not None:
-            series.append(compare.estimates[:, i] * scale)
-            ax.plot(compare.time, series[1], lw=0.9, label=labels[1])
-        ax.axhline(true[i] * scale, color="k", ls="--", lw=1.0, label="true (plant)")
-        _zoom_after_transient(ax, series, true[i] * scale)
-        pretty = {"Omega_z": "Ω̂_z  [rad/s]"}.get(name, f"{name[0]}̂_{name[2:]}  [non-dim]")
-        _style(ax, pretty)
-    axes[0].legend(loc="best", fontsize=8)
-    axes[-1].legend(loc="best", fontsize=8)
-    axes[-1].set_xlabel(TIME_LABEL)
-    for ax in axes[3:6]:
+    for i, name in enumerate(ESTIMATE_NAMES):
+        if name == "Omega_z":
+            continue
+        ax = panels[name]
+        series = []
+        for run, label in runs:
+            assert run.estimates is not None
+            series.append(run.estimates[:, i])
+            ax.plot(run.time, series[-1], lw=0.9, label=label)
+        truth = np.where(traj.time >= k_step * cfg.dt, true[i], 0.0) if name.startswith("d_") else true[i]
+        ax.plot(traj.time, np.broadcast_to(truth, traj.time.shape), color="k", ls="--", lw=1.0, label="true (plant)")
+        _zoom_after_transient(ax, series, float(true[i]))
+        _style(ax, f"{name[0]}̂_{name[2:]}  [non-dim]")
+    w = OMEGA_INDEX
+    for n, (run, label) in enumerate(runs):
+        assert run.estimates is not None
+        rate = run.estimates[:, w] * omega0
+        omega_ax.plot(run.time, rate, lw=1.0, color=f"C{n}", label=label)
+        log_ax.semilogy(run.time, np.maximum(np.abs(rate - true[w] * omega0), 1e-9), lw=0.7, color=f"C{n}")
+        sd = run.estimate_stddev
+        if sd is not None and (sd[:, w] >= 0).all():
+            band = sd[:, w] * omega0
+            omega_ax.fill_between(run.time, rate - band, rate + band, color=f"C{n}", alpha=0.25, lw=0,
+                                  label=f"{label} ± 1σ")
+    omega_ax.axhline(true[w] * omega0, color="k", ls="--", lw=1.0, label="true Ω_z")
+    tail = np.concatenate([r.estimates[len(r.time) // 4:, w] * omega0 for r, _ in runs if r.estimates is not None])
+    span = max(float(np.abs(tail - true[w] * omega0).max()), 0.01 * abs(float(true[w] * omega0)), 1e-3)
+    omega_ax.set_ylim(true[w] * omega0 - 1.3 * span, true[w] * omega0 + 1.3 * span)
+    omega_ax.text(0.01, 0.02, "last three quarters' range; the whole run is on the right", transform=omega_ax.transAxes,
+                  fontsize=7, color="0.4")
+    _style(omega_ax, "Ω̂_z  [rad/s]")
+    _style(log_ax, "|Ω̂_z − Ω_z|  [rad/s]")
+    omega_ax.legend(loc="upper right", fontsize=8)
+    panels["D_xx"].legend(loc="best", fontsize=7)
+    for ax in (omega_ax, log_ax):
         ax.set_xlabel(TIME_LABEL)
+    _mark_step([omega_ax, log_ax, panels["d_x"], panels["d_y"]], cfg)
     fig.suptitle(title)
     return fig
 

@@ -1,0 +1,62 @@
+"""The Cramér–Rao bound of a run: what its recorded regressors and noise level allow at best.
+
+The sampled-data equations of ``gyro_estimator.least_squares`` are linear in θ with white
+Gaussian errors of std σ = ``disturbance.noise_std`` (one sample held per control period),
+so the Fisher information of θ given the recorded run is Σ Φ_kᵀ Φ_k / σ² and no unbiased
+estimator has a smaller covariance than its inverse. A step in the disturbance is modelled
+as it is configured: d̄ before and d̄ after ``disturbance.step_time`` are two unknowns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gyro_estimator.least_squares import PARAMETERS, fisher_information, regressors
+from gyro_sim.core.model import Vector
+from gyro_sim.core.trajectory import Trajectory
+from gyro_sim.loop.config import LoopConfig
+
+
+@dataclass(frozen=True)
+class Bound:
+    """The bound, or why there is none.
+
+    Attributes:
+        stddev: 1σ bound of each entry of θ (D, K, Ω_z, and d̄ after the step), or None.
+        reason: Why ``stddev`` is None ('' otherwise).
+        periods: Control periods the bound is computed from.
+    """
+
+    stddev: Vector | None
+    reason: str
+    periods: int
+
+
+def cramer_rao(traj: Trajectory, cfg: LoopConfig) -> Bound:
+    """The Cramér–Rao bound of θ for the recorded trajectory ``traj`` of ``cfg``."""
+    spec = cfg.disturbance
+    if spec.sample_steps != 1:
+        return Bound(None, "the disturbance is held over several periods (its samples are not white)", 0)
+    state = traj.state  # x_0 … x_{N−1}: what a bag holds (x_N is not recorded)
+    periods = len(state) - 1
+    if periods < PARAMETERS:
+        return Bound(None, "too few periods", periods)
+    if spec.noise_std == 0.0:
+        return Bound(np.zeros(PARAMETERS), "", periods)
+    phi, _ = regressors(state, traj.control, cfg.dt)
+    k_step = spec.step_index(cfg.dt)
+    if any(spec.step_amplitude) and 0 < k_step < periods:
+        after = np.zeros((periods, 2, 2))
+        after[k_step:, 0, 0] = after[k_step:, 1, 1] = 1.0
+        before = phi[:, :, 7:].copy()
+        before[k_step:] = 0.0
+        phi = np.concatenate([phi[:, :, :7], before, after], axis=2)  # d̄ before, d̄ after: the last two
+    info = fisher_information(phi, spec.noise_std)
+    try:
+        cov = np.linalg.inv(info)
+    except np.linalg.LinAlgError:
+        return Bound(None, "the regressors are not persistently exciting (singular information)", periods)
+    sd = np.sqrt(np.diag(cov))
+    return Bound(np.concatenate([sd[:7], sd[-2:]]), "", periods)
