@@ -12,10 +12,10 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from gyro_controller.controller import Controller
 from gyro_sim.core.error_signals import tracking_errors
 from gyro_sim.core.model import PlantParameters, from_vector
 from gyro_sim.core.reference import ReferenceTable
+from gyro_sim.loop.controller import Controller
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import main_for, raw_publisher
@@ -36,7 +36,7 @@ class ControllerNode(LoopNode):
         self._states: dict[int, tuple[float, ...]] = {}
         self._estimates: dict[int, PlantParameters] = {}
         self._reference = ReferenceTable(self.cfg.reference, self.cfg.dt)
-        self._controller = Controller(self.cfg.law, self.cfg.reference, self.cfg.dt)
+        self._controller = Controller(self.cfg.law, self.cfg.dt)
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
         self._publish_control = raw_publisher(self._control_pub)
         self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
@@ -83,7 +83,7 @@ class ControllerNode(LoopNode):
         q, dq = np.array(values[:2]), np.array(values[2:])
         model = self._estimates.pop(k) if cfg.law.adaptive else cfg.nominal
         err = tracking_errors(q, dq, self._reference.at_step(k), cfg.control_gains.c1)
-        u = self._controller.control(k, q, dq, err, model, cfg.control_gains)
+        u = self._controller.control(q, dq, err, model, cfg.control_gains, cfg.correction_gains)
         self._publish_control(CONTROL_CODEC.encode(k * cfg.dt_ns, u))
         self._next = k + 1
         self.watchdog.progressed("'{}' of step {} from the plant", STATE, k + 1)

@@ -14,8 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gyro_sim.core.error_signals import TrackingErrors
-from gyro_sim.core.model import Matrix, PlantParameters, Vector, solve2
-from gyro_sim.core.reference import ReferenceSample
+from gyro_sim.core.model import Matrix, PlantParameters, Vector
 
 
 @dataclass(frozen=True)
@@ -27,58 +26,12 @@ class ControlGains:
         c2: Symmetric positive definite 2×2 gain of the second step (Park's K_v).
         rho: Robust gain ρ ≥ 0 of −ρ·sgn(e2); 0 turns the robust term off.
         boundary_layer: Width φ ≥ 0; φ > 0 replaces sgn(e2) by sat(e2/φ).
-        hold_compensation: Solve the held u_k on the model's sampled-data step (``sampled_backstepping``).
     """
 
     c1: Matrix
     c2: Matrix
     rho: float = 0.0
     boundary_layer: float = 0.0
-    hold_compensation: bool = False
-
-
-def sampled_backstepping(q: Vector, dq: Vector, err: TrackingErrors, model: PlantParameters, gains: ControlGains,
-                         ref_next: ReferenceSample, sampled: tuple[Matrix, Matrix], error_flow: Matrix) -> Vector:
-    """ABC for the held control: the u_k that puts e2 at t_{k+1} where ABC's closed loop would.
-
-    Under ABC the errors obey ė1 = e2 − c1 e1, ė2 = −e1 − c2 e2. A law evaluated at t_k and
-    held over the period lags by h/2 on average (~(h/2) K q̇ of force error); instead, u_k is
-    solved from the model's sampled-data step x_{k+1} = Φ x_k + Γ (u_k + d̄) so that
-    e2(t_{k+1}) equals that flow ``error_flow`` = e^{A_e h} applied to (e1_k, e2_k).
-
-    Args:
-        q: Position at t_k.
-        dq: Velocity at t_k.
-        err: Error signals at t_k.
-        model: D̂, K̂, Ω̂_z, d̄ (certainty equivalence).
-        gains: c1, c2, ρ, φ.
-        ref_next: The reference at t_{k+1}.
-        sampled: (Φ, Γ) of the model over one period.
-        error_flow: 4×4 flow of the error system over one period.
-
-    Returns:
-        u_k, with the robust term −ρ sgn(e2_k) added.
-    """
-    phi, gamma = sampled
-    x = np.concatenate([q, dq])
-    free = phi @ x if model.disturbance is None else phi @ x + gamma @ model.disturbance
-    e2_next = (error_flow @ np.concatenate([err.e1, err.e2]))[2:]
-    c1 = gains.c1
-    reached = free[2:] - ref_next.velocity + c1 @ (free[:2] - ref_next.position)
-    u = solve2(gamma[2:] + c1 @ gamma[:2], e2_next - reached)
-    if gains.rho == 0.0:
-        return u
-    return u - robust_term(err.e2, gains.rho, gains.boundary_layer)
-
-
-def error_flow(gains: ControlGains, dt: float) -> Matrix:
-    """e^{A_e h} of ABC's error system A_e = [[−c1, I], [−I, −c2]] (RK4, as for the plant)."""
-    a = np.block([[-gains.c1, np.eye(2)], [-np.eye(2), -gains.c2]])
-    ha = dt * a
-    ha2 = ha @ ha
-    ha3 = ha2 @ ha
-    flow: Matrix = np.eye(4) + ha + ha2 / 2.0 + ha3 / 6.0 + ha3 @ ha / 24.0
-    return flow
 
 
 def robust_term(e2: Vector, rho: float, boundary_layer: float) -> Vector:

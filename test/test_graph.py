@@ -24,14 +24,24 @@ def assert_same(a, b):
         assert np.array_equal(a.estimates, b.estimates)
 
 
-@pytest.mark.parametrize("executor", ["events", "single"])
-def test_one_process_graph_equals_core_loop(abc_yaml, executor):
-    overrides = dict(SHORT, **{"disturbance.noise_std": 1.0, "robust.rho": 2.0, "robust.boundary_layer": 0.05})
+LEAST_SQUARES = {"estimator.method": "least_squares", "correction.gamma": [100.0, 100.0, 100.0],
+                 "disturbance.step_amplitude": [50.0, -30.0], "disturbance.step_time": 1.2}
+
+
+@pytest.mark.parametrize("executor,estimator", [("events", {}), ("single", {}), ("events", LEAST_SQUARES)],
+                         ids=["events", "single", "least_squares"])
+def test_one_process_graph_equals_core_loop(abc_yaml, executor, estimator):
+    overrides = dict(SHORT, **{"disturbance.noise_std": 1.0, "robust.rho": 2.0, "robust.boundary_layer": 0.05},
+                     **estimator)
     core = simulate(LoopConfig.from_files(abc_yaml, overrides=overrides))
     run = run_graph([abc_yaml], overrides=overrides, executor=executor)
     assert set(run.exit_codes.values()) == {0}
     assert_same(core, run.trajectory)
     assert np.array_equal(core.final_state, run.trajectory.final_state)
+    assert np.array_equal(core.estimate_stddev, run.trajectory.estimate_stddev)
+    if estimator:  # the least-squares path: a step found, a 1σ published
+        assert np.abs(run.trajectory.estimates[-1, 7:] - [50.0, -30.0]).max() < 0.5
+        assert (run.trajectory.estimate_stddev[-1] > 0).all()
 
 
 def test_dull_controller_runs_without_estimator(abc_yaml):
@@ -41,12 +51,16 @@ def test_dull_controller_runs_without_estimator(abc_yaml):
     assert_same(simulate(LoopConfig.from_files(abc_yaml, overrides=overrides)), run.trajectory)
 
 
-def test_three_processes_equal_core_loop(abc_yaml, prefix, tmp_path: Path):
+@pytest.mark.parametrize("method", ["gradient", "least_squares"])
+def test_three_processes_equal_core_loop(abc_yaml, prefix, tmp_path: Path, method):
     extra = tmp_path / "multi.yaml"
     extra.write_text(
         "/**:\n  ros__parameters:\n    horizon: 1.5\n"
         "plant_node:\n  ros__parameters:\n    lockstep:\n      subscribers: 3\n      recorder_window: 48\n"
         "    disturbance:\n      noise_std: 1.0\n"
+        f"estimator_node:\n  ros__parameters:\n    estimator:\n      method: {method}\n"
+        "controller_node:\n  ros__parameters:\n    correction:\n      gamma: "
+        f"{[100.0] * 3 if method == 'least_squares' else [0.0] * 3}\n"
     )
     params = [abc_yaml, extra]
     procs = [start_node(prefix, exe, params) for exe in ("plant_node", "controller_node", "estimator_node")]

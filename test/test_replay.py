@@ -54,6 +54,26 @@ def test_reestimation_with_other_gains_gives_a_new_trajectory_and_a_figure(bag, 
     assert (tmp_path / "cmp" / "estimates_compare.png").stat().st_size > 20_000
 
 
+def test_an_old_run_is_re_read_with_least_squares(bag, tmp_path, capfd, mplcleanup):
+    """The gradient run's state and control, replayed into the least-squares estimator (open loop).
+
+    Its final Ω̂ is within 4 × the run's Cramér–Rao bound and comes with a 1σ, which
+    gyro_analyze prints beside the bound.
+    """
+    new_bag, summary = reestimate(bag, tmp_path / "ls", {"estimator.method": "least_squares"})
+    from gyro_sim.loop.metrics import summarize
+    from gyro_sim.tools.analyze import main
+
+    new = load_run(new_bag)
+    assert new.cfg.estimator_method == "least_squares" and np.array_equal(new.trajectory.state,
+                                                                          load_run(bag).trajectory.state)
+    w = summarize(new.trajectory, new.cfg)["omega_z"]
+    assert w["stddev_rad_s"] > 0 and abs(w["error_rad_s"]) <= 4 * w["bound_rad_s"], w
+    assert main([str(new_bag)]) == 0
+    line = next(x for x in capfd.readouterr().out.splitlines() if x.startswith("angular rate estimate"))
+    assert " ± " in line and "(1σ; bound " in line, line
+
+
 def _play(bag: Path, **params) -> tuple[dict[str, list[int]], dict[str, list[float]], int]:
     """Play in this process with a probe subscribed to every topic; return stamps and arrival times."""
     context = Context()

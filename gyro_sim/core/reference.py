@@ -60,16 +60,15 @@ class ReferenceTable:
 
     BLOCK = 4096
 
-    def __init__(self, reference: Reference, dt: float, offset: float = 0.0) -> None:
-        """Tabulate ``reference`` at t = (k + offset)·dt for control period ``dt``."""
+    def __init__(self, reference: Reference, dt: float) -> None:
+        """Tabulate ``reference`` for control period ``dt``."""
         self._reference = reference
         self._dt = dt
-        self._offset = offset
         self._block = -1
         self._rows: tuple[Vector, Vector, Vector] = (np.empty(0), np.empty(0), np.empty(0))
 
     def at_step(self, k: int) -> ReferenceSample:
-        """q_d, q̇_d, q̈_d at t = (k + offset)·dt."""
+        """q_d, q̇_d, q̈_d at t_k = k·dt."""
         block, i = divmod(k, self.BLOCK)
         if block != self._block:
             self._fill(block)
@@ -77,7 +76,6 @@ class ReferenceTable:
         return ReferenceSample(pos[i], vel[i], acc[i])
 
     def _fill(self, block: int) -> None:
-        steps = np.arange(block * self.BLOCK, (block + 1) * self.BLOCK)
-        pos, vel, acc = self._reference.at((steps + self._offset if self._offset else steps) * self._dt)
+        pos, vel, acc = self._reference.at(np.arange(block * self.BLOCK, (block + 1) * self.BLOCK) * self._dt)
         self._rows = (pos, vel, acc)
         self._block = block

@@ -14,7 +14,7 @@ from gyro_estimator.estimators import ESTIMATORS, Estimator
 from gyro_estimator.least_squares import LeastSquaresSettings
 from gyro_sim.core.disturbance import DisturbanceSpec
 from gyro_sim.core.model import PhysicalParameters, PlantParameters, Vector, nondimensionalize, with_variation
-from gyro_sim.core.parameters import ParameterError, Value, as_bool, as_float, as_floats, as_int, as_str
+from gyro_sim.core.parameters import ParameterError, Value, as_float, as_floats, as_int, as_str
 from gyro_sim.core.reference import Reference
 from gyro_sim.loop.schema import SCHEMA
 
@@ -50,6 +50,7 @@ class LoopConfig:
         initial_estimate: D̂(0), K̂(0), Ω̂_z(0).
         estimator_method: ``estimator.method`` (a key of ``ESTIMATORS``).
         least_squares: Settings of the least-squares estimator.
+        correction_gains: γ of the controller's correction δ to the estimates, or None (off).
         values: The validated parameter values this was built from.
     """
 
@@ -69,6 +70,7 @@ class LoopConfig:
     initial_estimate: PlantParameters
     estimator_method: str
     least_squares: LeastSquaresSettings
+    correction_gains: AdaptationGains | None
     values: Mapping[str, Value]
 
     @classmethod
@@ -92,9 +94,10 @@ class LoopConfig:
         step = floats("disturbance.step_amplitude")
         prior = floats("estimator.prior_stddev")
         law = CONTROL_LAWS[as_str(v["law"])]
-        if v["hold_compensation"] is True and law.name != "abc":
-            raise ParameterError(f"parameter 'hold_compensation' = True is for law 'abc' only (law is "
-                                 f"'{law.name}'); allowed: False with this law")
+        correction = floats("correction.gamma")
+        if any(correction) and not law.adaptive:
+            raise ParameterError(f"parameter 'correction.gamma' = {correction} corrects the estimates, which "
+                                 f"law '{law.name}' does not use; allowed: [0.0, 0.0, 0.0] with this law")
         return cls(
             dt=dt,
             steps=steps,
@@ -110,8 +113,8 @@ class LoopConfig:
             law=law,
             control_gains=ControlGains(np.array(floats("gains.c1")).reshape(2, 2),
                                        np.array(floats("gains.c2")).reshape(2, 2),
-                                       f("robust.rho"), f("robust.boundary_layer"),
-                                       as_bool(v["hold_compensation"])),
+                                       f("robust.rho"), f("robust.boundary_layer")),
+            correction_gains=AdaptationGains(*correction) if any(correction) else None,
             adaptation_gains=AdaptationGains(f("adaptation.gamma_d"), f("adaptation.gamma_k"),
                                              f("adaptation.gamma_omega")),
             initial_estimate=PlantParameters(scale * nominal.damping, scale * nominal.stiffness,

@@ -12,7 +12,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from gyro_controller.controller import Controller
 from gyro_sim.core.disturbance import disturbance_sequence
 from gyro_sim.core.error_signals import tracking_errors
 from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, Vector, to_vector
@@ -20,6 +19,7 @@ from gyro_sim.core.plant import Propagator
 from gyro_sim.core.reference import ReferenceTable
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.controller import Controller
 
 
 def simulate(cfg: LoopConfig, progress: Callable[[int], None] | None = None) -> Trajectory:
@@ -46,12 +46,12 @@ def simulate(cfg: LoopConfig, progress: Callable[[int], None] | None = None) -> 
     model = cfg.initial_estimate if adaptive else cfg.nominal
     c1 = cfg.control_gains.c1
     reference = ReferenceTable(cfg.reference, cfg.dt)
-    controller = Controller(cfg.law, cfg.reference, cfg.dt)
+    controller = Controller(cfg.law, cfg.dt)
     u_prev: Vector | None = None
     for k in range(n):
         q, dq = x[:2], x[2:]
         err = tracking_errors(q, dq, reference.at_step(k), c1)
-        u = controller.control(k, q, dq, err, model, cfg.control_gains)
+        u = controller.control(q, dq, err, model, cfg.control_gains, cfg.correction_gains)
         state[k], control[k] = x, u
         if estimator is not None and estimates is not None and stddev is not None:
             estimates[k] = to_vector(model)

@@ -14,6 +14,8 @@ from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.metrics import tracking_error, true_estimates
 
 TIME_LABEL = "time t  [1/ω0 = 1 ms]"
+LINE_STYLES = ({"lw": 1.6}, {"lw": 0.9, "ls": "--"})
+"""A run and the one it is compared with: solid and wide, dashed and thin, so neither hides the other."""
 
 
 def _style(ax: Axes, ylabel: str) -> None:
@@ -96,10 +98,10 @@ def plot_estimates(traj: Trajectory, cfg: LoopConfig, title: str = "Parameter es
             continue
         ax = panels[name]
         series = []
-        for run, label in runs:
+        for n, (run, label) in enumerate(runs):
             assert run.estimates is not None
             series.append(run.estimates[:, i])
-            ax.plot(run.time, series[-1], lw=0.9, label=label)
+            ax.plot(run.time, series[-1], label=label, **LINE_STYLES[n])
         truth = np.where(traj.time >= k_step * cfg.dt, true[i], 0.0) if name.startswith("d_") else true[i]
         ax.plot(traj.time, np.broadcast_to(truth, traj.time.shape), color="k", ls="--", lw=1.0, label="true (plant)")
         _zoom_after_transient(ax, series, float(true[i]))
@@ -108,7 +110,7 @@ def plot_estimates(traj: Trajectory, cfg: LoopConfig, title: str = "Parameter es
     for n, (run, label) in enumerate(runs):
         assert run.estimates is not None
         rate = run.estimates[:, w] * omega0
-        omega_ax.plot(run.time, rate, lw=1.0, color=f"C{n}", label=label)
+        omega_ax.plot(run.time, rate, color=f"C{n}", label=label, **LINE_STYLES[n])
         log_ax.semilogy(run.time, np.maximum(np.abs(rate - true[w] * omega0), 1e-9), lw=0.7, color=f"C{n}")
         sd = run.estimate_stddev
         if sd is not None and (sd[:, w] >= 0).all():
@@ -133,15 +135,27 @@ def plot_estimates(traj: Trajectory, cfg: LoopConfig, title: str = "Parameter es
 
 
 def plot_control(traj: Trajectory, title: str = "Control forces") -> Figure:
-    """Figure like the paper's Figs 6 and 11: u_x and u_y (a short-time inset shows the start)."""
+    """Figure like the paper's Figs 6 and 11: u_x and u_y.
+
+    The axes show the steady state (the range of the last three quarters); an inset shows the
+    start, whose peak would otherwise squash it.
+    """
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, constrained_layout=True)
+    start = traj.time < min(1.0, float(traj.time[-1]) / 4)
     for i, axis in enumerate("xy"):
-        axes[i].plot(traj.time, traj.control[:, i], lw=0.6, color=f"C{i}")
-        peak = np.abs(traj.control[:, i]).max()
+        u = traj.control[:, i]
+        axes[i].plot(traj.time, u, lw=0.6, color=f"C{i}")
+        peak = np.abs(u).max()
         _style(axes[i], f"u_{axis}  [non-dim force]")
-        axes[i].set_title(f"peak |u_{axis}| = {peak:.4g}", fontsize=9, loc="right")
+        axes[i].set_title(f"peak |u_{axis}| = {peak:.4g} (at the start, inset)", fontsize=9, loc="right")
+        _zoom_after_transient(axes[i], [u], float(np.median(u[len(u) // 4:])))
+        if start.any():
+            inset = axes[i].inset_axes((0.72, 0.58, 0.26, 0.38))
+            inset.plot(traj.time[start], u[start], lw=0.6, color=f"C{i}")
+            inset.tick_params(labelsize=6)
+            inset.set_title("start", fontsize=7)
     axes[-1].set_xlabel(TIME_LABEL)
     fig.suptitle(title)
     return fig

@@ -44,6 +44,8 @@ SCENARIOS = (
     Scenario("fig07_step", "ABC, step of 100 at t = 20, no robust term (ρ = 0)"),
     Scenario("fig08_step_robust", "ABC, step of 100 at t = 20, robust term ρ = 150"),
     Scenario("fig09_park", "Park's adaptive controller, random disturbance"),
+    Scenario("ls_noise", "least squares + ABC with an adapted correction, d = randn"),
+    Scenario("ls_step_robust", "least squares + ABC with an adapted correction, step of 100 at t = 20, ρ = 150"),
 )
 
 
@@ -119,6 +121,13 @@ def write_figures(runs: dict[str, RecordedRun], out: Path) -> list[Path]:
         figs["fig10.png"] = plot_estimates(park.trajectory, park.cfg, "Fig 10 — parameter estimates, Park's controller",
                                            compare=abc.trajectory if abc else None, labels=("Park", "ABC"))
         figs["fig11.png"] = plot_control(park.trajectory, "Fig 11 — control forces, Park's controller")
+    for name, base, what in (("ls_noise", "fig04_abc_noise", "d = randn"),
+                             ("ls_step_robust", "fig08_step_robust", "step of 100 at t = 20, ρ = 150")):
+        ls, grad = r(name), r(base)
+        if ls:
+            figs[f"{name}_estimates.png"] = plot_estimates(
+                ls.trajectory, ls.cfg, f"Estimates, least squares vs the gradient law (eq. 16), {what}",
+                compare=grad.trajectory if grad else None, labels=("least squares", "gradient (eq. 16)"))
     paths = []
     for name, fig in figs.items():
         fig.savefig(out / name, dpi=100)

@@ -1,0 +1,125 @@
+"""The least-squares rate estimate at short horizons: exact without noise, at the bound with it.
+
+Each test states its claim and tolerance; the 20-seed numbers of the full study are in the
+report that `make run` writes.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gyro_sim.core.model import OMEGA_INDEX, PlantParameters
+from gyro_sim.core.plant import rk4_matrices
+from gyro_sim.loop.bound import cramer_rao
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.metrics import summarize
+from gyro_sim.loop.simulate import simulate
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+LS = {"estimator.method": "least_squares", "correction.gamma": [100.0, 100.0, 100.0]}
+
+
+def run(scenario: str = "fig04_abc", **overrides):
+    cfg = LoopConfig.from_files(CONFIG / "abc.yaml", CONFIG / "scenarios" / f"{scenario}.yaml",
+                                overrides={**LS, **overrides})
+    traj = simulate(cfg)
+    return cfg, traj, summarize(traj, cfg)
+
+
+def k_error(m) -> float:
+    return max(abs(m["estimate_errors"][n]) for n in ("K_xx", "K_xy", "K_yy"))
+
+
+def test_without_disturbance_every_estimate_is_exact():
+    """T = 5: Ω̂ within 0.01 %, K̂ within 0.01 %, D̂ within 1 % (the gradient law's D̂ is 2,500 % off)."""
+    _, traj, m = run(horizon=5.0)
+    assert abs(m["omega_z"]["relative_error"]) < 1e-4, m["omega_z"]
+    assert k_error(m) < 1e-4
+    assert max(abs(m["estimate_errors"][n]) for n in ("D_xx", "D_xy", "D_yy")) < 1e-2
+    assert np.abs(traj.estimates[-1, 7:]).max() < 1e-6  # no disturbance is found where there is none
+
+
+def test_tracking_is_at_least_as_good_as_abc_with_the_gradient_law():
+    """ABC on the least-squares estimates with the adapted correction: RMS e1 of the last quarter ≤ 1.1 × ABC's."""
+    _, _, ls = run(horizon=8.0)
+    cfg = LoopConfig.from_files(CONFIG / "abc.yaml", overrides={"horizon": 8.0})
+    gradient = summarize(simulate(cfg), cfg)
+    assert max(ls["rms_e1_last_quarter"]) <= 1.1 * max(gradient["rms_e1_last_quarter"])
+
+
+def test_under_noise_the_error_is_at_the_bound_and_the_1sigma_is_honest():
+    """T = 10, 8 seeds (std 1 per period): the error is at the bound and the 1σ honest.
+
+    RMS of the final Ω̂ error ≤ 1.6 × the bound (8 seeds give the RMS to ±25 %) and the true
+    rate within ±2σ in at least 6 of 8.
+    """
+    errors, sigmas, bounds = [], [], []
+    for seed in range(201, 209):
+        _, _, m = run("fig04_abc_noise", horizon=10.0, **{"disturbance.seed": seed})
+        w = m["omega_z"]
+        errors.append(w["error_rad_s"])
+        sigmas.append(w["stddev_rad_s"])
+        bounds.append(w["bound_rad_s"])
+    errors, sigmas = np.array(errors), np.array(sigmas)
+    rms, bound = np.sqrt(np.mean(errors**2)), np.mean(bounds)
+    assert 0.1 < bound < 3.0  # rad/s: 10 time units of the paper's noise
+    assert rms <= 1.6 * bound, (rms, bound)
+    assert np.sum(np.abs(errors) <= 2 * sigmas) >= 6, (errors, sigmas)
+    np.testing.assert_allclose(sigmas, bounds, rtol=0.2)  # the published 1σ is the bound, not a guess
+
+
+@pytest.mark.parametrize("scenario", ["fig07_step", "fig08_step_robust"])
+def test_a_step_is_one_unknown_more(scenario):
+    """Step of 100 at t = 4 (ρ = 0, and ρ = 150 with plain sgn) on noise, 5 seeds.
+
+    RMS of the final Ω̂ error ≤ 1.8 × the bound (the piecewise-constant d̄ is in the bound; 5
+    seeds give the RMS to ±35 %), K̂ within 1 % and d̂ within 1 % of the step in every run.
+    """
+    errors, bounds = [], []
+    for seed in range(211, 216):
+        _, traj, m = run(scenario, horizon=8.0, **{"disturbance.step_time": 4.0, "disturbance.noise_std": 1.0,
+                                                   "disturbance.seed": seed})
+        errors.append(m["omega_z"]["error_rad_s"])
+        bounds.append(m["omega_z"]["bound_rad_s"])
+        assert k_error(m) < 0.01
+        np.testing.assert_allclose(traj.estimates[-1, 7:], [100.0, 100.0], rtol=0.01)
+    assert np.sqrt(np.mean(np.square(errors))) <= 1.8 * np.mean(bounds), (errors, bounds)
+
+
+@pytest.mark.parametrize("rate,variation", [(-100.0, 0.2), (0.0, 0.2), (100.0, -0.2), (37.0, 0.0)])
+def test_no_divergence_over_rates_and_parameter_variations(rate, variation):
+    """True rate ±100 rad/s and zero, ±20 % plant: the loop stays bounded and Ω̂ is within 0.01 rad/s."""
+    _, traj, m = run(horizon=3.0, **{"physical.omega_z": rate, "variation.spring": variation,
+                                     "variation.damping": variation, "variation.coupling": variation})
+    assert np.isfinite(traj.state).all() and np.abs(traj.state).max() < 50
+    assert abs(m["omega_z"]["error_rad_s"]) < 0.01, m["omega_z"]
+
+
+def test_the_bound_agrees_with_an_independent_fisher_information():
+    """The bound from the Hermite regression agrees with an independent Fisher information.
+
+    That of the exact sampled-data model (RK4 propagator, derivatives by central differences), within 2 %.
+    """
+    cfg, traj, _ = run("fig04_abc_noise", horizon=3.0)
+    ours = cramer_rao(traj, cfg).stddev[OMEGA_INDEX]
+    x, u = traj.state, traj.control
+    theta = np.array([*(traj.estimates[-1][:7]), 0.0, 0.0])
+
+    def force_residual(th):
+        """n_k(θ) = Γ⁺ (x_{k+1} − Φ x_k) − u_k − d̄: the held noise force that explains each step."""
+        model = PlantParameters(np.array([[th[0], th[1]], [th[1], th[2]]]),
+                                np.array([[th[3], th[4]], [th[4], th[5]]]), th[6])
+        phi, gamma = rk4_matrices(model, cfg.dt)
+        w = (x[1:] - x[:-1] @ phi.T) @ np.linalg.pinv(gamma).T
+        return (w - u[:-1] - th[7:]).ravel()
+
+    jac = np.empty((2 * (len(x) - 1), 9))
+    for i in range(9):
+        step = 1e-6 * max(abs(theta[i]), 1e-3)
+        up, down = theta.copy(), theta.copy()
+        up[i] += step
+        down[i] -= step
+        jac[:, i] = (force_residual(up) - force_residual(down)) / (2 * step)
+    independent = np.sqrt(np.linalg.inv(jac.T @ jac / cfg.disturbance.noise_std**2)[OMEGA_INDEX, OMEGA_INDEX])
+    np.testing.assert_allclose(ours, independent, rtol=0.02)
