@@ -83,6 +83,7 @@ def plot_estimates(traj: Trajectory, cfg: LoopConfig, title: str = "Parameter es
 
     if traj.estimates is None:
         raise ValueError("the run has no estimates (a law without adaptation)")
+    estimates = traj.estimates
     runs = [(traj, labels[0])] + ([(compare, labels[1])] if compare is not None and compare.estimates is not None
                                   else [])
     true = true_estimates(cfg, float(traj.time[-1]))
@@ -110,19 +111,22 @@ def plot_estimates(traj: Trajectory, cfg: LoopConfig, title: str = "Parameter es
     for n, (run, label) in enumerate(runs):
         assert run.estimates is not None
         rate = run.estimates[:, w] * omega0
-        omega_ax.plot(run.time, rate, color=f"C{n}", label=label, **LINE_STYLES[n])
+        omega_ax.plot(run.time, rate, color=f"C{n}", label=label, zorder=3 - 2 * n, alpha=1.0 - 0.5 * n,
+                      **LINE_STYLES[n])
         log_ax.semilogy(run.time, np.maximum(np.abs(rate - true[w] * omega0), 1e-9), lw=0.7, color=f"C{n}")
         sd = run.estimate_stddev
         if sd is not None and (sd[:, w] >= 0).all():
             band = sd[:, w] * omega0
-            omega_ax.fill_between(run.time, rate - band, rate + band, color=f"C{n}", alpha=0.25, lw=0,
+            omega_ax.fill_between(run.time, rate - band, rate + band, color=f"C{n}", alpha=0.3, lw=0, zorder=2,
                                   label=f"{label} ± 1σ")
     omega_ax.axhline(true[w] * omega0, color="k", ls="--", lw=1.0, label="true Ω_z")
-    tail = np.concatenate([r.estimates[len(r.time) // 4:, w] * omega0 for r, _ in runs if r.estimates is not None])
+    # The range of the first run's second half (the comparison may leave it), and never less than
+    # ±1 % of the rate, so the true rate and the estimate's band are readable.
+    tail = estimates[len(traj.time) // 2:, w] * omega0
     span = max(float(np.abs(tail - true[w] * omega0).max()), 0.01 * abs(float(true[w] * omega0)), 1e-3)
     omega_ax.set_ylim(true[w] * omega0 - 1.3 * span, true[w] * omega0 + 1.3 * span)
-    omega_ax.text(0.01, 0.02, "last three quarters' range; the whole run is on the right", transform=omega_ax.transAxes,
-                  fontsize=7, color="0.4")
+    omega_ax.text(0.01, 0.02, f"zoomed on {labels[0]!r}'s second half; the whole run, all lines: right",
+                  transform=omega_ax.transAxes, fontsize=7, color="0.4")
     _style(omega_ax, "Ω̂_z  [rad/s]")
     _style(log_ax, "|Ω̂_z − Ω_z|  [rad/s]")
     omega_ax.legend(loc="upper right", fontsize=8)

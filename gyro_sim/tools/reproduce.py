@@ -24,9 +24,10 @@ from gyro_sim.bag.reader import BagError, RecordedRun, load_run
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.graph import GraphError, run_graph
-from gyro_sim.loop.metrics import summarize
+from gyro_sim.loop.metrics import format_omega, summarize
 from gyro_sim.tools.cli import default_config, error
 from gyro_sim.tools.plots import plot_control, plot_estimates, plot_tracking
+from gyro_sim.tools.seed_study import ESTIMATORS, SEEDS, seed_study, seeds_table, summarize_seeds
 
 
 @dataclass(frozen=True)
@@ -181,7 +182,7 @@ def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun
     if noise:
         w = noise["omega_z"]
         claims.append(Claim(
-            "With the random disturbance the estimates still converge, Ω̂ included (Figs 4–6).",
+            "With the random disturbance the estimates still converge, Ω̂ included (Figs 4–6; one run, seed 1).",
             abs(w["relative_error"]) < 0.05,
             f"Ω̂ ends at {w['estimate_rad_s']:.2f} rad/s vs {w['true_rad_s']:.2f} ({100 * w['relative_error']:+.0f} %); "
             f"K̂ within {100 * _rel(noise, ('K_xx', 'K_xy', 'K_yy')):.3f} %. The Coriolis force 2Ω_z q̇ ≈ 0.12 is "
@@ -198,10 +199,10 @@ def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun
         claims.append(Claim(
             step_claim, r_ < 0.5 * s,
             f"after t = 20: RMS e1 {r_:.2e} with ρ = 150 vs {s:.2e} without ({s / r_:.1f}× smaller); "
-            f"max |e1| {rm:.3f} vs {sm:.3f}. Both runs lose Ω̂ after the step "
-            f"(final error {100 * robust['omega_z']['relative_error']:+.0f} % with ρ, "
-            f"{100 * step['omega_z']['relative_error']:+.0f} % without): ρ·sgn(e2) chatters under the hold "
-            f"and the adaptive laws integrate it; see the README on the boundary layer."))
+            f"max |e1| {rm:.3f} vs {sm:.3f}. Ω̂ is lost in both runs, in different ways: without ρ the step "
+            f"drives it to {step['omega_z']['estimate_rad_s']:.0f} rad/s; with ρ = 150 the sgn chatter under "
+            f"the hold ruins it from the start ({_before_step(runs['fig08_step_robust']):.0f} rad/s just before "
+            f"the step, {robust['omega_z']['estimate_rad_s']:.0f} rad/s at the end). One run each, seed-free."))
     park, abcn = metrics.get("fig09_park"), metrics.get("fig04_abc_noise")
     if park and abcn:
         po, ao = max(park["overshoot"]), max(abcn["overshoot"])
@@ -218,12 +219,53 @@ def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun
     return claims
 
 
+def _before_step(run: RecordedRun) -> float:
+    """Ω̂ [rad/s] in the period before the step."""
+    assert run.trajectory.estimates is not None
+    k = max(run.cfg.disturbance.step_index(run.cfg.dt) - 1, 0)
+    return float(run.trajectory.estimates[min(k, len(run.trajectory.time) - 1), 6] * run.cfg.physical.omega0)
+
+
+def seed_claims(summary: list[dict[str, Any]], step_seen: bool) -> list[Claim]:
+    """The paper's estimation and robustness claims, re-decided per estimator on the seeds.
+
+    ``step_seen``: False if the horizon ends before the step (the step claims are then not assessed).
+    """
+    claims = []
+    by = {(s["scenario"], s["estimator"]): s for s in summary}
+    for est in ESTIMATORS:
+        noise = by.get(("fig04_abc_noise", est))
+        if noise:
+            claims.append(Claim(
+                f"[{est}, {noise['seeds']} seeds] With the random disturbance Ω̂ converges (RMS final error < 5 % "
+                f"of the rate).", noise["omega_error_rms_rad_s"] < 0.5,
+                f"RMS of the final Ω̂ error {noise['omega_error_rms_rad_s']:.3g} rad/s (bound "
+                f"{noise['bound_rad_s']:.3g}); K̂ within {100 * noise['k_error_max']:.3g} %."))
+        step, robust = by.get(("fig07_step", est)), by.get(("fig08_step_robust", est))
+        if step and robust and not step_seen:
+            for text in ("With the robust term the tracking error is smaller than without.", "Ω̂ survives the step."):
+                claims.append(Claim(f"[{est}, {step['seeds']} seeds] {text}", None,
+                                    "the horizon ends before the step at t = 20."))
+        elif step and robust:
+            claims.append(Claim(
+                f"[{est}, {step['seeds']} seeds, step + noise] With the robust term the tracking error is smaller "
+                f"than without.", robust["rms_e1_last_quarter_mean"] < step["rms_e1_last_quarter_mean"],
+                f"RMS e1 of the last quarter (mean over seeds): {robust['rms_e1_last_quarter_mean']:.3g} with "
+                f"ρ = 150, {step['rms_e1_last_quarter_mean']:.3g} without."))
+            claims.append(Claim(
+                f"[{est}, {step['seeds']} seeds] Ω̂ survives the step (RMS final error < 5 % of the rate, with and "
+                f"without ρ).", max(step["omega_error_rms_rad_s"], robust["omega_error_rms_rad_s"]) < 0.5,
+                f"RMS of the final Ω̂ error {step['omega_error_rms_rad_s']:.3g} rad/s without ρ, "
+                f"{robust['omega_error_rms_rad_s']:.3g} with ρ = 150 (bound {step['bound_rad_s']:.3g})."))
+    return claims
+
+
 def _fmt(v: list[float], f: str = ".2e") -> str:
     return " / ".join(format(x, f) for x in v)
 
 
 def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]], claims: list[Claim], out: Path,
-                 wall: float, figures: list[Path]) -> Path:
+                 wall: float, figures: list[Path], seeds: list[dict[str, Any]] | None = None) -> Path:
     """report.md: settings, metrics table, claims."""
     cfg = runs[next(iter(runs))].cfg
     lines = ["# gyro_loop — the paper's simulation study through the ROS 2 graph", "",
@@ -250,6 +292,15 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
         lines.append(f"| {sc.name}: {sc.label} | {_fmt(m['rms_e1'])} | {_fmt(m['rms_e1_last_quarter'])} | "
                      f"{_fmt(m['max_e1_last_quarter'])} | {_fmt(m['settling_time'], '.2f')} | "
                      f"{_fmt(m['overshoot'], '.3f')} | {_fmt(m['peak_u'], '.0f')} | {est[0]} | {est[1]} | {est[2]} |")
+    lines += ["", "Ω̂ at the end with the estimator's 1σ and the run's Cramér–Rao bound:", ""]
+    lines += [f"- {name}: {format_omega(m['omega_z'])}" for name, m in metrics.items() if "omega_z" in m]
+    if seeds:
+        lines += ["", f"## The rate estimate on {seeds[0]['seeds']} seeds", "",
+                  "Each estimator × scenario × seed through the pure loop (which the graph equals bit for bit). "
+                  "The step scenarios add the paper's randn (std 1 per period) to the step, so that seeds matter. "
+                  "Least squares runs with the controller's adapted correction (`correction.gamma` = 100). "
+                  "Bound: the Cramér–Rao bound of each run (1σ), averaged over the seeds.", ""]
+        lines += seeds_table(seeds)
     lines += ["", "## The paper's claims", ""]
     for c in claims:
         lines.append(f"- **{c.verdict}** — {c.text} {c.evidence}")
@@ -260,17 +311,34 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
 
 
 def reproduce(out: Path, configs: Path | None = None, horizon: float | None = None,
-              names: list[str] | None = None) -> tuple[dict[str, dict[str, Any]], list[Claim]]:
-    """Run the whole study into ``out``; return (metrics per scenario, claims)."""
+              names: list[str] | None = None, seeds: int = len(SEEDS)) -> tuple[dict[str, dict[str, Any]], list[Claim]]:
+    """Run the whole study into ``out``; return (metrics per scenario, claims).
+
+    With ``seeds`` > 0, also the seed study (``seed_study``) of that many seeds.
+    """
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    runs = run_scenarios(out, configs or config_dir(), horizon, names)
+    configs = configs or config_dir()
+    runs = run_scenarios(out, configs, horizon, names)
     metrics = {name: summarize(run.trajectory, run.cfg) for name, run in runs.items()}
     claims = check_claims(metrics, runs)
+    summary = None
+    if seeds > 0:
+        print(f"seed study: {seeds} seeds × {len(ESTIMATORS)} estimators × 3 scenarios (pure loop, all cores)",
+              file=sys.stderr, flush=True)
+
+        def progress(done: int, total: int) -> None:
+            if done % 10 == 0 or done == total:
+                print(f"    seed runs {done}/{total}", file=sys.stderr, flush=True)
+
+        rows = seed_study(configs, list(SEEDS)[:seeds], horizon, progress=progress)
+        (out / "seeds.json").write_text(json.dumps(rows, indent=1))
+        summary = summarize_seeds(rows)
+        claims += seed_claims(summary, horizon is None or horizon > 20.0)
     figures = write_figures(runs, out)
     wall = time.monotonic() - t0
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    write_report(runs, metrics, claims, out, wall, figures)
+    write_report(runs, metrics, claims, out, wall, figures, summary)
     return metrics, claims
 
 
@@ -280,10 +348,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("out"), help="output directory (default: out)")
     parser.add_argument("--horizon", type=float, help="override every scenario's run length")
     parser.add_argument("--only", nargs="*", choices=[s.name for s in SCENARIOS], help="run only these")
+    parser.add_argument("--seeds", type=int, default=len(SEEDS),
+                        help=f"seeds per estimator and scenario in the seed study (default {len(SEEDS)}; 0 = none)")
     args = parser.parse_args(argv)
     t0 = time.monotonic()
     try:
-        metrics, claims = reproduce(args.out, horizon=args.horizon, names=args.only)
+        metrics, claims = reproduce(args.out, horizon=args.horizon, names=args.only, seeds=args.seeds)
     except (ParameterError, BagError) as exc:
         return error("gyro_reproduce", exc, ExitCode.BAD_INPUT)
     except GraphError as exc:
