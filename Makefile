@@ -35,6 +35,7 @@ lint: $(VENV)/.requirements
 
 bench: install
 	$(PY) bench/loop.py
+	$(PY) bench/estimator.py
 
 clean:
 	rm -rf $(VENV) build install log out

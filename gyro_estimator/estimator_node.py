@@ -16,6 +16,7 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
+from gyro_estimator.estimators import ESTIMATORS
 from gyro_sim.core.error_signals import tracking_errors
 from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, Vector, to_vector
 from gyro_sim.core.parameters import as_float
@@ -53,7 +54,7 @@ class EstimatorNode(LoopNode):
     def watched(self) -> tuple[WatchedTopic, ...]:
         """The plant's ``state`` (and the controller's ``control`` for least squares)."""
         state = WatchedTopic(STATE, JointState, "the plant", True)
-        if self.cfg.estimator_method == "gradient":
+        if not ESTIMATORS[self.cfg.estimator_method].needs_control:
             return (state,)
         return (state, WatchedTopic(CONTROL, WrenchStamped, "the controller", True))
 

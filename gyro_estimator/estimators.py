@@ -7,8 +7,7 @@ and the estimator node call the same two lines.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Protocol
+from typing import ClassVar, Protocol
 
 from gyro_estimator.adaptive import AdaptationGains, update_estimates
 from gyro_estimator.least_squares import LeastSquaresEstimator, LeastSquaresSettings
@@ -18,8 +17,13 @@ from gyro_sim.core.model import PlantParameters, Vector
 class Estimator(Protocol):
     """What the loop needs of an estimator."""
 
-    needs_control: bool
+    needs_control: ClassVar[bool]
     """True if ``update`` uses u_{k−1} (the node then subscribes to ``control``)."""
+
+    @classmethod
+    def create(cls, initial: PlantParameters, gains: AdaptationGains, settings: LeastSquaresSettings,
+               dt: float) -> Estimator:
+        """An estimator at θ̂_0 = ``initial`` with the settings it uses of the others."""
 
     def update(self, q: Vector, dq: Vector, e2: Vector, u_prev: Vector | None) -> None:
         """Take in step k: x_k = (q, q̇), the error signal e2_k and u_{k−1} (None at k = 0)."""
@@ -43,12 +47,18 @@ class GradientEstimator:
         dt: Control period h.
     """
 
-    needs_control = False
+    needs_control: ClassVar[bool] = False
 
     def __init__(self, initial: PlantParameters, gains: AdaptationGains, dt: float) -> None:
         self._model = initial
         self._gains = gains
         self._dt = dt
+
+    @classmethod
+    def create(cls, initial: PlantParameters, gains: AdaptationGains, settings: LeastSquaresSettings,
+               dt: float) -> GradientEstimator:
+        """The gradient law at θ̂_0 = ``initial`` with gains γ (the least-squares settings are not its)."""
+        return cls(initial, gains, dt)
 
     def update(self, q: Vector, dq: Vector, e2: Vector, u_prev: Vector | None) -> None:
         """θ̂_{k+1} = θ̂_k + h θ̂̇(x_k, e2_k)."""
@@ -67,40 +77,5 @@ class GradientEstimator:
         self._gains = gains
 
 
-class LeastSquares:
-    """``LeastSquaresEstimator`` behind the common interface (it uses u_{k−1}, not e2).
-
-    Args:
-        initial: θ̂_0.
-        settings: Prior, forgetting, jump test.
-        dt: Control period h.
-    """
-
-    needs_control = True
-
-    def __init__(self, initial: PlantParameters, settings: LeastSquaresSettings, dt: float) -> None:
-        self.core = LeastSquaresEstimator(initial, dt, settings)
-
-    def update(self, q: Vector, dq: Vector, e2: Vector, u_prev: Vector | None) -> None:
-        """Add the equations of period k − 1 (from x_{k−1}, x_k, u_{k−1})."""
-        self.core.update(q, dq, u_prev)
-
-    def estimate(self) -> PlantParameters:
-        """θ̂ after the last update, d̄ included."""
-        return self.core.estimate()
-
-    def stddev(self) -> Vector | None:
-        """1σ of each entry of θ̂."""
-        return self.core.stddev()
-
-    def retune(self, gains: AdaptationGains) -> None:
-        """Nothing to do: the γ are the gradient law's."""
-
-
-EstimatorFactory = Callable[[PlantParameters, AdaptationGains, LeastSquaresSettings, float], Estimator]
-
-ESTIMATORS: dict[str, EstimatorFactory] = {
-    "gradient": lambda initial, gains, _settings, dt: GradientEstimator(initial, gains, dt),
-    "least_squares": lambda initial, _gains, settings, dt: LeastSquares(initial, settings, dt),
-}
-"""``estimator.method`` → a factory (θ̂_0, γ, least-squares settings, h) → estimator."""
+ESTIMATORS: dict[str, type[Estimator]] = {"gradient": GradientEstimator, "least_squares": LeastSquaresEstimator}
+"""``estimator.method`` → the estimator class (``create`` builds one)."""

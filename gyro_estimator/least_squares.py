@@ -22,10 +22,12 @@ so d̄ re-converges in a few samples while D, K, Ω_z keep what they learnt.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_estimator.adaptive import AdaptationGains
 from gyro_sim.core.model import Matrix, PlantParameters, Vector, solve2, to_vector
 
 PARAMETERS = 9
@@ -131,6 +133,8 @@ class LeastSquaresEstimator:
         settings: Prior, forgetting, jump test.
     """
 
+    needs_control: ClassVar[bool] = True
+
     def __init__(self, initial: PlantParameters, dt: float, settings: LeastSquaresSettings) -> None:
         self._dt = dt
         self._settings = settings
@@ -156,6 +160,15 @@ class LeastSquaresEstimator:
         """(M + Λ)⁻¹: the covariance of θ̂ for unit noise (times σ̂² for the real one)."""
         self._last: tuple[Vector, Vector] | None = None
         self._variance, self._variance_at = 0.0, -1
+
+    @classmethod
+    def create(cls, initial: PlantParameters, gains: AdaptationGains, settings: LeastSquaresSettings,
+               dt: float) -> LeastSquaresEstimator:
+        """Least squares at θ̂_0 = ``initial`` (the gradient law's γ are not its)."""
+        return cls(initial, dt, settings)
+
+    def retune(self, gains: AdaptationGains) -> None:
+        """Nothing to do: the γ are the gradient law's."""
 
     @property
     def noise_variance(self) -> float:
@@ -189,12 +202,13 @@ class LeastSquaresEstimator:
         sd: Vector = np.sqrt(var * np.maximum(np.diag(self.covariance), 0.0))
         return sd
 
-    def update(self, q: Vector, dq: Vector, u_prev: Vector | None) -> None:
+    def update(self, q: Vector, dq: Vector, e2: Vector | None, u_prev: Vector | None) -> None:
         """Take in x_k = (q, q̇); with x_{k−1} and u_{k−1} it gives the equations of period k − 1.
 
         Args:
             q: q_k.
             dq: q̇_k.
+            e2: Not used (the tracking error is the gradient law's signal).
             u_prev: u_{k−1} (None at k = 0).
         """
         last, self._last = self._last, (q, dq)

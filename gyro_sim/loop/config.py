@@ -130,8 +130,8 @@ class LoopConfig:
 
     def make_estimator(self) -> Estimator:
         """A fresh estimator of ``estimator_method`` at θ̂_0 = ``initial_estimate``."""
-        return ESTIMATORS[self.estimator_method](self.initial_estimate, self.adaptation_gains, self.least_squares,
-                                                 self.dt)
+        return ESTIMATORS[self.estimator_method].create(self.initial_estimate, self.adaptation_gains,
+                                                        self.least_squares, self.dt)
 
     @classmethod
     def from_files(cls, *paths: str | Path, overrides: Mapping[str, object] | None = None) -> LoopConfig:
