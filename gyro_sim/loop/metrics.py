@@ -166,5 +166,8 @@ def format_summary(m: dict[str, Any]) -> str:
                          f"{f'{s:10.3g}' if s >= 0 else f'{chr(8212):>10s}'} "
                          f"{f'{bound[name]:10.3g}' if name in bound else f'{chr(8212):>10s}'}")
         lines.append("")
-        lines.append(f"angular rate estimate: {format_omega(m['omega_z'])}")
+        w = m["omega_z"]
+        lines.append(f"angular rate estimate: {format_omega(w)}")
+        lines.append(f"Ω̂ settling time (within ±{w['settling_band_rad_s']:.3g} rad/s for good): "
+                     f"{w['settling_time']:.4g}")
     return "\n".join(lines)

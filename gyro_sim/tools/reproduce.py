@@ -301,7 +301,9 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
                   "Least squares runs with the controller's adapted correction (`correction.gamma` = 100). "
                   "Bound: the Cramér–Rao bound of each run (1σ), averaged over the seeds.", ""]
         lines += seeds_table(seeds)
-    lines += ["", "## The paper's claims", ""]
+    lines += ["", "## The paper's claims", "",
+              "A claim marked [estimator, N seeds] is decided on the seed study; the others on one run each "
+              "(seed 1 where noise is drawn).", ""]
     for c in claims:
         lines.append(f"- **{c.verdict}** — {c.text} {c.evidence}")
     lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
