@@ -14,9 +14,11 @@ it; n_k is the random part of d held over the period, white with std σ. Least
 squares on it is then the maximum-likelihood estimate and its covariance
 σ² (Σ φᵀφ)⁻¹ is the Cramér–Rao bound (``fisher_information``).
 
-A step in d̄ (the paper's Figs 7–8) breaks "constant": an innovation that is
-``jump_threshold`` times its expected χ² resets the covariance of d̄ to its prior,
-so d̄ re-converges in a few samples while D, K, Ω_z keep what they learnt.
+A step in d̄ (the paper's Figs 7–8) breaks "constant": an innovation whose χ² is
+``jump_threshold`` times the noise variance starts a new d̄, the old one eliminated
+from the sums, so d̄ re-converges in a few samples while D, K, Ω_z keep what they
+learnt. ``sampled_regression`` (one period, in the loop) and ``regressors`` (a whole
+run, for the bound) are the same equations; a test holds them equal.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_estimator.adaptive import AdaptationGains
-from gyro_sim.core.model import Matrix, PlantParameters, Vector, solve2, to_vector
+from gyro_sim.core.model import Matrix, PlantParameters, Vector, from_vector, solve2, to_vector
 
 PARAMETERS = 9
 """θ = (D_xx, D_xy, D_yy, K_xx, K_xy, K_yy, Ω_z, d̄_x, d̄_y)."""
@@ -188,9 +190,7 @@ class LeastSquaresEstimator:
 
     def estimate(self) -> PlantParameters:
         """The current θ̂ as plant parameters, d̄ included."""
-        t = self.theta
-        return PlantParameters(np.array([[t[0], t[1]], [t[1], t[2]]]), np.array([[t[3], t[4]], [t[4], t[5]]]),
-                               float(t[6]), np.array([t[7], t[8]]))
+        return from_vector(self.theta)
 
     def stddev(self) -> Vector:
         """1σ of each entry of θ̂: sqrt(σ̂² diag P), σ̂ at least ``noise_floor``.

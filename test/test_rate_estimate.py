@@ -123,3 +123,15 @@ def test_the_bound_agrees_with_an_independent_fisher_information():
         jac[:, i] = (force_residual(up) - force_residual(down)) / (2 * step)
     independent = np.sqrt(np.linalg.inv(jac.T @ jac / cfg.disturbance.noise_std**2)[OMEGA_INDEX, OMEGA_INDEX])
     np.testing.assert_allclose(ours, independent, rtol=0.02)
+
+
+def test_the_loop_and_the_bound_use_the_same_equations():
+    """sampled_regression (one period, in the estimator) equals regressors (a whole run, for the bound)."""
+    from gyro_estimator.least_squares import regressors, sampled_regression
+
+    cfg, traj, _ = run("fig04_abc_noise", horizon=0.2)
+    phi, y = regressors(traj.state, traj.control, cfg.dt)
+    x, u = traj.state, traj.control
+    for k in (0, 1, 57, len(phi) - 1):
+        one_phi, one_y = sampled_regression(x[k, :2], x[k, 2:], x[k + 1, :2], x[k + 1, 2:], u[k], cfg.dt)
+        assert np.array_equal(one_phi, phi[k]) and np.array_equal(one_y, y[k]), k
