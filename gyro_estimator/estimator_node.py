@@ -14,17 +14,18 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 
 from gyro_estimator.estimators import ESTIMATORS
 from gyro_sim.core.error_signals import tracking_errors
-from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, Vector, to_vector
-from gyro_sim.core.parameters import as_float
+from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, OMEGA_INDEX, Vector, to_vector
+from gyro_sim.core.parameters import as_float, as_int, as_str
 from gyro_sim.core.reference import ReferenceTable
+from gyro_sim.ros.cdr import ImuCodec
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import main_for, raw_publisher
-from gyro_sim.ros.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
+from gyro_sim.ros.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, IMU, STATE, STATE_CODEC
 from gyro_sim.ros.watchdog import WatchedTopic
 
 NO_UNCERTAINTY = [NO_STDDEV] * len(ESTIMATE_NAMES)
@@ -46,6 +47,9 @@ class EstimatorNode(LoopNode):
         self._reference = ReferenceTable(self.cfg.reference, self.cfg.dt)
         self._estimates_pub = self.create_publisher(JointState, ESTIMATES, LOOP_QOS)
         self._publish_raw = raw_publisher(self._estimates_pub)
+        self._imu_every = as_int(self.values["imu.decimation"])
+        self._imu_codec = ImuCodec(as_str(self.values["imu.frame_id"]))
+        self._publish_imu = raw_publisher(self.create_publisher(Imu, IMU, LOOP_QOS)) if self._imu_every else None
         self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
         if self._estimator.needs_control:
             self.create_subscription(WrenchStamped, CONTROL, self._on_control, LOOP_QOS, raw=True)
@@ -105,12 +109,22 @@ class EstimatorNode(LoopNode):
             self.fail(f"the estimates diverged at step {k + 1}: {dict(zip(ESTIMATE_NAMES, theta, strict=True))} "
                       f"(bound safety.max_estimate = {bound:g})")
             return
+        if self._publish_imu is not None and k % self._imu_every == 0:
+            self._imu(k, theta)
         self._k = k + 1
         if self._k == cfg.steps:
             self.finish()
         else:
             self._publish(self._k, theta)
             self.watchdog.progressed("'{}' of step {} from the plant", STATE, self._k)
+
+    def _imu(self, k: int, theta: list[float]) -> None:
+        """Ω̂_z from the data through x_k, stamped t_k, in rad/s with its variance (0 = unknown)."""
+        assert self._publish_imu is not None
+        omega0 = self.cfg.physical.omega0
+        sd = self._estimator.stddev()
+        variance = 0.0 if sd is None else float(sd[OMEGA_INDEX] * omega0) ** 2
+        self._publish_imu(self._imu_codec.encode(k * self.cfg.dt_ns, theta[OMEGA_INDEX] * omega0, variance))
 
     def _publish(self, k: int, theta: list[float]) -> None:
         sd = self._estimator.stddev()

@@ -6,6 +6,10 @@ from gyro_estimator.estimators import ESTIMATORS
 from gyro_sim.core.parameters import ParameterSpec
 
 ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("imu.decimation", "estimator", 10,
+                  "publish sensor_msgs/Imu on 'imu' every this many control periods (10 at dt = 0.001: every 10 us "
+                  "of physical time); 0 = off", minimum=0, maximum=1000000),
+    ParameterSpec("imu.frame_id", "estimator", "gyro_link", "header.frame_id of the 'imu' messages"),
     ParameterSpec("estimator.method", "estimator", "gradient",
                   "estimator family: the paper's gradient law (eq. 16) or least squares on the sampled-data "
                   "model (D, K, Omega_z and a constant disturbance, with 1 sigma)", choices=tuple(ESTIMATORS)),

@@ -47,7 +47,7 @@ class PlantNode(LoopNode):
         super().__init__(**kwargs)
         cfg = self.cfg
         self.started = False
-        self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps)
+        self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps, cfg.true_rates())
         self._disturbance = disturbance_sequence(cfg.disturbance, cfg.steps, cfg.dt)
         self._x = cfg.initial_state.copy()
         self._k = 0
@@ -130,7 +130,7 @@ class PlantNode(LoopNode):
         except Rejected as r:
             self._refuse(k, r.kind, r.detail)
             return
-        self._x = self._propagator.step(self._x, np.array(force[:2]) + self._disturbance[k])
+        self._x = self._propagator.step(self._x, np.array(force[:2]) + self._disturbance[k], k)
         norm2 = self._x @ self._x
         if not norm2 <= self._max_state ** 2:  # also catches NaN and inf
             self.fail(f"the state diverged at step {k + 1}: x = {self._x.tolist()} "

@@ -9,6 +9,7 @@ from helpers import finish, start_node
 from gyro_sim.bag.trajectory import trajectory_from_raw
 from gyro_sim.graph import record, run_graph
 from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.metrics import summarize
 from gyro_sim.loop.simulate import simulate
 
 SHORT = {"horizon": 1.5}  # 1,500 steps
@@ -25,7 +26,8 @@ def assert_same(a, b):
 
 
 LEAST_SQUARES = {"estimator.method": "least_squares", "correction.gamma": [100.0, 100.0, 100.0],
-                 "disturbance.step_amplitude": [50.0, -30.0], "disturbance.step_time": 1.2}
+                 "disturbance.step_amplitude": [50.0, -30.0], "disturbance.step_time": 1.2,
+                 "rate.profile": "sine", "rate.amplitude": 5.0, "rate.frequency": 200.0}
 
 
 @pytest.mark.parametrize("executor,estimator", [("events", {}), ("single", {}), ("events", LEAST_SQUARES)],
@@ -42,6 +44,8 @@ def test_one_process_graph_equals_core_loop(abc_yaml, executor, estimator):
     if estimator:  # the least-squares path: a step found, a 1σ published
         assert np.abs(run.trajectory.estimates[-1, 7:] - [50.0, -30.0]).max() < 0.5
         assert (run.trajectory.estimate_stddev[-1] > 0).all()
+        true_rate = summarize(run.trajectory, run.cfg)["true_values"]["Omega_z"] * 1000.0  # the sine at the end
+        assert true_rate == pytest.approx(10.0 + 5.0 * np.sin(2 * np.pi * 200.0 * 1.499e-3), rel=1e-12)
 
 
 def test_dull_controller_runs_without_estimator(abc_yaml):

@@ -109,3 +109,26 @@ def test_reference_table_matches_the_reference_across_blocks():
         got, want = table.at_step(k), ref.at(k * 1e-3)
         for a, b in zip(got, want, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+def test_rate_profiles_in_physical_units():
+    """rad/s, rad/s² and Hz of physical time, converted once: Ω ← Ω/ω0, f → 2π f/ω0 per time unit."""
+    from gyro_sim.core.rate_profile import RateProfile
+
+    w0 = 1000.0
+    t = np.array([0.0, 5.0, 10.0, 20.0])
+    step = RateProfile.physical("step", w0, 10.0, 5.0, 10.0, 0.0, 0.0, 0.0, (0.0, 0.0), 40.0)
+    np.testing.assert_array_equal(step.at(t) * w0, [10.0, 10.0, 15.0, 15.0])
+    ramp = RateProfile.physical("ramp", w0, 10.0, 0.0, 10.0, 1e5, 0.0, 0.0, (0.0, 0.0), 40.0)
+    # 1e5 rad/s² for 10 time units = 10 ms of physical time: +1,000 rad/s
+    np.testing.assert_allclose(ramp.at(t) * w0, [10.0, 10.0, 10.0, 1010.0])
+    sine = RateProfile.physical("sine", w0, 10.0, 5.0, 0.0, 0.0, 50.0, 0.0, (0.0, 0.0), 40.0)
+    # 50 Hz has a period of 20 ms = 20 time units
+    np.testing.assert_allclose(sine.at(np.array([0.0, 5.0, 10.0, 15.0])) * w0, [10.0, 15.0, 10.0, 5.0], atol=1e-12)
+    chirp = RateProfile.physical("chirp", w0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, (10.0, 110.0), 40.0)
+    tt = np.linspace(0.0, 40.0, 4001)
+    seconds, total = tt / w0, 40.0 / w0  # the same sweep written in physical time: 10 Hz → 110 Hz
+    np.testing.assert_allclose(chirp.at(tt) * w0, np.sin(2 * np.pi * (10.0 * seconds + 50.0 * seconds**2 / total)),
+                               atol=1e-9)
+    assert RateProfile.physical("constant", w0, 10.0, 5.0, 1.0, 1.0, 1.0, 1.0, (1.0, 1.0), 4.0).at(t).tolist() == [
+        0.01] * 4

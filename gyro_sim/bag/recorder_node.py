@@ -20,6 +20,7 @@ from rclpy.timer import Timer
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
+from sensor_msgs.msg import Imu
 from std_msgs.msg import String, UInt64
 
 from gyro_sim.core.parameters import as_str, as_strs
@@ -29,6 +30,8 @@ from gyro_sim.ros.messages import message_class
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import main_for
 from gyro_sim.ros.topics import (
+    IMU,
+    IMU_TYPE,
     LOOP_TOPICS,
     PARAMETERS,
     PARAMETERS_TYPE,
@@ -74,7 +77,7 @@ class RecorderNode(LoopNode):
                 as_str(self.values["recorder.storage"])]
             self._writer = Writer(Path(path), version=9, storage_plugin=storage)
             self._writer.open()
-            for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE)):
+            for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE), TopicInfo(IMU, IMU_TYPE)):
                 self._connections[topic.name] = self._writer.add_connection(
                     topic.name, topic.msgtype, typestore=TYPESTORE)
         self._progress_pub = self.create_publisher(UInt64, PROGRESS, LOOP_QOS)
@@ -84,6 +87,9 @@ class RecorderNode(LoopNode):
             self.create_subscription(message_class(topic.msgtype), topic.name,
                                      self._recorder_for(index, topic.name), LOOP_QOS, raw=True)
         self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
+        # 'imu' is recorded as it comes (every imu.decimation steps), not counted for the lockstep.
+        self.raw[IMU] = []
+        self.create_subscription(Imu, IMU, self._extra_recorder(IMU), LOOP_QOS, raw=True)
         self._topic_names = ", ".join(t.name for t in self._expected)
         self.watchdog.progressed("the loop's first step")
 
@@ -100,6 +106,18 @@ class RecorderNode(LoopNode):
             if writer is not None and conn is not None:
                 writer.write(conn, stamp_ns(raw), raw)
             self._on_recorded()
+
+        return on_message
+
+    def _extra_recorder(self, topic: str) -> Callable[[bytes], None]:
+        store = self.raw[topic].append if self._keep else None
+        conn = self._connections.get(topic)
+
+        def on_message(raw: bytes) -> None:
+            if store is not None:
+                store(raw)
+            if self._writer is not None and conn is not None:
+                self._writer.write(conn, stamp_ns(raw), raw)
 
         return on_message
 

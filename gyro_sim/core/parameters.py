@@ -376,6 +376,17 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "At least 16 (the recorder confirms every 16 steps) and at most 48 (the loop topics "
                   "keep 64 messages, so the recorder can lag 48 steps without a loss)",
                   minimum=0, maximum=48),
+    # The true rate Omega_z(t) = physical.omega_z + the profile.
+    ParameterSpec("rate.profile", "plant", "constant", "time course of the true rate added to physical.omega_z",
+                  choices=("constant", "step", "ramp", "sine", "chirp")),
+    ParameterSpec("rate.amplitude", "plant", 0.0, "step height, or sine/chirp amplitude [rad/s]"),
+    ParameterSpec("rate.start", "plant", 0.0, "time of the step, start of the ramp (non-dimensional time)",
+                  minimum=0.0),
+    ParameterSpec("rate.slope", "plant", 0.0, "ramp slope [rad/s^2 of physical time]"),
+    ParameterSpec("rate.frequency", "plant", 0.0, "sine frequency [Hz of physical time]", minimum=0.0),
+    ParameterSpec("rate.phase", "plant", 0.0, "sine phase [rad]"),
+    ParameterSpec("rate.sweep", "plant", [0.0, 0.0], "chirp: [start, end] frequency, linear over the horizon "
+                  "[Hz of physical time]", length=2, minimum=0.0),
     # Recorder.
     ParameterSpec("recorder.path", "recorder", "", "bag directory to write (must not exist); '' = none"),
     ParameterSpec("recorder.storage", "recorder", "mcap", "bag storage plugin", choices=("mcap", "sqlite3")),

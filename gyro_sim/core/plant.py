@@ -9,6 +9,8 @@ pre-computed matrix pair, ``substeps`` times per period.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -48,12 +50,25 @@ def rk4_matrices(
 
 
 class Propagator:
-    """Advances the plant state by one control period with u + d held."""
+    """Advances the plant state by one control period with u + d (and Ω_z) held."""
 
-    def __init__(self, plant: PlantParameters, dt: float, substeps: int = 1) -> None:
-        """Pre-compute the RK4 matrices for ``plant`` and control period ``dt``."""
+    def __init__(self, plant: PlantParameters, dt: float, substeps: int = 1, rates: Vector | None = None) -> None:
+        """Pre-compute the RK4 matrices for ``plant`` and control period ``dt``.
+
+        Args:
+            plant: The true plant (its Ω_z is used while ``rates`` is None).
+            dt: Control period.
+            substeps: RK4 steps per period.
+            rates: Ω_z(t_k) per period for a time-varying rate; the matrices are recomputed
+                whenever it changes (~20 µs), so a constant stretch costs nothing.
+        """
+        self._plant, self._dt, self._substeps, self._rates = plant, dt, substeps, rates
+        self._rate = plant.omega_z
         self.phi, self.gamma = rk4_matrices(plant, dt, substeps)
 
-    def step(self, x: Vector, force: Vector) -> Vector:
-        """Return x_{k+1} from x_k = [q, q̇] and the held force w = u + d."""
+    def step(self, x: Vector, force: Vector, k: int = 0) -> Vector:
+        """Return x_{k+1} from x_k = [q, q̇] and the held force w = u + d (period k for ``rates``)."""
+        if self._rates is not None and self._rates[k] != self._rate:
+            self._rate = float(self._rates[k])
+            self.phi, self.gamma = rk4_matrices(replace(self._plant, omega_z=self._rate), self._dt, self._substeps)
         return self.phi @ x + self.gamma @ force

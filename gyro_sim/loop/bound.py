@@ -37,6 +37,8 @@ class Bound:
 def cramer_rao(traj: Trajectory, cfg: LoopConfig) -> Bound:
     """The Cramér–Rao bound of θ for the recorded trajectory ``traj`` of ``cfg``."""
     spec = cfg.disturbance
+    if cfg.rate.kind != "constant":
+        return Bound(None, f"the rate is not constant (profile '{cfg.rate.kind}')", 0)
     if spec.sample_steps != 1:
         return Bound(None, "the disturbance is held over several periods (its samples are not white)", 0)
     state = traj.state  # x_0 … x_{N−1}: what a bag holds (x_N is not recorded)

@@ -15,6 +15,7 @@ from gyro_estimator.least_squares import LeastSquaresSettings
 from gyro_sim.core.disturbance import DisturbanceSpec
 from gyro_sim.core.model import PhysicalParameters, PlantParameters, Vector, nondimensionalize, with_variation
 from gyro_sim.core.parameters import ParameterError, Value, as_float, as_floats, as_int, as_str
+from gyro_sim.core.rate_profile import RateProfile, rate_sequence
 from gyro_sim.core.reference import Reference
 from gyro_sim.loop.schema import SCHEMA
 
@@ -51,6 +52,7 @@ class LoopConfig:
         estimator_method: ``estimator.method`` (a key of ``ESTIMATORS``).
         least_squares: Settings of the least-squares estimator.
         correction_gains: γ of the controller's correction δ to the estimates, or None (off).
+        rate: The true rate's time course Ω_z(t).
         values: The validated parameter values this was built from.
     """
 
@@ -71,6 +73,7 @@ class LoopConfig:
     estimator_method: str
     least_squares: LeastSquaresSettings
     correction_gains: AdaptationGains | None
+    rate: RateProfile
     values: Mapping[str, Value]
 
     @classmethod
@@ -115,6 +118,10 @@ class LoopConfig:
                                        np.array(floats("gains.c2")).reshape(2, 2),
                                        f("robust.rho"), f("robust.boundary_layer")),
             correction_gains=AdaptationGains(*correction) if any(correction) else None,
+            rate=RateProfile.physical(as_str(v["rate.profile"]), physical.omega0, physical.omega_z,
+                                      f("rate.amplitude"), f("rate.start"), f("rate.slope"), f("rate.frequency"),
+                                      f("rate.phase"), (floats("rate.sweep")[0], floats("rate.sweep")[1]),
+                                      steps * dt),
             adaptation_gains=AdaptationGains(f("adaptation.gamma_d"), f("adaptation.gamma_k"),
                                              f("adaptation.gamma_omega")),
             initial_estimate=PlantParameters(scale * nominal.damping, scale * nominal.stiffness,
@@ -127,6 +134,10 @@ class LoopConfig:
                 jump_threshold=f("estimator.jump_threshold")),
             values=dict(v),
         )
+
+    def true_rates(self) -> Vector | None:
+        """Ω_z(t_k) of every period, or None for a constant rate (the plant's Ω_z)."""
+        return None if self.rate.kind == "constant" else rate_sequence(self.rate, self.steps, self.dt)
 
     def make_estimator(self) -> Estimator:
         """A fresh estimator of ``estimator_method`` at θ̂_0 = ``initial_estimate``."""

@@ -78,8 +78,9 @@ def summarize(traj: Trajectory, cfg: LoopConfig) -> dict[str, Any]:
 
 
 def true_estimates(cfg: LoopConfig, time: float) -> Vector:
-    """What a perfect estimator reports at ``time``: the plant's D, K, Ω_z and the step then acting."""
+    """What a perfect estimator reports at ``time``: the plant's D, K, Ω_z(time) and the step then acting."""
     true = np.array(to_vector(cfg.plant), dtype=float)
+    true[OMEGA_INDEX] = float(cfg.rate.at(np.array([time]))[0])
     if time >= cfg.disturbance.step_index(cfg.dt) * cfg.dt:
         true[7:] = cfg.disturbance.step_amplitude
     return true

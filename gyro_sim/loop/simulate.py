@@ -33,7 +33,7 @@ def simulate(cfg: LoopConfig, progress: Callable[[int], None] | None = None) -> 
         The sampled trajectory.
     """
     n = cfg.steps
-    prop = Propagator(cfg.plant, cfg.dt, cfg.substeps)
+    prop = Propagator(cfg.plant, cfg.dt, cfg.substeps, cfg.true_rates())
     disturbance = disturbance_sequence(cfg.disturbance, n, cfg.dt)
     state = np.empty((n, 4))
     control = np.empty((n, 2))
@@ -60,7 +60,7 @@ def simulate(cfg: LoopConfig, progress: Callable[[int], None] | None = None) -> 
             estimator.update(q, dq, err.e2, u_prev)
             model, sd = estimator.estimate(), estimator.stddev()
         u_prev = u
-        x = prop.step(x, u + disturbance[k])
+        x = prop.step(x, u + disturbance[k], k)
         if progress is not None and k % 10000 == 0:
             progress(k)
     return Trajectory(np.arange(n, dtype=np.float64) * cfg.dt, state, control, estimates, x, stddev)

@@ -241,6 +241,36 @@ class WrenchStampedCodec(_FixedCodec):
         return self._encode(stamp_ns, (force[0], force[1], fz, *torque))
 
 
+class ImuCodec(_FixedCodec):
+    """sensor_msgs/msg/Imu of a z-axis rate gyroscope, REP 145.
+
+    angular_velocity = (0, 0, Ω̂_z) [rad/s] with variance ``variance`` on z (0 = unknown, as
+    REP 145 reads an all-zero covariance) and ``UNMEASURED`` on x and y (this gyroscope does
+    not sense them); orientation and linear acceleration are marked unavailable
+    (covariance[0] = −1), orientation the identity quaternion. Decode returns the 37 doubles.
+    """
+
+    msgtype = "sensor_msgs/msg/Imu"
+    UNMEASURED = 1e6
+    """Variance [(rad/s)²] reported for the x and y rates, which a z-axis gyroscope does not measure."""
+
+    def __init__(self, frame_id: str) -> None:
+        layout = _Layout(frame_id)
+        layout.doubles(37)  # orientation 4, its covariance 9, angular velocity 3 + 9, linear acc. 3 + 9
+        super().__init__(layout, f"with frame id {frame_id!r}")
+        self.frame_id = frame_id
+
+    def encode(self, stamp_ns: int, rate: float, variance: float) -> bytes:
+        """Serialize Ω̂_z [rad/s] and its variance [(rad/s)²]."""
+        u = self.UNMEASURED
+        return self._encode(stamp_ns, (0.0, 0.0, 0.0, 1.0, -1.0, *_ZEROS8,
+                                       0.0, 0.0, rate, u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, variance,
+                                       0.0, 0.0, 0.0, -1.0, *_ZEROS8))
+
+
+_ZEROS8 = (0.0,) * 8
+
+
 class ClockCodec:
     """rosgraph_msgs/msg/Clock."""
 

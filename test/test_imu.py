@@ -1,0 +1,81 @@
+"""The gyroscope as a ROS rate sensor: sensor_msgs/Imu on 'imu', read by foreign code."""
+
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu
+
+from gyro_controller.controller_node import ControllerNode
+from gyro_estimator.estimator_node import EstimatorNode
+from gyro_sim.graph import node_graph, run_graph
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.simulate import simulate
+from gyro_sim.plant_node import PlantNode
+from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.runtime import spin_until_finished
+
+CONFIG = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
+LS = {"horizon": 1.5, "disturbance.noise_std": 1.0, "estimator.method": "least_squares",
+      "correction.gamma": [100.0, 100.0, 100.0]}
+
+
+def expected(cfg, k):
+    """Ω̂_z [rad/s] and its variance after the data through x_k, from the pure loop."""
+    traj = simulate(cfg)
+    omega0 = cfg.physical.omega0
+    return traj.estimates[k + 1, 6] * omega0, (traj.estimate_stddev[k + 1, 6] * omega0) ** 2
+
+
+def test_a_plain_rclpy_subscriber_reads_the_rate_with_its_variance():
+    cfg = LoopConfig.from_files(CONFIG, overrides=LS)
+    params = [Parameter(k, value=v) for k, v in LS.items()]
+    est = [*params, Parameter("imu.decimation", value=10), Parameter("imu.frame_id", value="test_gyro")]
+    got: list[Imu] = []
+    factories = [
+        lambda c: EstimatorNode(context=c, cli_args=["--ros-args", "--params-file", str(CONFIG)],
+                                parameter_overrides=est),
+        lambda c: ControllerNode(context=c, cli_args=["--ros-args", "--params-file", str(CONFIG)],
+                                 parameter_overrides=params),
+        lambda c: PlantNode(context=c, cli_args=["--ros-args", "--params-file", str(CONFIG)],
+                            parameter_overrides=params),
+    ]
+    with node_graph(factories) as (executor, nodes):
+        listener = rclpy.create_node("foreign_listener", context=nodes[0].context)
+        try:
+            listener.create_subscription(Imu, "imu", got.append, LOOP_QOS)
+            executor.add_node(listener)
+            spin_until_finished(executor, nodes)
+            for _ in range(20):  # the last messages in flight
+                executor.spin_once(timeout_sec=0.01)
+        finally:
+            executor.remove_node(listener)
+            listener.destroy_node()
+    assert [n.exit_code() for n in nodes] == [0, 0, 0]
+    assert len(got) == cfg.steps // 10
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got]
+    assert stamps == [k * cfg.dt_ns for k in range(0, cfg.steps, 10)]
+    last = got[-1]
+    rate, variance = expected(cfg, cfg.steps - 10)
+    assert last.header.frame_id == "test_gyro"
+    assert last.angular_velocity.z == rate and last.angular_velocity.x == 0.0
+    assert last.angular_velocity_covariance[8] == variance > 0
+    assert last.angular_velocity_covariance[0] == last.angular_velocity_covariance[4] == 1e6
+    assert last.orientation_covariance[0] == -1.0 and last.linear_acceleration_covariance[0] == -1.0
+    assert abs(rate - 10.0) < 10 * np.sqrt(variance)
+
+
+def test_the_bag_holds_imu_and_the_mcap_ros2_decoder_reads_it(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    bag = tmp_path / "bag"
+    run = run_graph([CONFIG], overrides={**LS, "imu.decimation": 25}, bag=bag)
+    [path] = bag.glob("*.mcap")
+    with open(path, "rb") as f:
+        imu = [msg for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()])
+               .iter_decoded_messages() if channel.topic == "imu"]
+    assert len(imu) == run.cfg.steps // 25 and imu[0].header.frame_id == "gyro_link"
+    rate, variance = expected(run.cfg, run.cfg.steps - 25)
+    assert imu[-1].angular_velocity.z == rate and imu[-1].angular_velocity_covariance[8] == variance
