@@ -5,22 +5,26 @@ Publishes ``state`` (q, q̇ at t_k) and ``/clock`` (t_k); subscribes to ``contro
 
 from __future__ import annotations
 
+import bisect
+import math
 import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt64
 
 from gyro_sim.core.disturbance import disturbance_sequence
 from gyro_sim.core.model import Vector
-from gyro_sim.core.parameters import ParameterError, as_float, as_int
+from gyro_sim.core.parameters import ParameterError, as_bool, as_float, as_int
 from gyro_sim.core.plant import Propagator
+from gyro_sim.core.rate_profile import first_period
+from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped
 from gyro_sim.ros.loop_node import LoopNode, Rejected
-from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS
 from gyro_sim.ros.runtime import main_for, raw_publisher
 from gyro_sim.ros.topics import (
     CLOCK,
@@ -30,6 +34,7 @@ from gyro_sim.ros.topics import (
     ESTIMATES,
     PROGRESS,
     PROGRESS_EVERY,
+    RATE_INPUT,
     STATE,
     STATE_CODEC,
 )
@@ -47,7 +52,12 @@ class PlantNode(LoopNode):
         super().__init__(**kwargs)
         cfg = self.cfg
         self.started = False
-        self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps, cfg.true_rates())
+        self._rate_input = cfg.rate.kind == "topic"
+        self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps, None if self._rate_input else cfg.true_rates())
+        self._input_first: list[int] = []  # 'topic' profile: the samples received (first period, rate)
+        self._input_rates: list[float] = []
+        self._input_required = as_bool(self.values["rate.input_required"])
+        self._held_force: Vector | None = None  # u_k + d_k waiting for the rate of period k
         self._disturbance = disturbance_sequence(cfg.disturbance, cfg.steps, cfg.dt)
         self._x = cfg.initial_state.copy()
         self._k = 0
@@ -67,13 +77,18 @@ class PlantNode(LoopNode):
         self._control_sub = self.create_subscription(WrenchStamped, CONTROL, self._on_control, LOOP_QOS, raw=True)
         self._progress_sub = (self.create_subscription(UInt64, PROGRESS, self._on_progress, LOOP_QOS)
                               if self._window else None)
+        if self._rate_input:
+            self.create_subscription(Vector3Stamped, RATE_INPUT, self._on_rate_input, INPUT_QOS, raw=True)
         self.watchdog.progressed(f"{self._subscribers} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
         self._start_timer = self.create_timer(0.01, self._try_start)
 
     def watched(self) -> tuple[WatchedTopic, ...]:
-        """The controller's ``control`` (required) and the estimator's ``estimates``."""
-        return (WatchedTopic(CONTROL, WrenchStamped, "the controller", True),
-                WatchedTopic(ESTIMATES, JointState, "the estimator", False))
+        """The controller's ``control`` (required), the estimator's ``estimates``, a required rate input."""
+        watched: tuple[WatchedTopic, ...] = (WatchedTopic(CONTROL, WrenchStamped, "the controller", True),
+                   WatchedTopic(ESTIMATES, JointState, "the estimator", False))
+        if self.cfg.rate.kind == "topic" and as_bool(self.values["rate.input_required"]):
+            watched += (WatchedTopic(RATE_INPUT, Vector3Stamped, "the rate driver", True),)
+        return watched
 
     @property
     def step(self) -> int:
@@ -121,6 +136,29 @@ class PlantNode(LoopNode):
         if waiting and self.started and not self.finished.done():
             self._advance()
 
+    def _on_rate_input(self, raw: bytes) -> None:
+        """A sample of the true rate (vector.z [rad/s]), acting from the first period at or after its stamp."""
+        try:
+            stamp, (_, _, rate) = decode_vector3_stamped(raw)
+        except CdrError as exc:
+            self.reject(RATE_INPUT, "wrong layout", str(exc))
+            return
+        first = first_period(stamp, self.cfg.dt_ns)
+        if not math.isfinite(rate) or (self._input_first and first < self._input_first[-1]):
+            self.reject(RATE_INPUT, "non-finite or out of order", f"stamp {stamp} ns, {rate} rad/s")
+            return
+        self._input_first.append(first)
+        self._input_rates.append(rate / self.cfg.physical.omega0)
+        if self._held_force is not None and not self.finished.done():
+            self._integrate(self._held_force)
+
+    def _input_rate(self, k: int) -> float | None:
+        """Ω_z of period k from the input samples; None while a required later sample may still change it."""
+        if self._input_required and (not self._input_first or self._input_first[-1] < k):
+            return None
+        i = bisect.bisect_right(self._input_first, k) - 1  # as RateProfile.at_periods, for one period
+        return self._input_rates[i] if i >= 0 else self.cfg.rate.offset
+
     def _on_control(self, raw: bytes) -> None:
         if self.finished.done():
             return
@@ -130,7 +168,20 @@ class PlantNode(LoopNode):
         except Rejected as r:
             self._refuse(k, r.kind, r.detail)
             return
-        self._x = self._propagator.step(self._x, np.array(force[:2]) + self._disturbance[k], k)
+        self._integrate(np.array(force[:2]) + self._disturbance[k])
+
+    def _integrate(self, force: Vector) -> None:
+        """x_k → x_{k+1} under the held force (and, for 'topic', once the rate of period k is known)."""
+        k = self._k
+        rate = None
+        if self._rate_input:
+            rate = self._input_rate(k)
+            if rate is None:
+                self._held_force = force
+                self.watchdog.progressed("'{}' stamped at or after step {}", RATE_INPUT, k)
+                return
+            self._held_force = None
+        self._x = self._propagator.step(self._x, force, k, rate)
         norm2 = self._x @ self._x
         if not norm2 <= self._max_state ** 2:  # also catches NaN and inf
             self.fail(f"the state diverged at step {k + 1}: x = {self._x.tolist()} "

@@ -9,20 +9,22 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
 from gyro_sim.bag.trajectory import trajectory_from_raw
 from gyro_sim.core.parameters import ParameterError
+from gyro_sim.core.rate_profile import RateProfile, first_period
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
-from gyro_sim.ros.cdr import CdrError
-from gyro_sim.ros.topics import CONTROL, ESTIMATES, PARAMETERS, STATE, parse_run_parameters
+from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped
+from gyro_sim.ros.topics import CONTROL, ESTIMATES, PARAMETERS, RATE_INPUT, STATE, parse_run_parameters
 
 
 class BagError(RuntimeError):
@@ -130,6 +132,23 @@ def config_from_parameters(params: dict[str, dict[str, Any]]) -> LoopConfig:
     return LoopConfig.from_values(SCHEMA.resolve(pairs))
 
 
+def recorded_rate(cfg: LoopConfig, raw: list[bytes]) -> RateProfile:
+    """The 'topic' rate profile of a run from the input samples its bag recorded.
+
+    Raises:
+        BagError: if a recorded sample is not a Vector3Stamped.
+    """
+    first, rates = [], []
+    for r in raw:
+        try:
+            stamp, (_, _, rate) = decode_vector3_stamped(r)
+        except CdrError as exc:
+            raise BagError(f"'{RATE_INPUT}': {exc}") from None
+        first.append(first_period(stamp, cfg.dt_ns))
+        rates.append(rate / cfg.physical.omega0)
+    return replace(cfg.rate, samples=(np.array(first, dtype=np.int64), np.array(rates)))
+
+
 def load_run(path: str | Path) -> RecordedRun:
     """Read a bag of a gyro_loop run.
 
@@ -149,6 +168,8 @@ def load_run(path: str | Path) -> RecordedRun:
         raise BagError(f"{path}: {exc}") from None
     except ParameterError as exc:
         raise BagError(f"{path}: recorded parameters are invalid: {exc}") from None
+    if cfg.rate.kind == "topic":
+        cfg = replace(cfg, rate=recorded_rate(cfg, raw.get(RATE_INPUT, [])))
     if cfg.law.adaptive and not raw.get(ESTIMATES):
         raise BagError(f"{path}: law '{cfg.law.name}' is adaptive but the bag has no '{ESTIMATES}'")
     try:

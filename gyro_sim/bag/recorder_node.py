@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from rclpy.timer import Timer
 from rosbags.interfaces import Connection
@@ -27,7 +28,7 @@ from gyro_sim.core.parameters import as_str, as_strs
 from gyro_sim.ros.cdr import CdrError, stamp_ns
 from gyro_sim.ros.loop_node import LoopNode
 from gyro_sim.ros.messages import message_class
-from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS
 from gyro_sim.ros.runtime import main_for
 from gyro_sim.ros.topics import (
     IMU,
@@ -37,6 +38,8 @@ from gyro_sim.ros.topics import (
     PARAMETERS_TYPE,
     PROGRESS,
     PROGRESS_EVERY,
+    RATE_INPUT,
+    RATE_INPUT_TYPE,
     TopicInfo,
     parse_run_parameters,
 )
@@ -77,7 +80,8 @@ class RecorderNode(LoopNode):
                 as_str(self.values["recorder.storage"])]
             self._writer = Writer(Path(path), version=9, storage_plugin=storage)
             self._writer.open()
-            for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE), TopicInfo(IMU, IMU_TYPE)):
+            extras = (TopicInfo(IMU, IMU_TYPE), TopicInfo(RATE_INPUT, RATE_INPUT_TYPE))
+            for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE), *extras):
                 self._connections[topic.name] = self._writer.add_connection(
                     topic.name, topic.msgtype, typestore=TYPESTORE)
         self._progress_pub = self.create_publisher(UInt64, PROGRESS, LOOP_QOS)
@@ -87,9 +91,11 @@ class RecorderNode(LoopNode):
             self.create_subscription(message_class(topic.msgtype), topic.name,
                                      self._recorder_for(index, topic.name), LOOP_QOS, raw=True)
         self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
-        # 'imu' is recorded as it comes (every imu.decimation steps), not counted for the lockstep.
-        self.raw[IMU] = []
+        # 'imu' (every imu.decimation steps) and the true-rate input are recorded as they come,
+        # not counted for the lockstep.
+        self.raw[IMU], self.raw[RATE_INPUT] = [], []
         self.create_subscription(Imu, IMU, self._extra_recorder(IMU), LOOP_QOS, raw=True)
+        self.create_subscription(Vector3Stamped, RATE_INPUT, self._extra_recorder(RATE_INPUT), INPUT_QOS, raw=True)
         self._topic_names = ", ".join(t.name for t in self._expected)
         self.watchdog.progressed("the loop's first step")
 

@@ -378,7 +378,10 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   minimum=0, maximum=48),
     # The true rate Omega_z(t) = physical.omega_z + the profile.
     ParameterSpec("rate.profile", "plant", "constant", "time course of the true rate added to physical.omega_z",
-                  choices=("constant", "step", "ramp", "sine", "chirp")),
+                  choices=("constant", "step", "ramp", "sine", "chirp", "topic")),
+    ParameterSpec("rate.input_required", "plant", True,
+                  "profile 'topic': before period k the plant waits for a sample on 'angular_rate_input' stamped "
+                  ">= t_k (deterministic); False: it uses what has arrived (physical.omega_z before the first)"),
     ParameterSpec("rate.amplitude", "plant", 0.0, "step height, or sine/chirp amplitude [rad/s]"),
     ParameterSpec("rate.start", "plant", 0.0, "time of the step, start of the ramp (non-dimensional time)",
                   minimum=0.0),

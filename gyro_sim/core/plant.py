@@ -66,9 +66,14 @@ class Propagator:
         self._rate = plant.omega_z
         self.phi, self.gamma = rk4_matrices(plant, dt, substeps)
 
-    def step(self, x: Vector, force: Vector, k: int = 0) -> Vector:
-        """Return x_{k+1} from x_k = [q, q̇] and the held force w = u + d (period k for ``rates``)."""
-        if self._rates is not None and self._rates[k] != self._rate:
-            self._rate = float(self._rates[k])
-            self.phi, self.gamma = rk4_matrices(replace(self._plant, omega_z=self._rate), self._dt, self._substeps)
+    def step(self, x: Vector, force: Vector, k: int = 0, rate: float | None = None) -> Vector:
+        """Return x_{k+1} from x_k = [q, q̇] and the held force w = u + d.
+
+        Ω_z is ``rate`` if given (a rate known only at run time), else ``rates[k]``, else the plant's.
+        """
+        if rate is None and self._rates is not None:
+            rate = float(self._rates[k])
+        if rate is not None and rate != self._rate:
+            self._rate = rate
+            self.phi, self.gamma = rk4_matrices(replace(self._plant, omega_z=rate), self._dt, self._substeps)
         return self.phi @ x + self.gamma @ force

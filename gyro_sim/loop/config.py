@@ -121,7 +121,7 @@ class LoopConfig:
             rate=RateProfile.physical(as_str(v["rate.profile"]), physical.omega0, physical.omega_z,
                                       f("rate.amplitude"), f("rate.start"), f("rate.slope"), f("rate.frequency"),
                                       f("rate.phase"), (floats("rate.sweep")[0], floats("rate.sweep")[1]),
-                                      steps * dt),
+                                      steps * dt, dt),
             adaptation_gains=AdaptationGains(f("adaptation.gamma_d"), f("adaptation.gamma_k"),
                                              f("adaptation.gamma_omega")),
             initial_estimate=PlantParameters(scale * nominal.damping, scale * nominal.stiffness,

@@ -41,6 +41,26 @@ def stamp_ns(raw: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
+def decode_vector3_stamped(raw: bytes) -> tuple[int, tuple[float, float, float]]:
+    """(stamp [ns], (x, y, z)) of a geometry_msgs/msg/Vector3Stamped with any frame id.
+
+    Raises:
+        CdrError: if the bytes are not one.
+    """
+    if len(raw) < 16 or raw[:4] != ENCAPSULATION:
+        raise CdrError("not a geometry_msgs/msg/Vector3Stamped")
+    n = int.from_bytes(raw[12:16], "little")
+    pos = 16 + n
+    pos += -(pos - 4) % 8  # doubles are aligned to 8 after the encapsulation header
+    if n < 1 or len(raw) < pos + 24:
+        raise CdrError("not a geometry_msgs/msg/Vector3Stamped (too short)")
+    x: float
+    y: float
+    z: float
+    x, y, z = struct.unpack_from("<3d", raw, pos)
+    return stamp_ns(raw), (x, y, z)
+
+
 def decode_string(raw: bytes) -> str:
     """The ``data`` of a std_msgs/msg/String: uint32 length (with the NUL), then UTF-8.
 

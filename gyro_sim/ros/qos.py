@@ -14,3 +14,11 @@ LOOP_QOS = QoSProfile(
 reaches it. Depth 64 covers what can be in flight: one or two messages between
 lockstep peers, at most ``lockstep.recorder_window`` (<= 48) to the recorder.
 (Depth 1000 cost ~10 % of the loop's speed.)"""
+
+INPUT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""For 'angular_rate_input': a driver may publish a whole profile ahead of the run (10,000 samples)."""

@@ -1,0 +1,49 @@
+"""A true rate driven from the input topic by a separate process: recorded, replayed, deterministic."""
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from gyro_sim.bag.reader import load_run, read_raw
+from gyro_sim.graph import run_graph
+from gyro_sim.loop.simulate import simulate
+from gyro_sim.ros.cdr import decode_vector3_stamped
+
+HERE = Path(__file__).resolve().parent
+CONFIG = HERE.parent / "config" / "abc.yaml"
+RUN = {"horizon": 1.5, "rate.profile": "topic", "estimator.method": "least_squares",
+       "correction.gamma": [100.0, 100.0, 100.0], "estimator.forgetting": 0.999}
+PERIOD_NS, SAMPLES = 50_000_000, 31  # a sample every 50 periods, t = 0 … 1.5
+
+
+def driven_run(bag: Path):
+    driver = subprocess.Popen([sys.executable, str(HERE / "rate_driver.py"), str(PERIOD_NS), str(SAMPLES)],
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        run = run_graph([CONFIG], overrides=RUN, bag=bag)
+    finally:
+        _, err = driver.communicate(timeout=60)
+    assert driver.returncode == 0, err
+    return run
+
+
+def test_a_driven_rate_is_recorded_replayable_and_repeatable(tmp_path):
+    first = driven_run(tmp_path / "a")
+    raw, _ = read_raw(tmp_path / "a", ["angular_rate_input"])
+    published = [(j * PERIOD_NS, 10.0 + 5.0 * math.sin(j / 3)) for j in range(SAMPLES)]
+    recorded = [(s, v[2]) for s, v in map(decode_vector3_stamped, raw["angular_rate_input"])]
+    assert recorded == published  # the bag holds every sample the driver published, bit for bit
+    run = load_run(tmp_path / "a")
+    rates = run.cfg.true_rates()
+    assert rates is not None
+    np.testing.assert_array_equal(rates[::50] * 1000.0, [v for _, v in published[:30]])
+    assert rates[49] == rates[0] and rates[50] != rates[49]  # held until the next sample's stamp
+    core = simulate(run.cfg)  # the pure loop on the recorded input equals the graph bit for bit
+    assert np.array_equal(core.state, run.trajectory.state) and np.array_equal(core.estimates,
+                                                                              run.trajectory.estimates)
+    second = driven_run(tmp_path / "b")
+    assert np.array_equal(first.trajectory.state, second.trajectory.state)
+    assert np.array_equal(first.trajectory.estimates, second.trajectory.estimates)
