@@ -34,6 +34,7 @@ setup(
             "gyro_analyze = gyro_sim.tools.analyze:main",
             "gyro_reproduce = gyro_sim.tools.reproduce:main",
             "gyro_replay = gyro_sim.tools.replay:main",
+            "gyro_characterize = gyro_sim.tools.characterize:main",
         ],
     },
 )

@@ -1,5 +1,6 @@
 """The gyroscope as a ROS rate sensor: sensor_msgs/Imu on 'imu', read by foreign code."""
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +48,8 @@ def test_a_plain_rclpy_subscriber_reads_the_rate_with_its_variance():
             listener.create_subscription(Imu, "imu", got.append, LOOP_QOS)
             executor.add_node(listener)
             spin_until_finished(executor, nodes)
-            for _ in range(20):  # the last messages in flight
+            deadline = time.monotonic() + 5.0  # the last messages may still be in flight
+            while len(got) < cfg.steps // 10 and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.01)
         finally:
             executor.remove_node(listener)

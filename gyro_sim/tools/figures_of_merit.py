@@ -1,0 +1,130 @@
+"""The figures of merit a gyroscope datasheet gives, computed from rate signals (no ROS).
+
+Rates are in rad/s, times in seconds of *physical* time; the datasheet units are converted
+here: angle random walk in °/√h, bias instability in °/h, bandwidth in Hz. The Allan
+deviation is allantools' overlapping ADEV of the rate samples (``data_type="freq"``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import allantools
+import numpy as np
+
+from gyro_sim.core.model import Vector
+
+DEG = 180.0 / np.pi
+BIAS_INSTABILITY_FACTOR = 0.664
+"""Flicker floor of the Allan deviation = 0.664 × the bias instability (IEEE Std 952)."""
+
+
+@dataclass(frozen=True)
+class ScaleFactor:
+    """A linear fit of the output against the input rate over a staircase.
+
+    Attributes:
+        scale_factor: Slope (1 = ideal).
+        bias: Intercept [rad/s].
+        nonlinearity_ppm: Largest residual of the fit, in ppm of the full scale.
+        residuals: Residual per level [rad/s].
+    """
+
+    scale_factor: float
+    bias: float
+    nonlinearity_ppm: float
+    residuals: Vector
+
+
+def scale_factor(true_rates: Vector, measured: Vector, full_scale: float) -> ScaleFactor:
+    """Fit measured = SF · true + bias; the nonlinearity is max |residual| / full scale [ppm]."""
+    a = np.vstack([true_rates, np.ones_like(true_rates)]).T
+    (sf, bias), *_ = np.linalg.lstsq(a, measured, rcond=None)
+    residuals = measured - (sf * true_rates + bias)
+    return ScaleFactor(float(sf), float(bias), float(np.abs(residuals).max() / full_scale * 1e6), residuals)
+
+
+def sine_response(t: Vector, rate_in: Vector, rate_out: Vector, frequency_hz: float) -> tuple[float, float]:
+    """Amplitude ratio and phase [deg] of ``rate_out`` against ``rate_in`` at ``frequency_hz``.
+
+    Both are fitted with c + a sin(ωt) + b cos(ωt) by least squares (whole periods give the
+    cleanest fit); the phase is negative for a lag.
+    """
+    w = 2.0 * np.pi * frequency_hz
+    basis = np.vstack([np.ones_like(t), np.sin(w * t), np.cos(w * t)]).T
+
+    def phasor(y: Vector) -> complex:
+        _, a, b = np.linalg.lstsq(basis, y, rcond=None)[0]
+        return complex(a, b)  # a sin + b cos = Im[(a + ib) e^{iωt}]
+
+    h = phasor(rate_out) / phasor(rate_in)
+    return float(abs(h)), float(np.degrees(np.angle(h)))
+
+
+@dataclass(frozen=True)
+class Bandwidth:
+    """The rate channel's −3 dB frequency and its low-frequency group delay.
+
+    Attributes:
+        f3db_hz: Where the amplitude ratio crosses 1/√2 (log-interpolated); NaN if not reached.
+        group_delay_s: −dφ/dω between the two lowest frequencies [s].
+    """
+
+    f3db_hz: float
+    group_delay_s: float
+
+
+def bandwidth(freqs_hz: Vector, ratios: Vector, phases_deg: Vector) -> Bandwidth:
+    """−3 dB frequency and group delay from a set of sine responses (frequencies ascending)."""
+    level = 1.0 / np.sqrt(2.0)
+    f3db = float("nan")
+    below = np.flatnonzero(ratios < level)
+    if below.size and below[0] > 0:
+        i = below[0]
+        lf, lr = np.log(freqs_hz[i - 1 : i + 1]), np.log(ratios[i - 1 : i + 1])
+        f3db = float(np.exp(np.interp(np.log(level), lr[::-1], lf[::-1])))
+    phase = np.unwrap(np.radians(phases_deg))
+    delay = -(phase[1] - phase[0]) / (2.0 * np.pi * (freqs_hz[1] - freqs_hz[0]))
+    return Bandwidth(f3db, float(delay))
+
+
+@dataclass(frozen=True)
+class AllanResult:
+    """The Allan deviation of a rate signal and what a datasheet reads off it.
+
+    Attributes:
+        taus_s: Averaging times [s].
+        adev_rad_s: Overlapping Allan deviation [rad/s].
+        arw_deg_sqrt_h: Angle random walk N: σ(τ)·√τ on the −1/2 slope, in °/√h.
+        bias_instability_deg_h: min σ(τ) / 0.664 in °/h (an upper bound where the floor is not reached).
+        floor_reached: True if σ(τ) turns up again before the longest τ (a real minimum).
+    """
+
+    taus_s: Vector
+    adev_rad_s: Vector
+    arw_deg_sqrt_h: float
+    bias_instability_deg_h: float
+    floor_reached: bool
+
+
+def allan(rate: Vector, sample_rate_hz: float, white_from_s: float = 0.0) -> AllanResult:
+    """Allan deviation of ``rate`` [rad/s] sampled at ``sample_rate_hz`` (allantools, octave τ).
+
+    Args:
+        rate: The rate samples.
+        sample_rate_hz: Their rate [Hz of physical time].
+        white_from_s: The ARW is fitted on τ ≥ this (past the output filter's own time constant),
+            on the points whose local slope is within ±0.1 of −1/2.
+    """
+    taus, adev, _, _ = allantools.oadev(np.asarray(rate, dtype=float), rate=sample_rate_hz, data_type="freq",
+                                        taus="octave")
+    taus, adev = np.asarray(taus, dtype=float), np.asarray(adev, dtype=float)
+    use = taus >= white_from_s
+    slope = np.gradient(np.log(adev), np.log(taus))
+    white = use & (np.abs(slope + 0.5) < 0.1)
+    if not white.any():
+        white = use
+    arw = float(np.exp(np.mean(np.log(adev[white] * np.sqrt(taus[white])))))  # N in rad/s·√s
+    i = int(np.argmin(adev))
+    return AllanResult(taus, adev, arw * DEG * 60.0, float(adev[i] / BIAS_INSTABILITY_FACTOR * DEG * 3600.0),
+                       i < len(adev) - 1)
