@@ -28,6 +28,10 @@ CASES = [
      "estimator.prior_stddev"),
     ("controller_node", "controller_node", "law: dull\n    correction:\n      gamma: [1.0, 1.0, 1.0]",
      "correction.gamma"),
+    ("plant_node", "plant_node", "rate:\n      profile: wobble", "rate.profile"),
+    ("plant_node", "plant_node", "rate:\n      frequency: -50.0", "rate.frequency"),
+    ("plant_node", "plant_node", "rate:\n      sweep: [10.0]", "rate.sweep"),
+    ("estimator_node", "estimator_node", "imu:\n      decimation: -1", "imu.decimation"),
 ]
 
 
