@@ -135,3 +135,18 @@ def test_the_loop_and_the_bound_use_the_same_equations():
     for k in (0, 1, 57, len(phi) - 1):
         one_phi, one_y = sampled_regression(x[k, :2], x[k, 2:], x[k + 1, :2], x[k + 1, 2:], u[k], cfg.dt)
         assert np.array_equal(one_phi, phi[k]) and np.array_equal(one_y, y[k]), k
+
+
+def test_a_sine_rate_inside_the_bandwidth_is_tracked():
+    """10 ± 5 rad/s at 25 Hz, least squares with λ = 0.999 (the datasheet's setting: −3 dB at ~66 Hz).
+
+    Inside the bandwidth: the amplitude ratio the metrics print is above 1/√2 and the lag below 90°.
+    """
+    from gyro_sim.loop.metrics import format_summary
+
+    cfg, _, m = run(horizon=100.0, **{"estimator.forgetting": 0.999, "rate.profile": "sine", "rate.amplitude": 5.0,
+                                      "rate.frequency": 25.0})
+    s = m["rate_sine"]
+    assert s["frequency_hz"] == pytest.approx(25.0)
+    assert 1 / np.sqrt(2) < s["amplitude_ratio"] < 1.1 and -90.0 < s["phase_deg"] < 0.0, s
+    assert "sine rate at 25 Hz" in format_summary(m)

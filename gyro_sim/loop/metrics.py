@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_sim.core.model import ESTIMATE_NAMES, OMEGA_INDEX, Matrix, Vector, to_vector
+from gyro_sim.core.signals import sine_response
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.bound import cramer_rao
 from gyro_sim.loop.config import LoopConfig
@@ -105,7 +106,15 @@ def _estimate_metrics(traj: Trajectory, estimates: Matrix, cfg: LoopConfig) -> d
     bound_w = None if bound.stddev is None else float(bound.stddev[w])
     band = max(OMEGA_SETTLING * abs(true[w]), 2.0 * (bound_w or 0.0))
     error = final - true
+    sine = None
+    if cfg.rate.kind == "sine" and cfg.rate.frequency > 0:
+        half = len(traj.time) // 2  # past the start-up transient
+        f_hz = cfg.rate.frequency * omega0 / (2 * np.pi)
+        ratio, phase = sine_response(traj.time[half:] / omega0, cfg.rate.at(traj.time[half:]),
+                                     estimates[half:, w], f_hz)
+        sine = {"frequency_hz": f_hz, "amplitude_ratio": ratio, "phase_deg": phase}
     return {
+        "rate_sine": sine,
         "final_estimates": dict(zip(ESTIMATE_NAMES, final.tolist(), strict=True)),
         "true_values": dict(zip(ESTIMATE_NAMES, true.tolist(), strict=True)),
         "estimate_errors": dict(zip(ESTIMATE_NAMES, _relative(error, true), strict=True)),
@@ -171,4 +180,8 @@ def format_summary(m: dict[str, Any]) -> str:
         lines.append(f"angular rate estimate: {format_omega(w)}")
         lines.append(f"Ω̂ settling time (within ±{w['settling_band_rad_s']:.3g} rad/s for good): "
                      f"{w['settling_time']:.4g}")
+        if m.get("rate_sine"):
+            s = m["rate_sine"]
+            lines.append(f"sine rate at {s['frequency_hz']:.4g} Hz (second half of the run): Ω̂ / Ω_z amplitude "
+                         f"ratio {s['amplitude_ratio']:.4f}, phase {s['phase_deg']:+.1f}°")
     return "\n".join(lines)

@@ -13,6 +13,9 @@ import allantools
 import numpy as np
 
 from gyro_sim.core.model import Vector
+from gyro_sim.core.signals import sine_response
+
+__all__ = ["AllanResult", "Bandwidth", "ScaleFactor", "allan", "bandwidth", "scale_factor", "sine_response"]
 
 DEG = 180.0 / np.pi
 BIAS_INSTABILITY_FACTOR = 0.664
@@ -42,23 +45,6 @@ def scale_factor(true_rates: Vector, measured: Vector, full_scale: float) -> Sca
     (sf, bias), *_ = np.linalg.lstsq(a, measured, rcond=None)
     residuals = measured - (sf * true_rates + bias)
     return ScaleFactor(float(sf), float(bias), float(np.abs(residuals).max() / full_scale * 1e6), residuals)
-
-
-def sine_response(t: Vector, rate_in: Vector, rate_out: Vector, frequency_hz: float) -> tuple[float, float]:
-    """Amplitude ratio and phase [deg] of ``rate_out`` against ``rate_in`` at ``frequency_hz``.
-
-    Both are fitted with c + a sin(ωt) + b cos(ωt) by least squares (whole periods give the
-    cleanest fit); the phase is negative for a lag.
-    """
-    w = 2.0 * np.pi * frequency_hz
-    basis = np.vstack([np.ones_like(t), np.sin(w * t), np.cos(w * t)]).T
-
-    def phasor(y: Vector) -> complex:
-        _, a, b = np.linalg.lstsq(basis, y, rcond=None)[0]
-        return complex(a, b)  # a sin + b cos = Im[(a + ib) e^{iωt}]
-
-    h = phasor(rate_out) / phasor(rate_in)
-    return float(abs(h)), float(np.degrees(np.angle(h)))
 
 
 @dataclass(frozen=True)

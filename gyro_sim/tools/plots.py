@@ -108,23 +108,27 @@ def plot_estimates(traj: Trajectory, cfg: LoopConfig, title: str = "Parameter es
         _zoom_after_transient(ax, series, float(true[i]))
         _style(ax, f"{name[0]}̂_{name[2:]}  [non-dim]")
     w = OMEGA_INDEX
+    truth_of = {id(r): cfg.rate.at(r.time) * omega0 for r, _ in runs}  # Ω_z(t) [rad/s]: it may vary
     for n, (run, label) in enumerate(runs):
         assert run.estimates is not None
         rate = run.estimates[:, w] * omega0
         omega_ax.plot(run.time, rate, color=f"C{n}", label=label, zorder=3 - 2 * n, alpha=1.0 - 0.5 * n,
                       **LINE_STYLES[n])
-        log_ax.semilogy(run.time, np.maximum(np.abs(rate - true[w] * omega0), 1e-9), lw=0.7, color=f"C{n}")
+        log_ax.semilogy(run.time, np.maximum(np.abs(rate - truth_of[id(run)]), 1e-9), lw=0.7, color=f"C{n}")
         sd = run.estimate_stddev
         if sd is not None and (sd[:, w] >= 0).all():
             band = sd[:, w] * omega0
             omega_ax.fill_between(run.time, rate - band, rate + band, color=f"C{n}", alpha=0.3, lw=0, zorder=2,
                                   label=f"{label} ± 1σ")
-    omega_ax.axhline(true[w] * omega0, color="k", ls="--", lw=1.0, label="true Ω_z")
-    # The range of the first run's second half (the comparison may leave it), and never less than
-    # ±1 % of the rate, so the true rate and the estimate's band are readable.
-    tail = estimates[len(traj.time) // 2:, w] * omega0
-    span = max(float(np.abs(tail - true[w] * omega0).max()), 0.01 * abs(float(true[w] * omega0)), 1e-3)
-    omega_ax.set_ylim(true[w] * omega0 - 1.3 * span, true[w] * omega0 + 1.3 * span)
+    truth = truth_of[id(traj)]
+    omega_ax.plot(traj.time, truth, color="k", ls="--", lw=1.0, label="true Ω_z")
+    # The range of the first run's second half and of the truth (the comparison may leave it), and
+    # never less than ±1 % of the rate, so the true rate and the estimate's band are readable.
+    half = len(traj.time) // 2
+    tail = np.concatenate([estimates[half:, w] * omega0, truth[half:]])
+    mid = 0.5 * (float(tail.max()) + float(tail.min()))
+    span = max(0.5 * float(tail.max() - tail.min()), 0.01 * abs(float(np.mean(truth))), 1e-3)
+    omega_ax.set_ylim(mid - 1.3 * span, mid + 1.3 * span)
     omega_ax.text(0.01, 0.02, f"zoomed on {labels[0]!r}'s second half; the whole run, all lines: right",
                   transform=omega_ax.transAxes, fontsize=7, color="0.4")
     _style(omega_ax, "Ω̂_z  [rad/s]")
