@@ -99,7 +99,7 @@ class EstimatorNode(LoopNode):
             cfg = self.cfg
             self._estimator.retune(cfg.adaptation_gains)
         if k == 0:
-            self._publish(0, to_vector(self._estimator.estimate()))
+            self._publish(0, to_vector(self._estimator.estimate()), self._estimator.stddev())
         q, dq = np.array(values[:2]), np.array(values[2:])
         err = tracking_errors(q, dq, self._reference.at_step(k), cfg.control_gains.c1)
         self._estimator.update(q, dq, err.e2, u_prev)
@@ -109,25 +109,24 @@ class EstimatorNode(LoopNode):
             self.fail(f"the estimates diverged at step {k + 1}: {dict(zip(ESTIMATE_NAMES, theta, strict=True))} "
                       f"(bound safety.max_estimate = {bound:g})")
             return
+        sd = self._estimator.stddev()
         if self._publish_imu is not None and k % self._imu_every == 0:
-            self._imu(k, theta)
+            self._imu(k, theta, sd)
         self._k = k + 1
         if self._k == cfg.steps:
             self.finish()
         else:
-            self._publish(self._k, theta)
+            self._publish(self._k, theta, sd)
             self.watchdog.progressed("'{}' of step {} from the plant", STATE, self._k)
 
-    def _imu(self, k: int, theta: list[float]) -> None:
+    def _imu(self, k: int, theta: list[float], sd: Vector | None) -> None:
         """Ω̂_z from the data through x_k, stamped t_k, in rad/s with its variance (0 = unknown)."""
         assert self._publish_imu is not None
         omega0 = self.cfg.physical.omega0
-        sd = self._estimator.stddev()
         variance = 0.0 if sd is None else float(sd[OMEGA_INDEX] * omega0) ** 2
         self._publish_imu(self._imu_codec.encode(k * self.cfg.dt_ns, theta[OMEGA_INDEX] * omega0, variance))
 
-    def _publish(self, k: int, theta: list[float]) -> None:
-        sd = self._estimator.stddev()
+    def _publish(self, k: int, theta: list[float], sd: Vector | None) -> None:
         uncertainty = NO_UNCERTAINTY if sd is None else sd.tolist()
         self._publish_raw(ESTIMATES_CODEC.encode(k * self.cfg.dt_ns, theta + uncertainty))
 

@@ -100,22 +100,19 @@ class RecorderNode(LoopNode):
         self.watchdog.progressed("the loop's first step")
 
     def _recorder_for(self, index: int, topic: str) -> Callable[[bytes], None]:
-        store = self.raw[topic].append if self._keep else None
-        conn = self._connections.get(topic)
-        writer = self._writer
+        """A lockstep topic: kept and written as it comes, and counted towards the complete steps."""
+        keep_and_write = self._extra_recorder(topic)
         counts = self._counts
 
         def on_message(raw: bytes) -> None:
             counts[index] += 1
-            if store is not None:
-                store(raw)
-            if writer is not None and conn is not None:
-                writer.write(conn, stamp_ns(raw), raw)
+            keep_and_write(raw)
             self._on_recorded()
 
         return on_message
 
     def _extra_recorder(self, topic: str) -> Callable[[bytes], None]:
+        """Keep (in memory runs) and write a message of ``topic``; nothing is written once the bag is closed."""
         store = self.raw[topic].append if self._keep else None
         conn = self._connections.get(topic)
 

@@ -96,6 +96,7 @@ class LoopConfig:
         scale = f("initial_estimate.scale")
         step = floats("disturbance.step_amplitude")
         prior = floats("estimator.prior_stddev")
+        sweep = floats("rate.sweep")
         law = CONTROL_LAWS[as_str(v["law"])]
         correction = floats("correction.gamma")
         if any(correction) and not law.adaptive:
@@ -120,7 +121,7 @@ class LoopConfig:
             correction_gains=AdaptationGains(*correction) if any(correction) else None,
             rate=RateProfile.physical(as_str(v["rate.profile"]), physical.omega0, physical.omega_z,
                                       f("rate.amplitude"), f("rate.start"), f("rate.slope"), f("rate.frequency"),
-                                      f("rate.phase"), (floats("rate.sweep")[0], floats("rate.sweep")[1]),
+                                      f("rate.phase"), (sweep[0], sweep[1]),
                                       steps * dt, dt),
             adaptation_gains=AdaptationGains(f("adaptation.gamma_d"), f("adaptation.gamma_k"),
                                              f("adaptation.gamma_omega")),

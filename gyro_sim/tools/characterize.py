@@ -43,10 +43,6 @@ LENGTHS = {"staircase": 5.0, "zero_rate": 5.0, "sine_min": 20.0, "sine_periods":
 NOISE: dict[str, Value] = {"disturbance.noise_std": 1.0, "disturbance.sample_time": 0.001}
 
 
-def _rate_out(run_traj_estimates: Vector, omega0: float) -> Vector:
-    return run_traj_estimates[:, OMEGA_INDEX] * omega0
-
-
 def run(out: Path, method: str, name: str, overrides: dict[str, Value]) -> tuple[Vector, Vector, Vector] | None:
     """One recorded run; (time [s], true rate, Ω̂) in physical units, or None if it diverged."""
     bag = out / "bags" / f"{method}_{name}"
@@ -60,7 +56,7 @@ def run(out: Path, method: str, name: str, overrides: dict[str, Value]) -> tuple
     cfg, traj = result.cfg, result.trajectory
     assert traj.estimates is not None
     w0 = cfg.physical.omega0
-    return traj.time / w0, cfg.rate.at(traj.time) * w0, _rate_out(traj.estimates, w0)
+    return traj.time / w0, cfg.rate.at(traj.time) * w0, traj.estimates[:, OMEGA_INDEX] * w0
 
 
 def characterize(out: Path, method: str, quick: bool = False) -> dict[str, Any]:
