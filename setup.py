@@ -9,8 +9,8 @@ package_name = "gyro_loop"
 setup(
     name=package_name,
     version="0.1.0",
-    packages=["gyro_sim", "gyro_sim.core", "gyro_sim.loop", "gyro_sim.ros", "gyro_sim.bag", "gyro_sim.tools",
-              "gyro_controller", "gyro_estimator"],
+    packages=["gyro_sim", "gyro_sim.core", "gyro_sim.loop", "gyro_sim.ros", "gyro_sim.bag", "gyro_sim.montecarlo",
+              "gyro_sim.tools", "gyro_controller", "gyro_estimator"],
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -34,6 +34,7 @@ setup(
             "gyro_analyze = gyro_sim.tools.analyze:main",
             "gyro_reproduce = gyro_sim.tools.reproduce:main",
             "gyro_replay = gyro_sim.tools.replay:main",
+            "gyro_montecarlo = gyro_sim.tools.montecarlo:main",
             "gyro_characterize = gyro_sim.tools.characterize:main",
         ],
     },

@@ -3,7 +3,9 @@
 Every law has the signature of ``ControlLaw.compute``; ``CONTROL_LAWS`` maps the
 ``law`` parameter of the controller node to it and is the only list of law names
 (the parameter schema takes its choices from it). To add a law, write the
-function and add one entry.
+function and add one entry. A law takes arrays with an optional leading batch axis
+(``gyro_sim.core.model.matvec``): the nodes run it for one gyro, the Monte Carlo core
+for many.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gyro_sim.core.error_signals import TrackingErrors
-from gyro_sim.core.model import Matrix, PlantParameters, Vector
+from gyro_sim.core.model import Matrix, PlantParameters, Scalar, Vector, matvec
 
 
 @dataclass(frozen=True)
@@ -22,25 +24,31 @@ class ControlGains:
     """Gains shared by the laws (non-dimensional).
 
     Attributes:
-        c1: Symmetric positive definite 2×2 gain of the virtual control (Park's λ).
+        c1: Symmetric positive definite 2×2 gain of the virtual control (Park's λ); (N, 2, 2) in a batch.
         c2: Symmetric positive definite 2×2 gain of the second step (Park's K_v).
-        rho: Robust gain ρ ≥ 0 of −ρ·sgn(e2); 0 turns the robust term off.
-        boundary_layer: Width φ ≥ 0; φ > 0 replaces sgn(e2) by sat(e2/φ).
+        rho: Robust gain ρ ≥ 0 of −ρ·sgn(e2); 0 turns the robust term off. In a batch, shape (N, 1).
+        boundary_layer: Width φ ≥ 0; φ > 0 replaces sgn(e2) by sat(e2/φ). In a batch, shape (N, 1).
     """
 
     c1: Matrix
     c2: Matrix
-    rho: float = 0.0
-    boundary_layer: float = 0.0
+    rho: Scalar = 0.0
+    boundary_layer: Scalar = 0.0
 
 
-def robust_term(e2: Vector, rho: float, boundary_layer: float) -> Vector:
-    """Return ρ·sgn(e2), or ρ·sat(e2/φ) with a boundary layer φ > 0."""
-    if rho == 0.0:
-        return np.zeros(2)
-    if boundary_layer > 0.0:
-        return rho * np.clip(e2 / boundary_layer, -1.0, 1.0)
-    return rho * np.sign(e2)
+def robust_term(e2: Vector, rho: Scalar, boundary_layer: Scalar) -> Vector:
+    """Return ρ·sgn(e2), or ρ·sat(e2/φ) with a boundary layer φ > 0 (per member in a batch)."""
+    if np.ndim(rho) == 0 and np.ndim(boundary_layer) == 0:
+        if rho == 0.0:
+            return np.zeros(2)
+        if boundary_layer > 0.0:
+            return rho * np.clip(e2 / boundary_layer, -1.0, 1.0)
+        return rho * np.sign(e2)
+    layer = np.asarray(boundary_layer) > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        saturated = np.clip(e2 / boundary_layer, -1.0, 1.0)
+    term: Vector = rho * np.where(layer, saturated, np.sign(e2))
+    return term
 
 
 def backstepping_control(
@@ -62,10 +70,10 @@ def backstepping_control(
         Control force u = [u_x, u_y] (non-dimensional).
     """
     coriolis = model.damping + 2.0 * model.rate_matrix
-    u = coriolis @ dq + model.stiffness @ q + err.alpha1_dot - gains.c2 @ err.e2 - err.e1
+    u = matvec(coriolis, dq) + matvec(model.stiffness, q) + err.alpha1_dot - matvec(gains.c2, err.e2) - err.e1
     if model.disturbance is not None:
         u = u - model.disturbance
-    if gains.rho == 0.0:
+    if np.ndim(gains.rho) == 0 and gains.rho == 0.0:
         return u
     return u - robust_term(err.e2, gains.rho, gains.boundary_layer)
 
@@ -81,7 +89,7 @@ def park_control(
     (and, like it, minus an estimated constant disturbance).
     """
     coriolis = model.damping + 2.0 * model.rate_matrix
-    u = coriolis @ dq + model.stiffness @ q + err.alpha1_dot - gains.c2 @ err.e2
+    u = matvec(coriolis, dq) + matvec(model.stiffness, q) + err.alpha1_dot - matvec(gains.c2, err.e2)
     return u if model.disturbance is None else u - model.disturbance
 
 

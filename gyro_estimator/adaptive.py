@@ -4,7 +4,8 @@
     Ω̂̇_z = γ_Ω (σ_x q̇_y − σ_y q̇_x),
 
 with σ = e2 (backstepping); Park's laws are the same with σ = s, which equals
-e2 when λ = c1. The updates keep D̂, K̂ symmetric to the last bit and Ω̂ skew.
+e2 when λ = c1. The updates keep D̂, K̂ symmetric to the last bit and Ω̂ skew. Arrays
+may carry a leading batch axis (one member per row), as in ``gyro_controller.laws``.
 """
 
 from __future__ import annotations
@@ -13,16 +14,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gyro_sim.core.model import PlantParameters, Vector
+from gyro_sim.core.model import PlantParameters, Scalar, Vector
 
 
 @dataclass(frozen=True)
 class AdaptationGains:
-    """Adaptation gains γ_D, γ_K, γ_Ω > 0 (non-dimensional)."""
+    """Adaptation gains γ_D, γ_K, γ_Ω > 0 (non-dimensional).
 
-    gamma_d: float
-    gamma_k: float
-    gamma_omega: float
+    In a batch, γ_D and γ_K have shape (N, 1, 1) and γ_Ω shape (N,).
+    """
+
+    gamma_d: Scalar
+    gamma_k: Scalar
+    gamma_omega: Scalar
 
 
 def update_estimates(
@@ -46,12 +50,12 @@ def update_estimates(
     Returns:
         The estimates at step k + 1.
     """
-    d_rate = dq[:, None] * sigma  # outer products q̇ σᵀ and q σᵀ
-    k_rate = q[:, None] * sigma
-    omega_rate = sigma[0] * dq[1] - sigma[1] * dq[0]
+    d_rate = dq[..., :, None] * sigma[..., None, :]  # outer products q̇ σᵀ and q σᵀ
+    k_rate = q[..., :, None] * sigma[..., None, :]
+    omega_rate = sigma[..., 0] * dq[..., 1] - sigma[..., 1] * dq[..., 0]
     return PlantParameters(
-        estimate.damping - (0.5 * gains.gamma_d * dt) * (d_rate + d_rate.T),
-        estimate.stiffness - (0.5 * gains.gamma_k * dt) * (k_rate + k_rate.T),
+        estimate.damping - (0.5 * gains.gamma_d * dt) * (d_rate + d_rate.swapaxes(-1, -2)),
+        estimate.stiffness - (0.5 * gains.gamma_k * dt) * (k_rate + k_rate.swapaxes(-1, -2)),
         estimate.omega_z + gains.gamma_omega * dt * omega_rate,
     )
 

@@ -17,8 +17,8 @@ squares on it is then the maximum-likelihood estimate and its covariance
 A step in d̄ (the paper's Figs 7–8) breaks "constant": an innovation whose χ² is
 ``jump_threshold`` times the noise variance starts a new d̄, the old one eliminated
 from the sums, so d̄ re-converges in a few samples while D, K, Ω_z keep what they
-learnt. ``sampled_regression`` (one period, in the loop) and ``regressors`` (a whole
-run, for the bound) are the same equations; a test holds them equal.
+learnt. ``sampled_regressions`` gives the equations of one period (of each member, in
+the loop) and, through ``regressors``, of a whole run (for the bound).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_estimator.adaptive import AdaptationGains
-from gyro_sim.core.model import Matrix, PlantParameters, Vector, from_vector, solve2, to_vector
+from gyro_sim.core.model import Matrix, PlantParameters, Vector, from_vector, matvec, solve2
 
 PARAMETERS = 9
 """θ = (D_xx, D_xy, D_yy, K_xx, K_xy, K_yy, Ω_z, d̄_x, d̄_y)."""
@@ -64,12 +64,12 @@ class LeastSquaresSettings:
     noise_floor: float = 1e-4
 
 
-def sampled_regression(q0: Vector, dq0: Vector, q1: Vector, dq1: Vector, u: Vector,
-                       dt: float) -> tuple[Matrix, Vector]:
-    """The period's two equations y = Φ θ + n (see the module docstring).
+def sampled_regressions(q0: Matrix, dq0: Matrix, q1: Matrix, dq1: Matrix, u: Matrix,
+                        dt: float) -> tuple[NDArray[np.float64], Matrix]:
+    """The period's two equations y = Φ θ + n for each of N members (see the module docstring).
 
     Args:
-        q0: q_k.
+        q0: q_k, shape (N, 2).
         dq0: q̇_k.
         q1: q_{k+1}.
         dq1: q̇_{k+1}.
@@ -77,20 +77,34 @@ def sampled_regression(q0: Vector, dq0: Vector, q1: Vector, dq1: Vector, u: Vect
         dt: Control period h.
 
     Returns:
-        Φ (2×9) and y (2,).
+        Φ (N, 2, 9) and y (N, 2).
     """
     a = (q1 - q0) / dt
     b = 0.5 * (q0 + q1) + (dt / 12.0) * (dq0 - dq1)
     y = (dq1 - dq0) / dt - u
-    ax, ay = a
-    bx, by = b
-    phi = np.array([[-ax, -ay, 0.0, -bx, -by, 0.0, 2.0 * ay, 1.0, 0.0],
-                    [0.0, -ax, -ay, 0.0, -bx, -by, -2.0 * ax, 0.0, 1.0]])
-    return phi, y
+    return _regression_rows(a, b), y
+
+
+_ROWS = np.zeros((2, PARAMETERS))
+_ROWS[0, 7] = _ROWS[1, 8] = 1.0
+_ENTRIES = np.array([0, 1, 3, 4, 6, 10, 11, 13, 14, 15])
+"""Where in the flattened 2×9 Φ the ten data-dependent entries go (in ``_regression_rows``'s order)."""
+
+
+def _regression_rows(a: Matrix, b: Matrix) -> NDArray[np.float64]:
+    """Φ of shape (N, 2, 9) from the periods' mean velocities a and mean positions b, (N, 2) each.
+
+    Row x: [−a_x, −a_y, 0, −b_x, −b_y, 0, 2a_y, 1, 0]; row y: [0, −a_x, −a_y, 0, −b_x, −b_y, −2a_x, 0, 1].
+    """
+    na, nb = -a, -b
+    values = np.concatenate([na, nb, 2.0 * a[:, 1:], na, nb, -2.0 * a[:, :1]], axis=1)
+    phi = np.repeat(_ROWS[None], len(a), axis=0)
+    phi.reshape(len(a), -1)[:, _ENTRIES] = values
+    return phi
 
 
 def regressors(state: Matrix, control: Matrix, dt: float) -> tuple[NDArray[np.float64], Matrix]:
-    """``sampled_regression`` for every period of a trajectory at once.
+    """The equations of every period of a trajectory at once.
 
     Args:
         state: [q, q̇] at t_0 … t_N, shape (N + 1, 4).
@@ -101,16 +115,7 @@ def regressors(state: Matrix, control: Matrix, dt: float) -> tuple[NDArray[np.fl
         Φ of shape (N, 2, 9) and y of shape (N, 2).
     """
     q0, dq0, q1, dq1 = state[:-1, :2], state[:-1, 2:], state[1:, :2], state[1:, 2:]
-    n = len(q0)
-    a = (q1 - q0) / dt
-    b = 0.5 * (q0 + q1) + (dt / 12.0) * (dq0 - dq1)
-    y = (dq1 - dq0) / dt - control[:n]
-    phi = np.zeros((n, 2, PARAMETERS))
-    phi[:, 0, 0], phi[:, 0, 1], phi[:, 0, 3], phi[:, 0, 4] = -a[:, 0], -a[:, 1], -b[:, 0], -b[:, 1]
-    phi[:, 1, 1], phi[:, 1, 2], phi[:, 1, 4], phi[:, 1, 5] = -a[:, 0], -a[:, 1], -b[:, 0], -b[:, 1]
-    phi[:, 0, OMEGA], phi[:, 1, OMEGA] = 2.0 * a[:, 1], -2.0 * a[:, 0]
-    phi[:, 0, 7] = phi[:, 1, 8] = 1.0
-    return phi, y
+    return sampled_regressions(q0, dq0, q1, dq1, control[:len(q0)], dt)
 
 
 def fisher_information(phi: NDArray[np.float64], noise_std: float) -> Matrix:
@@ -129,6 +134,10 @@ class LeastSquaresEstimator:
     what they say about D, K, Ω_z) and a new d̄ starts. σ̂² = residual sum of squares /
     (equations − unknowns); the 1σ of θ̂ is sqrt(σ̂² diag (M + Λ)⁻¹).
 
+    One estimator or a batch of N (``initial`` with (N, 2, 2) matrices; then q, q̇, u are
+    (N, 2)): the sums always carry a leading member axis, so a single gyro is a batch of one
+    and computes exactly what its member of a batch computes.
+
     Args:
         initial: D̂(0), K̂(0), Ω̂_z(0); d̄(0) = 0 unless ``initial.disturbance`` is set.
         dt: Control period h.
@@ -140,28 +149,44 @@ class LeastSquaresEstimator:
     def __init__(self, initial: PlantParameters, dt: float, settings: LeastSquaresSettings) -> None:
         self._dt = dt
         self._settings = settings
-        dist = initial.disturbance if initial.disturbance is not None else np.zeros(2)
-        self._theta0 = np.array([*to_vector(initial)[:7], *dist], dtype=float)
+        self._batch = initial.damping.ndim == 3
+        damping = initial.damping if self._batch else initial.damping[None]
+        stiffness = initial.stiffness if self._batch else initial.stiffness[None]
+        members = len(damping)
+        omega = np.broadcast_to(np.asarray(initial.omega_z, dtype=np.float64), (members,))
+        dist = np.zeros((members, 2)) if initial.disturbance is None else np.broadcast_to(initial.disturbance,
+                                                                                          (members, 2))
+        self._theta0 = np.concatenate([damping[:, 0, :], damping[:, 1, 1:], stiffness[:, 0, :],
+                                       stiffness[:, 1, 1:], omega[:, None], dist], axis=1)
         rel_d, rel_k, s_omega, s_dist = settings.prior_stddev
-        scale_d = float(np.abs(np.diag(initial.damping)).max()) or 1.0
-        scale_k = float(np.abs(np.diag(initial.stiffness)).max()) or 1.0
-        prior = np.array([rel_d * scale_d] * 3 + [rel_k * scale_k] * 3 + [s_omega, s_dist, s_dist])
-        self._prior = np.diag(prior**-2.0)
+        scale_d = np.abs(np.diagonal(damping, axis1=1, axis2=2)).max(axis=1)
+        scale_k = np.abs(np.diagonal(stiffness, axis1=1, axis2=2)).max(axis=1)
+        scale_d[scale_d == 0.0] = 1.0
+        scale_k[scale_k == 0.0] = 1.0
+        ones = np.ones((members, 3))
+        prior = np.concatenate([rel_d * scale_d[:, None] * ones, rel_k * scale_k[:, None] * ones,
+                                np.full((members, 1), s_omega), np.full((members, 2), s_dist)], axis=1)
+        self._prior_diag = prior**-2.0
+        # Λ and Λ θ̂_0 at full weight while the prior holds, at RESIDUAL_PRIOR after it.
+        weighted = {held: (1.0 if held else RESIDUAL_PRIOR) * self._prior_diag for held in (True, False)}
+        self._prior_info = {held: w[:, :, None] * np.eye(PARAMETERS) for held, w in weighted.items()}
+        self._prior_rhs = {held: w * self._theta0 for held, w in weighted.items()}
         self._scale = prior  # M is inverted in units of the prior's 1σ: well conditioned from the start
-        self._info = np.zeros((PARAMETERS, PARAMETERS))
-        self._rhs = np.zeros(PARAMETERS)
-        self._yy = 0.0
+        self._info = np.zeros((members, PARAMETERS, PARAMETERS))
+        self._rhs = np.zeros((members, PARAMETERS))
+        self._yy = np.zeros(members)
         self._equations = 0
-        self._unknowns = PARAMETERS
+        self._unknowns = np.full(members, PARAMETERS)
         self.periods = 0
         """Periods taken in so far."""
-        self.jumps: list[int] = []
-        """Periods (k) at which a jump of d̄ was detected."""
+        self.jumps: list[list[int]] = [[] for _ in range(members)]
+        """Per member, the periods (k) at which a jump of d̄ was detected."""
         self.theta = self._theta0.copy()
-        self.covariance = np.diag(prior**2)
-        """(M + Λ)⁻¹: the covariance of θ̂ for unit noise (times σ̂² for the real one)."""
+        """θ̂, shape (members, 9)."""
+        self.covariance = prior[:, :, None] ** 2 * np.eye(PARAMETERS)
+        """(M + Λ)⁻¹: the covariance of θ̂ for unit noise (times σ̂² for the real one), (members, 9, 9)."""
         self._last: tuple[Vector, Vector] | None = None
-        self._variance, self._variance_at = 0.0, -1
+        self._variance, self._variance_at = np.zeros(members), -1
 
     @classmethod
     def create(cls, initial: PlantParameters, gains: AdaptationGains, settings: LeastSquaresSettings,
@@ -173,24 +198,30 @@ class LeastSquaresEstimator:
         """Nothing to do: the γ are the gradient law's."""
 
     @property
-    def noise_variance(self) -> float:
-        """σ̂²: residual sum of squares per degree of freedom (0 while there are none)."""
+    def noise_variance(self) -> Vector:
+        """σ̂² per member: residual sum of squares per degree of freedom (0 while there are none)."""
         if self._variance_at != self.periods:
             self._variance, self._variance_at = self._residual_variance(), self.periods
         return self._variance
 
-    def _residual_variance(self) -> float:
+    def _residual_variance(self) -> Vector:
         """Residual sum of squares of θ̂ over the equations' degrees of freedom."""
         dof = self._equations - self._unknowns
-        if dof <= 0 or self.periods < self._settings.prior_periods:
-            return 0.0
+        if self.periods < self._settings.prior_periods:
+            return np.zeros(len(dof))
         t = self.theta
-        ssr = self._yy - 2.0 * float(t @ self._rhs) + float(t @ self._info @ t)
-        return max(ssr, 0.0) / dof
+        ssr = self._yy - 2.0 * _dot(t, self._rhs) + _dot(t, matvec(self._info, t))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            var: Vector = np.where(dof > 0, np.maximum(ssr, 0.0) / dof, 0.0)
+        return var
 
     def estimate(self) -> PlantParameters:
-        """The current θ̂ as plant parameters, d̄ included."""
-        return from_vector(self.theta)
+        """The current θ̂ as plant parameters, d̄ included (a batch: one row per member)."""
+        if not self._batch:
+            return from_vector(self.theta[0])
+        t = self.theta
+        return PlantParameters(np.stack([t[:, [0, 1]], t[:, [1, 2]]], axis=1),
+                               np.stack([t[:, [3, 4]], t[:, [4, 5]]], axis=1), t[:, OMEGA].copy(), t[:, 7:].copy())
 
     def stddev(self) -> Vector:
         """1σ of each entry of θ̂: sqrt(σ̂² diag P), σ̂ at least ``noise_floor``.
@@ -198,72 +229,85 @@ class LeastSquaresEstimator:
         While the prior holds, σ = 1 is assumed (the prior's own units).
         """
         held = self.periods < self._settings.prior_periods
-        var = 1.0 if held else max(self.noise_variance, self._settings.noise_floor**2)
-        sd: Vector = np.sqrt(var * np.maximum(np.diag(self.covariance), 0.0))
-        return sd
+        var = np.ones(len(self.theta)) if held else np.maximum(self.noise_variance, self._settings.noise_floor**2)
+        sd: Vector = np.sqrt(var[:, None] * np.maximum(np.diagonal(self.covariance, axis1=1, axis2=2), 0.0))
+        return sd if self._batch else sd[0]
 
     def update(self, q: Vector, dq: Vector, e2: Vector | None, u_prev: Vector | None) -> None:
         """Take in x_k = (q, q̇); with x_{k−1} and u_{k−1} it gives the equations of period k − 1.
 
         Args:
-            q: q_k.
+            q: q_k ((N, 2) for a batch).
             dq: q̇_k.
             e2: Not used (the tracking error is the gradient law's signal).
             u_prev: u_{k−1} (None at k = 0).
         """
+        if not self._batch:
+            q, dq = q[None], dq[None]
+            u_prev = None if u_prev is None else u_prev[None]
         last, self._last = self._last, (q, dq)
         if last is None or u_prev is None:
             return
-        phi, y = sampled_regression(last[0], last[1], q, dq, u_prev, self._dt)
+        phi, y = sampled_regressions(last[0], last[1], q, dq, u_prev, self._dt)
         s = self._settings
         if s.forgetting != 1.0:
             self._info *= s.forgetting
             self._rhs *= s.forgetting
             self._yy *= s.forgetting
-        if s.jump_threshold > 0.0 and self.periods >= s.prior_periods and self._jumped(phi, y):
-            self._restart_disturbance()
-        self._info += phi.T @ phi
-        self._rhs += phi.T @ y
-        self._yy += float(y @ y)
+        if s.jump_threshold > 0.0 and self.periods >= s.prior_periods:
+            for i in np.flatnonzero(self._jumped(phi, y)):
+                self._restart_disturbance(int(i))
+        phi_t = np.swapaxes(phi, 1, 2)
+        self._info += phi_t @ phi
+        self._rhs += matvec(phi_t, y)
+        self._yy += _dot(y, y)
         self._equations += 2
         self.periods += 1
-        weight = 1.0 if self.periods <= s.prior_periods else RESIDUAL_PRIOR
-        info = self._info + weight * self._prior
-        rhs = self._rhs + weight * (self._prior @ self._theta0)
+        held = self.periods <= s.prior_periods
+        info = self._info + self._prior_info[held]
+        rhs = self._rhs + self._prior_rhs[held]
         self.covariance, self.theta = self._solve(info, rhs)
 
-    def _solve(self, info: Matrix, rhs: Vector) -> tuple[Matrix, Vector]:
+    def _solve(self, info: NDArray[np.float64], rhs: Matrix) -> tuple[NDArray[np.float64], Matrix]:
         """(info⁻¹, info⁻¹ rhs), computed in the prior's units (θ = S z, S = diag(prior 1σ))."""
         sc = self._scale
-        scaled = np.linalg.inv(sc[:, None] * info * sc[None, :])
-        scaled = 0.5 * (scaled + scaled.T)
-        cov = sc[:, None] * scaled * sc[None, :]
-        theta: Vector = sc * (scaled @ (sc * rhs))
+        scaled = np.linalg.inv(sc[:, :, None] * info * sc[:, None, :])
+        scaled = 0.5 * (scaled + np.swapaxes(scaled, 1, 2))
+        cov = sc[:, :, None] * scaled * sc[:, None, :]
+        theta: Matrix = sc * matvec(scaled, sc * rhs)
         return cov, theta
 
-    def _jumped(self, phi: Matrix, y: Vector) -> bool:
-        """Is the innovation of this period too large for the noise (χ² test)?"""
-        innovation = y - phi @ self.theta
-        cov = phi @ self.covariance @ phi.T
-        cov[0, 0] += 1.0
-        cov[1, 1] += 1.0
-        chi2 = float(innovation @ solve2(cov, innovation))
-        return chi2 > self._settings.jump_threshold * max(self.noise_variance, self._settings.noise_floor**2)
+    def _jumped(self, phi: NDArray[np.float64], y: Matrix) -> NDArray[np.bool_]:
+        """Is the innovation of this period too large for the noise (χ² test), per member?"""
+        innovation = y - matvec(phi, self.theta)
+        cov = phi @ self.covariance @ np.swapaxes(phi, 1, 2)
+        cov[:, 0, 0] += 1.0
+        cov[:, 1, 1] += 1.0
+        chi2 = _dot(innovation, solve2(cov, innovation))
+        limit = self._settings.jump_threshold * np.maximum(self.noise_variance, self._settings.noise_floor**2)
+        jumped: NDArray[np.bool_] = chi2 > limit
+        return jumped
 
-    def _restart_disturbance(self) -> None:
-        """Eliminate the old d̄ from the data (Schur complement) and start a new one at zero information."""
+    def _restart_disturbance(self, i: int) -> None:
+        """Eliminate member i's old d̄ from its data (Schur complement); start a new one at zero information."""
         c, d = slice(0, 7), slice(7, PARAMETERS)
-        m, r = self._info, self._rhs
+        m, r = self._info[i], self._rhs[i]
         m_dd_inv = np.linalg.inv(m[d, d])
         coupling = m[c, d] @ m_dd_inv
         info = np.zeros_like(m)
         info[c, c] = m[c, c] - coupling @ m[d, c]
         rhs = np.zeros_like(r)
         rhs[c] = r[c] - coupling @ r[d]
-        self._yy -= float(r[d] @ m_dd_inv @ r[d])
-        self._info, self._rhs = info, rhs
-        self._unknowns += 2
-        self.jumps.append(self.periods)
+        self._yy[i] -= float(r[d] @ m_dd_inv @ r[d])
         # One tiny prior on the new d̄ keeps M invertible until its first equations are in.
-        self._info[d, d] += self._prior[d, d]
-        self._rhs[d] += self._prior[d, d] @ self._theta0[d]
+        info[d, d] += np.diag(self._prior_diag[i, d])
+        rhs[d] += self._prior_diag[i, d] * self._theta0[i, d]
+        self._info[i], self._rhs[i] = info, rhs
+        self._unknowns[i] += 2
+        self.jumps[i].append(self.periods)
+
+
+def _dot(a: Matrix, b: Matrix) -> Vector:
+    """Row-wise a · b of two (N, n) arrays, by stacked matmul (each row's bits as a batch of one)."""
+    out: Vector = (a[:, None, :] @ b[:, :, None])[:, 0, 0]
+    return out

@@ -1,4 +1,4 @@
-"""The import graph flows one way: core ← laws ← loop ← ros ← nodes ← bag/graph ← tools.
+"""The import graph flows one way: core ← laws ← loop ← ros ← nodes ← bag/graph ← montecarlo ← tools.
 
 Parsed with ``ast`` from the source tree, so an upward import fails here before it can
 hide behind a lazy import at run time.
@@ -26,13 +26,15 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("nodes", ("gyro_sim.plant_node", "gyro_controller.controller_node", "gyro_estimator.estimator_node")),
     ("bag", ("gyro_sim.bag",)),
     ("graph", ("gyro_sim.graph",)),
+    ("montecarlo", ("gyro_sim.montecarlo",)),
     ("tools", ("gyro_sim.tools",)),
 ]
 MATH_LAYERS = {"core", "laws", "loop"}
 NODE_MODULES = {"gyro_sim.plant_node", "gyro_controller.controller_node", "gyro_estimator.estimator_node",
                 "gyro_sim.bag.recorder_node", "gyro_sim.bag.player_node"}
-OFFLINE_MODULES = ("gyro_sim.bag.reader", "gyro_sim.tools.analyze", "gyro_sim.tools.plots")
-"""Read bags and draw figures; a machine without rclpy can run them."""
+OFFLINE_MODULES = ("gyro_sim.bag.reader", "gyro_sim.tools.analyze", "gyro_sim.tools.plots",
+                   "gyro_sim.montecarlo.run", "gyro_sim.montecarlo.report", "gyro_sim.tools.montecarlo")
+"""Read bags, draw figures, run Monte Carlo studies (a Dask worker need not have ROS): no rclpy."""
 
 
 def module_name(path: Path) -> str:

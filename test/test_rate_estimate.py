@@ -125,16 +125,15 @@ def test_the_bound_agrees_with_an_independent_fisher_information():
     np.testing.assert_allclose(ours, independent, rtol=0.02)
 
 
-def test_the_loop_and_the_bound_use_the_same_equations():
-    """sampled_regression (one period, in the estimator) equals regressors (a whole run, for the bound)."""
-    from gyro_estimator.least_squares import regressors, sampled_regression
+def test_the_sampled_equations_hold_for_the_true_plant():
+    """The equations y = Φ θ hold for the true θ up to RK4's model error (~3e-5, the noise floor), far below |y|."""
+    from gyro_estimator.least_squares import regressors
+    from gyro_sim.core.model import to_vector
 
-    cfg, traj, _ = run("fig04_abc_noise", horizon=0.2)
-    phi, y = regressors(traj.state, traj.control, cfg.dt)
-    x, u = traj.state, traj.control
-    for k in (0, 1, 57, len(phi) - 1):
-        one_phi, one_y = sampled_regression(x[k, :2], x[k, 2:], x[k + 1, :2], x[k + 1, 2:], u[k], cfg.dt)
-        assert np.array_equal(one_phi, phi[k]) and np.array_equal(one_y, y[k]), k
+    cfg, traj, _ = run(horizon=0.2)
+    phi, y = regressors(np.vstack([traj.state, traj.final_state]), traj.control, cfg.dt)
+    residual = y - phi @ np.array(to_vector(cfg.plant))
+    assert np.abs(residual).max() < 1e-4 < 1e-2 * np.abs(y).max()
 
 
 def test_a_sine_rate_inside_the_bandwidth_is_tracked():

@@ -31,6 +31,43 @@ class DisturbanceSpec:
         return max(int(np.ceil(self.step_time / dt - 1e-9)), 0)
 
 
+class DisturbanceStream:
+    """d_k in consecutive blocks of steps: memory O(block), the same bits as one whole sequence.
+
+    numpy's Generator draws the same normals in pieces as in one call, so a run that asks
+    for blocks sees exactly ``disturbance_sequence``'s values.
+
+    Args:
+        spec: The disturbance.
+        dt: Control period (non-dimensional).
+    """
+
+    def __init__(self, spec: DisturbanceSpec, dt: float) -> None:
+        self._spec = spec
+        self._step_from = spec.step_index(dt)
+        self._step = np.asarray(spec.step_amplitude, dtype=float)
+        self._rng = np.random.default_rng(spec.seed) if spec.noise_std != 0.0 else None
+        self._samples = np.empty((0, 2))
+        self._first = 0  # sample index of self._samples[0]
+
+    def block(self, start: int, stop: int) -> NDArray[np.float64]:
+        """d_k for k = start … stop − 1 (shape (stop − start, 2)); blocks must not go backwards."""
+        d = np.zeros((stop - start, 2))
+        if self._rng is not None and stop > start:
+            per = self._spec.sample_steps
+            first, last = start // per, (stop - 1) // per + 1
+            end = self._first + len(self._samples)
+            if first < self._first:
+                raise ValueError(f"block {start}…{stop} goes back before sample {self._first}")
+            if last > end:
+                new = self._rng.standard_normal((last - end, 2))
+                self._samples = np.concatenate([self._samples[first - self._first:], new])
+                self._first = first
+            d += self._spec.noise_std * self._samples[np.arange(start, stop) // per - self._first]
+        d[max(self._step_from - start, 0):] += self._step
+        return d
+
+
 def disturbance_sequence(spec: DisturbanceSpec, steps: int, dt: float) -> NDArray[np.float64]:
     """Return d_k for k = 0 … steps-1, held constant over each control period.
 
@@ -45,10 +82,4 @@ def disturbance_sequence(spec: DisturbanceSpec, steps: int, dt: float) -> NDArra
     Returns:
         Array of shape (steps, 2).
     """
-    d = np.zeros((steps, 2))
-    if spec.noise_std != 0.0:
-        samples = -(-steps // spec.sample_steps)
-        noise = np.random.default_rng(spec.seed).standard_normal((samples, 2))
-        d += spec.noise_std * np.repeat(noise, spec.sample_steps, axis=0)[:steps]
-    d[spec.step_index(dt):] += np.asarray(spec.step_amplitude, dtype=float)
-    return d
+    return DisturbanceStream(spec, dt).block(0, steps)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from gyro_sim.core.model import Matrix, Vector
+from gyro_sim.core.model import Matrix, Vector, matvec
 from gyro_sim.core.reference import ReferenceSample
 
 
@@ -25,9 +25,9 @@ class TrackingErrors(NamedTuple):
 
 
 def tracking_errors(q: Vector, dq: Vector, ref: ReferenceSample, c1: Matrix) -> TrackingErrors:
-    """Return e1, α1, e2 and α̇1 for state (q, q̇) and reference sample ``ref``."""
+    """Return e1, α1, e2 and α̇1 for state (q, q̇) and reference sample ``ref`` (batch axes allowed)."""
     e1 = q - ref.position
-    alpha1 = ref.velocity - c1 @ e1
+    alpha1 = ref.velocity - matvec(c1, e1)
     e2 = dq - alpha1
-    alpha1_dot = ref.acceleration - c1 @ (dq - ref.velocity)
+    alpha1_dot = ref.acceleration - matvec(c1, dq - ref.velocity)
     return TrackingErrors(e1, alpha1, e2, alpha1_dot)

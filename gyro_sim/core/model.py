@@ -7,7 +7,7 @@ All matrices are non-dimensional: damping ``D = d/(m ω0)``, stiffness
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +16,22 @@ from numpy.typing import NDArray
 Matrix = NDArray[np.float64]
 """A 2-D float array (a 2×2 matrix, or a trajectory of shape (N, n))."""
 Vector = NDArray[np.float64]
-"""A 1-D float array (e.g. q = [x, y])."""
+"""A 1-D float array (e.g. q = [x, y]); in a batch, one row per member (shape (N, 2))."""
+Scalar = float | NDArray[np.float64]
+"""A float, or in a batch one value per member (shape (N,) or broadcastable)."""
+
+# The laws, the adaptive laws and the plant step are written for arrays with an optional leading
+# batch axis: a matrix is (2, 2) or (N, 2, 2), a vector (2,) or (N, 2). ``matvec`` is their one
+# matrix-vector product; numpy's stacked matmul gives every member the bits of its single product
+# (test_batch.py holds the batch equal to single runs bit for bit).
+
+
+def matvec(m: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """M v for m (…, n, p) and v (…, p), batch axes broadcast: a member's bits equal ``m[i] @ v[i]``."""
+    if v.ndim == 1 and m.ndim == 2:
+        return m @ v
+    out: NDArray[np.float64] = (m @ v[..., None])[..., 0]
+    return out
 
 
 @dataclass(frozen=True)
@@ -62,7 +77,7 @@ class PlantParameters:
 
     damping: Matrix
     stiffness: Matrix
-    omega_z: float
+    omega_z: Scalar
     disturbance: Vector | None = None
 
     @property
@@ -72,15 +87,20 @@ class PlantParameters:
 
 
 def solve2(m: Matrix, v: Vector) -> Vector:
-    """m⁻¹ v for a 2×2 m, by Cramer's rule (a tenth of ``np.linalg.solve``'s cost at this size)."""
-    a, b, c, d = m[0, 0], m[0, 1], m[1, 0], m[1, 1]
+    """m⁻¹ v for a 2×2 m (or N of them), by Cramer's rule (a tenth of ``np.linalg.solve``'s cost here)."""
+    a, b, c, d = m[..., 0, 0], m[..., 0, 1], m[..., 1, 0], m[..., 1, 1]
     det = a * d - b * c
-    return np.array([(d * v[0] - b * v[1]) / det, (a * v[1] - c * v[0]) / det])
+    return np.stack([(d * v[..., 0] - b * v[..., 1]) / det, (a * v[..., 1] - c * v[..., 0]) / det], axis=-1)
 
 
-def rate_matrix(omega_z: float) -> Matrix:
-    """Return the skew-symmetric angular-rate matrix Ω of eq. (4)."""
-    return np.array([[0.0, -omega_z], [omega_z, 0.0]])
+def rate_matrix(omega_z: Scalar) -> Matrix:
+    """Return the skew-symmetric angular-rate matrix Ω of eq. (4) (shape (N, 2, 2) for N rates)."""
+    if np.ndim(omega_z) == 0:
+        return np.array([[0.0, -omega_z], [omega_z, 0.0]])
+    w = np.asarray(omega_z, dtype=np.float64)
+    m = np.zeros((*w.shape, 2, 2))
+    m[..., 0, 1], m[..., 1, 0] = -w, w
+    return m
 
 
 def nondimensionalize(p: PhysicalParameters) -> PlantParameters:
@@ -99,8 +119,13 @@ def nondimensionalize(p: PhysicalParameters) -> PlantParameters:
     return PlantParameters(damping, stiffness, p.omega_z / p.omega0)
 
 
+VARIATION_ENTRIES: tuple[str, ...] = ("k_xx", "k_yy", "k_xy", "d_xx", "d_yy", "d_xy")
+"""Plant coefficients that can each be varied on their own (``variation.k_xx`` …)."""
+
+
 def with_variation(
-    nominal: PlantParameters, spring: float, damping: float, coupling: float
+    nominal: PlantParameters, spring: float, damping: float, coupling: float,
+    entries: Mapping[str, float] | None = None,
 ) -> PlantParameters:
     """Return the plant with relative parameter variations (the paper's ±20 %).
 
@@ -109,14 +134,20 @@ def with_variation(
         spring: Relative change of k_xx and k_yy (0.2 is +20 %).
         damping: Relative change of d_xx and d_yy.
         coupling: Relative change of the coupling terms k_xy and d_xy.
+        entries: Further relative change of single coefficients (names of ``VARIATION_ENTRIES``),
+            added to the group's: k_xx changes by ``spring + entries["k_xx"]``.
 
     Returns:
         The plant's true parameters; Ω_z is unchanged (it is the quantity to estimate).
     """
-    diag = np.eye(2)
-    off = 1.0 - diag
-    d = nominal.damping * (diag * (1.0 + damping) + off * (1.0 + coupling))
-    k = nominal.stiffness * (diag * (1.0 + spring) + off * (1.0 + coupling))
+    e = {name: 0.0 for name in VARIATION_ENTRIES} | dict(entries or {})
+
+    def factor(diagonal: float, first: str, second: str, off: str) -> Matrix:
+        return np.array([[1.0 + diagonal + e[first], 1.0 + coupling + e[off]],
+                         [1.0 + coupling + e[off], 1.0 + diagonal + e[second]]])
+
+    d = nominal.damping * factor(damping, "d_xx", "d_yy", "d_xy")
+    k = nominal.stiffness * factor(spring, "k_xx", "k_yy", "k_xy")
     return PlantParameters(d, k, nominal.omega_z)
 
 

@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from gyro_sim.core.model import VARIATION_ENTRIES
+
 Value = bool | int | float | str | list[float] | list[str]
 """A validated parameter value, in the Python type of its spec's default."""
 
@@ -357,6 +359,10 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   minimum=-0.9, maximum=10.0),
     ParameterSpec("variation.coupling", "plant", 0.2, "relative change of k_xy, d_xy in the true plant",
                   minimum=-10.0, maximum=10.0),
+    *(ParameterSpec(f"variation.{name}", "plant", 0.0,
+                    f"further relative change of {name} alone, added to its group's (Monte Carlo draws)",
+                    minimum=-0.9 if name[-2] == name[-1] else -10.0, maximum=10.0)
+      for name in VARIATION_ENTRIES),
     ParameterSpec("initial.position", "plant", [0.0, 0.0], "q(0) (units of q0)", length=2),
     ParameterSpec("initial.velocity", "plant", [0.0, 0.0], "dq/dt(0)", length=2),
     ParameterSpec("substeps", "plant", 1, "RK4 steps per control period", minimum=1, maximum=1000),

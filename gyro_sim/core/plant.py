@@ -14,20 +14,21 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.model import PlantParameters, Vector
+from gyro_sim.core.model import PlantParameters, Vector, matvec
 
 
 def state_matrices(plant: PlantParameters) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Return A (4×4) and B (4×2) of ẋ = A x + B w for x = [x, y, ẋ, ẏ].
+    """Return A (4×4) and B (4×2) of ẋ = A x + B w for x = [x, y, ẋ, ẏ] ((N, 4, 4) for a batch).
 
     Eq. (6): q̈ = −(D + 2Ω) q̇ − K q + w with w = u + d.
     """
-    a = np.zeros((4, 4))
-    a[:2, 2:] = np.eye(2)
-    a[2:, :2] = -plant.stiffness
-    a[2:, 2:] = -(plant.damping + 2.0 * plant.rate_matrix)
-    b = np.zeros((4, 2))
-    b[2:] = np.eye(2)
+    batch = plant.stiffness.shape[:-2]
+    a = np.zeros((*batch, 4, 4))
+    a[..., :2, 2:] = np.eye(2)
+    a[..., 2:, :2] = -plant.stiffness
+    a[..., 2:, 2:] = -(plant.damping + 2.0 * plant.rate_matrix)
+    b = np.zeros((*batch, 4, 2))
+    b[..., 2:, :] = np.eye(2)
     return a, b
 
 
@@ -43,14 +44,18 @@ def rk4_matrices(
     ha3 = ha2 @ ha
     phi = eye + ha + ha2 / 2.0 + ha3 / 6.0 + ha3 @ ha / 24.0
     gamma = h * (eye + ha / 2.0 + ha2 / 6.0 + ha3 / 24.0) @ b
-    phi_n, gamma_n = eye, np.zeros((4, 2))
+    phi_n, gamma_n = np.broadcast_to(eye, phi.shape), np.zeros(gamma.shape)
     for _ in range(substeps):
         phi_n, gamma_n = phi @ phi_n, phi @ gamma_n + gamma
     return phi_n, gamma_n
 
 
 class Propagator:
-    """Advances the plant state by one control period with u + d (and Ω_z) held."""
+    """Advances the plant state by one control period with u + d (and Ω_z) held.
+
+    For a batch of N plants (matrices (N, 2, 2), Ω_z (N,)) the state is (N, 4) and the
+    force (N, 2); every member gets the bits of its own single propagator.
+    """
 
     def __init__(self, plant: PlantParameters, dt: float, substeps: int = 1, rates: Vector | None = None) -> None:
         """Pre-compute the RK4 matrices for ``plant`` and control period ``dt``.
@@ -58,9 +63,9 @@ class Propagator:
         Args:
             plant: The true plant (its Ω_z is used while ``rates`` is None).
             dt: Control period.
-            substeps: RK4 steps per period.
-            rates: Ω_z(t_k) per period for a time-varying rate; the matrices are recomputed
-                whenever it changes (~20 µs), so a constant stretch costs nothing.
+            substeps: RK4 steps per control period.
+            rates: Ω_z(t_k) per period for a time-varying rate ((N, steps) for a batch); the matrices
+                are recomputed whenever it changes (~20 µs), so a constant stretch costs nothing.
         """
         self._plant, self._dt, self._substeps, self._rates = plant, dt, substeps, rates
         self._rate = plant.omega_z
@@ -72,8 +77,17 @@ class Propagator:
         Ω_z is ``rate`` if given (a rate known only at run time), else ``rates[k]``, else the plant's.
         """
         if rate is None and self._rates is not None:
-            rate = float(self._rates[k])
-        if rate is not None and rate != self._rate:
-            self._rate = rate
-            self.phi, self.gamma = rk4_matrices(replace(self._plant, omega_z=rate), self._dt, self._substeps)
-        return self.phi @ x + self.gamma @ force
+            self._retune(self._rates[..., k])
+        elif rate is not None:
+            self._retune(rate)
+        return matvec(self.phi, x) + matvec(self.gamma, force)
+
+    def _retune(self, rate: float | Vector) -> None:
+        if np.ndim(rate) == 0:
+            if rate == self._rate:
+                return
+            rate = float(rate)
+        elif np.array_equal(rate, self._rate):
+            return
+        self._rate = rate
+        self.phi, self.gamma = rk4_matrices(replace(self._plant, omega_z=rate), self._dt, self._substeps)

@@ -13,7 +13,14 @@ from gyro_estimator.adaptive import AdaptationGains
 from gyro_estimator.estimators import ESTIMATORS, Estimator
 from gyro_estimator.least_squares import LeastSquaresSettings
 from gyro_sim.core.disturbance import DisturbanceSpec
-from gyro_sim.core.model import PhysicalParameters, PlantParameters, Vector, nondimensionalize, with_variation
+from gyro_sim.core.model import (
+    VARIATION_ENTRIES,
+    PhysicalParameters,
+    PlantParameters,
+    Vector,
+    nondimensionalize,
+    with_variation,
+)
 from gyro_sim.core.parameters import ParameterError, Value, as_float, as_floats, as_int, as_str
 from gyro_sim.core.rate_profile import RateProfile, rate_sequence
 from gyro_sim.core.reference import Reference
@@ -92,7 +99,8 @@ class LoopConfig:
         sample_steps = _whole(sample_time / dt, "disturbance.sample_time", sample_time, f"dt = {dt:g}")
         physical = PhysicalParameters(**{p.name: f(f"physical.{p.name}") for p in fields(PhysicalParameters)})
         nominal = nondimensionalize(physical)
-        plant = with_variation(nominal, f("variation.spring"), f("variation.damping"), f("variation.coupling"))
+        plant = with_variation(nominal, f("variation.spring"), f("variation.damping"), f("variation.coupling"),
+                               {name: f(f"variation.{name}") for name in VARIATION_ENTRIES})
         scale = f("initial_estimate.scale")
         step = floats("disturbance.step_amplitude")
         prior = floats("estimator.prior_stddev")

@@ -1,0 +1,292 @@
+"""The Monte Carlo spec: which parameters are drawn from which distribution, over which grid.
+
+A spec is a YAML mapping::
+
+    base: [abc.yaml]                # parameter files (relative to the spec), as the nodes read them
+    seed: 2026                      # master seed
+    members: 500                    # draws per grid point
+    fixed: {horizon: 40.0}          # every member
+    grid:                           # cartesian product; each point gets ``members`` draws
+      law: [abc, park]
+    draw:                           # one distribution per parameter
+      variation.k_xx: {uniform: [-0.2, 0.2]}
+      disturbance.seed: {integers: [0, 1000000]}
+    criteria:                       # success: every bound holds (metric names of gyro_sim.loop.batch.METRICS)
+      rms_e1_last_quarter_x: {max: 0.02}
+
+Member i's draws come from ``SeedSequence([seed, i])``, in the sorted order of the drawn
+names: a member's parameters do not depend on how the members are chunked or on the
+workers. Every name and value goes through the one validator (``SCHEMA``), so a bad name
+or a value outside a parameter's range is a ``ParameterError`` naming it.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from itertools import product
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from gyro_sim.core.parameters import ParameterError, Value
+from gyro_sim.loop.batch import METRICS
+from gyro_sim.loop.schema import SCHEMA
+
+DISTRIBUTIONS = ("uniform", "normal", "log_uniform", "integers", "choice")
+"""``uniform: [lo, hi]``, ``normal: [mean, std]``, ``log_uniform: [lo, hi]`` (lo > 0),
+``integers: [lo, hi]`` (lo ≤ n < hi), ``choice: [a, b, …]``."""
+BOUNDS = ("max", "min", "abs_max")
+DEFAULT_CRITERIA: dict[str, dict[str, float]] = {
+    "diverged": {"max": 0.0},
+    "rms_e1_last_quarter_x": {"max": 0.02},
+    "rms_e1_last_quarter_y": {"max": 0.02},
+    "omega_error_rel": {"abs_max": 0.05},
+}
+"""Success unless the spec says otherwise: no divergence, RMS e1 in the last quarter inside the
+2 % settling band, |Ω̂ − Ω_z| ≤ 5 % of Ω_z at the end (adaptive laws only: NaN passes for dull)."""
+MAX_MEMBERS = 1_000_000
+
+
+def closest(name: str) -> str:
+    """`` (closest known: 'x')`` for a misspelt parameter name, or ``""``."""
+    match = difflib.get_close_matches(name, list(SCHEMA.specs), n=1)
+    return f" (closest known: '{match[0]}')" if match else ""
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """One drawn parameter.
+
+    Attributes:
+        name: Parameter name (a key of ``SCHEMA``).
+        kind: One of ``DISTRIBUTIONS``.
+        args: Its arguments as written.
+    """
+
+    name: str
+    kind: str
+    args: tuple[Any, ...]
+
+    def draw(self, rng: np.random.Generator) -> Value:
+        """One value, in the parameter's type (float, int, or the chosen item)."""
+        a = self.args
+        if self.kind == "uniform":
+            return float(rng.uniform(a[0], a[1]))
+        if self.kind == "normal":
+            return float(rng.normal(a[0], a[1]))
+        if self.kind == "log_uniform":
+            return float(math.exp(rng.uniform(math.log(a[0]), math.log(a[1]))))
+        if self.kind == "integers":
+            return int(rng.integers(a[0], a[1]))
+        item: Value = a[int(rng.integers(len(a)))]
+        return item
+
+    def support(self) -> list[Any]:
+        """Values that bound what ``draw`` gives (checked against the parameter's range up front)."""
+        if self.kind == "choice":
+            return list(self.args)
+        if self.kind == "integers":
+            return [int(self.args[0]), int(self.args[1]) - 1]
+        if self.kind == "normal":
+            return [float(self.args[0])]
+        return [float(self.args[0]), float(self.args[1])]
+
+
+@dataclass(frozen=True)
+class Member:
+    """One member of the study.
+
+    Attributes:
+        index: Global member index (0 …).
+        point: Index of its grid point.
+        overrides: Its parameters beyond the base files: fixed, grid and drawn values.
+    """
+
+    index: int
+    point: int
+    overrides: dict[str, Value]
+
+
+@dataclass(frozen=True)
+class MonteCarloSpec:
+    """A validated spec (see the module docstring).
+
+    Attributes:
+        base: Parameter files every member starts from.
+        base_values: Their validated values.
+        seed: Master seed.
+        members: Draws per grid point.
+        fixed: Values for every member.
+        grid: Parameter → values; members are drawn at every point of their cartesian product.
+        draw: The drawn parameters, sorted by name.
+        criteria: Metric → {bound: value}: a member succeeds when every bound holds.
+        path: The spec file, if read from one.
+    """
+
+    base: tuple[Path, ...]
+    base_values: dict[str, Value]
+    seed: int
+    members: int
+    fixed: dict[str, Value]
+    grid: dict[str, list[Value]]
+    draw: tuple[Distribution, ...]
+    criteria: dict[str, dict[str, float]] = field(default_factory=lambda: dict(DEFAULT_CRITERIA))
+    path: Path | None = None
+
+    @property
+    def points(self) -> list[dict[str, Value]]:
+        """The grid's points, in order (one empty point without a grid)."""
+        names = list(self.grid)
+        return [dict(zip(names, combo, strict=True)) for combo in product(*self.grid.values())]
+
+    @property
+    def size(self) -> int:
+        """Number of members: points × members."""
+        return len(self.points) * self.members
+
+    def member(self, index: int) -> Member:
+        """Member ``index``: its grid point's values, then its draws (in name order)."""
+        point = index // self.members
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, index]))
+        overrides = dict(self.fixed) | self.points[point]
+        for d in self.draw:
+            overrides[d.name] = d.draw(rng)
+        return Member(index, point, overrides)
+
+    def members_all(self) -> list[Member]:
+        """Every member, in index order, each validated (a draw outside a parameter's range raises)."""
+        out = []
+        for i in range(self.size):
+            m = self.member(i)
+            try:
+                SCHEMA.resolve(m.overrides.items(), self.base_values)
+            except ParameterError as exc:
+                raise ParameterError(f"member {i}: {exc}") from None
+            out.append(m)
+        return out
+
+    def point_label(self, point: int) -> str:
+        """``law=abc, estimator.method=gradient`` (or ``all`` without a grid)."""
+        values = self.points[point]
+        return ", ".join(f"{k}={_short(v)}" for k, v in values.items()) or "all"
+
+
+def _short(value: Value) -> str:
+    return "[" + ", ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in value) + "]" \
+        if isinstance(value, list) else str(value)
+
+
+def _name(name: object, where: str) -> str:
+    if not isinstance(name, str) or name not in SCHEMA.specs:
+        raise ParameterError(f"{where}: unknown parameter '{name}'{closest(str(name))}")
+    return name
+
+
+def _check(name: str, value: object, base: Mapping[str, Value], where: str) -> Value:
+    try:
+        return SCHEMA.resolve([(name, value)], base)[name]
+    except ParameterError as exc:
+        raise ParameterError(f"{where}: {exc}") from None
+
+
+def _distribution(name: str, body: object, base: Mapping[str, Value]) -> Distribution:
+    where = f"draw: {name}"
+    if not isinstance(body, Mapping) or len(body) != 1:
+        raise ParameterError(f"{where}: write one distribution, e.g. {{uniform: [-0.2, 0.2]}}; "
+                             f"allowed: {', '.join(DISTRIBUTIONS)}")
+    ((kind, args),) = body.items()
+    if kind not in DISTRIBUTIONS:
+        raise ParameterError(f"{where}: unknown distribution '{kind}'; allowed: {', '.join(DISTRIBUTIONS)}")
+    if not isinstance(args, Sequence) or isinstance(args, str) or not args:
+        raise ParameterError(f"{where}: {kind} takes a list of arguments")
+    if kind != "choice":
+        if len(args) != 2 or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in args):
+            raise ParameterError(f"{where}: {kind} takes two numbers, got {list(args)}")
+        lo, hi = float(args[0]), float(args[1])
+        if kind == "normal" and not hi > 0.0:
+            raise ParameterError(f"{where}: normal takes [mean, std] with std > 0, got {list(args)}")
+        if kind != "normal" and not lo < hi:
+            raise ParameterError(f"{where}: {kind} takes [low, high] with low < high, got {list(args)}")
+        if kind == "log_uniform" and lo <= 0.0:
+            raise ParameterError(f"{where}: log_uniform takes 0 < low < high, got {list(args)}")
+        if kind == "integers" and not all(isinstance(a, int) for a in args):
+            raise ParameterError(f"{where}: integers takes two integers, got {list(args)}")
+    d = Distribution(name, str(kind), tuple(args))
+    for value in d.support():
+        _check(name, value, base, where)
+    return d
+
+
+def load_spec(path: str | Path) -> MonteCarloSpec:
+    """Read and validate a spec file.
+
+    Raises:
+        ParameterError: naming what is wrong (file, key, parameter, distribution, value).
+    """
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ParameterError(f"{path}: cannot read the spec: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"{path}: not a YAML file: {exc}") from None
+    if not isinstance(doc, Mapping):
+        raise ParameterError(f"{path}: a spec is a mapping (base, seed, members, fixed, grid, draw, criteria)")
+    return parse_spec(doc, path.parent, path)
+
+
+def parse_spec(doc: Mapping[str, Any], root: Path, path: Path | None = None) -> MonteCarloSpec:
+    """Validate a spec given as a mapping; ``base`` files are relative to ``root``."""
+    known = {"base", "seed", "members", "fixed", "grid", "draw", "criteria"}
+    for key in doc:
+        if key not in known:
+            match = difflib.get_close_matches(str(key), sorted(known), n=1)
+            hint = f" (closest known: '{match[0]}')" if match else ""
+            raise ParameterError(f"unknown spec key '{key}'{hint}; allowed: {', '.join(sorted(known))}")
+    base_names = doc.get("base") or []
+    if isinstance(base_names, str):
+        base_names = [base_names]
+    base = tuple(p if p.is_absolute() else root / p for p in (Path(str(b)) for b in base_names))
+    base_values = SCHEMA.load_files(*base)
+    seed, members = doc.get("seed", 0), doc.get("members", 100)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ParameterError(f"seed = {seed!r}: allowed: an integer >= 0")
+    if not isinstance(members, int) or isinstance(members, bool) or not 1 <= members <= MAX_MEMBERS:
+        raise ParameterError(f"members = {members!r}: allowed: an integer in 1 … {MAX_MEMBERS}")
+    fixed = {_name(n, "fixed"): v for n, v in _mapping(doc, "fixed").items()}
+    fixed = {n: _check(n, v, base_values, "fixed") for n, v in fixed.items()}
+    values = SCHEMA.resolve(fixed.items(), base_values)
+    grid: dict[str, list[Value]] = {}
+    for n, vs in _mapping(doc, "grid").items():
+        name = _name(n, "grid")
+        if not isinstance(vs, list) or not vs:
+            raise ParameterError(f"grid: {name}: a non-empty list of values")
+        grid[name] = [_check(name, v, values, f"grid: {name}") for v in vs]
+    draws = tuple(_distribution(_name(n, "draw"), body, values) for n, body in sorted(_mapping(doc, "draw").items()))
+    clash = (set(grid) & {d.name for d in draws}) | (set(fixed) & (set(grid) | {d.name for d in draws}))
+    if clash:
+        raise ParameterError(f"parameter '{sorted(clash)[0]}' is given twice (fixed, grid, draw: once each)")
+    criteria = dict(DEFAULT_CRITERIA)
+    if "criteria" in doc:
+        criteria = {}
+        for metric, bounds in _mapping(doc, "criteria").items():
+            if metric not in METRICS:
+                match = difflib.get_close_matches(str(metric), list(METRICS), n=1)
+                hint = f" (closest known: '{match[0]}')" if match else ""
+                raise ParameterError(f"criteria: unknown metric '{metric}'{hint}")
+            if not isinstance(bounds, Mapping) or not bounds or any(b not in BOUNDS for b in bounds):
+                raise ParameterError(f"criteria: {metric}: a mapping of {', '.join(BOUNDS)} to numbers")
+            criteria[str(metric)] = {str(b): float(v) for b, v in bounds.items()}
+    return MonteCarloSpec(base, base_values, seed, members, fixed, grid, draws, criteria, path)
+
+
+def _mapping(doc: Mapping[str, Any], key: str) -> dict[str, Any]:
+    value = doc.get(key) or {}
+    if not isinstance(value, Mapping):
+        raise ParameterError(f"{key}: a mapping of parameter names, not a {type(value).__name__}")
+    return dict(value)

@@ -1,0 +1,97 @@
+"""gyro_montecarlo: a Monte Carlo study of the closed loop, on the batch core, chunked as Dask tasks.
+
+    gyro_montecarlo SPEC.yaml --out DIR [--workers N | --scheduler tcp://HOST:8786]
+
+writes DIR/members.csv (one row per member: parameters and metrics), DIR/report.md (success rate
+and percentiles per grid point, the worst members with the command that re-runs each through the
+ROS graph), DIR/ecdf.png and DIR/omega_error_vs_parameters.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from gyro_sim.core.exit_codes import ExitCode
+from gyro_sim.core.parameters import ParameterError
+from gyro_sim.montecarlo.report import point_summary, summary_markdown, write_report
+from gyro_sim.montecarlo.run import DEFAULT_CHUNK, Engine, default_workers, run_study
+from gyro_sim.montecarlo.spec import load_spec
+from gyro_sim.tools.cli import error
+
+
+class ProgressBar:
+    """``members 250/1000 [#####...............] 25 %  12 s, ~36 s left`` on stderr."""
+
+    def __init__(self, width: int = 30) -> None:
+        self._start = time.perf_counter()
+        self._width = width
+        self._tty = sys.stderr.isatty()
+        self._shown = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        """Show that ``done`` of ``total`` members have finished."""
+        pct = 100 * done // max(total, 1)
+        if not self._tty and pct // 10 == self._shown // 10 and done < total:
+            return  # in a log, one line per 10 %
+        self._shown = pct
+        elapsed = time.perf_counter() - self._start
+        left = elapsed * (total - done) / done if done else float("nan")
+        bar = "#" * (self._width * done // max(total, 1))
+        line = f"members {done}/{total} [{bar:<{self._width}}] {pct:3d} %  {elapsed:.0f} s, ~{left:.0f} s left"
+        end = "\n" if done >= total or not self._tty else ""
+        print(("\r" if self._tty else "") + line, end=end, file=sys.stderr, flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``gyro_montecarlo``."""
+    parser = argparse.ArgumentParser(prog="gyro_montecarlo", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("spec", type=Path, help="Monte Carlo spec (YAML; see gyro_sim/montecarlo/spec.py)")
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--workers", type=int, default=default_workers(),
+                        help="worker processes of a local Dask cluster; 1 = this process, no Dask "
+                             "(default: one per core)")
+    parser.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    parser.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="members per Dask task")
+    parser.add_argument("--members", type=int, help="override the spec's draws per grid point")
+    args = parser.parse_args(argv)
+    if args.workers < 1 or args.chunk < 1:
+        return error("gyro_montecarlo", "--workers and --chunk must be >= 1", ExitCode.BAD_INPUT)
+    try:
+        spec = load_spec(args.spec)
+        if args.members is not None:
+            from dataclasses import replace
+
+            if args.members < 1:
+                raise ParameterError(f"--members {args.members}: allowed: >= 1")
+            spec = replace(spec, members=args.members)
+        args.out.mkdir(parents=True, exist_ok=True)
+        probe = args.out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except ParameterError as exc:
+        return error("gyro_montecarlo", exc, ExitCode.BAD_INPUT)
+    except OSError as exc:
+        return error("gyro_montecarlo", f"cannot write to {args.out}: {exc.strerror}", ExitCode.BAD_INPUT)
+    engine = Engine(args.workers, args.scheduler)
+    print(f"gyro_montecarlo: {spec.size} members ({spec.members} × {len(spec.points)} grid points) on "
+          f"{engine.label}, chunks of {args.chunk}", file=sys.stderr)
+    start = time.perf_counter()
+    try:
+        rows = run_study(spec, engine, args.chunk, ProgressBar())
+    except ParameterError as exc:
+        return error("gyro_montecarlo", exc, ExitCode.BAD_INPUT)
+    except OSError as exc:  # e.g. no scheduler at that address
+        return error("gyro_montecarlo", f"{engine.label}: {exc}", ExitCode.FAILURE)
+    wall = time.perf_counter() - start
+    report = write_report(rows, spec, args.out, engine.label, wall)
+    print(summary_markdown(point_summary(rows, spec), spec))
+    print(f"{len(rows)} members in {wall:.1f} s; table {args.out / 'members.csv'}, report {report}")
+    return ExitCode.OK
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
