@@ -36,6 +36,7 @@ lint: $(VENV)/.requirements
 bench: install
 	$(PY) bench/loop.py
 	$(PY) bench/estimator.py
+	$(PY) bench/montecarlo.py
 
 clean:
 	rm -rf $(VENV) build install log out

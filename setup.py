@@ -16,6 +16,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
         ("share/" + package_name + "/config/scenarios", sorted(glob("config/scenarios/*.yaml"))),
+        ("share/" + package_name + "/config/montecarlo", sorted(glob("config/montecarlo/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

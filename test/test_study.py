@@ -109,14 +109,17 @@ def test_park_lyapunov_derivative_matches_minus_s_kv_s_pointwise():
 def test_gyro_reproduce_writes_figures_and_report(tmp_path, mplcleanup):
     from gyro_sim.tools.reproduce import main
 
-    assert main(["--out", str(tmp_path), "--horizon", "2.0", "--seeds", "2"]) == 0
+    assert main(["--out", str(tmp_path), "--horizon", "2.0", "--seeds", "2", "--members", "3", "--workers", "1"]) == 0
     for n in range(3, 12):
         assert (tmp_path / f"fig{n:02d}.png").stat().st_size > 20_000
     assert (tmp_path / "ls_noise_estimates.png").stat().st_size > 20_000
     report = (tmp_path / "report.md").read_text()
     verdicts = [report.count(f"**{v}**") for v in ("holds", "does not hold", "not assessed")]
-    # 7 single-run claims and 3 per estimator on the seeds; the step at t = 20 lies beyond this horizon
-    assert sum(verdicts) == 7 + 2 * 3 and verdicts[2] == 1 + 2 * 2
+    # 7 single-run claims, 3 per estimator on the seeds, 2 per law and estimator on the robustness members;
+    # the step at t = 20 lies beyond this horizon, so every claim that needs it is not assessed
+    assert sum(verdicts) == 7 + 2 * 3 + 2 * 4 and verdicts[2] == 1 + 2 * 2 + 2 * 4
     assert "## The rate estimate on 2 seeds" in report and report.count("| least_squares |") == 3
+    assert "## Robustness on 24 members" in report and "(not decided: the horizon ends before the step)" in report
+    assert len((tmp_path / "robustness" / "members.csv").read_text().splitlines()) == 1 + 24
     assert "(1σ; bound " in report
     assert "fig09_park" in report and (tmp_path / "bags" / "fig09_park" / "metadata.yaml").is_file()

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from gyro_sim.core.parameters import NODE_GROUPS, Value
 from gyro_sim.loop.batch import METRICS
 from gyro_sim.loop.schema import SCHEMA
-from gyro_sim.montecarlo.run import Row, success
+from gyro_sim.montecarlo.run import Row, meets, success
 from gyro_sim.montecarlo.spec import MonteCarloSpec
 
 SUMMARY_METRICS = ("rms_e1_last_quarter_x", "rms_e1_last_quarter_y", "peak_u_x", "peak_u_y", "omega_error_rel",
@@ -28,7 +28,7 @@ WORST = 5
 
 def parameter_names(spec: MonteCarloSpec) -> list[str]:
     """The table's parameter columns: fixed, grid, drawn."""
-    return list(spec.fixed) + list(spec.grid) + [d.name for d in spec.draw]
+    return list(spec.fixed) + [n for a in spec.grid for n in a.parameters] + [d.name for d in spec.draw]
 
 
 def _cell(value: Any) -> Any:
@@ -69,7 +69,9 @@ def point_summary(rows: Sequence[Row], spec: MonteCarloSpec) -> list[dict[str, A
             finite = values[np.isfinite(values)]
             stats[name] = tuple(float(np.percentile(finite, p)) for p in PERCENTILES) if finite.size else \
                 (math.nan,) * len(PERCENTILES)
+        passes = {metric: sum(meets(r, metric, b) for r in mine) for metric, b in spec.criteria.items()}
         out.append({"point": point, "label": spec.point_label(point), "members": len(mine), "success": ok,
+                    "passes": passes,
                     "interval": wilson(ok, len(mine)), "diverged": int(sum(r["diverged"] > 0 for r in mine)),
                     "never_settled_omega": int(sum(not math.isfinite(r["omega_settling_time"]) for r in mine)),
                     "percentiles": stats})
@@ -89,12 +91,14 @@ def _fmt(x: float) -> str:
 def summary_markdown(summary: Sequence[dict[str, Any]], spec: MonteCarloSpec) -> str:
     """The per-point table as markdown."""
     head = ["grid point", "members", "success (95 % CI)", "diverged"]
+    head += [f"meets {m}" for m in spec.criteria if m != "diverged"]
     head += [f"{n} p{'/p'.join(str(p) for p in PERCENTILES)}" for n in SUMMARY_METRICS]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in summary:
         lo, hi = s["interval"]
         cells = [s["label"], str(s["members"]), f"{100 * s['success'] / max(s['members'], 1):.1f} % "
                  f"({100 * lo:.1f}–{100 * hi:.1f})", str(s["diverged"])]
+        cells += [f"{100 * s['passes'][m] / max(s['members'], 1):.1f} %" for m in spec.criteria if m != "diverged"]
         cells += [" / ".join(_fmt(v) for v in s["percentiles"][n]) for n in SUMMARY_METRICS]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

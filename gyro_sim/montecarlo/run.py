@@ -22,7 +22,7 @@ from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.montecarlo.spec import Member, MonteCarloSpec
 
 Row = dict[str, Any]
-"""One member: ``member``, ``point``, its parameters (by name), ``steps`` and ``METRICS``."""
+"""One member: ``member``, ``point``, its parameters (by name), ``steps``, ``adaptive`` and ``METRICS``."""
 DEFAULT_CHUNK = 250
 """Members per task: ~7 s of work at 40,000 steps, ~16 MB of disturbance blocks per task."""
 
@@ -41,7 +41,8 @@ def run_members(base_values: Mapping[str, Value], members: Sequence[Member]) -> 
     groups: dict[tuple[object, ...], list[int]] = {}
     for i, cfg in enumerate(cfgs):
         groups.setdefault(batch_key(cfg), []).append(i)
-    rows: list[Row] = [{"member": m.index, "point": m.point, **m.overrides, "steps": c.steps}
+    rows: list[Row] = [{"member": m.index, "point": m.point, **m.overrides, "steps": c.steps,
+                        "adaptive": c.law.adaptive}
                        for m, c in zip(members, cfgs, strict=True)]
     for indices in groups.values():
         result = simulate_batch([cfgs[i] for i in indices])
@@ -132,16 +133,21 @@ def run_study(spec: MonteCarloSpec, engine: Engine = Engine(), chunk: int = DEFA
     return sorted(rows, key=lambda r: int(r["member"]))
 
 
+def meets(row: Row, metric: str, bounds: Mapping[str, float]) -> bool:
+    """Does the member meet the bounds on one metric?
+
+    NaN passes only where the metric does not apply (the Ω̂, K̂, D̂ errors of the dull law, which
+    estimates nothing); a diverged member meets nothing.
+    """
+    value = float(row[metric])
+    if row.get("diverged") and metric != "diverged":
+        return False
+    if np.isnan(value):
+        return metric.startswith(("omega_error", "k_error", "d_error")) and not row["adaptive"]
+    return not any((bound == "max" and value > limit) or (bound == "min" and value < limit)
+                   or (bound == "abs_max" and abs(value) > limit) for bound, limit in bounds.items())
+
+
 def success(row: Row, criteria: Mapping[str, Mapping[str, float]]) -> bool:
-    """Does the member meet every bound? A NaN metric passes only if it does not apply (the dull law's Ω̂)."""
-    for metric, bounds in criteria.items():
-        value = float(row[metric])
-        if np.isnan(value):
-            if metric.startswith(("omega_error", "k_error", "d_error")) and not row.get("diverged"):
-                continue
-            return False
-        for bound, limit in bounds.items():
-            if (bound == "max" and value > limit) or (bound == "min" and value < limit) \
-                    or (bound == "abs_max" and abs(value) > limit):
-                return False
-    return True
+    """Does the member meet every bound of ``criteria``?"""
+    return all(meets(row, metric, bounds) for metric, bounds in criteria.items())

@@ -8,6 +8,9 @@ A spec is a YAML mapping::
     fixed: {horizon: 40.0}          # every member
     grid:                           # cartesian product; each point gets ``members`` draws
       law: [abc, park]
+      estimator:                    # an axis of bundles: several parameters per value, with a label
+        - {label: gradient, estimator.method: gradient}
+        - {label: least squares, estimator.method: least_squares, correction.gamma: [100.0, 100.0, 100.0]}
     draw:                           # one distribution per parameter
       variation.k_xx: {uniform: [-0.2, 0.2]}
       disturbance.seed: {integers: [0, 1000000]}
@@ -98,6 +101,26 @@ class Distribution:
 
 
 @dataclass(frozen=True)
+class GridAxis:
+    """One axis of the grid.
+
+    Attributes:
+        name: A parameter name, or the name of an axis of bundles.
+        values: Per position on the axis, the parameters it sets (one for a parameter axis).
+        labels: Per position, its label in the report.
+    """
+
+    name: str
+    values: tuple[dict[str, Value], ...]
+    labels: tuple[str, ...]
+
+    @property
+    def parameters(self) -> list[str]:
+        """Every parameter the axis sets somewhere, in order of appearance."""
+        return list(dict.fromkeys(n for v in self.values for n in v))
+
+
+@dataclass(frozen=True)
 class Member:
     """One member of the study.
 
@@ -122,7 +145,7 @@ class MonteCarloSpec:
         seed: Master seed.
         members: Draws per grid point.
         fixed: Values for every member.
-        grid: Parameter → values; members are drawn at every point of their cartesian product.
+        grid: The grid's axes; members are drawn at every point of their cartesian product.
         draw: The drawn parameters, sorted by name.
         criteria: Metric → {bound: value}: a member succeeds when every bound holds.
         path: The spec file, if read from one.
@@ -133,16 +156,26 @@ class MonteCarloSpec:
     seed: int
     members: int
     fixed: dict[str, Value]
-    grid: dict[str, list[Value]]
+    grid: tuple[GridAxis, ...]
     draw: tuple[Distribution, ...]
     criteria: dict[str, dict[str, float]] = field(default_factory=lambda: dict(DEFAULT_CRITERIA))
     path: Path | None = None
 
     @property
     def points(self) -> list[dict[str, Value]]:
-        """The grid's points, in order (one empty point without a grid)."""
-        names = list(self.grid)
-        return [dict(zip(names, combo, strict=True)) for combo in product(*self.grid.values())]
+        """The grid's points, in order (one empty point without a grid): the parameters each sets.
+
+        A parameter that some bundle of an axis sets and another does not takes, where it is
+        not set, its fixed or base value: every member has the same columns.
+        """
+        points = []
+        for combo in product(*(a.values for a in self.grid)):
+            point: dict[str, Value] = {}
+            for axis, values in zip(self.grid, combo, strict=True):
+                for name in axis.parameters:
+                    point[name] = values.get(name, self.fixed.get(name, self.base_values[name]))
+            points.append(point)
+        return points
 
     @property
     def size(self) -> int:
@@ -171,9 +204,12 @@ class MonteCarloSpec:
         return out
 
     def point_label(self, point: int) -> str:
-        """``law=abc, estimator.method=gradient`` (or ``all`` without a grid)."""
-        values = self.points[point]
-        return ", ".join(f"{k}={_short(v)}" for k, v in values.items()) or "all"
+        """``law=abc, estimator=least squares`` (or ``all`` without a grid)."""
+        labels, rest = [], point
+        for axis in reversed(self.grid):
+            rest, i = divmod(rest, len(axis.values))
+            labels.append(f"{axis.name}={axis.labels[i]}")
+        return ", ".join(reversed(labels)) or "all"
 
 
 def _short(value: Value) -> str:
@@ -261,14 +297,12 @@ def parse_spec(doc: Mapping[str, Any], root: Path, path: Path | None = None) -> 
     fixed = {_name(n, "fixed"): v for n, v in _mapping(doc, "fixed").items()}
     fixed = {n: _check(n, v, base_values, "fixed") for n, v in fixed.items()}
     values = SCHEMA.resolve(fixed.items(), base_values)
-    grid: dict[str, list[Value]] = {}
-    for n, vs in _mapping(doc, "grid").items():
-        name = _name(n, "grid")
-        if not isinstance(vs, list) or not vs:
-            raise ParameterError(f"grid: {name}: a non-empty list of values")
-        grid[name] = [_check(name, v, values, f"grid: {name}") for v in vs]
+    grid = tuple(_axis(str(n), vs, values) for n, vs in _mapping(doc, "grid").items())
     draws = tuple(_distribution(_name(n, "draw"), body, values) for n, body in sorted(_mapping(doc, "draw").items()))
-    clash = (set(grid) & {d.name for d in draws}) | (set(fixed) & (set(grid) | {d.name for d in draws}))
+    gridded = [n for a in grid for n in a.parameters]
+    drawn = {d.name for d in draws}
+    clash = {n for n in gridded if gridded.count(n) > 1} | (set(gridded) & drawn)
+    clash |= set(fixed) & (set(gridded) | drawn)
     if clash:
         raise ParameterError(f"parameter '{sorted(clash)[0]}' is given twice (fixed, grid, draw: once each)")
     criteria = dict(DEFAULT_CRITERIA)
@@ -283,6 +317,27 @@ def parse_spec(doc: Mapping[str, Any], root: Path, path: Path | None = None) -> 
                 raise ParameterError(f"criteria: {metric}: a mapping of {', '.join(BOUNDS)} to numbers")
             criteria[str(metric)] = {str(b): float(v) for b, v in bounds.items()}
     return MonteCarloSpec(base, base_values, seed, members, fixed, grid, draws, criteria, path)
+
+
+def _axis(name: str, values: object, base: Mapping[str, Value]) -> GridAxis:
+    """A parameter axis (``law: [abc, park]``) or an axis of bundles (a list of mappings with a label)."""
+    where = f"grid: {name}"
+    if not isinstance(values, list) or not values:
+        raise ParameterError(f"{where}: a non-empty list of values")
+    if name in SCHEMA.specs:
+        checked = [_check(name, v, base, where) for v in values]
+        return GridAxis(name, tuple({name: v} for v in checked), tuple(_short(v) for v in checked))
+    if not all(isinstance(v, Mapping) for v in values):
+        raise ParameterError(f"{where}: unknown parameter '{name}'{closest(name)}; an axis of bundles is a list "
+                             "of mappings {label: …, parameter: value, …}")
+    bundles, labels = [], []
+    for i, v in enumerate(values):
+        label = str(v.get("label", i))
+        bundle = {_name(n, f"{where}[{label}]"): _check(str(n), x, base, f"{where}[{label}]")
+                  for n, x in v.items() if n != "label"}
+        bundles.append(bundle)
+        labels.append(label)
+    return GridAxis(name, tuple(bundles), tuple(labels))
 
 
 def _mapping(doc: Mapping[str, Any], key: str) -> dict[str, Any]:

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 from matplotlib.figure import Figure
 
 from gyro_sim.bag.reader import BagError, RecordedRun, load_run
@@ -25,9 +26,16 @@ from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.graph import GraphError, run_graph
 from gyro_sim.loop.metrics import format_omega, summarize
+from gyro_sim.montecarlo.report import criteria_text, point_summary, summary_markdown, wilson
+from gyro_sim.montecarlo.report import write_report as write_mc_report
+from gyro_sim.montecarlo.run import Engine, Row, default_workers, meets, run_study
+from gyro_sim.montecarlo.spec import MonteCarloSpec, parse_spec
 from gyro_sim.tools.cli import default_config, error
 from gyro_sim.tools.plots import plot_control, plot_estimates, plot_tracking
 from gyro_sim.tools.seed_study import ESTIMATORS, SEEDS, seed_study, seeds_table, summarize_seeds
+
+MEMBERS = 500
+"""Members per case of the robustness study in ``make run``."""
 
 
 @dataclass(frozen=True)
@@ -260,12 +268,72 @@ def seed_claims(summary: list[dict[str, Any]], step_seen: bool) -> list[Claim]:
     return claims
 
 
+ROBUST_SHARE = 0.95
+"""A robustness claim holds when at least this share of the members meets its criterion."""
+
+
+def robustness_study(configs: Path, out: Path, horizon: float | None, members: int,
+                     workers: int) -> tuple[MonteCarloSpec, list[Row], Path]:
+    """``config/montecarlo/robustness.yaml`` (``members`` per grid point) on the batch core; its report."""
+    path = configs / "montecarlo" / "robustness.yaml"
+    doc = yaml.safe_load(path.read_text())
+    doc["members"] = members
+    if horizon is not None:
+        doc["fixed"]["horizon"] = horizon
+    spec = parse_spec(doc, path.parent, path)
+    engine = Engine(workers)
+    print(f"robustness study: {spec.size} members ({members} × {len(spec.points)} grid points, batch core, "
+          f"{engine.label})", file=sys.stderr, flush=True)
+    t0 = time.monotonic()
+    shown = [-1]
+
+    def progress(done: int, total: int) -> None:
+        if 10 * done // total > shown[0]:
+            shown[0] = 10 * done // total
+            print(f"    members {done}/{total}", file=sys.stderr, flush=True)
+
+    rows = run_study(spec, engine, progress=progress)
+    report = write_mc_report(rows, spec, out / "robustness", engine.label, time.monotonic() - t0,
+                             title="Robustness: ±20 % on every plant coefficient, per member")
+    return spec, rows, report
+
+
+def robustness_claims(spec: MonteCarloSpec, rows: list[Row], step_seen: bool) -> list[Claim]:
+    """Robust tracking and Ω̂ convergence per law and estimator, decided on the members' distribution."""
+    claims = []
+    summary = point_summary(rows, spec)
+    by_label: dict[str, list[dict[str, Any]]] = {}
+    for s in summary:
+        law_estimator = ", ".join(part for part in s["label"].split(", ") if not part.startswith("disturbance="))
+        by_label.setdefault(law_estimator, []).append(s)
+    for label, points in by_label.items():
+        for what, metrics in (("tracking stays in the 2 % band (RMS e1 of the last quarter ≤ 0.02 on both axes, "
+                               "no divergence)", ("rms_e1_last_quarter_x", "rms_e1_last_quarter_y")),
+                              ("Ω̂ ends within 5 % of Ω_z", ("omega_error_rel",))):
+            shares, texts, decided = [], [], True
+            for s in points:
+                ok = sum(all(meets(r, m, spec.criteria[m]) for m in metrics) for r in rows if r["point"] == s["point"])
+                share = ok / s["members"]
+                lo, hi = wilson(ok, s["members"])
+                shares.append(share)
+                texts.append(f"{s['label'].split('disturbance=')[-1]}: {100 * share:.1f} % "
+                             f"(95 % CI {100 * lo:.1f}–{100 * hi:.1f}) of {s['members']}")
+                decided &= step_seen or "step" not in s["label"]
+            claims.append(Claim(
+                f"[{label}, {points[0]['members']} members per case, ±20 % on each of k_xx … d_xy] Under the "
+                f"uncertainty {what} in ≥ {100 * ROBUST_SHARE:.0f} % of the members.",
+                min(shares) >= ROBUST_SHARE if decided else None,
+                "; ".join(texts) + ("." if decided else " (not decided: the horizon ends before the step).")))
+    return claims
+
+
 def _fmt(v: list[float], f: str = ".2e") -> str:
     return " / ".join(format(x, f) for x in v)
 
 
 def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]], claims: list[Claim], out: Path,
-                 wall: float, figures: list[Path], seeds: list[dict[str, Any]] | None = None) -> Path:
+                 wall: float, figures: list[Path], seeds: list[dict[str, Any]] | None = None,
+                 robust: tuple[MonteCarloSpec, list[Row], Path] | None = None) -> Path:
     """report.md: settings, metrics table, claims."""
     cfg = runs[next(iter(runs))].cfg
     lines = ["# gyro_loop — the paper's simulation study through the ROS 2 graph", "",
@@ -301,6 +369,16 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
                   "Least squares runs with the controller's adapted correction (`correction.gamma` = 100). "
                   "Bound: the Cramér–Rao bound of each run (1σ), averaged over the seeds.", ""]
         lines += seeds_table(seeds)
+    if robust is not None:
+        spec, rows, report = robust
+        lines += ["", f"## Robustness on {len(rows)} members", "",
+                  f"Batch core (every member equals its single run bit for bit), {spec.members} members per case: "
+                  "k_xx, k_yy, k_xy, d_xx, d_yy, d_xy of the true plant each drawn uniformly within ±20 % of the "
+                  "nominal, a noise seed per member (d = randn per period); with the step the robust term is on "
+                  f"(ρ = 150). Success: {criteria_text(spec)}. Table, figures and the worst members (each with "
+                  f"the command that re-runs it through the ROS graph): [{report.parent.name}/{report.name}]"
+                  f"({report.parent.name}/{report.name}).", "", summary_markdown(point_summary(rows, spec), spec),
+                  "", f"![ECDF]({report.parent.name}/ecdf.png)"]
     lines += ["", "## The paper's claims", "",
               "A claim marked [estimator, N seeds] is decided on the seed study; the others on one run each "
               "(seed 1 where noise is drawn).", ""]
@@ -313,10 +391,12 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
 
 
 def reproduce(out: Path, configs: Path | None = None, horizon: float | None = None,
-              names: list[str] | None = None, seeds: int = len(SEEDS)) -> tuple[dict[str, dict[str, Any]], list[Claim]]:
+              names: list[str] | None = None, seeds: int = len(SEEDS), members: int = MEMBERS,
+              workers: int = 1) -> tuple[dict[str, dict[str, Any]], list[Claim]]:
     """Run the whole study into ``out``; return (metrics per scenario, claims).
 
-    With ``seeds`` > 0, also the seed study (``seed_study``) of that many seeds.
+    With ``seeds`` > 0, also the seed study (``seed_study``) of that many seeds; with ``members`` > 0,
+    the robustness study (``robustness_study``) with that many members per grid point.
     """
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
@@ -337,10 +417,15 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
         (out / "seeds.json").write_text(json.dumps(rows, indent=1))
         summary = summarize_seeds(rows)
         claims += seed_claims(summary, horizon is None or horizon > 20.0)
+    robust = None
+    if members > 0:
+        spec, rows, robust_report = robustness_study(configs, out, horizon, members, workers)
+        claims += robustness_claims(spec, rows, horizon is None or horizon > 20.0)
+        robust = (spec, rows, robust_report)
     figures = write_figures(runs, out)
     wall = time.monotonic() - t0
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    write_report(runs, metrics, claims, out, wall, figures, summary)
+    write_report(runs, metrics, claims, out, wall, figures, summary, robust)
     return metrics, claims
 
 
@@ -352,10 +437,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", nargs="*", choices=[s.name for s in SCENARIOS], help="run only these")
     parser.add_argument("--seeds", type=int, default=len(SEEDS),
                         help=f"seeds per estimator and scenario in the seed study (default {len(SEEDS)}; 0 = none)")
+    parser.add_argument("--members", type=int, default=MEMBERS,
+                        help=f"members per case in the robustness study (default {MEMBERS}; 0 = none)")
+    parser.add_argument("--workers", type=int, default=default_workers(),
+                        help="worker processes for the robustness study (default: one per core)")
     args = parser.parse_args(argv)
     t0 = time.monotonic()
     try:
-        metrics, claims = reproduce(args.out, horizon=args.horizon, names=args.only, seeds=args.seeds)
+        metrics, claims = reproduce(args.out, horizon=args.horizon, names=args.only, seeds=args.seeds,
+                                    members=args.members, workers=args.workers)
     except (ParameterError, BagError) as exc:
         return error("gyro_reproduce", exc, ExitCode.BAD_INPUT)
     except GraphError as exc:

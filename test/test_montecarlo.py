@@ -1,0 +1,144 @@
+"""gyro_montecarlo: spec validation, reproducible members whatever the workers, Dask over TCP, the report."""
+
+from __future__ import annotations
+
+import csv
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from conftest import CONFIG
+
+from gyro_sim.montecarlo.report import write_report
+from gyro_sim.montecarlo.run import Engine, run_study
+from gyro_sim.montecarlo.spec import load_spec, parse_spec
+from gyro_sim.tools.montecarlo import main
+
+SPEC = {
+    "base": [str(CONFIG / "abc.yaml")],
+    "seed": 11,
+    "members": 6,
+    "fixed": {"horizon": 1.0, "disturbance.noise_std": 1.0},
+    "grid": {"law": ["abc", "park"]},
+    "draw": {"variation.k_xx": {"uniform": [-0.2, 0.2]}, "variation.d_xy": {"uniform": [-0.2, 0.2]},
+             "adaptation.gamma_omega": {"log_uniform": [50.0, 200.0]},
+             "disturbance.seed": {"integers": [0, 1000000]}},
+}
+
+
+def write_spec(tmp_path: Path, **changes) -> Path:
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump(SPEC | changes))
+    return path
+
+
+def read_table(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize(("changes", "message"), [
+    ({"draw": {"variation.kxx": {"uniform": [-0.2, 0.2]}}},
+     "draw: unknown parameter 'variation.kxx' (closest known: 'variation.k_xx')"),
+    ({"draw": {"variation.k_xx": {"uniform": [-2.0, 0.2]}}}, "parameter 'variation.k_xx' = -2.0"),
+    ({"draw": {"variation.k_xx": {"gauss": [0.0, 0.1]}}}, "unknown distribution 'gauss'"),
+    ({"draw": {"variation.k_xx": {"uniform": [0.2, -0.2]}}}, "low < high"),
+    ({"grid": {"law": ["abc", "pid"]}}, "parameter 'law' = 'pid'"),
+    ({"fixed": {"horizon": 1}}, "is not a double"),
+    ({"criteria": {"rms_e1": {"max": 0.1}}}, "unknown metric 'rms_e1'"),
+    ({"member": 3}, "unknown spec key 'member' (closest known: 'members')"),
+    ({"fixed": {"horizon": 1.0, "law": "park"}}, "'law' is given twice"),
+])
+def test_a_bad_spec_exits_2_naming_what_is_wrong(tmp_path, capsys, changes, message):
+    code = main([str(write_spec(tmp_path, **changes)), "--out", str(tmp_path / "out"), "--workers", "1"])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err, err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_a_normal_draw_outside_the_range_is_caught_before_any_run(tmp_path):
+    spec = parse_spec(SPEC | {"draw": {"variation.k_xx": {"normal": [0.0, 5.0]}}}, tmp_path)
+    with pytest.raises(ValueError, match=r"member \d+: parameter 'variation.k_xx'"):
+        run_study(spec)
+
+
+def test_members_do_not_depend_on_the_chunking_or_the_workers(tmp_path):
+    """One process, chunks of 12, against a 2-worker LocalCluster with chunks of 5: the same table, byte for byte."""
+    spec = load_spec(write_spec(tmp_path))
+    one = run_study(spec, Engine(workers=1), chunk=12)
+    two = run_study(spec, Engine(workers=2), chunk=5)
+    a, b = tmp_path / "one", tmp_path / "two"
+    write_report(one, spec, a, "one", 1.0)
+    write_report(two, spec, b, "two", 1.0)
+    assert (a / "members.csv").read_bytes() == (b / "members.csv").read_bytes()
+    rows = read_table(a / "members.csv")
+    assert len(rows) == 12 and [r["member"] for r in rows] == [str(i) for i in range(12)]
+    # Each member's draws are its own: a spec with more members keeps the first ones' parameters.
+    more = load_spec(write_spec(tmp_path, members=9))
+    assert more.member(0).overrides == spec.member(0).overrides
+    assert len({r["variation.k_xx"] for r in rows}) == 12
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_the_scheduler_path_on_a_cluster_started_from_the_command_line(tmp_path, prefix):
+    """`dask scheduler` and two `dask worker` processes on localhost (TCP): the same table as in-process."""
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    dask = str(Path(sys.executable).parent / "dask")
+    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        time.sleep(1.0)
+        procs += [subprocess.Popen([dask, "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(2)]
+        from distributed import Client
+
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=60)
+        spec = write_spec(tmp_path)
+        tool = prefix / "lib" / "gyro_loop" / "gyro_montecarlo"
+        out = subprocess.run([str(tool), str(spec), "--out", str(tmp_path / "tcp"), "--scheduler", address,
+                              "--chunk", "4"], capture_output=True, text=True, timeout=180)
+        assert out.returncode == 0, out.stderr
+        assert f"Dask cluster at {address}" in out.stderr and "members 12/12" in out.stderr
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=30)
+    local = tmp_path / "local"
+    assert main([str(spec), "--out", str(local), "--workers", "1"]) == 0
+    assert (tmp_path / "tcp" / "members.csv").read_bytes() == (local / "members.csv").read_bytes()
+
+
+def test_the_report_and_a_worst_member_rerun_through_the_graph(tmp_path, mplcleanup):
+    """The worst member's command re-runs it through the ROS graph; its metrics equal the table's row."""
+    from gyro_sim.graph import run_graph
+    from gyro_sim.loop.metrics import summarize
+
+    out = tmp_path / "study"
+    assert main([str(write_spec(tmp_path)), "--out", str(out), "--workers", "1"]) == 0
+    report = (out / "report.md").read_text()
+    assert "| law=abc | 6 |" in report and "| law=park | 6 |" in report and "## Worst members" in report
+    for figure in ("ecdf.png", "omega_error_vs_parameters.png"):
+        assert (out / figure).stat().st_size > 20_000
+    command = next(line for line in report.splitlines() if "`gyro_run " in line).strip().strip("`").split()
+    files = [Path(a) for a in command[1:command.index("--bag")]]
+    member = int(files[-1].stem.split("_")[1])
+    row = read_table(out / "members.csv")[member]
+    run = run_graph(files)
+    m = summarize(run.trajectory, run.cfg)
+    assert float(row["rms_e1_x"]) == pytest.approx(m["rms_e1"][0], rel=1e-12)
+    assert float(row["omega_error_rel"]) == pytest.approx(m["omega_z"]["relative_error"], rel=1e-12)
+    assert float(row["peak_u_y"]) == m["peak_u"][1]
+    assert np.isfinite(float(row["k_error_max_rel"]))
