@@ -101,6 +101,11 @@ class LoopConfig:
         nominal = nondimensionalize(physical)
         plant = with_variation(nominal, f("variation.spring"), f("variation.damping"), f("variation.coupling"),
                                {name: f(f"variation.{name}") for name in VARIATION_ENTRIES})
+        for group, name in (("spring", "k_xx"), ("spring", "k_yy"), ("damping", "d_xx"), ("damping", "d_yy")):
+            total = f(f"variation.{group}") + f(f"variation.{name}")
+            if total < -0.9:
+                raise ParameterError(f"parameters 'variation.{group}' + 'variation.{name}' = {total:g} leave {name} "
+                                     f"at {100 * (1 + total):.0f} % of the nominal; allowed: a sum >= -0.9")
         scale = f("initial_estimate.scale")
         step = floats("disturbance.step_amplitude")
         prior = floats("estimator.prior_stddev")

@@ -158,9 +158,9 @@ def plot_ecdf(rows: Sequence[Row], spec: MonteCarloSpec, path: Path) -> Path:
               ("Ω̂ settling time [1/ω0]", lambda r: r["omega_settling_time"], False),
               ("max |K̂ − K| / |K| at the end", lambda r: r["k_error_max_rel"], True),
               ("max |D̂ − D| / |D| at the end", lambda r: r["d_error_max_rel"], True)]
-    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5), constrained_layout=True)
+    fig, axes = plt.subplots(2, 3, figsize=(15, 9.5), constrained_layout=True)
     for ax, (title, value, log) in zip(axes.flat, panels, strict=True):
-        drawn = False
+        spans: list[float] = []
         for point in range(len(spec.points)):
             v: NDArray[np.float64] = np.sort(np.array([value(r) for r in rows if r["point"] == point],
                                                       dtype=np.float64))
@@ -171,8 +171,8 @@ def plot_ecdf(rows: Sequence[Row], spec: MonteCarloSpec, path: Path) -> Path:
             if v.size == 0:
                 continue
             ax.step(v, np.arange(1, v.size + 1) / n, where="post", label=spec.point_label(point))
-            drawn = True
-        if log and drawn:
+            spans += [float(v[0]), float(v[-1])]
+        if log and spans and max(spans) > 10 * min(spans):  # a log axis only where values span decades
             ax.set_xscale("log")
         ax.set_title(title, fontsize=10)
         ax.set_ylabel("fraction of members")
@@ -180,7 +180,7 @@ def plot_ecdf(rows: Sequence[Row], spec: MonteCarloSpec, path: Path) -> Path:
         ax.grid(True, which="both", alpha=0.3)
     handles, labels = axes.flat[0].get_legend_handles_labels()
     if labels:
-        fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 4), fontsize=9)
+        fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 2), fontsize=9)
     fig.suptitle(f"Monte Carlo: {len(rows)} members, ECDF per grid point (a line short of 1: the rest is "
                  "NaN — never settled, not adaptive, or diverged)", fontsize=11)
     fig.savefig(path, dpi=110)
@@ -192,7 +192,7 @@ def plot_omega_vs_parameters(rows: Sequence[Row], spec: MonteCarloSpec, path: Pa
     """Final Ω̂ error against each drawn numeric parameter (None if nothing numeric is drawn)."""
     import matplotlib.pyplot as plt
 
-    names = [d.name for d in spec.draw if d.kind != "choice"]
+    names = [d.name for d in spec.draw if d.kind != "choice" and not d.name.endswith(".seed")]
     if not names:
         return None
     cols = min(3, len(names))
@@ -204,12 +204,13 @@ def plot_omega_vs_parameters(rows: Sequence[Row], spec: MonteCarloSpec, path: Pa
             ax.plot([r[name] for r in mine], [100 * r["omega_error_rel"] for r in mine], ".", ms=3, alpha=0.6,
                     label=spec.point_label(point))
         ax.set_xlabel(name)
+        ax.set_yscale("symlog", linthresh=1.0)  # linear within ±1 %, logarithmic beyond: 1 % and 1e5 % both show
         ax.set_ylabel("Ω̂ error at the end [%]")
         ax.grid(True, alpha=0.3)
     for ax in list(axes.flat)[len(names):]:
         ax.set_visible(False)
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 4), fontsize=9)
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 2), fontsize=9, markerscale=4)
     fig.suptitle("Final Ω̂ error against each drawn parameter", fontsize=11)
     fig.savefig(path, dpi=110)
     plt.close(fig)
