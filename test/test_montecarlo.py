@@ -142,3 +142,18 @@ def test_the_report_and_a_worst_member_rerun_through_the_graph(tmp_path, mplclea
     assert float(row["omega_error_rel"]) == pytest.approx(m["omega_z"]["relative_error"], rel=1e-12)
     assert float(row["peak_u_y"]) == m["peak_u"][1]
     assert np.isfinite(float(row["k_error_max_rel"]))
+
+
+def test_a_diverging_member_is_flagged_in_the_table_and_listed_first(tmp_path, mplcleanup):
+    """γ = 1e4 on one grid point diverges in every member; the other point's members are unaffected."""
+    spec = write_spec(tmp_path, members=3, grid={"adaptation.gamma_d": [100.0, 1e4]})
+    out = tmp_path / "out"
+    assert main([str(spec), "--out", str(out), "--workers", "1"]) == 0
+    rows = read_table(out / "members.csv")
+    assert [r["diverged"] for r in rows] == ["0.0"] * 3 + ["1.0"] * 3
+    assert all(float(r["diverged_at"]) > 0 and r["rms_e1_x"] == "nan" and r["success"] == "0" for r in rows[3:])
+    assert all(float(r["rms_e1_x"]) > 0 for r in rows[:3])
+    report = (out / "report.md").read_text()
+    assert "| adaptation.gamma_d=10000.0 | 3 | 0.0 % (0.0–56.2) | 3 |" in report  # Wilson: 0 of 3
+    first = next(line for line in report.splitlines() if line.startswith("- member "))
+    assert "diverged True" in first
