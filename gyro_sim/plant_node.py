@@ -17,7 +17,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt64
 
-from gyro_sim.core.disturbance import disturbance_sequence
+from gyro_sim.core.disturbance import DisturbanceTable
 from gyro_sim.core.model import Vector
 from gyro_sim.core.parameters import ParameterError, as_bool, as_float, as_int
 from gyro_sim.core.plant import Propagator
@@ -53,12 +53,12 @@ class PlantNode(LoopNode):
         cfg = self.cfg
         self.started = False
         self._rate_input = cfg.rate.kind == "topic"
-        self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps, None if self._rate_input else cfg.true_rates())
+        self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps, None if self._rate_input else cfg.rate_table())
         self._input_first: list[int] = []  # 'topic' profile: the samples received (first period, rate)
         self._input_rates: list[float] = []
         self._input_required = as_bool(self.values["rate.input_required"])
         self._held_force: Vector | None = None  # u_k + d_k waiting for the rate of period k
-        self._disturbance = disturbance_sequence(cfg.disturbance, cfg.steps, cfg.dt)
+        self._disturbance = DisturbanceTable(cfg.disturbance, cfg.dt)  # O(1) in the horizon
         self._x = cfg.initial_state.copy()
         self._k = 0
         self._recorded = -1
@@ -168,7 +168,7 @@ class PlantNode(LoopNode):
         except Rejected as r:
             self._refuse(k, r.kind, r.detail)
             return
-        self._integrate(np.array(force[:2]) + self._disturbance[k])
+        self._integrate(np.array(force[:2]) + self._disturbance.at_step(k))
 
     def _integrate(self, force: Vector) -> None:
         """x_k → x_{k+1} under the held force (and, for 'topic', once the rate of period k is known)."""

@@ -24,11 +24,12 @@ def fresh_domain() -> int:
 
 
 def start_node(prefix: Path, executable: str, params: Sequence[Path], *extra: str,
-               domain: int | None = None) -> subprocess.Popen:
-    """Start ``<prefix>/lib/gyro_loop/<executable> --ros-args --params-file …`` as `ros2 run` does."""
+               domain: int | None = None, ros_args: Sequence[str] = ()) -> subprocess.Popen:
+    """Start ``<prefix>/lib/gyro_loop/<executable> --ros-args --params-file … [ros_args]`` as `ros2 run` does."""
     cmd = [str(prefix / "lib" / "gyro_loop" / executable), *extra, "--ros-args"]
     for p in params:
         cmd += ["--params-file", str(p)]
+    cmd += list(ros_args)
     env = dict(os.environ)
     if domain is not None:
         env["ROS_DOMAIN_ID"] = str(domain)

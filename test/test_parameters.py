@@ -55,3 +55,30 @@ def test_node_rejects_bad_parameter(abc_yaml, prefix, tmp_path, node, block, bod
 def test_core_loop_rejects_the_same_files(abc_yaml, tmp_path, node, block, body, name):
     with pytest.raises(ParameterError, match=f"'{name}'|{name}"):
         LoopConfig.from_files(abc_yaml, _bad_file(tmp_path, block, body))
+
+
+UNKNOWN = [
+    # (node, file text or None, ros args, what the one line says)
+    ("controller_node", "controller_node:\n  ros__parameters:\n    gains:\n      c3: [1.0, 0.0, 0.0, 1.0]\n", (),
+     "unknown parameter 'gains.c3' (closest known: 'gains.c2')"),
+    ("plant_node", None, ("-p", "substep:=2"), "unknown parameter 'substep' (closest known: 'substeps')"),
+    ("plant_node", "plantnode:\n  ros__parameters:\n    substeps: 2\n", (),
+     "unknown node block 'plantnode' (closest known: 'plant_node')"),
+    ("estimator_node", "/**:\n  ros__parameters:\n    horizon: [1.0\n", (), "not a YAML file"),
+    ("plant_node", "- dt: 0.001\n", (), "a parameter file is a mapping of node names, not a list"),
+    ("recorder_node", "missing", (), "cannot read the parameter file"),
+]
+
+
+@pytest.mark.parametrize("node,text,ros_args,message", UNKNOWN, ids=[u[3].split(" (")[0] for u in UNKNOWN])
+def test_unknown_names_and_bad_files_exit_2_in_one_line(abc_yaml, prefix, tmp_path, node, text, ros_args, message):
+    """Before: rclpy dropped undeclared names silently, and rcl failed on a bad file with a traceback."""
+    params = [abc_yaml]
+    if text is not None:
+        path = tmp_path / "extra.yaml"
+        if text != "missing":
+            path.write_text(text)
+        params.append(path)
+    [(code, err)] = finish([start_node(prefix, node, params, ros_args=ros_args)], timeout=20)
+    assert code == 2 and message in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err

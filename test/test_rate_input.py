@@ -9,6 +9,7 @@ import numpy as np
 
 from gyro_sim.bag.reader import load_run, read_raw
 from gyro_sim.graph import run_graph
+from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.simulate import simulate
 from gyro_sim.ros.cdr import decode_vector3_stamped
 
@@ -47,3 +48,20 @@ def test_a_driven_rate_is_recorded_replayable_and_repeatable(tmp_path):
     second = driven_run(tmp_path / "b")
     assert np.array_equal(first.trajectory.state, second.trajectory.state)
     assert np.array_equal(first.trajectory.estimates, second.trajectory.estimates)
+
+
+def test_an_optional_input_that_never_comes_leaves_the_constant_rate(tmp_path):
+    """rate.input_required: false and no driver: the plant does not wait; Ω_z stays physical.omega_z.
+
+    The run equals the constant-rate run bit for bit, and the bag says so (no input samples, Ω_z(t) = offset).
+    """
+    optional = run_graph([CONFIG], overrides=RUN | {"horizon": 0.5, "rate.input_required": False},
+                         bag=tmp_path / "optional")
+    constant = simulate(LoopConfig.from_files(CONFIG, overrides=RUN | {"horizon": 0.5, "rate.profile": "constant"}))
+    assert np.array_equal(optional.trajectory.state, constant.state)
+    assert np.array_equal(optional.trajectory.estimates, constant.estimates)
+    raw, _ = read_raw(tmp_path / "optional", ["angular_rate_input"])
+    assert raw.get("angular_rate_input", []) == []
+    recorded = load_run(tmp_path / "optional")
+    rates = recorded.cfg.true_rates()
+    assert rates is not None and np.all(rates == recorded.cfg.plant.omega_z)

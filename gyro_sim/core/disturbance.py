@@ -68,6 +68,32 @@ class DisturbanceStream:
         return d
 
 
+class DisturbanceTable:
+    """d_k one step at a time, drawn ``BLOCK`` steps ahead: what a plant needs, in O(BLOCK) memory.
+
+    Args:
+        spec: The disturbance.
+        dt: Control period.
+    """
+
+    BLOCK = 4096
+
+    def __init__(self, spec: DisturbanceSpec, dt: float) -> None:
+        self._stream = DisturbanceStream(spec, dt)
+        self._start = 0
+        self._rows = np.empty((0, 2))
+
+    def at_step(self, k: int) -> NDArray[np.float64]:
+        """d_k (k never decreasing by more than what the current block holds)."""
+        i = k - self._start
+        if not 0 <= i < len(self._rows):
+            self._start = k
+            self._rows = self._stream.block(k, k + self.BLOCK)
+            i = 0
+        row: NDArray[np.float64] = self._rows[i]
+        return row
+
+
 def disturbance_sequence(spec: DisturbanceSpec, steps: int, dt: float) -> NDArray[np.float64]:
     """Return d_k for k = 0 … steps-1, held constant over each control period.
 

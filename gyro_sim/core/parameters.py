@@ -12,6 +12,7 @@ by the pure loop and by the offline tools, with the same message.
 from __future__ import annotations
 
 import array
+import difflib
 import math
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -182,6 +183,11 @@ class Schema:
         """The specs in declaration order."""
         return iter(self._specs)
 
+    def closest(self, name: str) -> str:
+        """`` (closest known: 'gains.c2')`` for a misspelt name, or ``""`` if nothing is close."""
+        match = difflib.get_close_matches(name, list(self.specs), n=1)
+        return f" (closest known: '{match[0]}')" if match else ""
+
     def for_group(self, group: str) -> list[ParameterSpec]:
         """The specs a node of ``group`` declares: its own, and the shared ones for a loop node."""
         shared = ("shared",) if group in LOOP_GROUPS else ()
@@ -207,7 +213,7 @@ class Schema:
         for name, value in updates:
             spec = self.specs.get(name)
             if spec is None:
-                raise ParameterError(f"{where}unknown parameter '{name}'")
+                raise ParameterError(f"{where}unknown parameter '{name}'{self.closest(name)}")
             values[name] = check_value(spec, value)
         return values
 
@@ -224,8 +230,11 @@ class Schema:
         values = self.defaults()
         for path in paths:
             for node, block in read_parameter_file(path).items():
-                group = NODE_GROUPS.get(node)
+                group = NODE_GROUPS.get(node.rsplit("/", 1)[-1])
                 if node != "/**" and group is None:
+                    near = difflib.get_close_matches(node.rsplit("/", 1)[-1], list(NODE_GROUPS), n=1, cutoff=0.8)
+                    if near:  # 'plantnode' is a typo, not another package's node: its values would be lost
+                        raise ParameterError(f"{path}: unknown node block '{node}' (closest known: '{near[0]}')")
                     continue  # blocks of nodes that are not gyro_loop's
                 own = None if group is None else {s.name for s in self.for_group(group)}
                 # Another group's parameter in a node's block is not that node's: it ignores it.
@@ -261,7 +270,7 @@ def read_parameter_file(path: str | Path) -> dict[str, dict[str, Any]]:
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read the parameter file: {exc.strerror}") from None
     except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not a YAML file: {exc}") from None
+        raise ParameterError(f"{path}: not a YAML file: {' '.join(str(exc).split())}") from None
     if not isinstance(doc, Mapping):
         raise ParameterError(f"{path}: a parameter file is a mapping of node names, not a {type(doc).__name__}")
     nodes: dict[str, dict[str, Any]] = {}

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_sim.core.model import PlantParameters, Vector, matvec
+from gyro_sim.core.rate_profile import RateTable
 
 
 def state_matrices(plant: PlantParameters) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -57,15 +58,17 @@ class Propagator:
     force (N, 2); every member gets the bits of its own single propagator.
     """
 
-    def __init__(self, plant: PlantParameters, dt: float, substeps: int = 1, rates: Vector | None = None) -> None:
+    def __init__(self, plant: PlantParameters, dt: float, substeps: int = 1,
+                 rates: Vector | RateTable | None = None) -> None:
         """Pre-compute the RK4 matrices for ``plant`` and control period ``dt``.
 
         Args:
             plant: The true plant (its Ω_z is used while ``rates`` is None).
             dt: Control period.
             substeps: RK4 steps per control period.
-            rates: Ω_z(t_k) per period for a time-varying rate ((N, steps) for a batch); the matrices
-                are recomputed whenever it changes (~20 µs), so a constant stretch costs nothing.
+            rates: Ω_z(t_k) per period for a time-varying rate: a ``RateTable`` (memory O(1) in the
+                horizon) or an array ((N, steps) for a batch); the matrices are recomputed whenever
+                it changes (~20 µs), so a constant stretch costs nothing.
         """
         self._plant, self._dt, self._substeps, self._rates = plant, dt, substeps, rates
         self._rate = plant.omega_z
@@ -76,8 +79,9 @@ class Propagator:
 
         Ω_z is ``rate`` if given (a rate known only at run time), else ``rates[k]``, else the plant's.
         """
-        if rate is None and self._rates is not None:
-            self._retune(self._rates[..., k])
+        rates = self._rates
+        if rate is None and rates is not None:
+            self._retune(rates.at_step(k) if isinstance(rates, RateTable) else rates[..., k])
         elif rate is not None:
             self._retune(rate)
         return matvec(self.phi, x) + matvec(self.gamma, force)

@@ -99,3 +99,26 @@ def rate_sequence(profile: RateProfile, steps: int, dt: float) -> Vector:
     if profile.kind == "topic":
         return profile.at_periods(np.arange(steps, dtype=np.int64))
     return profile.at(np.arange(steps, dtype=np.float64) * dt)
+
+
+class RateTable:
+    """Ω_z(t_k) one period at a time, evaluated ``BLOCK`` periods ahead (memory O(BLOCK), same bits).
+
+    Args:
+        profile: The rate profile.
+    """
+
+    BLOCK = 4096
+
+    def __init__(self, profile: RateProfile) -> None:
+        self._profile = profile
+        self._start = 0
+        self._rows = np.empty(0)
+
+    def at_step(self, k: int) -> float:
+        """Ω_z of period k."""
+        i = k - self._start
+        if not 0 <= i < len(self._rows):
+            self._start, i = k, 0
+            self._rows = self._profile.at_periods(np.arange(k, k + self.BLOCK, dtype=np.int64))
+        return float(self._rows[i])

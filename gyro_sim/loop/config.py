@@ -22,7 +22,7 @@ from gyro_sim.core.model import (
     with_variation,
 )
 from gyro_sim.core.parameters import ParameterError, Value, as_float, as_floats, as_int, as_str
-from gyro_sim.core.rate_profile import RateProfile, rate_sequence
+from gyro_sim.core.rate_profile import RateProfile, RateTable, rate_sequence
 from gyro_sim.core.reference import Reference
 from gyro_sim.loop.schema import SCHEMA
 
@@ -152,6 +152,10 @@ class LoopConfig:
     def true_rates(self) -> Vector | None:
         """Ω_z(t_k) of every period, or None for a constant rate (the plant's Ω_z)."""
         return None if self.rate.kind == "constant" else rate_sequence(self.rate, self.steps, self.dt)
+
+    def rate_table(self) -> RateTable | None:
+        """Ω_z(t_k) period by period in O(1) memory, or None for a constant rate (the plant's Ω_z)."""
+        return None if self.rate.kind == "constant" else RateTable(self.rate)
 
     def make_estimator(self) -> Estimator:
         """A fresh estimator of ``estimator_method`` at θ̂_0 = ``initial_estimate``."""

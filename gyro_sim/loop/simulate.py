@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from gyro_sim.core.disturbance import disturbance_sequence
+from gyro_sim.core.disturbance import DisturbanceTable
 from gyro_sim.core.error_signals import tracking_errors
 from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, Vector, to_vector
 from gyro_sim.core.plant import Propagator
@@ -33,8 +33,8 @@ def simulate(cfg: LoopConfig, progress: Callable[[int], None] | None = None) -> 
         The sampled trajectory.
     """
     n = cfg.steps
-    prop = Propagator(cfg.plant, cfg.dt, cfg.substeps, cfg.true_rates())
-    disturbance = disturbance_sequence(cfg.disturbance, n, cfg.dt)
+    prop = Propagator(cfg.plant, cfg.dt, cfg.substeps, cfg.rate_table())
+    disturbance = DisturbanceTable(cfg.disturbance, cfg.dt)
     state = np.empty((n, 4))
     control = np.empty((n, 2))
     adaptive = cfg.law.adaptive
@@ -60,7 +60,7 @@ def simulate(cfg: LoopConfig, progress: Callable[[int], None] | None = None) -> 
             estimator.update(q, dq, err.e2, u_prev)
             model, sd = estimator.estimate(), estimator.stddev()
         u_prev = u
-        x = prop.step(x, u + disturbance[k], k)
+        x = prop.step(x, u + disturbance.at_step(k), k)
         if progress is not None and k % 10000 == 0:
             progress(k)
     return Trajectory(np.arange(n, dtype=np.float64) * cfg.dt, state, control, estimates, x, stddev)

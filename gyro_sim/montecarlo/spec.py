@@ -55,12 +55,6 @@ DEFAULT_CRITERIA: dict[str, dict[str, float]] = {
 MAX_MEMBERS = 1_000_000
 
 
-def closest(name: str) -> str:
-    """`` (closest known: 'x')`` for a misspelt parameter name, or ``""``."""
-    match = difflib.get_close_matches(name, list(SCHEMA.specs), n=1)
-    return f" (closest known: '{match[0]}')" if match else ""
-
-
 @dataclass(frozen=True)
 class Distribution:
     """One drawn parameter.
@@ -219,7 +213,7 @@ def _short(value: Value) -> str:
 
 def _name(name: object, where: str) -> str:
     if not isinstance(name, str) or name not in SCHEMA.specs:
-        raise ParameterError(f"{where}: unknown parameter '{name}'{closest(str(name))}")
+        raise ParameterError(f"{where}: unknown parameter '{name}'{SCHEMA.closest(str(name))}")
     return name
 
 
@@ -270,7 +264,7 @@ def load_spec(path: str | Path) -> MonteCarloSpec:
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read the spec: {exc.strerror}") from None
     except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not a YAML file: {exc}") from None
+        raise ParameterError(f"{path}: not a YAML file: {' '.join(str(exc).split())}") from None
     if not isinstance(doc, Mapping):
         raise ParameterError(f"{path}: a spec is a mapping (base, seed, members, fixed, grid, draw, criteria)")
     return parse_spec(doc, path.parent, path)
@@ -328,7 +322,7 @@ def _axis(name: str, values: object, base: Mapping[str, Value]) -> GridAxis:
         checked = [_check(name, v, base, where) for v in values]
         return GridAxis(name, tuple({name: v} for v in checked), tuple(_short(v) for v in checked))
     if not all(isinstance(v, Mapping) for v in values):
-        raise ParameterError(f"{where}: unknown parameter '{name}'{closest(name)}; an axis of bundles is a list "
+        raise ParameterError(f"{where}: unknown parameter '{name}'{SCHEMA.closest(name)}; an axis of bundles is a list "
                              "of mappings {label: …, parameter: value, …}")
     bundles, labels = [], []
     for i, v in enumerate(values):

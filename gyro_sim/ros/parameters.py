@@ -31,6 +31,10 @@ def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     return d
 
 
+ROS_OWN = frozenset({"use_sim_time", "start_type_description_service"})
+"""Parameters rclpy declares itself on every node."""
+
+
 def declare_parameters(node: Node, schema: Schema, group: str) -> dict[str, Value]:
     """Declare the parameters of ``group`` on ``node``; return every schema value, validated.
 
@@ -46,6 +50,11 @@ def declare_parameters(node: Node, schema: Schema, group: str) -> dict[str, Valu
         except Exception as exc:  # rclpy's type and range exceptions
             raise ParameterError(f"parameter '{spec.name}': {exc}; allowed: {spec.allowed}") from None
         declared.append((spec.name, value))
+    # rclpy drops an override nobody declares: a typo in a file or a -p would go unnoticed.
+    overrides = getattr(node, "_parameter_overrides", {})
+    for name in overrides:
+        if name not in schema.specs and name not in ROS_OWN and not name.startswith("qos_overrides."):
+            raise ParameterError(f"unknown parameter '{name}'{schema.closest(name)} given to {node.get_name()}")
     return schema.resolve(declared)
 
 

@@ -20,6 +20,7 @@ from rclpy.utilities import remove_ros_args, try_shutdown
 
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
+from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.topics import LOOP_TOPICS
 
 EXECUTORS = ("events", "single")
@@ -131,6 +132,12 @@ def wait_for_acks(nodes: Sequence[Node], timeout_s: float = 2.0) -> None:
                     Node.get_logger(node).warning(f"last messages on '{pub.topic_name}' not acknowledged")
 
 
+def params_files(args: Sequence[str]) -> list[str]:
+    """The ``--params-file`` paths among the ROS arguments of a command line."""
+    ros = list(args[args.index("--ros-args") + 1:]) if "--ros-args" in args else []
+    return [ros[i + 1] for i, a in enumerate(ros[:-1]) if a == "--params-file"]
+
+
 def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -> int:
     """The Jazzy ``main()`` of one node in its own process; returns the exit code.
 
@@ -143,6 +150,11 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
     parser = argparse.ArgumentParser(prog=node_class.node_name)
     parser.add_argument("--executor", choices=EXECUTORS, default="events",
                         help="executor (default: events, the fast one)")
+    try:  # rcl would fail on a bad file with a traceback; the schema says what is wrong in one line
+        SCHEMA.load_files(*params_files(args))
+    except ParameterError as exc:
+        print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
     opts = parser.parse_args(remove_ros_args(args)[1:])
     rclpy.init(args=args)
     node: ProcessNode | None = None
