@@ -44,6 +44,11 @@ class ControllerNode(LoopNode):
             self.create_subscription(JointState, ESTIMATES, self._on_estimates, LOOP_QOS, raw=True)
         self.watchdog.progressed(f"'{STATE}' from the plant")
 
+    @property
+    def started(self) -> bool:  # type: ignore[override]
+        """True from the first control on: before it, ``lockstep.startup_timeout`` applies."""
+        return self._next > 0
+
     def watched(self) -> tuple[WatchedTopic, ...]:
         """The plant's ``state`` and, for an adaptive law, the estimator's ``estimates``."""
         state = WatchedTopic(STATE, JointState, "the plant", True)

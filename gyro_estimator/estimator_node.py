@@ -62,6 +62,11 @@ class EstimatorNode(LoopNode):
             return (state,)
         return (state, WatchedTopic(CONTROL, WrenchStamped, "the controller", True))
 
+    @property
+    def started(self) -> bool:  # type: ignore[override]
+        """True from the first state taken in on: before it, ``lockstep.startup_timeout`` applies."""
+        return self._k > 0
+
     def _on_state(self, raw: bytes) -> None:
         if self.finished.done():
             return

@@ -26,6 +26,7 @@ from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS
 from gyro_sim.ros.runtime import main_for, raw_publisher
+from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import (
     CLOCK,
     CLOCK_CODEC,
@@ -80,7 +81,7 @@ class PlantNode(LoopNode):
         if self._rate_input:
             self.create_subscription(Vector3Stamped, RATE_INPUT, self._on_rate_input, INPUT_QOS, raw=True)
         self.watchdog.progressed(f"{self._subscribers} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
-        self._start_timer = self.create_timer(0.01, self._try_start)
+        self._start_timer = steady_timer(self, 0.01, self._try_start)
 
     def watched(self) -> tuple[WatchedTopic, ...]:
         """The controller's ``control`` (required), the estimator's ``estimates``, a required rate input."""

@@ -71,6 +71,38 @@ def test_peer_that_never_appears_gives_a_startup_timeout(abc_yaml, prefix, tmp_p
     assert "subscribers of 'state': none (0 of 2)" in err, err
 
 
+@pytest.mark.parametrize("node", ["plant_node", "controller_node", "estimator_node", "recorder_node"])
+def test_use_sim_time_cannot_stop_the_watchdog(abc_yaml, prefix, tmp_path, node):
+    """Before: with use_sim_time the watchdog ran on /clock, which nobody publishes here: the node hung."""
+    params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {"/**": {"lockstep.startup_timeout": 1.0}})]
+    start = time.monotonic()
+    [(code, err)] = finish([start_node(prefix, node, params, ros_args=("-p", "use_sim_time:=true"))], timeout=20)
+    assert code == 1 and "startup timeout: no progress for 1 s" in err, err
+    assert time.monotonic() - start < 15
+
+
+def test_parameters_over_the_service_arrays_and_use_sim_time(harness):
+    """A second node's AsyncParameterClient, as `ros2 param set` does: rclpy hands arrays over as array.array."""
+    from rclpy.parameter_client import AsyncParameterClient
+
+    h = harness((ControllerNode, {}))
+    client = AsyncParameterClient(h.probe, "controller_node")
+    assert client.wait_for_services(timeout_sec=10.0)
+
+    def set_one(name, value):
+        future = client.set_parameters([Parameter(name, value=value)])
+        h.spin(10.0, until=future.done)
+        return future.result().results[0]
+
+    assert set_one("gains.c2", [30.0, 0.0, 0.0, 30.0]).successful
+    assert list(h.nodes[0].get_parameter("gains.c2").value) == [30.0, 0.0, 0.0, 30.0]
+    bad = set_one("gains.c2", [30.0, 1.0, 0.0, 30.0])
+    assert not bad.successful and "is not symmetric" in bad.reason, bad.reason
+    sim = set_one("use_sim_time", True)
+    assert not sim.successful and "use_sim_time cannot change during a run" in sim.reason
+    assert h.nodes[0].get_parameter("use_sim_time").value is False
+
+
 @pytest.mark.parametrize("node", ["plant_node", "controller_node", "estimator_node"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_gives_a_clean_exit(abc_yaml, prefix, node, sig):

@@ -26,6 +26,7 @@ from gyro_sim.ros.messages import message_class
 from gyro_sim.ros.parameters import declare_parameters
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import ProcessNode, main_for, raw_publisher
+from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import LOOP_TYPES, PARAMETERS, parse_run_parameters, run_parameters_text
 
 FAST_BATCH = 32
@@ -72,7 +73,7 @@ class PlayerNode(ProcessNode):
             msgtype = LOOP_TYPES.get(reply, "sensor_msgs/msg/JointState")
             self._reply_sub = self.create_subscription(message_class(msgtype), reply, self._on_reply, LOOP_QOS,
                                                        raw=True)
-        self._timer = self.create_timer(0.001, self._tick)
+        self._timer = steady_timer(self, 0.001, self._tick)
         self._started = False
         self._t0 = 0.0
         self._stamp0 = 0

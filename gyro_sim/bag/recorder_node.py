@@ -30,6 +30,7 @@ from gyro_sim.ros.loop_node import LoopNode
 from gyro_sim.ros.messages import message_class
 from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS
 from gyro_sim.ros.runtime import main_for
+from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import (
     IMU,
     IMU_TYPE,
@@ -147,7 +148,7 @@ class RecorderNode(LoopNode):
         if complete % PROGRESS_EVERY == 0 or complete == self.cfg.steps:
             self._progress_pub.publish(UInt64(data=complete))
         if complete == self.cfg.steps:
-            self._drain_timer = self.create_timer(0.01, self._drain)
+            self._drain_timer = steady_timer(self, 0.01, self._drain)
             self._drain_deadline = time.monotonic() + 2.0
 
     def missing_parameters(self, nodes: Iterable[str] | None = None) -> set[str]:

@@ -73,6 +73,9 @@ class ParameterChanges:
 
     def _on_set(self, params: Iterable[Parameter]) -> SetParametersResult:
         params = list(params)
+        if any(p.name == "use_sim_time" for p in params):
+            return SetParametersResult(successful=False, reason="use_sim_time cannot change during a run: the "
+                                       "loop's stamps are its own sim time and its watchdogs run on wall time")
         try:
             checked = self._schema.resolve((p.name, p.value) for p in params if p.name in self._schema.specs)
         except ParameterError as exc:

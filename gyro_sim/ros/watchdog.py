@@ -18,6 +18,7 @@ from rclpy.subscription import Subscription
 from gyro_sim.core.parameters import as_float
 from gyro_sim.ros.cdr import stamp_ns
 from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.timers import steady_timer
 
 if TYPE_CHECKING:
     from gyro_sim.ros.loop_node import LoopNode
@@ -62,7 +63,7 @@ class Watchdog:
         self._probe: dict[str, int] | None = None
         self._probe_started = 0.0
         self._probe_subs: list[Subscription] = []
-        self._timer = node.create_timer(period, self._check)
+        self._timer = steady_timer(node, period, self._check)
 
     def progressed(self, *waiting_for: object) -> None:
         """Note that the lockstep advanced and what the node waits for next.
