@@ -81,6 +81,38 @@ def test_use_sim_time_cannot_stop_the_watchdog(abc_yaml, prefix, tmp_path, node)
     assert time.monotonic() - start < 15
 
 
+def test_the_recorder_survives_messages_it_cannot_store(harness, tmp_path):
+    """Before: one state with a negative stamp killed the recorder (OverflowError in the writer and in close)."""
+    from gyro_sim.bag.reader import open_bag
+    from gyro_sim.bag.recorder_node import RecorderNode
+
+    bag = tmp_path / "bag"
+    h = harness((RecorderNode, {"recorder.path": str(bag)}))
+    rec = h.nodes[0]
+    state = h.publisher(JointState, STATE)
+    h.spin(5.0, until=state.get_subscription_count)
+    state.publish(STATE_CODEC.encode(-5_000_000, [0.0, 0.0, 0.0, 0.0]))  # t = -5 ms
+    state.publish(STATE_CODEC.encode(0, [0.1, 0.2, 0.3, 0.4]))
+    h.spin(5.0, until=lambda: rec.unstorable.get(STATE, 0) >= 1 and rec._counts[0] >= 1)
+    assert rec.unstorable == {STATE: 1} and rec._counts[0] == 1 and not rec.finished.done()
+    rec.close()
+    with open_bag(bag) as reader:
+        stamps = [t for c, t, _ in reader.messages() if c.topic == STATE]
+    assert stamps == [0]
+
+
+@pytest.mark.parametrize("case", ["exists", "no parent"])
+def test_a_bag_path_that_cannot_be_created_exits_2_before_any_step(abc_yaml, prefix, tmp_path, case):
+    path = tmp_path / "old" if case == "exists" else tmp_path / "missing" / "bag"
+    if case == "exists":
+        path.mkdir()
+    [(code, err)] = finish([start_node(prefix, "recorder_node", [abc_yaml],
+                                       ros_args=("-p", f"recorder.path:={path}"))], timeout=20)
+    why = "exists; allowed: a path that does not exist yet" if case == "exists" else "does not exist"
+    assert code == 2 and why in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "missing").exists()
+
+
 def test_parameters_over_the_service_arrays_and_use_sim_time(harness):
     """A second node's AsyncParameterClient, as `ros2 param set` does: rclpy hands arrays over as array.array."""
     from rclpy.parameter_client import AsyncParameterClient

@@ -20,6 +20,9 @@ CONFIG = Path(__file__).resolve().parents[1] / "config"
 LS = {"estimator.method": "least_squares", "correction.gamma": [100.0, 100.0, 100.0]}
 
 
+DATASHEET = Path(__file__).resolve().parents[1] / "docs" / "datasheet.json"
+
+
 def run(scenario: str = "fig04_abc", **overrides):
     cfg = LoopConfig.from_files(CONFIG / "abc.yaml", CONFIG / "scenarios" / f"{scenario}.yaml",
                                 overrides={**LS, **overrides})
@@ -137,15 +140,38 @@ def test_the_sampled_equations_hold_for_the_true_plant():
 
 
 def test_a_sine_rate_inside_the_bandwidth_is_tracked():
-    """10 ± 5 rad/s at 25 Hz, least squares with λ = 0.999 (the datasheet's setting: −3 dB at ~66 Hz).
+    """10 ± 5 rad/s at 25 Hz, least squares with λ = 0.999, against what gyro_characterize measured.
 
-    Inside the bandwidth: the amplitude ratio the metrics print is above 1/√2 and the lag below 90°.
+    docs/datasheet.json is gyro_characterize's output (the README's datasheet is printed from it):
+    25 Hz lies inside its −3 dB bandwidth, and the amplitude ratio and phase that the run's metrics
+    print agree with its Bode point at 25 Hz (its window is the last 40 % of the run, ours the second
+    half: a few per cent and degrees apart).
     """
+    import json
+
     from gyro_sim.loop.metrics import format_summary
 
+    sheet = next(s for s in json.loads(DATASHEET.read_text()) if s["method"] == "least_squares")
+    bode = dict(zip(sheet["bode"]["frequency_hz"], zip(sheet["bode"]["amplitude_ratio"], sheet["bode"]["phase_deg"],
+                                                      strict=True), strict=True))
+    assert 25.0 < sheet["bandwidth"]["f3db_hz"]
     cfg, _, m = run(horizon=100.0, **{"estimator.forgetting": 0.999, "rate.profile": "sine", "rate.amplitude": 5.0,
                                       "rate.frequency": 25.0})
     s = m["rate_sine"]
     assert s["frequency_hz"] == pytest.approx(25.0)
-    assert 1 / np.sqrt(2) < s["amplitude_ratio"] < 1.1 and -90.0 < s["phase_deg"] < 0.0, s
+    assert 1 / np.sqrt(2) < s["amplitude_ratio"] and -90.0 < s["phase_deg"] < 0.0, s
+    ratio, phase = bode[25.0]
+    assert s["amplitude_ratio"] == pytest.approx(ratio, abs=0.05) and s["phase_deg"] == pytest.approx(phase, abs=10.0)
     assert "sine rate at 25 Hz" in format_summary(m)
+
+
+def test_the_readme_datasheet_is_gyro_characterize_output():
+    """The table in the README is the one gyro_characterize printed for docs/datasheet.json."""
+    import json
+
+    from gyro_sim.tools.characterize import datasheet_table
+
+    table = datasheet_table(json.loads(DATASHEET.read_text()))
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text().splitlines()
+    start = readme.index(table[0])
+    assert readme[start:start + len(table)] == table

@@ -10,6 +10,9 @@ run ahead of that by more than the window, so no message can be dropped.
 
 from __future__ import annotations
 
+import os
+import shutil
+import struct
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -19,12 +22,12 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from rclpy.timer import Timer
 from rosbags.interfaces import Connection
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import Imu
 from std_msgs.msg import String, UInt64
 
-from gyro_sim.core.parameters import as_str, as_strs
+from gyro_sim.core.parameters import ParameterError, as_str, as_strs
 from gyro_sim.ros.cdr import CdrError, stamp_ns
 from gyro_sim.ros.loop_node import LoopNode
 from gyro_sim.ros.messages import message_class
@@ -75,12 +78,19 @@ class RecorderNode(LoopNode):
         self._connections: dict[str, Connection] = {}
         self._drain_timer: Timer | None = None
         self._drain_deadline = 0.0
+        self.unstorable: dict[str, int] = {}
+        """Per topic, messages that could not be stored (no stamp, a stamp before 1970): counted, not written."""
         path = as_str(self.values["recorder.path"])
+        self._path = Path(path)
         if path:
+            check_bag_path(self._path)
             storage = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[
                 as_str(self.values["recorder.storage"])]
-            self._writer = Writer(Path(path), version=9, storage_plugin=storage)
-            self._writer.open()
+            self._writer = Writer(self._path, version=9, storage_plugin=storage)
+            try:
+                self._writer.open()
+            except (OSError, WriterError) as exc:
+                raise ParameterError(f"parameter 'recorder.path' = '{path}': cannot create the bag: {exc}") from None
             extras = (TopicInfo(IMU, IMU_TYPE), TopicInfo(RATE_INPUT, RATE_INPUT_TYPE))
             for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE), *extras):
                 self._connections[topic.name] = self._writer.add_connection(
@@ -102,28 +112,73 @@ class RecorderNode(LoopNode):
 
     def _recorder_for(self, index: int, topic: str) -> Callable[[bytes], None]:
         """A lockstep topic: kept and written as it comes, and counted towards the complete steps."""
-        keep_and_write = self._extra_recorder(topic)
+        keep_and_write = self._storer(topic)
         counts = self._counts
 
         def on_message(raw: bytes) -> None:
-            counts[index] += 1
-            keep_and_write(raw)
-            self._on_recorded()
+            if keep_and_write(raw):
+                counts[index] += 1
+                self._on_recorded()
 
         return on_message
 
     def _extra_recorder(self, topic: str) -> Callable[[bytes], None]:
-        """Keep (in memory runs) and write a message of ``topic``; nothing is written once the bag is closed."""
+        """A topic recorded as it comes (not counted for the lockstep)."""
+        store = self._storer(topic)
+
+        def on_message(raw: bytes) -> None:
+            store(raw)
+
+        return on_message
+
+    def _storer(self, topic: str) -> Callable[[bytes], bool]:
+        """Keep (in memory runs) and write a message of ``topic``; nothing is written once the bag is closed.
+
+        Returns True if the message was stored; a message without a storable stamp is counted in
+        ``unstorable`` and logged once per topic, and the recorder goes on.
+        """
         store = self.raw[topic].append if self._keep else None
         conn = self._connections.get(topic)
 
-        def on_message(raw: bytes) -> None:
+        def on_message(raw: bytes) -> bool:
+            try:
+                stamp = stamp_ns(raw)
+            except struct.error:
+                return self._unstorable(topic, f"{len(raw)} bytes, too short for a header stamp")
+            if stamp < 0:
+                return self._unstorable(topic, f"stamp {stamp} ns is before 1970 (a bag stores unsigned stamps)")
             if store is not None:
                 store(raw)
             if self._writer is not None and conn is not None:
-                self._writer.write(conn, stamp_ns(raw), raw)
+                try:
+                    self._writer.write(conn, stamp, raw)
+                except OSError as exc:
+                    self._write_failed(exc)
+                    return False
+            return True
 
         return on_message
+
+    def _unstorable(self, topic: str, why: str) -> bool:
+        count = self.unstorable.get(topic, 0) + 1
+        self.unstorable[topic] = count
+        if count == 1:
+            self.logger.warning(f"a message on '{topic}' cannot be stored ({why}); it is left out and counted")
+        return False
+
+    def _write_failed(self, exc: OSError) -> None:
+        """The disk is full (or gone): one line with the path and the free space; the bag so far stays readable."""
+        try:
+            free = f"{shutil.disk_usage(self._path.parent).free / 2**20:.1f} MiB free"
+        except OSError:
+            free = "free space unknown"
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            try:
+                writer.close()
+            except (OSError, WriterError):
+                pass
+        self.fail(f"cannot write the bag {self._path}: {exc.strerror or exc} ({free} on its file system)")
 
     def _on_parameters(self, raw: bytes) -> None:
         try:
@@ -134,7 +189,10 @@ class RecorderNode(LoopNode):
         self.parameters.append(raw)
         self._parameter_nodes.add(node)
         if self._writer is not None:
-            self._writer.write(self._connections[PARAMETERS], 0, raw)
+            try:
+                self._writer.write(self._connections[PARAMETERS], 0, raw)
+            except OSError as exc:
+                self._write_failed(exc)
 
     def _on_recorded(self) -> None:
         complete = min(self._counts)
@@ -171,14 +229,33 @@ class RecorderNode(LoopNode):
 
     def close(self) -> None:
         """Finalise the bag (metadata included); safe to call twice."""
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            try:
+                writer.close()
+            except OSError as exc:
+                self.fail(f"cannot finish the bag {self._path}: {exc.strerror or exc}")
 
     def destroy_node(self) -> None:
         """Close the bag, then destroy the node."""
         self.close()
         Node.destroy_node(self)
+
+
+def check_bag_path(path: Path) -> None:
+    """A bag directory must not exist yet and its parent must be a writable directory.
+
+    Raises:
+        ParameterError: saying which and how to fix it, before the first step.
+    """
+    if path.exists():
+        raise ParameterError(f"parameter 'recorder.path' = '{path}' exists; allowed: a path that does not exist "
+                             "yet (rosbag2 does not overwrite a bag either)")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise ParameterError(f"parameter 'recorder.path' = '{path}': its directory '{parent}' does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ParameterError(f"parameter 'recorder.path' = '{path}': its directory '{parent}' is not writable")
 
 
 def main(args: Sequence[str] | None = None) -> int:
