@@ -39,9 +39,9 @@ class ControllerNode(LoopNode):
         self._controller = Controller(self.cfg.law, self.cfg.dt)
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
         self._publish_control = raw_publisher(self._control_pub)
-        self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
+        self.loop_subscription(JointState, STATE, self._on_state)
         if self.cfg.law.adaptive:
-            self.create_subscription(JointState, ESTIMATES, self._on_estimates, LOOP_QOS, raw=True)
+            self.loop_subscription(JointState, ESTIMATES, self._on_estimates)
         self.watchdog.progressed(f"'{STATE}' from the plant")
 
     @property

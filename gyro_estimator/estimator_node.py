@@ -50,9 +50,9 @@ class EstimatorNode(LoopNode):
         self._imu_every = as_int(self.values["imu.decimation"])
         self._imu_codec = ImuCodec(as_str(self.values["imu.frame_id"]))
         self._publish_imu = raw_publisher(self.create_publisher(Imu, IMU, LOOP_QOS)) if self._imu_every else None
-        self.create_subscription(JointState, STATE, self._on_state, LOOP_QOS, raw=True)
+        self.loop_subscription(JointState, STATE, self._on_state)
         if self._estimator.needs_control:
-            self.create_subscription(WrenchStamped, CONTROL, self._on_control, LOOP_QOS, raw=True)
+            self.loop_subscription(WrenchStamped, CONTROL, self._on_control)
         self.watchdog.progressed("'{}' from the plant", STATE)
 
     def watched(self) -> tuple[WatchedTopic, ...]:

@@ -166,7 +166,9 @@ def run_graph(
         codes = exit_codes(nodes)
         failed = {k: v for k, v in codes.items() if v != ExitCode.OK}
         if failed:
-            raise GraphError(f"nodes failed: {failed} (see their log lines above)")
+            reasons = "; ".join(f"{n.get_name()}: {n.failure}" for n in nodes if n.failure)
+            raise GraphError(f"nodes failed: {failed}"
+                             + (f" ({reasons})" if reasons else " (see their log lines above)"))
         wait_for_acks(nodes)
         traj = trajectory_from_raw(recorder.raw, cfg, plant.final_state)
         return GraphRun(cfg, traj, codes, wall, cfg.steps / wall)

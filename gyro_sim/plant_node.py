@@ -75,11 +75,11 @@ class PlantNode(LoopNode):
         self._state_pub = self.create_publisher(JointState, STATE, LOOP_QOS)
         self._clock_pub = self.create_publisher(Clock, CLOCK, LOOP_QOS)
         self._publish_state, self._publish_clock = raw_publisher(self._state_pub), raw_publisher(self._clock_pub)
-        self._control_sub = self.create_subscription(WrenchStamped, CONTROL, self._on_control, LOOP_QOS, raw=True)
-        self._progress_sub = (self.create_subscription(UInt64, PROGRESS, self._on_progress, LOOP_QOS)
+        self._control_sub = self.loop_subscription(WrenchStamped, CONTROL, self._on_control)
+        self._progress_sub = (self.loop_subscription(UInt64, PROGRESS, self._on_progress, raw=False)
                               if self._window else None)
         if self._rate_input:
-            self.create_subscription(Vector3Stamped, RATE_INPUT, self._on_rate_input, INPUT_QOS, raw=True)
+            self.loop_subscription(Vector3Stamped, RATE_INPUT, self._on_rate_input, INPUT_QOS)
         self.watchdog.progressed(f"{self._subscribers} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
         self._start_timer = steady_timer(self, 0.01, self._try_start)
 

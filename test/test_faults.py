@@ -101,16 +101,17 @@ def test_the_recorder_survives_messages_it_cannot_store(harness, tmp_path):
     assert stamps == [0]
 
 
-@pytest.mark.parametrize("case", ["exists", "no parent"])
+@pytest.mark.parametrize("case", ["exists", "under a file"])
 def test_a_bag_path_that_cannot_be_created_exits_2_before_any_step(abc_yaml, prefix, tmp_path, case):
-    path = tmp_path / "old" if case == "exists" else tmp_path / "missing" / "bag"
+    path = tmp_path / "old" if case == "exists" else tmp_path / "file.txt" / "sub" / "bag"
     if case == "exists":
         path.mkdir()
+    else:
+        (tmp_path / "file.txt").write_text("")
     [(code, err)] = finish([start_node(prefix, "recorder_node", [abc_yaml],
                                        ros_args=("-p", f"recorder.path:={path}"))], timeout=20)
-    why = "exists; allowed: a path that does not exist yet" if case == "exists" else "does not exist"
+    why = "exists; allowed: a path that does not exist yet" if case == "exists" else "file.txt' is not a directory"
     assert code == 2 and why in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
-    assert not (tmp_path / "missing").exists()
 
 
 def test_parameters_over_the_service_arrays_and_use_sim_time(harness):
@@ -392,3 +393,28 @@ def test_two_runs_at_once_in_different_domains_do_not_see_each_other(abc_yaml, p
         run = load_run(bag)
         assert run.complete and run.counts["state"] == 1500  # no messages of the other run
         assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)
+
+
+@pytest.mark.parametrize("topic", ["state", "recorder/progress"])
+def test_a_foreign_publisher_on_a_loop_topic_stops_the_run_naming_it(abc_yaml, tmp_path, topic):
+    """Before: a plausible foreign 'state' changed 9,476 of 10,000 controls and every node exited 0;
+    a foreign progress count disabled the recorder's no-loss window. Now the run stops, naming the node,
+    and what ran until then equals the undisturbed run bit for bit.
+    """
+    import sys
+
+    intruder = subprocess.Popen([sys.executable, str(Path(__file__).parent / "intruder.py"), topic, "1.0"],
+                                stderr=subprocess.PIPE, text=True)
+    try:
+        with pytest.raises(GraphError, match=rf"a second publisher on '/{topic}': .*/intruder") as caught:
+            run_graph([abc_yaml], overrides={"horizon": 100.0}, bag=tmp_path / "bag")
+    finally:
+        intruder.kill()
+        intruder.communicate()
+    assert "/plant_node" in str(caught.value) or "/recorder_node" in str(caught.value)
+    run = load_run(tmp_path / "bag")
+    done = len(run.trajectory.time)
+    assert 0 < done < 100_000
+    core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": done * 1e-3}))
+    assert np.array_equal(run.trajectory.state, core.state) and np.array_equal(run.trajectory.control,
+                                                                              core.control)

@@ -37,6 +37,23 @@ def test_reestimation_reproduces_the_recorded_estimates_bit_for_bit(bag, tmp_pat
     assert np.array_equal(load_run(new_bag).trajectory.estimates, load_run(bag).trajectory.estimates)
 
 
+def test_reestimation_refuses_a_non_empty_directory_unless_forced(bag, tmp_path, capfd, mplcleanup):
+    """Before: --out DIR silently deleted whatever was in DIR/bag."""
+    from gyro_sim.tools.replay import main
+
+    out = tmp_path / "used"
+    (out / "bag").mkdir(parents=True)
+    (out / "bag" / "precious.txt").write_text("mine")
+    assert main([str(bag), "--reestimate", "--out", str(out)]) == 2
+    err = capfd.readouterr().err
+    assert "not empty" in err and "--force" in err and len(err.strip().splitlines()) == 1, err
+    assert (out / "bag" / "precious.txt").read_text() == "mine"
+    assert main([str(bag), "--reestimate", "--out", str(out), "--force"]) == 0
+    assert load_run(out / "bag").complete and not (out / "bag" / "precious.txt").exists()
+    assert main([str(bag), "--params-out", str(tmp_path / "no" / "such" / "dir.yaml")]) == 2
+    assert "--params-out" in capfd.readouterr().err
+
+
 def test_reestimation_with_other_gains_gives_a_new_trajectory_and_a_figure(bag, tmp_path, mplcleanup):
     out = tmp_path / "gamma10"
     new_bag, summary = reestimate(bag, out, {"adaptation.gamma_omega": 10.0})

@@ -99,14 +99,13 @@ class RecorderNode(LoopNode):
         self._counts = [0] * len(self._expected)
         for index, topic in enumerate(self._expected):
             self.raw[topic.name] = []
-            self.create_subscription(message_class(topic.msgtype), topic.name,
-                                     self._recorder_for(index, topic.name), LOOP_QOS, raw=True)
+            self.loop_subscription(message_class(topic.msgtype), topic.name, self._recorder_for(index, topic.name))
         self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
         # 'imu' (every imu.decimation steps) and the true-rate input are recorded as they come,
         # not counted for the lockstep.
         self.raw[IMU], self.raw[RATE_INPUT] = [], []
         self.create_subscription(Imu, IMU, self._extra_recorder(IMU), LOOP_QOS, raw=True)
-        self.create_subscription(Vector3Stamped, RATE_INPUT, self._extra_recorder(RATE_INPUT), INPUT_QOS, raw=True)
+        self.loop_subscription(Vector3Stamped, RATE_INPUT, self._extra_recorder(RATE_INPUT), INPUT_QOS)
         self._topic_names = ", ".join(t.name for t in self._expected)
         self.watchdog.progressed("the loop's first step")
 
@@ -243,7 +242,7 @@ class RecorderNode(LoopNode):
 
 
 def check_bag_path(path: Path) -> None:
-    """A bag directory must not exist yet and its parent must be a writable directory.
+    """A bag directory must not exist yet and must be creatable (nearest existing ancestor: a writable directory).
 
     Raises:
         ParameterError: saying which and how to fix it, before the first step.
@@ -251,11 +250,13 @@ def check_bag_path(path: Path) -> None:
     if path.exists():
         raise ParameterError(f"parameter 'recorder.path' = '{path}' exists; allowed: a path that does not exist "
                              "yet (rosbag2 does not overwrite a bag either)")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise ParameterError(f"parameter 'recorder.path' = '{path}': its directory '{parent}' does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ParameterError(f"parameter 'recorder.path' = '{path}': its directory '{parent}' is not writable")
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:  # missing directories are created, as rosbag2 does
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ParameterError(f"parameter 'recorder.path' = '{path}': '{ancestor}' is not a directory")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise ParameterError(f"parameter 'recorder.path' = '{path}': the directory '{ancestor}' is not writable")
 
 
 def main(args: Sequence[str] | None = None) -> int:

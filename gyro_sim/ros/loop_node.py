@@ -6,8 +6,12 @@ The watchdog (``watchdog``) and the process around a node (``runtime``) are thei
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from typing import Any, Protocol
 
+from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
 from std_msgs.msg import String
 
 from gyro_sim.core.parameters import Value
@@ -59,11 +63,49 @@ class LoopNode(ProcessNode):
         self._params_pub.publish(String(data=run_parameters_text(self.get_fully_qualified_name(), own)))
         self.rejected: dict[str, int] = {}
         """Rejected incoming messages, by kind ("'state': non-finite values", …)."""
+        self.guarded: list[Subscription] = []
+        """Subscriptions to loop topics made with ``loop_subscription``."""
         self.watchdog = Watchdog(self, self.watched())
 
     def watched(self) -> tuple[WatchedTopic, ...]:
         """The peers' topics this node waits on (reported on a timeout); none by default."""
         return ()
+
+    def loop_subscription(self, msg_class: type, topic: str, callback: Callable[[Any], None],
+                          qos: QoSProfile = LOOP_QOS, raw: bool = True) -> Subscription:
+        """Subscribe to a topic that has exactly one publisher in the loop (its peer).
+
+        rclpy does not tell which writer sent a message, so a node cannot ignore a foreign one;
+        it can tell that a second writer has matched. Before each message is used the count is
+        checked (~1 µs): with two writers the node stops, naming them, so no foreign message ever
+        changes a run without the run failing. The watchdog checks the same on its steady timer,
+        so a second publisher is reported before the first step too.
+        """
+        holder: list[Subscription] = []
+
+        def on_message(msg: Any) -> None:
+            if holder[0].get_publisher_count() > 1:
+                self.intruded(topic)
+                return
+            callback(msg)
+
+        sub = self.create_subscription(msg_class, topic, on_message, qos, raw=raw)
+        holder.append(sub)
+        self.guarded.append(sub)
+        return sub
+
+    def intruded(self, topic: str) -> None:
+        """A second publisher on a loop topic: stop with their names (the graph may lag discovery by ~0.1 s)."""
+        if self.finished.done():
+            return
+        deadline = time.monotonic() + 1.0
+        names = self.publisher_nodes(topic)
+        while (len(names) < 2 or any("_UNKNOWN_" in n for n in names)) and time.monotonic() < deadline:
+            time.sleep(0.02)
+            names = self.publisher_nodes(topic)
+        self.fail(f"a second publisher on '{self.resolve_topic_name(topic)}': {', '.join(names) or 'not yet named'}; "
+                  "a loop topic has one (its peer), and a message from another could change the run, so it stops "
+                  "here (see the README, 'Foreign nodes')")
 
     def decode_step(self, codec: StepCodec, raw: bytes, first: int, last: int) -> tuple[int, tuple[float, ...]]:
         """Decode a loop message that must belong to a step k in [first, last], with finite values.

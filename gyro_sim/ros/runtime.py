@@ -51,10 +51,14 @@ class ProcessNode(Node):
             self.finished.set_result(ExitCode.OK)
 
     def fail(self, message: str, code: ExitCode = ExitCode.FAILURE) -> None:
-        """Log ``message`` once and end the run with a non-zero exit code."""
+        """Log ``message`` once and end the run with a non-zero exit code (``failure`` keeps the message)."""
         if not self.finished.done():
             self.logger.error(message)
+            self.failure = message
             self.finished.set_result(code)
+
+    failure: str | None = None
+    """Why the node failed, if it did."""
 
     def exit_code(self) -> int:
         """The exit code, or -1 while the node has not finished."""

@@ -84,6 +84,10 @@ class Watchdog:
         node = self._node
         if node.finished.done():
             return
+        for sub in node.guarded:  # a second publisher on a loop topic, before or between messages
+            if sub.get_publisher_count() > 1:
+                node.intruded(sub.topic_name)
+                return
         now = time.monotonic()
         if self._count != self._seen:
             self._seen, self._last = self._count, now

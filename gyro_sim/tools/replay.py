@@ -14,6 +14,7 @@ equal the recorded ones bit for bit.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -52,17 +53,39 @@ def parse_overrides(texts: list[str]) -> dict[str, Value]:
     return {name: checked[name] for name, _ in pairs}
 
 
-def reestimate(bag: Path, out: Path, overrides: dict[str, Value]) -> tuple[Path, dict[str, Any]]:
-    """Replay ``bag`` into a fresh estimator with ``overrides``; return (new bag, summary)."""
+def output_directory(out: Path, force: bool) -> None:
+    """Check (and create) an output directory before any work: writable, and empty unless ``force``.
+
+    Raises:
+        ParameterError: naming the directory and what to do.
+    """
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out {out}: exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise ParameterError(f"--out {out}: not empty (its bag and figures would be replaced); choose another "
+                             "directory or add --force")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"--out {out}: cannot create it: {exc.strerror}") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise ParameterError(f"--out {out}: not writable")
+
+
+def reestimate(bag: Path, out: Path, overrides: dict[str, Value], force: bool = False) -> tuple[Path, dict[str, Any]]:
+    """Replay ``bag`` into a fresh estimator with ``overrides``; return (new bag, summary).
+
+    ``out`` must be empty unless ``force`` (then its bag is replaced).
+    """
     import matplotlib.pyplot as plt
 
     recorded = load_run(bag)
     if not recorded.complete or recorded.trajectory.estimates is None:
         raise BagError(f"{bag}: the bag is incomplete or has no estimates; re-estimation needs every step")
-    out.mkdir(parents=True, exist_ok=True)
+    output_directory(out, force)
     params = parameter_file(recorded.parameters, out / "recorded_parameters.yaml")
     new_bag = out / "bag"
-    if new_bag.exists():
+    if new_bag.exists():  # only with force
         shutil.rmtree(new_bag)
     codes = run_reestimation(bag, params, new_bag, overrides)
     if any(codes.values()):
@@ -94,16 +117,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stop", type=float, default=-1.0, help="last sim time [s]")
     parser.add_argument("--reestimate", action="store_true", help="replay into a fresh estimator")
     parser.add_argument("--out", type=Path, default=Path("out/reestimate"))
+    parser.add_argument("--force", action="store_true", help="--reestimate into a non-empty --out, replacing its bag")
     parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
                         help="estimator parameter for --reestimate, e.g. adaptation.gamma_omega=10.0")
     parser.add_argument("--params-out", type=Path, help="write the recorded parameters as a ROS parameter file")
     args = parser.parse_args(argv)
     try:
         if args.params_out:
-            print(f"wrote {parameter_file(read_parameters(args.bag), args.params_out)}")
+            recorded = read_parameters(args.bag)
+            try:
+                written = parameter_file(recorded, args.params_out)
+            except OSError as exc:
+                raise ParameterError(f"--params-out {args.params_out}: cannot write it: {exc.strerror}") from None
+            print(f"wrote {written}")
             return ExitCode.OK
         if args.reestimate:
-            new_bag, summary = reestimate(args.bag, args.out, parse_overrides(args.overrides))
+            new_bag, summary = reestimate(args.bag, args.out, parse_overrides(args.overrides), args.force)
             print(f"new bag {new_bag}; figure {args.out / 'estimates_compare.png'}")
             print(f"final Ω̂: recorded {summary['recorded_omega_z_rad_s']:.4f} rad/s, re-estimated "
                   f"{summary['new_omega_z_rad_s']:.4f} rad/s (true {summary['true_omega_z_rad_s']:.4f}); "
