@@ -397,9 +397,10 @@ def test_two_runs_at_once_in_different_domains_do_not_see_each_other(abc_yaml, p
 
 @pytest.mark.parametrize("topic", ["state", "recorder/progress"])
 def test_a_foreign_publisher_on_a_loop_topic_stops_the_run_naming_it(abc_yaml, tmp_path, topic):
-    """Before: a plausible foreign 'state' changed 9,476 of 10,000 controls and every node exited 0;
-    a foreign progress count disabled the recorder's no-loss window. Now the run stops, naming the node,
-    and what ran until then equals the undisturbed run bit for bit.
+    """A foreign node stops the run, naming it; what ran until then equals the undisturbed run.
+
+    Before: a plausible foreign 'state' changed 9,476 of 10,000 controls and every node exited 0; a
+    foreign progress count disabled the recorder's no-loss window.
     """
     import sys
 
