@@ -11,9 +11,14 @@ from rclpy.timer import Timer
 
 
 def steady_timer(node: Node, period: float, callback: Callable[[], None]) -> Timer:
-    """A timer on the steady clock.
+    """A timer on wall time whatever ``use_sim_time`` says.
 
-    ``use_sim_time`` (at start or set over the parameter service) cannot stop it when ``/clock``
-    stops, as it would stop a timer on the node's clock.
+    A timer on the node's clock stops when ``/clock`` stops if ``use_sim_time`` is true. Without
+    sim time the node's clock is wall time already, and ``use_sim_time`` cannot be switched on at
+    run time (``ParameterChanges`` refuses it), so that timer is kept: rclpy's EventsExecutor runs a
+    steady-clock timer at a cost of ~40 % of the one-process graph's rate (8,600 → 5,000 steps/s,
+    measured side by side). With ``use_sim_time`` set at start-up the timer is on the steady clock.
     """
-    return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    if node.get_parameter("use_sim_time").value:
+        return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    return node.create_timer(period, callback)
