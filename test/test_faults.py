@@ -63,6 +63,42 @@ def test_killed_peer_stops_the_plant_naming_it_and_the_bag_is_kept(abc_yaml, pre
     assert np.array_equal(run.trajectory.state, core.state)
 
 
+def test_a_killed_recorder_loses_at_most_the_last_second(abc_yaml, prefix, tmp_path):
+    """SIGKILL of the recorder mid-run: gyro_analyze recovers every flushed chunk into BAG.recovered.
+
+    Before: a 0-byte mcap, nothing recoverable. The plant cannot run more than
+    lockstep.recorder_window (48) steps ahead of what the recorder has taken in, so its last step
+    bounds what the recorder had; what is recovered is at most ~1 s (a few thousand steps) short of it.
+    """
+    import re
+
+    params, bag = _long_run(tmp_path, abc_yaml)
+    names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
+    domain = fresh_domain()
+    procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
+    try:
+        deadline = time.monotonic() + 20
+        while not list(bag.glob("*.mcap")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(2.0)
+        procs["recorder_node"].kill()
+    finally:
+        results = dict(zip(names, finish(list(procs.values())), strict=True))
+    code, err = results["plant_node"]
+    assert code == 1 and "recorder" in err, err
+    reached = int(re.search(r"step (\d+)", err).group(1))
+    out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_analyze"), str(bag)], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "was not finished by its recorder: recovered" in out.stderr and "INCOMPLETE" in out.stdout
+    run = load_run(bag.with_name("bag.recovered"))
+    steps = len(run.trajectory.time)
+    print(f"recovered {steps} steps; the plant had reached {reached}")
+    assert reached - 2_500 < steps <= reached + 1, (steps, reached)
+    core = simulate(LoopConfig.from_files(*params, overrides={"horizon": steps * 1e-3}))
+    assert np.array_equal(run.trajectory.state, core.state)
+
+
 def test_peer_that_never_appears_gives_a_startup_timeout(abc_yaml, prefix, tmp_path):
     params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {"/**": {"lockstep.startup_timeout": 1.0}})]
     [(code, err)] = finish([start_node(prefix, "plant_node", params)])

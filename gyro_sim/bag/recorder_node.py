@@ -23,6 +23,8 @@ from rclpy.node import Node
 from rclpy.timer import Timer
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import Imu
 from std_msgs.msg import String, UInt64
@@ -78,6 +80,8 @@ class RecorderNode(LoopNode):
         self._connections: dict[str, Connection] = {}
         self._drain_timer: Timer | None = None
         self._drain_deadline = 0.0
+        self._written = 0
+        self._flush_at = time.monotonic() + FLUSH_PERIOD
         self.unstorable: dict[str, int] = {}
         """Per topic, messages that could not be stored (no stamp, a stamp before 1970): counted, not written."""
         path = as_str(self.values["recorder.path"])
@@ -151,12 +155,31 @@ class RecorderNode(LoopNode):
             if self._writer is not None and conn is not None:
                 try:
                     self._writer.write(conn, stamp, raw)
+                    self._written += 1
+                    if self._written % 256 == 0 and time.monotonic() >= self._flush_at:
+                        self._flush()
                 except OSError as exc:
                     self._write_failed(exc)
                     return False
             return True
 
         return on_message
+
+    def _flush(self) -> None:
+        """Put what is written so far on disk, readable without the bag's end (``gyro_sim.bag.recover``).
+
+        rosbags closes an mcap chunk every 1 MiB and commits sqlite3 only at the end; a recorder
+        killed with SIGKILL would lose everything since. Every ``FLUSH_PERIOD`` the open chunk is
+        closed and flushed (mcap) or the transaction committed (sqlite3).
+        """
+        self._flush_at = time.monotonic() + FLUSH_PERIOD
+        storage = self._writer.storage if self._writer is not None else None
+        if isinstance(storage, McapWriter):
+            if storage.chunk.msgs:
+                storage.close_chunk()
+            storage.bio.flush()
+        elif isinstance(storage, Sqlite3Writer):
+            storage.conn.commit()
 
     def _unstorable(self, topic: str, why: str) -> bool:
         count = self.unstorable.get(topic, 0) + 1
@@ -239,6 +262,10 @@ class RecorderNode(LoopNode):
         """Close the bag, then destroy the node."""
         self.close()
         Node.destroy_node(self)
+
+
+FLUSH_PERIOD = 0.25
+"""Wall time [s] after which what is written is put on disk: a SIGKILL loses at most this (plus 256 messages)."""
 
 
 def check_bag_path(path: Path) -> None:

@@ -105,7 +105,8 @@ class LoopNode(ProcessNode):
             names = self.publisher_nodes(topic)
         self.fail(f"a second publisher on '{self.resolve_topic_name(topic)}': {', '.join(names) or 'not yet named'}; "
                   "a loop topic has one (its peer), and a message from another could change the run, so it stops "
-                  "here (see the README, 'Foreign nodes')")
+                  "here (see the README, 'Foreign nodes'; a node killed in the last ~20 s lingers in the graph "
+                  "until its lease ends: wait, or use another ROS_DOMAIN_ID)")
 
     def decode_step(self, codec: StepCodec, raw: bytes, first: int, last: int) -> tuple[int, tuple[float, ...]]:
         """Decode a loop message that must belong to a step k in [first, last], with finite values.

@@ -1,19 +1,22 @@
 """gyro_analyze: metrics and figures of a recorded run, from the bag alone (no rclpy).
 
 Reports the tracking error, the control effort and the estimates against the
-plant's true values; with ``--out`` also writes metrics.json and the figures.
+plant's true values; with ``--out`` also writes metrics.json and the figures. A bag
+whose recorder did not finish (killed, disk full) is first recovered into BAG.recovered.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
 from matplotlib.figure import Figure
 
 from gyro_sim.bag.reader import BagError, load_run
+from gyro_sim.bag.recover import recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.loop.metrics import format_summary, summarize
 from gyro_sim.tools.cli import error
@@ -62,6 +65,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--compare", type=Path, help="another bag whose estimates to draw beside (needs --out)")
     args = parser.parse_args(argv)
     try:
+        if unfinished(args.bag):  # the recorder died: read what it flushed, as `ros2 bag reindex` would
+            done = args.bag.with_name(args.bag.name + ".recovered")
+            if (done / "metadata.yaml").exists():
+                print(f"{args.bag} was not finished by its recorder; analysing the earlier recovery {done}",
+                      file=sys.stderr)
+            else:
+                print(recover(args.bag, done).describe(), file=sys.stderr)
+            args.bag = done
         metrics = analyze(args.bag, args.out, args.compare)
     except BagError as exc:
         return error("gyro_analyze", exc, ExitCode.BAD_INPUT)
