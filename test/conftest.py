@@ -20,6 +20,21 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"
 
 
+@pytest.fixture(scope="session", autouse=True)
+def no_shared_memory_left_behind():
+    """Remove the Fast DDS segments this run's killed processes left in /dev/shm (and only those)."""
+    import time
+
+    from helpers import stale_fastdds_segments
+
+    shm = Path("/dev/shm")
+    before = {p.name for p in shm.iterdir()} if shm.is_dir() else set()
+    start = time.time()
+    yield
+    for path in stale_fastdds_segments(start, before):
+        path.unlink(missing_ok=True)
+
+
 @pytest.fixture
 def abc_yaml() -> Path:
     """The main job's parameter file."""

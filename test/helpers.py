@@ -75,3 +75,34 @@ def lyapunov_along(cfg, with_e1: bool = True):
         e1 = err.e1 if with_e1 else np.zeros(2)
         v.append(lyapunov(e1, err.e2, from_vector(traj.estimates[k]), cfg.plant, cfg.adaptation_gains))
     return np.array(v)
+
+
+def stale_fastdds_segments(since: float, keep: set[str], shm: Path = Path("/dev/shm")) -> list[Path]:
+    """Fast DDS shared-memory segments made after ``since`` (not in ``keep``) whose owner is gone.
+
+    A live participant holds an exclusive ``flock`` on its segment's ``_el`` file for its whole life
+    (Fast DDS's RobustExclusiveLock); a lock we can take means its owner is dead, whoever it was.
+    Made after ``since`` and not there before: provably this run's, not another project's.
+    """
+    import fcntl
+
+    stale = []
+    if not shm.is_dir():
+        return stale
+    for el in shm.glob("fastrtps_*_el"):
+        segment = el.with_name(el.name[:-3])
+        if el.name in keep or segment.name in keep:
+            continue
+        try:
+            if el.stat().st_mtime < since:
+                continue
+            with el.open("rb") as f:
+                try:
+                    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except OSError:
+                    continue  # a live participant holds it
+                fcntl.flock(f, fcntl.LOCK_UN)
+        except FileNotFoundError:
+            continue
+        stale += [p for p in (segment, el) if p.exists()]
+    return stale

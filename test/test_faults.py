@@ -455,3 +455,32 @@ def test_a_foreign_publisher_on_a_loop_topic_stops_the_run_naming_it(abc_yaml, t
     core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": done * 1e-3}))
     assert np.array_equal(run.trajectory.state, core.state) and np.array_equal(run.trajectory.control,
                                                                               core.control)
+
+
+def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, prefix):
+    """What conftest removes at the end of the run: segments made since, whose owner is dead."""
+    from helpers import stale_fastdds_segments
+
+    shm = Path("/dev/shm")
+    before = {p.name for p in shm.iterdir()}
+    since = time.time()
+    domain = fresh_domain()
+    live, victim = (start_node(prefix, "recorder_node", [abc_yaml], domain=domain) for _ in range(2))
+    try:
+        deadline = time.monotonic() + 10
+        while len({p.name for p in shm.glob("fastrtps_*_el")} - before) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        mine = {p.name for p in shm.glob("fastrtps_*_el")} - before
+        assert len(mine) >= 2
+        assert stale_fastdds_segments(since, before) == []  # both alive: nothing is stale
+        victim.kill()
+        victim.wait(timeout=10)
+        stale = stale_fastdds_segments(since, before)
+        assert stale and all(p.name.removesuffix("_el") + "_el" in mine for p in stale)
+        assert len([p for p in stale if p.name.endswith("_el")]) == 1  # the victim's, not the live one's
+        for p in stale:
+            p.unlink()
+    finally:
+        for p in (live, victim):
+            p.kill()
+        finish([live, victim])
