@@ -49,6 +49,11 @@ class ControllerNode(LoopNode):
         """True from the first control on: before it, ``lockstep.startup_timeout`` applies."""
         return self._next > 0
 
+    def describe(self) -> str:
+        """The law and its gains."""
+        g = self.cfg.control_gains
+        return f"law {self.cfg.law.name}, c2 = {g.c2.ravel().tolist()}, rho = {g.rho:g}"
+
     def watched(self) -> tuple[WatchedTopic, ...]:
         """The plant's ``state`` and, for an adaptive law, the estimator's ``estimates``."""
         state = WatchedTopic(STATE, JointState, "the plant", True)

@@ -62,6 +62,10 @@ class EstimatorNode(LoopNode):
             return (state,)
         return (state, WatchedTopic(CONTROL, WrenchStamped, "the controller", True))
 
+    def describe(self) -> str:
+        """The estimator method."""
+        return f"estimator {self.cfg.estimator_method}"
+
     @property
     def started(self) -> bool:  # type: ignore[override]
         """True from the first state taken in on: before it, ``lockstep.startup_timeout`` applies."""

@@ -83,6 +83,12 @@ class PlantNode(LoopNode):
         self.watchdog.progressed(f"{self._subscribers} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
         self._start_timer = steady_timer(self, 0.01, self._try_start)
 
+    def describe(self) -> str:
+        """The rate profile and the disturbance."""
+        d = self.cfg.disturbance
+        return (f"rate profile {self.cfg.rate.kind}, Omega_z = {self.cfg.physical.omega_z:g} rad/s, noise std "
+                f"{d.noise_std:g}, step {list(d.step_amplitude)}")
+
     def watched(self) -> tuple[WatchedTopic, ...]:
         """The controller's ``control`` (required), the estimator's ``estimates``, a required rate input."""
         watched: tuple[WatchedTopic, ...] = (WatchedTopic(CONTROL, WrenchStamped, "the controller", True),

@@ -54,7 +54,7 @@ def test_reestimation_refuses_a_non_empty_directory_unless_forced(bag, tmp_path,
     assert "--params-out" in capfd.readouterr().err
 
 
-def test_reestimation_with_other_gains_gives_a_new_trajectory_and_a_figure(bag, tmp_path, mplcleanup):
+def test_reestimation_with_other_gains_gives_a_new_trajectory_and_a_figure(bag, tmp_path, capfd, mplcleanup):
     out = tmp_path / "gamma10"
     new_bag, summary = reestimate(bag, out, {"adaptation.gamma_omega": 10.0})
     assert not summary["identical"]
@@ -67,8 +67,15 @@ def test_reestimation_with_other_gains_gives_a_new_trajectory_and_a_figure(bag, 
     assert (out / "estimates_compare.png").stat().st_size > 20_000
     from gyro_sim.tools.analyze import main
 
+    capfd.readouterr()
     assert main([str(new_bag), "--compare", str(bag), "--out", str(tmp_path / "cmp")]) == 0
     assert (tmp_path / "cmp" / "estimates_compare.png").stat().st_size > 20_000
+    # The comparison table: same state (open loop), so the same tracking error; Ω̂ 10x smaller.
+    table = capfd.readouterr().out.split("comparison")[1].splitlines()
+    rows = {line[:28].strip(): line[28:].split() for line in table[1:] if line.strip()}
+    assert rows["RMS e1 x"][2] == "1" and rows["peak |u| y"][2] == "1"
+    a, b, ratio = (float(v) for v in rows["Ω̂ at the end [rad/s]"])
+    assert ratio == pytest.approx(0.1, rel=1e-6) and a == pytest.approx(b / 10, rel=1e-4)
 
 
 def test_an_old_run_is_re_read_with_least_squares(bag, tmp_path, capfd, mplcleanup):

@@ -113,6 +113,16 @@ class RecorderNode(LoopNode):
         self._topic_names = ", ".join(t.name for t in self._expected)
         self.watchdog.progressed("the loop's first step")
 
+    def describe(self) -> str:
+        """Where it records."""
+        return f"bag {self._path}" if self._writer is not None else "no bag (recorder.path is empty)"
+
+    def summary_line(self) -> str:
+        """Steps recorded, the bag, and what could not be stored."""
+        left_out = f"; not stored (no valid stamp): {self.unstorable}" if self.unstorable else ""
+        bag = f"; bag {self._path}" if as_str(self.values["recorder.path"]) else ""
+        return f"{super().summary_line()}{bag}{left_out}"
+
     def _recorder_for(self, index: int, topic: str) -> Callable[[bytes], None]:
         """A lockstep topic: kept and written as it comes, and counted towards the complete steps."""
         keep_and_write = self._storer(topic)

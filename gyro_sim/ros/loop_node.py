@@ -14,7 +14,7 @@ from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from std_msgs.msg import String
 
-from gyro_sim.core.parameters import Value
+from gyro_sim.core.parameters import Value, as_float
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import CdrError
@@ -55,6 +55,7 @@ class LoopNode(ProcessNode):
     def __init__(self, **kwargs: Any) -> None:
         """Create the node; raises ParameterError before any step on a bad value."""
         super().__init__(**kwargs)
+        self._created = time.monotonic()
         self.values: dict[str, Value] = declare_parameters(self, SCHEMA, self.group)
         self.cfg = LoopConfig.from_values(self.values)
         self._changes = ParameterChanges(self, SCHEMA)
@@ -70,6 +71,22 @@ class LoopNode(ProcessNode):
     def watched(self) -> tuple[WatchedTopic, ...]:
         """The peers' topics this node waits on (reported on a timeout); none by default."""
         return ()
+
+    def describe(self) -> str:
+        """A few words on this node's part of the run (its law, estimator, …)."""
+        return self.group
+
+    def startup_line(self) -> str:
+        """``40000 steps of dt = 0.001 (law abc); waiting for …; start-up timeout 30 s``."""
+        cfg = self.cfg
+        timeout = as_float(self.values["lockstep.startup_timeout"])
+        return (f"{cfg.steps} steps of dt = {cfg.dt:g} ({self.describe()}); waiting for "
+                f"{self.watchdog.waiting_for()}; start-up timeout {timeout:g} s")
+
+    def summary_line(self) -> str:
+        """``done: 40000 steps in 12.3 s (3252 steps/s)``, timed from the node's creation."""
+        wall = time.monotonic() - self._created
+        return f"done: {self.cfg.steps} steps in {wall:.2f} s ({self.cfg.steps / wall:.0f} steps/s incl. start-up)"
 
     def loop_subscription(self, msg_class: type, topic: str, callback: Callable[[Any], None],
                           qos: QoSProfile = LOOP_QOS, raw: bool = True) -> Subscription:

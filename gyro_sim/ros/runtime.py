@@ -60,6 +60,14 @@ class ProcessNode(Node):
     failure: str | None = None
     """Why the node failed, if it did."""
 
+    def startup_line(self) -> str:
+        """What the node is and waits for, logged once when it runs in its own process ("" = nothing)."""
+        return ""
+
+    def summary_line(self) -> str:
+        """What the node did, logged at a clean end in its own process ("" = nothing)."""
+        return ""
+
     def exit_code(self) -> int:
         """The exit code, or -1 while the node has not finished."""
         return int(self.finished.result()) if self.finished.done() else -1
@@ -169,11 +177,16 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         except ParameterError as exc:
             print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
             return ExitCode.BAD_INPUT
+        if line := node.startup_line():
+            node.logger.info(line)
         executor = make_executor(opts.executor)
         executor.add_node(node)
         spin_until_finished(executor, [node])
         wait_for_acks([node])
-        return node.exit_code()
+        code = node.exit_code()
+        if code == ExitCode.OK and (line := node.summary_line()):
+            node.logger.info(line)
+        return code
     except (KeyboardInterrupt, ExternalShutdownException):
         # A requested stop, as in ros2/demos: outputs are closed in `finally`, exit 0.
         print(f"[{node_class.node_name}] stopped by signal", file=sys.stderr)

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from gyro_sim.bag.reader import BagError, load_run
@@ -57,12 +58,31 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
     return metrics
 
 
+def compare_table(a: dict[str, Any], b: dict[str, Any], name_a: str, name_b: str) -> str:
+    """The two runs' main metrics side by side, with their ratio (a / b)."""
+    rows: list[tuple[str, float, float]] = []
+    for key, label in (("rms_e1", "RMS e1"), ("rms_e1_last_quarter", "RMS e1, last quarter"),
+                       ("max_e1_last_quarter", "max |e1|, last quarter"), ("peak_u", "peak |u|")):
+        rows += [(f"{label} {axis}", a[key][i], b[key][i]) for i, axis in enumerate("xy")]
+    if "omega_z" in a and "omega_z" in b:
+        rows.append(("Ω̂ at the end [rad/s]", a["omega_z"]["estimate_rad_s"], b["omega_z"]["estimate_rad_s"]))
+        rows.append(("|Ω̂ error| [rad/s]", abs(a["omega_z"]["error_rad_s"]), abs(b["omega_z"]["error_rad_s"])))
+        rows.append(("Ω̂ settling time", a["omega_z"]["settling_time"], b["omega_z"]["settling_time"]))
+    width = max(12, len(name_a), len(name_b))
+    lines = [f"{'comparison':28s} {name_a:>{width}s} {name_b:>{width}s} {'ratio':>9s}"]
+    for label, x, y in rows:
+        ratio = x / y if y not in (0.0,) and np.isfinite(x) and np.isfinite(y) else float("nan")
+        lines.append(f"{label:28s} {x:{width}.5g} {y:{width}.5g} {ratio:9.4g}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``gyro_analyze``."""
     parser = argparse.ArgumentParser(prog="gyro_analyze", description=(__doc__ or "").splitlines()[0])
     parser.add_argument("bag", type=Path, help="bag directory (mcap or sqlite3)")
     parser.add_argument("--out", type=Path, help="directory for metrics.json and the figures")
-    parser.add_argument("--compare", type=Path, help="another bag whose estimates to draw beside (needs --out)")
+    parser.add_argument("--compare", type=Path,
+                        help="another bag: a side-by-side metrics table (and, with --out, its estimates drawn beside)")
     args = parser.parse_args(argv)
     try:
         if unfinished(args.bag):  # the recorder died: read what it flushed, as `ros2 bag reindex` would
@@ -80,6 +100,13 @@ def main(argv: list[str] | None = None) -> int:
     status = "complete" if bag["complete"] else "INCOMPLETE (the run was stopped)"
     print(f"{bag['path']}: law '{bag['law']}', {metrics['steps']} steps, {status}; messages per topic {bag['counts']}")
     print(format_summary(metrics))
+    if args.compare:
+        try:
+            other = analyze(args.compare)
+        except BagError as exc:
+            return error("gyro_analyze", exc, ExitCode.BAD_INPUT)
+        print()
+        print(compare_table(metrics, other, args.bag.name, args.compare.name))
     if args.out:
         print(f"wrote {args.out}/metrics.json and figures")
     return 0
