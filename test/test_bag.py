@@ -48,6 +48,14 @@ def test_bag_holds_every_message_with_sim_time_stamps(recorded):
     assert len(stamps[PARAMETERS]) == 4  # plant, controller, estimator, recorder
     meta = (bag / "metadata.yaml").read_text()
     assert "version: 9" in meta and f"storage_identifier: {storage}" in meta
+    assert "ros_distro: jazzy" in meta  # before: 'rosbags'
+    import yaml
+
+    info = yaml.safe_load(meta)["rosbag2_bagfile_information"]["topics_with_message_count"]
+    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"] for t in info}
+    qos = {k: yaml.safe_load(v) if isinstance(v, str) else v for k, v in qos.items()}
+    assert (qos[STATE][0]["reliability"], qos[STATE][0]["durability"], qos[STATE][0]["depth"]) == (
+        "reliable", "transient_local", 64)
 
 
 def test_replayed_metrics_equal_live_core_loop(recorded):

@@ -21,7 +21,15 @@ from typing import Any
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from rclpy.timer import Timer
-from rosbags.interfaces import Connection
+from rosbags.interfaces import (
+    Connection,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
@@ -97,8 +105,9 @@ class RecorderNode(LoopNode):
                 raise ParameterError(f"parameter 'recorder.path' = '{path}': cannot create the bag: {exc}") from None
             extras = (TopicInfo(IMU, IMU_TYPE), TopicInfo(RATE_INPUT, RATE_INPUT_TYPE))
             for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE), *extras):
+                depth = INPUT_QOS.depth if topic.name == RATE_INPUT else LOOP_QOS.depth
                 self._connections[topic.name] = self._writer.add_connection(
-                    topic.name, topic.msgtype, typestore=TYPESTORE)
+                    topic.name, topic.msgtype, typestore=TYPESTORE, offered_qos_profiles=[offered_qos(depth)])
         self._progress_pub = self.create_publisher(UInt64, PROGRESS, LOOP_QOS)
         self._counts = [0] * len(self._expected)
         for index, topic in enumerate(self._expected):
@@ -265,6 +274,8 @@ class RecorderNode(LoopNode):
         if writer is not None:
             try:
                 writer.close()
+                meta = self._path / "metadata.yaml"  # rosbags writes its own name where rosbag2 writes the distro
+                meta.write_text(meta.read_text().replace("ros_distro: rosbags", "ros_distro: jazzy"))
             except OSError as exc:
                 self.fail(f"cannot finish the bag {self._path}: {exc.strerror or exc}")
 
@@ -272,6 +283,13 @@ class RecorderNode(LoopNode):
         """Close the bag, then destroy the node."""
         self.close()
         Node.destroy_node(self)
+
+
+def offered_qos(depth: int) -> Qos:
+    """The loop's QoS as rosbag2 writes a publisher's offered profile (reliable, transient local)."""
+    infinite = QosTime(2147483647, 4294967295)  # rmw's "infinite", as rosbag2 records it
+    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, infinite,
+               infinite, QosLiveliness.AUTOMATIC, infinite, False)
 
 
 FLUSH_PERIOD = 0.25
