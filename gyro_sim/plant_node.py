@@ -68,7 +68,9 @@ class PlantNode(LoopNode):
         self._max_state = as_float(self.values["safety.max_state"])
         if 0 < self._window < PROGRESS_EVERY:
             raise ParameterError(f"parameter 'lockstep.recorder_window' = {self._window} is below "
-                                 f"{PROGRESS_EVERY}; allowed: 0 or {PROGRESS_EVERY} to 48")
+                                 f"{PROGRESS_EVERY}; allowed: -1, 0 or {PROGRESS_EVERY} to 48")
+        self._grace = as_float(self.values["lockstep.recorder_grace"])
+        self._ready_at: float | None = None  # auto window: when the other peers were all there
         self.final_state: Vector | None = None
         self.started_at: float | None = None  # monotonic time of step 0 and of the last step
         self.finished_at: float | None = None
@@ -77,7 +79,7 @@ class PlantNode(LoopNode):
         self._publish_state, self._publish_clock = raw_publisher(self._state_pub), raw_publisher(self._clock_pub)
         self._control_sub = self.loop_subscription(WrenchStamped, CONTROL, self._on_control)
         self._progress_sub = (self.loop_subscription(UInt64, PROGRESS, self._on_progress, raw=False)
-                              if self._window else None)
+                              if self._window else None)  # -1 (find out) subscribes too
         if self._rate_input:
             self.loop_subscription(Vector3Stamped, RATE_INPUT, self._on_rate_input, INPUT_QOS)
         self.watchdog.progressed(f"{self._subscribers} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
@@ -111,9 +113,24 @@ class PlantNode(LoopNode):
                 f"({len(subs)} of {self._subscribers})")
 
     def _try_start(self) -> None:
-        if (self._state_pub.get_subscription_count() < self._subscribers
-                or self._control_sub.get_publisher_count() < 1
-                or (self._progress_sub is not None and self._progress_sub.get_publisher_count() < 1)):
+        subscribers = self._state_pub.get_subscription_count()
+        if subscribers < self._subscribers or self._control_sub.get_publisher_count() < 1:
+            return
+        recorder = self._progress_sub is not None and self._progress_sub.get_publisher_count() >= 1
+        if self._window < 0:  # find out whether a recorder takes part
+            now = time.monotonic()
+            self._ready_at = self._ready_at or now
+            if recorder and subscribers >= self._subscribers + 1:
+                self._window = 48
+                self.logger.info("a recorder is there: each step waits for it to confirm step k - 48")
+            elif now - self._ready_at < self._grace:
+                self.watchdog.progressed("a recorder (for {:g} s more), or none", self._grace - (now - self._ready_at))
+                return
+            else:
+                self._window = 0
+                self.logger.info(f"no recorder within lockstep.recorder_grace = {self._grace:g} s: "
+                                 "starting without one")
+        elif self._window > 0 and not recorder:
             return
         self._start_timer.cancel()
         self.started = True
@@ -122,7 +139,7 @@ class PlantNode(LoopNode):
 
     def _advance(self) -> None:
         k = self._k
-        if self._window and k - self._window > self._recorded:
+        if self._window > 0 and k - self._window > self._recorded:
             self.watchdog.progressed("'{}' from the recorder (step {})", PROGRESS, k - self._window)
             return
         if self.apply_pending(k):
@@ -138,7 +155,7 @@ class PlantNode(LoopNode):
         self.fail(f"rejected '{CONTROL}' at step {k}: {kind} ({detail}); refusing to integrate it")
 
     def _on_progress(self, msg: UInt64) -> None:
-        waiting = self._k - self._window > self._recorded
+        waiting = self._window > 0 and self._k - self._window > self._recorded
         self._recorded = max(self._recorded, int(msg.data) - 1)
         if waiting and self.started and not self.finished.done():
             self._advance()

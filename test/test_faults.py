@@ -85,7 +85,7 @@ def test_a_killed_recorder_loses_at_most_the_last_second(abc_yaml, prefix, tmp_p
     finally:
         results = dict(zip(names, finish(list(procs.values())), strict=True))
     code, err = results["plant_node"]
-    assert code == 1 and "recorder" in err, err
+    assert code == 1 and "recorder" in err, results
     reached = int(re.search(r"step (\d+)", err).group(1))
     out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_analyze"), str(bag)], capture_output=True,
                          text=True, timeout=120)
@@ -484,3 +484,23 @@ def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, 
         for p in (live, victim):
             p.kill()
         finish([live, victim])
+
+
+def test_four_nodes_with_only_the_params_file_record_every_step(abc_yaml, prefix, tmp_path):
+    """Before: without -p lockstep.subscribers:=3 -p lockstep.recorder_window:=48 the recorder missed steps.
+
+    The recorder is started last, 0.5 s after the others: the plant waits for it (recorder_grace 2 s).
+    """
+    bag = tmp_path / "bag"
+    params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {"/**": {"horizon": 3.0},
+                                                        "recorder_node": {"recorder.path": str(bag)}})]
+    domain = fresh_domain()
+    procs = [start_node(prefix, n, params, domain=domain) for n in ("plant_node", "controller_node", "estimator_node")]
+    time.sleep(0.5)
+    procs.append(start_node(prefix, "recorder_node", params, domain=domain))
+    results = finish(procs, timeout=60)
+    assert all(code == 0 for code, _ in results), results
+    assert "a recorder is there" in results[0][1]
+    run = load_run(bag)
+    assert run.complete and all(run.counts[t] == 3000 for t in LOOP), run.counts
+    assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)

@@ -384,13 +384,19 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("disturbance.step_time", "plant", 20.0, "start of the step (non-dimensional time)",
                   minimum=0.0),
     ParameterSpec("lockstep.subscribers", "plant", 2,
-                  "subscribers of 'state' to wait for before step 0 (controller, estimator, recorder)",
+                  "subscribers of 'state' to wait for before step 0 (controller, estimator; a recorder found "
+                  "with lockstep.recorder_window = -1 adds itself)",
                   minimum=1, maximum=64),
-    ParameterSpec("lockstep.recorder_window", "plant", 0,
-                  "if > 0, state k waits for the recorder to confirm step k - window; 0 = no recorder. "
-                  "At least 16 (the recorder confirms every 16 steps) and at most 48 (the loop topics "
-                  "keep 64 messages, so the recorder can lag 48 steps without a loss)",
-                  minimum=0, maximum=48),
+    ParameterSpec("lockstep.recorder_window", "plant", -1,
+                  "if > 0, state k waits for the recorder to confirm step k - window; 0 = no recorder; -1 = "
+                  "find out: 48 if a recorder (a publisher of 'recorder/progress') is there when the other peers "
+                  "are, or within lockstep.recorder_grace after, else 0. At least 16 (the recorder confirms every "
+                  "16 steps) and at most 48 (the loop topics keep 64 messages, so the recorder can lag 48 steps "
+                  "without a loss)",
+                  minimum=-1, maximum=48),
+    ParameterSpec("lockstep.recorder_grace", "plant", 2.0,
+                  "with lockstep.recorder_window = -1: wall time [s] the plant waits for a recorder once its "
+                  "other peers are there, before it starts without one", minimum=0.0),
     # The true rate Omega_z(t) = physical.omega_z + the profile.
     ParameterSpec("rate.profile", "plant", "constant", "time course of the true rate added to physical.omega_z",
                   choices=("constant", "step", "ramp", "sine", "chirp", "topic")),
