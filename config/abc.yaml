@@ -1,5 +1,8 @@
 # Adaptive backstepping control (ABC), paper section 5, undisturbed: Figs 4-6.
 # Units are non-dimensional (time in 1/omega0 = 1 ms, length in q0 = 1 um) unless stated.
+# One '/**' block for every node (each declares and reads its own parameters): a -p given after
+# --params-file overrides any of it. rcl gives a node's own block (plant_node: ...) precedence over
+# -p, a wildcard block not, so the shipped defaults stay in the wildcard block.
 /**:
   ros__parameters:
     dt: 0.001                    # control period h
@@ -10,6 +13,7 @@
       phase: [0.0, 0.0]
     gains:
       c1: [20.0, 0.0, 0.0, 20.0]
+      c2: [20.0, 0.0, 0.0, 20.0]   # controller
     physical:                    # SI units; the paper's values
       mass: 1.8e-7
       k_xx: 63.955
@@ -21,9 +25,7 @@
       q0: 1.0e-6
       omega0: 1000.0
       omega_z: 10.0
-
-plant_node:
-  ros__parameters:
+    # plant_node
     variation:                   # the true plant is +20 % off the nominal one
       spring: 0.2
       damping: 0.2
@@ -35,18 +37,12 @@ plant_node:
     disturbance:
       noise_std: 0.0
       step_amplitude: [0.0, 0.0]
-
-controller_node:
-  ros__parameters:
+    # controller_node
     law: abc
-    gains:
-      c2: [20.0, 0.0, 0.0, 20.0]
     robust:
       rho: 0.0
       boundary_layer: 0.0
-
-estimator_node:
-  ros__parameters:
+    # estimator_node
     adaptation:
       gamma_d: 100.0
       gamma_k: 100.0

@@ -504,3 +504,35 @@ def test_four_nodes_with_only_the_params_file_record_every_step(abc_yaml, prefix
     run = load_run(bag)
     assert run.complete and all(run.counts[t] == 3000 for t in LOOP), run.counts
     assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)
+
+
+@pytest.mark.parametrize("victim", ["controller_node", "recorder_node"])
+def test_a_node_stopped_cleanly_stops_its_peers_within_a_second(abc_yaml, prefix, tmp_path, victim):
+    """Before: after a clean Ctrl-C of one node its peers waited the whole lockstep.timeout and exited 1.
+
+    Now the stopped node says so on 'lockstep/stop'; its peers stop at once (exit 1: the run is not
+    complete) and the recorder closes the bag, readable with every step it had.
+    """
+    params, bag = _long_run(tmp_path, abc_yaml, **{"lockstep.timeout": 10.0})
+    names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
+    domain = fresh_domain()
+    procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
+    try:
+        deadline = time.monotonic() + 20
+        while not list(bag.glob("*.mcap")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.0)
+        procs[victim].send_signal(signal.SIGINT)
+        stopped = time.monotonic()
+        for p in procs.values():
+            p.wait(timeout=8)  # far below the 10 s lockstep.timeout
+        took = time.monotonic() - stopped
+    finally:
+        results = dict(zip(names, finish(list(procs.values())), strict=True))
+    assert took < 3.0, (took, results)
+    assert results[victim][0] == 0 and "stopped by signal" in results[victim][1]
+    for name in set(names) - {victim}:
+        code, err = results[name]
+        assert code == 1 and f"peer /{victim} stopped (stopped by signal)" in err, (name, err)
+    run = load_run(bag if victim != "recorder_node" else bag)
+    assert not run.complete and len(run.trajectory.time) > 100

@@ -82,3 +82,19 @@ def test_unknown_names_and_bad_files_exit_2_in_one_line(abc_yaml, prefix, tmp_pa
     [(code, err)] = finish([start_node(prefix, node, params, ros_args=ros_args)], timeout=20)
     assert code == 2 and message in err, err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_command_line_p_takes_effect_or_the_node_says_why_not(abc_yaml, prefix, tmp_path):
+    """Before: `--params-file config/abc.yaml -p robust.rho:=2.0` ran with rho = 0 without a word.
+
+    config/abc.yaml keeps its values in '/**', which a later -p overrides; a node-specific block
+    still beats -p (rcl), and the node then says so in one line.
+    """
+    args = ("-p", "robust.rho:=2.0", "-p", "law:=park", "-p", "lockstep.startup_timeout:=1.0")
+    [(_, err)] = finish([start_node(prefix, "controller_node", [abc_yaml], ros_args=args)], timeout=20)
+    assert "law park" in err and "rho = 2" in err and "did not take effect" not in err, err
+    own = tmp_path / "own.yaml"
+    own.write_text("controller_node:\n  ros__parameters:\n    robust:\n      rho: 0.5\n")
+    [(_, err)] = finish([start_node(prefix, "controller_node", [abc_yaml, own], ros_args=args)], timeout=20)
+    assert "-p robust.rho:=2.0 did not take effect: robust.rho = 0.5 comes from a params file" in err, err
+    assert "rho = 0.5" in err and "law park" in err

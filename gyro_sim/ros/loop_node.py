@@ -7,21 +7,23 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
+import yaml
+from rclpy.duration import Duration
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from std_msgs.msg import String
 
-from gyro_sim.core.parameters import Value, as_float
+from gyro_sim.core.parameters import ParameterError, Value, as_float
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import CdrError
 from gyro_sim.ros.parameters import ParameterChanges, declare_parameters
-from gyro_sim.ros.qos import LOOP_QOS
-from gyro_sim.ros.runtime import ProcessNode
-from gyro_sim.ros.topics import PARAMETERS, run_parameters_text
+from gyro_sim.ros.qos import LOOP_QOS, STOP_QOS
+from gyro_sim.ros.runtime import ProcessNode, command_line_parameters
+from gyro_sim.ros.topics import PARAMETERS, STOP, run_parameters_text
 from gyro_sim.ros.watchdog import Watchdog, WatchedTopic
 
 
@@ -64,6 +66,8 @@ class LoopNode(ProcessNode):
         self._params_pub.publish(String(data=run_parameters_text(self.get_fully_qualified_name(), own)))
         self.rejected: dict[str, int] = {}
         """Rejected incoming messages, by kind ("'state': non-finite values", …)."""
+        self._stop_pub = self.create_publisher(String, STOP, STOP_QOS)
+        self.create_subscription(String, STOP, self._on_stop, STOP_QOS)
         self.guarded: list[Subscription] = []
         """Subscriptions to loop topics made with ``loop_subscription``."""
         self.watchdog = Watchdog(self, self.watched())
@@ -71,6 +75,39 @@ class LoopNode(ProcessNode):
     def watched(self) -> tuple[WatchedTopic, ...]:
         """The peers' topics this node waits on (reported on a timeout); none by default."""
         return ()
+
+    def unapplied_overrides(self, args: Sequence[str]) -> list[str]:
+        """A ``-p`` whose value the node does not have: a node-specific params-file entry beat it.
+
+        rcl applies a node's own block (``plant_node:``) over ``-p``, and ``-p`` over a ``/**`` block
+        loaded before it; so a ``-p`` can be lost without a word. Say so, once per name, at start-up.
+        """
+        own = {s.name for s in SCHEMA.for_group(self.group)}
+        lines = []
+        for name, text in command_line_parameters(args):
+            if name not in own:
+                continue
+            try:
+                wanted = SCHEMA.resolve([(name, yaml.safe_load(text))])[name]
+            except (ParameterError, yaml.YAMLError):
+                continue  # a bad -p value fails with its own message
+            if wanted != self.values[name]:
+                lines.append(f"-p {name}:={text} did not take effect: {name} = {self.values[name]!r} comes from a "
+                             f"params file ('{self.get_name()}:' blocks beat -p in rcl, and so does a '/**' block "
+                             "given after the -p); put the value in a '/**' block before the -p, as "
+                             "config/abc.yaml does, or in a params file given last")
+        return lines
+
+    def announce_stop(self, why: str) -> None:
+        """Tell the peers that this node stops before the end (they stop within a second, exit 1)."""
+        self._stop_pub.publish(String(data=f"{self.get_fully_qualified_name()}: {why}"))
+        self._stop_pub.wait_for_all_acked(Duration(seconds=1.0))
+
+    def _on_stop(self, msg: String) -> None:
+        sender, _, why = msg.data.partition(": ")
+        if sender == self.get_fully_qualified_name() or self.finished.done():
+            return
+        self.fail(f"peer {sender} stopped ({why}) before the end of the run; stopping too")
 
     def describe(self) -> str:
         """A few words on this node's part of the run (its law, estimator, …)."""

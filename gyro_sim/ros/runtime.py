@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -15,6 +16,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args, try_shutdown
 
@@ -59,6 +61,13 @@ class ProcessNode(Node):
 
     failure: str | None = None
     """Why the node failed, if it did."""
+
+    def unapplied_overrides(self, args: Sequence[str]) -> list[str]:
+        """Warnings for command-line ``-p`` values that a params file overrode (none by default)."""
+        return []
+
+    def announce_stop(self, why: str) -> None:
+        """Tell the peers that this node stops before the end (a loop node publishes it)."""
 
     def startup_line(self) -> str:
         """What the node is and waits for, logged once when it runs in its own process ("" = nothing)."""
@@ -144,6 +153,22 @@ def wait_for_acks(nodes: Sequence[Node], timeout_s: float = 2.0) -> None:
                     Node.get_logger(node).warning(f"last messages on '{pub.topic_name}' not acknowledged")
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGINT and SIGTERM: stop spinning where the executor returns control (within its 0.1 s timeout)."""
+    raise KeyboardInterrupt
+
+
+def command_line_parameters(args: Sequence[str]) -> list[tuple[str, str]]:
+    """The ``-p name:=value`` (``--param``) pairs among the ROS arguments of a command line."""
+    ros = list(args[args.index("--ros-args") + 1:]) if "--ros-args" in args else []
+    pairs = []
+    for flag, arg in zip(ros[:-1], ros[1:], strict=True):
+        if flag in ("-p", "--param") and ":=" in arg:
+            name, _, value = arg.partition(":=")
+            pairs.append((name, value))
+    return pairs
+
+
 def params_files(args: Sequence[str]) -> list[str]:
     """The ``--params-file`` paths among the ROS arguments of a command line."""
     ros = list(args[args.index("--ros-args") + 1:]) if "--ros-args" in args else []
@@ -168,7 +193,11 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
     opts = parser.parse_args(remove_ros_args(args)[1:])
-    rclpy.init(args=args)
+    # Our own handlers: rclpy's would shut the context down at once, and a stopped node could not
+    # tell its peers (who would then wait for their whole lockstep.timeout).
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _interrupt)
     node: ProcessNode | None = None
     executor = None
     try:
@@ -177,6 +206,8 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         except ParameterError as exc:
             print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
             return ExitCode.BAD_INPUT
+        for warning in node.unapplied_overrides(args):
+            node.logger.warning(warning)
         if line := node.startup_line():
             node.logger.info(line)
         executor = make_executor(opts.executor)
@@ -188,7 +219,14 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
             node.logger.info(line)
         return code
     except (KeyboardInterrupt, ExternalShutdownException):
-        # A requested stop, as in ros2/demos: outputs are closed in `finally`, exit 0.
+        # A requested stop, as in ros2/demos: the peers are told, outputs closed in `finally`, exit 0.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)  # a second Ctrl-C must not cut the goodbye short
+        if node is not None and not node.finished.done() and node.context.ok():
+            try:
+                node.announce_stop("stopped by signal")
+            except Exception:  # noqa: BLE001 - the context may be gone; the peers then time out
+                pass
         print(f"[{node_class.node_name}] stopped by signal", file=sys.stderr)
         return ExitCode.OK
     finally:

@@ -28,6 +28,8 @@ IMU_TYPE = "sensor_msgs/msg/Imu"
 RATE_INPUT = "angular_rate_input"
 """geometry_msgs/msg/Vector3Stamped: vector.z = the true rate [rad/s] from its stamp on (``rate.profile: topic``)."""
 RATE_INPUT_TYPE = "geometry_msgs/msg/Vector3Stamped"
+STOP = "lockstep/stop"
+"""std_msgs/String '<node>: <why>' from a node that stops before the end (a signal): its peers stop too."""
 PROGRESS = "recorder/progress"
 PROGRESS_EVERY = 16
 """Steps between two messages on ``recorder/progress``; a plant's recorder window must be >= this."""
