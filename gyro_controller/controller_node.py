@@ -49,6 +49,11 @@ class ControllerNode(LoopNode):
         """True from the first control on: before it, ``lockstep.startup_timeout`` applies."""
         return self._next > 0
 
+    @property
+    def progress_step(self) -> int:
+        """The step whose control is due."""
+        return self._next
+
     def describe(self) -> str:
         """The law and its gains."""
         g = self.cfg.control_gains

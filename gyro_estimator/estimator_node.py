@@ -62,6 +62,20 @@ class EstimatorNode(LoopNode):
             return (state,)
         return (state, WatchedTopic(CONTROL, WrenchStamped, "the controller", True))
 
+    @property
+    def progress_step(self) -> int:
+        """The step whose state is due."""
+        return self._k
+
+    def diagnostic_values(self) -> dict[str, str]:
+        """Step, Ω̂ and its 1σ [rad/s] (1σ 'n/a' for the gradient law)."""
+        values = super().diagnostic_values()
+        omega0 = self.cfg.physical.omega0
+        values["omega_estimate_rad_s"] = f"{float(self._estimator.estimate().omega_z) * omega0:.6g}"
+        sd = self._estimator.stddev()
+        values["omega_stddev_rad_s"] = "n/a" if sd is None else f"{float(sd[OMEGA_INDEX]) * omega0:.3g}"
+        return values
+
     def describe(self) -> str:
         """The estimator method."""
         return f"estimator {self.cfg.estimator_method}"

@@ -85,6 +85,18 @@ class PlantNode(LoopNode):
         self.watchdog.progressed(f"{self._subscribers} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
         self._start_timer = steady_timer(self, 0.01, self._try_start)
 
+    @property
+    def progress_step(self) -> int:
+        """The step whose control the plant waits for."""
+        return self._k
+
+    def diagnostic_values(self) -> dict[str, str]:
+        """Step, and how far the recorder's confirmation lags (with a recorder window)."""
+        values = super().diagnostic_values()
+        if self._window > 0:
+            values["recorder_backlog"] = str(max(self._k - 1 - self._recorded, 0))
+        return values
+
     def describe(self) -> str:
         """The rate profile and the disturbance."""
         d = self.cfg.disturbance

@@ -90,6 +90,8 @@ def stale_fastdds_segments(since: float, keep: set[str], shm: Path = Path("/dev/
     if not shm.is_dir():
         return stale
     for el in shm.glob("fastrtps_*_el"):
+        if el.name.startswith("fastrtps_port"):
+            continue  # a port's files are shared by every participant of its domain: not provably ours
         segment = el.with_name(el.name[:-3])
         if el.name in keep or segment.name in keep:
             continue

@@ -468,9 +468,10 @@ def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, 
     live, victim = (start_node(prefix, "recorder_node", [abc_yaml], domain=domain) for _ in range(2))
     try:
         deadline = time.monotonic() + 10
-        while len({p.name for p in shm.glob("fastrtps_*_el")} - before) < 2 and time.monotonic() < deadline:
+        segments = "fastrtps_[0-9a-f]*_el"  # a participant's segment (ports are shared by the domain)
+        while len({p.name for p in shm.glob(segments)} - before) < 2 and time.monotonic() < deadline:
             time.sleep(0.1)
-        mine = {p.name for p in shm.glob("fastrtps_*_el")} - before
+        mine = {p.name for p in shm.glob(segments)} - before
         assert len(mine) >= 2
         assert stale_fastdds_segments(since, before) == []  # both alive: nothing is stale
         victim.kill()
@@ -536,3 +537,49 @@ def test_a_node_stopped_cleanly_stops_its_peers_within_a_second(abc_yaml, prefix
         assert code == 1 and f"peer /{victim} stopped (stopped by signal)" in err, (name, err)
     run = load_run(bag if victim != "recorder_node" else bag)
     assert not run.complete and len(run.trajectory.time) > 100
+
+
+def test_every_node_reports_on_diagnostics_and_a_stalled_plant_goes_stale(abc_yaml, prefix, tmp_path):
+    """/diagnostics at ~1 Hz wall from each node: OK with its step and rate while running; after a
+    SIGKILL of the controller the plant's status turns STALE (no step for > 2 s) before its timeout."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    params, _ = _long_run(tmp_path, abc_yaml, **{"lockstep.timeout": 8.0})
+    names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
+    domain = fresh_domain()
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    probe = rclpy.create_node("diagnostics_probe", context=context)
+    executor = make_executor("events", context)
+    executor.add_node(probe)
+    seen: dict[str, list] = {}
+    probe.create_subscription(DiagnosticArray, "/diagnostics",
+                              lambda m: [seen.setdefault(s.name, []).append(s) for s in m.status], 100)
+    procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
+    try:
+        end = time.monotonic() + 20
+        while len(seen) < 4 or min(len(v) for v in seen.values()) < 3:
+            assert time.monotonic() < end, seen.keys()
+            executor.spin_once(timeout_sec=0.1)
+        running = {name: statuses[-1] for name, statuses in seen.items()}
+        procs["controller_node"].kill()
+        end = time.monotonic() + 6
+        stale = None
+        while stale is None and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+            stale = next((s for s in seen["gyro_loop: plant_node"] if s.level == DiagnosticStatus.STALE), None)
+    finally:
+        for p in procs.values():
+            p.kill()
+        finish(list(procs.values()))
+        close_all(executor, [probe], context)
+    assert set(running) == {f"gyro_loop: {n}" for n in names}
+    for status in running.values():
+        values = {kv.key: kv.value for kv in status.values}
+        assert status.level == DiagnosticStatus.OK and status.message == "running", status
+        assert int(values["step"]) > 0 and float(values["steps_per_s"]) > 100, values
+    plant = {kv.key: kv.value for kv in running["gyro_loop: plant_node"].values}
+    assert 0 <= int(plant["recorder_backlog"]) <= 48
+    estimator = {kv.key: kv.value for kv in running["gyro_loop: estimator_node"].values}
+    assert estimator["omega_stddev_rad_s"] == "n/a" and "omega_estimate_rad_s" in estimator
+    assert stale is not None and stale.message.startswith("no step for")

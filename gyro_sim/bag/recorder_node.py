@@ -122,6 +122,11 @@ class RecorderNode(LoopNode):
         self._topic_names = ", ".join(t.name for t in self._expected)
         self.watchdog.progressed("the loop's first step")
 
+    @property
+    def progress_step(self) -> int:
+        """Steps recorded completely (every loop topic)."""
+        return self._complete
+
     def describe(self) -> str:
         """Where it records."""
         return f"bag {self._path}" if self._writer is not None else "no bag (recorder.path is empty)"
@@ -278,6 +283,10 @@ class RecorderNode(LoopNode):
                 meta.write_text(meta.read_text().replace("ros_distro: rosbags", "ros_distro: jazzy"))
             except OSError as exc:
                 self.fail(f"cannot finish the bag {self._path}: {exc.strerror or exc}")
+
+    def close_outputs(self) -> None:
+        """Close the bag."""
+        self.close()
 
     def destroy_node(self) -> None:
         """Close the bag, then destroy the node."""

@@ -20,6 +20,7 @@ from gyro_sim.core.parameters import ParameterError, Value, as_float
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import CdrError
+from gyro_sim.ros.diagnostics import Diagnostics
 from gyro_sim.ros.parameters import ParameterChanges, declare_parameters
 from gyro_sim.ros.qos import LOOP_QOS, STOP_QOS
 from gyro_sim.ros.runtime import ProcessNode, command_line_parameters
@@ -71,6 +72,7 @@ class LoopNode(ProcessNode):
         self.guarded: list[Subscription] = []
         """Subscriptions to loop topics made with ``loop_subscription``."""
         self.watchdog = Watchdog(self, self.watched())
+        self.diagnostics = Diagnostics(self, self.diagnostic_values)
 
     def watched(self) -> tuple[WatchedTopic, ...]:
         """The peers' topics this node waits on (reported on a timeout); none by default."""
@@ -108,6 +110,15 @@ class LoopNode(ProcessNode):
         if sender == self.get_fully_qualified_name() or self.finished.done():
             return
         self.fail(f"peer {sender} stopped ({why}) before the end of the run; stopping too")
+
+    @property
+    def progress_step(self) -> int:
+        """The step the node is at, for ``/diagnostics`` (-1 if it has none)."""
+        return -1
+
+    def diagnostic_values(self) -> dict[str, str]:
+        """Key-values of this node's ``/diagnostics`` status (its step; subclasses add theirs)."""
+        return {"step": str(self.progress_step), "steps": str(self.cfg.steps)}
 
     def describe(self) -> str:
         """A few words on this node's part of the run (its law, estimator, …)."""

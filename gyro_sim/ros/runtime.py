@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
@@ -61,6 +63,9 @@ class ProcessNode(Node):
 
     failure: str | None = None
     """Why the node failed, if it did."""
+
+    def close_outputs(self) -> None:
+        """Finish what the node writes (the recorder's bag) before the teardown, which can hang."""
 
     def unapplied_overrides(self, args: Sequence[str]) -> list[str]:
         """Warnings for command-line ``-p`` values that a params file overrode (none by default)."""
@@ -230,4 +235,13 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         print(f"[{node_class.node_name}] stopped by signal", file=sys.stderr)
         return ExitCode.OK
     finally:
+        if node is not None:
+            node.close_outputs()
+        # rclpy's teardown hangs about once in a few hundred runs (EventsExecutor shutdown); the run is
+        # over and its outputs closed, so a guard ends the process with its exit code after 5 s.
+        code = node.exit_code() if node is not None and node.finished.done() else ExitCode.OK
+        guard = threading.Timer(5.0, os._exit, args=(max(int(code), 0),))
+        guard.daemon = True
+        guard.start()
         close_all(executor, [node] if node is not None else [])
+        guard.cancel()

@@ -1,0 +1,82 @@
+"""``/diagnostics`` of every loop node: one ``DiagnosticStatus`` a second, as rqt_robot_monitor reads them.
+
+Levels (thresholds):
+- ERROR: the node failed (its reason is the message);
+- STALE: started and not finished, and no step for ``STALE_AFTER`` s of wall time;
+- WARN: a message was rejected, a second publisher appeared, or the recorder lags more than
+  ``BACKLOG_WARN`` steps behind the plant;
+- OK otherwise (also while waiting for the peers before step 0: the message says for what).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from gyro_sim.ros.qos import STOP_QOS
+from gyro_sim.ros.timers import steady_timer
+
+if TYPE_CHECKING:
+    from gyro_sim.ros.loop_node import LoopNode
+
+DIAGNOSTICS = "/diagnostics"
+PERIOD = 1.0
+"""Wall time between two reports [s]."""
+STALE_AFTER = 2.0
+BACKLOG_WARN = 32
+"""Steps the plant may run ahead of the recorder's confirmation before WARN (the window is 48)."""
+
+
+class Diagnostics:
+    """Publishes the node's health on ``/diagnostics`` every ``PERIOD`` s (wall time).
+
+    Args:
+        node: The loop node.
+        values: Extra key-values of the node (its step, backlog, Ω̂ 1σ …), called at each report.
+    """
+
+    def __init__(self, node: LoopNode, values: Callable[[], dict[str, str]]) -> None:
+        self._node = node
+        self._values = values
+        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, STOP_QOS)
+        self._last_step, self._last_at, self._changed_at = -1, time.monotonic(), time.monotonic()
+        self.level = DiagnosticStatus.OK
+        self._timer = steady_timer(node, PERIOD, self.report)
+
+    def report(self) -> DiagnosticArray:
+        """Publish (and return) the current status."""
+        node = self._node
+        now = time.monotonic()
+        values = self._values()
+        step = int(values.get("step", "-1"))
+        rate = (step - self._last_step) / (now - self._last_at) if self._last_step >= 0 else 0.0
+        if step != self._last_step:
+            self._changed_at = now
+        self._last_step, self._last_at = step, now
+        level = DiagnosticStatus.OK
+        message = "running" if node.started else f"waiting for {node.watchdog.waiting_for()}"
+        rejected = sum(node.rejected.values())
+        backlog = int(values.get("recorder_backlog", "0"))
+        if node.finished.done():
+            failed = node.exit_code() != 0
+            level = DiagnosticStatus.ERROR if failed else DiagnosticStatus.OK
+            message = node.failure or ("failed" if failed else "run complete")
+        elif node.started and now - self._changed_at > STALE_AFTER:
+            level, message = DiagnosticStatus.STALE, f"no step for {now - self._changed_at:.0f} s"
+        elif rejected or backlog > BACKLOG_WARN:
+            level = DiagnosticStatus.WARN
+            message = (f"{rejected} rejected messages" if rejected else
+                       f"the recorder lags {backlog} steps (window 48)")
+        self.level = level
+        kv = {"steps_per_s": f"{rate:.0f}", **values, "rejected": str(rejected),
+              **{f"rejected {kind}": str(n) for kind, n in node.rejected.items()},
+              "peers": ", ".join(sorted({p for t in node.watchdog.topics for p in node.publisher_nodes(t.topic)}))}
+        status = DiagnosticStatus(level=level, name=f"gyro_loop: {node.get_name()}", message=message,
+                                  hardware_id="gyro_loop", values=[KeyValue(key=k, value=v) for k, v in kv.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = node.get_clock().now().to_msg()
+        self._pub.publish(msg)
+        return msg
