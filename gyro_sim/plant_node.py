@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import sys
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -19,13 +20,13 @@ from std_msgs.msg import UInt64
 
 from gyro_sim.core.disturbance import DisturbanceTable
 from gyro_sim.core.model import Vector
-from gyro_sim.core.parameters import ParameterError, as_bool, as_float, as_int
+from gyro_sim.core.parameters import ParameterError, as_bool, as_float, as_int, read_parameter_file
 from gyro_sim.core.plant import Propagator
 from gyro_sim.core.rate_profile import first_period
 from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS
-from gyro_sim.ros.runtime import main_for, raw_publisher
+from gyro_sim.ros.runtime import main_for, params_files, raw_publisher
 from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import (
     CLOCK,
@@ -40,6 +41,19 @@ from gyro_sim.ros.topics import (
     STATE_CODEC,
 )
 from gyro_sim.ros.watchdog import WatchedTopic
+
+
+def recorder_in(files: list[str]) -> bool:
+    """Does a params file give the recorder a bag (``recorder.path`` in a recorder_node or ``/**`` block)?"""
+    for path in files:
+        try:
+            blocks = read_parameter_file(path)
+        except ParameterError:
+            continue
+        for node, block in blocks.items():
+            if (node == "/**" or node.rsplit("/", 1)[-1] == "recorder_node") and block.get("recorder.path"):
+                return True
+    return False
 
 
 class PlantNode(LoopNode):
@@ -70,6 +84,8 @@ class PlantNode(LoopNode):
             raise ParameterError(f"parameter 'lockstep.recorder_window' = {self._window} is below "
                                  f"{PROGRESS_EVERY}; allowed: -1, 0 or {PROGRESS_EVERY} to 48")
         self._grace = as_float(self.values["lockstep.recorder_grace"])
+        # A params file of this process that gives the recorder a bag says that a recorder takes part.
+        self._recorder_expected = self._window < 0 and recorder_in(params_files(sys.argv))
         self._ready_at: float | None = None  # auto window: when the other peers were all there
         self.final_state: Vector | None = None
         self.started_at: float | None = None  # monotonic time of step 0 and of the last step
@@ -135,6 +151,9 @@ class PlantNode(LoopNode):
             if recorder and subscribers >= self._subscribers + 1:
                 self._window = 48
                 self.logger.info("a recorder is there: each step waits for it to confirm step k - 48")
+            elif self._recorder_expected:
+                self.watchdog.progressed("the recorder (a params file gives recorder_node a recorder.path)")
+                return
             elif now - self._ready_at < self._grace:
                 self.watchdog.progressed("a recorder (for {:g} s more), or none", self._grace - (now - self._ready_at))
                 return

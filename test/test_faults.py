@@ -541,7 +541,8 @@ def test_a_node_stopped_cleanly_stops_its_peers_within_a_second(abc_yaml, prefix
 
 def test_every_node_reports_on_diagnostics_and_a_stalled_plant_goes_stale(abc_yaml, prefix, tmp_path):
     """/diagnostics at ~1 Hz wall from each node: OK with its step and rate while running; after a
-    SIGKILL of the controller the plant's status turns STALE (no step for > 2 s) before its timeout."""
+    SIGKILL of the controller the plant's status turns STALE (no step for > 2 s) before its timeout.
+    """
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
     params, _ = _long_run(tmp_path, abc_yaml, **{"lockstep.timeout": 8.0})
