@@ -540,8 +540,10 @@ def test_a_node_stopped_cleanly_stops_its_peers_within_a_second(abc_yaml, prefix
 
 
 def test_every_node_reports_on_diagnostics_and_a_stalled_plant_goes_stale(abc_yaml, prefix, tmp_path):
-    """/diagnostics at ~1 Hz wall from each node: OK with its step and rate while running; after a
-    SIGKILL of the controller the plant's status turns STALE (no step for > 2 s) before its timeout.
+    """Every node reports on /diagnostics; a stalled plant turns STALE.
+
+    ~1 Hz wall from each node: OK with its step and rate while running; after a SIGKILL of the
+    controller the plant's status turns STALE (no step for > 2 s) before its timeout.
     """
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
