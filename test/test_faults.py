@@ -586,3 +586,45 @@ def test_every_node_reports_on_diagnostics_and_a_stalled_plant_goes_stale(abc_ya
     estimator = {kv.key: kv.value for kv in running["gyro_loop: estimator_node"].values}
     assert estimator["omega_stddev_rad_s"] == "n/a" and "omega_estimate_rad_s" in estimator
     assert stale is not None and stale.message.startswith("no step for")
+
+
+def test_run_time_changes_are_recorded_with_their_step_and_analysed(abc_yaml, prefix, tmp_path):
+    """Before: `ros2 param set … robust.rho 5.0` took effect but the bag still said rho = 0."""
+    from rclpy.parameter_client import AsyncParameterClient
+
+    params, bag = _long_run(tmp_path, abc_yaml, horizon=8.0)
+    names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
+    domain = fresh_domain()
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    probe = rclpy.create_node("param_probe", context=context)
+    executor = make_executor("events", context)
+    executor.add_node(probe)
+    procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
+    try:
+        client = AsyncParameterClient(probe, "controller_node")
+        assert client.wait_for_services(timeout_sec=20.0)
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        future = client.set_parameters([Parameter("robust.rho", value=5.0)])
+        end = time.monotonic() + 10
+        while not future.done() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert future.result().results[0].successful
+    finally:
+        results = dict(zip(names, finish(list(procs.values()), timeout=60), strict=True))
+        close_all(executor, [probe], context)
+    assert all(code == 0 for code, _ in results.values()), results
+    run = load_run(bag)
+    assert run.complete and len(run.changes) == 1
+    change = run.changes[0]
+    k = change["step"]
+    assert change["node"] == "/controller_node" and change["changes"] == {"robust.rho": 5.0} and 0 < k < 8000
+    assert f"takes effect at step {k}" in results["controller_node"][1]
+    unchanged = simulate(LoopConfig.from_files(*params))
+    assert np.array_equal(run.trajectory.control[:k], unchanged.control[:k])
+    assert not np.array_equal(run.trajectory.control[k:], unchanged.control[k:])
+    out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_analyze"), str(bag)], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0 and f"step {k} (t = {k * 1e-3:g}): /controller_node: robust.rho = 5.0" in out.stdout

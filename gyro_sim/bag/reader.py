@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +24,16 @@ from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped
-from gyro_sim.ros.topics import CONTROL, ESTIMATES, PARAMETERS, RATE_INPUT, STATE, parse_run_parameters
+from gyro_sim.ros.topics import (
+    CONTROL,
+    ESTIMATES,
+    PARAMETER_CHANGES,
+    PARAMETERS,
+    RATE_INPUT,
+    STATE,
+    parse_parameter_change,
+    parse_run_parameters,
+)
 
 
 class BagError(RuntimeError):
@@ -42,6 +51,7 @@ class RecordedRun:
         parameters: {node: {parameter: value}} as each node published them.
         counts: Messages per topic.
         complete: True if the bag holds every step of the configured horizon.
+        changes: Run-time parameter changes, ``{node, step, changes}`` in step order (empty if none).
     """
 
     path: Path
@@ -50,6 +60,7 @@ class RecordedRun:
     parameters: dict[str, dict[str, Any]]
     counts: dict[str, int]
     complete: bool
+    changes: list[dict[str, Any]] = field(default_factory=list)
 
 
 @contextmanager
@@ -177,6 +188,10 @@ def load_run(path: str | Path) -> RecordedRun:
     except ValueError as exc:
         raise BagError(f"{path}: {exc}") from None
     counts = {t: len(v) for t, v in raw.items()}
-    return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps)
+    try:
+        changes = sorted((parse_parameter_change(r) for r in raw.get(PARAMETER_CHANGES, [])), key=lambda c: c["step"])
+    except CdrError as exc:
+        raise BagError(f"{path}: {exc}") from None
+    return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps, changes)
 
 

@@ -48,6 +48,7 @@ from gyro_sim.ros.topics import (
     IMU,
     IMU_TYPE,
     LOOP_TOPICS,
+    PARAMETER_CHANGES,
     PARAMETERS,
     PARAMETERS_TYPE,
     PROGRESS,
@@ -55,6 +56,7 @@ from gyro_sim.ros.topics import (
     RATE_INPUT,
     RATE_INPUT_TYPE,
     TopicInfo,
+    parse_parameter_change,
     parse_run_parameters,
 )
 
@@ -103,7 +105,8 @@ class RecorderNode(LoopNode):
                 self._writer.open()
             except (OSError, WriterError) as exc:
                 raise ParameterError(f"parameter 'recorder.path' = '{path}': cannot create the bag: {exc}") from None
-            extras = (TopicInfo(IMU, IMU_TYPE), TopicInfo(RATE_INPUT, RATE_INPUT_TYPE))
+            extras = (TopicInfo(IMU, IMU_TYPE), TopicInfo(RATE_INPUT, RATE_INPUT_TYPE),
+                      TopicInfo(PARAMETER_CHANGES, PARAMETERS_TYPE))
             for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE), *extras):
                 depth = INPUT_QOS.depth if topic.name == RATE_INPUT else LOOP_QOS.depth
                 self._connections[topic.name] = self._writer.add_connection(
@@ -114,6 +117,8 @@ class RecorderNode(LoopNode):
             self.raw[topic.name] = []
             self.loop_subscription(message_class(topic.msgtype), topic.name, self._recorder_for(index, topic.name))
         self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
+        self.raw[PARAMETER_CHANGES] = []
+        self.create_subscription(String, PARAMETER_CHANGES, self._on_parameter_change, LOOP_QOS, raw=True)
         # 'imu' (every imu.decimation steps) and the true-rate input are recorded as they come,
         # not counted for the lockstep.
         self.raw[IMU], self.raw[RATE_INPUT] = [], []
@@ -136,6 +141,21 @@ class RecorderNode(LoopNode):
         left_out = f"; not stored (no valid stamp): {self.unstorable}" if self.unstorable else ""
         bag = f"; bag {self._path}" if as_str(self.values["recorder.path"]) else ""
         return f"{super().summary_line()}{bag}{left_out}"
+
+    def _on_parameter_change(self, raw: bytes) -> None:
+        """A run-time change, stored at the sim time of the step it took effect."""
+        try:
+            step = int(parse_parameter_change(raw)["step"])
+        except CdrError as exc:
+            self.reject(PARAMETER_CHANGES, "not a parameter_changes document", str(exc))
+            return
+        if self._keep:
+            self.raw[PARAMETER_CHANGES].append(raw)
+        if self._writer is not None:
+            try:
+                self._writer.write(self._connections[PARAMETER_CHANGES], step * self.cfg.dt_ns, raw)
+            except OSError as exc:
+                self._write_failed(exc)
 
     def _recorder_for(self, index: int, topic: str) -> Callable[[bytes], None]:
         """A lockstep topic: kept and written as it comes, and counted towards the complete steps."""

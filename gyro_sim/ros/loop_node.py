@@ -24,7 +24,7 @@ from gyro_sim.ros.diagnostics import Diagnostics
 from gyro_sim.ros.parameters import ParameterChanges, declare_parameters
 from gyro_sim.ros.qos import LOOP_QOS, STOP_QOS
 from gyro_sim.ros.runtime import ProcessNode, command_line_parameters
-from gyro_sim.ros.topics import PARAMETERS, STOP, run_parameters_text
+from gyro_sim.ros.topics import PARAMETER_CHANGES, PARAMETERS, STOP, parameter_change_text, run_parameters_text
 from gyro_sim.ros.watchdog import Watchdog, WatchedTopic
 
 
@@ -68,6 +68,7 @@ class LoopNode(ProcessNode):
         self.rejected: dict[str, int] = {}
         """Rejected incoming messages, by kind ("'state': non-finite values", …)."""
         self._stop_pub = self.create_publisher(String, STOP, STOP_QOS)
+        self._changes_pub = self.create_publisher(String, PARAMETER_CHANGES, LOOP_QOS)
         self.create_subscription(String, STOP, self._on_stop, STOP_QOS)
         self.guarded: list[Subscription] = []
         """Subscriptions to loop topics made with ``loop_subscription``."""
@@ -226,6 +227,7 @@ class LoopNode(ProcessNode):
             return False
         for name, value in changes.items():
             self.logger.info(f"parameter '{name}' = {value!r} takes effect at step {k}")
+        self._changes_pub.publish(String(data=parameter_change_text(self.get_fully_qualified_name(), k, changes)))
         self.values.update(changes)
         self.cfg = LoopConfig.from_values(self.values)
         return True

@@ -28,6 +28,8 @@ IMU_TYPE = "sensor_msgs/msg/Imu"
 RATE_INPUT = "angular_rate_input"
 """geometry_msgs/msg/Vector3Stamped: vector.z = the true rate [rad/s] from its stamp on (``rate.profile: topic``)."""
 RATE_INPUT_TYPE = "geometry_msgs/msg/Vector3Stamped"
+PARAMETER_CHANGES = "parameter_changes"
+"""std_msgs/String YAML ``{node, step, changes: {name: value}}``: a run-time change, when it took effect."""
 STOP = "lockstep/stop"
 """std_msgs/String '<node>: <why>' from a node that stops before the end (a signal): its peers stop too."""
 PROGRESS = "recorder/progress"
@@ -71,6 +73,27 @@ assert [t.name for t in LOOP_TOPICS] == LOOP_TOPIC_NAMES
 def run_parameters_text(node: str, parameters: Mapping[str, object]) -> str:
     """The YAML of one ``run_parameters`` message: {node: name, parameters: {…}}."""
     return yaml.safe_dump({"node": node, "parameters": dict(parameters)}, sort_keys=False)
+
+
+def parameter_change_text(node: str, step: int, changes: dict[str, Any]) -> str:
+    """The ``parameter_changes`` document of changes that took effect at ``step``."""
+    return yaml.safe_dump({"node": node, "step": step, "changes": changes}, sort_keys=False)
+
+
+def parse_parameter_change(raw: bytes) -> dict[str, Any]:
+    """Decode one ``parameter_changes`` message.
+
+    Raises:
+        CdrError: if it is not a String holding such a YAML mapping.
+    """
+    try:
+        doc = yaml.safe_load(decode_string(raw))
+    except yaml.YAMLError as exc:
+        raise CdrError(f"'{PARAMETER_CHANGES}' message is not YAML: {exc}") from None
+    if not (isinstance(doc, dict) and isinstance(doc.get("node"), str) and isinstance(doc.get("step"), int)
+            and isinstance(doc.get("changes"), dict)):
+        raise CdrError(f"'{PARAMETER_CHANGES}' message is not a mapping with 'node', 'step' and 'changes'")
+    return doc
 
 
 def parse_run_parameters(raw: bytes) -> dict[str, Any]:

@@ -37,6 +37,7 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
     metrics = summarize(run.trajectory, run.cfg)
     metrics["bag"] = {"path": str(run.path), "counts": run.counts, "complete": run.complete,
                       "law": run.cfg.law.name}
+    metrics["parameter_changes"] = [c | {"time": c["step"] * run.cfg.dt} for c in run.changes]
     if out is not None:
         import matplotlib.pyplot as plt
 
@@ -53,6 +54,13 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
                     run.trajectory, run.cfg, f"Estimates: {Path(path).name} vs {Path(compare).name}",
                     compare=other.trajectory, labels=(Path(path).name, Path(compare).name))
         for name, fig in figs.items():
+            for ax in fig.axes:  # where a run-time parameter change took effect
+                for c in metrics["parameter_changes"]:
+                    ax.axvline(c["time"], color="0.3", ls="--", lw=0.8)
+            if metrics["parameter_changes"]:
+                fig.text(0.01, 0.005, "dashed: run-time parameter changes ("
+                         + "; ".join(f"t = {c['time']:g}: " + ", ".join(f"{k} = {v}" for k, v in c["changes"].items())
+                                     for c in metrics["parameter_changes"]) + ")", fontsize=7)
             fig.savefig(out / name, dpi=110)
             plt.close(fig)
     return metrics
@@ -100,6 +108,11 @@ def main(argv: list[str] | None = None) -> int:
     status = "complete" if bag["complete"] else "INCOMPLETE (the run was stopped)"
     print(f"{bag['path']}: law '{bag['law']}', {metrics['steps']} steps, {status}; messages per topic {bag['counts']}")
     print(format_summary(metrics))
+    if metrics["parameter_changes"]:
+        print("\nrun-time parameter changes (the recorded parameters are those at the start):")
+        for c in metrics["parameter_changes"]:
+            changes = ", ".join(f"{k} = {v!r}" for k, v in c["changes"].items())
+            print(f"  step {c['step']} (t = {c['time']:g}): {c['node']}: {changes}")
     if args.compare:
         try:
             other = analyze(args.compare)
