@@ -108,3 +108,20 @@ def stale_fastdds_segments(since: float, keep: set[str], shm: Path = Path("/dev/
             continue
         stale += [p for p in (segment, el) if p.exists()]
     return stale
+
+
+def wait_until_recording(bag: Path, min_bytes: int = 100_000, timeout: float = 30.0) -> None:
+    """Wait until the recorder has put steps on disk (its storage file past ``min_bytes``).
+
+    The file exists as soon as the recorder starts, long before the loop does on a loaded
+    machine; the recorder flushes every 0.25 s, so the size says that steps are recorded.
+    """
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        files = list(bag.glob("*.mcap")) + list(bag.glob("*.db3"))
+        if files and files[0].stat().st_size >= min_bytes:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{bag}: nothing recorded after {timeout:g} s")

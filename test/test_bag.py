@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import finish, start_node, write_yaml
+from helpers import finish, start_node, wait_until_recording, write_yaml
 from rosbags.highlevel import AnyReader
 
 from gyro_sim.bag.reader import load_run
@@ -35,10 +35,12 @@ def recorded(request, tmp_path_factory):
 def test_bag_holds_every_message_with_sim_time_stamps(recorded):
     bag, cfg, _, storage = recorded
     with AnyReader([bag]) as reader:
-        topics = {c.topic: c.msgtype for c in reader.connections}
+        names = {c.topic for c in reader.connections}
+        assert {"/state", "/control", "/estimates", "/clock", "/run_parameters"} <= names  # absolute, as rosbag2
+        topics = {c.topic.removeprefix("/") if c.topic != CLOCK else c.topic: c.msgtype for c in reader.connections}
         stamps = {t: [] for t in topics}
         for conn, timestamp, _ in reader.messages():
-            stamps[conn.topic].append(timestamp)
+            stamps[conn.topic.removeprefix("/") if conn.topic != CLOCK else conn.topic].append(timestamp)
     assert topics[STATE] == "sensor_msgs/msg/JointState"
     assert topics[CONTROL] == "geometry_msgs/msg/WrenchStamped"
     assert topics[CLOCK] == "rosgraph_msgs/msg/Clock"
@@ -54,7 +56,8 @@ def test_bag_holds_every_message_with_sim_time_stamps(recorded):
     info = yaml.safe_load(meta)["rosbag2_bagfile_information"]["topics_with_message_count"]
     qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"] for t in info}
     qos = {k: yaml.safe_load(v) if isinstance(v, str) else v for k, v in qos.items()}
-    assert (qos[STATE][0]["reliability"], qos[STATE][0]["durability"], qos[STATE][0]["depth"]) == (
+    state = qos["/state"][0]
+    assert (state["reliability"], state["durability"], state["depth"]) == (
         "reliable", "transient_local", 64)
 
 
@@ -68,6 +71,7 @@ def test_replayed_metrics_equal_live_core_loop(recorded):
     live = summarize(core, cfg)
     replay = analyze(bag)
     replay.pop("bag")
+    assert replay.pop("parameter_changes") == []
     assert json.dumps(replay, sort_keys=True) == json.dumps(live, sort_keys=True)
 
 
@@ -81,8 +85,9 @@ def test_mcap_bag_is_readable_without_rosbags(recorded):
     [path] = bag.glob("*.mcap")
     with open(path, "rb") as f:
         for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
-            if channel.topic == STATE:
+            topic = channel.topic if channel.topic == CLOCK else channel.topic.removeprefix("/")
+            counts[topic] = counts.get(topic, 0) + 1
+            if topic == STATE:
                 first = first or msg
                 last = msg
     assert {t: counts[t] for t in LOOP} == {t: cfg.steps for t in LOOP}
@@ -120,9 +125,7 @@ def test_bag_is_complete_after_signal(abc_yaml, prefix, tmp_path, storage, sig, 
     procs = [start_node(prefix, n, params) for n in ("recorder_node", "plant_node", "controller_node",
                                                       "estimator_node")]
     try:
-        deadline = time.monotonic() + 20
-        while not list(bag.glob("*.mcap")) + list(bag.glob("*.db3")) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        wait_until_recording(bag)
         time.sleep(1.0)  # let it record a few thousand steps
         for p in procs if target == "run" else procs[:1]:
             p.send_signal(sig)
@@ -139,3 +142,24 @@ def test_bag_is_complete_after_signal(abc_yaml, prefix, tmp_path, storage, sig, 
     assert len(run.trajectory.time) == min(counts)
     core = simulate(LoopConfig.from_files(*params, overrides={"horizon": min(counts) * 1e-3}))
     assert np.array_equal(run.trajectory.state, core.state)
+
+
+def test_a_namespaced_run_records_and_analyses_as_such(abc_yaml, prefix, tmp_path):
+    """Before: topics were recorded relative ('state'), so a namespaced bag lost its namespace."""
+    from helpers import fresh_domain
+
+    bag = tmp_path / "bag"
+    params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {"/**": {"horizon": 1.0},
+                                                        "/**/recorder_node": {"recorder.path": str(bag)}})]
+    domain = fresh_domain()
+    remap = ("-r", "__ns:=/gyro1", "-r", "/clock:=/gyro1/clock")
+    procs = [start_node(prefix, n, params, domain=domain, ros_args=remap)
+             for n in ("recorder_node", "plant_node", "controller_node", "estimator_node")]
+    results = finish(procs, timeout=60)
+    assert all(code == 0 for code, _ in results), results
+    with AnyReader([bag]) as reader:
+        names = {c.topic for c in reader.connections}
+    assert {"/gyro1/state", "/gyro1/control", "/gyro1/estimates", "/gyro1/clock"} <= names, names
+    run = load_run(bag)
+    assert run.complete and run.counts[CLOCK] == 1000 and "/gyro1/plant_node" in run.parameters
+    assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import WrenchStamped
-from helpers import finish, fresh_domain, start_node, write_yaml
+from helpers import finish, fresh_domain, start_node, wait_until_recording, write_yaml
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -45,9 +45,7 @@ def test_killed_peer_stops_the_plant_naming_it_and_the_bag_is_kept(abc_yaml, pre
     domain = fresh_domain()  # the killed node's participant lingers ~20 s: keep it away from other tests
     procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
     try:
-        deadline = time.monotonic() + 20
-        while not list(bag.glob("*.mcap")) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        wait_until_recording(bag)
         time.sleep(1.0)
         procs[victim].kill()
     finally:
@@ -77,9 +75,7 @@ def test_a_killed_recorder_loses_at_most_the_last_second(abc_yaml, prefix, tmp_p
     domain = fresh_domain()
     procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
     try:
-        deadline = time.monotonic() + 20
-        while not list(bag.glob("*.mcap")) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        wait_until_recording(bag)
         time.sleep(2.0)
         procs["recorder_node"].kill()
     finally:
@@ -519,9 +515,7 @@ def test_a_node_stopped_cleanly_stops_its_peers_within_a_second(abc_yaml, prefix
     domain = fresh_domain()
     procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
     try:
-        deadline = time.monotonic() + 20
-        while not list(bag.glob("*.mcap")) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        wait_until_recording(bag)
         time.sleep(1.0)
         procs[victim].send_signal(signal.SIGINT)
         stopped = time.monotonic()

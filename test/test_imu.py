@@ -77,7 +77,7 @@ def test_the_bag_holds_imu_and_the_mcap_ros2_decoder_reads_it(tmp_path):
     [path] = bag.glob("*.mcap")
     with open(path, "rb") as f:
         imu = [msg for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()])
-               .iter_decoded_messages() if channel.topic == "imu"]
+               .iter_decoded_messages() if channel.topic == "/imu"]  # absolute, as rosbag2 records it
     assert len(imu) == run.cfg.steps // 25 and imu[0].header.frame_id == "gyro_link"
     rate, variance = expected(run.cfg, run.cfg.steps - 25)
     assert imu[-1].angular_velocity.z == rate and imu[-1].angular_velocity_covariance[8] == variance

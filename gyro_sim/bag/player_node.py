@@ -18,7 +18,7 @@ from typing import Any
 from rclpy.publisher import Publisher
 from std_msgs.msg import String
 
-from gyro_sim.bag.reader import BagError, open_bag
+from gyro_sim.bag.reader import BagError, bag_namespace, loop_name, open_bag
 from gyro_sim.core.parameters import ParameterError, Value, as_bool, as_float, as_int, as_str, as_strs
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import CdrError, stamp_ns
@@ -153,7 +153,9 @@ def read_messages(bag: Path, topics: list[str], start: float = 0.0,
     params: list[tuple[str, bytes]] = []
     try:
         with open_bag(bag) as reader:
-            types = {c.topic: c.msgtype for c in reader.connections}
+            ns = bag_namespace(c.topic for c in reader.connections)
+            name = {c.id: loop_name(c.topic, ns) for c in reader.connections}  # played in the player's namespace
+            types = {name[c.id]: c.msgtype for c in reader.connections}
             for topic in topics:
                 if topic not in types:
                     want = f" ({LOOP_TYPES[topic]})" if topic in LOOP_TYPES else ""
@@ -162,12 +164,12 @@ def read_messages(bag: Path, topics: list[str], start: float = 0.0,
                 if topic in LOOP_TYPES and types[topic] != LOOP_TYPES[topic]:
                     raise ParameterError(f"bag {bag}: topic '{topic}' has type {types[topic]}, "
                                          f"the loop needs {LOOP_TYPES[topic]}")
-            wanted = [c for c in reader.connections if c.topic in topics or c.topic == PARAMETERS]
+            wanted = [c for c in reader.connections if name[c.id] in topics or name[c.id] == PARAMETERS]
             for conn, stamp, data in reader.messages(connections=wanted):
-                if conn.topic == PARAMETERS:
+                if name[conn.id] == PARAMETERS:
                     params.append((parse_run_parameters(bytes(data))["node"], bytes(data)))
                 elif stamp >= lo and (hi is None or stamp <= hi):
-                    messages.append((stamp, conn.topic, bytes(data)))
+                    messages.append((stamp, name[conn.id], bytes(data)))
     except (BagError, CdrError) as exc:
         raise ParameterError(f"parameter 'player.bag': {exc}") from None
     return messages, types, params

@@ -25,6 +25,7 @@ from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped
 from gyro_sim.ros.topics import (
+    CLOCK,
     CONTROL,
     ESTIMATES,
     PARAMETER_CHANGES,
@@ -85,8 +86,33 @@ def open_bag(path: str | Path) -> Iterator[AnyReader]:
         raise BagError(f"{path}: the bag is corrupt or truncated: {type(exc).__name__}: {exc}") from None
 
 
+def bag_namespace(topics: Iterable[str]) -> str:
+    """The namespace a bag's loop was recorded in: ``/`` or ``/ns/``; ``""`` for a bag of relative names.
+
+    The recorder writes absolute, resolved names as rosbag2 does (``/state``, ``/ns/state``); bags
+    recorded before kept the relative ones (``state``).
+    """
+    for topic in topics:
+        if topic == STATE:
+            return ""
+        if topic.endswith("/" + STATE):
+            return topic[: -len(STATE)]
+    return "/"
+
+
+def loop_name(topic: str, namespace: str) -> str:
+    """A bag's topic as the loop names it (relative; ``/clock``, or its remap into the namespace, absolute)."""
+    if topic == CLOCK or not namespace or not topic.startswith(namespace):
+        return topic
+    name = topic[len(namespace):]
+    return CLOCK if name == CLOCK.lstrip("/") else name
+
+
 def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> tuple[dict[str, list[bytes]], dict[str, str]]:
     """Return ({topic: raw CDR messages in bag order}, {topic: msgtype of every topic in the bag}).
+
+    Topics are named as the loop names them (``state``, ``/clock``), whatever namespace the bag
+    was recorded in (``bag_namespace``).
 
     Args:
         path: The bag directory.
@@ -96,10 +122,13 @@ def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> tuple[dic
         BagError: if ``path`` is not a readable rosbag2 bag.
     """
     raw: dict[str, list[bytes]] = {}
+    wanted_names = None if topics is None else set(topics)
     with open_bag(path) as reader:
-        types = {c.topic: c.msgtype for c in reader.connections}
-        wanted = [c for c in reader.connections if topics is None or c.topic in topics]
-        lists = {c.id: raw.setdefault(c.topic, []) for c in wanted}
+        ns = bag_namespace(c.topic for c in reader.connections)
+        names = {c.id: loop_name(c.topic, ns) for c in reader.connections}
+        types = {names[c.id]: c.msgtype for c in reader.connections}
+        wanted = [c for c in reader.connections if wanted_names is None or names[c.id] in wanted_names]
+        lists = {c.id: raw.setdefault(names[c.id], []) for c in wanted}
         if wanted:
             for conn, _, data in reader.messages(connections=wanted):
                 lists[conn.id].append(data if data.__class__ is bytes else bytes(data))

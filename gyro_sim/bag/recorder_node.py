@@ -109,8 +109,9 @@ class RecorderNode(LoopNode):
                       TopicInfo(PARAMETER_CHANGES, PARAMETERS_TYPE))
             for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE), *extras):
                 depth = INPUT_QOS.depth if topic.name == RATE_INPUT else LOOP_QOS.depth
-                self._connections[topic.name] = self._writer.add_connection(
-                    topic.name, topic.msgtype, typestore=TYPESTORE, offered_qos_profiles=[offered_qos(depth)])
+                self._connections[topic.name] = self._writer.add_connection(  # absolute, as rosbag2 names them
+                    self.resolve_topic_name(topic.name), topic.msgtype, typestore=TYPESTORE,
+                    offered_qos_profiles=[offered_qos(depth)])
         self._progress_pub = self.create_publisher(UInt64, PROGRESS, LOOP_QOS)
         self._counts = [0] * len(self._expected)
         for index, topic in enumerate(self._expected):
