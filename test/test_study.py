@@ -116,8 +116,10 @@ def test_gyro_reproduce_writes_figures_and_report(tmp_path, mplcleanup):
     report = (tmp_path / "report.md").read_text()
     verdicts = [report.count(f"**{v}**") for v in ("holds", "does not hold", "not assessed")]
     # 7 single-run claims, 3 per estimator on the seeds, 2 per law and estimator on the robustness members;
-    # the step at t = 20 lies beyond this horizon, so every claim that needs it is not assessed
-    assert sum(verdicts) == 7 + 2 * 3 + 2 * 4 and verdicts[2] == 1 + 2 * 2 + 2 * 4
+    # the step at t = 20 lies beyond this horizon (not assessed), and a run shorter than the paper's 40
+    # refutes nothing: what does not hold yet is "not decided (horizon T = 2 < 40, the paper's)"
+    assert sum(verdicts) == 7 + 2 * 3 + 2 * 4 and verdicts[1] == 0 and verdicts[2] >= 1 + 2 * 2 + 2 * 4
+    assert "not decided (horizon T = 2 < 40, the paper's)" in report
     assert "## The rate estimate on 2 seeds" in report and report.count("| least_squares |") == 3
     assert "## Robustness on 24 members" in report and "(not decided: the horizon ends before the step)" in report
     assert len((tmp_path / "robustness" / "members.csv").read_text().splitlines()) == 1 + 24

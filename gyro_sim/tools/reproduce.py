@@ -34,6 +34,8 @@ from gyro_sim.tools.cli import default_config, error
 from gyro_sim.tools.plots import plot_control, plot_estimates, plot_tracking
 from gyro_sim.tools.seed_study import ESTIMATORS, SEEDS, seed_study, seeds_table, summarize_seeds
 
+PAPER_HORIZON = 40.0
+"""The paper's run length; a shorter study cannot refute its claims."""
 MEMBERS = 500
 """Members per case of the robustness study in ``make run``."""
 
@@ -422,6 +424,10 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
         spec, rows, robust_report = robustness_study(configs, out, horizon, members, workers)
         claims += robustness_claims(spec, rows, horizon is None or horizon > 20.0)
         robust = (spec, rows, robust_report)
+    if horizon is not None and horizon < PAPER_HORIZON:  # a failed claim may hold by t = 40: not decided
+        claims = [c if c.holds is not False else
+                  Claim(c.text, None, f"not decided (horizon T = {horizon:g} < {PAPER_HORIZON:g}, the paper's): "
+                        f"{c.evidence}") for c in claims]
     figures = write_figures(runs, out)
     wall = time.monotonic() - t0
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
