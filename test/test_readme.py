@@ -50,7 +50,8 @@ def test_the_readme_examples_run_as_written(tmp_path):
     blocks = shell_blocks()
     assert len(blocks) >= 5, blocks
     for block in blocks:
-        script = block.replace('abc.yaml"', 'abc.yaml -p horizon:=2.0"').replace("--out out/mc", "--out out/mc --members 2")
+        script = block.replace('abc.yaml"', 'abc.yaml -p horizon:=2.0"')
+        script = script.replace("--out out/mc", "--out out/mc --members 2")
         script = script.replace("ROS_DOMAIN_ID=42", f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}")
         out = subprocess.run(["bash", "-e", "-c", script + "\nwait"], cwd=tmp_path, capture_output=True, text=True,
                              env=env, timeout=300)
