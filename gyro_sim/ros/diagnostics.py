@@ -73,7 +73,7 @@ class Diagnostics:
         self.level = level
         kv = {"steps_per_s": f"{rate:.0f}", **values, "rejected": str(rejected),
               **{f"rejected {kind}": str(n) for kind, n in node.rejected.items()},
-              "peers": ", ".join(sorted({p for t in node.watchdog.topics for p in node.publisher_nodes(t.topic)}))}
+              "peers": ", ".join(sorted({p for sub in node.guarded for p in node.publisher_nodes(sub.topic_name)}))}
         status = DiagnosticStatus(level=level, name=f"gyro_loop: {node.get_name()}", message=message,
                                   hardware_id="gyro_loop", values=[KeyValue(key=k, value=v) for k, v in kv.items()])
         msg = DiagnosticArray(status=[status])
