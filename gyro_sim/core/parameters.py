@@ -255,6 +255,24 @@ def _flatten(block: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
+def read_yaml_mapping(path: str | Path, what: str, shape: str) -> Mapping[str, Any]:
+    """A YAML file that must hold a mapping (empty file: an empty one).
+
+    Raises:
+        ParameterError: one line: ``{path}: cannot read {what}: …``, not YAML, or ``{shape}, not a list``.
+    """
+    try:
+        with open(path, encoding="utf-8") as f:
+            doc = yaml.safe_load(f) or {}
+    except OSError as exc:
+        raise ParameterError(f"{path}: cannot read {what}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"{path}: not a YAML file: {' '.join(str(exc).split())}") from None
+    if not isinstance(doc, Mapping):
+        raise ParameterError(f"{path}: {shape}, not a {type(doc).__name__}")
+    return doc
+
+
 def read_parameter_file(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a ROS 2 parameter YAML file into {node name: {parameter: value}}.
 
@@ -264,15 +282,7 @@ def read_parameter_file(path: str | Path) -> dict[str, dict[str, Any]]:
         ParameterError: if the file is missing, not YAML, or not a mapping of
             ``ros__parameters`` blocks.
     """
-    try:
-        with open(path, encoding="utf-8") as f:
-            doc = yaml.safe_load(f) or {}
-    except OSError as exc:
-        raise ParameterError(f"{path}: cannot read the parameter file: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not a YAML file: {' '.join(str(exc).split())}") from None
-    if not isinstance(doc, Mapping):
-        raise ParameterError(f"{path}: a parameter file is a mapping of node names, not a {type(doc).__name__}")
+    doc = read_yaml_mapping(path, "the parameter file", "a parameter file is a mapping of node names")
     nodes: dict[str, dict[str, Any]] = {}
     for key, block in doc.items():
         if not isinstance(block, Mapping) or not isinstance(block.get("ros__parameters"), Mapping):

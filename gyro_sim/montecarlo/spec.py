@@ -34,9 +34,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from gyro_sim.core.parameters import ParameterError, Value
+from gyro_sim.core.parameters import ParameterError, Value, read_yaml_mapping
 from gyro_sim.loop.batch import METRICS
 from gyro_sim.loop.schema import SCHEMA
 
@@ -259,14 +258,7 @@ def load_spec(path: str | Path) -> MonteCarloSpec:
         ParameterError: naming what is wrong (file, key, parameter, distribution, value).
     """
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ParameterError(f"{path}: cannot read the spec: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not a YAML file: {' '.join(str(exc).split())}") from None
-    if not isinstance(doc, Mapping):
-        raise ParameterError(f"{path}: a spec is a mapping (base, seed, members, fixed, grid, draw, criteria)")
+    doc = read_yaml_mapping(path, "the spec", "a spec is a mapping (base, seed, members, fixed, grid, draw, criteria)")
     return parse_spec(doc, path.parent, path)
 
 

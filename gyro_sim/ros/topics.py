@@ -80,20 +80,24 @@ def parameter_change_text(node: str, step: int, changes: dict[str, Any]) -> str:
     return yaml.safe_dump({"node": node, "step": step, "changes": changes}, sort_keys=False)
 
 
+def _document(raw: bytes, topic: str, fields: dict[str, type]) -> dict[str, Any]:
+    """A YAML mapping in a String message with ``fields`` of the given types, or a CdrError naming ``topic``."""
+    try:
+        doc = yaml.safe_load(decode_string(raw))
+    except yaml.YAMLError as exc:
+        raise CdrError(f"'{topic}' message is not YAML: {exc}") from None
+    if not (isinstance(doc, dict) and all(isinstance(doc.get(k), t) for k, t in fields.items())):
+        raise CdrError(f"'{topic}' message is not a mapping with " + " and ".join(f"'{k}'" for k in fields))
+    return doc
+
+
 def parse_parameter_change(raw: bytes) -> dict[str, Any]:
-    """Decode one ``parameter_changes`` message.
+    """Decode one ``parameter_changes`` message: {"node": name, "step": k, "changes": {…}}.
 
     Raises:
         CdrError: if it is not a String holding such a YAML mapping.
     """
-    try:
-        doc = yaml.safe_load(decode_string(raw))
-    except yaml.YAMLError as exc:
-        raise CdrError(f"'{PARAMETER_CHANGES}' message is not YAML: {exc}") from None
-    if not (isinstance(doc, dict) and isinstance(doc.get("node"), str) and isinstance(doc.get("step"), int)
-            and isinstance(doc.get("changes"), dict)):
-        raise CdrError(f"'{PARAMETER_CHANGES}' message is not a mapping with 'node', 'step' and 'changes'")
-    return doc
+    return _document(raw, PARAMETER_CHANGES, {"node": str, "step": int, "changes": dict})
 
 
 def parse_run_parameters(raw: bytes) -> dict[str, Any]:
@@ -102,10 +106,4 @@ def parse_run_parameters(raw: bytes) -> dict[str, Any]:
     Raises:
         CdrError: if it is not a String holding such a YAML mapping.
     """
-    try:
-        doc = yaml.safe_load(decode_string(raw))
-    except yaml.YAMLError as exc:
-        raise CdrError(f"'{PARAMETERS}' message is not YAML: {exc}") from None
-    if not (isinstance(doc, dict) and isinstance(doc.get("node"), str) and isinstance(doc.get("parameters"), dict)):
-        raise CdrError(f"'{PARAMETERS}' message is not a mapping with 'node' and 'parameters'")
-    return doc
+    return _document(raw, PARAMETERS, {"node": str, "parameters": dict})
