@@ -29,6 +29,16 @@ from gyro_sim.ros.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_COD
 LOOP = ("state", "estimates", "control", "/clock")
 
 
+def _probe(name: str, domain: int):
+    """A node of the test's own, in a private context on ``domain``, with its executor."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node(name, context=context)
+    executor = make_executor("events", context)
+    executor.add_node(node)
+    return context, node, executor
+
+
 def _long_run(tmp_path: Path, abc: Path, **extra) -> list[Path]:
     bag = tmp_path / "bag"
     return [abc, write_yaml(tmp_path / "p.yaml", {
@@ -544,11 +554,7 @@ def test_every_node_reports_on_diagnostics_and_a_stalled_plant_goes_stale(abc_ya
     params, _ = _long_run(tmp_path, abc_yaml, **{"lockstep.timeout": 8.0})
     names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
     domain = fresh_domain()
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    probe = rclpy.create_node("diagnostics_probe", context=context)
-    executor = make_executor("events", context)
-    executor.add_node(probe)
+    context, probe, executor = _probe("diagnostics_probe", domain)
     seen: dict[str, list] = {}
     probe.create_subscription(DiagnosticArray, "/diagnostics",
                               lambda m: [seen.setdefault(s.name, []).append(s) for s in m.status], 100)
@@ -589,11 +595,7 @@ def test_run_time_changes_are_recorded_with_their_step_and_analysed(abc_yaml, pr
     params, bag = _long_run(tmp_path, abc_yaml, horizon=8.0)
     names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
     domain = fresh_domain()
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    probe = rclpy.create_node("param_probe", context=context)
-    executor = make_executor("events", context)
-    executor.add_node(probe)
+    context, probe, executor = _probe("param_probe", domain)
     procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
     try:
         client = AsyncParameterClient(probe, "controller_node")
