@@ -139,7 +139,7 @@ def test_the_recorder_survives_messages_it_cannot_store(harness, tmp_path):
     assert rec.unstorable == {STATE: 1} and rec._counts[0] == 1 and not rec.finished.done()
     rec.close()
     with open_bag(bag) as reader:
-        stamps = [t for c, t, _ in reader.messages() if c.topic == STATE]
+        stamps = [t for c, t, _ in reader.messages() if c.topic == "/" + STATE]
     assert stamps == [0]
 
 

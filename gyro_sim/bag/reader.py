@@ -97,7 +97,7 @@ def bag_namespace(topics: Iterable[str]) -> str:
             return ""
         if topic.endswith("/" + STATE):
             return topic[: -len(STATE)]
-    return "/"
+    return ""  # not a bag of the loop: names as they are
 
 
 def loop_name(topic: str, namespace: str) -> str:
