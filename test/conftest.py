@@ -9,8 +9,11 @@ from pathlib import Path
 
 import pytest
 
-# Before anything imports rclpy: DDS of this run sees no other run.
-os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 100))
+# Before anything imports rclpy: DDS of this run sees no other run. A run takes a block of 25
+# domains (its own id and 24 for fresh_domain), one of 9 blocks up to 225 (Fast DDS's default ports
+# allow up to 232): two runs on the machine share a block with probability 1/9, and then a stranger's
+# publisher on a loop topic stops the run with an error naming it (it cannot pass by luck).
+os.environ["ROS_DOMAIN_ID"] = str(1 + 25 * random.SystemRandom().randint(0, 8))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("MPLBACKEND", "Agg")
 # `make` builds the package into the venv, which is then the ROS prefix.

@@ -17,8 +17,9 @@ def fresh_domain() -> int:
     participant stays listed, and its shared-memory port stays, for ~20 s.
     """
     base = int(os.environ["ROS_DOMAIN_ID"])
-    _used_domains.add(base)
-    domain = next(d for d in [*range(base + 1, 102), *range(1, base)] if d not in _used_domains)
+    block = range(base + 1, base + 25)  # the run's block (conftest); the oldest is reused when all are
+    free = [d for d in block if d not in _used_domains]
+    domain = free[0] if free else block[len(_used_domains) % len(block)]
     _used_domains.add(domain)
     return domain
 

@@ -23,7 +23,7 @@ from gyro_sim.ros.cdr import CdrError
 from gyro_sim.ros.diagnostics import Diagnostics
 from gyro_sim.ros.parameters import ParameterChanges, declare_parameters
 from gyro_sim.ros.qos import LOOP_QOS, STOP_QOS
-from gyro_sim.ros.runtime import ProcessNode, command_line_parameters
+from gyro_sim.ros.runtime import STOP_REQUESTED, ProcessNode, command_line_parameters
 from gyro_sim.ros.topics import PARAMETER_CHANGES, PARAMETERS, STOP, parameter_change_text, run_parameters_text
 from gyro_sim.ros.watchdog import Watchdog, WatchedTopic
 
@@ -108,8 +108,8 @@ class LoopNode(ProcessNode):
 
     def _on_stop(self, msg: String) -> None:
         sender, _, why = msg.data.partition(": ")
-        if sender == self.get_fully_qualified_name() or self.finished.done():
-            return
+        if sender == self.get_fully_qualified_name() or self.finished.done() or STOP_REQUESTED.is_set():
+            return  # our own, too late, or this process is being stopped by a signal as well
         self.fail(f"peer {sender} stopped ({why}) before the end of the run; stopping too")
 
     @property

@@ -125,6 +125,8 @@ def spin_until_finished(executor: Executor, nodes: Sequence[ProcessNode],
             return
         if not nodes[0].context.ok():  # SIGINT/SIGTERM: rclpy's handler shut the context down
             raise ExternalShutdownException()
+        if STOP_REQUESTED.is_set():  # our handler (main_for): stop here, between callbacks, never inside one
+            raise KeyboardInterrupt
         executor.spin_until_future_complete(waiting[0], timeout_sec=0.1)
         if tick is not None:
             tick()
@@ -158,9 +160,17 @@ def wait_for_acks(nodes: Sequence[Node], timeout_s: float = 2.0) -> None:
                     Node.get_logger(node).warning(f"last messages on '{pub.topic_name}' not acknowledged")
 
 
+STOP_REQUESTED = threading.Event()
+"""Set by SIGINT/SIGTERM in a node's own process; ``spin_until_finished`` stops at its next slice."""
+
+
 def _interrupt(signum: int, frame: object) -> None:
-    """SIGINT and SIGTERM: stop spinning where the executor returns control (within its 0.1 s timeout)."""
-    raise KeyboardInterrupt
+    """SIGINT and SIGTERM: ask the spin to stop (within its 0.1 s slice).
+
+    Raising here would interrupt whatever callback runs, e.g. the recorder in the middle of writing an
+    mcap chunk, which left a truncated bag (seen once on a clean clone).
+    """
+    STOP_REQUESTED.set()
 
 
 def command_line_parameters(args: Sequence[str]) -> list[tuple[str, str]]:
@@ -218,6 +228,8 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         executor = make_executor(opts.executor)
         executor.add_node(node)
         spin_until_finished(executor, [node])
+        if STOP_REQUESTED.is_set() and node.exit_code() != ExitCode.OK:
+            raise KeyboardInterrupt  # signalled while a peer's stop also arrived: a requested stop
         wait_for_acks([node])
         code = node.exit_code()
         if code == ExitCode.OK and (line := node.summary_line()):
