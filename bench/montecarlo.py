@@ -89,7 +89,7 @@ def main() -> int:
 
     spec = parse_spec(spec_doc(args.members, 10.0), Path("."))
     walls: dict[str, list[float]] = {"1 process": [], "LocalCluster 2 workers": [], "with start-up": []}
-    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0") as cluster:
         for _ in range(args.repeat):
             for label, engine in (("1 process", Engine(1)),
                                   ("LocalCluster 2 workers", Engine(scheduler=cluster.scheduler_address))):

@@ -479,14 +479,14 @@ def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, 
             time.sleep(0.1)
         mine = {p.name for p in shm.glob(segments)} - before
         assert len(mine) >= 2
-        assert stale_fastdds_segments(since, before) == []  # both alive: nothing is stale
+        assert not {p.name for p in stale_fastdds_segments(since, before)} & mine  # both alive: none of theirs
         victim.kill()
         victim.wait(timeout=10)
-        stale = stale_fastdds_segments(since, before)
-        assert stale and all(p.name.removesuffix("_el") + "_el" in mine for p in stale)
-        assert len([p for p in stale if p.name.endswith("_el")]) == 1  # the victim's, not the live one's
-        for p in stale:
-            p.unlink()
+        stale = {p.name for p in stale_fastdds_segments(since, before)} & mine  # (another run's may be there too)
+        assert len(stale) == 1  # the victim's, not the live node's
+        for name in stale:
+            for p in (shm / name, shm / name.removesuffix("_el")):
+                p.unlink(missing_ok=True)
     finally:
         for p in (live, victim):
             p.kill()
@@ -600,9 +600,7 @@ def test_run_time_changes_are_recorded_with_their_step_and_analysed(abc_yaml, pr
     try:
         client = AsyncParameterClient(probe, "controller_node")
         assert client.wait_for_services(timeout_sec=20.0)
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
+        wait_until_recording(bag)  # the loop runs (on a loaded machine it may start seconds later)
         future = client.set_parameters([Parameter("robust.rho", value=5.0)])
         end = time.monotonic() + 10
         while not future.done() and time.monotonic() < end:

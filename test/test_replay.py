@@ -151,8 +151,10 @@ def test_start_and_stop_select_a_time_window(bag):
 def test_realtime_replay_keeps_the_recorded_spacing(bag):
     """Rate 0.5: 0.4 s of sim time take 0.8 s.
 
-    Stated tolerance: total within 5 %, each message within 10 ms of its due time (timer tick
-    1 ms, plus scheduling on a loaded 2-core machine).
+    Stated tolerance: total within 5 %; no message early (> 2 ms before its due time) and 95 % of
+    them within 10 ms of it. Before: every message within 10 ms, which failed ~1 run in 100, and
+    with a second test suite on the machine one message in 400 came 73 ms late (the OS did not
+    run the player or this test for that long; the ones after it were on time again).
     """
     stamps, arrivals, code = _play(bag, mode="realtime", rate=0.5, topics=["/clock"], stop_time=0.4)
     assert code == 0
@@ -161,7 +163,8 @@ def test_realtime_replay_keeps_the_recorded_spacing(bag):
     assert len(t) == 401
     assert abs((t[-1] - t[0]) - 0.8) < 0.04
     lateness = (t - t[0]) - s / 0.5
-    assert np.abs(lateness - np.median(lateness)).max() < 0.010
+    dev = lateness - np.median(lateness)
+    assert dev.min() > -0.002 and np.mean(np.abs(dev) < 0.010) >= 0.95, np.sort(np.abs(dev))[-5:]
 
 
 def _replay_cli(*args) -> tuple[int, str]:

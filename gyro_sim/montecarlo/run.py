@@ -116,7 +116,7 @@ def run_study(spec: MonteCarloSpec, engine: Engine = Engine(), chunk: int = DEFA
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None if engine.scheduler else LocalCluster(n_workers=engine.workers, threads_per_worker=1,
-                                                         processes=True, dashboard_address=None)
+                                                         processes=True, dashboard_address=":0")
     try:
         with Client(engine.scheduler or cluster) as client:
             base = client.scatter(dict(spec.base_values), broadcast=True)
