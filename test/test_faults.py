@@ -1,5 +1,6 @@
 """Faults: dead peers, signals, bad messages, divergence, run-time parameters, bad bags, isolation."""
 
+import os
 import signal
 import subprocess
 import time
@@ -464,8 +465,23 @@ def test_a_foreign_publisher_on_a_loop_topic_stops_the_run_naming_it(abc_yaml, t
 
 
 def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, prefix):
-    """What conftest removes at the end of the run: segments made since, whose owner is dead."""
+    """What conftest removes at the end of the run: segments made since, whose owner is dead.
+
+    Each node's own segment lock is the ``fastrtps_*_el`` file it holds open (/proc/PID/fd), so the
+    test knows which is whose even with another test run on the machine.
+    """
     from helpers import stale_fastdds_segments
+
+    def held_by(pid: int) -> set[str]:
+        names = set()
+        for fd in Path(f"/proc/{pid}/fd").iterdir():
+            try:
+                target = os.readlink(fd)
+            except OSError:
+                continue
+            if target.startswith("/dev/shm/fastrtps_") and target.endswith("_el") and "_port" not in target:
+                names.add(Path(target).name)
+        return names
 
     shm = Path("/dev/shm")
     before = {p.name for p in shm.iterdir()}
@@ -474,17 +490,17 @@ def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, 
     live, victim = (start_node(prefix, "recorder_node", [abc_yaml], domain=domain) for _ in range(2))
     try:
         deadline = time.monotonic() + 10
-        segments = "fastrtps_[0-9a-f]*_el"  # a participant's segment (ports are shared by the domain)
-        while len({p.name for p in shm.glob(segments)} - before) < 2 and time.monotonic() < deadline:
+        while not (held_by(live.pid) and held_by(victim.pid)) and time.monotonic() < deadline:
             time.sleep(0.1)
-        mine = {p.name for p in shm.glob(segments)} - before
-        assert len(mine) >= 2
-        assert not {p.name for p in stale_fastdds_segments(since, before)} & mine  # both alive: none of theirs
+        live_segments, victim_segments = held_by(live.pid), held_by(victim.pid)
+        assert live_segments and victim_segments
+        stale = {p.name for p in stale_fastdds_segments(since, before)}
+        assert not stale & (live_segments | victim_segments)  # both alive: neither is stale
         victim.kill()
         victim.wait(timeout=10)
-        stale = {p.name for p in stale_fastdds_segments(since, before)} & mine  # (another run's may be there too)
-        assert len(stale) == 1  # the victim's, not the live node's
-        for name in stale:
+        stale = {p.name for p in stale_fastdds_segments(since, before)}
+        assert victim_segments <= stale and not live_segments & stale
+        for name in victim_segments:
             for p in (shm / name, shm / name.removesuffix("_el")):
                 p.unlink(missing_ok=True)
     finally:
