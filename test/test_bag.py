@@ -136,8 +136,10 @@ def test_bag_is_complete_after_signal(abc_yaml, prefix, tmp_path, storage, sig, 
     run = load_run(bag)  # raises if metadata or messages are missing
     assert not run.complete
     counts = [run.counts[t] for t in LOOP]
-    # A stop falls between messages of a step; θ_{k+1} goes out with x_k, so topics differ by <= 2.
-    assert min(counts) >= 100 and max(counts) - min(counts) <= 2, counts
+    # A stop falls between messages of a step; θ_{k+1} goes out with x_k, so topics differ by 2 at rest,
+    # and by one more when the stop (checked between executor slices, never inside a callback) comes
+    # while the recorder has taken one topic's newest message and not yet another's (seen: 1434-1437).
+    assert min(counts) >= 100 and max(counts) - min(counts) <= 3, counts
     # Every step up to the last complete one is there, in order.
     assert len(run.trajectory.time) == min(counts)
     core = simulate(LoopConfig.from_files(*params, overrides={"horizon": min(counts) * 1e-3}))
