@@ -30,6 +30,15 @@ from gyro_sim.ros.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_COD
 LOOP = ("state", "estimates", "control", "/clock")
 
 
+NODES = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
+
+
+def _start_loop(prefix: Path, params: list[Path], domain: int | None = None):
+    """The four nodes as processes, like `ros2 run`, in a fresh domain (or ``domain``): (names, {name: proc})."""
+    domain = fresh_domain() if domain is None else domain
+    return NODES, {n: start_node(prefix, n, params, domain=domain) for n in NODES}
+
+
 def _probe(name: str, domain: int):
     """A node of the test's own, in a private context on ``domain``, with its executor."""
     context = Context()
@@ -82,9 +91,7 @@ def test_a_killed_recorder_loses_at_most_the_last_second(abc_yaml, prefix, tmp_p
     import re
 
     params, bag = _long_run(tmp_path, abc_yaml)
-    names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
-    domain = fresh_domain()
-    procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
+    names, procs = _start_loop(prefix, params)
     try:
         wait_until_recording(bag)
         time.sleep(2.0)
@@ -537,9 +544,7 @@ def test_a_node_stopped_cleanly_stops_its_peers_within_a_second(abc_yaml, prefix
     complete) and the recorder closes the bag, readable with every step it had.
     """
     params, bag = _long_run(tmp_path, abc_yaml, **{"lockstep.timeout": 10.0})
-    names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
-    domain = fresh_domain()
-    procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
+    names, procs = _start_loop(prefix, params)
     try:
         wait_until_recording(bag)
         time.sleep(1.0)
