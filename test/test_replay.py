@@ -151,17 +151,20 @@ def test_start_and_stop_select_a_time_window(bag):
 def test_realtime_replay_keeps_the_recorded_spacing(bag):
     """Rate 0.5: 0.4 s of sim time take 0.8 s.
 
-    Stated tolerance: total within 5 %; no message early (> 2 ms before its due time) and 95 % of
-    them within 10 ms of it. Before: every message within 10 ms, which failed ~1 run in 100, and
-    with a second test suite on the machine one message in 400 came 73 ms late (the OS did not
-    run the player or this test for that long; the ones after it were on time again).
+    Stated tolerance: the pace (least-squares slope of arrival time on stamp) within 5 % of 2 wall
+    seconds per sim second; no message early (> 2 ms before its due time) and 95 % of them within
+    10 ms of it. Before: every message within 10 ms, which failed ~1 run in 100, and with a second
+    test suite on the machine one message in 400 came 73 ms late (the OS did not run the player or
+    this test for that long; the ones after it were on time again). The first/last difference was
+    the pace too, until CI saw the last message alone 57 ms late: one delivery decided the test.
     """
     stamps, arrivals, code = _play(bag, mode="realtime", rate=0.5, topics=["/clock"], stop_time=0.4)
     assert code == 0
     t = np.array(arrivals["/clock"])
     s = (np.array(stamps["/clock"]) - stamps["/clock"][0]) * 1e-9
     assert len(t) == 401
-    assert abs((t[-1] - t[0]) - 0.8) < 0.04
+    pace = np.polyfit(s, t - t[0], 1)[0]
+    assert abs(pace - 2.0) < 0.1, pace
     lateness = (t - t[0]) - s / 0.5
     dev = lateness - np.median(lateness)
     assert dev.min() > -0.002 and np.mean(np.abs(dev) < 0.010) >= 0.95, np.sort(np.abs(dev))[-5:]
