@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 import threading
@@ -25,9 +24,12 @@ from rclpy.utilities import remove_ros_args, try_shutdown
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.loop.schema import SCHEMA
+from gyro_sim.ros.exit_deadline import arm_exit_deadline
 from gyro_sim.ros.topics import LOOP_TOPICS
 
 EXECUTORS = ("events", "single")
+TEARDOWN_LIMIT_S = 5.0
+"""A node process that has not exited this long after its run ended exits with its code (stack on stderr)."""
 
 
 class ProcessNode(Node):
@@ -215,6 +217,7 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         signal.signal(sig, _interrupt)
     node: ProcessNode | None = None
     executor = None
+    stopped = False  # by a signal: exit 0 whatever the node's state
     try:
         try:
             node = node_class()
@@ -237,6 +240,7 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         return code
     except (KeyboardInterrupt, ExternalShutdownException):
         # A requested stop, as in ros2/demos: the peers are told, outputs closed in `finally`, exit 0.
+        stopped = True
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)  # a second Ctrl-C must not cut the goodbye short
         if node is not None and not node.finished.done() and node.context.ok():
@@ -249,11 +253,8 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
     finally:
         if node is not None:
             node.close_outputs()
-        # rclpy's teardown hangs about once in a few hundred runs (EventsExecutor shutdown); the run is
-        # over and its outputs closed, so a guard ends the process with its exit code after 5 s.
-        code = node.exit_code() if node is not None and node.finished.done() else ExitCode.OK
-        guard = threading.Timer(5.0, os._exit, args=(max(int(code), 0),))
-        guard.daemon = True
-        guard.start()
+        # Deleting the DDS participant can livelock while holding the GIL (see exit_deadline); the run
+        # is over and its outputs closed, so a deadline ends the process with its exit code.
+        code = node.exit_code() if node is not None and node.finished.done() and not stopped else ExitCode.OK
+        arm_exit_deadline(TEARDOWN_LIMIT_S, max(int(code), 0))
         close_all(executor, [node] if node is not None else [])
-        guard.cancel()
