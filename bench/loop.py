@@ -27,7 +27,9 @@ import time
 from pathlib import Path
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
-MODES = ("core", "single", "events", "three", "three+recorder")
+MODES = ("core", "single", "events", "three", "three+profile", "three+1core", "three+profile+1core",
+         "three+recorder")
+PROFILE = "fastdds_lockstep.xml"  # in share/gyro_loop/config: heartbeats every 100 ms, not with each sample
 
 
 def run_one(mode: str, steps: int) -> dict:
@@ -47,17 +49,18 @@ def run_one(mode: str, steps: int) -> dict:
 
         run = run_graph([CONFIG], overrides=overrides, executor=mode)
         return {"steps_per_s": run.steps_per_second, "rss_mib": {"graph": _self_rss()}}
-    return _run_three(steps, recorder=mode == "three+recorder")
+    return _run_three(steps, recorder=mode == "three+recorder", profile="profile" in mode, one_core="1core" in mode)
 
 
 def _self_rss() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def _run_three(steps: int, recorder: bool) -> dict:
+def _run_three(steps: int, recorder: bool, profile: bool = False, one_core: bool = False) -> dict:
     """Plant, controller, estimator as processes; with ``recorder``, a recorder in this process.
 
-    Without the recorder the rate is the plant's own (logged at its end, step 0 to N).
+    Without the recorder the rate is the plant's own (logged at its end, step 0 to N). ``profile``
+    gives the nodes the shipped Fast DDS profile; ``one_core`` pins all three to CPU 0 (taskset).
     """
     import re
 
@@ -75,10 +78,14 @@ def _run_three(steps: int, recorder: bool) -> dict:
                                                "lockstep.recorder_window": 48 if recorder else 0}},
         }))
         procs = {}
+        env = dict(os.environ)
+        if profile:
+            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(prefix / "share" / "gyro_loop" / "config" / PROFILE)
         for exe in ("plant_node", "controller_node", "estimator_node"):
-            cmd = [str(prefix / "lib" / "gyro_loop" / exe), "--ros-args",
-                   "--params-file", str(CONFIG), "--params-file", str(extra)]
-            procs[exe] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            cmd = ["taskset", "-c", "0"] if one_core else []
+            cmd += [str(prefix / "lib" / "gyro_loop" / exe), "--ros-args",
+                    "--params-file", str(CONFIG), "--params-file", str(extra)]
+            procs[exe] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         rec = record([CONFIG, extra], timeout=600) if recorder else None
         rss = {}
         for name, p in procs.items():
@@ -107,28 +114,35 @@ def main() -> int:
     if args.mode:
         print(json.dumps(run_one(args.mode, args.steps)))
         return 0
-    results = {}
-    for mode in args.modes:
-        runs = []
-        for i in range(args.repeat):
+    # Rounds interleave the configurations, so that a drift of the shared machine's speed
+    # (±30 % within minutes) spreads over all of them instead of favouring one.
+    runs: dict[str, list[dict]] = {mode: [] for mode in args.modes}
+    for i in range(args.repeat):
+        for mode in args.modes:
             out = subprocess.run([sys.executable, __file__, "--mode", mode, "--steps", str(args.steps)],
                                  capture_output=True, text=True, check=True)
-            runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
-            print(f"  {mode:7s} run {i + 1}: {runs[-1]['steps_per_s']:9,.0f} steps/s", file=sys.stderr, flush=True)
-        rates = [r["steps_per_s"] for r in runs]
+            runs[mode].append(json.loads(out.stdout.strip().splitlines()[-1]))
+            print(f"  round {i + 1} {mode:20s} {runs[mode][-1]['steps_per_s']:9,.0f} steps/s", file=sys.stderr,
+                  flush=True)
+    results = {}
+    for mode, rs in runs.items():
+        rates = [r["steps_per_s"] for r in rs]
         results[mode] = {"median_steps_per_s": statistics.median(rates), "runs": rates,
-                         "peak_rss_mib": {k: max(r["rss_mib"][k] for r in runs) for k in runs[0]["rss_mib"]}}
+                         "peak_rss_mib": {k: max(r["rss_mib"][k] for r in rs) for k in rs[0]["rss_mib"]}}
     core = results.get("core", {}).get("median_steps_per_s")
     labels = {"core": "pure numpy core loop", "single": "1 process, SingleThreadedExecutor",
               "events": "1 process, EventsExecutor (default)", "three": "3 processes, EventsExecutor",
+              "three+profile": "3 processes, Fast DDS lockstep profile", "three+1core": "3 processes on one core",
+              "three+profile+1core": "3 processes, profile, one core",
               "three+recorder": "3 processes + recorder process"}
     print(f"\n{args.steps} steps, median of {args.repeat}")
-    print(f"{'configuration':38s} {'steps/s':>10s} {'us/step':>9s} {'graph/core':>11s}  peak RSS [MiB]")
+    print(f"{'configuration':38s} {'steps/s':>10s} {'min-max':>15s} {'us/step':>8s} {'graph/core':>11s}  peak RSS [MiB]")
     for mode, r in results.items():
         rate = r["median_steps_per_s"]
         ratio = f"{rate / core:11.3f}" if core else f"{'':11s}"
         rss = ", ".join(f"{k} {v:.0f}" for k, v in r["peak_rss_mib"].items())
-        print(f"{labels[mode]:38s} {rate:10,.0f} {1e6 / rate:9.1f} {ratio}  {rss}")
+        spread = f"{min(r['runs']):,.0f}-{max(r['runs']):,.0f}"
+        print(f"{labels[mode]:38s} {rate:10,.0f} {spread:>15s} {1e6 / rate:8.1f} {ratio}  {rss}")
     Path(__file__).with_name("results.json").write_text(json.dumps({"steps": args.steps, "results": results},
                                                                    indent=2))
     return 0
