@@ -25,8 +25,13 @@ def fresh_domain() -> int:
 
 
 def start_node(prefix: Path, executable: str, params: Sequence[Path], *extra: str,
-               domain: int | None = None, ros_args: Sequence[str] = ()) -> subprocess.Popen:
-    """Start ``<prefix>/lib/gyro_loop/<executable> --ros-args --params-file … [ros_args]`` as `ros2 run` does."""
+               domain: int | None = None, ros_args: Sequence[str] = (),
+               max_file_bytes: int | None = None) -> subprocess.Popen:
+    """Start ``<prefix>/lib/gyro_loop/<executable> --ros-args --params-file … [ros_args]`` as `ros2 run` does.
+
+    ``max_file_bytes`` caps the size of any file the process writes (RLIMIT_FSIZE): a write past it
+    fails with EFBIG as a write to a full disk fails with ENOSPC (Python ignores SIGXFSZ).
+    """
     cmd = [str(prefix / "lib" / "gyro_loop" / executable), *extra, "--ros-args"]
     for p in params:
         cmd += ["--params-file", str(p)]
@@ -34,8 +39,13 @@ def start_node(prefix: Path, executable: str, params: Sequence[Path], *extra: st
     env = dict(os.environ)
     if domain is not None:
         env["ROS_DOMAIN_ID"] = str(domain)
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env, start_new_session=True)
+    def limit() -> None:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_FSIZE, (max_file_bytes, max_file_bytes))
+
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True, preexec_fn=limit if max_file_bytes else None)
 
 
 def finish(procs: Sequence[subprocess.Popen], timeout: float = 30.0) -> list[tuple[int, str]]:

@@ -113,6 +113,41 @@ def test_a_killed_recorder_loses_at_most_the_last_second(abc_yaml, prefix, tmp_p
     assert np.array_equal(run.trajectory.state, core.state)
 
 
+def test_a_full_disk_stops_the_recorder_in_one_line_and_its_peers_within_seconds(abc_yaml, prefix, tmp_path):
+    """The recorder's files may not grow past 1.5 MB (RLIMIT_FSIZE: EFBIG, as ENOSPC on a full disk).
+
+    Not less: the limit holds for the process's Fast DDS shared-memory segment too (549,408 bytes);
+    at 400 kB the recorder fell back to UDP and twice in twelve runs took over 1.5 s to start.
+
+    Before: a traceback and a bag that could not be read, and peers that waited for their timeout.
+    Now: one line naming the bag and the free space, exit 1; the peers stop on the recorder's
+    stop message (not on their 1.5 s lockstep timeout); gyro_analyze recovers the steps on disk,
+    which equal the pure loop's.
+    """
+    params, bag = _long_run(tmp_path, abc_yaml)
+    domain = fresh_domain()
+    procs = {n: start_node(prefix, n, params, domain=domain,
+                           max_file_bytes=1_500_000 if n == "recorder_node" else None) for n in NODES}
+    results = dict(zip(NODES, finish(list(procs.values()), timeout=60), strict=True))
+    code, err = results["recorder_node"]
+    errors = [line for line in err.splitlines() if "ERROR" in line]
+    assert code == 1 and len(errors) == 1 and "Traceback" not in err, results
+    assert f"cannot write the bag {bag}: File too large (" in errors[0], results
+    assert "MiB free on its file system" in errors[0], errors
+    for name in ("plant_node", "controller_node", "estimator_node"):
+        code, err = results[name]
+        assert code == 1 and "peer /recorder_node stopped (failed: cannot write the bag" in err, (name, err)
+        assert "lockstep timeout" not in err, (name, err)
+    out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_analyze"), str(bag)], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0 and "recovered" in out.stderr, out.stderr
+    run = load_run(bag.with_name("bag.recovered"))
+    steps = len(run.trajectory.time)
+    assert steps >= 100, steps  # 1.5 MB hold ~1,400 steps (~1.07 kB a step); a chunk is flushed every 0.25 s
+    core = simulate(LoopConfig.from_files(*params, overrides={"horizon": steps * 1e-3}))
+    assert np.array_equal(run.trajectory.state, core.state)
+
+
 def test_peer_that_never_appears_gives_a_startup_timeout(abc_yaml, prefix, tmp_path):
     params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {"/**": {"lockstep.startup_timeout": 1.0}})]
     [(code, err)] = finish([start_node(prefix, "plant_node", params)])

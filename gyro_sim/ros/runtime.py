@@ -233,8 +233,11 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         spin_until_finished(executor, [node])
         if STOP_REQUESTED.is_set() and node.exit_code() != ExitCode.OK:
             raise KeyboardInterrupt  # signalled while a peer's stop also arrived: a requested stop
-        wait_for_acks([node])
         code = node.exit_code()
+        if code != ExitCode.OK and node.context.ok():
+            # Its peers stop within a second instead of waiting for their lockstep timeout.
+            node.announce_stop(f"failed: {node.failure}")
+        wait_for_acks([node])
         if code == ExitCode.OK and (line := node.summary_line()):
             node.logger.info(line)
         return code
