@@ -35,6 +35,7 @@ lint: $(VENV)/.requirements
 
 bench: install
 	$(PY) bench/loop.py
+	$(PY) bench/floor.py
 	$(PY) bench/estimator.py
 	$(PY) bench/montecarlo.py
 

@@ -136,7 +136,8 @@ def main() -> int:
               "three+profile+1core": "3 processes, profile, one core",
               "three+recorder": "3 processes + recorder process"}
     print(f"\n{args.steps} steps, median of {args.repeat}")
-    print(f"{'configuration':38s} {'steps/s':>10s} {'min-max':>15s} {'us/step':>8s} {'graph/core':>11s}  peak RSS [MiB]")
+    head = f"{'configuration':38s} {'steps/s':>10s} {'min-max':>15s} {'us/step':>8s} {'graph/core':>11s}"
+    print(f"{head}  peak RSS [MiB]")
     for mode, r in results.items():
         rate = r["median_steps_per_s"]
         ratio = f"{rate / core:11.3f}" if core else f"{'':11s}"

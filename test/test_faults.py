@@ -481,11 +481,13 @@ def test_two_runs_at_once_in_different_domains_do_not_see_each_other(abc_yaml, p
 
 
 @pytest.mark.parametrize("topic", ["state", "recorder/progress"])
-def test_a_foreign_publisher_on_a_loop_topic_stops_the_run_naming_it(abc_yaml, tmp_path, topic):
+def test_a_foreign_publisher_on_a_loop_topic_stops_the_run_naming_it(abc_yaml, prefix, tmp_path, topic):
     """A foreign node stops the run, naming it; what ran until then equals the undisturbed run.
 
     Before: a plausible foreign 'state' changed 9,476 of 10,000 controls and every node exited 0; a
-    foreign progress count disabled the recorder's no-loss window.
+    foreign progress count disabled the recorder's no-loss window; the recorder stored foreign
+    messages with the loop's, and gyro_analyze refused the bag. Now the recorder files what arrives
+    while there are two publishers under '<topic>/set_aside' and gyro_analyze says how many it left out.
     """
     import sys
 
@@ -504,6 +506,12 @@ def test_a_foreign_publisher_on_a_loop_topic_stops_the_run_naming_it(abc_yaml, t
     core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": done * 1e-3}))
     assert np.array_equal(run.trajectory.state, core.state) and np.array_equal(run.trajectory.control,
                                                                               core.control)
+    if topic == "state":  # the recorder subscribes to 'state' (not to its own progress topic)
+        assert run.set_aside.get("state", 0) >= 1, run.counts
+        out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_analyze"), str(tmp_path / "bag")],
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        assert f"set aside, not analysed: {run.set_aside['state']} on 'state'" in out.stdout, out.stdout
 
 
 def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, prefix):

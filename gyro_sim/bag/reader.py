@@ -31,6 +31,7 @@ from gyro_sim.ros.topics import (
     PARAMETER_CHANGES,
     PARAMETERS,
     RATE_INPUT,
+    SET_ASIDE,
     STATE,
     parse_parameter_change,
     parse_run_parameters,
@@ -62,6 +63,11 @@ class RecordedRun:
     counts: dict[str, int]
     complete: bool
     changes: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def set_aside(self) -> dict[str, int]:
+        """Per loop topic, messages the recorder filed apart (received while the topic had two publishers)."""
+        return {t[: -len(SET_ASIDE)]: n for t, n in self.counts.items() if t.endswith(SET_ASIDE)}
 
 
 @contextmanager

@@ -55,6 +55,7 @@ from gyro_sim.ros.topics import (
     PROGRESS_EVERY,
     RATE_INPUT,
     RATE_INPUT_TYPE,
+    SET_ASIDE,
     TopicInfo,
     parse_parameter_change,
     parse_run_parameters,
@@ -92,6 +93,8 @@ class RecorderNode(LoopNode):
         self._drain_deadline = 0.0
         self._written = 0
         self._flush_at = time.monotonic() + FLUSH_PERIOD
+        self.set_aside: dict[str, int] = {}
+        """Per loop topic, messages received while it had a second publisher (filed under ``<topic>/set_aside``)."""
         self.unstorable: dict[str, int] = {}
         """Per topic, messages that could not be stored (no stamp, a stamp before 1970): counted, not written."""
         path = as_str(self.values["recorder.path"])
@@ -116,7 +119,8 @@ class RecorderNode(LoopNode):
         self._counts = [0] * len(self._expected)
         for index, topic in enumerate(self._expected):
             self.raw[topic.name] = []
-            self.loop_subscription(message_class(topic.msgtype), topic.name, self._recorder_for(index, topic.name))
+            self.loop_subscription(message_class(topic.msgtype), topic.name, self._recorder_for(index, topic.name),
+                                   on_foreign=self._set_aside_for(topic))
         self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
         self.raw[PARAMETER_CHANGES] = []
         self.create_subscription(String, PARAMETER_CHANGES, self._on_parameter_change, LOOP_QOS, raw=True)
@@ -124,7 +128,8 @@ class RecorderNode(LoopNode):
         # not counted for the lockstep.
         self.raw[IMU], self.raw[RATE_INPUT] = [], []
         self.create_subscription(Imu, IMU, self._extra_recorder(IMU), LOOP_QOS, raw=True)
-        self.loop_subscription(Vector3Stamped, RATE_INPUT, self._extra_recorder(RATE_INPUT), INPUT_QOS)
+        self.loop_subscription(Vector3Stamped, RATE_INPUT, self._extra_recorder(RATE_INPUT), INPUT_QOS,
+                               on_foreign=self._set_aside_for(TopicInfo(RATE_INPUT, RATE_INPUT_TYPE)))
         self._topic_names = ", ".join(t.name for t in self._expected)
         self.watchdog.progressed("the loop's first step")
 
@@ -176,6 +181,39 @@ class RecorderNode(LoopNode):
 
         def on_message(raw: bytes) -> None:
             store(raw)
+
+        return on_message
+
+    def _set_aside_for(self, topic: TopicInfo) -> Callable[[bytes], None]:
+        """Messages of ``topic`` that arrive while it has a second publisher: filed under ``<topic>/set_aside``.
+
+        rclpy does not say which writer sent a message, so none of them can be told to be the
+        loop's; they are kept as they came, apart, and the analysis leaves them out. The recorder
+        stops on its watchdog's next check (≤ 0.25 s, naming the publishers), as the loop's nodes do.
+        """
+        name = f"{topic.name}{SET_ASIDE}"
+        conn = None
+
+        def on_message(raw: bytes) -> None:
+            nonlocal conn
+            count = self.set_aside.get(topic.name, 0) + 1
+            self.set_aside[topic.name] = count
+            if count == 1:
+                self.logger.warning(f"a second publisher on '{self.resolve_topic_name(topic.name)}' "
+                                    f"({', '.join(self.publisher_nodes(topic.name))}): messages received while "
+                                    f"there are two are filed under '{self.resolve_topic_name(name)}'")
+            if self._writer is None:
+                return
+            try:
+                if conn is None:
+                    conn = self._writer.add_connection(self.resolve_topic_name(name), topic.msgtype,
+                                                       typestore=TYPESTORE, offered_qos_profiles=[offered_qos(64)])
+                stamp = stamp_ns(raw)
+                self._writer.write(conn, max(stamp, 0), raw)
+            except struct.error:
+                self._unstorable(name, f"{len(raw)} bytes, too short for a header stamp")
+            except OSError as exc:
+                self._write_failed(exc)
 
         return on_message
 

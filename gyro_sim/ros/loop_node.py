@@ -138,7 +138,8 @@ class LoopNode(ProcessNode):
         return f"done: {self.cfg.steps} steps in {wall:.2f} s ({self.cfg.steps / wall:.0f} steps/s incl. start-up)"
 
     def loop_subscription(self, msg_class: type, topic: str, callback: Callable[[Any], None],
-                          qos: QoSProfile = LOOP_QOS, raw: bool = True) -> Subscription:
+                          qos: QoSProfile = LOOP_QOS, raw: bool = True,
+                          on_foreign: Callable[[Any], None] | None = None) -> Subscription:
         """Subscribe to a topic that has exactly one publisher in the loop (its peer).
 
         rclpy does not tell which writer sent a message, so a node cannot ignore a foreign one;
@@ -146,13 +147,17 @@ class LoopNode(ProcessNode):
         checked (~0.3 µs through the C++ handle; ``Subscription.get_publisher_count`` costs ~2 µs
         more): with two writers the node stops, naming them, so no foreign message ever changes a
         run without the run failing. The watchdog checks the same on its steady timer, so a second
-        publisher is reported before the first step too.
+        publisher is reported before the first step too. With ``on_foreign`` (the recorder) a message
+        that arrives while there are two goes there instead, and the node does not stop.
         """
         publishers: list[Callable[[], int]] = []
 
         def on_message(msg: Any) -> None:
             if publishers[0]() > 1:
-                self.intruded(topic)
+                if on_foreign is None:
+                    self.intruded(topic)
+                else:
+                    on_foreign(msg)
                 return
             callback(msg)
 

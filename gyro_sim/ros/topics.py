@@ -32,6 +32,8 @@ PARAMETER_CHANGES = "parameter_changes"
 """std_msgs/String YAML ``{node, step, changes: {name: value}}``: a run-time change, when it took effect."""
 STOP = "lockstep/stop"
 """std_msgs/String '<node>: <why>' from a node that stops before the end (a signal): its peers stop too."""
+SET_ASIDE = "/set_aside"
+"""Suffix of the bag topic that holds a loop topic's messages received while it had two publishers."""
 PROGRESS = "recorder/progress"
 PROGRESS_EVERY = 16
 """Steps between two messages on ``recorder/progress``; a plant's recorder window must be >= this."""

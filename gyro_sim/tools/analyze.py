@@ -36,7 +36,7 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
     run = load_run(path)
     metrics = summarize(run.trajectory, run.cfg)
     metrics["bag"] = {"path": str(run.path), "counts": run.counts, "complete": run.complete,
-                      "law": run.cfg.law.name}
+                      "law": run.cfg.law.name, "set_aside": run.set_aside}
     metrics["parameter_changes"] = [c | {"time": c["step"] * run.cfg.dt} for c in run.changes]
     if out is not None:
         import matplotlib.pyplot as plt
@@ -107,6 +107,10 @@ def main(argv: list[str] | None = None) -> int:
     bag = metrics["bag"]
     status = "complete" if bag["complete"] else "INCOMPLETE (the run was stopped)"
     print(f"{bag['path']}: law '{bag['law']}', {metrics['steps']} steps, {status}; messages per topic {bag['counts']}")
+    if bag["set_aside"]:
+        aside = ", ".join(f"{n} on '{t}'" for t, n in bag["set_aside"].items())
+        print(f"set aside, not analysed: {aside} (received while the topic had a second publisher; "
+              "see the README, 'Foreign nodes')")
     print(format_summary(metrics))
     if metrics["parameter_changes"]:
         print("\nrun-time parameter changes (the recorded parameters are those at the start):")
