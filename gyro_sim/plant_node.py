@@ -9,7 +9,7 @@ import bisect
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -93,7 +93,6 @@ class PlantNode(LoopNode):
         self._state_pub = self.create_publisher(JointState, STATE, LOOP_QOS)
         self._clock_pub = self.create_publisher(Clock, CLOCK, LOOP_QOS)
         self._publish_state, self._publish_clock = raw_publisher(self._state_pub), raw_publisher(self._clock_pub)
-        self._clock_listeners: Callable[[], int] = self._clock_pub.handle.get_subscription_count
         self._control_sub = self.loop_subscription(WrenchStamped, CONTROL, self._on_control)
         self._progress_sub = (self.loop_subscription(UInt64, PROGRESS, self._on_progress, raw=False)
                               if self._window else None)  # -1 (find out) subscribes too
@@ -177,8 +176,7 @@ class PlantNode(LoopNode):
         if self.apply_pending(k):
             self._max_state = as_float(self.values["safety.max_state"])
         stamp = k * self.cfg.dt_ns
-        if self._clock_listeners():  # a write costs ~20 µs across processes; /clock is for its readers only
-            self._publish_clock(CLOCK_CODEC.encode(stamp))
+        self._publish_clock(CLOCK_CODEC.encode(stamp))
         self._publish_state(STATE_CODEC.encode(stamp, self._x))
         self.watchdog.progressed("'{}' (u at step {}) from the controller", CONTROL, k)
 

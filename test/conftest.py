@@ -11,9 +11,31 @@ import pytest
 
 # Before anything imports rclpy: DDS of this run sees no other run. A run takes a block of 25
 # domains (its own id and 24 for fresh_domain), one of 9 blocks up to 225 (Fast DDS's default ports
-# allow up to 232): two runs on the machine share a block with probability 1/9, and then a stranger's
-# publisher on a loop topic stops the run with an error naming it (it cannot pass by luck).
-os.environ["ROS_DOMAIN_ID"] = str(1 + 25 * random.SystemRandom().randint(0, 8))
+# allow up to 232), in random order the first one no other run of this project holds (a flock on
+# /tmp/gyro_loop-domains-<id>.lock, held until this process exits). A run of another project may
+# still pick one of them; then a stranger's publisher on a loop topic stops the run with an error
+# naming it (it cannot pass by luck).
+
+
+def _claim_domain_block() -> int:
+    import fcntl
+
+    bases = [1 + 25 * i for i in range(9)]
+    random.SystemRandom().shuffle(bases)
+    for base in bases:
+        lock = open(f"/tmp/gyro_loop-domains-{base}.lock", "a")  # noqa: SIM115 - held for the session
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        _HELD.append(lock)
+        return base
+    return bases[0]  # all nine held: share one, and fail loudly if it shows
+
+
+_HELD: list = []
+os.environ["ROS_DOMAIN_ID"] = str(_claim_domain_block())
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("MPLBACKEND", "Agg")
 # `make` builds the package into the venv, which is then the ROS prefix.

@@ -110,7 +110,7 @@ class LoopNode(ProcessNode):
         sender, _, why = msg.data.partition(": ")
         if sender == self.get_fully_qualified_name() or self.finished.done() or STOP_REQUESTED.is_set():
             return  # our own, too late, or this process is being stopped by a signal as well
-        self.fail(f"peer {sender} stopped ({why}) before the end of the run; stopping too")
+        self.fail(f"peer {sender} stopped ({why}) before the end of the run; stopping too", cause=False)
 
     @property
     def progress_step(self) -> int:

@@ -56,15 +56,23 @@ class ProcessNode(Node):
         if not self.finished.done():
             self.finished.set_result(ExitCode.OK)
 
-    def fail(self, message: str, code: ExitCode = ExitCode.FAILURE) -> None:
-        """Log ``message`` once and end the run with a non-zero exit code (``failure`` keeps the message)."""
+    def fail(self, message: str, code: ExitCode = ExitCode.FAILURE, cause: bool = True) -> None:
+        """Log ``message`` once and end the run with a non-zero exit code (``failure`` keeps the message).
+
+        ``cause`` False: the node fails because of another (a timeout waiting for a peer, a peer's
+        stop), so it does not announce its stop; the node at the cause does, and a timed-out peer's
+        own diagnosis (which node is dead) is kept.
+        """
         if not self.finished.done():
             self.logger.error(message)
             self.failure = message
+            self.failure_is_cause = cause
             self.finished.set_result(code)
 
     failure: str | None = None
     """Why the node failed, if it did."""
+    failure_is_cause = False
+    """True if the node failed of itself (a full disk, a divergence, an intruder), not because of a peer."""
 
     def close_outputs(self) -> None:
         """Finish what the node writes (the recorder's bag) before the teardown, which can hang."""
@@ -234,7 +242,7 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         if STOP_REQUESTED.is_set() and node.exit_code() != ExitCode.OK:
             raise KeyboardInterrupt  # signalled while a peer's stop also arrived: a requested stop
         code = node.exit_code()
-        if code != ExitCode.OK and node.context.ok():
+        if code != ExitCode.OK and node.failure_is_cause and node.context.ok():
             # Its peers stop within a second instead of waiting for their lockstep timeout.
             node.announce_stop(f"failed: {node.failure}")
         wait_for_acks([node])

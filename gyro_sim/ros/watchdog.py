@@ -105,7 +105,7 @@ class Watchdog:
             return
         kind = "lockstep" if started else "startup"
         node.fail(f"{kind} timeout: no progress for {limit:g} s while waiting for {self.waiting_for()}"
-                  f"{self._report()}{node.peers_report()}")
+                  f"{self._report()}{node.peers_report()}", cause=False)
 
     def _start_probe(self, now: float) -> None:
         probe: dict[str, int] = {}
