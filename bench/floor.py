@@ -3,8 +3,9 @@
 The same lockstep as plant_node, controller_node and estimator_node (state → controller and
 estimator; estimates one step ahead → controller; control → plant), over the same QoS, with
 callbacks that only read a step number and publish: what rclpy's EventsExecutor and Fast DDS
-cost a step on this machine, whatever the nodes compute. Side by side: both cores, and all three
-processes on CPU 0 (taskset), rounds interleaved, median of ``--repeat``.
+cost a step on this machine, whatever the nodes compute. Side by side, rounds interleaved, median
+of ``--repeat``: three processes on both cores and on CPU 0 (taskset), the three nodes in one
+process, and the pure core loop (the real math, for the "graph / core" ratio).
 
     python bench/floor.py [--steps 10000] [--repeat 3]
 """
@@ -22,102 +23,139 @@ import time
 ROLES = ("controller", "estimator", "plant")
 
 
-def node(role: str, steps: int) -> None:
-    """One process of the lockstep; the plant prints its steps/s from step 0 to the last."""
+def _roles(context, roles: tuple[str, ...], steps: int):  # noqa: ANN001, ANN202 - bench code
+    """Nodes for ``roles`` in ``context``; returns (nodes, done flags, plant times, start step 0)."""
     import rclpy
-    from rclpy.experimental.events_executor import EventsExecutor
     from std_msgs.msg import Float64MultiArray
 
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
     from gyro_sim.ros.qos import LOOP_QOS
 
-    rclpy.init()
-    n = rclpy.create_node(f"floor_{role}")
     # 12 bytes, a CDR header and a step number: raw subscriptions never deserialise it
     pack, unpack = struct.Struct("<4xQ").pack, struct.Struct("<4xQ").unpack
-    done, times = [False], [0.0, 0.0]
+    nodes, done, times, start = [], {}, [0.0, 0.0], [lambda: None]
+    for role in roles:
+        n = rclpy.create_node(f"floor_{role}", context=context)
+        nodes.append(n)
+        done[role] = False
 
-    def publisher(topic: str):  # noqa: ANN202 - bench code
-        return n.create_publisher(Float64MultiArray, topic, LOOP_QOS).handle.publish_raw
+        def publisher(topic: str, n=n):  # noqa: ANN001, ANN202
+            return n.create_publisher(Float64MultiArray, topic, LOOP_QOS).handle.publish_raw
 
-    def subscribe(topic: str, callback) -> None:  # noqa: ANN001
-        n.create_subscription(Float64MultiArray, topic, lambda raw: callback(unpack(raw[:12])[0]), LOOP_QOS,
-                              raw=True)
+        def subscribe(topic: str, callback, n=n) -> None:  # noqa: ANN001
+            n.create_subscription(Float64MultiArray, topic, lambda raw: callback(unpack(raw[:12])[0]), LOOP_QOS,
+                                  raw=True)
 
-    if role == "plant":
-        state = publisher("floor_state")
+        if role == "plant":
+            state = publisher("floor_state")
 
-        def on_control(k: int) -> None:
-            if k == 0:
-                times[0] = time.monotonic()
-            if k + 1 == steps:
-                times[1], done[0] = time.monotonic(), True
-            else:
-                state(pack(k + 1))
+            def on_control(k: int, state=state) -> None:  # noqa: ANN001
+                if k == 0:
+                    times[0] = time.monotonic()
+                if k + 1 == steps:
+                    times[1], done["plant"] = time.monotonic(), True
+                else:
+                    state(pack(k + 1))
 
-        subscribe("floor_control", on_control)
-    elif role == "controller":
-        control, have = publisher("floor_control"), {"state": set(), "estimates": set()}
+            subscribe("floor_control", on_control)
+            start[0] = lambda state=state: state(pack(0))
+        elif role == "controller":
+            control, have = publisher("floor_control"), {"state": set(), "estimates": set()}
 
-        def arrived(kind: str, k: int) -> None:
-            have[kind].add(k)
-            if k in have["state"] and k in have["estimates"]:
-                have["state"].discard(k)
-                have["estimates"].discard(k)
-                control(pack(k))
-                done[0] = k + 1 == steps
+            def arrived(kind: str, k: int, control=control, have=have) -> None:  # noqa: ANN001
+                have[kind].add(k)
+                if k in have["state"] and k in have["estimates"]:
+                    have["state"].discard(k)
+                    have["estimates"].discard(k)
+                    control(pack(k))
+                    done["controller"] = k + 1 == steps
 
-        subscribe("floor_state", lambda k: arrived("state", k))
-        subscribe("floor_estimates", lambda k: arrived("estimates", k))
-    else:
-        estimates = publisher("floor_estimates")
+            subscribe("floor_state", lambda k, a=arrived: a("state", k))
+            subscribe("floor_estimates", lambda k, a=arrived: a("estimates", k))
+        else:
+            estimates = publisher("floor_estimates")
 
-        def on_state(k: int) -> None:
-            if k == 0:
-                estimates(pack(0))
-            estimates(pack(k + 1))
-            done[0] = k + 1 == steps
+            def on_state(k: int, estimates=estimates) -> None:  # noqa: ANN001
+                if k == 0:
+                    estimates(pack(0))
+                estimates(pack(k + 1))
+                done["estimator"] = k + 1 == steps
 
-        subscribe("floor_state", on_state)
-    executor = EventsExecutor()
-    executor.add_node(n)
-    if role == "plant":
-        while n.count_subscribers("floor_state") < 2 or n.count_publishers("floor_control") < 1:
+            subscribe("floor_state", on_state)
+    return nodes, done, times, start[0]
+
+
+def node(roles: tuple[str, ...], steps: int) -> None:
+    """The nodes of ``roles`` in this process; with the plant, print its steps/s from step 0 to the last."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental.events_executor import EventsExecutor
+
+    context = Context()
+    rclpy.init(context=context)
+    nodes, done, times, start = _roles(context, roles, steps)
+    executor = EventsExecutor(context=context)
+    for n in nodes:
+        executor.add_node(n)
+    if "plant" in roles:
+        plant = nodes[roles.index("plant")]
+        while plant.count_subscribers("floor_state") < 2 or plant.count_publishers("floor_control") < 1:
             executor.spin_once(timeout_sec=0.01)
         time.sleep(0.5)
-        state(pack(0))
-    while not done[0]:
+        start()
+    while not all(done.values()):
         executor.spin_once(timeout_sec=0.1)
-    if role == "plant":
+    if "plant" in roles:
         print(f"{steps / (times[1] - times[0]):.0f}")
     time.sleep(0.3)  # let the last messages go out
 
 
-def run(steps: int, one_core: bool) -> float:
-    """The three processes once; steps/s."""
-    pin = ["taskset", "-c", "0"] if one_core else []
-    procs = [subprocess.Popen([*pin, sys.executable, __file__, "--role", r, "--steps", str(steps)],
-                              stdout=subprocess.PIPE, text=True) for r in ROLES]
+def run(steps: int, mode: str) -> float:
+    """The lockstep once (``two cores``, ``one core``: three processes; ``one process``); steps/s."""
+    if mode == "one process":
+        groups = [",".join(ROLES)]
+    else:
+        groups = list(ROLES)
+    pin = ["taskset", "-c", "0"] if mode == "one core" else []
+    procs = [subprocess.Popen([*pin, sys.executable, __file__, "--role", g, "--steps", str(steps)],
+                              stdout=subprocess.PIPE, text=True) for g in groups]
     out = [p.communicate(timeout=120)[0] for p in procs]
     return float(out[-1].strip())
+
+
+def core_rate(steps: int) -> float:
+    """The pure core loop's steps/s on config/abc.yaml, for the ratio."""
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+    from gyro_sim.loop.config import LoopConfig
+    from gyro_sim.loop.simulate import simulate
+
+    config = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "config", "abc.yaml")
+    cfg = LoopConfig.from_files(config, overrides={"horizon": steps * 1e-3})
+    t0 = time.perf_counter()
+    simulate(cfg)
+    return steps / (time.perf_counter() - t0)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--role", choices=ROLES, help="internal: one process of the lockstep")
+    parser.add_argument("--role", help="internal: the roles of one process, comma-separated")
     args = parser.parse_args()
     if args.role:
-        node(args.role, args.steps)
+        node(tuple(args.role.split(",")), args.steps)
         return 0
-    rates: dict[str, list[float]] = {"two cores": [], "one core (taskset -c 0)": []}
+    rates: dict[str, list[float]] = {"two cores": [], "one core": [], "one process": [], "pure core loop": []}
     for _ in range(args.repeat):
         for label in rates:
-            rates[label].append(run(args.steps, one_core="one" in label))
-    print(f"transport floor, 3 processes, {args.steps} steps, median of {args.repeat}:")
+            rates[label].append(core_rate(args.steps) if label == "pure core loop" else run(args.steps, label))
+    print(f"transport floor, trivial callbacks, {args.steps} steps, median of {args.repeat} interleaved rounds:")
+    core = statistics.median(rates["pure core loop"])
     for label, r in rates.items():
-        print(f"  {label:24s} {statistics.median(r):7,.0f} steps/s  (min-max {min(r):,.0f}-{max(r):,.0f})")
+        where = {"two cores": "3 processes, two cores", "one core": "3 processes, taskset -c 0",
+                 "one process": "1 process, EventsExecutor", "pure core loop": "the real math, no ROS"}[label]
+        print(f"  {where:28s} {statistics.median(r):8,.0f} steps/s  (min-max {min(r):,.0f}-{max(r):,.0f})"
+              f"  {statistics.median(r) / core:6.3f} of the core")
     return 0
 
 
