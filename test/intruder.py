@@ -1,7 +1,8 @@
 """A foreign node on a loop topic, as a careless user's would be.
 
 intruder.py TOPIC DELAY_S    after DELAY_S publishes, every 10 ms for 20 s, a plausible message on
-TOPIC ('state': x = 0 stamped at the current sim time read from /clock; 'recorder/progress': a huge count).
+TOPIC ('state': x = 0 stamped at the current sim time read from /clock; 'recorder/progress': a huge count;
+'control': a flood, as fast as it can, of stale controls stamped t = 0).
 """
 
 import sys
@@ -23,7 +24,18 @@ def main() -> None:
     now = [0]
     node.create_subscription(Clock, "/clock", lambda m: now.__setitem__(0, m.clock.sec * 10**9 + m.clock.nanosec),
                              LOOP_QOS)
-    if topic == "state":
+    if topic == "control":
+        from geometry_msgs.msg import WrenchStamped
+
+        from gyro_sim.ros.topics import CONTROL_CODEC
+
+        pub = node.create_publisher(WrenchStamped, "control", LOOP_QOS)
+        stale = CONTROL_CODEC.encode(0, [1.0, 1.0])
+
+        def send() -> None:
+            for _ in range(100):  # ~100 messages per 10 ms slice: a flood
+                pub.handle.publish_raw(stale)
+    elif topic == "state":
         pub = node.create_publisher(JointState, "state", LOOP_QOS)
 
         def send() -> None:

@@ -480,14 +480,17 @@ def test_two_runs_at_once_in_different_domains_do_not_see_each_other(abc_yaml, p
         assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)
 
 
-@pytest.mark.parametrize("topic", ["state", "recorder/progress"])
+@pytest.mark.parametrize("topic", ["state", "recorder/progress", "control"])
 def test_a_foreign_publisher_on_a_loop_topic_stops_the_run_naming_it(abc_yaml, prefix, tmp_path, topic):
     """A foreign node stops the run, naming it; what ran until then equals the undisturbed run.
 
     Before: a plausible foreign 'state' changed 9,476 of 10,000 controls and every node exited 0; a
     foreign progress count disabled the recorder's no-loss window; the recorder stored foreign
-    messages with the loop's, and gyro_analyze refused the bag. Now the recorder files what arrives
-    while there are two publishers under '<topic>/set_aside' and gyro_analyze says how many it left out.
+    messages with the loop's, and gyro_analyze refused the bag; a flood of stale controls evicted the
+    lockstep message from the keep-last queue and the loop hung until every node timed out. Now the
+    run stops at the first message after the second publisher matched (the flood: ~10,000 messages a
+    second, stopped within the 60 s the run would take), the recorder files what arrives while there are
+    two publishers under '<topic>/set_aside' and gyro_analyze says how many it left out.
     """
     import sys
 
@@ -499,7 +502,8 @@ def test_a_foreign_publisher_on_a_loop_topic_stops_the_run_naming_it(abc_yaml, p
     finally:
         intruder.kill()
         intruder.communicate()
-    assert "/plant_node" in str(caught.value) or "/recorder_node" in str(caught.value)
+    peer = {"state": "/plant_node", "recorder/progress": "/recorder_node", "control": "/controller_node"}[topic]
+    assert peer in str(caught.value)  # both publishers named
     run = load_run(tmp_path / "bag")
     done = len(run.trajectory.time)
     assert 0 < done < 100_000
