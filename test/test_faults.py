@@ -665,6 +665,7 @@ def test_run_time_changes_are_recorded_with_their_step_and_analysed(abc_yaml, pr
     domain = fresh_domain()
     context, probe, executor = _probe("param_probe", domain)
     procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
+    failure = None
     try:
         client = AsyncParameterClient(probe, "controller_node")
         assert client.wait_for_services(timeout_sec=20.0)
@@ -674,9 +675,12 @@ def test_run_time_changes_are_recorded_with_their_step_and_analysed(abc_yaml, pr
         while not future.done() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
         assert future.result().results[0].successful
+    except AssertionError as exc:  # with every node's stderr (seen once under load: no steps in 30 s)
+        failure = exc
     finally:
         results = dict(zip(names, finish(list(procs.values()), timeout=60), strict=True))
         close_all(executor, [probe], context)
+    assert failure is None, (failure, domain, results)
     assert all(code == 0 for code, _ in results.values()), results
     run = load_run(bag)
     assert run.complete and len(run.changes) == 1
