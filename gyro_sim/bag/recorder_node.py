@@ -192,28 +192,25 @@ class RecorderNode(LoopNode):
         stops on its watchdog's next check (≤ 0.25 s, naming the publishers), as the loop's nodes do.
         """
         name = f"{topic.name}{SET_ASIDE}"
-        conn = None
+        store: Callable[[bytes], bool] | None = None
 
         def on_message(raw: bytes) -> None:
-            nonlocal conn
-            count = self.set_aside.get(topic.name, 0) + 1
-            self.set_aside[topic.name] = count
-            if count == 1:
+            nonlocal store
+            self.set_aside[topic.name] = self.set_aside.get(topic.name, 0) + 1
+            if store is None:
                 self.logger.warning(f"a second publisher on '{self.resolve_topic_name(topic.name)}' "
                                     f"({', '.join(self.publisher_nodes(topic.name))}): messages received while "
                                     f"there are two are filed under '{self.resolve_topic_name(name)}'")
-            if self._writer is None:
-                return
-            try:
-                if conn is None:
-                    conn = self._writer.add_connection(self.resolve_topic_name(name), topic.msgtype,
-                                                       typestore=TYPESTORE, offered_qos_profiles=[offered_qos(64)])
-                stamp = stamp_ns(raw)
-                self._writer.write(conn, max(stamp, 0), raw)
-            except struct.error:
-                self._unstorable(name, f"{len(raw)} bytes, too short for a header stamp")
-            except OSError as exc:
-                self._write_failed(exc)
+                if self._writer is not None:
+                    try:
+                        self._connections[name] = self._writer.add_connection(
+                            self.resolve_topic_name(name), topic.msgtype, typestore=TYPESTORE,
+                            offered_qos_profiles=[offered_qos(LOOP_QOS.depth)])
+                    except OSError as exc:
+                        self._write_failed(exc)
+                self.raw[name] = []
+                store = self._storer(name)
+            store(raw)
 
         return on_message
 
