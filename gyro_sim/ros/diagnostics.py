@@ -51,7 +51,7 @@ class Diagnostics:
         node = self._node
         now = time.monotonic()
         values = self._values()
-        step = int(values.get("step", "-1"))
+        step = node.progress_step
         rate = (step - self._last_step) / (now - self._last_at) if self._last_step >= 0 else 0.0
         if step != self._last_step:
             self._changed_at = now

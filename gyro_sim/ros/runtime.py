@@ -183,9 +183,14 @@ def _interrupt(signum: int, frame: object) -> None:
     STOP_REQUESTED.set()
 
 
+def _ros_arguments(args: Sequence[str]) -> list[str]:
+    """What follows ``--ros-args`` on a command line (nothing if it has none)."""
+    return list(args[args.index("--ros-args") + 1:]) if "--ros-args" in args else []
+
+
 def command_line_parameters(args: Sequence[str]) -> list[tuple[str, str]]:
     """The ``-p name:=value`` (``--param``) pairs among the ROS arguments of a command line."""
-    ros = list(args[args.index("--ros-args") + 1:]) if "--ros-args" in args else []
+    ros = _ros_arguments(args)
     pairs = []
     for flag, arg in zip(ros[:-1], ros[1:], strict=True):
         if flag in ("-p", "--param") and ":=" in arg:
@@ -196,7 +201,7 @@ def command_line_parameters(args: Sequence[str]) -> list[tuple[str, str]]:
 
 def params_files(args: Sequence[str]) -> list[str]:
     """The ``--params-file`` paths among the ROS arguments of a command line."""
-    ros = list(args[args.index("--ros-args") + 1:]) if "--ros-args" in args else []
+    ros = _ros_arguments(args)
     return [ros[i + 1] for i, a in enumerate(ros[:-1]) if a == "--params-file"]
 
 
