@@ -19,7 +19,7 @@ from gyro_sim.loop.controller import Controller
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import main_for, raw_publisher
-from gyro_sim.ros.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
+from gyro_sim.ros.topics import CONTROL, ESTIMATES, STATE
 from gyro_sim.ros.watchdog import WatchedTopic
 
 
@@ -68,7 +68,7 @@ class ControllerNode(LoopNode):
 
     def _on_state(self, raw: bytes) -> None:
         try:
-            k, values = self.decode_step(STATE_CODEC, raw, self._next, self._next)
+            k, values = self.decode_step(self.codecs.state, raw, self._next, self._next)
         except Rejected as r:
             self.reject(STATE, r.kind, r.detail)
             return
@@ -77,7 +77,7 @@ class ControllerNode(LoopNode):
 
     def _on_estimates(self, raw: bytes) -> None:
         try:  # θ_{k+1} may come before x_k
-            k, values = self.decode_step(ESTIMATES_CODEC, raw, self._next, self._next + 1)
+            k, values = self.decode_step(self.codecs.estimates, raw, self._next, self._next + 1)
         except Rejected as r:
             self.reject(ESTIMATES, r.kind, r.detail)
             return
@@ -99,7 +99,7 @@ class ControllerNode(LoopNode):
         model = self._estimates.pop(k) if cfg.law.adaptive else cfg.nominal
         err = tracking_errors(q, dq, self._reference.at_step(k), cfg.control_gains.c1)
         u = self._controller.control(q, dq, err, model, cfg.control_gains, cfg.correction_gains)
-        self._publish_control(CONTROL_CODEC.encode(k * cfg.dt_ns, u))
+        self._publish_control(self.codecs.control.encode(k * cfg.dt_ns, u))
         self._next = k + 1
         self.watchdog.progressed("'{}' of step {} from the plant", STATE, k + 1)
         if k == cfg.steps - 1:

@@ -25,7 +25,7 @@ from gyro_sim.ros.cdr import ImuCodec
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import main_for, raw_publisher
-from gyro_sim.ros.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, IMU, STATE, STATE_CODEC
+from gyro_sim.ros.topics import CONTROL, ESTIMATES, IMU, STATE
 from gyro_sim.ros.watchdog import WatchedTopic
 
 NO_UNCERTAINTY = [NO_STDDEV] * len(ESTIMATE_NAMES)
@@ -89,7 +89,7 @@ class EstimatorNode(LoopNode):
         if self.finished.done():
             return
         try:
-            k, values = self.decode_step(STATE_CODEC, raw, self._k, self._k)
+            k, values = self.decode_step(self.codecs.state, raw, self._k, self._k)
         except Rejected as r:
             self.reject(STATE, r.kind, r.detail)
             return
@@ -100,7 +100,7 @@ class EstimatorNode(LoopNode):
         if self.finished.done():
             return
         try:  # u_{k-1} is needed with x_k; u_k may already come while x_k is processed
-            k, values = self.decode_step(CONTROL_CODEC, raw, self._k - 1, self._k)
+            k, values = self.decode_step(self.codecs.control, raw, self._k - 1, self._k)
         except Rejected as r:
             self.reject(CONTROL, r.kind, r.detail)
             return
@@ -151,7 +151,7 @@ class EstimatorNode(LoopNode):
 
     def _publish(self, k: int, theta: list[float], sd: Vector | None) -> None:
         uncertainty = NO_UNCERTAINTY if sd is None else sd.tolist()
-        self._publish_raw(ESTIMATES_CODEC.encode(k * self.cfg.dt_ns, theta + uncertainty))
+        self._publish_raw(self.codecs.estimates.encode(k * self.cfg.dt_ns, theta + uncertainty))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TypeVar
 
@@ -47,6 +47,7 @@ class GraphRun:
         exit_codes: {node name: exit code}.
         wall_time: Wall time from the plant's step 0 to its last step [s] (no start-up).
         steps_per_second: Closed-loop steps per wall-clock second.
+        ignored: {node name: {topic: messages of other runs it ignored}} (nodes that ignored any).
     """
 
     cfg: LoopConfig
@@ -54,6 +55,7 @@ class GraphRun:
     exit_codes: dict[str, int]
     wall_time: float
     steps_per_second: float
+    ignored: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
 class GraphError(RuntimeError):
@@ -171,7 +173,8 @@ def run_graph(
                              + (f" ({reasons})" if reasons else " (see their log lines above)"))
         wait_for_acks(nodes)
         traj = trajectory_from_raw(recorder.raw, cfg, plant.final_state)
-        return GraphRun(cfg, traj, codes, wall, cfg.steps / wall)
+        ignored = {n.get_name(): dict(n.foreign) for n in nodes if n.foreign}
+        return GraphRun(cfg, traj, codes, wall, cfg.steps / wall, ignored)
 
 
 def record(param_files: Sequence[str | Path], overrides: Mapping[str, Value] | None = None,

@@ -16,14 +16,14 @@ import numpy as np
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import UInt64
+from std_msgs.msg import Header
 
 from gyro_sim.core.disturbance import DisturbanceTable
 from gyro_sim.core.model import Vector
 from gyro_sim.core.parameters import ParameterError, as_bool, as_float, as_int, read_parameter_file
 from gyro_sim.core.plant import Propagator
 from gyro_sim.core.rate_profile import first_period
-from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped
+from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped, stamp_ns
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS
 from gyro_sim.ros.runtime import main_for, params_files, raw_publisher
@@ -32,13 +32,11 @@ from gyro_sim.ros.topics import (
     CLOCK,
     CLOCK_CODEC,
     CONTROL,
-    CONTROL_CODEC,
     ESTIMATES,
     PROGRESS,
     PROGRESS_EVERY,
     RATE_INPUT,
     STATE,
-    STATE_CODEC,
 )
 from gyro_sim.ros.watchdog import WatchedTopic
 
@@ -61,6 +59,7 @@ class PlantNode(LoopNode):
 
     group = "plant"
     node_name = "plant_node"
+    draws_run_id = True
 
     def __init__(self, **kwargs: Any) -> None:
         """Create the node; it starts step 0 once its peers are matched."""
@@ -94,10 +93,10 @@ class PlantNode(LoopNode):
         self._clock_pub = self.create_publisher(Clock, CLOCK, LOOP_QOS)
         self._publish_state, self._publish_clock = raw_publisher(self._state_pub), raw_publisher(self._clock_pub)
         self._control_sub = self.loop_subscription(WrenchStamped, CONTROL, self._on_control)
-        self._progress_sub = (self.loop_subscription(UInt64, PROGRESS, self._on_progress, raw=False)
+        self._progress_sub = (self.loop_subscription(Header, PROGRESS, self._on_progress)
                               if self._window else None)  # -1 (find out) subscribes too
-        if self._rate_input:
-            self.loop_subscription(Vector3Stamped, RATE_INPUT, self._on_rate_input, INPUT_QOS)
+        if self._rate_input:  # a driver's frame id is its own: not attributed
+            self.loop_subscription(Vector3Stamped, RATE_INPUT, self._on_rate_input, INPUT_QOS, attributed=False)
         self.watchdog.progressed(f"{self._subscribers} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
         self._start_timer = steady_timer(self, 0.01, self._try_start)
 
@@ -177,7 +176,7 @@ class PlantNode(LoopNode):
             self._max_state = as_float(self.values["safety.max_state"])
         stamp = k * self.cfg.dt_ns
         self._publish_clock(CLOCK_CODEC.encode(stamp))
-        self._publish_state(STATE_CODEC.encode(stamp, self._x))
+        self._publish_state(self.codecs.state.encode(stamp, self._x))
         self.watchdog.progressed("'{}' (u at step {}) from the controller", CONTROL, k)
 
     def _refuse(self, k: int, kind: str, detail: str) -> None:
@@ -185,9 +184,9 @@ class PlantNode(LoopNode):
         self.reject(CONTROL, kind, detail)
         self.fail(f"rejected '{CONTROL}' at step {k}: {kind} ({detail}); refusing to integrate it")
 
-    def _on_progress(self, msg: UInt64) -> None:
+    def _on_progress(self, raw: bytes) -> None:
         waiting = self._window > 0 and self._k - self._window > self._recorded
-        self._recorded = max(self._recorded, int(msg.data) - 1)
+        self._recorded = max(self._recorded, stamp_ns(raw) // self.cfg.dt_ns - 1)
         if waiting and self.started and not self.finished.done():
             self._advance()
 
@@ -219,7 +218,7 @@ class PlantNode(LoopNode):
             return
         k = self._k
         try:
-            _, force = self.decode_step(CONTROL_CODEC, raw, k, k)
+            _, force = self.decode_step(self.codecs.control, raw, k, k)
         except Rejected as r:
             self._refuse(k, r.kind, r.detail)
             return

@@ -1,59 +1,56 @@
-"""A foreign node on a loop topic, as a careless user's would be.
+"""A foreign node on a loop topic, as a careless user's (or a deliberate one's) would be.
 
-intruder.py TOPIC DELAY_S    after DELAY_S publishes, every 10 ms for 20 s, a plausible message on
-TOPIC ('state': x = 0 stamped at the current sim time read from /clock; 'recorder/progress': a huge count;
-'control': a flood, as fast as it can, of stale controls stamped t = 0).
+intruder.py MODE    from the loop's first /clock on, until killed:
+  'state'               every 10 ms a plausible state (x = 0) stamped with the current sim time (read from /clock),
+                        with the frame id a user's node would give it ('');
+  'recorder/progress'   every 10 ms a huge progress (t = 10^6 s);
+  'control'             a flood, as fast as it can, of stale controls stamped t = 0;
+  'forger'              every 10 ms a plausible state stamped with the current sim time and the run id copied from
+                        the loop's own 'state' (header.frame_id): what only DDS security can keep out.
 """
 
 import sys
-import time
 
 import rclpy
+from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import UInt64
+from std_msgs.msg import Header
 
+from gyro_sim.ros.cdr import encode_header, frame_id
 from gyro_sim.ros.qos import LOOP_QOS
-from gyro_sim.ros.topics import STATE_CODEC
+from gyro_sim.ros.topics import CONTROL_CODEC, STATE_CODEC, run_codecs
 
 
 def main() -> None:
-    topic, delay = sys.argv[1], float(sys.argv[2])
+    mode = sys.argv[1]
     rclpy.init()
     node = rclpy.create_node("intruder")
-    now = [0]
-    node.create_subscription(Clock, "/clock", lambda m: now.__setitem__(0, m.clock.sec * 10**9 + m.clock.nanosec),
-                             LOOP_QOS)
-    if topic == "control":
-        from geometry_msgs.msg import WrenchStamped
+    now: list[int] = []
+    run: list[str] = []
+    node.create_subscription(Clock, "/clock", lambda m: now.append(m.clock.sec * 10**9 + m.clock.nanosec), LOOP_QOS)
+    if mode == "forger":
+        node.create_subscription(JointState, "state", lambda raw: run.append(frame_id(raw) or ""), LOOP_QOS, raw=True)
+    msg_class = {"state": JointState, "forger": JointState, "control": WrenchStamped}.get(mode, Header)
+    pub = node.create_publisher(msg_class, "state" if mode == "forger" else mode, LOOP_QOS)
+    stale = CONTROL_CODEC.encode(0, [1.0, 1.0])
 
-        from gyro_sim.ros.topics import CONTROL_CODEC
-
-        pub = node.create_publisher(WrenchStamped, "control", LOOP_QOS)
-        stale = CONTROL_CODEC.encode(0, [1.0, 1.0])
-
-        def send() -> None:
+    def send() -> None:
+        if mode == "control":
             for _ in range(100):  # ~100 messages per 10 ms slice: a flood
                 pub.handle.publish_raw(stale)
-    elif topic == "state":
-        pub = node.create_publisher(JointState, "state", LOOP_QOS)
+        elif mode == "state":
+            pub.handle.publish_raw(STATE_CODEC.encode(now[-1], [0.0, 0.0, 0.0, 0.0]))
+        elif mode == "forger":
+            if run:
+                pub.handle.publish_raw(run_codecs(run[-1]).state.encode(now[-1], [0.0, 0.0, 0.0, 0.0]))
+        else:
+            pub.handle.publish_raw(encode_header(10**15, ""))
 
-        def send() -> None:
-            pub.handle.publish_raw(STATE_CODEC.encode(now[0], [0.0, 0.0, 0.0, 0.0]))
-    else:
-        pub = node.create_publisher(UInt64, topic, LOOP_QOS)
-
-        def send() -> None:
-            pub.publish(UInt64(data=10**12))
-    start = time.monotonic()
-    while time.monotonic() - start < delay:
+    while rclpy.ok():
         rclpy.spin_once(node, timeout_sec=0.01)
-    end = time.monotonic() + 20.0
-    while time.monotonic() < end:
-        send()
-        rclpy.spin_once(node, timeout_sec=0.01)
-    node.destroy_node()
-    rclpy.try_shutdown()
+        if now:
+            send()
 
 
 if __name__ == "__main__":

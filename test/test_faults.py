@@ -25,7 +25,12 @@ from gyro_sim.loop.simulate import simulate
 from gyro_sim.plant_node import PlantNode
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import close_all, make_executor
-from gyro_sim.ros.topics import CONTROL, CONTROL_CODEC, ESTIMATES, ESTIMATES_CODEC, STATE, STATE_CODEC
+from gyro_sim.ros.topics import CONTROL, ESTIMATES, STATE, run_codecs
+
+HARNESS_RUN = "harness"
+"""The run id of the nodes under a ``Harness``: the test plays their peers, with this id."""
+STATE_CODEC, CONTROL_CODEC, ESTIMATES_CODEC = (run_codecs(HARNESS_RUN).state, run_codecs(HARNESS_RUN).control,
+                                               run_codecs(HARNESS_RUN).estimates)
 
 LOOP = ("state", "estimates", "control", "/clock")
 
@@ -241,6 +246,7 @@ class Harness:
         self.executor = make_executor("events", self.context)
         self.nodes = []
         for cls, overrides in nodes_and_overrides:
+            overrides = {"lockstep.run_id": HARNESS_RUN, **overrides}
             node = cls(context=self.context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
             self.nodes.append(node)
             self.executor.add_node(node)
@@ -317,7 +323,7 @@ class JointStateCodecWrongNames:
     def encode(self, stamp, values):
         from gyro_sim.ros.cdr import JointStateCodec
 
-        return JointStateCodec(("a", "b")).encode(stamp, values)
+        return JointStateCodec(("a", "b"), frame_id=HARNESS_RUN).encode(stamp, values)
 
 
 def test_estimator_rejects_bad_state(harness):
@@ -458,64 +464,105 @@ def test_analysis_rejects_bad_input(good_bag, tmp_path):
         assert str(bad) in line
 
 
-def test_two_runs_at_once_in_different_domains_do_not_see_each_other(abc_yaml, prefix, tmp_path):
+@pytest.mark.parametrize("domains", ["different", "same"])
+def test_two_runs_at_once_do_not_change_each_other(abc_yaml, prefix, tmp_path, domains):
+    """Two loops side by side: in two domains, or in one with their own run ids (``lockstep.run_id``).
+
+    Before: a second plant_node in the same domain raised no warning and the loops mixed. In one domain
+    now each node uses its run's messages only, names the other plant, and both runs equal the pure
+    loop bit for bit. (Two loops in one domain that both leave the run id to the plant are ambiguous:
+    a node takes the first plant it hears; give them ids, or domains.)
+    """
     runs = []
+    domain = fresh_domain()
     for i in range(2):
         bag = tmp_path / f"bag{i}"
         params = [abc_yaml, write_yaml(tmp_path / f"p{i}.yaml", {
-            "/**": {"horizon": 1.5},
+            "/**": {"horizon": 1.5, "lockstep.run_id": f"run{i}" if domains == "same" else ""},
             "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": 48,
                            "disturbance.noise_std": 1.0, "disturbance.seed": i},
             "recorder_node": {"recorder.path": str(bag)},
         })]
-        domain = fresh_domain()
         procs = [start_node(prefix, n, params, domain=domain)
                  for n in ("recorder_node", "plant_node", "controller_node", "estimator_node")]
         runs.append((params, bag, procs))
-    for params, bag, procs in runs:
+        if domains == "different":
+            domain = fresh_domain()
+    for i, (params, bag, procs) in enumerate(runs):
         results = finish(procs, timeout=60)
         assert [c for c, _ in results] == [0, 0, 0, 0], [e for _, e in results]
         run = load_run(bag)
         assert run.complete and run.counts["state"] == 1500  # no messages of the other run
         assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)
+        if domains == "same":
+            assert any(f"another run in this domain: plant /plant_node (run 'run{1 - i}')" in e for _, e in results)
+
+
+def _intruder(mode: str) -> subprocess.Popen[str]:
+    import sys
+
+    return subprocess.Popen([sys.executable, str(Path(__file__).parent / "intruder.py"), mode],
+                            stderr=subprocess.PIPE, text=True)
 
 
 @pytest.mark.parametrize("topic", ["state", "recorder/progress", "control"])
-def test_a_foreign_publisher_on_a_loop_topic_stops_the_run_naming_it(abc_yaml, prefix, tmp_path, topic):
-    """A foreign node stops the run, naming it; what ran until then equals the undisturbed run.
+def test_a_foreign_publisher_on_a_loop_topic_is_ignored_named_and_set_aside(abc_yaml, prefix, tmp_path, topic, capfd):
+    """A foreign node on a loop topic changes nothing: the run equals the undisturbed one bit for bit.
 
     Before: a plausible foreign 'state' changed 9,476 of 10,000 controls and every node exited 0; a
-    foreign progress count disabled the recorder's no-loss window; the recorder stored foreign
-    messages with the loop's, and gyro_analyze refused the bag; a flood of stale controls evicted the
-    lockstep message from the keep-last queue and the loop hung until every node timed out. Now the
-    run stops at the first message after the second publisher matched (the flood: ~10,000 messages a
-    second, stopped within the 60 s the run would take), the recorder files what arrives while there are
-    two publishers under '<topic>/set_aside' and gyro_analyze says how many it left out.
+    foreign progress count disabled the recorder's no-loss window (563 of 20,000 messages lost); the
+    recorder stored foreign messages with the loop's, and gyro_analyze refused the bag; a flood of
+    stale controls evicted the lockstep message from the keep-last queue and the loop hung until every
+    node timed out. Last session: the run stopped at the first foreign message. Now the messages carry
+    the run id, the foreign ones (another frame id) are ignored and counted, the second publisher is
+    named at once, the recorder files them under '<topic>/set_aside' and gyro_analyze says how many it
+    left out; readers keep all, so the flood (~10,000 messages a second) evicts nothing.
     """
-    import sys
-
-    intruder = subprocess.Popen([sys.executable, str(Path(__file__).parent / "intruder.py"), topic, "1.0"],
-                                stderr=subprocess.PIPE, text=True)
+    intruder = _intruder(topic)
     try:
-        with pytest.raises(GraphError, match=rf"a second publisher on '/{topic}': .*/intruder") as caught:
+        run = run_graph([abc_yaml], overrides={"horizon": 10.0}, bag=tmp_path / "bag")
+    finally:
+        intruder.kill()
+        intruder.communicate()
+    core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": 10.0}))
+    assert np.array_equal(run.trajectory.state, core.state) and np.array_equal(run.trajectory.control, core.control)
+    assert np.array_equal(run.trajectory.estimates, core.estimates)
+    consumer = {"state": "controller_node", "recorder/progress": "plant_node", "control": "plant_node"}[topic]
+    assert run.ignored[consumer][topic] >= 1, run.ignored  # the intruder was there during the run
+    err = capfd.readouterr().err
+    assert f"a second publisher on '/{topic}': " in err and "/intruder" in err, err[-3000:]
+    bag = load_run(tmp_path / "bag")
+    assert bag.complete and bag.counts["state"] == bag.counts["control"] == bag.counts["/clock"] == 10_000
+    if topic != "recorder/progress":  # the recorder subscribes to 'state' and 'control', not to its own progress
+        assert bag.set_aside.get(topic, 0) >= 1, bag.counts
+        out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_analyze"), str(tmp_path / "bag")],
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        assert f"set aside, not analysed: {bag.set_aside[topic]} on '{topic}'" in out.stdout, out.stdout
+
+
+def test_a_node_that_copies_the_run_id_stops_the_run_naming_it(abc_yaml, prefix, tmp_path):
+    """A forger (the run id copied from the wire, stamps from /clock) stops the run; what ran is the undisturbed.
+
+    Only DDS security keeps such a node out (README, 'Foreign nodes'); without it, its messages fit the
+    layout, and the first one that does not fit the lockstep (a stamp already taken) stops the run while
+    the topic has a second publisher. A forged message taken before the peer's own could change at most
+    the steps after it until the peer's arrives (one or two), so the bag is compared up to those.
+    """
+    intruder = _intruder("forger")
+    try:
+        with pytest.raises(GraphError, match=r"a second publisher on '/state': .*/intruder") as caught:
             run_graph([abc_yaml], overrides={"horizon": 100.0}, bag=tmp_path / "bag")
     finally:
         intruder.kill()
         intruder.communicate()
-    peer = {"state": "/plant_node", "recorder/progress": "/recorder_node", "control": "/controller_node"}[topic]
-    assert peer in str(caught.value)  # both publishers named
+    assert "/plant_node" in str(caught.value)  # both publishers named
     run = load_run(tmp_path / "bag")
     done = len(run.trajectory.time)
-    assert 0 < done < 100_000
+    assert 2 < done < 100_000
     core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": done * 1e-3}))
-    assert np.array_equal(run.trajectory.state, core.state) and np.array_equal(run.trajectory.control,
-                                                                              core.control)
-    if topic == "state":  # the recorder subscribes to 'state' (not to its own progress topic)
-        assert run.set_aside.get("state", 0) >= 1, run.counts
-        out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_analyze"), str(tmp_path / "bag")],
-                             capture_output=True, text=True, timeout=120)
-        assert out.returncode == 0, out.stderr
-        assert f"set aside, not analysed: {run.set_aside['state']} on 'state'" in out.stdout, out.stdout
+    assert np.array_equal(run.trajectory.state[: done - 2], core.state[: done - 2])
+    assert np.array_equal(run.trajectory.control[: done - 2], core.control[: done - 2])
 
 
 def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, prefix):

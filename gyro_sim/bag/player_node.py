@@ -27,7 +27,7 @@ from gyro_sim.ros.parameters import declare_parameters
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import ProcessNode, main_for, raw_publisher
 from gyro_sim.ros.timers import steady_timer
-from gyro_sim.ros.topics import LOOP_TYPES, PARAMETERS, parse_run_parameters, run_parameters_text
+from gyro_sim.ros.topics import LOOP_TYPES, PARAMETERS, document_run, parse_run_parameters, run_parameters_text
 
 FAST_BATCH = 32
 STARTUP_TIMEOUT = 30.0
@@ -63,7 +63,11 @@ class PlayerNode(ProcessNode):
             if node not in replaced:
                 self._params_pub.publish(raw)
         own = {s.name: p[s.name] for s in SCHEMA.for_group("player")}
-        self._params_pub.publish(String(data=run_parameters_text(self.get_fully_qualified_name(), own)))
+        runs = {document_run(parse_run_parameters(raw)) for _, raw in params}
+        self.run_id = runs.pop() if len(runs) == 1 else ""
+        """The recorded run: its messages carry its id, and so does the player's run_parameters."""
+        self._params_pub.publish(String(data=run_parameters_text(self.get_fully_qualified_name(), own, "player",
+                                                                 self.run_id)))
         self.played: dict[str, int] = dict.fromkeys(topics, 0)
         self._next = 0
         self._waiting_since = time.monotonic()

@@ -6,6 +6,7 @@ the messages' sim-time stamps. It takes part in the lockstep: every
 ``PROGRESS_EVERY`` steps it publishes on ``recorder/progress`` how many
 steps are complete, and a plant with ``lockstep.recorder_window`` > 0 does not
 run ahead of that by more than the window, so no message can be dropped.
+Messages that are not of its run are kept apart, under ``<topic>/set_aside``.
 """
 
 from __future__ import annotations
@@ -34,17 +35,19 @@ from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
-from std_msgs.msg import String, UInt64
+from std_msgs.msg import Header, String
 
 from gyro_sim.core.parameters import ParameterError, as_str, as_strs
-from gyro_sim.ros.cdr import CdrError, stamp_ns
+from gyro_sim.ros.cdr import CdrError, encode_header, stamp_ns
 from gyro_sim.ros.loop_node import LoopNode
 from gyro_sim.ros.messages import message_class
 from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS
-from gyro_sim.ros.runtime import main_for
+from gyro_sim.ros.runtime import main_for, raw_publisher
 from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import (
+    CLOCK,
     IMU,
     IMU_TYPE,
     LOOP_TOPICS,
@@ -57,6 +60,7 @@ from gyro_sim.ros.topics import (
     RATE_INPUT_TYPE,
     SET_ASIDE,
     TopicInfo,
+    document_run,
     parse_parameter_change,
     parse_run_parameters,
 )
@@ -94,7 +98,8 @@ class RecorderNode(LoopNode):
         self._written = 0
         self._flush_at = time.monotonic() + FLUSH_PERIOD
         self.set_aside: dict[str, int] = {}
-        """Per loop topic, messages received while it had a second publisher (filed under ``<topic>/set_aside``)."""
+        """Per topic, messages that are not of the run (filed under ``<topic>/set_aside``)."""
+        self._held_documents: list[tuple[Callable[[bytes], None], bytes]] = []  # before the run id is known
         self.unstorable: dict[str, int] = {}
         """Per topic, messages that could not be stored (no stamp, a stamp before 1970): counted, not written."""
         path = as_str(self.values["recorder.path"])
@@ -115,21 +120,27 @@ class RecorderNode(LoopNode):
                 self._connections[topic.name] = self._writer.add_connection(  # absolute, as rosbag2 names them
                     self.resolve_topic_name(topic.name), topic.msgtype, typestore=TYPESTORE,
                     offered_qos_profiles=[offered_qos(depth)])
-        self._progress_pub = self.create_publisher(UInt64, PROGRESS, LOOP_QOS)
+        self._publish_progress = raw_publisher(self.create_publisher(Header, PROGRESS, LOOP_QOS))
         self._counts = [0] * len(self._expected)
         for index, topic in enumerate(self._expected):
             self.raw[topic.name] = []
-            self.loop_subscription(message_class(topic.msgtype), topic.name, self._recorder_for(index, topic.name),
-                                   on_foreign=self._set_aside_for(topic))
+            aside = self._set_aside_for(topic)
+            record = self._in_sequence(index, topic.name, self._recorder_for(index, topic.name), aside)
+            if topic.name == CLOCK:  # a Clock has no header, no run id: only the sequence tells
+                self.create_subscription(Clock, CLOCK, record, LOOP_QOS, raw=True)
+            else:
+                self.loop_subscription(message_class(topic.msgtype), topic.name, record, on_foreign=aside)
+        self._on_parameters = self._document_recorder(PARAMETERS, self._store_parameters)
         self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
         self.raw[PARAMETER_CHANGES] = []
+        self._on_parameter_change = self._document_recorder(PARAMETER_CHANGES, self._store_parameter_change)
         self.create_subscription(String, PARAMETER_CHANGES, self._on_parameter_change, LOOP_QOS, raw=True)
         # 'imu' (every imu.decimation steps) and the true-rate input are recorded as they come,
         # not counted for the lockstep.
         self.raw[IMU], self.raw[RATE_INPUT] = [], []
         self.create_subscription(Imu, IMU, self._extra_recorder(IMU), LOOP_QOS, raw=True)
         self.loop_subscription(Vector3Stamped, RATE_INPUT, self._extra_recorder(RATE_INPUT), INPUT_QOS,
-                               on_foreign=self._set_aside_for(TopicInfo(RATE_INPUT, RATE_INPUT_TYPE)))
+                               attributed=False, on_foreign=self._set_aside_for(TopicInfo(RATE_INPUT, RATE_INPUT_TYPE)))
         self._topic_names = ", ".join(t.name for t in self._expected)
         self.watchdog.progressed("the loop's first step")
 
@@ -148,13 +159,59 @@ class RecorderNode(LoopNode):
         bag = f"; bag {self._path}" if as_str(self.values["recorder.path"]) else ""
         return f"{super().summary_line()}{bag}{left_out}"
 
-    def _on_parameter_change(self, raw: bytes) -> None:
+    def _document_recorder(self, topic: str, store: Callable[[bytes, dict[str, Any]], None]) -> Callable[[bytes], None]:
+        """A ``run_parameters`` or ``parameter_changes`` document: stored if of this run, else set aside."""
+        aside = self._set_aside_for(TopicInfo(topic, PARAMETERS_TYPE))
+        parse = parse_run_parameters if topic == PARAMETERS else parse_parameter_change
+
+        def on_message(raw: bytes) -> None:
+            if self.run_id is None:
+                self._held_documents.append((on_message, raw))
+                return
+            try:
+                doc = parse(raw)
+            except CdrError as exc:
+                self.reject(topic, "not a document of the loop", str(exc))
+                return
+            if document_run(doc) != self.run_id:
+                self.count_foreign(topic, f"of run '{document_run(doc)}' from {doc['node']}")
+                aside(raw)
+                return
+            store(raw, doc)
+
+        return on_message
+
+    def adopt_run(self, run: str, plant: str) -> None:
+        """Take part in ``run``; then store the documents that came before."""
+        super().adopt_run(run, plant)
+        held, self._held_documents = self._held_documents, []
+        for handle, raw in held:
+            handle(raw)
+
+    def _in_sequence(self, index: int, topic: str, record: Callable[[bytes], None],
+                     aside: Callable[[bytes], None]) -> Callable[[bytes], None]:
+        """A loop topic holds one message per step, in order: the next step's is recorded, any other set aside.
+
+        For ``/clock`` (no header, no run id) this is the only check: a Clock is nothing but its stamp, so
+        whoever sent the next one, the bytes stored are the plant's. On the other topics it keeps the
+        messages of a node that copies the run id out of the loop's topics (the run then stops, see
+        ``LoopNode.reject``). A stamp that cannot be stored (< 0) goes on to ``unstorable``.
+        """
+        counts, dt_ns = self._counts, self.cfg.dt_ns
+
+        def on_message(raw: bytes) -> None:
+            stamp = stamp_ns(raw) if len(raw) >= 12 else -1
+            if stamp < 0 or stamp == counts[index] * dt_ns:
+                record(raw)
+            else:
+                self.count_foreign(topic, f"stamp {stamp} ns, while the run's next is {counts[index] * dt_ns} ns")
+                aside(raw)
+
+        return on_message
+
+    def _store_parameter_change(self, raw: bytes, doc: dict[str, Any]) -> None:
         """A run-time change, stored at the sim time of the step it took effect."""
-        try:
-            step = int(parse_parameter_change(raw)["step"])
-        except CdrError as exc:
-            self.reject(PARAMETER_CHANGES, "not a parameter_changes document", str(exc))
-            return
+        step = int(doc["step"])
         if self._keep:
             self.raw[PARAMETER_CHANGES].append(raw)
         if self._writer is not None:
@@ -185,11 +242,9 @@ class RecorderNode(LoopNode):
         return on_message
 
     def _set_aside_for(self, topic: TopicInfo) -> Callable[[bytes], None]:
-        """Messages of ``topic`` that arrive while it has a second publisher: filed under ``<topic>/set_aside``.
+        """Messages of ``topic`` that are not of the run: filed under ``<topic>/set_aside``.
 
-        rclpy does not say which writer sent a message, so none of them can be told to be the
-        loop's; they are kept as they came, apart, and the analysis leaves them out. The recorder
-        stops on its watchdog's next check (≤ 0.25 s, naming the publishers), as the loop's nodes do.
+        They are kept as they came, apart, and the analysis leaves them out (and says how many).
         """
         name = f"{topic.name}{SET_ASIDE}"
         store: Callable[[bytes], bool] | None = None
@@ -198,9 +253,8 @@ class RecorderNode(LoopNode):
             nonlocal store
             self.set_aside[topic.name] = self.set_aside.get(topic.name, 0) + 1
             if store is None:
-                self.logger.warning(f"a second publisher on '{self.resolve_topic_name(topic.name)}' "
-                                    f"({', '.join(self.publisher_nodes(topic.name))}): messages received while "
-                                    f"there are two are filed under '{self.resolve_topic_name(name)}'")
+                self.logger.warning(f"messages on '{self.resolve_topic_name(topic.name)}' that are not of run "
+                                    f"'{self.run_id}' are filed under '{self.resolve_topic_name(name)}'")
                 if self._writer is not None:
                     try:
                         self._connections[name] = self._writer.add_connection(
@@ -209,12 +263,13 @@ class RecorderNode(LoopNode):
                     except OSError as exc:
                         self._write_failed(exc)
                 self.raw[name] = []
-                store = self._storer(name)
+                # Documents are stored at t = 0, as the run's own are.
+                store = self._storer(name, (lambda _: 0) if topic.msgtype == PARAMETERS_TYPE else stamp_ns)
             store(raw)
 
         return on_message
 
-    def _storer(self, topic: str) -> Callable[[bytes], bool]:
+    def _storer(self, topic: str, stamp_of: Callable[[bytes], int] = stamp_ns) -> Callable[[bytes], bool]:
         """Keep (in memory runs) and write a message of ``topic``; nothing is written once the bag is closed.
 
         Returns True if the message was stored; a message without a storable stamp is counted in
@@ -225,7 +280,7 @@ class RecorderNode(LoopNode):
 
         def on_message(raw: bytes) -> bool:
             try:
-                stamp = stamp_ns(raw)
+                stamp = stamp_of(raw)
             except struct.error:
                 return self._unstorable(topic, f"{len(raw)} bytes, too short for a header stamp")
             if stamp < 0:
@@ -282,12 +337,8 @@ class RecorderNode(LoopNode):
                 pass
         self.fail(f"cannot write the bag {self._path}: {exc.strerror or exc} ({free} on its file system)")
 
-    def _on_parameters(self, raw: bytes) -> None:
-        try:
-            node = parse_run_parameters(raw)["node"]
-        except CdrError as exc:
-            self.reject(PARAMETERS, "not a run_parameters document", str(exc))
-            return
+    def _store_parameters(self, raw: bytes, doc: dict[str, Any]) -> None:
+        node = doc["node"]
         self.parameters.append(raw)
         self._parameter_nodes.add(node)
         if self._writer is not None:
@@ -306,7 +357,7 @@ class RecorderNode(LoopNode):
         self._complete = complete
         self.watchdog.progressed("step {} of {}", complete, self._topic_names)
         if complete % PROGRESS_EVERY == 0 or complete == self.cfg.steps:
-            self._progress_pub.publish(UInt64(data=complete))
+            self._publish_progress(encode_header(complete * self.cfg.dt_ns, self.run_id or ""))
         if complete == self.cfg.steps:
             self._drain_timer = steady_timer(self, 0.01, self._drain)
             self._drain_deadline = time.monotonic() + 2.0

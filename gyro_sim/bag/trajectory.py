@@ -9,16 +9,8 @@ import numpy as np
 from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, Matrix, Vector
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
-from gyro_sim.ros.cdr import CdrError
-from gyro_sim.ros.topics import (
-    CONTROL,
-    CONTROL_CODEC,
-    ESTIMATES,
-    ESTIMATES_CODEC,
-    LEGACY_ESTIMATES_CODEC,
-    STATE,
-    STATE_CODEC,
-)
+from gyro_sim.ros.cdr import CdrError, frame_id
+from gyro_sim.ros.topics import CONTROL, ESTIMATES, STATE, run_codecs
 
 
 def trajectory_from_raw(raw: Mapping[str, Sequence[bytes]], cfg: LoopConfig,
@@ -33,7 +25,8 @@ def trajectory_from_raw(raw: Mapping[str, Sequence[bytes]], cfg: LoopConfig,
             if False (a run that was stopped), the steps present on every topic.
 
     Estimates recorded in the older 7-value layout (no d̂, no 1σ) are read with d̂ = 0
-    and 1σ = ``NO_STDDEV``.
+    and 1σ = ``NO_STDDEV``. The run id is the ``header.frame_id`` of the first state; every
+    message must carry it.
 
     Raises:
         ValueError: if a topic does not hold one message per step, in order.
@@ -41,7 +34,8 @@ def trajectory_from_raw(raw: Mapping[str, Sequence[bytes]], cfg: LoopConfig,
     """
     topics = [STATE, CONTROL] + ([ESTIMATES] if raw.get(ESTIMATES) else [])
     steps = cfg.steps if complete else min(len(raw[t]) for t in topics)
-    codecs = {STATE: STATE_CODEC, CONTROL: CONTROL_CODEC, ESTIMATES: ESTIMATES_CODEC}
+    run = run_codecs((frame_id(raw[STATE][0]) or "") if raw[STATE] else "")
+    codecs = {STATE: run.state, CONTROL: run.control, ESTIMATES: run.estimates}
     expected = np.arange(steps, dtype=np.int64) * cfg.dt_ns
     decoded: dict[str, Matrix] = {}
     for topic in topics:
@@ -50,7 +44,7 @@ def trajectory_from_raw(raw: Mapping[str, Sequence[bytes]], cfg: LoopConfig,
         except CdrError:
             if topic != ESTIMATES:
                 raise
-            stamps, old = LEGACY_ESTIMATES_CODEC.decode_many(raw[topic][:steps])
+            stamps, old = run.legacy_estimates.decode_many(raw[topic][:steps])
             values = np.hstack([old, np.zeros((len(old), 2)), np.full((len(old), len(ESTIMATE_NAMES)), NO_STDDEV)])
         if not np.array_equal(stamps, expected):
             raise ValueError(f"'{topic}' does not hold one message per step in order "

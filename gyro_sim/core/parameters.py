@@ -365,6 +365,11 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   minimum=0.0, open_minimum=True, read_only=False),
     ParameterSpec("lockstep.startup_timeout", "shared", 30.0,
                   "wall time [s] to wait for the peers to appear", minimum=0.0, open_minimum=True),
+    ParameterSpec("lockstep.run_id", "shared", "",
+                  "the run's id, sent as header.frame_id of state, control, estimates and recorder/progress: "
+                  "a node takes part only in the messages of its run. Empty: the plant draws one (16 hex "
+                  "digits), the other nodes take the plant's from its run_parameters. Letters, digits, '_', "
+                  "'-'; at most 32"),
     ParameterSpec("safety.max_state", "shared", 1e6,
                   "the run stops if the state norm |[x, y, dx/dt, dy/dt]| exceeds this (non-dimensional)",
                   minimum=0.0, open_minimum=True, read_only=False),

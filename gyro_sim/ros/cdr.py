@@ -61,6 +61,35 @@ def decode_vector3_stamped(raw: bytes) -> tuple[int, tuple[float, float, float]]
     return stamp_ns(raw), (x, y, z)
 
 
+def frame_prefix(frame_id: str) -> bytes:
+    """The bytes of ``header.frame_id`` as CDR puts them right after the stamp (offset 12): length, UTF-8, NUL."""
+    data = frame_id.encode() + b"\x00"
+    return struct.pack("<I", len(data)) + data
+
+
+FRAME_OFFSET = 12
+"""Where ``header.frame_id`` starts in any message whose first field is a std_msgs/Header."""
+
+
+def frame_id(raw: bytes) -> str | None:
+    """The ``header.frame_id`` of a stamped message (None if the bytes cannot hold one)."""
+    if len(raw) < FRAME_OFFSET + 5 or raw[:4] != ENCAPSULATION:
+        return None
+    n = int.from_bytes(raw[FRAME_OFFSET : FRAME_OFFSET + 4], "little")
+    end = FRAME_OFFSET + 4 + n
+    if n < 1 or len(raw) < end or raw[end - 1] != 0:
+        return None
+    try:
+        return raw[FRAME_OFFSET + 4 : end - 1].decode()
+    except UnicodeDecodeError:
+        return None
+
+
+def encode_header(stamp: int, frame: str) -> bytes:
+    """A std_msgs/msg/Header: stamp [ns] and frame id."""
+    return ENCAPSULATION + _STAMP.pack(*divmod(stamp, 1_000_000_000)) + frame_prefix(frame)
+
+
 def decode_string(raw: bytes) -> str:
     """The ``data`` of a std_msgs/msg/String: uint32 length (with the NUL), then UTF-8.
 

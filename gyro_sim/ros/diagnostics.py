@@ -3,7 +3,7 @@
 Levels (thresholds):
 - ERROR: the node failed (its reason is the message);
 - STALE: started and not finished, and no step for ``STALE_AFTER`` s of wall time;
-- WARN: a message was rejected, a second publisher appeared, or the recorder lags more than
+- WARN: a message was rejected, messages of another run were ignored, or the recorder lags more than
   ``BACKLOG_WARN`` steps behind the plant;
 - OK otherwise (also while waiting for the peers before step 0: the message says for what).
 """
@@ -59,6 +59,7 @@ class Diagnostics:
         level = DiagnosticStatus.OK
         message = "running" if node.started else f"waiting for {node.watchdog.waiting_for()}"
         rejected = sum(node.rejected.values())
+        foreign = sum(node.foreign.values())
         backlog = int(values.get("recorder_backlog", "0"))
         if node.finished.done():
             failed = node.exit_code() != 0
@@ -66,13 +67,15 @@ class Diagnostics:
             message = node.failure or ("failed" if failed else "run complete")
         elif node.started and now - self._changed_at > STALE_AFTER:
             level, message = DiagnosticStatus.STALE, f"no step for {now - self._changed_at:.0f} s"
-        elif rejected or backlog > BACKLOG_WARN:
+        elif rejected or foreign or backlog > BACKLOG_WARN:
             level = DiagnosticStatus.WARN
             message = (f"{rejected} rejected messages" if rejected else
+                       f"{foreign} messages of other runs ignored" if foreign else
                        f"the recorder lags {backlog} steps (window 48)")
         self.level = level
         kv = {"steps_per_s": f"{rate:.0f}", **values, "rejected": str(rejected),
               **{f"rejected {kind}": str(n) for kind, n in node.rejected.items()},
+              "run": node.run_id or "", **{f"ignored (other runs) '{t}'": str(n) for t, n in node.foreign.items()},
               "peers": ", ".join(sorted({p for sub in node.guarded for p in node.publisher_nodes(sub.topic_name)}))}
         status = DiagnosticStatus(level=level, name=f"gyro_loop: {node.get_name()}", message=message,
                                   hardware_id="gyro_loop", values=[KeyValue(key=k, value=v) for k, v in kv.items()])

@@ -6,6 +6,7 @@ The watchdog (``watchdog``) and the process around a node (``runtime``) are thei
 from __future__ import annotations
 
 import math
+import secrets
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
@@ -19,12 +20,25 @@ from std_msgs.msg import String
 from gyro_sim.core.parameters import ParameterError, Value, as_float
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
-from gyro_sim.ros.cdr import CdrError
+from gyro_sim.ros.cdr import FRAME_OFFSET, CdrError, frame_id
 from gyro_sim.ros.diagnostics import Diagnostics
 from gyro_sim.ros.parameters import ParameterChanges, declare_parameters
-from gyro_sim.ros.qos import LOOP_QOS, STOP_QOS
+from gyro_sim.ros.qos import LOOP_QOS, STOP_QOS, reading
 from gyro_sim.ros.runtime import STOP_REQUESTED, ProcessNode, command_line_parameters
-from gyro_sim.ros.topics import PARAMETER_CHANGES, PARAMETERS, STOP, parameter_change_text, run_parameters_text
+from gyro_sim.ros.topics import (
+    PARAMETER_CHANGES,
+    PARAMETERS,
+    RUN_ID,
+    STOP,
+    RunCodecs,
+    document_run,
+    parameter_change_text,
+    parse_run_parameters,
+    parse_stop,
+    run_codecs,
+    run_parameters_text,
+    stop_text,
+)
 from gyro_sim.ros.watchdog import Watchdog, WatchedTopic
 
 
@@ -54,6 +68,10 @@ class LoopNode(ProcessNode):
     group = ""
     started = True
     """False while a node waits for its peers before step 0 (the startup timeout applies)."""
+    draws_run_id = False
+    """True for the plant: with an empty ``lockstep.run_id`` it draws the run's id; the others take it."""
+    PENDING_LIMIT = 4096
+    """Loop messages held while the run id is not known yet (then handled in order)."""
 
     def __init__(self, **kwargs: Any) -> None:
         """Create the node; raises ParameterError before any step on a bad value."""
@@ -61,19 +79,73 @@ class LoopNode(ProcessNode):
         self._created = time.monotonic()
         self.values: dict[str, Value] = declare_parameters(self, SCHEMA, self.group)
         self.cfg = LoopConfig.from_values(self.values)
+        run = str(self.values["lockstep.run_id"])
+        if run and not RUN_ID.fullmatch(run):
+            raise ParameterError(f"parameter 'lockstep.run_id' = {run!r}; allowed: 1 to 32 letters, digits, "
+                                 "'_' or '-' (it is sent as header.frame_id), or '' (the plant draws one)")
+        self.run_id: str | None = run or (secrets.token_hex(8) if self.draws_run_id else None)
+        """The id of the run this node takes part in (None until the plant's is known)."""
+        self.codecs: RunCodecs = run_codecs(self.run_id or "")
+        self._pending: list[tuple[Callable[[Any], None], Any]] = []
+        self.foreign: dict[str, int] = {}
+        """Per topic, messages of other runs (or of no run) that were ignored."""
+        self.contested: set[str] = set()
+        """Loop topics on which a second publisher has been seen."""
         self._changes = ParameterChanges(self, SCHEMA)
         self._params_pub = self.create_publisher(String, PARAMETERS, LOOP_QOS)
-        own = {s.name: self.values[s.name] for s in SCHEMA.for_group(self.group)}
-        self._params_pub.publish(String(data=run_parameters_text(self.get_fully_qualified_name(), own)))
         self.rejected: dict[str, int] = {}
         """Rejected incoming messages, by kind ("'state': non-finite values", …)."""
         self._stop_pub = self.create_publisher(String, STOP, STOP_QOS)
         self._changes_pub = self.create_publisher(String, PARAMETER_CHANGES, LOOP_QOS)
-        self.create_subscription(String, STOP, self._on_stop, STOP_QOS)
+        self.create_subscription(String, STOP, self._on_stop, STOP_QOS, raw=True)
+        self._plants: dict[str, str] = {}  # run id -> plant, from the run_parameters seen
+        self.create_subscription(String, PARAMETERS, self._on_run_parameters, LOOP_QOS, raw=True)
         self.guarded: list[Subscription] = []
         """Subscriptions to loop topics made with ``loop_subscription``."""
+        self.attributed: set[str] = set()
+        """Topics of ``guarded`` whose messages carry the run id (the others have no header)."""
         self.watchdog = Watchdog(self, self.watched())
         self.diagnostics = Diagnostics(self, self.diagnostic_values)
+        if self.run_id is not None:
+            self._publish_run_parameters()
+
+    def _publish_run_parameters(self) -> None:
+        own = {s.name: self.values[s.name] for s in SCHEMA.for_group(self.group)}
+        self._params_pub.publish(String(data=run_parameters_text(self.get_fully_qualified_name(), own, self.group,
+                                                                 self.run_id or "")))
+
+    def _on_run_parameters(self, raw: bytes) -> None:
+        """A plant's document names its run: the first one is this node's run, if it has none yet."""
+        try:
+            doc = parse_run_parameters(raw)
+        except CdrError:
+            return  # the recorder counts and reports these; the others only look for the plant's
+        group = doc.get("group") or ("plant" if str(doc["node"]).endswith("/plant_node") else "")  # older bags
+        if group != "plant":
+            return
+        run, plant = document_run(doc), str(doc["node"])
+        if run in self._plants:
+            return
+        self._plants[run] = plant
+        if self.run_id is None:
+            self.adopt_run(run, plant)
+        elif run != self.run_id:
+            self.logger.warning(f"another run in this domain: plant {plant} (run '{run}'); this node takes part "
+                                f"in run '{self.run_id}' only and ignores the other's messages")
+
+    def adopt_run(self, run: str, plant: str) -> None:
+        """Take part in run ``run`` (of ``plant``): publish the parameters, then handle the messages held."""
+        self.run_id, self.codecs = run, run_codecs(run)
+        self.logger.info(f"run '{run}' (of {plant})")
+        self._publish_run_parameters()
+        pending, self._pending = self._pending, []
+        for handle, msg in pending:
+            if not self.finished.done():
+                handle(msg)
+
+    def waiting_for_run(self) -> str:
+        """'' once the run is known, else what the node waits for first."""
+        return "" if self.run_id is not None else f"the plant's '{PARAMETERS}' (the run id), then "
 
     def watched(self) -> tuple[WatchedTopic, ...]:
         """The peers' topics this node waits on (reported on a timeout); none by default."""
@@ -103,13 +175,21 @@ class LoopNode(ProcessNode):
 
     def announce_stop(self, why: str) -> None:
         """Tell the peers that this node stops before the end (they stop within a second, exit 1)."""
-        self._stop_pub.publish(String(data=f"{self.get_fully_qualified_name()}: {why}"))
+        self._stop_pub.publish(String(data=stop_text(self.get_fully_qualified_name(), self.run_id or "", why)))
         self._stop_pub.wait_for_all_acked(Duration(seconds=1.0))
 
-    def _on_stop(self, msg: String) -> None:
-        sender, _, why = msg.data.partition(": ")
+    def _on_stop(self, raw: bytes) -> None:
+        try:
+            doc = parse_stop(raw)
+        except CdrError as exc:
+            self.reject(STOP, "not a stop document", str(exc))
+            return
+        sender, run, why = doc["node"], doc["run"], doc["why"]
         if sender == self.get_fully_qualified_name() or self.finished.done() or STOP_REQUESTED.is_set():
             return  # our own, too late, or this process is being stopped by a signal as well
+        if run != self.run_id:
+            self.count_foreign(STOP, f"a stop of run '{run}' from {sender}")
+            return
         self.fail(f"peer {sender} stopped ({why}) before the end of the run; stopping too", cause=False)
 
     @property
@@ -126,11 +206,12 @@ class LoopNode(ProcessNode):
         return self.group
 
     def startup_line(self) -> str:
-        """``40000 steps of dt = 0.001 (law abc); waiting for …; start-up timeout 30 s``."""
+        """``40000 steps of dt = 0.001 (law abc); run '…'; waiting for …; start-up timeout 30 s``."""
         cfg = self.cfg
         timeout = as_float(self.values["lockstep.startup_timeout"])
-        return (f"{cfg.steps} steps of dt = {cfg.dt:g} ({self.describe()}); waiting for "
-                f"{self.watchdog.waiting_for()}; start-up timeout {timeout:g} s")
+        run = f"run '{self.run_id}'" if self.run_id is not None else "run id from the plant"
+        return (f"{cfg.steps} steps of dt = {cfg.dt:g} ({self.describe()}); {run}; waiting for "
+                f"{self.waiting_for_run()}{self.watchdog.waiting_for()}; start-up timeout {timeout:g} s")
 
     def summary_line(self) -> str:
         """``done: 40000 steps in 12.3 s (3252 steps/s)``, timed from the node's creation."""
@@ -138,21 +219,25 @@ class LoopNode(ProcessNode):
         return f"done: {self.cfg.steps} steps in {wall:.2f} s ({self.cfg.steps / wall:.0f} steps/s incl. start-up)"
 
     def loop_subscription(self, msg_class: type, topic: str, callback: Callable[[Any], None],
-                          qos: QoSProfile = LOOP_QOS, raw: bool = True,
+                          qos: QoSProfile = LOOP_QOS, raw: bool = True, attributed: bool = True,
                           on_foreign: Callable[[Any], None] | None = None) -> Subscription:
-        """Subscribe to a topic that has exactly one publisher in the loop (its peer).
+        """Subscribe to a topic on which the node hears one peer of its run.
 
-        rclpy does not tell which writer sent a message, so a node cannot ignore a foreign one;
-        it can tell that a second writer has matched. Before each message is used the count is
-        checked (~0.3 µs through the C++ handle; ``Subscription.get_publisher_count`` costs ~2 µs
-        more): with two writers the node stops, naming them, so no foreign message ever changes a
-        run without the run failing. The watchdog checks the same on its steady timer, so a second
-        publisher is reported before the first step too. With ``on_foreign`` (the recorder) a message
-        that arrives while there are two goes there instead, and the node does not stop.
+        rclpy 7.1.6 does not say which writer sent a message (no GID in the message info), so the
+        messages say it: ``attributed`` topics carry the run id as ``header.frame_id``, and a message
+        of another run (or of none) is ignored and counted in ``foreign`` (the recorder files it
+        through ``on_foreign``) before it reaches ``callback``. Two runs in one domain, a player, a
+        ``ros2 topic pub`` cannot change the run. A node that copies the run id can: a second publisher
+        is logged at once (``contested``), and a run message rejected while it is there stops the run,
+        naming both (``reject``). Readers keep every message (``LOOP_QOS`` is keep-all on the
+        reading side), so a flood cannot evict the peer's. Without ``attributed`` (no header: the
+        rate input) a message that arrives while there are two publishers stops the node, or goes to
+        ``on_foreign``. Messages that arrive before the run id is known are held, then handled.
         """
         publishers: list[Callable[[], int]] = []
+        name = self.resolve_topic_name(topic)
 
-        def on_message(msg: Any) -> None:
+        def by_count(msg: Any) -> None:
             if publishers[0]() > 1:
                 if on_foreign is None:
                     self.intruded(topic)
@@ -161,13 +246,49 @@ class LoopNode(ProcessNode):
                 return
             callback(msg)
 
-        sub = self.create_subscription(msg_class, topic, on_message, qos, raw=raw)
+        def by_run(msg: Any) -> None:
+            if self.run_id is None:
+                if len(self._pending) < self.PENDING_LIMIT:
+                    self._pending.append((by_run, msg))
+                else:
+                    self.count_foreign(topic, "held before the run id was known, beyond the limit")
+                return
+            prefix = self.codecs.prefix
+            if msg[FRAME_OFFSET : FRAME_OFFSET + len(prefix)] == prefix:
+                callback(msg)
+                return
+            self.count_foreign(topic, f"frame id {frame_id(msg)!r}, not the run id '{self.run_id}'")
+            if on_foreign is not None:
+                on_foreign(msg)
+
+        sub = self.create_subscription(msg_class, topic, by_run if attributed else by_count, reading(qos), raw=raw)
         publishers.append(sub.handle.get_publisher_count)
         self.guarded.append(sub)
+        if attributed:
+            self.attributed.add(name)
         return sub
 
+    def count_foreign(self, topic: str, what: str) -> None:
+        """Count a message that is not of this run; the first per topic is logged with the publishers."""
+        n = self.foreign.get(topic, 0)
+        self.foreign[topic] = n + 1
+        if n == 0:
+            self.logger.warning(f"ignoring a message on '{self.resolve_topic_name(topic)}' that is not of this run "
+                                f"({what}; publishers: {', '.join(self.publisher_nodes(topic)) or 'gone'}); further "
+                                "ones are only counted (/diagnostics)")
+
+    def second_publisher(self, topic: str) -> None:
+        """A second publisher on a loop topic (the watchdog's steady check): logged once per topic."""
+        if topic in self.contested:
+            return
+        self.contested.add(topic)
+        names = self.publisher_nodes(topic)
+        self.logger.warning(f"a second publisher on '{topic}': {', '.join(names) or 'not yet named'}; only the "
+                            f"messages of run '{self.run_id}' take part (a node that copies the run id is caught "
+                            "by the lockstep checks and stops the run)")
+
     def intruded(self, topic: str) -> None:
-        """A second publisher on a loop topic: stop with their names (the graph may lag discovery by ~0.1 s)."""
+        """Stop, naming the publishers of ``topic``: a message there may not be the peer's (discovery lags ~0.1 s)."""
         if self.finished.done():
             return
         deadline = time.monotonic() + 1.0
@@ -176,9 +297,9 @@ class LoopNode(ProcessNode):
             time.sleep(0.02)
             names = self.publisher_nodes(topic)
         self.fail(f"a second publisher on '{self.resolve_topic_name(topic)}': {', '.join(names) or 'not yet named'}; "
-                  "a loop topic has one (its peer), and a message from another could change the run, so it stops "
-                  "here (see the README, 'Foreign nodes'; a node killed in the last ~20 s lingers in the graph "
-                  "until its lease ends: wait, or use another ROS_DOMAIN_ID)")
+                  "it sends messages that the loop cannot tell from its peer's, and one could change the run, so "
+                  "it stops here (see the README, 'Foreign nodes'; a node killed in the last ~20 s lingers in the "
+                  "graph until its lease ends: wait, or use another ROS_DOMAIN_ID)")
 
     def decode_step(self, codec: StepCodec, raw: bytes, first: int, last: int) -> tuple[int, tuple[float, ...]]:
         """Decode a loop message that must belong to a step k in [first, last], with finite values.
@@ -204,13 +325,21 @@ class LoopNode(ProcessNode):
         return k, values
 
     def reject(self, topic: str, kind: str, detail: str) -> None:
-        """Count a rejected message; log the first of each kind (the loop does not advance on it)."""
+        """Count a rejected message; log the first of each kind (the loop does not advance on it).
+
+        A message of this run that does not fit the lockstep while its topic has a second publisher
+        may come from a node that copies the run id; the one it replaced may already have been
+        used, so the run stops, naming both.
+        """
         key = f"'{topic}': {kind}"
         n = self.rejected.get(key, 0)
         self.rejected[key] = n + 1
         if n == 0:
             self.logger.warning(f"rejected a message on {key} ({detail}); "
                                       f"further ones of this kind are only counted")
+        name = self.resolve_topic_name(topic)
+        if name in self.attributed and (name in self.contested or len(self.publisher_nodes(topic)) > 1):
+            self.intruded(topic)
 
     def peers_report(self) -> str:
         """Node-specific additions to the timeout message (none by default)."""
@@ -233,7 +362,8 @@ class LoopNode(ProcessNode):
             return False
         for name, value in changes.items():
             self.logger.info(f"parameter '{name}' = {value!r} takes effect at step {k}")
-        self._changes_pub.publish(String(data=parameter_change_text(self.get_fully_qualified_name(), k, changes)))
+        self._changes_pub.publish(String(data=parameter_change_text(self.get_fully_qualified_name(), k, changes,
+                                                                    self.run_id or "")))
         self.values.update(changes)
         self.cfg = LoopConfig.from_values(self.values)
         return True

@@ -25,3 +25,13 @@ INPUT_QOS = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 """For 'angular_rate_input': a driver may publish a whole profile ahead of the run (10,000 samples)."""
+
+
+def reading(qos: QoSProfile) -> QoSProfile:
+    """``qos`` for a loop subscription: keep-all, so no burst of other messages can evict the peer's.
+
+    History is not part of QoS matching: writers keep their last ``depth`` for late joiners,
+    readers keep what they have not taken yet (up to Fast DDS's resource limit of 5,000 samples,
+    beyond which a reliable writer waits and re-sends).
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=qos.reliability, durability=qos.durability)

@@ -7,6 +7,8 @@ here: the offline tools decode bags with these codecs.
 
 from __future__ import annotations
 
+import functools
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -15,7 +17,7 @@ import yaml
 
 from gyro_sim.core.model import ESTIMATE_NAMES
 from gyro_sim.core.parameters import LOOP_TOPIC_NAMES
-from gyro_sim.ros.cdr import CdrError, ClockCodec, JointStateCodec, WrenchStampedCodec, decode_string
+from gyro_sim.ros.cdr import CdrError, ClockCodec, JointStateCodec, WrenchStampedCodec, decode_string, frame_prefix
 
 STATE = "state"
 CONTROL = "control"
@@ -31,24 +33,57 @@ RATE_INPUT_TYPE = "geometry_msgs/msg/Vector3Stamped"
 PARAMETER_CHANGES = "parameter_changes"
 """std_msgs/String YAML ``{node, step, changes: {name: value}}``: a run-time change, when it took effect."""
 STOP = "lockstep/stop"
-"""std_msgs/String '<node>: <why>' from a node that stops before the end (a signal): its peers stop too."""
+"""std_msgs/String YAML ``{node, run, why}`` from a node that stops before the end: its run's peers stop too."""
 SET_ASIDE = "/set_aside"
-"""Suffix of the bag topic that holds a loop topic's messages received while it had two publishers."""
+"""Suffix of the bag topic that holds the messages of a loop topic that are not the run's own."""
 PROGRESS = "recorder/progress"
+"""std_msgs/Header: stamp = t_k, the recorder holds every loop message of steps < k; frame_id = the run id."""
+PROGRESS_TYPE = "std_msgs/msg/Header"
 PROGRESS_EVERY = 16
 """Steps between two messages on ``recorder/progress``; a plant's recorder window must be >= this."""
 
 STATE_NAMES = ("x", "y")
 
-STATE_CODEC = JointStateCodec(STATE_NAMES, velocity=True)
-"""position = q = [x, y], velocity = q̇ = [ẋ, ẏ]."""
-ESTIMATES_CODEC = JointStateCodec(ESTIMATE_NAMES, velocity=True)
-"""position = θ̂ = (D̂_xx, D̂_xy, D̂_yy, K̂_xx, K̂_xy, K̂_yy, Ω̂_z, d̂_x, d̂_y); velocity = their 1σ
-(``NO_STDDEV`` = −1: the estimator gives none)."""
-LEGACY_ESTIMATES_CODEC = JointStateCodec(ESTIMATE_NAMES[:7], velocity=False)
-"""The layout of bags recorded before d̂ and 1σ were added: position = the first seven."""
-CONTROL_CODEC = WrenchStampedCodec()
-"""force.x = u_x, force.y = u_y; the other fields are zero."""
+RUN_ID = re.compile(r"[A-Za-z0-9_-]{1,32}")
+"""What ``lockstep.run_id`` may be (it goes into header.frame_id)."""
+
+
+@dataclass(frozen=True)
+class RunCodecs:
+    """The codecs of one run's messages: their ``header.frame_id`` is the run id.
+
+    Attributes:
+        run: The run id ("" in bags recorded before runs had one).
+        state: position = q = [x, y], velocity = q̇ = [ẋ, ẏ].
+        estimates: position = θ̂ = (D̂_xx, D̂_xy, D̂_yy, K̂_xx, K̂_xy, K̂_yy, Ω̂_z, d̂_x, d̂_y); velocity =
+            their 1σ (``NO_STDDEV`` = −1: the estimator gives none).
+        legacy_estimates: The layout of bags recorded before d̂ and 1σ were added: the first seven.
+        control: force.x = u_x, force.y = u_y; the other fields are zero.
+        prefix: The bytes every message of the run has at ``cdr.FRAME_OFFSET``.
+    """
+
+    run: str
+    state: JointStateCodec
+    estimates: JointStateCodec
+    legacy_estimates: JointStateCodec
+    control: WrenchStampedCodec
+    prefix: bytes
+
+
+@functools.cache
+def run_codecs(run: str) -> RunCodecs:
+    """The codecs of the run ``run`` (built once per run id)."""
+    return RunCodecs(run, JointStateCodec(STATE_NAMES, velocity=True, frame_id=run),
+                     JointStateCodec(ESTIMATE_NAMES, velocity=True, frame_id=run),
+                     JointStateCodec(ESTIMATE_NAMES[:7], velocity=False, frame_id=run),
+                     WrenchStampedCodec(frame_id=run), frame_prefix(run))
+
+
+STATE_CODEC = run_codecs("").state
+"""The state codec of a run without id (older bags; tests that build messages by hand)."""
+ESTIMATES_CODEC = run_codecs("").estimates
+CONTROL_CODEC = run_codecs("").control
+LEGACY_ESTIMATES_CODEC = run_codecs("").legacy_estimates
 CLOCK_CODEC = ClockCodec()
 PARAMETERS_TYPE = "std_msgs/msg/String"
 
@@ -72,14 +107,26 @@ LOOP_TYPES: dict[str, str] = {t.name: t.msgtype for t in LOOP_TOPICS}
 assert [t.name for t in LOOP_TOPICS] == LOOP_TOPIC_NAMES
 
 
-def run_parameters_text(node: str, parameters: Mapping[str, object]) -> str:
-    """The YAML of one ``run_parameters`` message: {node: name, parameters: {…}}."""
-    return yaml.safe_dump({"node": node, "parameters": dict(parameters)}, sort_keys=False)
+def run_parameters_text(node: str, parameters: Mapping[str, object], group: str = "", run: str = "") -> str:
+    """The YAML of one ``run_parameters`` message: {node: name, group, run: id, parameters: {…}}."""
+    return yaml.safe_dump({"node": node, "group": group, "run": run, "parameters": dict(parameters)},
+                          sort_keys=False)
 
 
-def parameter_change_text(node: str, step: int, changes: dict[str, Any]) -> str:
+def parameter_change_text(node: str, step: int, changes: dict[str, Any], run: str = "") -> str:
     """The ``parameter_changes`` document of changes that took effect at ``step``."""
-    return yaml.safe_dump({"node": node, "step": step, "changes": changes}, sort_keys=False)
+    return yaml.safe_dump({"node": node, "run": run, "step": step, "changes": changes}, sort_keys=False)
+
+
+def stop_text(node: str, run: str, why: str) -> str:
+    """The ``lockstep/stop`` document of a node of run ``run`` that stops before the end."""
+    return yaml.safe_dump({"node": node, "run": run, "why": why}, sort_keys=False)
+
+
+def document_run(doc: Mapping[str, Any]) -> str:
+    """The run a document belongs to ("" for documents recorded before runs had ids)."""
+    run = doc.get("run", "")
+    return run if isinstance(run, str) else ""
 
 
 def _document(raw: bytes, topic: str, fields: dict[str, type]) -> dict[str, Any]:
@@ -100,6 +147,15 @@ def parse_parameter_change(raw: bytes) -> dict[str, Any]:
         CdrError: if it is not a String holding such a YAML mapping.
     """
     return _document(raw, PARAMETER_CHANGES, {"node": str, "step": int, "changes": dict})
+
+
+def parse_stop(raw: bytes) -> dict[str, Any]:
+    """Decode one ``lockstep/stop`` message: {"node": name, "run": id, "why": text}.
+
+    Raises:
+        CdrError: if it is not a String holding such a YAML mapping.
+    """
+    return _document(raw, STOP, {"node": str, "run": str, "why": str})
 
 
 def parse_run_parameters(raw: bytes) -> dict[str, Any]:

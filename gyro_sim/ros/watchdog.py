@@ -86,8 +86,10 @@ class Watchdog:
             return
         for sub in node.guarded:  # a second publisher on a loop topic, before or between messages
             if sub.get_publisher_count() > 1:
-                node.intruded(sub.topic_name)
-                return
+                if sub.topic_name not in node.attributed:
+                    node.intruded(sub.topic_name)
+                    return
+                node.second_publisher(sub.topic_name)
         now = time.monotonic()
         if self._count != self._seen:
             self._seen, self._last = self._count, now
