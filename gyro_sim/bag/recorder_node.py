@@ -43,7 +43,7 @@ from gyro_sim.core.parameters import ParameterError, as_str, as_strs
 from gyro_sim.ros.cdr import CdrError, encode_header, stamp_ns
 from gyro_sim.ros.loop_node import LoopNode
 from gyro_sim.ros.messages import message_class
-from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS
+from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS, reading
 from gyro_sim.ros.runtime import main_for, raw_publisher
 from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import (
@@ -127,7 +127,7 @@ class RecorderNode(LoopNode):
             aside = self._set_aside_for(topic)
             record = self._in_sequence(index, topic.name, self._recorder_for(index, topic.name), aside)
             if topic.name == CLOCK:  # a Clock has no header, no run id: only the sequence tells
-                self.create_subscription(Clock, CLOCK, record, LOOP_QOS, raw=True)
+                self.create_subscription(Clock, CLOCK, record, reading(LOOP_QOS), raw=True)
             else:
                 self.loop_subscription(message_class(topic.msgtype), topic.name, record, on_foreign=aside)
         self._on_parameters = self._document_recorder(PARAMETERS, self._store_parameters)
