@@ -127,7 +127,8 @@ class RecorderNode(LoopNode):
             aside = self._set_aside_for(topic)
             record = self._in_sequence(index, topic.name, self._recorder_for(index, topic.name), aside)
             if topic.name == CLOCK:  # a Clock has no header, no run id: only the sequence tells
-                self.create_subscription(Clock, CLOCK, record, reading(LOOP_QOS), raw=True)
+                self.guarded.append(self.create_subscription(Clock, CLOCK, record, reading(LOOP_QOS), raw=True))
+                self.attributed.add(self.resolve_topic_name(CLOCK))  # a second publisher is logged, not fatal
             else:
                 self.loop_subscription(message_class(topic.msgtype), topic.name, record, on_foreign=aside)
         self._on_parameters = self._document_recorder(PARAMETERS, self._store_parameters)

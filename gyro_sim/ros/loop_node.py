@@ -70,6 +70,8 @@ class LoopNode(ProcessNode):
     """False while a node waits for its peers before step 0 (the startup timeout applies)."""
     draws_run_id = False
     """True for the plant: with an empty ``lockstep.run_id`` it draws the run's id; the others take it."""
+    NAMING_WAIT = 2.0
+    """Wall time [s] a second publisher's line waits for the graph to know its node's name."""
     PENDING_LIMIT = 4096
     """Loop messages held while the run id is not known yet (then handled in order)."""
 
@@ -91,6 +93,7 @@ class LoopNode(ProcessNode):
         """Per topic, messages of other runs (or of no run) that were ignored."""
         self.contested: set[str] = set()
         """Loop topics on which a second publisher has been seen."""
+        self._unnamed_since: dict[str, float] = {}
         self._changes = ParameterChanges(self, SCHEMA)
         self._params_pub = self.create_publisher(String, PARAMETERS, LOOP_QOS)
         self.rejected: dict[str, int] = {}
@@ -103,7 +106,8 @@ class LoopNode(ProcessNode):
         self.guarded: list[Subscription] = []
         """Subscriptions to loop topics made with ``loop_subscription``."""
         self.attributed: set[str] = set()
-        """Topics of ``guarded`` whose messages carry the run id (the others have no header)."""
+        """Topics of ``guarded`` whose messages are told apart one by one (by the run id; the recorder's
+        ``/clock`` by its sequence): a second publisher there is logged, not fatal."""
         self.watchdog = Watchdog(self, self.watched())
         self.diagnostics = Diagnostics(self, self.diagnostic_values)
         if self.run_id is not None:
@@ -278,11 +282,18 @@ class LoopNode(ProcessNode):
                                 "ones are only counted (/diagnostics)")
 
     def second_publisher(self, topic: str) -> None:
-        """A second publisher on a loop topic (the watchdog's steady check): logged once per topic."""
+        """A second publisher on a loop topic (the watchdog's steady check): logged once per topic.
+
+        A writer is matched before its node's name is known (``_NODE_NAME_UNKNOWN_`` for ~0.1 s), so
+        the line waits for the names, at most ``NAMING_WAIT`` s, checked again on the next calls.
+        """
         if topic in self.contested:
             return
-        self.contested.add(topic)
         names = self.publisher_nodes(topic)
+        first = self._unnamed_since.setdefault(topic, time.monotonic())
+        if any("_UNKNOWN_" in n for n in names) and time.monotonic() - first < self.NAMING_WAIT:
+            return
+        self.contested.add(topic)
         self.logger.warning(f"a second publisher on '{topic}': {', '.join(names) or 'not yet named'}; only the "
                             f"messages of run '{self.run_id}' take part (a node that copies the run id is caught "
                             "by the lockstep checks and stops the run)")
