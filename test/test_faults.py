@@ -284,6 +284,47 @@ def harness():
         h.close()
 
 
+def test_a_node_takes_the_plants_run_id_and_handles_what_came_before(harness):
+    """With ``lockstep.run_id`` empty the controller waits for a plant's run_parameters, holding the loop
+    messages that arrive before, then handles them in order; another plant's run and messages without
+    the id are ignored and counted."""
+    from std_msgs.msg import String
+
+    from gyro_sim.ros.topics import PARAMETERS, run_parameters_text
+
+    h = harness((ControllerNode, {"lockstep.run_id": "", "law": "dull"}))
+    ctl = h.nodes[0]
+    state, params = h.publisher(JointState, STATE), h.probe.create_publisher(String, PARAMETERS, LOOP_QOS)
+    h.listen(WrenchStamped, CONTROL)
+    h.spin(5.0, until=state.get_subscription_count)
+    ours, other = run_codecs("r1"), run_codecs("r2")
+    state.publish(STATE_CODEC.encode(0, [0.0] * 4))  # the harness id: not of the run to come
+    state.publish(ours.state.encode(0, [0.1, 0.0, 0.0, 0.0]))
+    h.spin(0.5)
+    assert ctl.run_id is None and h.received[CONTROL] == [] and len(ctl._pending) == 2
+    params.publish(String(data=run_parameters_text("/plant_node", {}, "plant", "r1")))
+    h.spin(5.0, until=lambda: h.received[CONTROL])
+    assert ctl.run_id == "r1" and ctl.codecs is ours
+    assert [ours.control.decode(r)[0] for r in h.received[CONTROL]] == [0]  # its control carries the run id
+    params.publish(String(data=run_parameters_text("/other/plant_node", {}, "plant", "r2")))
+    state.publish(other.state.encode(ctl.cfg.dt_ns, [0.0] * 4))
+    h.spin(2.0, until=lambda: ctl.foreign.get(STATE, 0) >= 2)
+    assert ctl.run_id == "r1" and ctl.foreign == {STATE: 2} and len(h.received[CONTROL]) == 1
+    assert ctl.rejected == {}
+
+
+def test_a_bad_run_id_is_refused_at_start():
+    from gyro_sim.core.parameters import ParameterError
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        with pytest.raises(ParameterError, match=r"lockstep.run_id' = 'a b'; allowed: 1 to 32 letters"):
+            ControllerNode(context=context, parameter_overrides=[Parameter("lockstep.run_id", value="a b")])
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def test_controller_rejects_bad_messages_and_does_not_advance(harness, abc_yaml):
     h = harness((ControllerNode, {}))
     ctl = h.nodes[0]

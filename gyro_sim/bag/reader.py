@@ -111,7 +111,8 @@ def loop_name(topic: str, namespace: str) -> str:
     if topic == CLOCK or not namespace or not topic.startswith(namespace):
         return topic
     name = topic[len(namespace):]
-    return CLOCK if name == CLOCK.lstrip("/") else name
+    clock = CLOCK.lstrip("/")
+    return "/" + name if name == clock or name.startswith(clock + "/") else name  # and /clock/set_aside
 
 
 def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> tuple[dict[str, list[bytes]], dict[str, str]]:

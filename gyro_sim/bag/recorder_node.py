@@ -375,7 +375,8 @@ class RecorderNode(LoopNode):
         if missing and time.monotonic() < self._drain_deadline:
             return
         if missing:
-            self.logger.warning(f"no '{PARAMETERS}' from {sorted(missing)}: the bag lacks their parameters")
+            self.logger.warning(f"no '{PARAMETERS}' from {sorted(missing)}, publishers of the loop's topics: "
+                                "if they took part, the bag lacks their parameters (a foreign node sends none)")
         if self._drain_timer is not None:
             self._drain_timer.cancel()
         self.close()
