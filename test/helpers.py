@@ -121,11 +121,13 @@ def stale_fastdds_segments(since: float, keep: set[str], shm: Path = Path("/dev/
     return stale
 
 
-def wait_until_recording(bag: Path, min_bytes: int = 100_000, timeout: float = 30.0) -> None:
+def wait_until_recording(bag: Path, procs: Sequence[subprocess.Popen] = (), min_bytes: int = 100_000,
+                         timeout: float = 30.0) -> None:
     """Wait until the recorder has put steps on disk (its storage file past ``min_bytes``).
 
     The file exists as soon as the recorder starts, long before the loop does on a loaded
     machine; the recorder flushes every 0.25 s, so the size says that steps are recorded.
+    On a timeout the nodes ``procs`` are stopped and the error carries what each said.
     """
     import time
 
@@ -135,4 +137,6 @@ def wait_until_recording(bag: Path, min_bytes: int = 100_000, timeout: float = 3
         if files and files[0].stat().st_size >= min_bytes:
             return
         time.sleep(0.05)
-    raise AssertionError(f"{bag}: nothing recorded after {timeout:g} s")
+    said = "".join(f"\n--- {' '.join(map(str, p.args))[-60:]} (exit {code}):\n{err[-2000:]}"
+                   for p, (code, err) in zip(procs, finish(procs, timeout=1.0), strict=True))
+    raise AssertionError(f"{bag}: nothing recorded after {timeout:g} s{said}")

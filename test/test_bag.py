@@ -125,7 +125,7 @@ def test_bag_is_complete_after_signal(abc_yaml, prefix, tmp_path, storage, sig, 
     procs = [start_node(prefix, n, params) for n in ("recorder_node", "plant_node", "controller_node",
                                                       "estimator_node")]
     try:
-        wait_until_recording(bag)
+        wait_until_recording(bag, procs)
         time.sleep(1.0)  # let it record a few thousand steps
         for p in procs if target == "run" else procs[:1]:
             p.send_signal(sig)

@@ -70,7 +70,7 @@ def test_killed_peer_stops_the_plant_naming_it_and_the_bag_is_kept(abc_yaml, pre
     domain = fresh_domain()  # the killed node's participant lingers ~20 s: keep it away from other tests
     procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
     try:
-        wait_until_recording(bag)
+        wait_until_recording(bag, list(procs.values()))
         time.sleep(1.0)
         procs[victim].kill()
     finally:
@@ -98,7 +98,7 @@ def test_a_killed_recorder_loses_at_most_the_last_second(abc_yaml, prefix, tmp_p
     params, bag = _long_run(tmp_path, abc_yaml)
     names, procs = _start_loop(prefix, params)
     try:
-        wait_until_recording(bag)
+        wait_until_recording(bag, list(procs.values()))
         time.sleep(2.0)
         procs["recorder_node"].kill()
     finally:
@@ -285,9 +285,11 @@ def harness():
 
 
 def test_a_node_takes_the_plants_run_id_and_handles_what_came_before(harness):
-    """With ``lockstep.run_id`` empty the controller waits for a plant's run_parameters, holding the loop
-    messages that arrive before, then handles them in order; another plant's run and messages without
-    the id are ignored and counted."""
+    """An empty ``lockstep.run_id``: the controller takes the plant's, holding what came before.
+
+    It waits for a plant's run_parameters, holds the loop messages that arrive before, then handles
+    them in order; another plant's run and messages without the id are ignored and counted.
+    """
     from std_msgs.msg import String
 
     from gyro_sim.ros.topics import PARAMETERS, run_parameters_text
@@ -681,7 +683,7 @@ def test_a_node_stopped_cleanly_stops_its_peers_within_a_second(abc_yaml, prefix
     params, bag = _long_run(tmp_path, abc_yaml, **{"lockstep.timeout": 10.0})
     names, procs = _start_loop(prefix, params)
     try:
-        wait_until_recording(bag)
+        wait_until_recording(bag, list(procs.values()))
         time.sleep(1.0)
         procs[victim].send_signal(signal.SIGINT)
         stopped = time.monotonic()
@@ -735,7 +737,11 @@ def test_every_node_reports_on_diagnostics_and_a_stalled_plant_goes_stale(abc_ya
     assert set(running) == {f"gyro_loop: {n}" for n in names}
     for status in running.values():
         values = {kv.key: kv.value for kv in status.values}
-        assert status.level == DiagnosticStatus.OK and status.message == "running", status
+        # The one WARN a healthy run may show: the plant's recorder more than 32 of its 48 steps behind
+        # (seen in 1 of 10 suite runs on a loaded machine); any other WARN or level fails.
+        lagging = status.name == "gyro_loop: plant_node" and status.message.startswith("the recorder lags")
+        assert (status.level == DiagnosticStatus.OK and status.message == "running") or (
+            status.level == DiagnosticStatus.WARN and lagging), status
         assert int(values["step"]) > 0 and float(values["steps_per_s"]) > 100, values
     plant = {kv.key: kv.value for kv in running["gyro_loop: plant_node"].values}
     assert 0 <= int(plant["recorder_backlog"]) <= 48
@@ -757,7 +763,7 @@ def test_run_time_changes_are_recorded_with_their_step_and_analysed(abc_yaml, pr
     try:
         client = AsyncParameterClient(probe, "controller_node")
         assert client.wait_for_services(timeout_sec=20.0)
-        wait_until_recording(bag)  # the loop runs (on a loaded machine it may start seconds later)
+        wait_until_recording(bag, list(procs.values()))  # the loop runs (on a loaded machine: seconds later)
         future = client.set_parameters([Parameter("robust.rho", value=5.0)])
         end = time.monotonic() + 10
         while not future.done() and time.monotonic() < end:
