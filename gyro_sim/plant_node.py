@@ -76,6 +76,7 @@ class PlantNode(LoopNode):
         self._x = cfg.initial_state.copy()
         self._k = 0
         self._recorded = -1
+        self._recorder_ready = False  # its first progress (t = 0): its readers of every loop topic are matched
         self._window = as_int(self.values["lockstep.recorder_window"])
         self._subscribers = as_int(self.values["lockstep.subscribers"])
         self._max_state = as_float(self.values["safety.max_state"])
@@ -162,6 +163,12 @@ class PlantNode(LoopNode):
                                  "starting without one")
         elif self._window > 0 and not recorder:
             return
+        if self._window > 0 and not self._recorder_ready:
+            # Under load the recorder's other readers can match seconds after its 'state' reader; started
+            # before, the loop would wait at the window under the (short) lockstep timeout, not this one.
+            self.watchdog.progressed("'{}' from the recorder: ready (its readers of the loop topics matched)",
+                                     PROGRESS)
+            return
         self._start_timer.cancel()
         self.started = True
         self.started_at = time.monotonic()
@@ -187,6 +194,7 @@ class PlantNode(LoopNode):
     def _on_progress(self, raw: bytes) -> None:
         waiting = self._window > 0 and self._k - self._window > self._recorded
         self._recorded = max(self._recorded, stamp_ns(raw) // self.cfg.dt_ns - 1)
+        self._recorder_ready = True
         if waiting and self.started and not self.finished.done():
             self._advance()
 

@@ -21,6 +21,7 @@ from typing import Any
 
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 from rosbags.interfaces import (
     Connection,
@@ -48,6 +49,7 @@ from gyro_sim.ros.runtime import main_for, raw_publisher
 from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import (
     CLOCK,
+    ESTIMATES,
     IMU,
     IMU_TYPE,
     LOOP_TOPICS,
@@ -122,15 +124,18 @@ class RecorderNode(LoopNode):
                     offered_qos_profiles=[offered_qos(depth)])
         self._publish_progress = raw_publisher(self.create_publisher(Header, PROGRESS, LOOP_QOS))
         self._counts = [0] * len(self._expected)
+        self._loop_subs: list[Subscription] = []
         for index, topic in enumerate(self._expected):
             self.raw[topic.name] = []
             aside = self._set_aside_for(topic)
             record = self._in_sequence(index, topic.name, self._recorder_for(index, topic.name), aside)
             if topic.name == CLOCK:  # a Clock has no header, no run id: only the sequence tells
-                self.guarded.append(self.create_subscription(Clock, CLOCK, record, reading(LOOP_QOS), raw=True))
+                sub = self.create_subscription(Clock, CLOCK, record, reading(LOOP_QOS), raw=True)
+                self.guarded.append(sub)
                 self.attributed.add(self.resolve_topic_name(CLOCK))  # a second publisher is logged, not fatal
             else:
-                self.loop_subscription(message_class(topic.msgtype), topic.name, record, on_foreign=aside)
+                sub = self.loop_subscription(message_class(topic.msgtype), topic.name, record, on_foreign=aside)
+            self._loop_subs.append(sub)
         self._on_parameters = self._document_recorder(PARAMETERS, self._store_parameters)
         self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
         self.raw[PARAMETER_CHANGES] = []
@@ -144,6 +149,23 @@ class RecorderNode(LoopNode):
                                attributed=False, on_foreign=self._set_aside_for(TopicInfo(RATE_INPUT, RATE_INPUT_TYPE)))
         self._topic_names = ", ".join(t.name for t in self._expected)
         self.watchdog.progressed("the loop's first step")
+        self._ready_timer: Timer | None = steady_timer(self, 0.01, self._announce_ready)
+
+    def _announce_ready(self) -> None:
+        """Progress t = 0 once a writer is matched on every recorded topic: the plant may start.
+
+        ``state``, ``control`` and ``/clock`` always have one; ``estimates`` once the graph lists its
+        writer (a law without estimator has none).
+        """
+        if self.run_id is None or self._ready_timer is None:
+            return
+        for topic, sub in zip(self._expected, self._loop_subs, strict=True):
+            needed = 1 if topic.name != ESTIMATES or self.count_publishers(topic.name) else 0
+            if sub.get_publisher_count() < needed:
+                return
+        self._ready_timer.cancel()
+        self._ready_timer = None
+        self._publish_progress(encode_header(0, self.run_id))
 
     @property
     def progress_step(self) -> int:
