@@ -1,6 +1,6 @@
 """A foreign node on a loop topic, as a careless user's (or a deliberate one's) would be.
 
-intruder.py MODE    from the loop's first /clock on, until killed:
+intruder.py MODE    prints "up" once its publisher exists; from the loop's first /clock on, until killed:
   'state'               every 10 ms a plausible state (x = 0) stamped with the current sim time (read from /clock),
                         with the frame id a user's node would give it ('');
   'recorder/progress'   every 10 ms a huge progress (t = 10^6 s);
@@ -34,6 +34,7 @@ def main() -> None:
     msg_class = {"state": JointState, "forger": JointState, "control": WrenchStamped}.get(mode, Header)
     pub = node.create_publisher(msg_class, "state" if mode == "forger" else mode, LOOP_QOS)
     stale = CONTROL_CODEC.encode(0, [1.0, 1.0])
+    print("up", flush=True)  # the test starts the loop once the intruder is there
 
     def send() -> None:
         if mode == "control":

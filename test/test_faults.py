@@ -544,8 +544,11 @@ def test_two_runs_at_once_do_not_change_each_other(abc_yaml, prefix, tmp_path, d
 def _intruder(mode: str) -> subprocess.Popen[str]:
     import sys
 
-    return subprocess.Popen([sys.executable, str(Path(__file__).parent / "intruder.py"), mode],
-                            stderr=subprocess.PIPE, text=True)
+    intruder = subprocess.Popen([sys.executable, str(Path(__file__).parent / "intruder.py"), mode],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # On a loaded machine its start-up (imports, rclpy) can outlast a short run: wait until it is there.
+    assert intruder.stdout is not None and intruder.stdout.readline().strip() == "up", intruder.communicate()
+    return intruder
 
 
 @pytest.mark.parametrize("topic", ["state", "recorder/progress", "control"])
@@ -563,11 +566,11 @@ def test_a_foreign_publisher_on_a_loop_topic_is_ignored_named_and_set_aside(abc_
     """
     intruder = _intruder(topic)
     try:
-        run = run_graph([abc_yaml], overrides={"horizon": 10.0}, bag=tmp_path / "bag")
+        run = run_graph([abc_yaml], overrides={"horizon": 20.0}, bag=tmp_path / "bag")
     finally:
         intruder.kill()
         intruder.communicate()
-    core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": 10.0}))
+    core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": 20.0}))
     assert np.array_equal(run.trajectory.state, core.state) and np.array_equal(run.trajectory.control, core.control)
     assert np.array_equal(run.trajectory.estimates, core.estimates)
     consumer = {"state": "controller_node", "recorder/progress": "plant_node", "control": "plant_node"}[topic]
@@ -575,7 +578,7 @@ def test_a_foreign_publisher_on_a_loop_topic_is_ignored_named_and_set_aside(abc_
     err = capfd.readouterr().err
     assert f"a second publisher on '/{topic}': " in err and "/intruder" in err, err[-3000:]
     bag = load_run(tmp_path / "bag")
-    assert bag.complete and bag.counts["state"] == bag.counts["control"] == bag.counts["/clock"] == 10_000
+    assert bag.complete and bag.counts["state"] == bag.counts["control"] == bag.counts["/clock"] == 20_000
     if topic != "recorder/progress":  # the recorder subscribes to 'state' and 'control', not to its own progress
         assert bag.set_aside.get(topic, 0) >= 1, bag.counts
         out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_analyze"), str(tmp_path / "bag")],
