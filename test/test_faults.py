@@ -593,7 +593,8 @@ def test_a_node_that_copies_the_run_id_stops_the_run_naming_it(abc_yaml, prefix,
     Only DDS security keeps such a node out (README, 'Foreign nodes'); without it, its messages fit the
     layout, and the first one that does not fit the lockstep (a stamp already taken) stops the run while
     the topic has a second publisher. A forged message taken before the peer's own could change at most
-    the steps after it until the peer's arrives (one or two), so the bag is compared up to those.
+    the steps after it until the peer's arrives (one or two), so the bag is compared up to those. The
+    forger may be caught at its first message (seen: stopped at step 1), so the run may be that short.
     """
     intruder = _intruder("forger")
     try:
@@ -605,10 +606,11 @@ def test_a_node_that_copies_the_run_id_stops_the_run_naming_it(abc_yaml, prefix,
     assert "/plant_node" in str(caught.value)  # both publishers named
     run = load_run(tmp_path / "bag")
     done = len(run.trajectory.time)
-    assert 2 < done < 100_000
+    assert 0 < done < 100_000
     core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": done * 1e-3}))
-    assert np.array_equal(run.trajectory.state[: done - 2], core.state[: done - 2])
-    assert np.array_equal(run.trajectory.control[: done - 2], core.control[: done - 2])
+    kept = max(done - 2, 0)
+    assert np.array_equal(run.trajectory.state[:kept], core.state[:kept])
+    assert np.array_equal(run.trajectory.control[:kept], core.control[:kept])
 
 
 def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, prefix):
