@@ -15,12 +15,20 @@ $(VENV)/.requirements: requirements.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	@touch $@
 
-# The installed copy is removed first, so a module moved or deleted in the tree cannot linger there.
-install: $(VENV)/.requirements
+# The installed copy is removed first, so a module moved or deleted in the tree cannot linger there;
+# it is rebuilt only when a file of the package changed, and its kernels are compiled once into the
+# venv's numba cache (gyro_sim.loop.warmup, run outside the tree so that it imports the installed copy).
+SOURCES := setup.py setup.cfg package.xml $(shell find gyro_sim gyro_controller gyro_estimator config resource -type f -not -path '*/__pycache__/*')
+
+install: $(VENV)/.installed
+
+$(VENV)/.installed: $(VENV)/.requirements $(SOURCES)
 	@rm -rf $(VENV)/colcon-build $(addprefix $(shell $(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/,gyro_sim gyro_controller gyro_estimator)
 	@$(VENV)/bin/colcon --log-base $(VENV)/colcon-log build --paths . --merge-install \
 	  --install-base $(VENV) --build-base $(VENV)/colcon-build \
 	  --event-handlers console_direct- console_start_end- >/dev/null
+	@cd $(VENV) && bin/python -m gyro_sim.loop.warmup
+	@touch $@
 
 run: install
 	$(VENV)/lib/gyro_loop/gyro_reproduce --out out $(ARGS)

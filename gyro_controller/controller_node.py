@@ -12,9 +12,7 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from gyro_sim.core.error_signals import tracking_errors
-from gyro_sim.core.model import PlantParameters, from_vector
-from gyro_sim.core.reference import ReferenceTable
+from gyro_sim.core.model import ESTIMATE_NAMES, Vector, to_vector
 from gyro_sim.loop.controller import Controller
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import LOOP_QOS
@@ -34,9 +32,9 @@ class ControllerNode(LoopNode):
         super().__init__(**kwargs)
         self._next = 0  # the step whose control is due
         self._states: dict[int, tuple[float, ...]] = {}
-        self._estimates: dict[int, PlantParameters] = {}
-        self._reference = ReferenceTable(self.cfg.reference, self.cfg.dt)
-        self._controller = Controller(self.cfg.law, self.cfg.dt)
+        self._estimates: dict[int, Vector] = {}
+        cfg = self.cfg
+        self._controller = Controller(cfg.law, cfg.reference, cfg.control_gains, cfg.correction_gains, cfg.dt)
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
         self._publish_control = raw_publisher(self._control_pub)
         self.loop_subscription(JointState, STATE, self._on_state)
@@ -81,7 +79,7 @@ class ControllerNode(LoopNode):
         except Rejected as r:
             self.reject(ESTIMATES, r.kind, r.detail)
             return
-        self._estimates[k] = from_vector(values)
+        self._estimates[k] = np.array(values[:len(ESTIMATE_NAMES)])
         self._step(k)
 
     def _step(self, k: int) -> None:
@@ -94,11 +92,10 @@ class ControllerNode(LoopNode):
             return
         if self.apply_pending(k):
             cfg = self.cfg
-        values = self._states.pop(k)
-        q, dq = np.array(values[:2]), np.array(values[2:])
-        model = self._estimates.pop(k) if cfg.law.adaptive else cfg.nominal
-        err = tracking_errors(q, dq, self._reference.at_step(k), cfg.control_gains.c1)
-        u = self._controller.control(q, dq, err, model, cfg.control_gains, cfg.correction_gains)
+            self._controller.retune(cfg.control_gains, cfg.correction_gains)
+        x = np.array(self._states.pop(k))
+        theta = self._estimates.pop(k) if cfg.law.adaptive else np.array(to_vector(cfg.nominal))
+        u = self._controller.control(k, x, theta)
         self._publish_control(self.codecs.control.encode(k * cfg.dt_ns, u))
         self._next = k + 1
         self.watchdog.progressed("'{}' of step {} from the plant", STATE, k + 1)

@@ -1,22 +1,27 @@
-"""Control laws for the gyroscope, as functions of state, reference, estimates and gains.
+"""Control laws for the gyroscope, as compiled kernels of state, error signals, model and gains.
 
-Every law has the signature of ``ControlLaw.compute``; ``CONTROL_LAWS`` maps the
-``law`` parameter of the controller node to it and is the only list of law names
-(the parameter schema takes its choices from it). To add a law, write the
-function and add one entry. A law takes arrays with an optional leading batch axis
-(``gyro_sim.core.model.matvec``): the nodes run it for one gyro, the Monte Carlo core
-for many.
+``control_force`` is the one implementation of every law; ``CONTROL_LAWS`` maps the
+``law`` parameter of the controller node to a law and is the only list of law names
+(the parameter schema takes its choices from it). To add a law, give it a code, a branch
+in ``control_force`` and one entry. The model is the 9-vector θ of
+``gyro_sim.core.model.ESTIMATE_NAMES`` (D_xx, D_xy, D_yy, K_xx, K_xy, K_yy, Ω_z, d̄_x, d̄_y).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
+from gyro_sim.core.compiled import kernel, matvec2
 from gyro_sim.core.error_signals import TrackingErrors
-from gyro_sim.core.model import Matrix, PlantParameters, Scalar, Vector, matvec
+from gyro_sim.core.model import Matrix, PlantParameters, Vector, to_vector
+
+BACKSTEPPING = 0
+"""Code of the adaptive backstepping law, eq. (15)."""
+PARK = 1
+"""Code of Park's model-reference adaptive law."""
 
 
 @dataclass(frozen=True)
@@ -24,73 +29,73 @@ class ControlGains:
     """Gains shared by the laws (non-dimensional).
 
     Attributes:
-        c1: Symmetric positive definite 2×2 gain of the virtual control (Park's λ); (N, 2, 2) in a batch.
+        c1: Symmetric positive definite 2×2 gain of the virtual control (Park's λ).
         c2: Symmetric positive definite 2×2 gain of the second step (Park's K_v).
-        rho: Robust gain ρ ≥ 0 of −ρ·sgn(e2); 0 turns the robust term off. In a batch, shape (N, 1).
-        boundary_layer: Width φ ≥ 0; φ > 0 replaces sgn(e2) by sat(e2/φ). In a batch, shape (N, 1).
+        rho: Robust gain ρ ≥ 0 of −ρ·sgn(e2); 0 turns the robust term off.
+        boundary_layer: Width φ ≥ 0; φ > 0 replaces sgn(e2) by sat(e2/φ).
     """
 
     c1: Matrix
     c2: Matrix
-    rho: Scalar = 0.0
-    boundary_layer: Scalar = 0.0
+    rho: float = 0.0
+    boundary_layer: float = 0.0
 
 
-def robust_term(e2: Vector, rho: Scalar, boundary_layer: Scalar) -> Vector:
-    """Return ρ·sgn(e2), or ρ·sat(e2/φ) with a boundary layer φ > 0 (per member in a batch)."""
-    if np.ndim(rho) == 0 and np.ndim(boundary_layer) == 0:
-        if rho == 0.0:
-            return np.zeros(2)
-        if boundary_layer > 0.0:
-            return rho * np.clip(e2 / boundary_layer, -1.0, 1.0)
-        return rho * np.sign(e2)
-    layer = np.asarray(boundary_layer) > 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        saturated = np.clip(e2 / boundary_layer, -1.0, 1.0)
-    term: Vector = rho * np.where(layer, saturated, np.sign(e2))
-    return term
+@kernel
+def robust(e2: float, rho: float, boundary_layer: float) -> float:
+    """ρ·sgn(e2), or ρ·sat(e2/φ) with a boundary layer φ > 0, for one axis."""
+    if boundary_layer > 0.0:
+        s = e2 / boundary_layer
+        if s > 1.0:
+            s = 1.0
+        elif s < -1.0:
+            s = -1.0
+        return rho * s
+    return float(rho * np.sign(e2))
 
 
-def backstepping_control(
-    q: Vector, dq: Vector, err: TrackingErrors, model: PlantParameters, gains: ControlGains
-) -> Vector:
-    """Adaptive backstepping control, eq. (15) in the form of NOTES.md.
+@kernel
+def control_force(law: int, x: NDArray[np.float64], err: NDArray[np.float64], theta: NDArray[np.float64],
+                  c2: NDArray[np.float64], rho: float, boundary_layer: float) -> tuple[float, float]:
+    """The force u = (u_x, u_y) of law ``law`` (non-dimensional).
 
-    u = −c2 e2 − e1 + (D̂ + 2Ω̂) q̇ + K̂ q + α̇1 − ρ sgn(e2), minus d̄̂ when the model has an
-    estimated constant disturbance (certainty equivalence).
+    Backstepping, eq. (15) in the form of NOTES.md:
+    u = −c2 e2 − e1 + (D̂ + 2Ω̂) q̇ + K̂ q + α̇1 − d̄̂ − ρ sgn(e2).
+    Park (ref. [2], NOTES.md form): u = D̂ q̇ + K̂ q + 2Ω̂ q̇ + q̈_m − λ ė − K_v s − d̄̂; with q_m = q_d,
+    λ = c1 and K_v = c2 that is backstepping without −e1 and without the robust term.
 
     Args:
-        q: Position [x, y] (non-dimensional).
-        dq: Velocity [ẋ, ẏ].
-        err: Tracking errors of this step.
-        model: D̂, K̂, Ω̂_z used by the law (estimates, or nominal for the dull law).
-        gains: c2, ρ and the boundary layer (c1 is already in ``err``).
-
-    Returns:
-        Control force u = [u_x, u_y] (non-dimensional).
+        law: ``BACKSTEPPING`` or ``PARK``.
+        x: State [q, q̇].
+        err: Error signals (e1, α1, e2, α̇1) of ``error_signals``.
+        theta: The model θ the law uses (estimates, or the nominal plant for the dull law).
+        c2: Gain c2 (2×2).
+        rho: Robust gain ρ (backstepping only; 0 = off).
+        boundary_layer: Boundary layer φ of the robust term.
     """
-    coriolis = model.damping + 2.0 * model.rate_matrix
-    u = matvec(coriolis, dq) + matvec(model.stiffness, q) + err.alpha1_dot - matvec(gains.c2, err.e2) - err.e1
-    if model.disturbance is not None:
-        u = u - model.disturbance
-    if np.ndim(gains.rho) == 0 and gains.rho == 0.0:
-        return u
-    return u - robust_term(err.e2, gains.rho, gains.boundary_layer)
+    w = theta[6]
+    coriolis = np.empty((2, 2))
+    coriolis[0, 0], coriolis[0, 1] = theta[0] + 0.0, theta[1] + 2.0 * -w
+    coriolis[1, 0], coriolis[1, 1] = theta[1] + 2.0 * w, theta[2] + 0.0
+    stiffness = np.empty((2, 2))
+    stiffness[0, 0], stiffness[0, 1], stiffness[1, 0], stiffness[1, 1] = theta[3], theta[4], theta[4], theta[5]
+    cx, cy = matvec2(coriolis, x[2], x[3])
+    kx, ky = matvec2(stiffness, x[0], x[1])
+    gx, gy = matvec2(c2, err[4], err[5])
+    ux, uy = cx + kx + err[6] - gx, cy + ky + err[7] - gy
+    if law == BACKSTEPPING:
+        ux, uy = ux - err[0], uy - err[1]
+    ux, uy = ux - theta[7], uy - theta[8]
+    if law == BACKSTEPPING and rho != 0.0:
+        ux, uy = ux - robust(err[4], rho, boundary_layer), uy - robust(err[5], rho, boundary_layer)
+    return ux, uy
 
 
-def park_control(
-    q: Vector, dq: Vector, err: TrackingErrors, model: PlantParameters, gains: ControlGains
-) -> Vector:
-    """Park's model-reference adaptive control (ref. [2], NOTES.md form).
-
-    u = D̂ q̇ + K̂ q + 2Ω̂ q̇ + q̈_m − λ ė − K_v s, with λ = c1, K_v = c2,
-    e = q − q_m, s = ė + λ e. With q_m = q_d: q̈_m − λ ė = α̇1 and s = e2,
-    so this is ``backstepping_control`` without −e1 and without the robust term
-    (and, like it, minus an estimated constant disturbance).
-    """
-    coriolis = model.damping + 2.0 * model.rate_matrix
-    u = matvec(coriolis, dq) + matvec(model.stiffness, q) + err.alpha1_dot - matvec(gains.c2, err.e2)
-    return u if model.disturbance is None else u - model.disturbance
+def robust_term(e2: Vector, rho: float, boundary_layer: float) -> Vector:
+    """Return ρ·sgn(e2), or ρ·sat(e2/φ) with a boundary layer φ > 0."""
+    if rho == 0.0:
+        return np.zeros(2)
+    return np.array([robust(float(e), rho, boundary_layer) for e in e2])
 
 
 @dataclass(frozen=True)
@@ -99,18 +104,27 @@ class ControlLaw:
 
     Attributes:
         name: Value of the controller's ``law`` parameter.
-        adaptive: True if ``model`` comes from the estimator; False if it is the
+        adaptive: True if the model comes from the estimator; False if it is the
             nominal plant D0, K0, Ω0 (no adaptation).
-        compute: u = compute(q, q̇, errors, model, gains).
+        code: The law's code in ``control_force``.
     """
 
     name: str
     adaptive: bool
-    compute: Callable[[Vector, Vector, TrackingErrors, PlantParameters, ControlGains], Vector]
+    code: int
+
+    def compute(self, q: Vector, dq: Vector, err: TrackingErrors, model: PlantParameters,
+                gains: ControlGains) -> Vector:
+        """The force u from q, q̇, the error signals and the model (``control_force`` for one gyro)."""
+        errors = np.concatenate([err.e1, err.alpha1, err.e2, err.alpha1_dot])
+        u = control_force(self.code, np.concatenate([q, dq]), errors, np.array(to_vector(model)),
+                          np.ascontiguousarray(gains.c2, dtype=np.float64), float(gains.rho),
+                          float(gains.boundary_layer))
+        return np.array(u)
 
 
 CONTROL_LAWS: dict[str, ControlLaw] = {
-    "abc": ControlLaw("abc", True, backstepping_control),
-    "dull": ControlLaw("dull", False, backstepping_control),
-    "park": ControlLaw("park", True, park_control),
+    "abc": ControlLaw("abc", True, BACKSTEPPING),
+    "dull": ControlLaw("dull", False, BACKSTEPPING),
+    "park": ControlLaw("park", True, PARK),
 }

@@ -4,8 +4,7 @@
     Ω̂̇_z = γ_Ω (σ_x q̇_y − σ_y q̇_x),
 
 with σ = e2 (backstepping); Park's laws are the same with σ = s, which equals
-e2 when λ = c1. The updates keep D̂, K̂ symmetric to the last bit and Ω̂ skew. Arrays
-may carry a leading batch axis (one member per row), as in ``gyro_controller.laws``.
+e2 when λ = c1. The updates keep D̂, K̂ symmetric to the last bit and Ω̂ skew.
 """
 
 from __future__ import annotations
@@ -13,20 +12,48 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
-from gyro_sim.core.model import PlantParameters, Scalar, Vector
+from gyro_sim.core.compiled import kernel
+from gyro_sim.core.model import PlantParameters, Vector, from_vector, to_vector
+
+GRADIENT = 1
+"""Code of the gradient law in the compiled loop (``gyro_sim.loop.compiled``)."""
 
 
 @dataclass(frozen=True)
 class AdaptationGains:
-    """Adaptation gains γ_D, γ_K, γ_Ω > 0 (non-dimensional).
+    """Adaptation gains γ_D, γ_K, γ_Ω > 0 (non-dimensional)."""
 
-    In a batch, γ_D and γ_K have shape (N, 1, 1) and γ_Ω shape (N,).
+    gamma_d: float
+    gamma_k: float
+    gamma_omega: float
+
+    @property
+    def array(self) -> Vector:
+        """(γ_D, γ_K, γ_Ω) as the kernels take them."""
+        return np.array([self.gamma_d, self.gamma_k, self.gamma_omega], dtype=np.float64)
+
+
+@kernel
+def gradient_step(theta: NDArray[np.float64], x: NDArray[np.float64], sigma0: float, sigma1: float,
+                  gamma: NDArray[np.float64], dt: float, out: NDArray[np.float64]) -> None:
+    """Write θ_{k+1} into out: one explicit-Euler period of eq. (16) from θ_k, x_k = [q, q̇] and σ = e2_k.
+
+    θ is the 9-vector of ``ESTIMATE_NAMES``; ``gamma`` = (γ_D, γ_K, γ_Ω); d̄̂ (entries 7, 8) is not
+    adapted (it stays as it is). ``out`` may be ``theta``.
     """
-
-    gamma_d: Scalar
-    gamma_k: Scalar
-    gamma_omega: Scalar
+    q0, q1, v0, v1 = x[0], x[1], x[2], x[3]
+    cd, ck = 0.5 * gamma[0] * dt, 0.5 * gamma[1] * dt
+    omega_rate = sigma0 * v1 - sigma1 * v0
+    out[0] = theta[0] - cd * (v0 * sigma0 + v0 * sigma0)
+    out[1] = theta[1] - cd * (v0 * sigma1 + v1 * sigma0)
+    out[2] = theta[2] - cd * (v1 * sigma1 + v1 * sigma1)
+    out[3] = theta[3] - ck * (q0 * sigma0 + q0 * sigma0)
+    out[4] = theta[4] - ck * (q0 * sigma1 + q1 * sigma0)
+    out[5] = theta[5] - ck * (q1 * sigma1 + q1 * sigma1)
+    out[6] = theta[6] + gamma[2] * dt * omega_rate
+    out[7], out[8] = theta[7], theta[8]
 
 
 def update_estimates(
@@ -37,7 +64,7 @@ def update_estimates(
     gains: AdaptationGains,
     dt: float,
 ) -> PlantParameters:
-    """Advance D̂, K̂, Ω̂_z by one control period (explicit Euler of eq. (16)).
+    """Advance D̂, K̂, Ω̂_z of one gyro by one control period (``gradient_step``).
 
     Args:
         estimate: D̂, K̂, Ω̂_z at step k.
@@ -50,14 +77,9 @@ def update_estimates(
     Returns:
         The estimates at step k + 1.
     """
-    d_rate = dq[..., :, None] * sigma[..., None, :]  # outer products q̇ σᵀ and q σᵀ
-    k_rate = q[..., :, None] * sigma[..., None, :]
-    omega_rate = sigma[..., 0] * dq[..., 1] - sigma[..., 1] * dq[..., 0]
-    return PlantParameters(
-        estimate.damping - (0.5 * gains.gamma_d * dt) * (d_rate + d_rate.swapaxes(-1, -2)),
-        estimate.stiffness - (0.5 * gains.gamma_k * dt) * (k_rate + k_rate.swapaxes(-1, -2)),
-        estimate.omega_z + gains.gamma_omega * dt * omega_rate,
-    )
+    theta = np.array(to_vector(estimate))
+    gradient_step(theta, np.concatenate([q, dq]), float(sigma[0]), float(sigma[1]), gains.array, dt, theta)
+    return from_vector(theta)
 
 
 def lyapunov(

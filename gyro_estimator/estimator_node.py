@@ -17,10 +17,9 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import Imu, JointState
 
 from gyro_estimator.estimators import ESTIMATORS
-from gyro_sim.core.error_signals import tracking_errors
-from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, OMEGA_INDEX, Vector, to_vector
+from gyro_sim.core.error_signals import ERRORS, error_signals_at
+from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, OMEGA_INDEX, Vector
 from gyro_sim.core.parameters import as_float, as_int, as_str
-from gyro_sim.core.reference import ReferenceTable
 from gyro_sim.ros.cdr import ImuCodec
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import LOOP_QOS
@@ -44,7 +43,7 @@ class EstimatorNode(LoopNode):
         self._k = 0
         self._states: dict[int, tuple[float, ...]] = {}
         self._controls: dict[int, Vector] = {}
-        self._reference = ReferenceTable(self.cfg.reference, self.cfg.dt)
+        self._errors = np.empty(ERRORS)
         self._estimates_pub = self.create_publisher(JointState, ESTIMATES, LOOP_QOS)
         self._publish_raw = raw_publisher(self._estimates_pub)
         self._imu_every = as_int(self.values["imu.decimation"])
@@ -122,11 +121,12 @@ class EstimatorNode(LoopNode):
             cfg = self.cfg
             self._estimator.retune(cfg.adaptation_gains)
         if k == 0:
-            self._publish(0, to_vector(self._estimator.estimate()), self._estimator.stddev())
-        q, dq = np.array(values[:2]), np.array(values[2:])
-        err = tracking_errors(q, dq, self._reference.at_step(k), cfg.control_gains.c1)
-        self._estimator.update(q, dq, err.e2, u_prev)
-        theta = to_vector(self._estimator.estimate())
+            self._publish(0, self._estimator.theta.tolist(), self._estimator.stddev())
+        x = np.array(values)
+        ref = cfg.reference
+        error_signals_at(k, cfg.dt, x, ref.amplitude, ref.frequency, ref.phase, cfg.control_gains.c1, self._errors)
+        self._estimator.update(x[:2], x[2:], self._errors[4:6], u_prev)
+        theta = self._estimator.theta.tolist()
         bound = as_float(self.values["safety.max_estimate"])
         if not all(abs(v) <= bound for v in theta):  # also catches NaN and inf
             self.fail(f"the estimates diverged at step {k + 1}: {dict(zip(ESTIMATE_NAMES, theta, strict=True))} "

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 from typing import ClassVar, Protocol
 
-from gyro_estimator.adaptive import AdaptationGains, update_estimates
+import numpy as np
+
+from gyro_estimator.adaptive import GRADIENT, AdaptationGains, gradient_step
 from gyro_estimator.least_squares import LeastSquaresEstimator, LeastSquaresSettings
-from gyro_sim.core.model import PlantParameters, Vector
+from gyro_sim.core.model import PlantParameters, Vector, from_vector, to_vector
 
 
 class Estimator(Protocol):
@@ -19,6 +21,11 @@ class Estimator(Protocol):
 
     needs_control: ClassVar[bool]
     """True if ``update`` uses u_{k−1} (the node then subscribes to ``control``)."""
+    code: ClassVar[int]
+    """The estimator's code in the compiled loop."""
+    @property
+    def theta(self) -> Vector:
+        """θ̂ after the last update: the 9 entries of ``ESTIMATE_NAMES``."""
 
     @classmethod
     def create(cls, initial: PlantParameters, gains: AdaptationGains, settings: LeastSquaresSettings,
@@ -48,10 +55,12 @@ class GradientEstimator:
     """
 
     needs_control: ClassVar[bool] = False
+    code: ClassVar[int] = GRADIENT
 
     def __init__(self, initial: PlantParameters, gains: AdaptationGains, dt: float) -> None:
-        self._model = initial
-        self._gains = gains
+        self.theta = np.array(to_vector(initial))
+        """θ̂ (9,)."""
+        self._gamma = gains.array
         self._dt = dt
 
     @classmethod
@@ -61,12 +70,13 @@ class GradientEstimator:
         return cls(initial, gains, dt)
 
     def update(self, q: Vector, dq: Vector, e2: Vector, u_prev: Vector | None) -> None:
-        """θ̂_{k+1} = θ̂_k + h θ̂̇(x_k, e2_k)."""
-        self._model = update_estimates(self._model, q, dq, e2, self._gains, self._dt)
+        """θ̂_{k+1} = θ̂_k + h θ̂̇(x_k, e2_k) (``gradient_step``)."""
+        gradient_step(self.theta, np.concatenate([q, dq]), float(e2[0]), float(e2[1]), self._gamma, self._dt,
+                      self.theta)
 
     def estimate(self) -> PlantParameters:
         """θ̂ after the last update."""
-        return self._model
+        return from_vector(self.theta)
 
     def stddev(self) -> Vector | None:
         """None: the gradient law gives no uncertainty."""
@@ -74,7 +84,7 @@ class GradientEstimator:
 
     def retune(self, gains: AdaptationGains) -> None:
         """New γ from the next update on."""
-        self._gains = gains
+        self._gamma = gains.array
 
 
 ESTIMATORS: dict[str, type[Estimator]] = {"gradient": GradientEstimator, "least_squares": LeastSquaresEstimator}

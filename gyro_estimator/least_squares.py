@@ -11,14 +11,18 @@ Hermite rule: q and q̇ are known at both ends; error O(h⁴ q⁗)). The equatio
 linear in θ = (D_xx, D_xy, D_yy, K_xx, K_xy, K_yy, Ω_z, d̄_x, d̄_y) and needs no
 derivative of a measured signal, so neither the hold nor differentiation biases
 it; n_k is the random part of d held over the period, white with std σ. Least
-squares on it is then the maximum-likelihood estimate and its covariance
-σ² (Σ φᵀφ)⁻¹ is the Cramér–Rao bound (``fisher_information``).
+squares on it is then the maximum-likelihood estimate of this regression and its
+covariance σ² (Σ φᵀφ)⁻¹ is the regression's Cramér–Rao bound (``fisher_information``).
 
 A step in d̄ (the paper's Figs 7–8) breaks "constant": an innovation whose χ² is
 ``jump_threshold`` times the noise variance starts a new d̄, the old one eliminated
 from the sums, so d̄ re-converges in a few samples while D, K, Ω_z keep what they
-learnt. ``sampled_regressions`` gives the equations of one period (of each member, in
-the loop) and, through ``regressors``, of a whole run (for the bound).
+learnt. ``regression`` gives the equations of one period and ``regressors`` those of a
+whole run (for the bound).
+
+The estimator is a set of arrays (``LeastSquaresState``) and one kernel that advances it
+(``least_squares_step``): a single gyro holds a batch of one, the batch core holds N, and
+both run the same kernel per member.
 """
 
 from __future__ import annotations
@@ -30,7 +34,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_estimator.adaptive import AdaptationGains
-from gyro_sim.core.model import Matrix, PlantParameters, Vector, from_vector, matvec, solve2
+from gyro_sim.core.compiled import kernel
+from gyro_sim.core.model import Matrix, PlantParameters, Vector, from_vector, to_vector
 
 PARAMETERS = 9
 """θ = (D_xx, D_xy, D_yy, K_xx, K_xy, K_yy, Ω_z, d̄_x, d̄_y)."""
@@ -38,6 +43,15 @@ OMEGA = 6
 RESIDUAL_PRIOR = 1e-8
 """Weight of the prior once it is dropped: it only decides directions the data leave open
 (a run that does not excite them), and biases the rest by ~1e-10 relative."""
+LEAST_SQUARES = 2
+"""Code of least squares in the compiled loop (``gyro_sim.loop.compiled``)."""
+MAX_JUMPS = 256
+"""Jumps of d̄ whose periods are kept per member (all are counted)."""
+
+# Entries of a member's row of LeastSquaresState.scalars.
+_YY, _UNKNOWNS, _EQUATIONS, _PERIODS, _HAS_LAST, _JUMPS = range(6)
+# Entries of LeastSquaresState.settings.
+_PRIOR_PERIODS, _FORGETTING, _JUMP_THRESHOLD, _NOISE_FLOOR = range(4)
 
 
 @dataclass(frozen=True)
@@ -63,44 +77,37 @@ class LeastSquaresSettings:
     jump_threshold: float = 100.0
     noise_floor: float = 1e-4
 
-
-def sampled_regressions(q0: Matrix, dq0: Matrix, q1: Matrix, dq1: Matrix, u: Matrix,
-                        dt: float) -> tuple[NDArray[np.float64], Matrix]:
-    """The period's two equations y = Φ θ + n for each of N members (see the module docstring).
-
-    Args:
-        q0: q_k, shape (N, 2).
-        dq0: q̇_k.
-        q1: q_{k+1}.
-        dq1: q̇_{k+1}.
-        u: u_k, held over the period.
-        dt: Control period h.
-
-    Returns:
-        Φ (N, 2, 9) and y (N, 2).
-    """
-    a = (q1 - q0) / dt
-    b = 0.5 * (q0 + q1) + (dt / 12.0) * (dq0 - dq1)
-    y = (dq1 - dq0) / dt - u
-    return _regression_rows(a, b), y
+    @property
+    def array(self) -> Vector:
+        """(prior_periods, forgetting, jump_threshold, noise_floor) as the kernels take them."""
+        return np.array([self.prior_periods, self.forgetting, self.jump_threshold, self.noise_floor], dtype=np.float64)
 
 
-_ROWS = np.zeros((2, PARAMETERS))
-_ROWS[0, 7] = _ROWS[1, 8] = 1.0
-_ENTRIES = np.array([0, 1, 3, 4, 6, 10, 11, 13, 14, 15])
-"""Where in the flattened 2×9 Φ the ten data-dependent entries go (in ``_regression_rows``'s order)."""
-
-
-def _regression_rows(a: Matrix, b: Matrix) -> NDArray[np.float64]:
-    """Φ of shape (N, 2, 9) from the periods' mean velocities a and mean positions b, (N, 2) each.
+@kernel
+def regression(q0x: float, q0y: float, v0x: float, v0y: float, q1x: float, q1y: float, v1x: float, v1y: float,
+               ux: float, uy: float, dt: float, phi: NDArray[np.float64], y: NDArray[np.float64]) -> None:
+    """The period's two equations y = Φ θ + n (Φ 2×9, y 2) from x_k, x_{k+1} and u_k (module docstring).
 
     Row x: [−a_x, −a_y, 0, −b_x, −b_y, 0, 2a_y, 1, 0]; row y: [0, −a_x, −a_y, 0, −b_x, −b_y, −2a_x, 0, 1].
     """
-    na, nb = -a, -b
-    values = np.concatenate([na, nb, 2.0 * a[:, 1:], na, nb, -2.0 * a[:, :1]], axis=1)
-    phi = np.repeat(_ROWS[None], len(a), axis=0)
-    phi.reshape(len(a), -1)[:, _ENTRIES] = values
-    return phi
+    ax, ay = (q1x - q0x) / dt, (q1y - q0y) / dt
+    c = dt / 12.0
+    bx, by = 0.5 * (q0x + q1x) + c * (v0x - v1x), 0.5 * (q0y + q1y) + c * (v0y - v1y)
+    y[0], y[1] = (v1x - v0x) / dt - ux, (v1y - v0y) / dt - uy
+    phi[:] = 0.0
+    phi[0, 0], phi[0, 1], phi[0, 3], phi[0, 4], phi[0, 6], phi[0, 7] = -ax, -ay, -bx, -by, 2.0 * ay, 1.0
+    phi[1, 1], phi[1, 2], phi[1, 4], phi[1, 5], phi[1, 6], phi[1, 8] = -ax, -ay, -bx, -by, -2.0 * ax, 1.0
+
+
+@kernel
+def _regressors(state: NDArray[np.float64], control: NDArray[np.float64],
+                dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    n = len(state) - 1
+    phi, y = np.empty((n, 2, PARAMETERS)), np.empty((n, 2))
+    for k in range(n):
+        a, b = state[k], state[k + 1]
+        regression(a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3], control[k, 0], control[k, 1], dt, phi[k], y[k])
+    return phi, y
 
 
 def regressors(state: Matrix, control: Matrix, dt: float) -> tuple[NDArray[np.float64], Matrix]:
@@ -114,8 +121,9 @@ def regressors(state: Matrix, control: Matrix, dt: float) -> tuple[NDArray[np.fl
     Returns:
         Φ of shape (N, 2, 9) and y of shape (N, 2).
     """
-    q0, dq0, q1, dq1 = state[:-1, :2], state[:-1, 2:], state[1:, :2], state[1:, 2:]
-    return sampled_regressions(q0, dq0, q1, dq1, control[:len(q0)], dt)
+    phi, y = _regressors(np.ascontiguousarray(state, dtype=np.float64),
+                         np.ascontiguousarray(control, dtype=np.float64), dt)
+    return phi, y
 
 
 def fisher_information(phi: NDArray[np.float64], noise_std: float) -> Matrix:
@@ -125,18 +133,236 @@ def fisher_information(phi: NDArray[np.float64], noise_std: float) -> Matrix:
     return info
 
 
+@kernel
+def spd_inverse(a: NDArray[np.float64], out: NDArray[np.float64]) -> bool:
+    """Write a⁻¹ into out for a symmetric positive definite a, by Cholesky (False, out NaN, if a is not SPD)."""
+    n = a.shape[0]
+    low = np.zeros((n, n))
+    for j in range(n):
+        s = a[j, j]
+        for k in range(j):
+            s -= low[j, k] * low[j, k]
+        if not s > 0.0:
+            out[:] = np.nan
+            return False
+        d = np.sqrt(s)
+        low[j, j] = d
+        for i in range(j + 1, n):
+            s = a[i, j]
+            for k in range(j):
+                s -= low[i, k] * low[j, k]
+            low[i, j] = s / d
+    inv_low = np.zeros((n, n))  # L⁻¹, lower triangular
+    for j in range(n):
+        inv_low[j, j] = 1.0 / low[j, j]
+        for i in range(j + 1, n):
+            s = 0.0
+            for k in range(j, i):
+                s -= low[i, k] * inv_low[k, j]
+            inv_low[i, j] = s / low[i, i]
+    for i in range(n):  # a⁻¹ = L⁻ᵀ L⁻¹, symmetric by construction
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(i, n):
+                s += inv_low[k, i] * inv_low[k, j]
+            out[i, j] = out[j, i] = s
+    return True
+
+
+@kernel
+def residual_variance(info: NDArray[np.float64], rhs: NDArray[np.float64], theta: NDArray[np.float64],
+                      scalars: NDArray[np.float64], settings: NDArray[np.float64]) -> float:
+    """σ̂²: the residual sum of squares of θ̂ per degree of freedom (0 while the prior holds or none)."""
+    if scalars[_PERIODS] < settings[_PRIOR_PERIODS]:
+        return 0.0
+    dof = scalars[_EQUATIONS] - scalars[_UNKNOWNS]
+    if dof <= 0.0:
+        return 0.0
+    fit, quad = 0.0, 0.0
+    for i in range(PARAMETERS):
+        fit += theta[i] * rhs[i]
+        row = 0.0
+        for j in range(PARAMETERS):
+            row += info[i, j] * theta[j]
+        quad += theta[i] * row
+    ssr = scalars[_YY] - 2.0 * fit + quad
+    return float(max(ssr, 0.0) / dof)
+
+
+@kernel
+def least_squares_stddev(info: NDArray[np.float64], rhs: NDArray[np.float64], theta: NDArray[np.float64],
+                         cov: NDArray[np.float64], scalars: NDArray[np.float64], settings: NDArray[np.float64],
+                         out: NDArray[np.float64]) -> None:
+    """Write the 1σ of each entry of θ̂ into out: sqrt(σ̂² diag P).
+
+    σ̂ is at least the noise floor; while the prior holds σ = 1 (the prior's own units).
+    """
+    if scalars[_PERIODS] < settings[_PRIOR_PERIODS]:
+        var = 1.0
+    else:
+        var = max(residual_variance(info, rhs, theta, scalars, settings), settings[_NOISE_FLOOR] ** 2)
+    for i in range(PARAMETERS):
+        out[i] = np.sqrt(var * max(cov[i, i], 0.0))
+
+
+@kernel
+def _restart_disturbance(info: NDArray[np.float64], rhs: NDArray[np.float64], scalars: NDArray[np.float64],
+                         theta0: NDArray[np.float64], prior_diag: NDArray[np.float64]) -> None:
+    """Eliminate the old d̄ from the sums (Schur complement); start a new one at a tiny prior."""
+    a, b, c = info[7, 7], info[7, 8], info[8, 8]
+    det = a * c - b * b
+    i00, i01, i11 = c / det, -b / det, a / det  # M_dd⁻¹ (symmetric)
+    r0, r1 = rhs[7], rhs[8]
+    scalars[_YY] -= r0 * (i00 * r0 + i01 * r1) + r1 * (i01 * r0 + i11 * r1)
+    coupling = np.empty((7, 2))  # M_cd M_dd⁻¹
+    for i in range(7):
+        coupling[i, 0] = info[i, 7] * i00 + info[i, 8] * i01
+        coupling[i, 1] = info[i, 7] * i01 + info[i, 8] * i11
+    for i in range(7):
+        for j in range(7):
+            info[i, j] -= coupling[i, 0] * info[7, j] + coupling[i, 1] * info[8, j]
+        rhs[i] -= coupling[i, 0] * r0 + coupling[i, 1] * r1
+    info[7:, :] = 0.0
+    info[:, 7:] = 0.0
+    for i in range(7, PARAMETERS):  # keeps M invertible until the new d̄'s first equations are in
+        info[i, i] = prior_diag[i]
+        rhs[i] = prior_diag[i] * theta0[i]
+    scalars[_UNKNOWNS] += 2.0
+
+
+@kernel
+def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], theta: NDArray[np.float64],
+                       cov: NDArray[np.float64], last: NDArray[np.float64], scalars: NDArray[np.float64],
+                       jumps: NDArray[np.int64], theta0: NDArray[np.float64], prior_diag: NDArray[np.float64],
+                       scale: NDArray[np.float64], settings: NDArray[np.float64], x: NDArray[np.float64],
+                       u0: float, u1: float, has_u: bool, dt: float) -> None:
+    """Take in x_k; with x_{k−1} and u_{k−1} (``has_u``) it adds the equations of period k − 1 and re-solves.
+
+    θ̂ solves (M + Λ) θ̂ = r + Λ θ̂_0, where the prior information Λ = diag(prior 1σ)⁻² acts in full
+    for ``prior_periods`` and at ``RESIDUAL_PRIOR`` after; (M + Λ) is inverted in the prior's units.
+    """
+    had_last = scalars[_HAS_LAST] != 0.0
+    prev = (last[0], last[1], last[2], last[3])
+    last[:] = x
+    scalars[_HAS_LAST] = 1.0
+    if not had_last or not has_u:
+        return
+    phi, y = np.empty((2, PARAMETERS)), np.empty(2)
+    regression(prev[0], prev[1], prev[2], prev[3], x[0], x[1], x[2], x[3], u0, u1, dt, phi, y)
+    forgetting = settings[_FORGETTING]
+    if forgetting != 1.0:
+        info *= forgetting
+        rhs *= forgetting
+        scalars[_YY] *= forgetting
+    if settings[_JUMP_THRESHOLD] > 0.0 and scalars[_PERIODS] >= settings[_PRIOR_PERIODS]:
+        n0, n1 = y[0], y[1]  # the innovation y − Φ θ̂ and its covariance S = Φ P Φᵀ + I
+        s00, s01, s11 = 1.0, 0.0, 1.0
+        for i in range(PARAMETERS):
+            n0 -= phi[0, i] * theta[i]
+            n1 -= phi[1, i] * theta[i]
+            p0, p1 = 0.0, 0.0
+            for j in range(PARAMETERS):
+                p0 += cov[i, j] * phi[0, j]
+                p1 += cov[i, j] * phi[1, j]
+            s00 += phi[0, i] * p0
+            s01 += phi[0, i] * p1
+            s11 += phi[1, i] * p1
+        det = s00 * s11 - s01 * s01
+        chi2 = (n0 * (s11 * n0 - s01 * n1) + n1 * (s00 * n1 - s01 * n0)) / det
+        variance = max(residual_variance(info, rhs, theta, scalars, settings), settings[_NOISE_FLOOR] ** 2)
+        if chi2 > settings[_JUMP_THRESHOLD] * variance:
+            _restart_disturbance(info, rhs, scalars, theta0, prior_diag)
+            count = int(scalars[_JUMPS])
+            if count < len(jumps):
+                jumps[count] = int(scalars[_PERIODS])
+            scalars[_JUMPS] += 1.0
+    for i in range(PARAMETERS):
+        for j in range(PARAMETERS):
+            info[i, j] += phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j]
+        rhs[i] += phi[0, i] * y[0] + phi[1, i] * y[1]
+    scalars[_YY] += y[0] * y[0] + y[1] * y[1]
+    scalars[_EQUATIONS] += 2.0
+    scalars[_PERIODS] += 1.0
+    weight = 1.0 if scalars[_PERIODS] <= settings[_PRIOR_PERIODS] else RESIDUAL_PRIOR
+    scaled = np.empty((PARAMETERS, PARAMETERS))
+    for i in range(PARAMETERS):
+        for j in range(PARAMETERS):
+            scaled[i, j] = scale[i] * info[i, j] * scale[j]
+        scaled[i, i] += scale[i] * (weight * prior_diag[i]) * scale[i]
+    inverse = np.empty((PARAMETERS, PARAMETERS))
+    spd_inverse(scaled, inverse)
+    z = np.empty(PARAMETERS)
+    for i in range(PARAMETERS):
+        z[i] = scale[i] * (rhs[i] + weight * prior_diag[i] * theta0[i])
+    for i in range(PARAMETERS):
+        t = 0.0
+        for j in range(PARAMETERS):
+            cov[i, j] = scale[i] * inverse[i, j] * scale[j]
+            t += inverse[i, j] * z[j]
+        theta[i] = scale[i] * t
+
+
+class LeastSquaresState:
+    """The arrays of N least-squares estimators (a single gyro is N = 1), as ``least_squares_step`` takes them.
+
+    Args:
+        initial: θ̂_0 of each member, shape (N, 9) (``to_vector`` rows; d̄(0) usually 0).
+        nominal_diagonals: Per member, the largest |diagonal entry| of the initial D and K (the
+            prior's scales), shape (N, 2).
+        settings: Prior, forgetting, jump test.
+    """
+
+    def __init__(self, initial: NDArray[np.float64], nominal_diagonals: NDArray[np.float64],
+                 settings: LeastSquaresSettings) -> None:
+        members = len(initial)
+        rel_d, rel_k, s_omega, s_dist = settings.prior_stddev
+        scale_d, scale_k = nominal_diagonals[:, 0].copy(), nominal_diagonals[:, 1].copy()
+        scale_d[scale_d == 0.0] = 1.0
+        scale_k[scale_k == 0.0] = 1.0
+        ones = np.ones((members, 3))
+        self.scale = np.ascontiguousarray(np.concatenate(
+            [rel_d * scale_d[:, None] * ones, rel_k * scale_k[:, None] * ones,
+             np.full((members, 1), s_omega), np.full((members, 2), s_dist)], axis=1))
+        """The prior's 1σ per entry, shape (N, 9): M is inverted in these units."""
+        self.prior_diag = self.scale**-2.0
+        self.theta0 = np.ascontiguousarray(initial, dtype=np.float64).copy()
+        self.settings = settings.array
+        self.info = np.zeros((members, PARAMETERS, PARAMETERS))
+        self.rhs = np.zeros((members, PARAMETERS))
+        self.theta = self.theta0.copy()
+        """θ̂, shape (N, 9)."""
+        self.covariance = self.scale[:, :, None] ** 2 * np.eye(PARAMETERS)
+        """(M + Λ)⁻¹: the covariance of θ̂ for unit noise (times σ̂² for the real one), (N, 9, 9)."""
+        self.last = np.zeros((members, 4))
+        self.scalars = np.zeros((members, 6))
+        self.scalars[:, _UNKNOWNS] = PARAMETERS
+        self.jump_periods = np.full((members, MAX_JUMPS), -1, dtype=np.int64)
+
+    @classmethod
+    def of(cls, initial: list[PlantParameters], settings: LeastSquaresSettings) -> LeastSquaresState:
+        """The state of one estimator per initial estimate."""
+        theta = np.array([to_vector(p) for p in initial])
+        diagonals = np.array([[np.abs(np.diagonal(p.damping)).max(), np.abs(np.diagonal(p.stiffness)).max()]
+                              for p in initial])
+        return cls(theta, diagonals, settings)
+
+    @property
+    def jumps(self) -> list[list[int]]:
+        """Per member, the periods at which a jump of d̄ was detected (the first ``MAX_JUMPS``)."""
+        return [[int(p) for p in row if p >= 0] for row in self.jump_periods]
+
+    @property
+    def periods(self) -> int:
+        """Periods taken in so far (by member 0)."""
+        return int(self.scalars[0, _PERIODS])
+
+    def noise_variance(self, i: int = 0) -> float:
+        """σ̂² of member i."""
+        return float(residual_variance(self.info[i], self.rhs[i], self.theta[i], self.scalars[i], self.settings))
+
+
 class LeastSquaresEstimator:
-    """Least squares on every period so far, in information form, with jumps of d̄.
-
-    It keeps M = Σ Φᵀ Φ, r = Σ Φᵀ y and Σ yᵀy; θ̂ solves (M + Λ) θ̂ = r + Λ θ̂_0, where
-    the prior information Λ = diag(prior_stddev)⁻² only acts during ``prior_periods``.
-    At a jump of d̄ the old d̄ is eliminated from M, r (a Schur complement: the data keep
-    what they say about D, K, Ω_z) and a new d̄ starts. σ̂² = residual sum of squares /
-    (equations − unknowns); the 1σ of θ̂ is sqrt(σ̂² diag (M + Λ)⁻¹).
-
-    One estimator or a batch of N (``initial`` with (N, 2, 2) matrices; then q, q̇, u are
-    (N, 2)): the sums always carry a leading member axis, so a single gyro is a batch of one
-    and computes exactly what its member of a batch computes.
+    """Least squares on every period so far, in information form, with jumps of d̄, for one gyro.
 
     Args:
         initial: D̂(0), K̂(0), Ω̂_z(0); d̄(0) = 0 unless ``initial.disturbance`` is set.
@@ -145,48 +371,12 @@ class LeastSquaresEstimator:
     """
 
     needs_control: ClassVar[bool] = True
+    code: ClassVar[int] = LEAST_SQUARES
 
     def __init__(self, initial: PlantParameters, dt: float, settings: LeastSquaresSettings) -> None:
         self._dt = dt
-        self._settings = settings
-        self._batch = initial.damping.ndim == 3
-        damping = initial.damping if self._batch else initial.damping[None]
-        stiffness = initial.stiffness if self._batch else initial.stiffness[None]
-        members = len(damping)
-        omega = np.broadcast_to(np.asarray(initial.omega_z, dtype=np.float64), (members,))
-        dist = np.zeros((members, 2)) if initial.disturbance is None else np.broadcast_to(initial.disturbance,
-                                                                                          (members, 2))
-        self._theta0 = np.concatenate([damping[:, 0, :], damping[:, 1, 1:], stiffness[:, 0, :],
-                                       stiffness[:, 1, 1:], omega[:, None], dist], axis=1)
-        rel_d, rel_k, s_omega, s_dist = settings.prior_stddev
-        scale_d = np.abs(np.diagonal(damping, axis1=1, axis2=2)).max(axis=1)
-        scale_k = np.abs(np.diagonal(stiffness, axis1=1, axis2=2)).max(axis=1)
-        scale_d[scale_d == 0.0] = 1.0
-        scale_k[scale_k == 0.0] = 1.0
-        ones = np.ones((members, 3))
-        prior = np.concatenate([rel_d * scale_d[:, None] * ones, rel_k * scale_k[:, None] * ones,
-                                np.full((members, 1), s_omega), np.full((members, 2), s_dist)], axis=1)
-        self._prior_diag = prior**-2.0
-        # Λ and Λ θ̂_0 at full weight while the prior holds, at RESIDUAL_PRIOR after it.
-        weighted = {held: (1.0 if held else RESIDUAL_PRIOR) * self._prior_diag for held in (True, False)}
-        self._prior_info = {held: w[:, :, None] * np.eye(PARAMETERS) for held, w in weighted.items()}
-        self._prior_rhs = {held: w * self._theta0 for held, w in weighted.items()}
-        self._scale = prior  # M is inverted in units of the prior's 1σ: well conditioned from the start
-        self._info = np.zeros((members, PARAMETERS, PARAMETERS))
-        self._rhs = np.zeros((members, PARAMETERS))
-        self._yy = np.zeros(members)
-        self._equations = 0
-        self._unknowns = np.full(members, PARAMETERS)
-        self.periods = 0
-        """Periods taken in so far."""
-        self.jumps: list[list[int]] = [[] for _ in range(members)]
-        """Per member, the periods (k) at which a jump of d̄ was detected."""
-        self.theta = self._theta0.copy()
-        """θ̂, shape (members, 9)."""
-        self.covariance = prior[:, :, None] ** 2 * np.eye(PARAMETERS)
-        """(M + Λ)⁻¹: the covariance of θ̂ for unit noise (times σ̂² for the real one), (members, 9, 9)."""
-        self._last: tuple[Vector, Vector] | None = None
-        self._variance, self._variance_at = np.zeros(members), -1
+        self.state = LeastSquaresState.of([initial], settings)
+        self._sd = np.empty(PARAMETERS)
 
     @classmethod
     def create(cls, initial: PlantParameters, gains: AdaptationGains, settings: LeastSquaresSettings,
@@ -198,116 +388,37 @@ class LeastSquaresEstimator:
         """Nothing to do: the γ are the gradient law's."""
 
     @property
-    def noise_variance(self) -> Vector:
-        """σ̂² per member: residual sum of squares per degree of freedom (0 while there are none)."""
-        if self._variance_at != self.periods:
-            self._variance, self._variance_at = self._residual_variance(), self.periods
-        return self._variance
+    def theta(self) -> Vector:
+        """θ̂ (9,)."""
+        theta: Vector = self.state.theta[0]
+        return theta
 
-    def _residual_variance(self) -> Vector:
-        """Residual sum of squares of θ̂ over the equations' degrees of freedom."""
-        dof = self._equations - self._unknowns
-        if self.periods < self._settings.prior_periods:
-            return np.zeros(len(dof))
-        t = self.theta
-        ssr = self._yy - 2.0 * _dot(t, self._rhs) + _dot(t, matvec(self._info, t))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            var: Vector = np.where(dof > 0, np.maximum(ssr, 0.0) / dof, 0.0)
-        return var
+    @property
+    def jumps(self) -> list[int]:
+        """The periods at which a jump of d̄ was detected."""
+        return self.state.jumps[0]
 
     def estimate(self) -> PlantParameters:
-        """The current θ̂ as plant parameters, d̄ included (a batch: one row per member)."""
-        if not self._batch:
-            return from_vector(self.theta[0])
-        t = self.theta
-        return PlantParameters(np.stack([t[:, [0, 1]], t[:, [1, 2]]], axis=1),
-                               np.stack([t[:, [3, 4]], t[:, [4, 5]]], axis=1), t[:, OMEGA].copy(), t[:, 7:].copy())
+        """The current θ̂ as plant parameters, d̄ included."""
+        return from_vector(self.theta)
 
     def stddev(self) -> Vector:
-        """1σ of each entry of θ̂: sqrt(σ̂² diag P), σ̂ at least ``noise_floor``.
-
-        While the prior holds, σ = 1 is assumed (the prior's own units).
-        """
-        held = self.periods < self._settings.prior_periods
-        var = np.ones(len(self.theta)) if held else np.maximum(self.noise_variance, self._settings.noise_floor**2)
-        sd: Vector = np.sqrt(var[:, None] * np.maximum(np.diagonal(self.covariance, axis1=1, axis2=2), 0.0))
-        return sd if self._batch else sd[0]
+        """1σ of each entry of θ̂ (``least_squares_stddev``)."""
+        s = self.state
+        least_squares_stddev(s.info[0], s.rhs[0], s.theta[0], s.covariance[0], s.scalars[0], s.settings, self._sd)
+        return self._sd.copy()
 
     def update(self, q: Vector, dq: Vector, e2: Vector | None, u_prev: Vector | None) -> None:
         """Take in x_k = (q, q̇); with x_{k−1} and u_{k−1} it gives the equations of period k − 1.
 
         Args:
-            q: q_k ((N, 2) for a batch).
+            q: q_k.
             dq: q̇_k.
             e2: Not used (the tracking error is the gradient law's signal).
             u_prev: u_{k−1} (None at k = 0).
         """
-        if not self._batch:
-            q, dq = q[None], dq[None]
-            u_prev = None if u_prev is None else u_prev[None]
-        last, self._last = self._last, (q, dq)
-        if last is None or u_prev is None:
-            return
-        phi, y = sampled_regressions(last[0], last[1], q, dq, u_prev, self._dt)
-        s = self._settings
-        if s.forgetting != 1.0:
-            self._info *= s.forgetting
-            self._rhs *= s.forgetting
-            self._yy *= s.forgetting
-        if s.jump_threshold > 0.0 and self.periods >= s.prior_periods:
-            for i in np.flatnonzero(self._jumped(phi, y)):
-                self._restart_disturbance(int(i))
-        phi_t = np.swapaxes(phi, 1, 2)
-        self._info += phi_t @ phi
-        self._rhs += matvec(phi_t, y)
-        self._yy += _dot(y, y)
-        self._equations += 2
-        self.periods += 1
-        held = self.periods <= s.prior_periods
-        info = self._info + self._prior_info[held]
-        rhs = self._rhs + self._prior_rhs[held]
-        self.covariance, self.theta = self._solve(info, rhs)
-
-    def _solve(self, info: NDArray[np.float64], rhs: Matrix) -> tuple[NDArray[np.float64], Matrix]:
-        """(info⁻¹, info⁻¹ rhs), computed in the prior's units (θ = S z, S = diag(prior 1σ))."""
-        sc = self._scale
-        scaled = np.linalg.inv(sc[:, :, None] * info * sc[:, None, :])
-        scaled = 0.5 * (scaled + np.swapaxes(scaled, 1, 2))
-        cov = sc[:, :, None] * scaled * sc[:, None, :]
-        theta: Matrix = sc * matvec(scaled, sc * rhs)
-        return cov, theta
-
-    def _jumped(self, phi: NDArray[np.float64], y: Matrix) -> NDArray[np.bool_]:
-        """Is the innovation of this period too large for the noise (χ² test), per member?"""
-        innovation = y - matvec(phi, self.theta)
-        cov = phi @ self.covariance @ np.swapaxes(phi, 1, 2)
-        cov[:, 0, 0] += 1.0
-        cov[:, 1, 1] += 1.0
-        chi2 = _dot(innovation, solve2(cov, innovation))
-        limit = self._settings.jump_threshold * np.maximum(self.noise_variance, self._settings.noise_floor**2)
-        jumped: NDArray[np.bool_] = chi2 > limit
-        return jumped
-
-    def _restart_disturbance(self, i: int) -> None:
-        """Eliminate member i's old d̄ from its data (Schur complement); start a new one at zero information."""
-        c, d = slice(0, 7), slice(7, PARAMETERS)
-        m, r = self._info[i], self._rhs[i]
-        m_dd_inv = np.linalg.inv(m[d, d])
-        coupling = m[c, d] @ m_dd_inv
-        info = np.zeros_like(m)
-        info[c, c] = m[c, c] - coupling @ m[d, c]
-        rhs = np.zeros_like(r)
-        rhs[c] = r[c] - coupling @ r[d]
-        self._yy[i] -= float(r[d] @ m_dd_inv @ r[d])
-        # One tiny prior on the new d̄ keeps M invertible until its first equations are in.
-        info[d, d] += np.diag(self._prior_diag[i, d])
-        rhs[d] += self._prior_diag[i, d] * self._theta0[i, d]
-        self._info[i], self._rhs[i] = info, rhs
-        self._unknowns[i] += 2
-        self.jumps[i].append(self.periods)
-
-
-def _dot(a: Matrix, b: Matrix) -> Vector:
-    """Row-wise a · b of two (N, n) arrays, by stacked matmul (each row's bits as a batch of one)."""
-    out: Vector = (a[:, None, :] @ b[:, :, None])[:, 0, 0]
-    return out
+        s = self.state
+        u0, u1 = (0.0, 0.0) if u_prev is None else (float(u_prev[0]), float(u_prev[1]))
+        least_squares_step(s.info[0], s.rhs[0], s.theta[0], s.covariance[0], s.last[0], s.scalars[0],
+                           s.jump_periods[0], s.theta0[0], s.prior_diag[0], s.scale[0], s.settings,
+                           np.concatenate([q, dq]).astype(np.float64), u0, u1, u_prev is not None, self._dt)

@@ -56,26 +56,24 @@ def test_members_with_a_time_varying_rate_or_substeps_equal_single_runs(override
 def test_least_squares_members_with_jumps_equal_single_runs():
     """Least squares is a batch of one for a single gyro; its jumps of d̄ are kept per member."""
     from gyro_estimator.least_squares import LeastSquaresEstimator
-    from gyro_sim.loop.batch import stack_plants
+    from gyro_sim.loop.members import Members
 
     cfgs = members(4, files=(BASE, LS), **{"estimator.prior_time": 0.5, "disturbance.step_time": 1.2})
     cfgs = [LoopConfig.from_values(c.values | {"disturbance.step_amplitude": [40.0 * i, 0.0]})
             for i, c in enumerate(cfgs)]
     trajs = assert_bit_identical(cfgs).trajectories
     assert trajs is not None
-    cfg = cfgs[0]
-    batch = LeastSquaresEstimator(stack_plants([c.initial_estimate for c in cfgs]), cfg.dt, cfg.least_squares)
-    singles = [LeastSquaresEstimator(c.initial_estimate, c.dt, c.least_squares) for c in cfgs]
-    for k in range(cfg.steps):
-        x = np.stack([t.state[k] for t in trajs])
-        u = None if k == 0 else np.stack([t.control[k - 1] for t in trajs])
-        batch.update(x[:, :2], x[:, 2:], None, u)
-        for i, single in enumerate(singles):
-            single.update(x[i, :2], x[i, 2:], None, None if u is None else u[i])
-    assert batch.jumps == [s.jumps[0] for s in singles]
-    assert batch.jumps[0] == [] and all(len(j) == 1 for j in batch.jumps[1:]), batch.jumps
-    assert np.array_equal(batch.theta, np.concatenate([s.theta for s in singles]))
-    assert np.array_equal(batch.stddev(), np.stack([s.stddev() for s in singles]))
+    batch = Members(cfgs)
+    batch.run()
+    for i, (cfg, traj) in enumerate(zip(cfgs, trajs, strict=True)):
+        single = LeastSquaresEstimator(cfg.initial_estimate, cfg.dt, cfg.least_squares)
+        for k in range(cfg.steps):  # the estimator node's calls, fed the recorded run
+            single.update(traj.state[k, :2], traj.state[k, 2:], None, None if k == 0 else traj.control[k - 1])
+            if k + 1 < cfg.steps:
+                assert np.array_equal(single.theta, traj.estimates[k + 1]), (i, k)
+                assert np.array_equal(single.stddev(), traj.estimate_stddev[k + 1]), (i, k)
+        assert batch.ls.jumps[i] == single.jumps, i
+    assert batch.ls.jumps[0] == [] and all(len(j) == 1 for j in batch.ls.jumps[1:]), batch.ls.jumps
 
 
 def test_metrics_equal_summarize_of_the_single_run():

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from gyro_sim.core.model import Matrix, Vector, matvec
-from gyro_sim.core.reference import ReferenceSample
+import numpy as np
+from numpy.typing import NDArray
+
+from gyro_sim.core.compiled import kernel, matvec2
+from gyro_sim.core.model import Matrix, Vector
+from gyro_sim.core.reference import ReferenceSample, reference_at
+
+ERRORS = 8
+"""Length of the error-signal vector: (e1, α1, e2, α̇1), two entries each."""
 
 
 class TrackingErrors(NamedTuple):
@@ -24,10 +31,30 @@ class TrackingErrors(NamedTuple):
     alpha1_dot: Vector
 
 
+@kernel
+def error_signals(x: NDArray[np.float64], ref: tuple[float, float, float, float, float, float],
+                  c1: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+    """Write (e1, α1, e2, α̇1) into out for the state x = [q, q̇] and the reference (q_d, q̇_d, q̈_d)."""
+    e1x, e1y = x[0] - ref[0], x[1] - ref[1]
+    cx, cy = matvec2(c1, e1x, e1y)
+    a1x, a1y = ref[2] - cx, ref[3] - cy
+    vx, vy = matvec2(c1, x[2] - ref[2], x[3] - ref[3])
+    out[0], out[1], out[2], out[3] = e1x, e1y, a1x, a1y
+    out[4], out[5], out[6], out[7] = x[2] - a1x, x[3] - a1y, ref[4] - vx, ref[5] - vy
+
+
+@kernel
+def error_signals_at(k: int, dt: float, x: NDArray[np.float64], amplitude: NDArray[np.float64],
+                     frequency: NDArray[np.float64], phase: NDArray[np.float64], c1: NDArray[np.float64],
+                     out: NDArray[np.float64]) -> None:
+    """``error_signals`` of x_k against the reference at t_k = k·dt."""
+    error_signals(x, reference_at(amplitude, frequency, phase, k * dt), c1, out)
+
+
 def tracking_errors(q: Vector, dq: Vector, ref: ReferenceSample, c1: Matrix) -> TrackingErrors:
-    """Return e1, α1, e2 and α̇1 for state (q, q̇) and reference sample ``ref`` (batch axes allowed)."""
-    e1 = q - ref.position
-    alpha1 = ref.velocity - matvec(c1, e1)
-    e2 = dq - alpha1
-    alpha1_dot = ref.acceleration - matvec(c1, dq - ref.velocity)
-    return TrackingErrors(e1, alpha1, e2, alpha1_dot)
+    """Return e1, α1, e2 and α̇1 for state (q, q̇) and reference sample ``ref`` (one gyro)."""
+    out = np.empty(ERRORS)
+    sample = (float(ref.position[0]), float(ref.position[1]), float(ref.velocity[0]), float(ref.velocity[1]),
+              float(ref.acceleration[0]), float(ref.acceleration[1]))
+    error_signals(np.concatenate([q, dq]).astype(np.float64), sample, np.ascontiguousarray(c1, dtype=np.float64), out)
+    return TrackingErrors(out[0:2], out[2:4], out[4:6], out[6:8])

@@ -9,89 +9,110 @@ pre-computed matrix pair, ``substeps`` times per period.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.model import PlantParameters, Vector, matvec
+from gyro_sim.core.compiled import fma, kernel, matmul
+from gyro_sim.core.model import PlantParameters, Vector
 from gyro_sim.core.rate_profile import RateTable
 
 
-def state_matrices(plant: PlantParameters) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Return A (4×4) and B (4×2) of ẋ = A x + B w for x = [x, y, ẋ, ẏ] ((N, 4, 4) for a batch).
+@kernel
+def state_matrix(damping: NDArray[np.float64], stiffness: NDArray[np.float64],
+                 omega_z: float) -> NDArray[np.float64]:
+    """A (4×4) of ẋ = A x + B w for x = [x, y, ẋ, ẏ], B = [0; I] (eq. (6): q̈ = −(D + 2Ω) q̇ − K q + w)."""
+    a = np.zeros((4, 4))
+    a[0, 2] = a[1, 3] = 1.0
+    two_omega = 2.0 * omega_z
+    coriolis = ((damping[0, 0] + 0.0, damping[0, 1] + 2.0 * -omega_z),
+                (damping[1, 0] + two_omega, damping[1, 1] + 0.0))
+    for i in range(2):
+        for j in range(2):
+            a[2 + i, j] = -stiffness[i, j]
+            a[2 + i, 2 + j] = -coriolis[i][j]
+    return a
 
-    Eq. (6): q̈ = −(D + 2Ω) q̇ − K q + w with w = u + d.
-    """
-    batch = plant.stiffness.shape[:-2]
-    a = np.zeros((*batch, 4, 4))
-    a[..., :2, 2:] = np.eye(2)
-    a[..., 2:, :2] = -plant.stiffness
-    a[..., 2:, 2:] = -(plant.damping + 2.0 * plant.rate_matrix)
-    b = np.zeros((*batch, 4, 2))
-    b[..., 2:, :] = np.eye(2)
-    return a, b
 
-
-def rk4_matrices(
-    plant: PlantParameters, dt: float, substeps: int = 1
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Return (Φ, Γ) of RK4 with ``substeps`` steps of dt/substeps over one period."""
-    a, b = state_matrices(plant)
+@kernel
+def rk4(damping: NDArray[np.float64], stiffness: NDArray[np.float64], omega_z: float, dt: float,
+        substeps: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(Φ, Γ) of RK4 with ``substeps`` steps of dt/substeps over one period (Γ is 4×2)."""
     h = dt / substeps
-    ha = h * a
-    eye = np.eye(4)
-    ha2 = ha @ ha
-    ha3 = ha2 @ ha
-    phi = eye + ha + ha2 / 2.0 + ha3 / 6.0 + ha3 @ ha / 24.0
-    gamma = h * (eye + ha / 2.0 + ha2 / 6.0 + ha3 / 24.0) @ b
-    phi_n, gamma_n = np.broadcast_to(eye, phi.shape), np.zeros(gamma.shape)
+    ha = h * state_matrix(damping, stiffness, omega_z)
+    ha2 = matmul(ha, ha)
+    ha3 = matmul(ha2, ha)
+    ha4 = matmul(ha3, ha)
+    b = np.zeros((4, 2))
+    b[2, 0] = b[3, 1] = 1.0
+    phi = np.empty((4, 4))
+    series = np.empty((4, 4))
+    for i in range(4):
+        for j in range(4):
+            eye = 1.0 if i == j else 0.0
+            phi[i, j] = eye + ha[i, j] + ha2[i, j] / 2.0 + ha3[i, j] / 6.0 + ha4[i, j] / 24.0
+            series[i, j] = h * (eye + ha[i, j] / 2.0 + ha2[i, j] / 6.0 + ha3[i, j] / 24.0)
+    gamma = matmul(series, b)
+    phi_n, gamma_n = np.eye(4), np.zeros((4, 2))
     for _ in range(substeps):
-        phi_n, gamma_n = phi @ phi_n, phi @ gamma_n + gamma
+        phi_n, gamma_n = matmul(phi, phi_n), matmul(phi, gamma_n) + gamma
     return phi_n, gamma_n
 
 
-class Propagator:
-    """Advances the plant state by one control period with u + d (and Ω_z) held.
+@kernel
+def plant_step(phi: NDArray[np.float64], gamma: NDArray[np.float64], x: NDArray[np.float64],
+               w0: float, w1: float, out: NDArray[np.float64]) -> None:
+    """Write x_{k+1} = Φ x_k + Γ w into out, with the force w = (w0, w1) held over the period."""
+    x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
+    for i in range(4):
+        free = (phi[i, 0] * x0 + phi[i, 2] * x2) + (phi[i, 1] * x1 + phi[i, 3] * x3)
+        out[i] = free + fma(gamma[i, 0], w0, gamma[i, 1] * w1)
 
-    For a batch of N plants (matrices (N, 2, 2), Ω_z (N,)) the state is (N, 4) and the
-    force (N, 2); every member gets the bits of its own single propagator.
+
+def state_matrices(plant: PlantParameters) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return A (4×4) and B (4×2) of ẋ = A x + B w for one plant (``state_matrix``)."""
+    b = np.zeros((4, 2))
+    b[2, 0] = b[3, 1] = 1.0
+    a = state_matrix(np.ascontiguousarray(plant.damping, dtype=np.float64),
+                     np.ascontiguousarray(plant.stiffness, dtype=np.float64), float(plant.omega_z))
+    return a, b
+
+
+def rk4_matrices(plant: PlantParameters, dt: float, substeps: int = 1) -> tuple[NDArray[np.float64],
+                                                                               NDArray[np.float64]]:
+    """Return (Φ, Γ) of ``rk4`` for one plant."""
+    phi, gamma = rk4(np.ascontiguousarray(plant.damping, dtype=np.float64),
+                     np.ascontiguousarray(plant.stiffness, dtype=np.float64), float(plant.omega_z), dt, substeps)
+    return phi, gamma
+
+
+class Propagator:
+    """Advances one plant's state by one control period with u + d (and Ω_z) held.
+
+    Args:
+        plant: The true plant (its Ω_z is used while ``rates`` is None).
+        dt: Control period.
+        substeps: RK4 steps per control period.
+        rates: Ω_z(t_k) per period for a time-varying rate (O(1) memory in the horizon); the
+            matrices are recomputed whenever it changes (~1 µs), so a constant stretch costs nothing.
     """
 
-    def __init__(self, plant: PlantParameters, dt: float, substeps: int = 1,
-                 rates: Vector | RateTable | None = None) -> None:
-        """Pre-compute the RK4 matrices for ``plant`` and control period ``dt``.
-
-        Args:
-            plant: The true plant (its Ω_z is used while ``rates`` is None).
-            dt: Control period.
-            substeps: RK4 steps per control period.
-            rates: Ω_z(t_k) per period for a time-varying rate: a ``RateTable`` (memory O(1) in the
-                horizon) or an array ((N, steps) for a batch); the matrices are recomputed whenever
-                it changes (~20 µs), so a constant stretch costs nothing.
-        """
-        self._plant, self._dt, self._substeps, self._rates = plant, dt, substeps, rates
-        self._rate = plant.omega_z
-        self.phi, self.gamma = rk4_matrices(plant, dt, substeps)
+    def __init__(self, plant: PlantParameters, dt: float, substeps: int = 1, rates: RateTable | None = None) -> None:
+        self._damping = np.ascontiguousarray(plant.damping, dtype=np.float64)
+        self._stiffness = np.ascontiguousarray(plant.stiffness, dtype=np.float64)
+        self._dt, self._substeps, self._rates = dt, substeps, rates
+        self._rate = float(plant.omega_z)
+        self.phi, self.gamma = rk4(self._damping, self._stiffness, self._rate, dt, substeps)
 
     def step(self, x: Vector, force: Vector, k: int = 0, rate: float | None = None) -> Vector:
         """Return x_{k+1} from x_k = [q, q̇] and the held force w = u + d.
 
         Ω_z is ``rate`` if given (a rate known only at run time), else ``rates[k]``, else the plant's.
         """
-        rates = self._rates
-        if rate is None and rates is not None:
-            self._retune(rates.at_step(k) if isinstance(rates, RateTable) else rates[..., k])
-        elif rate is not None:
-            self._retune(rate)
-        return matvec(self.phi, x) + matvec(self.gamma, force)
-
-    def _retune(self, rate: float | Vector) -> None:
-        if np.ndim(rate) == 0:
-            if rate == self._rate:
-                return
-            rate = float(rate)
-        elif np.array_equal(rate, self._rate):
-            return
-        self._rate = rate
-        self.phi, self.gamma = rk4_matrices(replace(self._plant, omega_z=rate), self._dt, self._substeps)
+        if rate is None and self._rates is not None:
+            rate = self._rates.at_step(k)
+        if rate is not None and rate != self._rate:
+            self._rate = float(rate)
+            self.phi, self.gamma = rk4(self._damping, self._stiffness, self._rate, self._dt, self._substeps)
+        out = np.empty(4)
+        plant_step(self.phi, self.gamma, x, float(force[0]), float(force[1]), out)
+        return out

@@ -2,13 +2,35 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_sim.core.compiled import kernel
 from gyro_sim.core.model import Vector
+
+
+@kernel
+def reference_at(amplitude: Vector, frequency: Vector, phase: Vector,
+                 t: float) -> tuple[float, float, float, float, float, float]:
+    """(x_d, y_d, ẋ_d, ẏ_d, ẍ_d, ÿ_d) at time t (non-dimensional)."""
+    arg0, arg1 = t * frequency[0] + phase[0], t * frequency[1] + phase[1]
+    c0, c1 = amplitude[0] * np.cos(arg0), amplitude[1] * np.cos(arg1)
+    w0, w1 = -frequency[0], -frequency[1]
+    return (c0, c1, w0 * (amplitude[0] * np.sin(arg0)), w1 * (amplitude[1] * np.sin(arg1)),
+            (w0 * frequency[0]) * c0, (w1 * frequency[1]) * c1)
+
+
+@kernel
+def reference_table(amplitude: Vector, frequency: Vector, phase: Vector,
+                    times: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``reference_at`` at each of n times: shape (n, 6)."""
+    out = np.empty((len(times), 6))
+    for i in range(len(times)):
+        out[i] = reference_at(amplitude, frequency, phase, times[i])
+    return out
 
 
 class ReferenceSample(NamedTuple):
@@ -32,22 +54,26 @@ class Reference:
     amplitude: Vector
     frequency: Vector
     phase: Vector
-    _minus_w: Vector = field(init=False, repr=False, compare=False)
-    _minus_w2: Vector = field(init=False, repr=False, compare=False)
 
     def at(self, t: float | NDArray[np.floating[Any]]) -> ReferenceSample:
         """Evaluate the reference and its first two derivatives at time t.
 
         With an array of n times, each field has shape (n, 2).
         """
-        arg = np.multiply.outer(t, self.frequency) + self.phase
-        c = self.amplitude * np.cos(arg)
-        return ReferenceSample(c, self._minus_w * (self.amplitude * np.sin(arg)), self._minus_w2 * c)
+        times = np.asarray(t, dtype=np.float64)
+        table = reference_table(self.amplitude, self.frequency, self.phase, times.reshape(-1))
+        table = table.reshape(*times.shape, 6)
+        return ReferenceSample(table[..., 0:2], table[..., 2:4], table[..., 4:6])
 
     def __post_init__(self) -> None:
-        """Compute −ω and −ω² once: ``at`` runs twice a step in the loop."""
-        object.__setattr__(self, "_minus_w", -self.frequency)
-        object.__setattr__(self, "_minus_w2", -self.frequency * self.frequency)
+        """Hold the parameters as contiguous float arrays, as the kernels take them."""
+        for name in ("amplitude", "frequency", "phase"):
+            object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.float64))
+
+    @property
+    def arrays(self) -> tuple[Vector, Vector, Vector]:
+        """(amplitude, frequency, phase): the arguments of ``reference_at``."""
+        return self.amplitude, self.frequency, self.phase
 
 
 class ReferenceTable:

@@ -6,41 +6,85 @@ free to be the best estimate of the plant (least squares), while δ gives the lo
 adaptive feedback the paper's design has: under noise the gradient law's wandering
 estimates act as extra loop gain (a frozen model tracks 2× worse), and under the hold
 its D̂ settles where the held u is right on average. The pure loop and the controller
-node both call ``Controller.control`` once a step, with the same operations in order.
+node both call ``control_step`` once a step.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
-from gyro_controller.laws import ControlGains, ControlLaw
-from gyro_estimator.adaptive import AdaptationGains, update_estimates
-from gyro_sim.core.error_signals import TrackingErrors
-from gyro_sim.core.model import PlantParameters, Vector
+from gyro_controller.laws import ControlGains, ControlLaw, control_force
+from gyro_estimator.adaptive import AdaptationGains, gradient_step
+from gyro_sim.core.compiled import kernel
+from gyro_sim.core.error_signals import ERRORS, error_signals_at
+from gyro_sim.core.model import ESTIMATE_NAMES, PlantParameters, Vector, from_vector
+from gyro_sim.core.reference import Reference
+
+
+@kernel
+def control_step(law: int, x: NDArray[np.float64], err: NDArray[np.float64], theta: NDArray[np.float64],
+                 delta: NDArray[np.float64], c2: NDArray[np.float64], rho: float, boundary_layer: float,
+                 correction_gamma: NDArray[np.float64], corrected: bool, dt: float) -> tuple[float, float]:
+    """u_k from x_k, its error signals and the received model θ; with ``corrected``, θ + δ and δ → δ_{k+1}."""
+    if not corrected:
+        return control_force(law, x, err, theta, c2, rho, boundary_layer)
+    used = theta.copy()
+    for i in range(7):
+        used[i] = theta[i] + delta[i]
+    u = control_force(law, x, err, used, c2, rho, boundary_layer)
+    gradient_step(delta, x, err[4], err[5], correction_gamma, dt, delta)
+    return u
+
+
+@kernel
+def control_at(k: int, x: NDArray[np.float64], amplitude: NDArray[np.float64], frequency: NDArray[np.float64],
+               phase: NDArray[np.float64], c1: NDArray[np.float64], law: int, theta: NDArray[np.float64],
+               delta: NDArray[np.float64], c2: NDArray[np.float64], rho: float, boundary_layer: float,
+               correction_gamma: NDArray[np.float64], corrected: bool, dt: float,
+               out: NDArray[np.float64]) -> None:
+    """Write u_k into out for x_k at t_k = k·dt: the reference, the error signals and ``control_step`` in one call."""
+    err = np.empty(ERRORS)
+    error_signals_at(k, dt, x, amplitude, frequency, phase, c1, err)
+    out[0], out[1] = control_step(law, x, err, theta, delta, c2, rho, boundary_layer, correction_gamma, corrected,
+                                  dt)
 
 
 class Controller:
-    """u_k from x_k, its error signals and the received model (estimates or nominal).
+    """u_k of one gyro from x_k and the received model (estimates or nominal): ``control_at`` per step.
 
     Args:
         law: The control law.
+        reference: The reference trajectory.
+        gains: c1, c2, ρ, boundary layer.
+        correction: The γ of δ, or None (off).
         dt: Control period h.
     """
 
-    def __init__(self, law: ControlLaw, dt: float) -> None:
-        self._law = law
-        self._dt = dt
-        self.correction = PlantParameters(np.zeros((2, 2)), np.zeros((2, 2)), 0.0)
+    def __init__(self, law: ControlLaw, reference: Reference, gains: ControlGains,
+                 correction: AdaptationGains | None, dt: float) -> None:
+        self._law, self._reference, self._dt = law, reference, dt
+        self.retune(gains, correction)
+        self.delta = np.zeros(len(ESTIMATE_NAMES))
         """δ: what the controller adds to the received D̂, K̂, Ω̂_z (zero while off)."""
+        self._u = np.empty(2)
 
-    def control(self, q: Vector, dq: Vector, err: TrackingErrors, model: PlantParameters, gains: ControlGains,
-                correction: AdaptationGains | None) -> Vector:
-        """u_k; ``err`` are the error signals of x_k, ``correction`` the γ of δ (None: off)."""
-        if correction is None:
-            return self._law.compute(q, dq, err, model, gains)
-        d = self.correction
-        used = PlantParameters(model.damping + d.damping, model.stiffness + d.stiffness, model.omega_z + d.omega_z,
-                               model.disturbance)
-        u = self._law.compute(q, dq, err, used, gains)
-        self.correction = update_estimates(d, q, dq, err.e2, correction, self._dt)
-        return u
+    def retune(self, gains: ControlGains, correction: AdaptationGains | None) -> None:
+        """Take run-time changes of the gains (from the next step on)."""
+        self._c1 = np.ascontiguousarray(gains.c1, dtype=np.float64)
+        self._c2 = np.ascontiguousarray(gains.c2, dtype=np.float64)
+        self._rho, self._layer = float(gains.rho), float(gains.boundary_layer)
+        self._gamma = correction.array if correction is not None else np.zeros(3)
+        self._corrected = correction is not None
+
+    @property
+    def correction(self) -> PlantParameters:
+        """δ as plant parameters."""
+        return from_vector(self.delta)
+
+    def control(self, k: int, x: Vector, theta: Vector) -> Vector:
+        """u_k for the state x_k = [q, q̇] and the model θ (9 entries)."""
+        ref = self._reference
+        control_at(k, x, ref.amplitude, ref.frequency, ref.phase, self._c1, self._law.code, theta, self.delta,
+                   self._c2, self._rho, self._layer, self._gamma, self._corrected, self._dt, self._u)
+        return self._u.copy()

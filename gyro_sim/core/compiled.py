@@ -1,0 +1,76 @@
+"""How the core is compiled: the ``kernel`` decorator and the small products every law uses.
+
+Every law of the loop is an ``@kernel`` function (numba ``njit``, ``fastmath`` off, cached on
+disk): the nodes call it once per message, the pure loop and the batch run compiled loops
+over it, so all of them compute the same bits.
+
+The products pin one floating-point formula each, the one OpenBLAS's Haswell/Zen kernels use
+for numpy's ``@`` on these shapes (so the compiled core reproduces the numpy core's bits on
+such a CPU, and computes those bits on every CPU):
+
+- 2×2 and 4×2 matrix times vector: ``fma(m0, v0, m1·v1)``;
+- 4×4 matrix times vector: ``(m0·v0 + m2·v2) + (m1·v1 + m3·v3)``;
+- matrix times matrix: ``fma(a_{i,p−1}, b_{p−1,j}, … fma(a_{i1}, b_{1j}, a_{i0}·b_{0j}))``.
+
+The compiled code is cached beside the source (``__pycache__``), or under ``NUMBA_CACHE_DIR``
+(or the user's cache directory) where that is not writable; a cold compile of the whole core
+takes tens of seconds, a cached start-up about one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+import numpy as np
+from numba import types
+from numba.extending import intrinsic
+from numpy.typing import NDArray
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def kernel(fn: F) -> F:
+    """Compile ``fn`` in nopython mode (no fast-math: IEEE results, no reassociation), cached on disk."""
+    return cast(F, numba.njit(cache=True, fastmath=False, nogil=True)(fn))
+
+
+def _fma_typing(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+_fma: Any = intrinsic(_fma_typing)
+
+
+@kernel
+def fma(a: float, b: float, c: float) -> float:
+    """a·b + c with one rounding (the CPU's fused multiply-add)."""
+    result: float = _fma(a, b, c)
+    return result
+
+
+@kernel
+def matvec2(m: NDArray[np.float64], v0: float, v1: float) -> tuple[float, float]:
+    """M v for a 2×2 M and v = (v0, v1)."""
+    return fma(m[0, 0], v0, m[0, 1] * v1), fma(m[1, 0], v0, m[1, 1] * v1)
+
+
+@kernel
+def matmul(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A B for small matrices (the fused chain of the module docstring)."""
+    n, p = a.shape
+    m = b.shape[1]
+    out = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            s = a[i, 0] * b[0, j]
+            for k in range(1, p):
+                s = fma(a[i, k], b[k, j], s)
+            out[i, j] = s
+    return out

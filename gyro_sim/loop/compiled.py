@@ -1,0 +1,132 @@
+"""The closed loop compiled: a chunk of steps for N members (a single run is N = 1).
+
+``advance`` runs steps k0 … k1 − 1 of every member with the kernels the nodes call per
+message, in the nodes' order: the controller reads x_k and θ_k (``control_step``), the
+estimator moves θ_k → θ_{k+1} from x_k (and u_{k−1}), the plant integrates x_k → x_{k+1}
+under u_k + d_k held (``plant_step``, its matrices recomputed when Ω_z(t_k) changes). The
+inputs that are data, not laws — the reference table, the disturbance draws and the true
+rate of the chunk — are tabulated by the caller (``gyro_sim.loop.chunks``), so a member's
+bits do not depend on the chunk length or on the other members.
+
+Every step also updates the running metrics of ``METRIC_FIELDS`` and, if asked, the running
+mean of Ω̂_z over a number of steps, so that a run of 10⁹ steps needs O(chunk) memory.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gyro_estimator.adaptive import GRADIENT, gradient_step
+from gyro_estimator.least_squares import LEAST_SQUARES, least_squares_stddev, least_squares_step
+from gyro_sim.core.compiled import kernel
+from gyro_sim.core.error_signals import ERRORS, error_signals
+from gyro_sim.core.plant import plant_step, rk4
+from gyro_sim.loop.controller import control_step
+
+NO_ESTIMATOR = 0
+"""Estimator code of a law without adaptation (the dull law)."""
+
+METRIC_FIELDS = ("sum_e1_x", "sum_e1_y", "tail_sum_e1_x", "tail_sum_e1_y", "max_e1_x", "max_e1_y",
+                 "outside_x", "outside_y", "peak_u_x", "peak_u_y", "omega_outside", "diverged_at")
+"""The running metrics per member: Σ e1², Σ e1² from ``tail_start`` on, max |e1|, the last step with
+|e1| ≥ band (−1: none), max |u|, the last step with |Ω̂_z − Ω_z| ≥ its band, the first step whose
+|x| left ``max_state`` or was not finite (−1: none)."""
+_SUM, _TAIL, _MAX, _OUT, _PEAK, _OMEGA_OUT, _DIVERGED = 0, 2, 4, 6, 8, 10, 11
+
+
+@kernel
+def _is_larger(a: float, current: float) -> bool:
+    """Should ``a`` replace ``current`` as a running maximum (NaN propagates, as np.maximum's)?"""
+    return a > current or a != a
+
+
+@kernel
+def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
+            x: NDArray[np.float64], theta: NDArray[np.float64], delta: NDArray[np.float64],
+            u_prev: NDArray[np.float64], sd: NDArray[np.float64], phi: NDArray[np.float64],
+            gamma: NDArray[np.float64], rate: NDArray[np.float64],
+            damping: NDArray[np.float64], stiffness: NDArray[np.float64],
+            rates: NDArray[np.float64], disturbance: NDArray[np.float64], reference: NDArray[np.float64],
+            law: int, c1: NDArray[np.float64], c2: NDArray[np.float64], rho: NDArray[np.float64],
+            boundary_layer: NDArray[np.float64], correction_gamma: NDArray[np.float64], corrected: bool,
+            estimator: int, adaptation_gamma: NDArray[np.float64],
+            ls_info: NDArray[np.float64], ls_rhs: NDArray[np.float64], ls_cov: NDArray[np.float64],
+            ls_last: NDArray[np.float64], ls_scalars: NDArray[np.float64], ls_jumps: NDArray[np.int64],
+            ls_theta0: NDArray[np.float64], ls_prior_diag: NDArray[np.float64], ls_scale: NDArray[np.float64],
+            ls_settings: NDArray[np.float64],
+            record: bool, state_out: NDArray[np.float64], control_out: NDArray[np.float64],
+            estimates_out: NDArray[np.float64], stddev_out: NDArray[np.float64],
+            metrics: NDArray[np.float64], tail_start: int, band: float, omega_band: NDArray[np.float64],
+            omega_true: NDArray[np.float64], max_state: float, final_theta: NDArray[np.float64],
+            mean_every: int, omega_sum: NDArray[np.float64], omega_count: NDArray[np.int64],
+            omega_means: NDArray[np.float64], means_written: NDArray[np.int64]) -> None:
+    """Run steps k0 … k1 − 1 of every member i (arrays with a leading member axis).
+
+    Per member, carried from chunk to chunk: ``x`` (4), ``theta`` θ_k (9), ``delta`` δ (9), ``u_prev``
+    u_{k−1} (2), ``sd`` 1σ of θ_k (9), the RK4 pair ``phi``/``gamma`` for Ω_z = ``rate``, the estimator's
+    arrays (``ls_*``, see ``LeastSquaresState``), ``metrics`` (``METRIC_FIELDS``) and the running mean
+    of Ω̂_z. Per chunk (index k − k0): ``rates`` Ω_z(t_k) (empty second axis: constant),
+    ``disturbance`` d_k, ``reference`` (q_d, q̇_d, q̈_d) at t_k (shared by all members). With ``record``
+    the chunk's x_k, u_k, θ_k and 1σ go to the ``*_out`` arrays (index k − k0).
+    """
+    members = x.shape[0]
+    err = np.empty(ERRORS)
+    nxt = np.empty(4)
+    time_varying = rates.shape[1] > 0
+    for i in range(members):
+        xi, th, de, sdi, met = x[i], theta[i], delta[i], sd[i], metrics[i]
+        for k in range(k0, k1):
+            j = k - k0
+            ref = reference[j]
+            error_signals(xi, (ref[0], ref[1], ref[2], ref[3], ref[4], ref[5]), c1[i], err)
+            ux, uy = control_step(law, xi, err, th, de, c2[i], rho[i], boundary_layer[i], correction_gamma[i],
+                                  corrected, dt)
+            omega_now = rates[i, j] if time_varying else omega_true[i]
+            # running metrics of step k (x_k, e1_k, u_k, θ_k)
+            for a in range(2):
+                e = err[a]
+                met[_SUM + a] += e * e
+                if k >= tail_start:
+                    met[_TAIL + a] += e * e
+                if _is_larger(abs(e), met[_MAX + a]):
+                    met[_MAX + a] = abs(e)
+                if abs(e) >= band:
+                    met[_OUT + a] = k
+            if _is_larger(abs(ux), met[_PEAK]):
+                met[_PEAK] = abs(ux)
+            if _is_larger(abs(uy), met[_PEAK + 1]):
+                met[_PEAK + 1] = abs(uy)
+            if estimator != NO_ESTIMATOR and abs(th[6] - omega_now) >= omega_band[i]:
+                met[_OMEGA_OUT] = k
+            norm = np.sqrt(xi[0] * xi[0] + xi[1] * xi[1] + xi[2] * xi[2] + xi[3] * xi[3])
+            if not norm <= max_state and met[_DIVERGED] < 0.0:
+                met[_DIVERGED] = k
+            if record:
+                state_out[i, j] = xi
+                control_out[i, j, 0], control_out[i, j, 1] = ux, uy
+                estimates_out[i, j] = th
+                stddev_out[i, j] = sdi
+            if k == steps - 1:
+                final_theta[i] = th
+            if mean_every > 0:
+                omega_sum[i] += th[6]
+                omega_count[i] += 1
+                if omega_count[i] == mean_every:
+                    omega_means[i, means_written[i]] = omega_sum[i] / mean_every
+                    means_written[i] += 1
+                    omega_sum[i], omega_count[i] = 0.0, 0
+            if estimator == GRADIENT:
+                gradient_step(th, xi, err[4], err[5], adaptation_gamma[i], dt, th)
+            elif estimator == LEAST_SQUARES:
+                least_squares_step(ls_info[i], ls_rhs[i], th, ls_cov[i], ls_last[i], ls_scalars[i], ls_jumps[i],
+                                   ls_theta0[i], ls_prior_diag[i], ls_scale[i], ls_settings, xi,
+                                   u_prev[i, 0], u_prev[i, 1], k > 0, dt)
+                if record:
+                    least_squares_stddev(ls_info[i], ls_rhs[i], th, ls_cov[i], ls_scalars[i], ls_settings, sdi)
+            u_prev[i, 0], u_prev[i, 1] = ux, uy
+            if time_varying and rates[i, j] != rate[i]:
+                rate[i] = rates[i, j]
+                phi[i], gamma[i] = rk4(damping[i], stiffness[i], rate[i], dt, substeps)
+            plant_step(phi[i], gamma[i], xi, ux + disturbance[i, j, 0], uy + disturbance[i, j, 1], nxt)
+            xi[:] = nxt

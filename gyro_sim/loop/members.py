@@ -1,0 +1,177 @@
+"""N closed loops as the compiled loop's arrays, run chunk by chunk: the single run (N = 1) and the batch.
+
+Members share the control grid, the law, the estimator method and the reference
+(``batch_key``); everything else — the true plant, the rate profile, the disturbance and
+its seed, the gains, the initial state and estimates — is each member's own. The data of
+a chunk (the reference table, each member's disturbance draws and true rate) are
+tabulated here with numpy, ``gyro_sim.loop.compiled.advance`` runs the laws.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gyro_estimator.estimators import ESTIMATORS
+from gyro_estimator.least_squares import PARAMETERS, LeastSquaresState
+from gyro_sim.core.disturbance import DisturbanceStream
+from gyro_sim.core.model import NO_STDDEV, PlantParameters, to_vector
+from gyro_sim.core.parameters import as_float
+from gyro_sim.core.plant import rk4_matrices
+from gyro_sim.core.reference import reference_table
+from gyro_sim.core.trajectory import Trajectory
+from gyro_sim.loop.compiled import METRIC_FIELDS, NO_ESTIMATOR, advance
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.metrics import OMEGA_SETTLING, SETTLING_BAND
+
+CHUNK = 4096
+"""Steps per call of ``advance`` (the disturbance is drawn this many steps ahead per member)."""
+
+
+def batch_key(cfg: LoopConfig) -> tuple[object, ...]:
+    """What the members of one batch must share."""
+    ref = cfg.reference
+    return (cfg.dt, cfg.steps, cfg.substeps, cfg.law.name, cfg.estimator_method, cfg.correction_gains is not None,
+            cfg.least_squares, tuple(ref.amplitude), tuple(ref.frequency), tuple(ref.phase))
+
+
+@dataclass
+class Recording:
+    """Every member's x_k, u_k, θ_k and 1σ, shapes (N, steps, 4 | 2 | 9 | 9)."""
+
+    state: NDArray[np.float64]
+    control: NDArray[np.float64]
+    estimates: NDArray[np.float64]
+    stddev: NDArray[np.float64]
+
+
+def _stack(values: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
+    return np.ascontiguousarray(np.stack([np.asarray(v, dtype=np.float64) for v in values]))
+
+
+class Members:
+    """The loops of ``cfgs`` (one ``batch_key``), ready to run.
+
+    Args:
+        cfgs: The members' configurations.
+
+    Raises:
+        ValueError: if the members do not share a ``batch_key``.
+    """
+
+    def __init__(self, cfgs: Sequence[LoopConfig]) -> None:
+        keys = {batch_key(c) for c in cfgs}
+        if len(keys) != 1:
+            raise ValueError(f"a batch shares grid, law, estimator and reference; got {len(keys)} different ones")
+        self.cfgs = list(cfgs)
+        first = self.cfgs[0]
+        self.steps, self.dt, self.count = first.steps, first.dt, len(cfgs)
+        n = self.count
+        self.adaptive = first.law.adaptive
+        self.estimator = ESTIMATORS[first.estimator_method].code if self.adaptive else NO_ESTIMATOR
+        self.x = _stack([c.initial_state for c in cfgs])
+        models: list[PlantParameters] = [c.initial_estimate if self.adaptive else c.nominal for c in cfgs]
+        self.theta = _stack([np.array(to_vector(m)) for m in models])
+        self.delta = np.zeros((n, PARAMETERS))
+        self.u_prev = np.zeros((n, 2))
+        self.damping = _stack([c.plant.damping for c in cfgs])
+        self.stiffness = _stack([c.plant.stiffness for c in cfgs])
+        self.rate = np.array([float(c.plant.omega_z) for c in cfgs])
+        pairs = [rk4_matrices(c.plant, c.dt, c.substeps) for c in cfgs]
+        self.phi, self.gamma = _stack([p for p, _ in pairs]), _stack([g for _, g in pairs])
+        self.time_varying = any(c.rate.kind != "constant" for c in cfgs)
+        self.c1 = _stack([c.control_gains.c1 for c in cfgs])
+        self.c2 = _stack([c.control_gains.c2 for c in cfgs])
+        self.rho = np.array([float(c.control_gains.rho) for c in cfgs])
+        self.layer = np.array([float(c.control_gains.boundary_layer) for c in cfgs])
+        self.corrected = first.correction_gains is not None
+        self.correction_gamma = _stack([c.correction_gains.array if c.correction_gains is not None else np.zeros(3)
+                                        for c in cfgs])
+        self.adaptation_gamma = _stack([c.adaptation_gains.array for c in cfgs])
+        self.ls = LeastSquaresState.of(models, first.least_squares)
+        self.sd = (np.sqrt(np.diagonal(self.ls.covariance, axis1=1, axis2=2)).copy()
+                   if self.estimator == ESTIMATORS["least_squares"].code else np.full((n, PARAMETERS), NO_STDDEV))
+        self.streams = [DisturbanceStream(c.disturbance, c.dt) for c in cfgs]
+        ref = first.reference
+        self.reference = (ref.amplitude, ref.frequency, ref.phase)
+        self.metrics = np.zeros((n, len(METRIC_FIELDS)))
+        for name in ("outside_x", "outside_y", "omega_outside", "diverged_at"):
+            self.metrics[:, METRIC_FIELDS.index(name)] = -1.0
+        self.omega_true = np.array([float(c.plant.omega_z) for c in cfgs])
+        last = np.array([self.steps - 1], dtype=np.int64)
+        self.final_rate = np.array([float(c.rate.at_periods(last)[0]) if c.rate.kind != "constant"
+                                    else float(c.plant.omega_z) for c in cfgs])
+        """Ω_z in the last period, per member."""
+        self.omega_band = OMEGA_SETTLING * np.abs(self.final_rate)
+        self.max_state = min(as_float(c.values["safety.max_state"]) for c in cfgs)
+        self.final_theta = self.theta.copy()
+        self.k = 0
+
+    def run(self, record: bool = False, chunk: int = CHUNK, mean_every: int = 0,
+            on_chunk: Callable[[int, NDArray[np.float64]], None] | None = None,
+            recording: Recording | None = None) -> None:
+        """Run every member to the end of the horizon.
+
+        Args:
+            record: Keep x_k, u_k, θ_k and 1σ of every step in ``recording`` (memory N × steps).
+            chunk: Steps per call of the compiled loop.
+            mean_every: If > 0, the mean of Ω̂_z over each ``mean_every`` steps is passed to
+                ``on_chunk`` (non-dimensional, shape (N, means in the chunk)).
+            on_chunk: Called after each chunk with the steps done and the chunk's means.
+            recording: Where ``record`` writes (allocated if None; see ``self.recording``).
+        """
+        n, steps = self.count, self.steps
+        if record and recording is None:
+            recording = Recording(np.empty((n, steps, 4)), np.empty((n, steps, 2)),
+                                  np.empty((n, steps, PARAMETERS)), np.empty((n, steps, PARAMETERS)))
+        self.recording = recording
+        omega_sum, omega_count = np.zeros(n), np.zeros(n, dtype=np.int64)
+        means = np.empty((n, chunk // mean_every + 1 if mean_every > 0 else 0))
+        ls = self.ls
+        width = chunk if record else 0
+        outs = (np.empty((n, width, 4)), np.empty((n, width, 2)), np.empty((n, width, PARAMETERS)),
+                np.empty((n, width, PARAMETERS)))
+        while self.k < steps:
+            k0, k1 = self.k, min(self.k + chunk, steps)
+            ks = np.arange(k0, k1, dtype=np.int64)
+            ref = reference_table(*self.reference, np.multiply(ks, self.dt, dtype=np.float64))
+            d = np.ascontiguousarray(np.stack([s.block(k0, k1) for s in self.streams]))
+            rates = (_stack([c.rate.at_periods(ks) if c.rate.kind != "constant" else np.full(len(ks), r)
+                             for c, r in zip(self.cfgs, self.omega_true, strict=True)])
+                     if self.time_varying else np.empty((n, 0)))
+            written = np.zeros(n, dtype=np.int64)
+            advance(k0, k1, steps, self.dt, self.cfgs[0].substeps, self.x, self.theta, self.delta, self.u_prev,
+                    self.sd, self.phi, self.gamma, self.rate, self.damping, self.stiffness, rates, d, ref,
+                    self.cfgs[0].law.code, self.c1, self.c2, self.rho, self.layer, self.correction_gamma,
+                    self.corrected, self.estimator, self.adaptation_gamma, ls.info, ls.rhs, ls.covariance, ls.last,
+                    ls.scalars, ls.jump_periods, ls.theta0, ls.prior_diag, ls.scale, ls.settings,
+                    record, *outs, self.metrics, 3 * steps // 4, SETTLING_BAND, self.omega_band,
+                    self.omega_true, self.max_state, self.final_theta, mean_every, omega_sum, omega_count,
+                    means, written)
+            if record and recording is not None:
+                for full, part in zip((recording.state, recording.control, recording.estimates, recording.stddev),
+                                      outs, strict=True):
+                    full[:, k0:k1] = part[:, :k1 - k0]
+            self.k = k1
+            if on_chunk is not None:
+                on_chunk(k1, means[:, :int(written.max())] if mean_every > 0 else means[:, :0])
+
+    def trajectories(self) -> list[Trajectory]:
+        """Each member's recorded trajectory (after ``run(record=True)``), as ``simulate`` returns it."""
+        rec = self.recording
+        assert rec is not None, "run(record=True) first"
+        times = np.arange(self.steps, dtype=np.float64) * self.dt
+        out = []
+        for i in range(self.count):
+            est = rec.estimates[i] if self.adaptive else None
+            sd = rec.stddev[i] if self.adaptive else None
+            out.append(Trajectory(times, rec.state[i], rec.control[i], est, self.x[i].copy(), sd))
+        return out
+
+    def metric(self, name: str) -> NDArray[np.float64]:
+        """One column of the running metrics (``METRIC_FIELDS``)."""
+        return self.metrics[:, METRIC_FIELDS.index(name)]
+

@@ -1,0 +1,64 @@
+"""Compile every kernel of the core once, with the argument types the nodes and the loops use.
+
+``make install`` runs it on the installed copy (``python -m gyro_sim.loop.warmup``), so the
+first node or loop of a session loads compiled code from numba's cache (about a second)
+instead of compiling it (tens of seconds). Prints what it took and where the cache is.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gyro_estimator.estimators import ESTIMATORS
+from gyro_sim.core.error_signals import ERRORS, error_signals_at
+from gyro_sim.core.plant import Propagator
+from gyro_sim.core.rate_profile import RateTable
+from gyro_sim.loop.batch import simulate_batch
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.controller import Controller
+from gyro_sim.loop.schema import SCHEMA
+from gyro_sim.loop.simulate import simulate
+
+
+def warm_up() -> None:
+    """Run each per-message law once and a few steps of each loop kind."""
+    base = SCHEMA.resolve([("horizon", 0.01), ("disturbance.noise_std", 1.0)])
+    for law in ("abc", "park", "dull"):
+        for method in ESTIMATORS:
+            cfg = LoopConfig.from_values(base | {"law": law, "estimator.method": method,
+                                                 "correction.gamma": [100.0] * 3 if law != "dull" else [0.0] * 3})
+            simulate(cfg)
+            simulate_batch([cfg, cfg])
+            x = cfg.initial_state.copy()
+            controller = Controller(cfg.law, cfg.reference, cfg.control_gains, cfg.correction_gains, cfg.dt)
+            u = controller.control(0, x, np.zeros(9))
+            estimator = cfg.make_estimator()
+            errors = np.empty(ERRORS)
+            ref = cfg.reference
+            error_signals_at(0, cfg.dt, x, ref.amplitude, ref.frequency, ref.phase, cfg.control_gains.c1, errors)
+            estimator.update(x[:2], x[2:], errors[4:6], None)
+            estimator.update(x[:2], x[2:], errors[4:6], u)
+            estimator.stddev()
+    sine = LoopConfig.from_values(base | {"rate.profile": "sine", "rate.amplitude": 1.0, "rate.frequency": 10.0})
+    simulate(sine)
+    Propagator(sine.plant, sine.dt, sine.substeps, RateTable(sine.rate)).step(np.zeros(4), np.zeros(2), 3, 0.5)
+
+
+def main() -> int:
+    """Compile (or load from the cache) and say how long it took."""
+    import gyro_sim
+
+    start = time.perf_counter()
+    warm_up()
+    cache = Path(gyro_sim.__file__).parent
+    print(f"gyro_loop: compiled core ready in {time.perf_counter() - start:.1f} s (numba cache beside {cache})",
+          file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
