@@ -37,6 +37,7 @@ setup(
             "gyro_replay = gyro_sim.tools.replay:main",
             "gyro_montecarlo = gyro_sim.tools.montecarlo:main",
             "gyro_characterize = gyro_sim.tools.characterize:main",
+            "gyro_simulate = gyro_sim.tools.simulate:main",
         ],
     },
 )

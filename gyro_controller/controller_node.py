@@ -13,6 +13,7 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
 from gyro_sim.core.model import ESTIMATE_NAMES, Vector, to_vector
+from gyro_sim.loop import warmup
 from gyro_sim.loop.controller import Controller
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import LOOP_QOS
@@ -35,6 +36,7 @@ class ControllerNode(LoopNode):
         self._estimates: dict[int, Vector] = {}
         cfg = self.cfg
         self._controller = Controller(cfg.law, cfg.reference, cfg.control_gains, cfg.correction_gains, cfg.dt)
+        warmup.controller(cfg)  # load the compiled law before the first step
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
         self._publish_control = raw_publisher(self._control_pub)
         self.loop_subscription(JointState, STATE, self._on_state)

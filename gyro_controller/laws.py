@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import kernel, matvec2
+from gyro_sim.core.compiled import fma, inline_kernel, matvec2
 from gyro_sim.core.error_signals import TrackingErrors
 from gyro_sim.core.model import Matrix, PlantParameters, Vector, to_vector
 
@@ -41,7 +41,7 @@ class ControlGains:
     boundary_layer: float = 0.0
 
 
-@kernel
+@inline_kernel
 def robust(e2: float, rho: float, boundary_layer: float) -> float:
     """ρ·sgn(e2), or ρ·sat(e2/φ) with a boundary layer φ > 0, for one axis."""
     if boundary_layer > 0.0:
@@ -54,7 +54,7 @@ def robust(e2: float, rho: float, boundary_layer: float) -> float:
     return float(rho * np.sign(e2))
 
 
-@kernel
+@inline_kernel
 def control_force(law: int, x: NDArray[np.float64], err: NDArray[np.float64], theta: NDArray[np.float64],
                   c2: NDArray[np.float64], rho: float, boundary_layer: float) -> tuple[float, float]:
     """The force u = (u_x, u_y) of law ``law`` (non-dimensional).
@@ -73,14 +73,10 @@ def control_force(law: int, x: NDArray[np.float64], err: NDArray[np.float64], th
         rho: Robust gain ρ (backstepping only; 0 = off).
         boundary_layer: Boundary layer φ of the robust term.
     """
-    w = theta[6]
-    coriolis = np.empty((2, 2))
-    coriolis[0, 0], coriolis[0, 1] = theta[0] + 0.0, theta[1] + 2.0 * -w
-    coriolis[1, 0], coriolis[1, 1] = theta[1] + 2.0 * w, theta[2] + 0.0
-    stiffness = np.empty((2, 2))
-    stiffness[0, 0], stiffness[0, 1], stiffness[1, 0], stiffness[1, 1] = theta[3], theta[4], theta[4], theta[5]
-    cx, cy = matvec2(coriolis, x[2], x[3])
-    kx, ky = matvec2(stiffness, x[0], x[1])
+    w = theta[6]  # (D̂ + 2Ω̂) q̇ and K̂ q in matvec2's formula, from θ's entries
+    cx, cy = fma(theta[0] + 0.0, x[2], (theta[1] + 2.0 * -w) * x[3]), fma(theta[1] + 2.0 * w, x[2],
+                                                                           (theta[2] + 0.0) * x[3])
+    kx, ky = fma(theta[3], x[0], theta[4] * x[1]), fma(theta[4], x[0], theta[5] * x[1])
     gx, gy = matvec2(c2, err[4], err[5])
     ux, uy = cx + kx + err[6] - gx, cy + ky + err[7] - gy
     if law == BACKSTEPPING:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import kernel
+from gyro_sim.core.compiled import inline_kernel
 from gyro_sim.core.model import PlantParameters, Vector, from_vector, to_vector
 
 GRADIENT = 1
@@ -35,7 +35,7 @@ class AdaptationGains:
         return np.array([self.gamma_d, self.gamma_k, self.gamma_omega], dtype=np.float64)
 
 
-@kernel
+@inline_kernel
 def gradient_step(theta: NDArray[np.float64], x: NDArray[np.float64], sigma0: float, sigma1: float,
                   gamma: NDArray[np.float64], dt: float, out: NDArray[np.float64]) -> None:
     """Write θ_{k+1} into out: one explicit-Euler period of eq. (16) from θ_k, x_k = [q, q̇] and σ = e2_k.

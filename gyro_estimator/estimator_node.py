@@ -20,6 +20,7 @@ from gyro_estimator.estimators import ESTIMATORS
 from gyro_sim.core.error_signals import ERRORS, error_signals_at
 from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, OMEGA_INDEX, Vector
 from gyro_sim.core.parameters import as_float, as_int, as_str
+from gyro_sim.loop import warmup
 from gyro_sim.ros.cdr import ImuCodec
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import LOOP_QOS
@@ -44,6 +45,7 @@ class EstimatorNode(LoopNode):
         self._states: dict[int, tuple[float, ...]] = {}
         self._controls: dict[int, Vector] = {}
         self._errors = np.empty(ERRORS)
+        warmup.estimator(self.cfg)  # load the compiled laws before the first step
         self._estimates_pub = self.create_publisher(JointState, ESTIMATES, LOOP_QOS)
         self._publish_raw = raw_publisher(self._estimates_pub)
         self._imu_every = as_int(self.values["imu.decimation"])

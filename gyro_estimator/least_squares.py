@@ -134,10 +134,14 @@ def fisher_information(phi: NDArray[np.float64], noise_std: float) -> Matrix:
 
 
 @kernel
-def spd_inverse(a: NDArray[np.float64], out: NDArray[np.float64]) -> bool:
-    """Write a⁻¹ into out for a symmetric positive definite a, by Cholesky (False, out NaN, if a is not SPD)."""
+def spd_inverse(a: NDArray[np.float64], out: NDArray[np.float64], low: NDArray[np.float64],
+                inv_low: NDArray[np.float64]) -> bool:
+    """Write a⁻¹ into out for a symmetric positive definite a, by Cholesky (False, out NaN, if a is not SPD).
+
+    ``low`` and ``inv_low`` are n×n scratch space (L and L⁻¹).
+    """
     n = a.shape[0]
-    low = np.zeros((n, n))
+    low[:] = 0.0
     for j in range(n):
         s = a[j, j]
         for k in range(j):
@@ -152,7 +156,7 @@ def spd_inverse(a: NDArray[np.float64], out: NDArray[np.float64]) -> bool:
             for k in range(j):
                 s -= low[i, k] * low[j, k]
             low[i, j] = s / d
-    inv_low = np.zeros((n, n))  # L⁻¹, lower triangular
+    inv_low[:] = 0.0  # L⁻¹, lower triangular
     for j in range(n):
         inv_low[j, j] = 1.0 / low[j, j]
         for i in range(j + 1, n):
@@ -235,11 +239,12 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
                        cov: NDArray[np.float64], last: NDArray[np.float64], scalars: NDArray[np.float64],
                        jumps: NDArray[np.int64], theta0: NDArray[np.float64], prior_diag: NDArray[np.float64],
                        scale: NDArray[np.float64], settings: NDArray[np.float64], x: NDArray[np.float64],
-                       u0: float, u1: float, has_u: bool, dt: float) -> None:
+                       u0: float, u1: float, has_u: bool, dt: float, work: NDArray[np.float64]) -> None:
     """Take in x_k; with x_{k−1} and u_{k−1} (``has_u``) it adds the equations of period k − 1 and re-solves.
 
     θ̂ solves (M + Λ) θ̂ = r + Λ θ̂_0, where the prior information Λ = diag(prior 1σ)⁻² acts in full
     for ``prior_periods`` and at ``RESIDUAL_PRIOR`` after; (M + Λ) is inverted in the prior's units.
+    ``work`` is scratch space of shape (5, 9, 9).
     """
     had_last = scalars[_HAS_LAST] != 0.0
     prev = (last[0], last[1], last[2], last[3])
@@ -247,7 +252,7 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     scalars[_HAS_LAST] = 1.0
     if not had_last or not has_u:
         return
-    phi, y = np.empty((2, PARAMETERS)), np.empty(2)
+    phi, y, z = work[4, :2], work[4, 2, :2], work[4, 3]
     regression(prev[0], prev[1], prev[2], prev[3], x[0], x[1], x[2], x[3], u0, u1, dt, phi, y)
     forgetting = settings[_FORGETTING]
     if forgetting != 1.0:
@@ -284,14 +289,12 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     scalars[_EQUATIONS] += 2.0
     scalars[_PERIODS] += 1.0
     weight = 1.0 if scalars[_PERIODS] <= settings[_PRIOR_PERIODS] else RESIDUAL_PRIOR
-    scaled = np.empty((PARAMETERS, PARAMETERS))
+    scaled, inverse = work[2], work[3]
     for i in range(PARAMETERS):
         for j in range(PARAMETERS):
             scaled[i, j] = scale[i] * info[i, j] * scale[j]
         scaled[i, i] += scale[i] * (weight * prior_diag[i]) * scale[i]
-    inverse = np.empty((PARAMETERS, PARAMETERS))
-    spd_inverse(scaled, inverse)
-    z = np.empty(PARAMETERS)
+    spd_inverse(scaled, inverse, work[0], work[1])
     for i in range(PARAMETERS):
         z[i] = scale[i] * (rhs[i] + weight * prior_diag[i] * theta0[i])
     for i in range(PARAMETERS):
@@ -337,6 +340,8 @@ class LeastSquaresState:
         self.scalars = np.zeros((members, 6))
         self.scalars[:, _UNKNOWNS] = PARAMETERS
         self.jump_periods = np.full((members, MAX_JUMPS), -1, dtype=np.int64)
+        self.work = np.empty((members, 5, PARAMETERS, PARAMETERS))
+        """Scratch space of ``least_squares_step``."""
 
     @classmethod
     def of(cls, initial: list[PlantParameters], settings: LeastSquaresSettings) -> LeastSquaresState:
@@ -421,4 +426,5 @@ class LeastSquaresEstimator:
         u0, u1 = (0.0, 0.0) if u_prev is None else (float(u_prev[0]), float(u_prev[1]))
         least_squares_step(s.info[0], s.rhs[0], s.theta[0], s.covariance[0], s.last[0], s.scalars[0],
                            s.jump_periods[0], s.theta0[0], s.prior_diag[0], s.scale[0], s.settings,
-                           np.concatenate([q, dq]).astype(np.float64), u0, u1, u_prev is not None, self._dt)
+                           np.concatenate([q, dq]).astype(np.float64), u0, u1, u_prev is not None, self._dt,
+                           s.work[0])

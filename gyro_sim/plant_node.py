@@ -23,6 +23,7 @@ from gyro_sim.core.model import Vector
 from gyro_sim.core.parameters import ParameterError, as_bool, as_float, as_int, read_parameter_file
 from gyro_sim.core.plant import Propagator
 from gyro_sim.core.rate_profile import first_period
+from gyro_sim.loop import warmup
 from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped, stamp_ns
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS
@@ -74,6 +75,7 @@ class PlantNode(LoopNode):
         self._held_force: Vector | None = None  # u_k + d_k waiting for the rate of period k
         self._disturbance = DisturbanceTable(cfg.disturbance, cfg.dt)  # O(1) in the horizon
         self._x = cfg.initial_state.copy()
+        warmup.plant(cfg)  # load the compiled step before the first one
         self._k = 0
         self._recorded = -1
         self._recorder_ready = False  # its first progress (t = 0): its readers of every loop topic are matched

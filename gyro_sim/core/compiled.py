@@ -36,6 +36,11 @@ def kernel(fn: F) -> F:
     return cast(F, numba.njit(cache=True, fastmath=False, nogil=True)(fn))
 
 
+def inline_kernel(fn: F) -> F:
+    """``kernel``, and inlined into the kernels that call it (a call passing arrays costs their reference counts)."""
+    return cast(F, numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(fn))
+
+
 def _fma_typing(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
     sig = types.float64(types.float64, types.float64, types.float64)
 
@@ -48,14 +53,14 @@ def _fma_typing(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
 _fma: Any = intrinsic(_fma_typing)
 
 
-@kernel
+@inline_kernel
 def fma(a: float, b: float, c: float) -> float:
     """a·b + c with one rounding (the CPU's fused multiply-add)."""
     result: float = _fma(a, b, c)
     return result
 
 
-@kernel
+@inline_kernel
 def matvec2(m: NDArray[np.float64], v0: float, v1: float) -> tuple[float, float]:
     """M v for a 2×2 M and v = (v0, v1)."""
     return fma(m[0, 0], v0, m[0, 1] * v1), fma(m[1, 0], v0, m[1, 1] * v1)

@@ -49,11 +49,21 @@ class DisturbanceStream:
         self._rng = np.random.default_rng(spec.seed) if spec.noise_std != 0.0 else None
         self._samples = np.empty((0, 2))
         self._first = 0  # sample index of self._samples[0]
+        self._next = 0  # with one sample a period: the first step of the next block
 
     def block(self, start: int, stop: int) -> NDArray[np.float64]:
-        """d_k for k = start … stop − 1 (shape (stop − start, 2)); blocks must not go backwards."""
+        """d_k for k = start … stop − 1 (shape (stop − start, 2)).
+
+        Blocks must not go backwards; with one sample a period they must be consecutive.
+        """
         d = np.zeros((stop - start, 2))
-        if self._rng is not None and stop > start:
+        if self._rng is not None and stop > start and self._spec.sample_steps == 1:
+            # One sample a period: the blocks are consecutive and no samples need keeping.
+            if start != self._next:
+                raise ValueError(f"block {start}…{stop} is not the next block (from {self._next}) of the stream")
+            d += self._spec.noise_std * self._rng.standard_normal((stop - start, 2))
+            self._next = stop
+        elif self._rng is not None and stop > start:
             per = self._spec.sample_steps
             first, last = start // per, (stop - 1) // per + 1
             end = self._first + len(self._samples)

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import kernel, matvec2
+from gyro_sim.core.compiled import inline_kernel, kernel, matvec2
 from gyro_sim.core.model import Matrix, Vector
 from gyro_sim.core.reference import ReferenceSample, reference_at
 
@@ -31,7 +31,7 @@ class TrackingErrors(NamedTuple):
     alpha1_dot: Vector
 
 
-@kernel
+@inline_kernel
 def error_signals(x: NDArray[np.float64], ref: tuple[float, float, float, float, float, float],
                   c1: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     """Write (e1, α1, e2, α̇1) into out for the state x = [q, q̇] and the reference (q_d, q̇_d, q̈_d)."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import fma, kernel, matmul
+from gyro_sim.core.compiled import fma, inline_kernel, kernel, matmul
 from gyro_sim.core.model import PlantParameters, Vector
 from gyro_sim.core.rate_profile import RateTable
 
@@ -58,10 +58,10 @@ def rk4(damping: NDArray[np.float64], stiffness: NDArray[np.float64], omega_z: f
     return phi_n, gamma_n
 
 
-@kernel
+@inline_kernel
 def plant_step(phi: NDArray[np.float64], gamma: NDArray[np.float64], x: NDArray[np.float64],
                w0: float, w1: float, out: NDArray[np.float64]) -> None:
-    """Write x_{k+1} = Φ x_k + Γ w into out, with the force w = (w0, w1) held over the period."""
+    """Write x_{k+1} = Φ x_k + Γ w into out (which may be x), with the force w = (w0, w1) held over the period."""
     x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
     for i in range(4):
         free = (phi[i, 0] * x0 + phi[i, 2] * x2) + (phi[i, 1] * x1 + phi[i, 3] * x3)

@@ -78,11 +78,16 @@ def simulate_batch(cfgs: Sequence[LoopConfig], record: bool = False,
     """
     members = Members(cfgs)
     members.run(record=record, on_chunk=None if progress is None else (lambda k, _: progress(k)))
+    return BatchResult(summarize_members(members), members.trajectories() if record else None)
+
+
+def summarize_members(members: Members) -> dict[str, NDArray[np.float64]]:
+    """The ``METRICS`` of members that ran to the end of their horizon."""
     metrics = _running_metrics(members)
-    true = np.array([to_vector(c.plant) for c in cfgs])
-    metrics.update(_estimate_errors(members.final_theta, true, members.final_rate, cfgs[0].physical.omega0,
+    true = np.array([to_vector(c.plant) for c in members.cfgs])
+    metrics.update(_estimate_errors(members.final_theta, true, members.final_rate, members.cfgs[0].physical.omega0,
                                     members.adaptive, metrics["diverged"] > 0))
-    return BatchResult(metrics, members.trajectories() if record else None)
+    return metrics
 
 
 def _running_metrics(m: Members) -> dict[str, NDArray[np.float64]]:

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from gyro_estimator.adaptive import GRADIENT, gradient_step
 from gyro_estimator.least_squares import LEAST_SQUARES, least_squares_stddev, least_squares_step
-from gyro_sim.core.compiled import kernel
+from gyro_sim.core.compiled import inline_kernel, kernel
 from gyro_sim.core.error_signals import ERRORS, error_signals
 from gyro_sim.core.plant import plant_step, rk4
 from gyro_sim.loop.controller import control_step
@@ -35,7 +35,7 @@ METRIC_FIELDS = ("sum_e1_x", "sum_e1_y", "tail_sum_e1_x", "tail_sum_e1_y", "max_
 _SUM, _TAIL, _MAX, _OUT, _PEAK, _OMEGA_OUT, _DIVERGED = 0, 2, 4, 6, 8, 10, 11
 
 
-@kernel
+@inline_kernel
 def _is_larger(a: float, current: float) -> bool:
     """Should ``a`` replace ``current`` as a running maximum (NaN propagates, as np.maximum's)?"""
     return a > current or a != a
@@ -54,7 +54,7 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             ls_info: NDArray[np.float64], ls_rhs: NDArray[np.float64], ls_cov: NDArray[np.float64],
             ls_last: NDArray[np.float64], ls_scalars: NDArray[np.float64], ls_jumps: NDArray[np.int64],
             ls_theta0: NDArray[np.float64], ls_prior_diag: NDArray[np.float64], ls_scale: NDArray[np.float64],
-            ls_settings: NDArray[np.float64],
+            ls_settings: NDArray[np.float64], ls_work: NDArray[np.float64],
             record: bool, state_out: NDArray[np.float64], control_out: NDArray[np.float64],
             estimates_out: NDArray[np.float64], stddev_out: NDArray[np.float64],
             metrics: NDArray[np.float64], tail_start: int, band: float, omega_band: NDArray[np.float64],
@@ -72,16 +72,23 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
     """
     members = x.shape[0]
     err = np.empty(ERRORS)
-    nxt = np.empty(4)
+    used = np.empty(theta.shape[1])
     time_varying = rates.shape[1] > 0
     for i in range(members):
+        # The member's views, taken once: a view costs a reference count inside the step loop.
         xi, th, de, sdi, met = x[i], theta[i], delta[i], sd[i], metrics[i]
+        c1i, c2i, rho_i, layer_i, corr_i, adapt_i = c1[i], c2[i], rho[i], boundary_layer[i], correction_gamma[i], \
+            adaptation_gamma[i]
+        phi_i, gamma_i, dist_i = phi[i], gamma[i], disturbance[i]
+        info_i, rhs_i, cov_i, last_i, scalars_i, jumps_i = ls_info[i], ls_rhs[i], ls_cov[i], ls_last[i], \
+            ls_scalars[i], ls_jumps[i]
+        theta0_i, prior_i, scale_i, work_i = ls_theta0[i], ls_prior_diag[i], ls_scale[i], ls_work[i]
         for k in range(k0, k1):
             j = k - k0
-            ref = reference[j]
-            error_signals(xi, (ref[0], ref[1], ref[2], ref[3], ref[4], ref[5]), c1[i], err)
-            ux, uy = control_step(law, xi, err, th, de, c2[i], rho[i], boundary_layer[i], correction_gamma[i],
-                                  corrected, dt)
+            ref = (reference[j, 0], reference[j, 1], reference[j, 2], reference[j, 3], reference[j, 4],
+                   reference[j, 5])
+            error_signals(xi, ref, c1i, err)
+            ux, uy = control_step(law, xi, err, th, de, c2i, rho_i, layer_i, corr_i, corrected, dt, used)
             omega_now = rates[i, j] if time_varying else omega_true[i]
             # running metrics of step k (x_k, e1_k, u_k, θ_k)
             for a in range(2):
@@ -117,16 +124,14 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                     means_written[i] += 1
                     omega_sum[i], omega_count[i] = 0.0, 0
             if estimator == GRADIENT:
-                gradient_step(th, xi, err[4], err[5], adaptation_gamma[i], dt, th)
+                gradient_step(th, xi, err[4], err[5], adapt_i, dt, th)
             elif estimator == LEAST_SQUARES:
-                least_squares_step(ls_info[i], ls_rhs[i], th, ls_cov[i], ls_last[i], ls_scalars[i], ls_jumps[i],
-                                   ls_theta0[i], ls_prior_diag[i], ls_scale[i], ls_settings, xi,
-                                   u_prev[i, 0], u_prev[i, 1], k > 0, dt)
+                least_squares_step(info_i, rhs_i, th, cov_i, last_i, scalars_i, jumps_i, theta0_i, prior_i, scale_i,
+                                   ls_settings, xi, u_prev[i, 0], u_prev[i, 1], k > 0, dt, work_i)
                 if record:
-                    least_squares_stddev(ls_info[i], ls_rhs[i], th, ls_cov[i], ls_scalars[i], ls_settings, sdi)
+                    least_squares_stddev(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, sdi)
             u_prev[i, 0], u_prev[i, 1] = ux, uy
             if time_varying and rates[i, j] != rate[i]:
                 rate[i] = rates[i, j]
-                phi[i], gamma[i] = rk4(damping[i], stiffness[i], rate[i], dt, substeps)
-            plant_step(phi[i], gamma[i], xi, ux + disturbance[i, j, 0], uy + disturbance[i, j, 1], nxt)
-            xi[:] = nxt
+                phi_i[:], gamma_i[:] = rk4(damping[i], stiffness[i], rate[i], dt, substeps)
+            plant_step(phi_i, gamma_i, xi, ux + dist_i[j, 0], uy + dist_i[j, 1], xi)

@@ -16,22 +16,26 @@ from numpy.typing import NDArray
 
 from gyro_controller.laws import ControlGains, ControlLaw, control_force
 from gyro_estimator.adaptive import AdaptationGains, gradient_step
-from gyro_sim.core.compiled import kernel
+from gyro_sim.core.compiled import inline_kernel, kernel
 from gyro_sim.core.error_signals import ERRORS, error_signals_at
 from gyro_sim.core.model import ESTIMATE_NAMES, PlantParameters, Vector, from_vector
 from gyro_sim.core.reference import Reference
 
 
-@kernel
+@inline_kernel
 def control_step(law: int, x: NDArray[np.float64], err: NDArray[np.float64], theta: NDArray[np.float64],
                  delta: NDArray[np.float64], c2: NDArray[np.float64], rho: float, boundary_layer: float,
-                 correction_gamma: NDArray[np.float64], corrected: bool, dt: float) -> tuple[float, float]:
-    """u_k from x_k, its error signals and the received model θ; with ``corrected``, θ + δ and δ → δ_{k+1}."""
+                 correction_gamma: NDArray[np.float64], corrected: bool, dt: float,
+                 used: NDArray[np.float64]) -> tuple[float, float]:
+    """u_k from x_k, its error signals and the received model θ; with ``corrected``, θ + δ and δ → δ_{k+1}.
+
+    ``used`` is scratch space for θ + δ (9 entries).
+    """
     if not corrected:
         return control_force(law, x, err, theta, c2, rho, boundary_layer)
-    used = theta.copy()
     for i in range(7):
         used[i] = theta[i] + delta[i]
+    used[7], used[8] = theta[7], theta[8]
     u = control_force(law, x, err, used, c2, rho, boundary_layer)
     gradient_step(delta, x, err[4], err[5], correction_gamma, dt, delta)
     return u
@@ -47,7 +51,7 @@ def control_at(k: int, x: NDArray[np.float64], amplitude: NDArray[np.float64], f
     err = np.empty(ERRORS)
     error_signals_at(k, dt, x, amplitude, frequency, phase, c1, err)
     out[0], out[1] = control_step(law, x, err, theta, delta, c2, rho, boundary_layer, correction_gamma, corrected,
-                                  dt)
+                                  dt, np.empty(len(theta)))
 
 
 class Controller:

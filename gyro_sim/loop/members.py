@@ -10,6 +10,7 @@ tabulated here with numpy, ``gyro_sim.loop.compiled.advance`` runs the laws.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -112,7 +113,7 @@ class Members:
 
     def run(self, record: bool = False, chunk: int = CHUNK, mean_every: int = 0,
             on_chunk: Callable[[int, NDArray[np.float64]], None] | None = None,
-            recording: Recording | None = None) -> None:
+            recording: Recording | None = None, prefetch: bool = False) -> None:
         """Run every member to the end of the horizon.
 
         Args:
@@ -122,6 +123,8 @@ class Members:
                 ``on_chunk`` (non-dimensional, shape (N, means in the chunk)).
             on_chunk: Called after each chunk with the steps done and the chunk's means.
             recording: Where ``record`` writes (allocated if None; see ``self.recording``).
+            prefetch: Tabulate the next chunk's data in a second thread while this one runs (the
+                reference's sin/cos and the draws take about as long as the laws: ~2× on two cores).
         """
         n, steps = self.count, self.steps
         if record and recording is None:
@@ -134,20 +137,21 @@ class Members:
         width = chunk if record else 0
         outs = (np.empty((n, width, 4)), np.empty((n, width, 2)), np.empty((n, width, PARAMETERS)),
                 np.empty((n, width, PARAMETERS)))
+        pool = ThreadPoolExecutor(1) if prefetch else None
+        upcoming = pool.submit(self._inputs, self.k, min(self.k + chunk, steps)) if pool is not None else None
         while self.k < steps:
             k0, k1 = self.k, min(self.k + chunk, steps)
-            ks = np.arange(k0, k1, dtype=np.int64)
-            ref = reference_table(*self.reference, np.multiply(ks, self.dt, dtype=np.float64))
-            d = np.ascontiguousarray(np.stack([s.block(k0, k1) for s in self.streams]))
-            rates = (_stack([c.rate.at_periods(ks) if c.rate.kind != "constant" else np.full(len(ks), r)
-                             for c, r in zip(self.cfgs, self.omega_true, strict=True)])
-                     if self.time_varying else np.empty((n, 0)))
+            if pool is not None and upcoming is not None:
+                ref, d, rates = upcoming.result()
+                upcoming = pool.submit(self._inputs, k1, min(k1 + chunk, steps)) if k1 < steps else None
+            else:
+                ref, d, rates = self._inputs(k0, k1)
             written = np.zeros(n, dtype=np.int64)
             advance(k0, k1, steps, self.dt, self.cfgs[0].substeps, self.x, self.theta, self.delta, self.u_prev,
                     self.sd, self.phi, self.gamma, self.rate, self.damping, self.stiffness, rates, d, ref,
                     self.cfgs[0].law.code, self.c1, self.c2, self.rho, self.layer, self.correction_gamma,
                     self.corrected, self.estimator, self.adaptation_gamma, ls.info, ls.rhs, ls.covariance, ls.last,
-                    ls.scalars, ls.jump_periods, ls.theta0, ls.prior_diag, ls.scale, ls.settings,
+                    ls.scalars, ls.jump_periods, ls.theta0, ls.prior_diag, ls.scale, ls.settings, ls.work,
                     record, *outs, self.metrics, 3 * steps // 4, SETTLING_BAND, self.omega_band,
                     self.omega_true, self.max_state, self.final_theta, mean_every, omega_sum, omega_count,
                     means, written)
@@ -158,6 +162,18 @@ class Members:
             self.k = k1
             if on_chunk is not None:
                 on_chunk(k1, means[:, :int(written.max())] if mean_every > 0 else means[:, :0])
+        if pool is not None:
+            pool.shutdown()
+
+    def _inputs(self, k0: int, k1: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """The data of steps k0 … k1 − 1: the reference table, each member's d_k and (time-varying) Ω_z(t_k)."""
+        ks = np.arange(k0, k1, dtype=np.int64)
+        ref = reference_table(*self.reference, np.multiply(ks, self.dt, dtype=np.float64))
+        d = np.ascontiguousarray(np.stack([s.block(k0, k1) for s in self.streams]))
+        rates = (_stack([c.rate.at_periods(ks) if c.rate.kind != "constant" else np.full(len(ks), r)
+                         for c, r in zip(self.cfgs, self.omega_true, strict=True)])
+                 if self.time_varying else np.empty((self.count, 0)))
+        return ref, d, rates
 
     def trajectories(self) -> list[Trajectory]:
         """Each member's recorded trajectory (after ``run(record=True)``), as ``simulate`` returns it."""

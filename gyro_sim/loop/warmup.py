@@ -3,6 +3,10 @@
 ``make install`` runs it on the installed copy (``python -m gyro_sim.loop.warmup``), so the
 first node or loop of a session loads compiled code from numba's cache (about a second)
 instead of compiling it (tens of seconds). Prints what it took and where the cache is.
+
+numba loads a cached kernel at its first call, not at import; a node calls its own
+function here (``plant``, ``controller``, ``estimator``) before it takes part in the
+lockstep, so that its first step is not slowed by loading.
 """
 
 from __future__ import annotations
@@ -24,6 +28,29 @@ from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.loop.simulate import simulate
 
 
+def plant(cfg: LoopConfig) -> None:
+    """The plant's per-message kernels, on throw-away objects."""
+    Propagator(cfg.plant, cfg.dt, cfg.substeps).step(cfg.initial_state.copy(), np.zeros(2), 0, 0.5)
+
+
+def controller(cfg: LoopConfig) -> None:
+    """The controller's per-message kernels, on a throw-away controller."""
+    law = Controller(cfg.law, cfg.reference, cfg.control_gains, cfg.correction_gains, cfg.dt)
+    law.control(0, cfg.initial_state.copy(), np.zeros(9))
+
+
+def estimator(cfg: LoopConfig) -> None:
+    """The estimator's per-message kernels, on a throw-away estimator."""
+    x = cfg.initial_state.copy()
+    est = cfg.make_estimator()
+    errors = np.empty(ERRORS)
+    ref = cfg.reference
+    error_signals_at(0, cfg.dt, x, ref.amplitude, ref.frequency, ref.phase, cfg.control_gains.c1, errors)
+    est.update(x[:2], x[2:], errors[4:6], None)
+    est.update(x[:2], x[2:], errors[4:6], np.zeros(2))
+    est.stddev()
+
+
 def warm_up() -> None:
     """Run each per-message law once and a few steps of each loop kind."""
     base = SCHEMA.resolve([("horizon", 0.01), ("disturbance.noise_std", 1.0)])
@@ -33,16 +60,9 @@ def warm_up() -> None:
                                                  "correction.gamma": [100.0] * 3 if law != "dull" else [0.0] * 3})
             simulate(cfg)
             simulate_batch([cfg, cfg])
-            x = cfg.initial_state.copy()
-            controller = Controller(cfg.law, cfg.reference, cfg.control_gains, cfg.correction_gains, cfg.dt)
-            u = controller.control(0, x, np.zeros(9))
-            estimator = cfg.make_estimator()
-            errors = np.empty(ERRORS)
-            ref = cfg.reference
-            error_signals_at(0, cfg.dt, x, ref.amplitude, ref.frequency, ref.phase, cfg.control_gains.c1, errors)
-            estimator.update(x[:2], x[2:], errors[4:6], None)
-            estimator.update(x[:2], x[2:], errors[4:6], u)
-            estimator.stddev()
+            plant(cfg)
+            controller(cfg)
+            estimator(cfg)
     sine = LoopConfig.from_values(base | {"rate.profile": "sine", "rate.amplitude": 1.0, "rate.frequency": 10.0})
     simulate(sine)
     Propagator(sine.plant, sine.dt, sine.substeps, RateTable(sine.rate)).step(np.zeros(4), np.zeros(2), 3, 0.5)

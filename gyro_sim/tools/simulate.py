@@ -1,0 +1,125 @@
+"""gyro_simulate: the closed loop without ROS, on the compiled core, for numbers fast.
+
+Runs the same kernels as the node graph (and equals it bit for bit). Up to ``RECORD_LIMIT``
+steps the whole run is kept and the metrics table is ``gyro_run``'s; longer runs are reduced
+while they run (running metrics; memory O(1) in the horizon). ``--rate-out`` writes Ω̂_z
+averaged over each ``--rate-interval`` of physical time, the input of an Allan deviation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gyro_sim.core.exit_codes import ExitCode
+from gyro_sim.core.parameters import ParameterError
+from gyro_sim.loop.batch import METRICS, summarize_members
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.members import Members
+from gyro_sim.loop.metrics import format_summary, summarize
+from gyro_sim.tools.cli import default_config, error
+
+RECORD_LIMIT = 1_000_000
+"""Runs of at most this many steps are kept whole (192 bytes a step) for the full metrics table."""
+PROGRESS_EVERY = 5.0
+"""Seconds between progress lines on stderr."""
+LONG_CHUNK = 65_536
+"""Steps per compiled call in long runs."""
+
+
+class RateWriter:
+    """Writes the interval means of Ω̂_z as CSV rows ``t_s,omega_hat_rad_s`` (t_s: the interval's centre)."""
+
+    def __init__(self, out: TextIO, interval_s: float, omega0: float) -> None:
+        self._out, self._interval, self._omega0 = out, interval_s, omega0
+        self._written = 0
+        out.write("t_s,omega_hat_rad_s\n")
+
+    def write(self, means: NDArray[np.float64]) -> None:
+        """Append the means (non-dimensional) of the next intervals."""
+        for m in means:
+            self._out.write(f"{(self._written + 0.5) * self._interval:.9g},{m * self._omega0:.17g}\n")
+            self._written += 1
+
+
+def mean_steps(cfg: LoopConfig, interval_s: float) -> int:
+    """Control periods in ``interval_s`` seconds of physical time (a whole number >= 1, else ParameterError)."""
+    steps = interval_s * cfg.physical.omega0 / cfg.dt
+    n = round(steps)
+    if n < 1 or abs(steps - n) > 1e-6 * steps:
+        raise ParameterError(f"--rate-interval {interval_s:g} s is not a whole number of control periods "
+                             f"(dt = {cfg.dt:g} / omega0 = {cfg.dt / cfg.physical.omega0:g} s)")
+    return n
+
+
+def format_running(metrics: dict[str, NDArray[np.float64]]) -> str:
+    """The running metrics of a long run, one line each."""
+    return "\n".join(f"{name:24s} {float(metrics[name][0]):14.6g}   {METRICS[name]}" for name in METRICS)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``gyro_simulate``."""
+    parser = argparse.ArgumentParser(prog="gyro_simulate", description=__doc__.splitlines()[0])
+    parser.add_argument("config", nargs="*", type=Path, help="parameter YAML files (default: config/abc.yaml)")
+    parser.add_argument("--horizon", type=float, help="override the run length (non-dimensional time)")
+    parser.add_argument("--rate-out", type=Path, help="write Omega^_z averaged per --rate-interval (CSV)")
+    parser.add_argument("--rate-interval", type=float, default=1e-3,
+                        help="averaging interval of --rate-out [s of physical time] (default 1e-3)")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    args = parser.parse_args(argv)
+    files = args.config or [default_config()]
+    overrides = {} if args.horizon is None else {"horizon": args.horizon}
+    try:
+        cfg = LoopConfig.from_files(*files, overrides=overrides)
+        every = mean_steps(cfg, args.rate_interval) if args.rate_out else 0
+        out = args.rate_out.open("w") if args.rate_out else None
+    except ParameterError as exc:
+        return error("gyro_simulate", exc, ExitCode.BAD_INPUT)
+    except OSError as exc:
+        return error("gyro_simulate", f"cannot write --rate-out: {exc}", ExitCode.BAD_INPUT)
+    members = Members([cfg])
+    record = cfg.steps <= RECORD_LIMIT
+    writer = RateWriter(out, args.rate_interval, cfg.physical.omega0) if out is not None else None
+    start = last = time.perf_counter()
+
+    def on_chunk(done: int, means: NDArray[np.float64]) -> None:
+        nonlocal last
+        if writer is not None:
+            writer.write(means[0])
+        now = time.perf_counter()
+        if not args.quiet and now - last >= PROGRESS_EVERY:
+            rate = done / (now - start)
+            print(f"  step {done:>12d}/{cfg.steps} ({100 * done / cfg.steps:5.1f} %)  {rate:12,.0f} steps/s  "
+                  f"ETA {(cfg.steps - done) / rate:7.0f} s", file=sys.stderr, flush=True)
+            last = now
+
+    try:
+        members.run(record=record, chunk=LONG_CHUNK if not record else 4096, mean_every=every, on_chunk=on_chunk)
+    except KeyboardInterrupt:
+        print(f"gyro_simulate: interrupted at step {members.k} of {cfg.steps}", file=sys.stderr)
+        return 130
+    finally:
+        if out is not None:
+            out.close()
+    wall = time.perf_counter() - start
+    print(f"closed loop on the compiled core ({cfg.law.name}, {cfg.estimator_method if cfg.law.adaptive else 'no'} "
+          f"estimator): {cfg.steps} steps in {wall:.3f} s = {cfg.steps / wall:,.0f} steps/s "
+          f"({cfg.steps * cfg.dt / cfg.physical.omega0:g} s of physical time)")
+    if record:
+        print(format_summary(summarize(members.trajectories()[0], cfg)))
+    else:
+        print(format_running(summarize_members(members)))
+    if args.rate_out:
+        print(f"rate: {args.rate_out} ({math.floor(cfg.steps / every)} means over {args.rate_interval:g} s)")
+    return ExitCode.OK
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
