@@ -32,8 +32,9 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
 MATH_LAYERS = {"core", "laws", "loop"}
 NODE_MODULES = {"gyro_sim.plant_node", "gyro_controller.controller_node", "gyro_estimator.estimator_node",
                 "gyro_sim.bag.recorder_node", "gyro_sim.bag.player_node"}
-OFFLINE_MODULES = ("gyro_sim.bag.reader", "gyro_sim.bag.recover", "gyro_sim.tools.analyze", "gyro_sim.tools.plots",
-                   "gyro_sim.montecarlo.run", "gyro_sim.montecarlo.report", "gyro_sim.tools.montecarlo")
+OFFLINE_MODULES = ("gyro_sim.bag.reader", "gyro_sim.bag.recover", "gyro_sim.bag.simulated", "gyro_sim.tools.analyze",
+                   "gyro_sim.tools.plots", "gyro_sim.tools.simulate", "gyro_sim.montecarlo.run",
+                   "gyro_sim.montecarlo.report", "gyro_sim.tools.montecarlo")
 """Read bags, draw figures, run Monte Carlo studies (a Dask worker need not have ROS): no rclpy."""
 
 

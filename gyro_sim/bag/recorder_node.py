@@ -11,7 +11,6 @@ Messages that are not of its run are kept apart, under ``<topic>/set_aside``.
 
 from __future__ import annotations
 
-import os
 import shutil
 import struct
 import time
@@ -23,23 +22,16 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
-from rosbags.interfaces import (
-    Connection,
-    Qos,
-    QosDurability,
-    QosHistory,
-    QosLiveliness,
-    QosReliability,
-    QosTime,
-)
+from rosbags.interfaces import Connection
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
-from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Header, String
 
+from gyro_sim.bag.connections import TYPESTORE, offered_qos
+from gyro_sim.bag.paths import check_bag_path
 from gyro_sim.core.parameters import ParameterError, as_str, as_strs
 from gyro_sim.ros.cdr import CdrError, encode_header, stamp_ns
 from gyro_sim.ros.loop_node import LoopNode
@@ -66,8 +58,6 @@ from gyro_sim.ros.topics import (
     parse_parameter_change,
     parse_run_parameters,
 )
-
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
 class RecorderNode(LoopNode):
@@ -425,33 +415,8 @@ class RecorderNode(LoopNode):
         Node.destroy_node(self)
 
 
-def offered_qos(depth: int) -> Qos:
-    """The loop's QoS as rosbag2 writes a publisher's offered profile (reliable, transient local)."""
-    infinite = QosTime(2147483647, 4294967295)  # rmw's "infinite", as rosbag2 records it
-    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, infinite,
-               infinite, QosLiveliness.AUTOMATIC, infinite, False)
-
-
 FLUSH_PERIOD = 0.25
 """Wall time [s] after which what is written is put on disk: a SIGKILL loses at most this (plus 256 messages)."""
-
-
-def check_bag_path(path: Path) -> None:
-    """A bag directory must not exist yet and must be creatable (nearest existing ancestor: a writable directory).
-
-    Raises:
-        ParameterError: saying which and how to fix it, before the first step.
-    """
-    if path.exists():
-        raise ParameterError(f"parameter 'recorder.path' = '{path}' exists; allowed: a path that does not exist "
-                             "yet (rosbag2 does not overwrite a bag either)")
-    ancestor = path.parent
-    while not ancestor.exists() and ancestor != ancestor.parent:  # missing directories are created, as rosbag2 does
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise ParameterError(f"parameter 'recorder.path' = '{path}': '{ancestor}' is not a directory")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise ParameterError(f"parameter 'recorder.path' = '{path}': the directory '{ancestor}' is not writable")
 
 
 def main(args: Sequence[str] | None = None) -> int:

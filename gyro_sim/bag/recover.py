@@ -13,11 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
 
+from gyro_sim.bag.connections import TYPESTORE
 from gyro_sim.bag.reader import BagError
-
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
 @dataclass

@@ -18,6 +18,8 @@ from typing import TextIO
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_sim.bag.paths import check_bag_path
+from gyro_sim.bag.simulated import write_bag
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.loop.batch import METRICS, summarize_members
@@ -69,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="gyro_simulate", description=__doc__.splitlines()[0])
     parser.add_argument("config", nargs="*", type=Path, help="parameter YAML files (default: config/abc.yaml)")
     parser.add_argument("--horizon", type=float, help="override the run length (non-dimensional time)")
+    parser.add_argument("--bag", type=Path, help="also write the run to this bag directory (as the graph's recorder)")
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--rate-out", type=Path, help="write Omega^_z averaged per --rate-interval (CSV)")
     parser.add_argument("--rate-interval", type=float, default=1e-3,
                         help="averaging interval of --rate-out [s of physical time] (default 1e-3)")
@@ -79,6 +83,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = LoopConfig.from_files(*files, overrides=overrides)
         every = mean_steps(cfg, args.rate_interval) if args.rate_out else 0
+        if args.bag is not None:
+            check_bag_path(args.bag, "--bag")
+            if cfg.steps > RECORD_LIMIT:
+                raise ParameterError(f"--bag keeps the whole run: at most {RECORD_LIMIT} steps, not {cfg.steps}")
         out = args.rate_out.open("w") if args.rate_out else None
     except ParameterError as exc:
         return error("gyro_simulate", exc, ExitCode.BAD_INPUT)
@@ -113,7 +121,11 @@ def main(argv: list[str] | None = None) -> int:
           f"estimator): {cfg.steps} steps in {wall:.3f} s = {cfg.steps / wall:,.0f} steps/s "
           f"({cfg.steps * cfg.dt / cfg.physical.omega0:g} s of physical time)")
     if record:
-        print(format_summary(summarize(members.trajectories()[0], cfg)))
+        traj = members.trajectories()[0]
+        print(format_summary(summarize(traj, cfg)))
+        if args.bag is not None:
+            run = write_bag(args.bag, cfg, traj, members.theta[0], members.sd[0], args.storage)
+            print(f"bag: {args.bag} (run '{run}')")
     else:
         print(format_running(summarize_members(members)))
     if args.rate_out:

@@ -1,0 +1,94 @@
+"""A bag of a run of the compiled core, with the topics and messages the graph's recorder writes.
+
+Per step k, stamped t_k: ``state`` (x_k), ``estimates`` (θ_k and its 1σ; adaptive laws),
+``control`` (u_k), ``/clock``, and ``imu`` every ``imu.decimation`` steps (Ω̂_z from the data
+through x_k, as the estimator node sends it); ``run_parameters`` holds one document per node
+group. The documents name their writer (``/gyro_simulate/<group>``), not the graph's nodes,
+so that a bag says what made it. No rclpy: rosbags and the project's CDR codecs.
+"""
+
+from __future__ import annotations
+
+import secrets
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from gyro_sim.bag.connections import TYPESTORE, offered_qos
+from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX, Vector
+from gyro_sim.core.parameters import as_int, as_str
+from gyro_sim.core.trajectory import Trajectory
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.schema import SCHEMA
+from gyro_sim.ros.cdr import ImuCodec
+from gyro_sim.ros.topics import (
+    CLOCK,
+    CLOCK_CODEC,
+    CONTROL,
+    ESTIMATES,
+    IMU,
+    IMU_TYPE,
+    LOOP_TOPICS,
+    PARAMETERS,
+    PARAMETERS_TYPE,
+    STATE,
+    run_codecs,
+    run_parameters_text,
+)
+
+GROUPS = ("plant", "controller", "estimator")
+WRITER = "/gyro_simulate"
+
+
+def write_bag(path: Path, cfg: LoopConfig, traj: Trajectory, final_theta: Vector, final_stddev: Vector,
+              storage: str = "mcap") -> str:
+    """Write ``traj`` (of ``cfg``) to a new bag at ``path``; return the run id it carries.
+
+    Args:
+        path: The bag directory (must not exist).
+        cfg: The run's configuration.
+        traj: The recorded run (x_k, u_k, θ_k and 1σ of every step).
+        final_theta: θ_N (the ``imu`` message of the last step carries it).
+        final_stddev: Its 1σ.
+        storage: ``mcap`` or ``sqlite3``.
+    """
+    run = secrets.token_hex(8)
+    codecs = run_codecs(run)
+    plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
+    every = as_int(cfg.values["imu.decimation"]) if traj.estimates is not None else 0
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
+        qos = [offered_qos(64)]
+        conn = {t.name: writer.add_connection(t.name if t.name.startswith("/") else f"/{t.name}", t.msgtype,  # absolute
+                                              typestore=TYPESTORE, offered_qos_profiles=qos) for t in LOOP_TOPICS}
+        conn[PARAMETERS] = writer.add_connection(f"/{PARAMETERS}", PARAMETERS_TYPE, typestore=TYPESTORE,
+                                                 offered_qos_profiles=qos)
+        if every:
+            conn[IMU] = writer.add_connection(f"/{IMU}", IMU_TYPE, typestore=TYPESTORE, offered_qos_profiles=qos)
+        for group in GROUPS:
+            own = {s.name: cfg.values[s.name] for s in SCHEMA.for_group(group)}
+            writer.write(conn[PARAMETERS], 0, encode_string(run_parameters_text(f"{WRITER}/{group}", own, group, run)))
+        imu = ImuCodec(as_str(cfg.values["imu.frame_id"]))
+        omega0 = cfg.physical.omega0
+        est, sd = traj.estimates, traj.estimate_stddev
+        for k in range(len(traj.time)):
+            stamp = k * cfg.dt_ns
+            writer.write(conn[CLOCK], stamp, CLOCK_CODEC.encode(stamp))
+            writer.write(conn[STATE], stamp, codecs.state.encode(stamp, traj.state[k]))
+            if est is not None and sd is not None:
+                writer.write(conn[ESTIMATES], stamp, codecs.estimates.encode(stamp, np.concatenate([est[k], sd[k]])))
+            writer.write(conn[CONTROL], stamp, codecs.control.encode(stamp, traj.control[k]))
+            if every and k % every == 0 and est is not None and sd is not None:
+                after = est[k + 1] if k + 1 < len(est) else final_theta
+                after_sd = sd[k + 1] if k + 1 < len(sd) else final_stddev
+                variance = 0.0 if after_sd[OMEGA_INDEX] == NO_STDDEV else float(after_sd[OMEGA_INDEX] * omega0) ** 2
+                writer.write(conn[IMU], stamp, imu.encode(stamp, float(after[OMEGA_INDEX] * omega0), variance))
+    return run
+
+
+
+def encode_string(text: str) -> bytes:
+    """The CDR bytes of a std_msgs/msg/String."""
+    string = TYPESTORE.types[PARAMETERS_TYPE]
+    raw: bytes = bytes(TYPESTORE.serialize_cdr(string(data=text), PARAMETERS_TYPE))
+    return raw

@@ -1,0 +1,151 @@
+"""The compiled core: the numbers of the numpy core it replaced, chunk-independent, and gyro_simulate."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+from conftest import CONFIG
+
+from gyro_sim.bag.reader import read_raw
+from gyro_sim.graph import run_graph
+from gyro_sim.loop.batch import summarize_members
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.members import Members
+from gyro_sim.loop.metrics import summarize
+from gyro_sim.loop.simulate import simulate
+from gyro_sim.ros.cdr import ImuCodec, frame_id, stamp_ns
+from gyro_sim.ros.topics import CLOCK, CONTROL, ESTIMATES, IMU, STATE, run_codecs
+from gyro_sim.tools import simulate as simulate_tool
+
+ABC = CONFIG / "abc.yaml"
+SCENARIOS = CONFIG / "scenarios"
+NUMPY_CORE = CONFIG.parent / "test" / "data" / "numpy_core_c3296bb.npz"
+"""Every 50th step (and the last) of three runs of the numpy core (commit c3296bb), made on this project's
+machines (AMD EPYC, OpenBLAS Haswell kernels), by the configurations of ``RUNS``."""
+RUNS = {
+    "ls_noise": ((ABC, SCENARIOS / "ls_noise.yaml"), {"horizon": 6.0, "estimator.prior_time": 0.5}),
+    "ls_step": ((ABC, SCENARIOS / "ls_step_robust.yaml"),
+                {"horizon": 6.0, "estimator.prior_time": 0.5, "disturbance.step_time": 3.0,
+                 "disturbance.noise_std": 1.0}),
+    "gradient_sine": ((ABC,), {"horizon": 6.0, "disturbance.noise_std": 1.0, "rate.profile": "sine",
+                               "rate.amplitude": 5.0, "rate.frequency": 10.0, "substeps": 2, "robust.rho": 0.3,
+                               "robust.boundary_layer": 0.05, "law": "park"}),
+}
+
+
+def test_the_paper_loop_keeps_the_numpy_cores_digest():
+    """bench/digest.py's run: sha256 of state, estimates and control, as the numpy core computed it."""
+    cfg = LoopConfig.from_files(ABC, overrides={"horizon": 10.0, "disturbance.noise_std": 1.0})
+    traj = simulate(cfg)
+    h = hashlib.sha256()
+    for array in (traj.state, np.ascontiguousarray(traj.estimates[:, :7]), traj.control):
+        h.update(array.tobytes())
+    assert h.hexdigest().startswith("3fc31b4f186a4bca"), h.hexdigest()
+
+
+@pytest.mark.parametrize("name", list(RUNS))
+def test_the_compiled_core_reproduces_the_numpy_core(name):
+    """Gradient law: bit for bit (the products pin OpenBLAS's formulas). Least squares: a Cholesky inverse
+    instead of LAPACK's LU, so its estimates agree to <= 1e-6 of each column's range and the trajectory,
+    which they feed back into, to 1e-9."""
+    files, overrides = RUNS[name]
+    traj = simulate(LoopConfig.from_files(*files, overrides=overrides))
+    ref = np.load(NUMPY_CORE)
+    idx = ref[f"{name}_index"]
+    exact = name.startswith("gradient")
+    for part, got, tol in (("state", traj.state, 1e-9), ("control", traj.control, 1e-9),
+                           ("estimates", traj.estimates, 1e-6), ("stddev", traj.estimate_stddev, 1e-6)):
+        want = ref[f"{name}_{part}"]
+        if exact:
+            assert np.array_equal(got[idx], want), part
+        else:
+            scale = np.maximum(np.abs(want).max(axis=0), 1e-300)
+            assert (np.abs(got[idx] - want) / scale).max() <= tol, part
+
+
+@pytest.mark.parametrize("files,extra", [((ABC,), {}), ((ABC, SCENARIOS / "ls_step_robust.yaml"),
+                                                       {"disturbance.step_time": 1.0, "estimator.prior_time": 0.3}),
+                                         ((ABC,), {"rate.profile": "chirp", "rate.amplitude": 3.0,
+                                                   "rate.sweep": [10.0, 300.0], "law": "dull"})],
+                         ids=["gradient", "least_squares", "chirp-dull"])
+def test_a_run_does_not_depend_on_its_chunks_or_the_prefetch(files, extra):
+    cfg = LoopConfig.from_files(*files, overrides={"horizon": 2.0, "disturbance.noise_std": 1.0} | extra)
+    runs = []
+    for chunk, prefetch in ((4096, False), (7, False), (333, True)):
+        m = Members([cfg])
+        m.run(record=True, chunk=chunk, prefetch=prefetch)
+        runs.append(m.trajectories()[0])
+    for other in runs[1:]:
+        for part in ("state", "control", "estimates", "estimate_stddev", "final_state"):
+            a, b = getattr(runs[0], part), getattr(other, part)
+            assert (a is None and b is None) or np.array_equal(a, b), part
+
+
+def test_running_metrics_of_a_long_run_equal_the_recorded_runs(monkeypatch, capsys):
+    """Past RECORD_LIMIT steps gyro_simulate keeps nothing: its table comes from the running sums."""
+    cfg = LoopConfig.from_files(ABC, overrides={"horizon": 3.0})  # as the command line below runs it
+    m = Members([cfg])
+    m.run(chunk=1000)
+    running = summarize_members(m)
+    whole = summarize(simulate(cfg), cfg)
+    assert running["rms_e1_x"][0] == pytest.approx(whole["rms_e1"][0], rel=1e-12)
+    assert running["max_e1_y"][0] == whole["max_e1"][1]
+    assert running["omega_estimate_rad_s"][0] == pytest.approx(whole["omega_z"]["estimate_rad_s"], rel=1e-15)
+    monkeypatch.setattr(simulate_tool, "RECORD_LIMIT", 1000)
+    assert simulate_tool.main([str(ABC), "--horizon", "3.0", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "3000 steps in" in out and "steps/s" in out
+    line = next(line for line in out.splitlines() if line.startswith("rms_e1_x "))
+    assert float(line.split()[1]) == pytest.approx(whole["rms_e1"][0], rel=1e-5)  # printed to 6 digits
+
+
+def test_rate_out_holds_the_interval_means_of_the_estimate(tmp_path, capsys):
+    """--rate-interval 0.5 ms = 500 periods of 1 µs: rows t_s (interval centre), Ω̂_z [rad/s]."""
+    out = tmp_path / "rate.csv"
+    assert simulate_tool.main([str(ABC), "--horizon", "2.2", "--rate-out", str(out), "--rate-interval", "5e-4",
+                               "--quiet"]) == 0
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert out.read_text().splitlines()[0] == "t_s,omega_hat_rad_s"
+    cfg = LoopConfig.from_files(ABC, overrides={"horizon": 2.2})
+    omega = simulate(cfg).estimates[:, 6] * cfg.physical.omega0
+    want = omega[:2000].reshape(4, 500).mean(axis=1)  # the last 200 steps make no whole interval
+    assert rows.shape == (4, 2)
+    np.testing.assert_allclose(rows[:, 0], [2.5e-4, 7.5e-4, 1.25e-3, 1.75e-3], rtol=1e-12)
+    np.testing.assert_allclose(rows[:, 1], want, rtol=1e-12)
+    assert simulate_tool.main([str(ABC), "--rate-out", str(out), "--rate-interval", "3.3e-7"]) == 2
+    assert "not a whole number of control periods" in capsys.readouterr().err
+
+
+def test_gyro_simulate_writes_the_bag_the_graph_records(tmp_path):
+    """Same topics, same messages (the run id in the frame id aside), least squares with imu messages."""
+    files = [ABC, SCENARIOS / "ls_noise.yaml"]
+    overrides = {"horizon": 0.8, "estimator.prior_time": 0.2, "imu.decimation": 7}
+    graph_bag, sim_bag = tmp_path / "graph", tmp_path / "sim"
+    run = run_graph(files, overrides=overrides, bag=graph_bag)
+    assert set(run.exit_codes.values()) == {0}
+    args = [str(f) for f in files] + ["--horizon", "0.8", "--bag", str(sim_bag), "--quiet"]
+    yaml = tmp_path / "extra.yaml"
+    yaml.write_text("/**:\n  ros__parameters:\n    estimator:\n      prior_time: 0.2\n    imu:\n"
+                    "      decimation: 7\n")
+    assert simulate_tool.main([*args[:2], str(yaml), *args[2:]]) == 0
+    graph, _ = read_raw(graph_bag)
+    sim, _ = read_raw(sim_bag)
+    loop = (STATE, ESTIMATES, CONTROL, CLOCK, IMU)
+    assert {t for t in loop if graph.get(t)} == {t for t in loop if sim.get(t)} == set(loop)
+    frames = {}
+    for name, raw in (("graph", graph), ("sim", sim)):
+        run_id = frame_id(raw[STATE][0])
+        assert run_id and all(frame_id(r) == run_id for t in (STATE, ESTIMATES, CONTROL) for r in raw[t])
+        codecs = run_codecs(run_id)
+        frames[name] = (
+            np.array([codecs.state.decode(r) for r in raw[STATE]], dtype=object),
+            np.array([codecs.estimates.decode(r) for r in raw[ESTIMATES]], dtype=object),
+            np.array([codecs.control.decode(r) for r in raw[CONTROL]], dtype=object),
+            [stamp_ns(r) for r in raw[CLOCK]],
+            np.array([ImuCodec("gyro_link").decode(r) for r in raw[IMU]], dtype=object),
+        )
+    for a, b in zip(frames["graph"], frames["sim"], strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    assert len(sim[IMU]) == 115  # steps 0, 7, …, 798
