@@ -47,9 +47,11 @@ def test_the_paper_loop_keeps_the_numpy_cores_digest():
 
 @pytest.mark.parametrize("name", list(RUNS))
 def test_the_compiled_core_reproduces_the_numpy_core(name):
-    """Gradient law: bit for bit (the products pin OpenBLAS's formulas). Least squares: a Cholesky inverse
-    instead of LAPACK's LU, so its estimates agree to <= 1e-6 of each column's range and the trajectory,
-    which they feed back into, to 1e-9."""
+    """Gradient law: bit for bit (the products pin OpenBLAS's formulas).
+
+    Least squares: a Cholesky inverse instead of LAPACK's LU, so its estimates agree to <= 1e-6 of each
+    column's range and the trajectory, which they feed back into, to 1e-9.
+    """
     files, overrides = RUNS[name]
     traj = simulate(LoopConfig.from_files(*files, overrides=overrides))
     ref = np.load(NUMPY_CORE)
