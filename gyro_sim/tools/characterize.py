@@ -1,4 +1,4 @@
-"""gyro_characterize: the experiments of a gyroscope datasheet, run through the graph and recorded.
+"""gyro_characterize: the experiments of a gyroscope datasheet, run on the compiled core and recorded.
 
 For each estimator method: a staircase of constant rates (scale factor, nonlinearity), the
 zero-rate output over seeds (bias, repeatability), sines of 10 ± 5 rad/s (Bode plot, −3 dB
@@ -6,11 +6,16 @@ bandwidth, group delay) and a long constant-rate run on the paper's noise (Allan
 angle random walk, bias instability). Least squares is characterized with forgetting
 λ = 0.999 (a memory of ~1,000 periods = 1 ms of physical time): with all the data it has no
 bandwidth at all. Writes datasheet.md, datasheet.json, allan.png, bode.png and the bags.
+
+The runs use the compiled core, which equals the node graph bit for bit, and write the bag
+the graph's recorder would (``gyro_sim.bag.simulated``); ``--graph`` runs them through the
+node graph instead (the same numbers, ~1,000× slower).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import shutil
 import sys
@@ -22,10 +27,13 @@ from typing import Any
 
 import numpy as np
 
+from gyro_sim.bag.simulated import write_bag
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.model import OMEGA_INDEX, Vector
-from gyro_sim.core.parameters import ParameterError, Value
-from gyro_sim.graph import GraphError, run_graph
+from gyro_sim.core.parameters import ParameterError, Value, as_float
+from gyro_sim.core.trajectory import Trajectory
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.members import Members
 from gyro_sim.tools.cli import default_config, error
 from gyro_sim.tools.figures_of_merit import allan, bandwidth, scale_factor, sine_response
 
@@ -43,24 +51,51 @@ LENGTHS = {"staircase": 5.0, "zero_rate": 5.0, "sine_min": 20.0, "sine_periods":
 NOISE: dict[str, Value] = {"disturbance.noise_std": 1.0, "disturbance.sample_time": 0.001}
 
 
-def run(out: Path, method: str, name: str, overrides: dict[str, Value]) -> tuple[Vector, Vector, Vector] | None:
+def run(out: Path, method: str, name: str, overrides: dict[str, Value],
+        graph: bool = False) -> tuple[Vector, Vector, Vector] | None:
     """One recorded run; (time [s], true rate, Ω̂) in physical units, or None if it diverged."""
     bag = out / "bags" / f"{method}_{name}"
     if bag.exists():
         shutil.rmtree(bag)
-    try:
-        result = run_graph([default_config()], overrides={**METHODS[method], **overrides}, bag=bag)
-    except GraphError as exc:
-        print(f"    {method} {name}: failed ({exc})", file=sys.stderr, flush=True)
-        return None
-    cfg, traj = result.cfg, result.trajectory
+    if graph:
+        from gyro_sim.graph import GraphError, run_graph
+
+        try:
+            result = run_graph([default_config()], overrides={**METHODS[method], **overrides}, bag=bag)
+        except GraphError as exc:
+            print(f"    {method} {name}: failed ({exc})", file=sys.stderr, flush=True)
+            return None
+        cfg, traj = result.cfg, result.trajectory
+    else:
+        cfg = LoopConfig.from_files(default_config(), overrides={**METHODS[method], **overrides})
+        members = Members([cfg])
+        members.run(record=True)
+        traj = members.trajectories()[0]
+        why = divergence(cfg, traj)
+        if why:
+            print(f"    {method} {name}: failed ({why})", file=sys.stderr, flush=True)
+            return None
+        write_bag(bag, cfg, traj, members.theta[0], members.sd[0])
     assert traj.estimates is not None
     w0 = cfg.physical.omega0
     return traj.time / w0, cfg.rate.at(traj.time) * w0, traj.estimates[:, OMEGA_INDEX] * w0
 
 
-def characterize(out: Path, method: str, quick: bool = False) -> dict[str, Any]:
+def divergence(cfg: LoopConfig, traj: Trajectory) -> str:
+    """Why the nodes' safety checks would have stopped the run ('' if they would not)."""
+    bound = as_float(cfg.values["safety.max_state"])
+    norms = np.sqrt(np.sum(traj.state * traj.state, axis=1))
+    if not np.all(norms <= bound):
+        return f"the state diverged at step {int(np.argmin(norms <= bound))} (safety.max_state = {bound:g})"
+    limit = as_float(cfg.values["safety.max_estimate"])
+    if traj.estimates is not None and not np.all(np.abs(traj.estimates) <= limit):
+        return f"the estimates diverged (safety.max_estimate = {limit:g})"
+    return ""
+
+
+def characterize(out: Path, method: str, quick: bool = False, graph: bool = False) -> dict[str, Any]:
     """All experiments for one estimator method (``quick``: a fifth of the lengths, three sines)."""
+    runner = functools.partial(run, graph=graph)
     t0 = time.monotonic()
     scale = 0.2 if quick else 1.0
     length = {k: v * scale if k != "sine_periods" else v for k, v in LENGTHS.items()}
@@ -70,7 +105,7 @@ def characterize(out: Path, method: str, quick: bool = False) -> dict[str, Any]:
     sheet: dict[str, Any] = {"method": method}
     finals = []
     for rate in STAIRCASE:
-        r = run(out, method, f"sf_{rate:+.0f}", {"horizon": length["staircase"], "physical.omega_z": rate})
+        r = runner(out, method, f"sf_{rate:+.0f}", {"horizon": length["staircase"], "physical.omega_z": rate})
         finals.append(np.nan if r is None else r[2][-1])
     if np.all(np.isfinite(finals)):
         sf = scale_factor(np.array(STAIRCASE), np.array(finals), max(abs(x) for x in STAIRCASE))
@@ -78,14 +113,14 @@ def characterize(out: Path, method: str, quick: bool = False) -> dict[str, Any]:
     else:
         sheet["scale_factor"] = None
     zero = [r[2][-1] for seed in range(1, 6)
-            if (r := run(out, method, f"zro_{seed}", {"horizon": length["zero_rate"], "physical.omega_z": 0.0,
+            if (r := runner(out, method, f"zro_{seed}", {"horizon": length["zero_rate"], "physical.omega_z": 0.0,
                                                     "disturbance.seed": seed, **NOISE})) is not None]
     sheet["zero_rate_output"] = {"bias_rad_s": float(np.mean(zero)), "repeatability_rad_s": float(np.std(zero, ddof=1)),
                                  "seeds": len(zero)} if len(zero) > 1 else None
     ratios, phases = [], []
     for f in sines:
         horizon = round(max(length["sine_min"], length["sine_periods"] * 1000.0 / f), 3)  # 1 unit = 1 ms
-        r = run(out, method, f"sine_{f:.0f}", {"horizon": horizon, "rate.profile": "sine", "rate.amplitude": 5.0,
+        r = runner(out, method, f"sine_{f:.0f}", {"horizon": horizon, "rate.profile": "sine", "rate.amplitude": 5.0,
                                                "rate.frequency": f})
         if r is None:
             ratios.append(np.nan)
@@ -99,7 +134,7 @@ def characterize(out: Path, method: str, quick: bool = False) -> dict[str, Any]:
     sheet["bode"] = {"frequency_hz": list(sines), "amplitude_ratio": ratios, "phase_deg": phases}
     bw = bandwidth(np.array(sines), np.array(ratios), np.array(phases)) if np.all(np.isfinite(ratios)) else None
     sheet["bandwidth"] = None if bw is None else asdict(bw)
-    r = run(out, method, "allan", {"horizon": length["allan"], "physical.omega_z": 10.0, **NOISE})
+    r = runner(out, method, "allan", {"horizon": length["allan"], "physical.omega_z": 10.0, **NOISE})
     if r is not None:
         t, _, rate_out = r
         settle = len(t) // 10  # leave out the start-up transient
@@ -201,13 +236,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("out/characterize"))
     parser.add_argument("--methods", nargs="*", choices=list(METHODS), default=list(METHODS))
     parser.add_argument("--quick", action="store_true", help="a fifth of the run lengths, three sines (a smoke test)")
+    parser.add_argument("--graph", action="store_true", help="run the experiments through the node graph (DDS)")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     sheets = []
     try:
         for method in args.methods:
             print(f"[{method}] staircase, zero-rate output, sines, Allan run ...", file=sys.stderr, flush=True)
-            sheets.append(characterize(args.out, method, args.quick))
+            sheets.append(characterize(args.out, method, args.quick, args.graph))
             print(f"    {method}: {sheets[-1]['wall_s']:.0f} s", file=sys.stderr, flush=True)
     except ParameterError as exc:
         return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
