@@ -564,13 +564,16 @@ def test_a_foreign_publisher_on_a_loop_topic_is_ignored_named_and_set_aside(abc_
     named at once, the recorder files them under '<topic>/set_aside' and gyro_analyze says how many it
     left out; readers keep all, so the flood (~10,000 messages a second) evicts nothing.
     """
+    # Under the flood the in-process loop runs at ~125 steps/s (it reads every foreign control): 4,000
+    # steps are 30 s of it; the other intruders send every 10 ms and need a run of a few seconds.
+    steps = 4_000 if topic == "control" else 20_000
     intruder = _intruder(topic)
     try:
-        run = run_graph([abc_yaml], overrides={"horizon": 20.0}, bag=tmp_path / "bag")
+        run = run_graph([abc_yaml], overrides={"horizon": steps * 1e-3}, bag=tmp_path / "bag")
     finally:
         intruder.kill()
         intruder.communicate()
-    core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": 20.0}))
+    core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": steps * 1e-3}))
     assert np.array_equal(run.trajectory.state, core.state) and np.array_equal(run.trajectory.control, core.control)
     assert np.array_equal(run.trajectory.estimates, core.estimates)
     consumer = {"state": "controller_node", "recorder/progress": "plant_node", "control": "plant_node"}[topic]
@@ -578,7 +581,7 @@ def test_a_foreign_publisher_on_a_loop_topic_is_ignored_named_and_set_aside(abc_
     err = capfd.readouterr().err
     assert f"a second publisher on '/{topic}': " in err and "/intruder" in err, err[-3000:]
     bag = load_run(tmp_path / "bag")
-    assert bag.complete and bag.counts["state"] == bag.counts["control"] == bag.counts["/clock"] == 20_000
+    assert bag.complete and bag.counts["state"] == bag.counts["control"] == bag.counts["/clock"] == steps
     if topic != "recorder/progress":  # the recorder subscribes to 'state' and 'control', not to its own progress
         assert bag.set_aside.get(topic, 0) >= 1, bag.counts
         out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_analyze"), str(tmp_path / "bag")],
@@ -723,9 +726,13 @@ def test_every_node_reports_on_diagnostics_and_a_stalled_plant_goes_stale(abc_ya
                               lambda m: [seen.setdefault(s.name, []).append(s) for s in m.status], 100)
     procs = dict(zip(names, (start_node(prefix, n, params, domain=domain) for n in names), strict=True))
     try:
-        end = time.monotonic() + 20
-        while len(seen) < 4 or min(len(v) for v in seen.values()) < 3:
-            assert time.monotonic() < end, seen.keys()
+        def step_of(status) -> int:
+            return int(next((kv.value for kv in status.values if kv.key == "step"), "0"))
+
+        end = time.monotonic() + 30  # the loop runs (every node past step 0), each node has reported 3 times
+        while (len(seen) < 4 or min(len(v) for v in seen.values()) < 3
+               or min(step_of(v[-1]) for v in seen.values()) == 0):
+            assert time.monotonic() < end, {k: v[-1] for k, v in seen.items()}
             executor.spin_once(timeout_sec=0.1)
         running = {name: statuses[-1] for name, statuses in seen.items()}
         procs["controller_node"].kill()
