@@ -18,6 +18,8 @@ from gyro_sim.core.compiled import fma, inline_kernel, matvec2
 from gyro_sim.core.error_signals import TrackingErrors
 from gyro_sim.core.model import Matrix, PlantParameters, Vector, to_vector
 
+Values = NDArray[np.float64] | tuple[float, ...]
+"""A law's vector argument: an array (a node's message) or a tuple (the compiled loop's registers)."""
 BACKSTEPPING = 0
 """Code of the adaptive backstepping law, eq. (15)."""
 PARK = 1
@@ -55,8 +57,8 @@ def robust(e2: float, rho: float, boundary_layer: float) -> float:
 
 
 @inline_kernel
-def control_force(law: int, x: NDArray[np.float64], err: NDArray[np.float64], theta: NDArray[np.float64],
-                  c2: NDArray[np.float64], rho: float, boundary_layer: float) -> tuple[float, float]:
+def control_force(law: int, x: Values, err: Values, theta: Values, c2: NDArray[np.float64], rho: float,
+                  boundary_layer: float) -> tuple[float, float]:
     """The force u = (u_x, u_y) of law ``law`` (non-dimensional).
 
     Backstepping, eq. (15) in the form of NOTES.md:
@@ -66,7 +68,7 @@ def control_force(law: int, x: NDArray[np.float64], err: NDArray[np.float64], th
 
     Args:
         law: ``BACKSTEPPING`` or ``PARK``.
-        x: State [q, q̇].
+        x: State [q, q̇] (an array, or a tuple in the compiled loop: each is compiled apart).
         err: Error signals (e1, α1, e2, α̇1) of ``error_signals``.
         theta: The model θ the law uses (estimates, or the nominal plant for the dull law).
         c2: Gain c2 (2×2).

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import inline_kernel
+from gyro_sim.core.compiled import State, Theta, inline_kernel
 from gyro_sim.core.model import PlantParameters, Vector, from_vector, to_vector
 
 GRADIENT = 1
@@ -36,24 +36,28 @@ class AdaptationGains:
 
 
 @inline_kernel
-def gradient_step(theta: NDArray[np.float64], x: NDArray[np.float64], sigma0: float, sigma1: float,
-                  gamma: NDArray[np.float64], dt: float, out: NDArray[np.float64]) -> None:
-    """Write θ_{k+1} into out: one explicit-Euler period of eq. (16) from θ_k, x_k = [q, q̇] and σ = e2_k.
+def gradient(theta: Theta, x: State, sigma0: float, sigma1: float, gamma: NDArray[np.float64], dt: float) -> Theta:
+    """θ_{k+1}: one explicit-Euler period of eq. (16) from θ_k, x_k = (q, q̇) and σ = e2_k.
 
-    θ is the 9-vector of ``ESTIMATE_NAMES``; ``gamma`` = (γ_D, γ_K, γ_Ω); d̄̂ (entries 7, 8) is not
-    adapted (it stays as it is). ``out`` may be ``theta``.
+    θ is the 9-tuple of ``ESTIMATE_NAMES``; ``gamma`` = (γ_D, γ_K, γ_Ω); d̄̂ (entries 7, 8) is not
+    adapted (it stays as it is).
     """
-    q0, q1, v0, v1 = x[0], x[1], x[2], x[3]
+    q0, q1, v0, v1 = x
     cd, ck = 0.5 * gamma[0] * dt, 0.5 * gamma[1] * dt
     omega_rate = sigma0 * v1 - sigma1 * v0
-    out[0] = theta[0] - cd * (v0 * sigma0 + v0 * sigma0)
-    out[1] = theta[1] - cd * (v0 * sigma1 + v1 * sigma0)
-    out[2] = theta[2] - cd * (v1 * sigma1 + v1 * sigma1)
-    out[3] = theta[3] - ck * (q0 * sigma0 + q0 * sigma0)
-    out[4] = theta[4] - ck * (q0 * sigma1 + q1 * sigma0)
-    out[5] = theta[5] - ck * (q1 * sigma1 + q1 * sigma1)
-    out[6] = theta[6] + gamma[2] * dt * omega_rate
-    out[7], out[8] = theta[7], theta[8]
+    return (theta[0] - cd * (v0 * sigma0 + v0 * sigma0), theta[1] - cd * (v0 * sigma1 + v1 * sigma0),
+            theta[2] - cd * (v1 * sigma1 + v1 * sigma1), theta[3] - ck * (q0 * sigma0 + q0 * sigma0),
+            theta[4] - ck * (q0 * sigma1 + q1 * sigma0), theta[5] - ck * (q1 * sigma1 + q1 * sigma1),
+            theta[6] + gamma[2] * dt * omega_rate, theta[7], theta[8])
+
+
+@inline_kernel
+def gradient_step(theta: NDArray[np.float64], x: NDArray[np.float64], sigma0: float, sigma1: float,
+                  gamma: NDArray[np.float64], dt: float, out: NDArray[np.float64]) -> None:
+    """Write ``gradient`` of the arrays θ (9) and x = [q, q̇] into out (which may be ``theta``)."""
+    t = gradient((theta[0], theta[1], theta[2], theta[3], theta[4], theta[5], theta[6], theta[7], theta[8]),
+                 (x[0], x[1], x[2], x[3]), sigma0, sigma1, gamma, dt)
+    out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7], out[8] = t
 
 
 def update_estimates(

@@ -29,6 +29,11 @@ from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 F = TypeVar("F", bound=Callable[..., Any])
+State = tuple[float, float, float, float]
+"""x = (x, y, ẋ, ẏ) as a kernel holds it in registers (a tuple, not an array: stores to arrays in a loop
+may alias, and the compiler then reloads every value on the step's serial chain)."""
+Theta = tuple[float, float, float, float, float, float, float, float, float]
+"""θ = (D_xx, D_xy, D_yy, K_xx, K_xy, K_yy, Ω_z, d̄_x, d̄_y) as a tuple."""
 
 
 def kernel(fn: F) -> F:

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import inline_kernel, kernel, matvec2
+from gyro_sim.core.compiled import State, inline_kernel, kernel, matvec2
 from gyro_sim.core.model import Matrix, Vector
 from gyro_sim.core.reference import ReferenceSample, reference_at
 
@@ -31,16 +31,26 @@ class TrackingErrors(NamedTuple):
     alpha1_dot: Vector
 
 
+Errors = tuple[float, float, float, float, float, float, float, float]
+"""(e1, α1, e2, α̇1) as a tuple (two entries each)."""
+
+
 @inline_kernel
-def error_signals(x: NDArray[np.float64], ref: tuple[float, float, float, float, float, float],
-                  c1: NDArray[np.float64], out: NDArray[np.float64]) -> None:
-    """Write (e1, α1, e2, α̇1) into out for the state x = [q, q̇] and the reference (q_d, q̇_d, q̈_d)."""
+def errors_of(x: State, ref: tuple[float, float, float, float, float, float], c1: NDArray[np.float64]) -> Errors:
+    """(e1, α1, e2, α̇1) for the state x = (q, q̇) and the reference (q_d, q̇_d, q̈_d)."""
     e1x, e1y = x[0] - ref[0], x[1] - ref[1]
     cx, cy = matvec2(c1, e1x, e1y)
     a1x, a1y = ref[2] - cx, ref[3] - cy
     vx, vy = matvec2(c1, x[2] - ref[2], x[3] - ref[3])
-    out[0], out[1], out[2], out[3] = e1x, e1y, a1x, a1y
-    out[4], out[5], out[6], out[7] = x[2] - a1x, x[3] - a1y, ref[4] - vx, ref[5] - vy
+    return e1x, e1y, a1x, a1y, x[2] - a1x, x[3] - a1y, ref[4] - vx, ref[5] - vy
+
+
+@inline_kernel
+def error_signals(x: NDArray[np.float64], ref: tuple[float, float, float, float, float, float],
+                  c1: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+    """Write ``errors_of`` the array x = [q, q̇] into out."""
+    e = errors_of((x[0], x[1], x[2], x[3]), ref, c1)
+    out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7] = e
 
 
 @kernel

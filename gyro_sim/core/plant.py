@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import fma, inline_kernel, kernel, matmul
+from gyro_sim.core.compiled import State, fma, inline_kernel, kernel, matmul
 from gyro_sim.core.model import PlantParameters, Vector
 from gyro_sim.core.rate_profile import RateTable
 
@@ -59,13 +59,24 @@ def rk4(damping: NDArray[np.float64], stiffness: NDArray[np.float64], omega_z: f
 
 
 @inline_kernel
+def propagate(phi: NDArray[np.float64], gamma: NDArray[np.float64], x: State, w0: float, w1: float) -> State:
+    """x_{k+1} = Φ x_k + Γ w with the force w = (w0, w1) held over the period."""
+    x0, x1, x2, x3 = x
+    return (((phi[0, 0] * x0 + phi[0, 2] * x2) + (phi[0, 1] * x1 + phi[0, 3] * x3))
+            + fma(gamma[0, 0], w0, gamma[0, 1] * w1),
+            ((phi[1, 0] * x0 + phi[1, 2] * x2) + (phi[1, 1] * x1 + phi[1, 3] * x3))
+            + fma(gamma[1, 0], w0, gamma[1, 1] * w1),
+            ((phi[2, 0] * x0 + phi[2, 2] * x2) + (phi[2, 1] * x1 + phi[2, 3] * x3))
+            + fma(gamma[2, 0], w0, gamma[2, 1] * w1),
+            ((phi[3, 0] * x0 + phi[3, 2] * x2) + (phi[3, 1] * x1 + phi[3, 3] * x3))
+            + fma(gamma[3, 0], w0, gamma[3, 1] * w1))
+
+
+@inline_kernel
 def plant_step(phi: NDArray[np.float64], gamma: NDArray[np.float64], x: NDArray[np.float64],
                w0: float, w1: float, out: NDArray[np.float64]) -> None:
-    """Write x_{k+1} = Φ x_k + Γ w into out (which may be x), with the force w = (w0, w1) held over the period."""
-    x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
-    for i in range(4):
-        free = (phi[i, 0] * x0 + phi[i, 2] * x2) + (phi[i, 1] * x1 + phi[i, 3] * x3)
-        out[i] = free + fma(gamma[i, 0], w0, gamma[i, 1] * w1)
+    """Write ``propagate`` of the array x into out (which may be x)."""
+    out[0], out[1], out[2], out[3] = propagate(phi, gamma, (x[0], x[1], x[2], x[3]), w0, w1)
 
 
 def state_matrices(plant: PlantParameters) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

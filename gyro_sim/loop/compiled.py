@@ -17,11 +17,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_estimator.adaptive import GRADIENT, gradient_step
+from gyro_estimator.adaptive import GRADIENT, gradient
 from gyro_estimator.least_squares import LEAST_SQUARES, least_squares_stddev, least_squares_step
 from gyro_sim.core.compiled import inline_kernel, kernel
-from gyro_sim.core.error_signals import ERRORS, error_signals
-from gyro_sim.core.plant import plant_step, rk4
+from gyro_sim.core.error_signals import errors_of
+from gyro_sim.core.plant import propagate, rk4
 from gyro_sim.loop.controller import control_step
 
 NO_ESTIMATOR = 0
@@ -71,8 +71,6 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
     the chunk's x_k, u_k, θ_k and 1σ go to the ``*_out`` arrays (index k − k0).
     """
     members = x.shape[0]
-    err = np.empty(ERRORS)
-    used = np.empty(theta.shape[1])
     time_varying = rates.shape[1] > 0
     for i in range(members):
         # The member's views, taken once: a view costs a reference count inside the step loop.
@@ -83,16 +81,20 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
         info_i, rhs_i, cov_i, last_i, scalars_i, jumps_i = ls_info[i], ls_rhs[i], ls_cov[i], ls_last[i], \
             ls_scalars[i], ls_jumps[i]
         theta0_i, prior_i, scale_i, work_i = ls_theta0[i], ls_prior_diag[i], ls_scale[i], ls_work[i]
+        # x_k and θ_k live in tuples (registers) through the chunk, and in the arrays between chunks.
+        xs = (xi[0], xi[1], xi[2], xi[3])
+        ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
+        des = (de[0], de[1], de[2], de[3], de[4], de[5], de[6], de[7], de[8])
+        up = (u_prev[i, 0], u_prev[i, 1])
         for k in range(k0, k1):
             j = k - k0
             ref = (reference[j, 0], reference[j, 1], reference[j, 2], reference[j, 3], reference[j, 4],
                    reference[j, 5])
-            error_signals(xi, ref, c1i, err)
-            ux, uy = control_step(law, xi, err, th, de, c2i, rho_i, layer_i, corr_i, corrected, dt, used)
+            err = errors_of(xs, ref, c1i)
+            ux, uy, des = control_step(law, xs, err, ths, des, c2i, rho_i, layer_i, corr_i, corrected, dt)
             omega_now = rates[i, j] if time_varying else omega_true[i]
             # running metrics of step k (x_k, e1_k, u_k, θ_k)
-            for a in range(2):
-                e = err[a]
+            for a, e in ((0, err[0]), (1, err[1])):
                 met[_SUM + a] += e * e
                 if k >= tail_start:
                     met[_TAIL + a] += e * e
@@ -104,34 +106,45 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                 met[_PEAK] = abs(ux)
             if _is_larger(abs(uy), met[_PEAK + 1]):
                 met[_PEAK + 1] = abs(uy)
-            if estimator != NO_ESTIMATOR and abs(th[6] - omega_now) >= omega_band[i]:
+            if estimator != NO_ESTIMATOR and abs(ths[6] - omega_now) >= omega_band[i]:
                 met[_OMEGA_OUT] = k
-            norm = np.sqrt(xi[0] * xi[0] + xi[1] * xi[1] + xi[2] * xi[2] + xi[3] * xi[3])
+            norm = np.sqrt(xs[0] * xs[0] + xs[1] * xs[1] + xs[2] * xs[2] + xs[3] * xs[3])
             if not norm <= max_state and met[_DIVERGED] < 0.0:
                 met[_DIVERGED] = k
             if record:
-                state_out[i, j] = xi
+                for n in range(4):
+                    state_out[i, j, n] = xs[n]
                 control_out[i, j, 0], control_out[i, j, 1] = ux, uy
-                estimates_out[i, j] = th
+                for n in range(9):
+                    estimates_out[i, j, n] = ths[n]
                 stddev_out[i, j] = sdi
             if k == steps - 1:
-                final_theta[i] = th
+                for n in range(9):
+                    final_theta[i, n] = ths[n]
             if mean_every > 0:
-                omega_sum[i] += th[6]
+                omega_sum[i] += ths[6]
                 omega_count[i] += 1
                 if omega_count[i] == mean_every:
                     omega_means[i, means_written[i]] = omega_sum[i] / mean_every
                     means_written[i] += 1
                     omega_sum[i], omega_count[i] = 0.0, 0
             if estimator == GRADIENT:
-                gradient_step(th, xi, err[4], err[5], adapt_i, dt, th)
+                ths = gradient(ths, xs, err[4], err[5], adapt_i, dt)
             elif estimator == LEAST_SQUARES:
+                for n in range(4):
+                    xi[n] = xs[n]
                 least_squares_step(info_i, rhs_i, th, cov_i, last_i, scalars_i, jumps_i, theta0_i, prior_i, scale_i,
-                                   ls_settings, xi, u_prev[i, 0], u_prev[i, 1], k > 0, dt, work_i)
+                                   ls_settings, xi, up[0], up[1], k > 0, dt, work_i)
+                ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
                 if record:
                     least_squares_stddev(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, sdi)
-            u_prev[i, 0], u_prev[i, 1] = ux, uy
+            up = (ux, uy)
             if time_varying and rates[i, j] != rate[i]:
                 rate[i] = rates[i, j]
                 phi_i[:], gamma_i[:] = rk4(damping[i], stiffness[i], rate[i], dt, substeps)
-            plant_step(phi_i, gamma_i, xi, ux + dist_i[j, 0], uy + dist_i[j, 1], xi)
+            xs = propagate(phi_i, gamma_i, xs, ux + dist_i[j, 0], uy + dist_i[j, 1])
+        for n in range(4):
+            xi[n] = xs[n]
+        for n in range(9):
+            th[n], de[n] = ths[n], des[n]
+        u_prev[i, 0], u_prev[i, 1] = up

@@ -14,31 +14,26 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_controller.laws import ControlGains, ControlLaw, control_force
-from gyro_estimator.adaptive import AdaptationGains, gradient_step
-from gyro_sim.core.compiled import inline_kernel, kernel
+from gyro_controller.laws import ControlGains, ControlLaw, Values, control_force
+from gyro_estimator.adaptive import AdaptationGains, gradient
+from gyro_sim.core.compiled import Theta, inline_kernel, kernel
 from gyro_sim.core.error_signals import ERRORS, error_signals_at
 from gyro_sim.core.model import ESTIMATE_NAMES, PlantParameters, Vector, from_vector
 from gyro_sim.core.reference import Reference
 
 
 @inline_kernel
-def control_step(law: int, x: NDArray[np.float64], err: NDArray[np.float64], theta: NDArray[np.float64],
-                 delta: NDArray[np.float64], c2: NDArray[np.float64], rho: float, boundary_layer: float,
-                 correction_gamma: NDArray[np.float64], corrected: bool, dt: float,
-                 used: NDArray[np.float64]) -> tuple[float, float]:
-    """u_k from x_k, its error signals and the received model θ; with ``corrected``, θ + δ and δ → δ_{k+1}.
-
-    ``used`` is scratch space for θ + δ (9 entries).
-    """
+def control_step(law: int, x: Values, err: Values, theta: Values, delta: Theta, c2: NDArray[np.float64],
+                 rho: float, boundary_layer: float, correction_gamma: NDArray[np.float64], corrected: bool,
+                 dt: float) -> tuple[float, float, Theta]:
+    """(u_x, u_y, δ_{k+1}) from x_k, its error signals and the received model θ (with ``corrected``, θ + δ_k)."""
     if not corrected:
-        return control_force(law, x, err, theta, c2, rho, boundary_layer)
-    for i in range(7):
-        used[i] = theta[i] + delta[i]
-    used[7], used[8] = theta[7], theta[8]
-    u = control_force(law, x, err, used, c2, rho, boundary_layer)
-    gradient_step(delta, x, err[4], err[5], correction_gamma, dt, delta)
-    return u
+        ux, uy = control_force(law, x, err, theta, c2, rho, boundary_layer)
+        return ux, uy, delta
+    used = (theta[0] + delta[0], theta[1] + delta[1], theta[2] + delta[2], theta[3] + delta[3], theta[4] + delta[4],
+            theta[5] + delta[5], theta[6] + delta[6], theta[7], theta[8])
+    ux, uy = control_force(law, x, err, used, c2, rho, boundary_layer)
+    return ux, uy, gradient(delta, (x[0], x[1], x[2], x[3]), err[4], err[5], correction_gamma, dt)
 
 
 @kernel
@@ -50,8 +45,9 @@ def control_at(k: int, x: NDArray[np.float64], amplitude: NDArray[np.float64], f
     """Write u_k into out for x_k at t_k = k·dt: the reference, the error signals and ``control_step`` in one call."""
     err = np.empty(ERRORS)
     error_signals_at(k, dt, x, amplitude, frequency, phase, c1, err)
-    out[0], out[1] = control_step(law, x, err, theta, delta, c2, rho, boundary_layer, correction_gamma, corrected,
-                                  dt, np.empty(len(theta)))
+    d = (delta[0], delta[1], delta[2], delta[3], delta[4], delta[5], delta[6], delta[7], delta[8])
+    out[0], out[1], d = control_step(law, x, err, theta, d, c2, rho, boundary_layer, correction_gamma, corrected, dt)
+    delta[0], delta[1], delta[2], delta[3], delta[4], delta[5], delta[6], delta[7], delta[8] = d
 
 
 class Controller:

@@ -123,8 +123,8 @@ class Members:
                 ``on_chunk`` (non-dimensional, shape (N, means in the chunk)).
             on_chunk: Called after each chunk with the steps done and the chunk's means.
             recording: Where ``record`` writes (allocated if None; see ``self.recording``).
-            prefetch: Tabulate the next chunk's data in a second thread while this one runs (the
-                reference's sin/cos and the draws take about as long as the laws: ~2× on two cores).
+            prefetch: Tabulate the next chunk's reference in a second thread while this one runs (its
+                sin/cos take longer than the laws and the draws together: ~1.5× on two cores).
         """
         n, steps = self.count, self.steps
         if record and recording is None:
@@ -138,14 +138,15 @@ class Members:
         outs = (np.empty((n, width, 4)), np.empty((n, width, 2)), np.empty((n, width, PARAMETERS)),
                 np.empty((n, width, PARAMETERS)))
         pool = ThreadPoolExecutor(1) if prefetch else None
-        upcoming = pool.submit(self._inputs, self.k, min(self.k + chunk, steps)) if pool is not None else None
+        upcoming = pool.submit(self._reference, self.k, min(self.k + chunk, steps)) if pool is not None else None
         while self.k < steps:
             k0, k1 = self.k, min(self.k + chunk, steps)
+            d, rates = self._draws(k0, k1)
             if pool is not None and upcoming is not None:
-                ref, d, rates = upcoming.result()
-                upcoming = pool.submit(self._inputs, k1, min(k1 + chunk, steps)) if k1 < steps else None
+                ref = upcoming.result()
+                upcoming = pool.submit(self._reference, k1, min(k1 + chunk, steps)) if k1 < steps else None
             else:
-                ref, d, rates = self._inputs(k0, k1)
+                ref = self._reference(k0, k1)
             written = np.zeros(n, dtype=np.int64)
             advance(k0, k1, steps, self.dt, self.cfgs[0].substeps, self.x, self.theta, self.delta, self.u_prev,
                     self.sd, self.phi, self.gamma, self.rate, self.damping, self.stiffness, rates, d, ref,
@@ -165,15 +166,20 @@ class Members:
         if pool is not None:
             pool.shutdown()
 
-    def _inputs(self, k0: int, k1: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """The data of steps k0 … k1 − 1: the reference table, each member's d_k and (time-varying) Ω_z(t_k)."""
+    def _reference(self, k0: int, k1: int) -> NDArray[np.float64]:
+        """(q_d, q̇_d, q̈_d) at t_k for k = k0 … k1 − 1, shape (k1 − k0, 6)."""
+        table: NDArray[np.float64] = reference_table(*self.reference,
+                                                     np.multiply(np.arange(k0, k1), self.dt, dtype=np.float64))
+        return table
+
+    def _draws(self, k0: int, k1: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Each member's d_k and (if any is time-varying) Ω_z(t_k) for k = k0 … k1 − 1."""
         ks = np.arange(k0, k1, dtype=np.int64)
-        ref = reference_table(*self.reference, np.multiply(ks, self.dt, dtype=np.float64))
         d = np.ascontiguousarray(np.stack([s.block(k0, k1) for s in self.streams]))
         rates = (_stack([c.rate.at_periods(ks) if c.rate.kind != "constant" else np.full(len(ks), r)
                          for c, r in zip(self.cfgs, self.omega_true, strict=True)])
                  if self.time_varying else np.empty((self.count, 0)))
-        return ref, d, rates
+        return d, rates
 
     def trajectories(self) -> list[Trajectory]:
         """Each member's recorded trajectory (after ``run(record=True)``), as ``simulate`` returns it."""
