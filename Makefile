@@ -23,7 +23,7 @@ SOURCES := setup.py setup.cfg package.xml $(shell find gyro_sim gyro_controller 
 install: $(VENV)/.installed
 
 $(VENV)/.installed: $(VENV)/.requirements $(SOURCES)
-	@rm -rf $(VENV)/colcon-build $(addprefix $(shell $(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/,gyro_sim gyro_controller gyro_estimator)
+	@rm -rf $(VENV)/colcon-build $(addprefix $(shell $(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/,gyro_sim gyro_controller gyro_estimator gyro_loop-numba)
 	@$(VENV)/bin/colcon --log-base $(VENV)/colcon-log build --paths . --merge-install \
 	  --install-base $(VENV) --build-base $(VENV)/colcon-build \
 	  --event-handlers console_direct- console_start_end- >/dev/null

@@ -151,3 +151,26 @@ def test_gyro_simulate_writes_the_bag_the_graph_records(tmp_path):
     for a, b in zip(frames["graph"], frames["sim"], strict=True):
         assert np.array_equal(np.asarray(a), np.asarray(b))
     assert len(sim[IMU]) == 115  # steps 0, 7, …, 798
+
+
+def test_an_edit_to_any_file_of_the_math_recompiles_the_core(tmp_path, monkeypatch):
+    """The cache directory is named by a digest of every file of the math layers: an edit of a law moves it.
+
+    numba checks only the file that defines a function, and the small kernels are inlined into their callers.
+    """
+    import shutil
+
+    from gyro_sim.core.compiled import CACHE_DIR, MATH_DIRS, cache_dir
+
+    root = CONFIG.parent
+    assert CACHE_DIR == cache_dir(root)
+    for d in MATH_DIRS:
+        shutil.copytree(root / d, tmp_path / d, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    before = cache_dir(tmp_path)
+    assert before.parent == tmp_path / "gyro_loop-numba" and before.name == CACHE_DIR.name
+    law = tmp_path / "gyro_controller" / "laws.py"
+    law.write_text(law.read_text().replace("ux, uy = ux - err[0], uy - err[1]", "ux, uy = ux - err[0], uy"))
+    assert cache_dir(tmp_path) != before
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))
+    assert cache_dir(tmp_path).parent == tmp_path / "elsewhere" / "gyro_loop-numba"

@@ -12,14 +12,21 @@ such a CPU, and computes those bits on every CPU):
 - 4×4 matrix times vector: ``(m0·v0 + m2·v2) + (m1·v1 + m3·v3)``;
 - matrix times matrix: ``fma(a_{i,p−1}, b_{p−1,j}, … fma(a_{i1}, b_{1j}, a_{i0}·b_{0j}))``.
 
-The compiled code is cached beside the source (``__pycache__``), or under ``NUMBA_CACHE_DIR``
-(or the user's cache directory) where that is not writable; a cold compile of the whole core
-takes tens of seconds, a cached start-up about one.
+The compiled code is cached on disk under ``CACHE_DIR``: ``<NUMBA_CACHE_DIR, or the directory above
+the packages if writable (the venv's site-packages, the source tree), else <tmp>>/gyro_loop-numba/
+<digest of the sources>``. numba checks only the file that defines a function, and the small kernels
+are inlined into the ones that call them: the digest of every file of the math layers makes an edit
+anywhere recompile everything that may contain it. A cold compile of the whole core takes tens of
+seconds, a cached start-up about one.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import tempfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numba
@@ -29,6 +36,26 @@ from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+MATH_DIRS = ("gyro_sim/core", "gyro_sim/loop", "gyro_controller", "gyro_estimator")
+"""The packages that hold kernels (and what they inline), relative to the directory above the packages."""
+
+
+def cache_dir(root: Path) -> Path:
+    """Where the compiled kernels of the packages under ``root`` go (see the module docstring)."""
+    digest = hashlib.sha256()
+    for directory in MATH_DIRS:
+        for path in sorted((root / directory).glob("*.py")):
+            digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    base = os.environ.get("NUMBA_CACHE_DIR") or (str(root) if os.access(root, os.W_OK | os.X_OK)
+                                                 else tempfile.gettempdir())
+    return Path(base) / "gyro_loop-numba" / digest.hexdigest()[:16]
+
+
+CACHE_DIR = cache_dir(Path(__file__).resolve().parents[2])
+numba.config.CACHE_DIR = str(CACHE_DIR)  # type: ignore[attr-defined]
+
 State = tuple[float, float, float, float]
 """x = (x, y, ẋ, ẏ) as a kernel holds it in registers (a tuple, not an array: stores to arrays in a loop
 may alias, and the compiler then reloads every value on the step's serial chain)."""

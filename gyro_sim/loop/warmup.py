@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -70,12 +69,11 @@ def warm_up() -> None:
 
 def main() -> int:
     """Compile (or load from the cache) and say how long it took."""
-    import gyro_sim
+    from gyro_sim.core.compiled import CACHE_DIR
 
     start = time.perf_counter()
     warm_up()
-    cache = Path(gyro_sim.__file__).parent
-    print(f"gyro_loop: compiled core ready in {time.perf_counter() - start:.1f} s (numba cache beside {cache})",
+    print(f"gyro_loop: compiled core ready in {time.perf_counter() - start:.1f} s (numba cache {CACHE_DIR})",
           file=sys.stderr)
     return 0
 

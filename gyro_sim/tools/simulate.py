@@ -109,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
             last = now
 
     try:
-        members.run(record=record, chunk=LONG_CHUNK if not record else 4096, mean_every=every, on_chunk=on_chunk)
+        members.run(record=record, chunk=LONG_CHUNK if not record else 4096, mean_every=every, on_chunk=on_chunk,
+                    prefetch=True)
     except KeyboardInterrupt:
         print(f"gyro_simulate: interrupted at step {members.k} of {cfg.steps}", file=sys.stderr)
         return 130
