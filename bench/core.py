@@ -31,7 +31,7 @@ NUMPY_CORE = "c3296bb"
 CASES = ("gradient", "least_squares", "gradient_prefetch", "least_squares_prefetch", "gradient_laws_only",
          "least_squares_laws_only", "batch_1000")
 NUMPY_CASES = ("gradient", "least_squares", "batch_1000")
-STEPS = {"gradient": 400_000, "least_squares": 40_000, "batch_1000": 2_000}
+STEPS = {"gradient": 2_000_000, "least_squares": 100_000, "batch_1000": 4_000}
 NUMPY_STEPS = {"gradient": 20_000, "least_squares": 5_000, "batch_1000": 500}
 """The numpy core is ~1,000× slower: shorter runs (its rate does not depend on the length)."""
 

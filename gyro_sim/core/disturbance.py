@@ -56,14 +56,28 @@ class DisturbanceStream:
 
         Blocks must not go backwards; with one sample a period they must be consecutive.
         """
-        d = np.zeros((stop - start, 2))
+        d = np.empty((stop - start, 2))
+        self.block_into(start, stop, d)
+        return d
+
+    def block_into(self, start: int, stop: int, out: NDArray[np.float64]) -> None:
+        """Write ``block(start, stop)`` into ``out`` (shape (stop − start, 2), C-contiguous)."""
         if self._rng is not None and stop > start and self._spec.sample_steps == 1:
-            # One sample a period: the blocks are consecutive and no samples need keeping.
+            # One sample a period: the blocks are consecutive, no samples need keeping, and the draws go
+            # straight into out: σ n + 0 and σ n + step are the bits of (0 + σ n) + step below (but for a draw
+            # of exactly -0.0 with a step of -0.0).
             if start != self._next:
                 raise ValueError(f"block {start}…{stop} is not the next block (from {self._next}) of the stream")
-            d += self._spec.noise_std * self._rng.standard_normal((stop - start, 2))
+            self._rng.standard_normal(out=out)
+            out *= self._spec.noise_std
+            split = min(max(self._step_from - start, 0), stop - start)
+            out[:split] += 0.0
+            out[split:] += self._step
             self._next = stop
-        elif self._rng is not None and stop > start:
+            return
+        d = out
+        d[:] = 0.0
+        if self._rng is not None and stop > start:
             per = self._spec.sample_steps
             first, last = start // per, (stop - 1) // per + 1
             end = self._first + len(self._samples)
@@ -75,7 +89,6 @@ class DisturbanceStream:
                 self._first = first
             d += self._spec.noise_std * self._samples[np.arange(start, stop) // per - self._first]
         d[max(self._step_from - start, 0):] += self._step
-        return d
 
 
 class DisturbanceTable:

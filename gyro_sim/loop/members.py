@@ -175,7 +175,9 @@ class Members:
     def _draws(self, k0: int, k1: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Each member's d_k and (if any is time-varying) Ω_z(t_k) for k = k0 … k1 − 1."""
         ks = np.arange(k0, k1, dtype=np.int64)
-        d = np.ascontiguousarray(np.stack([s.block(k0, k1) for s in self.streams]))
+        d = np.empty((self.count, k1 - k0, 2))
+        for stream, rows in zip(self.streams, d, strict=True):
+            stream.block_into(k0, k1, rows)
         rates = (_stack([c.rate.at_periods(ks) if c.rate.kind != "constant" else np.full(len(ks), r)
                          for c, r in zip(self.cfgs, self.omega_true, strict=True)])
                  if self.time_varying else np.empty((self.count, 0)))
