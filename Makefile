@@ -42,6 +42,7 @@ lint: $(VENV)/.requirements
 	$(VENV)/bin/mypy
 
 bench: install
+	$(PY) bench/core.py
 	$(PY) bench/loop.py
 	$(PY) bench/floor.py
 	$(PY) bench/estimator.py

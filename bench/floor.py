@@ -5,7 +5,9 @@ estimator; estimates one step ahead → controller; control → plant), over the
 callbacks that only read a step number and publish: what rclpy's EventsExecutor and Fast DDS
 cost a step on this machine, whatever the nodes compute. Side by side, rounds interleaved, median
 of ``--repeat``: three processes on both cores and on CPU 0 (taskset), the three nodes in one
-process, and the pure core loop (the real math, for the "graph / core" ratio).
+process, the pure core loop (the real math, for the "graph / core" ratio), and the real graph in
+one process and in three (``bench/loop.py``'s modes ``events`` and ``three``), each as a ratio to
+its floor.
 
     python bench/floor.py [--steps 10000] [--repeat 3]
 """
@@ -131,9 +133,21 @@ def core_rate(steps: int) -> float:
 
     config = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "config", "abc.yaml")
     cfg = LoopConfig.from_files(config, overrides={"horizon": steps * 1e-3})
+    simulate(LoopConfig.from_files(config, overrides={"horizon": 0.01}))  # load the compiled kernels first
     t0 = time.perf_counter()
     simulate(cfg)
     return steps / (time.perf_counter() - t0)
+
+
+def graph_rate(steps: int, mode: str) -> float:
+    """The real graph's steps/s (``bench/loop.py --mode``: ``events`` in one process, ``three`` processes)."""
+    import json
+
+    loop = os.path.join(os.path.dirname(os.path.abspath(__file__)), "loop.py")
+    out = subprocess.run([sys.executable, loop, "--mode", mode, "--steps", str(steps)], capture_output=True,
+                         text=True, check=True)
+    rate: float = json.loads(out.stdout.strip().splitlines()[-1])["steps_per_s"]
+    return rate
 
 
 def main() -> int:
@@ -145,17 +159,27 @@ def main() -> int:
     if args.role:
         node(tuple(args.role.split(",")), args.steps)
         return 0
-    rates: dict[str, list[float]] = {"two cores": [], "one core": [], "one process": [], "pure core loop": []}
+    rates: dict[str, list[float]] = {"two cores": [], "one core": [], "one process": [], "pure core loop": [],
+                                     "graph, one process": [], "graph, three processes": []}
     for _ in range(args.repeat):
         for label in rates:
-            rates[label].append(core_rate(args.steps) if label == "pure core loop" else run(args.steps, label))
+            if label == "pure core loop":
+                rates[label].append(core_rate(args.steps))
+            elif label.startswith("graph"):
+                rates[label].append(graph_rate(args.steps, "events" if label.endswith("one process") else "three"))
+            else:
+                rates[label].append(run(args.steps, label))
     print(f"transport floor, trivial callbacks, {args.steps} steps, median of {args.repeat} interleaved rounds:")
     core = statistics.median(rates["pure core loop"])
     for label, r in rates.items():
         where = {"two cores": "3 processes, two cores", "one core": "3 processes, taskset -c 0",
-                 "one process": "1 process, EventsExecutor", "pure core loop": "the real math, no ROS"}[label]
+                 "one process": "1 process, EventsExecutor", "pure core loop": "the real math, no ROS",
+                 "graph, one process": "real graph, 1 process",
+                 "graph, three processes": "real graph, 3 processes"}[label]
+        floor = {"graph, one process": "one process", "graph, three processes": "two cores"}.get(label)
+        of_floor = f"  {statistics.median(r) / statistics.median(rates[floor]):5.2f} of its floor" if floor else ""
         print(f"  {where:28s} {statistics.median(r):8,.0f} steps/s  (min-max {min(r):,.0f}-{max(r):,.0f})"
-              f"  {statistics.median(r) / core:6.3f} of the core")
+              f"  {statistics.median(r) / core:6.3f} of the core{of_floor}")
     return 0
 
 

@@ -1,6 +1,6 @@
 """Benchmark: closed-loop steps/s of the real ABC graph (not part of the test suite).
 
-Side by side, in one invocation: the pure core loop; the graph in one process on
+Side by side, in one invocation: the pure loop on the compiled core; the graph in one process on
 rclpy's default SingleThreadedExecutor; the graph in one process on the
 EventsExecutor (the default path); and plant, controller and estimator in three
 processes started as `ros2 run` starts them. Each configuration runs in a fresh
@@ -130,7 +130,7 @@ def main() -> int:
         results[mode] = {"median_steps_per_s": statistics.median(rates), "runs": rates,
                          "peak_rss_mib": {k: max(r["rss_mib"][k] for r in rs) for k in rs[0]["rss_mib"]}}
     core = results.get("core", {}).get("median_steps_per_s")
-    labels = {"core": "pure numpy core loop", "single": "1 process, SingleThreadedExecutor",
+    labels = {"core": "pure loop (compiled core)", "single": "1 process, SingleThreadedExecutor",
               "events": "1 process, EventsExecutor (default)", "three": "3 processes, EventsExecutor",
               "three+profile": "3 processes, Fast DDS lockstep profile", "three+1core": "3 processes on one core",
               "three+profile+1core": "3 processes, profile, one core",
