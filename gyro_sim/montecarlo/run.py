@@ -87,6 +87,24 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
+STEP_COST_S = {"gradient": 1e-7, "least_squares": 1.5e-6}
+"""Seconds of one core a member-step takes in the batch core, by estimator (bench/core.py: ~80 ns and
+~1.3 µs, rounded up)."""
+CLUSTER_PAYS_S = 15.0
+"""One-core work below which a local cluster is slower than this process: starting two workers, each
+importing numba and loading the kernels, takes ~3-5 s of the machine (bench/montecarlo.py)."""
+
+
+def auto_workers(spec: MonteCarloSpec) -> int:
+    """``default_workers()``, or 1 for a study too small for a cluster to pay (``CLUSTER_PAYS_S``)."""
+    work = 0.0
+    for point in spec.points:
+        values = spec.base_values | spec.fixed | point
+        steps = float(values["horizon"]) / float(values["dt"])  # type: ignore[arg-type]
+        work += spec.members * steps * STEP_COST_S.get(str(values["estimator.method"]), STEP_COST_S["least_squares"])
+    return 1 if work < CLUSTER_PAYS_S else default_workers()
+
+
 def run_study(spec: MonteCarloSpec, engine: Engine = Engine(), chunk: int = DEFAULT_CHUNK,
               progress: Callable[[int, int], None] | None = None) -> list[Row]:
     """Every member's row, in member order.

@@ -17,7 +17,7 @@ from pathlib import Path
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.montecarlo.report import point_summary, summary_markdown, write_report
-from gyro_sim.montecarlo.run import DEFAULT_CHUNK, Engine, default_workers, run_study
+from gyro_sim.montecarlo.run import CLUSTER_PAYS_S, DEFAULT_CHUNK, Engine, auto_workers, default_workers, run_study
 from gyro_sim.montecarlo.spec import load_spec
 from gyro_sim.tools.cli import error
 
@@ -51,14 +51,15 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("spec", type=Path, help="Monte Carlo spec (YAML; see gyro_sim/montecarlo/spec.py)")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
-    parser.add_argument("--workers", type=int, default=default_workers(),
+    parser.add_argument("--workers", type=int,
                         help="worker processes of a local Dask cluster; 1 = this process, no Dask "
-                             "(default: one per core)")
+                             f"(default: one per core, {default_workers()} here, for a study of more than about "
+                             f"{CLUSTER_PAYS_S:g} s of one core; else 1)")
     parser.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
     parser.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="members per Dask task")
     parser.add_argument("--members", type=int, help="override the spec's draws per grid point")
     args = parser.parse_args(argv)
-    if args.workers < 1 or args.chunk < 1:
+    if (args.workers is not None and args.workers < 1) or args.chunk < 1:
         return error("gyro_montecarlo", "--workers and --chunk must be >= 1", ExitCode.BAD_INPUT)
     try:
         spec = load_spec(args.spec)
@@ -76,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         return error("gyro_montecarlo", exc, ExitCode.BAD_INPUT)
     except OSError as exc:
         return error("gyro_montecarlo", f"cannot write to {args.out}: {exc.strerror}", ExitCode.BAD_INPUT)
-    engine = Engine(args.workers, args.scheduler)
+    engine = Engine(auto_workers(spec) if args.workers is None else args.workers, args.scheduler)
     print(f"gyro_montecarlo: {spec.size} members ({spec.members} × {len(spec.points)} grid points) on "
           f"{engine.label}, chunks of {args.chunk}", file=sys.stderr)
     start = time.perf_counter()
