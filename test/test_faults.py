@@ -57,7 +57,9 @@ def _probe(name: str, domain: int):
 def _long_run(tmp_path: Path, abc: Path, **extra) -> list[Path]:
     bag = tmp_path / "bag"
     return [abc, write_yaml(tmp_path / "p.yaml", {
-        "/**": {"horizon": 1000.0, "lockstep.timeout": 1.5, **extra},
+        # 3 s: a recorder that starts late on a loaded machine can lag its plant by > 1.5 s at the first
+        # steps (seen once in a clean-clone CI run: "nothing recorded after 30 s", every node timed out).
+        "/**": {"horizon": 1000.0, "lockstep.timeout": 3.0, **extra},
         "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": 48},
         "recorder_node": {"recorder.path": str(bag)},
     })], bag
@@ -126,7 +128,7 @@ def test_a_full_disk_stops_the_recorder_in_one_line_and_its_peers_within_seconds
 
     Before: a traceback and a bag that could not be read, and peers that waited for their timeout.
     Now: one line naming the bag and the free space, exit 1; the peers stop on the recorder's
-    stop message (not on their 1.5 s lockstep timeout); gyro_analyze recovers the steps on disk,
+    stop message (not on their 3 s lockstep timeout); gyro_analyze recovers the steps on disk,
     which equal the pure loop's.
     """
     params, bag = _long_run(tmp_path, abc_yaml)
