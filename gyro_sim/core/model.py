@@ -20,20 +20,6 @@ Vector = NDArray[np.float64]
 Scalar = float | NDArray[np.float64]
 """A float, or in a batch one value per member (shape (N,) or broadcastable)."""
 
-# The laws, the adaptive laws and the plant step are written for arrays with an optional leading
-# batch axis: a matrix is (2, 2) or (N, 2, 2), a vector (2,) or (N, 2). ``matvec`` is their one
-# matrix-vector product; numpy's stacked matmul gives every member the bits of its single product
-# (test_batch.py holds the batch equal to single runs bit for bit).
-
-
-def matvec(m: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
-    """M v for m (…, n, p) and v (…, p), batch axes broadcast: a member's bits equal ``m[i] @ v[i]``."""
-    if v.ndim == 1 and m.ndim == 2:
-        return m @ v
-    out: NDArray[np.float64] = (m @ v[..., None])[..., 0]
-    return out
-
-
 @dataclass(frozen=True)
 class PhysicalParameters:
     """Lumped physical parameters of the gyroscope (section 5 of the paper).
@@ -84,13 +70,6 @@ class PlantParameters:
     def rate_matrix(self) -> Matrix:
         """The skew matrix Ω = [[0, −Ω_z], [Ω_z, 0]]."""
         return rate_matrix(self.omega_z)
-
-
-def solve2(m: Matrix, v: Vector) -> Vector:
-    """m⁻¹ v for a 2×2 m (or N of them), by Cramer's rule (a tenth of ``np.linalg.solve``'s cost here)."""
-    a, b, c, d = m[..., 0, 0], m[..., 0, 1], m[..., 1, 0], m[..., 1, 1]
-    det = a * d - b * c
-    return np.stack([(d * v[..., 0] - b * v[..., 1]) / det, (a * v[..., 1] - c * v[..., 0]) / det], axis=-1)
 
 
 def rate_matrix(omega_z: Scalar) -> Matrix:
