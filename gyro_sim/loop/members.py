@@ -110,6 +110,9 @@ class Members:
         self.max_state = min(as_float(c.values["safety.max_state"]) for c in cfgs)
         self.final_theta = self.theta.copy()
         self.k = 0
+        """The next step to run."""
+        self.recording: Recording | None = None
+        """Every step of a ``run(record=True)``."""
 
     def run(self, record: bool = False, chunk: int = CHUNK, mean_every: int = 0,
             on_chunk: Callable[[int, NDArray[np.float64]], None] | None = None,
@@ -186,7 +189,8 @@ class Members:
     def trajectories(self) -> list[Trajectory]:
         """Each member's recorded trajectory (after ``run(record=True)``), as ``simulate`` returns it."""
         rec = self.recording
-        assert rec is not None, "run(record=True) first"
+        if rec is None:
+            raise ValueError("the trajectories need run(record=True) first")
         times = np.arange(self.steps, dtype=np.float64) * self.dt
         out = []
         for i in range(self.count):
