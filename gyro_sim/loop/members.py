@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_estimator.estimators import ESTIMATORS
-from gyro_estimator.least_squares import PARAMETERS, LeastSquaresState
+from gyro_estimator.least_squares import LEAST_SQUARES, PARAMETERS, LeastSquaresState, least_squares_stddev
 from gyro_sim.core.disturbance import DisturbanceStream
 from gyro_sim.core.model import NO_STDDEV, PlantParameters, to_vector
 from gyro_sim.core.parameters import as_float
@@ -93,8 +93,13 @@ class Members:
                                         for c in cfgs])
         self.adaptation_gamma = _stack([c.adaptation_gains.array for c in cfgs])
         self.ls = LeastSquaresState.of(models, first.least_squares)
-        self.sd = (np.sqrt(np.diagonal(self.ls.covariance, axis1=1, axis2=2)).copy()
-                   if self.estimator == ESTIMATORS["least_squares"].code else np.full((n, PARAMETERS), NO_STDDEV))
+        self.sd = np.full((n, PARAMETERS), NO_STDDEV)
+        """1σ of θ_k per member (``NO_STDDEV`` without least squares)."""
+        if self.estimator == LEAST_SQUARES:
+            ls = self.ls
+            for i in range(n):
+                least_squares_stddev(ls.info[i], ls.rhs[i], ls.theta[i], ls.covariance[i], ls.scalars[i],
+                                     ls.settings, self.sd[i])
         self.streams = [DisturbanceStream(c.disturbance, c.dt) for c in cfgs]
         ref = first.reference
         self.reference = (ref.amplitude, ref.frequency, ref.phase)
