@@ -23,6 +23,7 @@ from gyro_sim.core.model import Vector
 from gyro_sim.core.parameters import ParameterError, as_bool, as_float, as_int, read_parameter_file
 from gyro_sim.core.plant import Propagator
 from gyro_sim.core.rate_profile import first_period
+from gyro_sim.core.thermal import ThermalTable
 from gyro_sim.loop import warmup
 from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped, stamp_ns
 from gyro_sim.ros.loop_node import LoopNode, Rejected
@@ -68,7 +69,9 @@ class PlantNode(LoopNode):
         cfg = self.cfg
         self.started = False
         self._rate_input = cfg.rate.kind == "topic"
-        self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps, None if self._rate_input else cfg.rate_table())
+        self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps, None if self._rate_input else cfg.rate_table(),
+                                      None if cfg.thermal is None else cfg.thermal.factor)
+        self._thermal = None if cfg.thermal is None else ThermalTable(cfg.thermal.seed)
         self._input_first: list[int] = []  # 'topic' profile: the samples received (first period, rate)
         self._input_rates: list[float] = []
         self._input_required = as_bool(self.values["rate.input_required"])
@@ -118,8 +121,9 @@ class PlantNode(LoopNode):
     def describe(self) -> str:
         """The rate profile and the disturbance."""
         d = self.cfg.disturbance
+        thermal = "" if self.cfg.thermal is None else f", thermal noise at {self.cfg.thermal.temperature:g} K"
         return (f"rate profile {self.cfg.rate.kind}, Omega_z = {self.cfg.physical.omega_z:g} rad/s, noise std "
-                f"{d.noise_std:g}, step {list(d.step_amplitude)}")
+                f"{d.noise_std:g}, step {list(d.step_amplitude)}{thermal}")
 
     def watched(self) -> tuple[WatchedTopic, ...]:
         """The controller's ``control`` (required), the estimator's ``estimates``, a required rate input."""
@@ -245,7 +249,8 @@ class PlantNode(LoopNode):
                 self.watchdog.progressed("'{}' stamped at or after step {}", RATE_INPUT, k)
                 return
             self._held_force = None
-        self._x = self._propagator.step(self._x, force, k, rate)
+        self._x = self._propagator.step(self._x, force, k, rate,
+                                        None if self._thermal is None else self._thermal.at_step(k))
         norm2 = self._x @ self._x
         if not norm2 <= self._max_state ** 2:  # also catches NaN and inf
             self.fail(f"the state diverged at step {k + 1}: x = {self._x.tolist()} "

@@ -398,6 +398,10 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("disturbance.step_amplitude", "plant", [0.0, 0.0], "[d_x, d_y] of the step", length=2),
     ParameterSpec("disturbance.step_time", "plant", 20.0, "start of the step (non-dimensional time)",
                   minimum=0.0),
+    ParameterSpec("noise.temperature", "plant", 0.0,
+                  "temperature T [K] of the thermomechanical force noise (PSD 2 k_B T d of the true plant's "
+                  "damping, discretised exactly over the period); 0 = off. Seeded by disturbance.seed",
+                  minimum=0.0, maximum=1e12),
     ParameterSpec("lockstep.subscribers", "plant", 2,
                   "subscribers of 'state' to wait for before step 0 (controller, estimator; a recorder found "
                   "with lockstep.recorder_window = -1 adds itself)",

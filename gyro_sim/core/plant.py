@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_sim.core.compiled import State, fma, inline_kernel, kernel, matmul
-from gyro_sim.core.model import PlantParameters, Vector
+from gyro_sim.core.model import Matrix, PlantParameters, Vector
 from gyro_sim.core.rate_profile import RateTable
 
 
@@ -73,10 +73,24 @@ def propagate(phi: NDArray[np.float64], gamma: NDArray[np.float64], x: State, w0
 
 
 @inline_kernel
+def thermal_kick(x: State, factor: NDArray[np.float64], z0: float, z1: float,
+                 z2: float, z3: float) -> State:
+    """X + L z: the thermal noise of one period (``gyro_sim.core.thermal``; L lower triangular 4×4)."""
+    return (x[0] + factor[0, 0] * z0,
+            x[1] + (factor[1, 0] * z0 + factor[1, 1] * z1),
+            x[2] + ((factor[2, 0] * z0 + factor[2, 1] * z1) + factor[2, 2] * z2),
+            x[3] + (((factor[3, 0] * z0 + factor[3, 1] * z1) + factor[3, 2] * z2) + factor[3, 3] * z3))
+
+
+@inline_kernel
 def plant_step(phi: NDArray[np.float64], gamma: NDArray[np.float64], x: NDArray[np.float64],
-               w0: float, w1: float, out: NDArray[np.float64]) -> None:
-    """Write ``propagate`` of the array x into out (which may be x)."""
-    out[0], out[1], out[2], out[3] = propagate(phi, gamma, (x[0], x[1], x[2], x[3]), w0, w1)
+               w0: float, w1: float, factor: NDArray[np.float64], z: NDArray[np.float64],
+               out: NDArray[np.float64]) -> None:
+    """Write ``propagate`` of the array x into out (which may be x), plus L z if z is not empty."""
+    xs = propagate(phi, gamma, (x[0], x[1], x[2], x[3]), w0, w1)
+    if z.shape[0] > 0:
+        xs = thermal_kick(xs, factor, z[0], z[1], z[2], z[3])
+    out[0], out[1], out[2], out[3] = xs
 
 
 def state_matrices(plant: PlantParameters) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -96,6 +110,9 @@ def rk4_matrices(plant: PlantParameters, dt: float, substeps: int = 1) -> tuple[
     return phi, gamma
 
 
+_NO_DRAWS = np.empty(0)
+
+
 class Propagator:
     """Advances one plant's state by one control period with u + d (and Ω_z) held.
 
@@ -105,19 +122,24 @@ class Propagator:
         substeps: RK4 steps per control period.
         rates: Ω_z(t_k) per period for a time-varying rate (O(1) memory in the horizon); the
             matrices are recomputed whenever it changes (~1 µs), so a constant stretch costs nothing.
+        factor: L of the plant's ``ThermalNoise`` (used by a ``step`` given its draws).
     """
 
-    def __init__(self, plant: PlantParameters, dt: float, substeps: int = 1, rates: RateTable | None = None) -> None:
+    def __init__(self, plant: PlantParameters, dt: float, substeps: int = 1, rates: RateTable | None = None,
+                 factor: Matrix | None = None) -> None:
         self._damping = np.ascontiguousarray(plant.damping, dtype=np.float64)
         self._stiffness = np.ascontiguousarray(plant.stiffness, dtype=np.float64)
         self._dt, self._substeps, self._rates = dt, substeps, rates
         self._rate = float(plant.omega_z)
         self.phi, self.gamma = rk4(self._damping, self._stiffness, self._rate, dt, substeps)
+        self.factor = np.zeros((4, 4)) if factor is None else np.ascontiguousarray(factor, dtype=np.float64)
 
-    def step(self, x: Vector, force: Vector, k: int = 0, rate: float | None = None) -> Vector:
+    def step(self, x: Vector, force: Vector, k: int = 0, rate: float | None = None,
+             thermal: Vector | None = None) -> Vector:
         """Return x_{k+1} from x_k = [q, q̇] and the held force w = u + d.
 
         Ω_z is ``rate`` if given (a rate known only at run time), else ``rates[k]``, else the plant's.
+        ``thermal`` is the period's z_k (four normals) of the plant's ``ThermalNoise``, if any.
         """
         if rate is None and self._rates is not None:
             rate = self._rates.at_step(k)
@@ -125,5 +147,6 @@ class Propagator:
             self._rate = float(rate)
             self.phi, self.gamma = rk4(self._damping, self._stiffness, self._rate, self._dt, self._substeps)
         out = np.empty(4)
-        plant_step(self.phi, self.gamma, x, float(force[0]), float(force[1]), out)
+        z = _NO_DRAWS if thermal is None else thermal
+        plant_step(self.phi, self.gamma, x, float(force[0]), float(force[1]), self.factor, z, out)
         return out

@@ -3,8 +3,8 @@
 ``advance`` runs steps k0 … k1 − 1 of every member with the kernels the nodes call per
 message, in the nodes' order: the controller reads x_k and θ_k (``control_step``), the
 estimator moves θ_k → θ_{k+1} from x_k (and u_{k−1}), the plant integrates x_k → x_{k+1}
-under u_k + d_k held (``plant_step``, its matrices recomputed when Ω_z(t_k) changes). The
-inputs that are data, not laws — the reference table, the disturbance draws and the true
+under u_k + d_k held plus the thermal noise L z_k (``plant_step``, its matrices recomputed when
+Ω_z(t_k) changes). The inputs that are data, not laws — the reference table, the draws and the true
 rate of the chunk — are tabulated by the caller (``gyro_sim.loop.chunks``), so a member's
 bits do not depend on the chunk length or on the other members.
 
@@ -21,7 +21,7 @@ from gyro_estimator.adaptive import GRADIENT, gradient
 from gyro_estimator.least_squares import LEAST_SQUARES, least_squares_stddev, least_squares_step
 from gyro_sim.core.compiled import inline_kernel, kernel
 from gyro_sim.core.error_signals import errors_of
-from gyro_sim.core.plant import propagate, rk4
+from gyro_sim.core.plant import propagate, rk4, thermal_kick
 from gyro_sim.loop.controller import control_step
 
 NO_ESTIMATOR = 0
@@ -47,7 +47,8 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             u_prev: NDArray[np.float64], sd: NDArray[np.float64], phi: NDArray[np.float64],
             gamma: NDArray[np.float64], rate: NDArray[np.float64],
             damping: NDArray[np.float64], stiffness: NDArray[np.float64],
-            rates: NDArray[np.float64], disturbance: NDArray[np.float64], reference: NDArray[np.float64],
+            rates: NDArray[np.float64], disturbance: NDArray[np.float64], thermal: NDArray[np.float64],
+            noise_factor: NDArray[np.float64], reference: NDArray[np.float64],
             law: int, c1: NDArray[np.float64], c2: NDArray[np.float64], rho: NDArray[np.float64],
             boundary_layer: NDArray[np.float64], correction_gamma: NDArray[np.float64], corrected: bool,
             estimator: int, adaptation_gamma: NDArray[np.float64],
@@ -67,17 +68,19 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
     u_{k−1} (2), ``sd`` 1σ of θ_k (9), the RK4 pair ``phi``/``gamma`` for Ω_z = ``rate``, the estimator's
     arrays (``ls_*``, see ``LeastSquaresState``), ``metrics`` (``METRIC_FIELDS``) and the running mean
     of Ω̂_z. Per chunk (index k − k0): ``rates`` Ω_z(t_k) (empty second axis: constant),
-    ``disturbance`` d_k, ``reference`` (q_d, q̇_d, q̈_d) at t_k (shared by all members). With ``record``
+    ``disturbance`` d_k, ``thermal`` z_k (empty second axis: no thermal noise; w_k = L z_k with L =
+    ``noise_factor``), ``reference`` (q_d, q̇_d, q̈_d) at t_k (shared by all members). With ``record``
     the chunk's x_k, u_k, θ_k and 1σ go to the ``*_out`` arrays (index k − k0).
     """
     members = x.shape[0]
     time_varying = rates.shape[1] > 0
+    noisy = thermal.shape[1] > 0
     for i in range(members):
         # The member's views, taken once: a view costs a reference count inside the step loop.
         xi, th, de, sdi, met = x[i], theta[i], delta[i], sd[i], metrics[i]
         c1i, c2i, rho_i, layer_i, corr_i, adapt_i = c1[i], c2[i], rho[i], boundary_layer[i], correction_gamma[i], \
             adaptation_gamma[i]
-        phi_i, gamma_i, dist_i = phi[i], gamma[i], disturbance[i]
+        phi_i, gamma_i, dist_i, thermal_i, factor_i = phi[i], gamma[i], disturbance[i], thermal[i], noise_factor[i]
         info_i, rhs_i, cov_i, last_i, scalars_i, jumps_i = ls_info[i], ls_rhs[i], ls_cov[i], ls_last[i], \
             ls_scalars[i], ls_jumps[i]
         theta0_i, prior_i, scale_i, work_i = ls_theta0[i], ls_prior_diag[i], ls_scale[i], ls_work[i]
@@ -143,6 +146,8 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                 rate[i] = rates[i, j]
                 phi_i[:], gamma_i[:] = rk4(damping[i], stiffness[i], rate[i], dt, substeps)
             xs = propagate(phi_i, gamma_i, xs, ux + dist_i[j, 0], uy + dist_i[j, 1])
+            if noisy:
+                xs = thermal_kick(xs, factor_i, thermal_i[j, 0], thermal_i[j, 1], thermal_i[j, 2], thermal_i[j, 3])
         for n in range(4):
             xi[n] = xs[n]
         for n in range(9):

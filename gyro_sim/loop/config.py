@@ -24,6 +24,7 @@ from gyro_sim.core.model import (
 from gyro_sim.core.parameters import ParameterError, Value, as_float, as_floats, as_int, as_str
 from gyro_sim.core.rate_profile import RateProfile, RateTable, rate_sequence
 from gyro_sim.core.reference import Reference
+from gyro_sim.core.thermal import ThermalNoise
 from gyro_sim.loop.schema import SCHEMA
 
 
@@ -52,6 +53,7 @@ class LoopConfig:
         initial_state: [x, y, ẋ, ẏ] at t = 0.
         substeps: RK4 steps per control period.
         disturbance: External disturbance.
+        thermal: Thermomechanical noise of the true plant, or None (``noise.temperature`` = 0).
         law: Control law.
         control_gains: c1, c2, ρ, boundary layer.
         adaptation_gains: γ_D, γ_K, γ_Ω.
@@ -73,6 +75,7 @@ class LoopConfig:
     initial_state: Vector
     substeps: int
     disturbance: DisturbanceSpec
+    thermal: ThermalNoise | None
     law: ControlLaw
     control_gains: ControlGains
     adaptation_gains: AdaptationGains
@@ -127,6 +130,8 @@ class LoopConfig:
             substeps=as_int(v["substeps"]),
             disturbance=DisturbanceSpec(f("disturbance.noise_std"), sample_steps, as_int(v["disturbance.seed"]),
                                         (step[0], step[1]), f("disturbance.step_time")),
+            thermal=(ThermalNoise.of(plant, physical, f("noise.temperature"), dt, as_int(v["disturbance.seed"]))
+                     if f("noise.temperature") > 0.0 else None),
             law=law,
             control_gains=ControlGains(np.array(floats("gains.c1")).reshape(2, 2),
                                        np.array(floats("gains.c2")).reshape(2, 2),

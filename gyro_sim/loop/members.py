@@ -1,9 +1,9 @@
 """N closed loops as the compiled loop's arrays, run chunk by chunk: the single run (N = 1) and the batch.
 
-Members share the control grid, the law, the estimator method and the reference
-(``batch_key``); everything else — the true plant, the rate profile, the disturbance and
-its seed, the gains, the initial state and estimates — is each member's own. The data of
-a chunk (the reference table, each member's disturbance draws and true rate) are
+Members share the control grid, the law, the estimator method, the reference and whether
+thermal noise is on (``batch_key``); everything else — the true plant, the rate profile, the
+disturbance, the temperature and the seed, the gains, the initial state and estimates — is each
+member's own. The data of a chunk (the reference table, each member's draws and true rate) are
 tabulated here with numpy, ``gyro_sim.loop.compiled.advance`` runs the laws.
 """
 
@@ -23,6 +23,7 @@ from gyro_sim.core.model import NO_STDDEV, PlantParameters, to_vector
 from gyro_sim.core.parameters import as_float
 from gyro_sim.core.plant import rk4_matrices
 from gyro_sim.core.reference import reference_table
+from gyro_sim.core.thermal import ThermalStream
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.compiled import METRIC_FIELDS, NO_ESTIMATOR, advance
 from gyro_sim.loop.config import LoopConfig
@@ -36,7 +37,7 @@ def batch_key(cfg: LoopConfig) -> tuple[object, ...]:
     """What the members of one batch must share."""
     ref = cfg.reference
     return (cfg.dt, cfg.steps, cfg.substeps, cfg.law.name, cfg.estimator_method, cfg.correction_gains is not None,
-            cfg.least_squares, tuple(ref.amplitude), tuple(ref.frequency), tuple(ref.phase))
+            cfg.thermal is not None, cfg.least_squares, tuple(ref.amplitude), tuple(ref.frequency), tuple(ref.phase))
 
 
 @dataclass
@@ -101,6 +102,9 @@ class Members:
                 least_squares_stddev(ls.info[i], ls.rhs[i], ls.theta[i], ls.covariance[i], ls.scalars[i],
                                      ls.settings, self.sd[i])
         self.streams = [DisturbanceStream(c.disturbance, c.dt) for c in cfgs]
+        self.thermal = [ThermalStream(c.thermal.seed) if c.thermal is not None else None for c in cfgs]
+        self.noisy = first.thermal is not None  # shared (batch_key)
+        self.noise_factor = _stack([c.thermal.factor if c.thermal is not None else np.zeros((4, 4)) for c in cfgs])
         ref = first.reference
         self.reference = (ref.amplitude, ref.frequency, ref.phase)
         self.metrics = np.zeros((n, len(METRIC_FIELDS)))
@@ -149,7 +153,7 @@ class Members:
         upcoming = pool.submit(self._reference, self.k, min(self.k + chunk, steps)) if pool is not None else None
         while self.k < steps:
             k0, k1 = self.k, min(self.k + chunk, steps)
-            d, rates = self._draws(k0, k1)
+            d, thermal, rates = self._draws(k0, k1)
             if pool is not None and upcoming is not None:
                 ref = upcoming.result()
                 upcoming = pool.submit(self._reference, k1, min(k1 + chunk, steps)) if k1 < steps else None
@@ -157,7 +161,8 @@ class Members:
                 ref = self._reference(k0, k1)
             written = np.zeros(n, dtype=np.int64)
             advance(k0, k1, steps, self.dt, self.cfgs[0].substeps, self.x, self.theta, self.delta, self.u_prev,
-                    self.sd, self.phi, self.gamma, self.rate, self.damping, self.stiffness, rates, d, ref,
+                    self.sd, self.phi, self.gamma, self.rate, self.damping, self.stiffness, rates, d, thermal,
+                    self.noise_factor, ref,
                     self.cfgs[0].law.code, self.c1, self.c2, self.rho, self.layer, self.correction_gamma,
                     self.corrected, self.estimator, self.adaptation_gamma, ls.info, ls.rhs, ls.covariance, ls.last,
                     ls.scalars, ls.jump_periods, ls.theta0, ls.prior_diag, ls.scale, ls.settings, ls.work,
@@ -180,16 +185,20 @@ class Members:
                                                      np.multiply(np.arange(k0, k1), self.dt, dtype=np.float64))
         return table
 
-    def _draws(self, k0: int, k1: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Each member's d_k and (if any is time-varying) Ω_z(t_k) for k = k0 … k1 − 1."""
+    def _draws(self, k0: int, k1: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Each member's d_k, (with thermal noise) z_k and (if any is time-varying) Ω_z(t_k), k = k0 … k1 − 1."""
         ks = np.arange(k0, k1, dtype=np.int64)
         d = np.empty((self.count, k1 - k0, 2))
         for stream, rows in zip(self.streams, d, strict=True):
             stream.block_into(k0, k1, rows)
+        z = np.empty((self.count, k1 - k0 if self.noisy else 0, 4))
+        for thermal, rows in zip(self.thermal, z, strict=True):
+            if thermal is not None:
+                thermal.block_into(k0, k1, rows)
         rates = (_stack([c.rate.at_periods(ks) if c.rate.kind != "constant" else np.full(len(ks), r)
                          for c, r in zip(self.cfgs, self.omega_true, strict=True)])
                  if self.time_varying else np.empty((self.count, 0)))
-        return d, rates
+        return d, z, rates
 
     def trajectories(self) -> list[Trajectory]:
         """Each member's recorded trajectory (after ``run(record=True)``), as ``simulate`` returns it."""

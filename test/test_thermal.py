@@ -1,0 +1,133 @@
+"""Thermomechanical noise: its PSD, its full-rank discretisation and the rate limit it sets."""
+
+import numpy as np
+import pytest
+
+from gyro_sim.core.plant import rk4_matrices, state_matrices
+from gyro_sim.core.thermal import BOLTZMANN, DEG_PER_ROOT_HOUR, arw_limit, equivalent_temperature, force_psd
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.members import Members
+from gyro_sim.loop.schema import SCHEMA
+from gyro_sim.loop.simulate import simulate
+
+
+def config(**values):
+    return LoopConfig.from_values(SCHEMA.resolve(list(values.items())))
+
+
+def noise_samples(cfg):
+    """w_k = x_{k+1} − Φ x_k − Γ u_k of a recorded run: what the plant added beyond its RK4 step."""
+    run = simulate(cfg)
+    phi, gamma = rk4_matrices(cfg.plant, cfg.dt, cfg.substeps)
+    following = np.vstack([run.state[1:], run.final_state])
+    return following - run.state @ phi.T - run.control @ gamma.T
+
+
+def test_force_psd_is_2_kB_T_D_from_simulated_samples():
+    """The velocity increments' covariance / h is the two-sided PSD 2·k_B·T·d (5 %, every entry)."""
+    cfg = config(**{"law": "dull", "horizon": 400.0, "noise.temperature": 300.0, "disturbance.seed": 7})
+    w = noise_samples(cfg)  # 400,000 periods
+    h = cfg.dt
+    p = cfg.physical
+    # back to SI: force = m·q0·ω0² · (per-mass force); one period lasts h/ω0 seconds
+    force_unit, period_s = p.mass * p.q0 * p.omega0**2, h / p.omega0
+    psd_si = np.cov(w[:, 2:].T) / h**2 * force_unit**2 * period_s
+    expected = 2.0 * BOLTZMANN * 300.0 * cfg.plant.damping * p.mass * p.omega0  # 2 k_B T d [N²/Hz]
+    assert expected[0, 0] == pytest.approx(2.0 * BOLTZMANN * 300.0 * 1.2 * 1.8e-6, rel=1e-12)
+    assert np.abs(psd_si / expected - 1.0).max() < 0.05, psd_si / expected
+    # white: consecutive periods uncorrelated (|r| < 4/√n)
+    for axis in (2, 3):
+        r = np.corrcoef(w[:-1, axis], w[1:, axis])[0, 1]
+        assert abs(r) < 4.0 / np.sqrt(len(w))
+    # continuous noise, not a held force: the positions move too, by S·h³/3, correlated √3/2 with the velocities
+    s = force_psd(cfg.plant, cfg.physical, 300.0)
+    position = np.cov(w[:, :2].T)
+    assert position[0, 0] / (s[0, 0] * h**3 / 3.0) == pytest.approx(1.0, abs=0.05)
+    assert np.corrcoef(w[:, 0], w[:, 2])[0, 1] == pytest.approx(np.sqrt(3.0) / 2.0, abs=0.01)
+    assert np.linalg.matrix_rank(np.cov(w.T) / np.sqrt(np.outer(w.var(0), w.var(0)))) == 4
+
+
+def test_no_temperature_no_noise():
+    cfg = config(**{"horizon": 0.5})
+    assert cfg.thermal is None
+    assert np.abs(noise_samples(cfg)).max() < 1e-12
+
+
+def test_paper_noise_is_the_device_at_650_million_kelvin():
+    nominal = config(**{"variation.damping": 0.0})
+    assert equivalent_temperature(1.0, nominal.dt, nominal.plant, nominal.physical) == pytest.approx(6.52e8, rel=1e-3)
+
+
+def exact_discretisation(a, b, psd, h):
+    """(Φ, Γ, Q) of ẋ = A x + B u + B w by Van Loan's block exponentials, e^M from an eigendecomposition."""
+    def expm(m):
+        values, vectors = np.linalg.eig(m)
+        return (vectors @ np.diag(np.exp(values)) @ np.linalg.inv(vectors)).real
+
+    n = len(a)
+    big = np.zeros((2 * n, 2 * n))
+    big[:n, :n], big[:n, n:], big[n:, n:] = -a, b @ psd @ b.T, a.T
+    e = expm(big * h)
+    phi = e[n:, n:].T
+    q = phi @ e[:n, n:]
+    aug = np.zeros((n + 2, n + 2))
+    aug[:n, :n], aug[:n, n:] = a, b
+    gamma = expm(aug * h)[:n, n:]
+    return phi, gamma, 0.5 * (q + q.T)
+
+
+def test_thermal_limit_equals_the_sampled_data_fisher_information():
+    """N of ``arw_limit`` against the Fisher information on Ω_z of x_{k+1} = Φ x_k + Γ u_k + w_k (2 %)."""
+    cfg = config(**{"noise.temperature": 300.0})
+    plant, h, p = cfg.plant, cfg.dt, cfg.physical
+    psd = force_psd(plant, p, 300.0)
+    ref = cfg.reference
+    t = np.arange(100_000) * h  # 100 time units: ~95 periods of each axis
+    arg = np.outer(t, ref.frequency) + ref.phase
+    q, v = ref.amplitude * np.cos(arg), -ref.amplitude * ref.frequency * np.sin(arg)
+    acc = -ref.amplitude * ref.frequency**2 * np.cos(arg)
+    x = np.hstack([q, v])
+
+    def means(omega):
+        a, b = state_matrices(type(plant)(plant.damping, plant.stiffness, omega))
+        phi, gamma, q_cov = exact_discretisation(a, b, psd, h)
+        # the feed-forward force that drives the reference exactly, held over the period
+        u = acc - (x @ a.T)[:, 2:]
+        return x @ phi.T + u @ gamma.T, q_cov
+
+    delta = 1e-6
+    omega = float(plant.omega_z)
+    u_fixed = acc - (x @ state_matrices(plant)[0].T)[:, 2:]
+    slopes = []
+    for sign in (1.0, -1.0):
+        a, b = state_matrices(type(plant)(plant.damping, plant.stiffness, omega + sign * delta))
+        phi, gamma, _ = exact_discretisation(a, b, psd, h)
+        slopes.append(x @ phi.T + u_fixed @ gamma.T)
+    dmu = (slopes[0] - slopes[1]) / (2.0 * delta)
+    _, q_cov = means(omega)
+    information = np.einsum("ki,ij,kj->", dmu, np.linalg.inv(q_cov), dmu)  # per (non-dimensional Ω_z)²
+    # per second of physical time and per (rad/s)²: Ω_z = ω0·Ω', the run lasts 100/ω0 s
+    rate = information / p.omega0**2 / (len(t) * h / p.omega0)
+    fisher_n = 1.0 / np.sqrt(rate)
+    limit = arw_limit(ref.amplitude, ref.frequency, ref.phase, psd, p)
+    assert limit == pytest.approx(fisher_n, rel=0.02)
+    # the paper's device (nominal damping, d_xy = 0) at 300 K: THERMAL.md's 0.206 °/√h
+    nominal = config(**{"variation.damping": 0.0, "variation.coupling": -1.0})
+    n0 = arw_limit(ref.amplitude, ref.frequency, ref.phase, force_psd(nominal.plant, nominal.physical, 300.0),
+                   nominal.physical)
+    assert n0 * DEG_PER_ROOT_HOUR == pytest.approx(0.206, abs=0.0005)
+
+
+def test_least_squares_reaches_the_thermal_limit():
+    """Ω̂_z error over 100 seeds at 300 K after 20 ms: RMS 0.9–1.25 × the limit N/√T (100 seeds: ±7 % of 1σ)."""
+    horizon = 20.0
+    cfgs = [config(**{"horizon": horizon, "noise.temperature": 300.0, "estimator.method": "least_squares",
+                      "disturbance.seed": seed}) for seed in range(100)]
+    members = Members(cfgs)
+    members.run()
+    c = cfgs[0]
+    limit = arw_limit(c.reference.amplitude, c.reference.frequency, c.reference.phase,
+                      force_psd(c.plant, c.physical, 300.0), c.physical) / np.sqrt(horizon / c.physical.omega0)
+    error = (members.final_theta[:, 6] - c.plant.omega_z) * c.physical.omega0  # rad/s
+    ratio = np.sqrt(np.mean(error**2)) / limit
+    assert 0.9 < ratio < 1.25, ratio
