@@ -49,7 +49,7 @@ MAX_JUMPS = 256
 """Jumps of d̄ whose periods are kept per member (all are counted)."""
 
 # Entries of a member's row of LeastSquaresState.scalars.
-_YY, _UNKNOWNS, _EQUATIONS, _PERIODS, _HAS_LAST, _JUMPS = range(6)
+_YY, _UNKNOWNS, _EQUATIONS, _PERIODS, _HAS_LAST, _JUMPS, _SQUARED = range(7)
 # Entries of LeastSquaresState.settings.
 _PRIOR_PERIODS, _FORGETTING, _JUMP_THRESHOLD, _NOISE_FLOOR = range(4)
 
@@ -176,7 +176,11 @@ def spd_inverse(a: NDArray[np.float64], out: NDArray[np.float64], low: NDArray[n
 @kernel
 def residual_variance(info: NDArray[np.float64], rhs: NDArray[np.float64], theta: NDArray[np.float64],
                       scalars: NDArray[np.float64], settings: NDArray[np.float64]) -> float:
-    """σ̂²: the residual sum of squares of θ̂ per degree of freedom (0 while the prior holds or none)."""
+    """σ̂²: the residual sum of squares of θ̂ per degree of freedom (0 while the prior holds or none).
+
+    With forgetting λ the sum, the equations and the extra unknowns of d̄'s jumps are all discounted
+    by λ a period, so σ̂² estimates the noise variance per equation at any λ.
+    """
     if scalars[_PERIODS] < settings[_PRIOR_PERIODS]:
         return 0.0
     dof = scalars[_EQUATIONS] - scalars[_UNKNOWNS]
@@ -197,14 +201,18 @@ def residual_variance(info: NDArray[np.float64], rhs: NDArray[np.float64], theta
 def least_squares_stddev(info: NDArray[np.float64], rhs: NDArray[np.float64], theta: NDArray[np.float64],
                          cov: NDArray[np.float64], scalars: NDArray[np.float64], settings: NDArray[np.float64],
                          out: NDArray[np.float64]) -> None:
-    """Write the 1σ of each entry of θ̂ into out: sqrt(σ̂² diag P).
+    """Write the 1σ of each entry of θ̂ into out: sqrt(σ̂² diag P), times sqrt(Σw²/Σw) with forgetting.
 
-    σ̂ is at least the noise floor; while the prior holds σ = 1 (the prior's own units).
+    σ̂ is at least the noise floor; while the prior holds σ = 1 (the prior's own units). With
+    weights w = λ^age the estimate's covariance is σ² P (Σ w² φᵀφ) P, which for stationary regressors
+    is σ² P · Σw²/Σw: 1/(1 + λ) of σ² P once the memory is full, all of it at the start.
     """
     if scalars[_PERIODS] < settings[_PRIOR_PERIODS]:
         var = 1.0
     else:
         var = max(residual_variance(info, rhs, theta, scalars, settings), settings[_NOISE_FLOOR] ** 2)
+        if settings[_FORGETTING] != 1.0 and scalars[_EQUATIONS] > 0.0:
+            var *= scalars[_SQUARED] / scalars[_EQUATIONS]
     for i in range(PARAMETERS):
         out[i] = np.sqrt(var * max(cov[i, i], 0.0))
 
@@ -256,9 +264,13 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     regression(prev[0], prev[1], prev[2], prev[3], x[0], x[1], x[2], x[3], u0, u1, dt, phi, y)
     forgetting = settings[_FORGETTING]
     if forgetting != 1.0:
+        # The degrees of freedom are discounted with the sums: σ̂² stays the residual variance per equation.
         info *= forgetting
         rhs *= forgetting
         scalars[_YY] *= forgetting
+        scalars[_EQUATIONS] *= forgetting
+        scalars[_SQUARED] *= forgetting * forgetting
+        scalars[_UNKNOWNS] = PARAMETERS + (scalars[_UNKNOWNS] - PARAMETERS) * forgetting
     if settings[_JUMP_THRESHOLD] > 0.0 and scalars[_PERIODS] >= settings[_PRIOR_PERIODS]:
         n0, n1 = y[0], y[1]  # the innovation y − Φ θ̂ and its covariance S = Φ P Φᵀ + I
         s00, s01, s11 = 1.0, 0.0, 1.0
@@ -287,6 +299,7 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
         rhs[i] += phi[0, i] * y[0] + phi[1, i] * y[1]
     scalars[_YY] += y[0] * y[0] + y[1] * y[1]
     scalars[_EQUATIONS] += 2.0
+    scalars[_SQUARED] += 2.0
     scalars[_PERIODS] += 1.0
     weight = 1.0 if scalars[_PERIODS] <= settings[_PRIOR_PERIODS] else RESIDUAL_PRIOR
     scaled, inverse = work[2], work[3]
@@ -337,7 +350,7 @@ class LeastSquaresState:
         self.covariance = self.scale[:, :, None] ** 2 * np.eye(PARAMETERS)
         """(M + Λ)⁻¹: the covariance of θ̂ for unit noise (times σ̂² for the real one), (N, 9, 9)."""
         self.last = np.zeros((members, 4))
-        self.scalars = np.zeros((members, 6))
+        self.scalars = np.zeros((members, 7))
         self.scalars[:, _UNKNOWNS] = PARAMETERS
         self.jump_periods = np.full((members, MAX_JUMPS), -1, dtype=np.int64)
         self.work = np.empty((members, 5, PARAMETERS, PARAMETERS))

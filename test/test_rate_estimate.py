@@ -175,3 +175,34 @@ def test_the_readme_datasheet_is_gyro_characterize_output():
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text().splitlines()
     start = readme.index(table[0])
     assert readme[start:start + len(table)] == table
+
+
+def test_forgetting_keeps_the_noise_variance_and_a_calibrated_1sigma():
+    """λ < 1 discounts the degrees of freedom with the sums: σ̂² ≈ 1 (std-1 noise), no false jumps of d̄.
+
+    100 seeds, 20 time units, λ = 0.9999 (a memory of 10,000 periods, two of them in the run): the RMS
+    of the final Ω̂ error equals the mean published 1σ within 15 % (100 seeds: ±7 %). Before the
+    fix σ̂² fell as 1/((1 − λ) N) and a jump was declared every period from t ≈ 25 at λ = 0.999.
+    """
+    from gyro_estimator.least_squares import residual_variance
+    from gyro_sim.loop.members import Members
+    from gyro_sim.loop.schema import SCHEMA
+
+    def configs(forgetting, seeds, horizon):
+        return [LoopConfig.from_values(SCHEMA.resolve(list({
+            **LS, "horizon": horizon, "estimator.forgetting": forgetting, "disturbance.noise_std": 1.0,
+            "disturbance.seed": seed}.items()))) for seed in seeds]
+
+    for forgetting in (0.999, 0.9999):
+        members = Members(configs(forgetting, [3], 40.0))
+        members.run()
+        ls = members.ls
+        variance = residual_variance(ls.info[0], ls.rhs[0], members.theta[0], ls.scalars[0], ls.settings)
+        assert variance == pytest.approx(1.0, abs=0.05), forgetting
+        assert ls.jumps == [[]]
+    members = Members(configs(0.9999, range(100), 20.0))
+    members.run(record=True)
+    assert members.recording is not None
+    error = members.recording.estimates[:, -1, OMEGA_INDEX] - members.cfgs[0].plant.omega_z
+    sigma = members.recording.stddev[:, -1, OMEGA_INDEX]
+    assert np.sqrt(np.mean(error**2)) / sigma.mean() == pytest.approx(1.0, abs=0.15)
