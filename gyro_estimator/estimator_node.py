@@ -17,9 +17,10 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import Imu, JointState
 
 from gyro_estimator.estimators import ESTIMATORS
+from gyro_estimator.rate_output import RateAverager, published_variance
 from gyro_sim.core.error_signals import ERRORS, error_signals_at
 from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, OMEGA_INDEX, Vector
-from gyro_sim.core.parameters import as_float, as_int, as_str
+from gyro_sim.core.parameters import as_float, as_str
 from gyro_sim.loop import warmup
 from gyro_sim.ros.cdr import ImuCodec
 from gyro_sim.ros.loop_node import LoopNode, Rejected
@@ -48,9 +49,10 @@ class EstimatorNode(LoopNode):
         warmup.estimator(self.cfg)  # load the compiled laws before the first step
         self._estimates_pub = self.create_publisher(JointState, ESTIMATES, LOOP_QOS)
         self._publish_raw = raw_publisher(self._estimates_pub)
-        self._imu_every = as_int(self.values["imu.decimation"])
         self._imu_codec = ImuCodec(as_str(self.values["imu.frame_id"]))
-        self._publish_imu = raw_publisher(self.create_publisher(Imu, IMU, LOOP_QOS)) if self._imu_every else None
+        self._imu_variance = as_float(self.values["imu.rate_variance"])
+        self._averager = RateAverager(self.cfg.imu_periods) if self.cfg.imu_periods else None
+        self._publish_imu = raw_publisher(self.create_publisher(Imu, IMU, LOOP_QOS)) if self._averager else None
         self.loop_subscription(JointState, STATE, self._on_state)
         if self._estimator.needs_control:
             self.loop_subscription(WrenchStamped, CONTROL, self._on_control)
@@ -135,8 +137,8 @@ class EstimatorNode(LoopNode):
                       f"(bound safety.max_estimate = {bound:g})")
             return
         sd = self._estimator.stddev()
-        if self._publish_imu is not None and k % self._imu_every == 0:
-            self._imu(k, theta, sd)
+        if self._averager is not None:
+            self._imu(k)
         self._k = k + 1
         if self._k == cfg.steps:
             self.finish()
@@ -144,12 +146,15 @@ class EstimatorNode(LoopNode):
             self._publish(self._k, theta, sd)
             self.watchdog.progressed("'{}' of step {} from the plant", STATE, self._k)
 
-    def _imu(self, k: int, theta: list[float], sd: Vector | None) -> None:
-        """Ω̂_z from the data through x_k, stamped t_k, in rad/s with its variance (0 = unknown)."""
-        assert self._publish_imu is not None
-        omega0 = self.cfg.physical.omega0
-        variance = 0.0 if sd is None else float(sd[OMEGA_INDEX] * omega0) ** 2
-        self._publish_imu(self._imu_codec.encode(k * self.cfg.dt_ns, theta[OMEGA_INDEX] * omega0, variance))
+    def _imu(self, k: int) -> None:
+        """Take the rate output o_k; at an interval's last step publish its mean, stamped t_k, in rad/s."""
+        assert self._averager is not None and self._publish_imu is not None
+        rate, sd = self._estimator.output()
+        mean = self._averager.add(rate)
+        if mean is not None:
+            omega0 = self.cfg.physical.omega0
+            variance = published_variance(sd, omega0, self._imu_variance)
+            self._publish_imu(self._imu_codec.encode(k * self.cfg.dt_ns, mean * omega0, variance))
 
     def _publish(self, k: int, theta: list[float], sd: Vector | None) -> None:
         uncertainty = NO_UNCERTAINTY if sd is None else sd.tolist()

@@ -13,7 +13,7 @@ import numpy as np
 
 from gyro_estimator.adaptive import GRADIENT, AdaptationGains, gradient_step
 from gyro_estimator.least_squares import LeastSquaresEstimator, LeastSquaresSettings
-from gyro_sim.core.model import PlantParameters, Vector, from_vector, to_vector
+from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX, PlantParameters, Vector, from_vector, to_vector
 
 
 class Estimator(Protocol):
@@ -40,6 +40,9 @@ class Estimator(Protocol):
 
     def stddev(self) -> Vector | None:
         """1σ of each entry of ``to_vector(estimate())``, or None."""
+
+    def output(self) -> tuple[float, float]:
+        """The gyro's rate output after the last update and its 1σ (``NO_STDDEV`` if none), non-dimensional."""
 
     def retune(self, gains: AdaptationGains) -> None:
         """Take run-time changes of the adaptation gains."""
@@ -77,6 +80,10 @@ class GradientEstimator:
     def estimate(self) -> PlantParameters:
         """θ̂ after the last update."""
         return from_vector(self.theta)
+
+    def output(self) -> tuple[float, float]:
+        """Ω̂_z itself (the gradient law is a low-pass of its own), without a 1σ."""
+        return float(self.theta[OMEGA_INDEX]), NO_STDDEV
 
     def stddev(self) -> Vector | None:
         """None: the gradient law gives no uncertainty."""

@@ -49,9 +49,10 @@ MAX_JUMPS = 256
 """Jumps of d̄ whose periods are kept per member (all are counted)."""
 
 # Entries of a member's row of LeastSquaresState.scalars.
-_YY, _UNKNOWNS, _EQUATIONS, _PERIODS, _HAS_LAST, _JUMPS, _SQUARED = range(7)
+_YY, _UNKNOWNS, _EQUATIONS, _PERIODS, _HAS_LAST, _JUMPS, _SQUARED, _OUT_PP, _OUT_PR, _OUT_WW = range(10)
+SCALARS = 10
 # Entries of LeastSquaresState.settings.
-_PRIOR_PERIODS, _FORGETTING, _JUMP_THRESHOLD, _NOISE_FLOOR = range(4)
+_PRIOR_PERIODS, _FORGETTING, _JUMP_THRESHOLD, _NOISE_FLOOR, _OUTPUT_DECAY = range(5)
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,7 @@ class LeastSquaresSettings:
             noise alone); 0 = never.
         noise_floor: Smallest noise std the jump test assumes (without noise the model error of
             RK4 is ~3e-5 per equation).
+        output_periods: Memory of the rate output (``least_squares_output``) in control periods.
     """
 
     prior_stddev: tuple[float, float, float, float] = (1.0, 1.0, 0.1, 100.0)
@@ -76,11 +78,13 @@ class LeastSquaresSettings:
     forgetting: float = 1.0
     jump_threshold: float = 100.0
     noise_floor: float = 1e-4
+    output_periods: float = 10_000.0
 
     @property
     def array(self) -> Vector:
-        """(prior_periods, forgetting, jump_threshold, noise_floor) as the kernels take them."""
-        return np.array([self.prior_periods, self.forgetting, self.jump_threshold, self.noise_floor], dtype=np.float64)
+        """(prior_periods, forgetting, jump_threshold, noise_floor, output decay) as the kernels take them."""
+        return np.array([self.prior_periods, self.forgetting, self.jump_threshold, self.noise_floor,
+                         np.exp(-1.0 / self.output_periods)], dtype=np.float64)
 
 
 @kernel
@@ -316,6 +320,49 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
             cov[i, j] = scale[i] * inverse[i, j] * scale[j]
             t += inverse[i, j] * z[j]
         theta[i] = scale[i] * t
+    if scalars[_PERIODS] > settings[_PRIOR_PERIODS]:
+        _output_step(phi, y, theta, scalars, settings[_OUTPUT_DECAY])
+
+
+@kernel
+def _output_step(phi: NDArray[np.float64], y: NDArray[np.float64], theta: NDArray[np.float64],
+                 scalars: NDArray[np.float64], decay: float) -> None:
+    """Add the period's equations to the rate output's exponentially weighted sums.
+
+    r = y − Φ θ̂ + Φ_Ω θ̂_Ω is what the period says of the Coriolis term Φ_Ω Ω_z once the other
+    parameters are taken from θ̂; Σw Φ_Ω·r / Σw |Φ_Ω|² is Ω_z's weighted least-squares estimate.
+    """
+    pp, pr = 0.0, 0.0
+    for i in range(2):
+        r = y[i]
+        for j in range(PARAMETERS):
+            if j != OMEGA:
+                r -= phi[i, j] * theta[j]
+        p = phi[i, OMEGA]
+        pp += p * p
+        pr += p * r
+    scalars[_OUT_PP] = decay * scalars[_OUT_PP] + pp
+    scalars[_OUT_PR] = decay * scalars[_OUT_PR] + pr
+    scalars[_OUT_WW] = decay * decay * scalars[_OUT_WW] + pp
+
+
+@kernel
+def least_squares_output(info: NDArray[np.float64], rhs: NDArray[np.float64], theta: NDArray[np.float64],
+                         cov: NDArray[np.float64], scalars: NDArray[np.float64],
+                         settings: NDArray[np.float64]) -> tuple[float, float]:
+    """The gyro's rate output: Ω_z from the last ``output_periods`` (weights e^(−age/memory)), and its 1σ.
+
+    D, K and d̄ come from θ̂ (all the data, or λ's memory); Ω_z alone is re-estimated with a finite
+    memory, so the output is a stationary sensor signal (a first-order low-pass of the periods'
+    information, −3 dB at 1/(2π·memory)) whatever λ. Its 1σ is σ̂ √(Σw²|Φ_Ω|²) / Σw|Φ_Ω|². Until the
+    prior is dropped the output is θ̂_Ω with its 1σ (``least_squares_stddev``).
+    """
+    if scalars[_OUT_PP] <= 0.0:
+        sd = np.empty(PARAMETERS)
+        least_squares_stddev(info, rhs, theta, cov, scalars, settings, sd)
+        return theta[OMEGA], sd[OMEGA]
+    var = max(residual_variance(info, rhs, theta, scalars, settings), settings[_NOISE_FLOOR] ** 2)
+    return scalars[_OUT_PR] / scalars[_OUT_PP], float(np.sqrt(var * scalars[_OUT_WW]) / scalars[_OUT_PP])
 
 
 class LeastSquaresState:
@@ -350,7 +397,7 @@ class LeastSquaresState:
         self.covariance = self.scale[:, :, None] ** 2 * np.eye(PARAMETERS)
         """(M + Λ)⁻¹: the covariance of θ̂ for unit noise (times σ̂² for the real one), (N, 9, 9)."""
         self.last = np.zeros((members, 4))
-        self.scalars = np.zeros((members, 7))
+        self.scalars = np.zeros((members, SCALARS))
         self.scalars[:, _UNKNOWNS] = PARAMETERS
         self.jump_periods = np.full((members, MAX_JUMPS), -1, dtype=np.int64)
         self.work = np.empty((members, 5, PARAMETERS, PARAMETERS))
@@ -419,6 +466,11 @@ class LeastSquaresEstimator:
     def estimate(self) -> PlantParameters:
         """The current θ̂ as plant parameters, d̄ included."""
         return from_vector(self.theta)
+
+    def output(self) -> tuple[float, float]:
+        """The rate output and its 1σ (``least_squares_output``; non-dimensional)."""
+        s = self.state
+        return least_squares_output(s.info[0], s.rhs[0], s.theta[0], s.covariance[0], s.scalars[0], s.settings)
 
     def stddev(self) -> Vector:
         """1σ of each entry of θ̂ (``least_squares_stddev``)."""

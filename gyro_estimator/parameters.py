@@ -6,9 +6,15 @@ from gyro_estimator.estimators import ESTIMATORS
 from gyro_sim.core.parameters import ParameterSpec
 
 ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec("imu.decimation", "estimator", 10,
-                  "publish sensor_msgs/Imu on 'imu' every this many control periods (10 at dt = 0.001: every 10 us "
-                  "of physical time); 0 = off", minimum=0, maximum=1000000),
+    ParameterSpec("imu.rate", "estimator", 1000.0,
+                  "rate [Hz of physical time] of sensor_msgs/Imu on 'imu': each message is the mean of the rate "
+                  "output over its interval (a boxcar, first null at this rate), stamped at the interval's last "
+                  "state; the control rate omega0/dt must be a whole multiple of it; 0 = off",
+                  minimum=0.0, maximum=1e9),
+    ParameterSpec("imu.rate_variance", "estimator", 1.2e7,
+                  "variance [(rad/s)^2] that 'imu' states for an estimator without a 1 sigma (the gradient law): "
+                  "1.2e7 = (3,420 rad/s)^2, the gradient law's zero-rate output on the paper's noise (datasheet)",
+                  minimum=0.0, open_minimum=True),
     ParameterSpec("imu.frame_id", "estimator", "gyro_link", "header.frame_id of the 'imu' messages"),
     ParameterSpec("estimator.method", "estimator", "gradient",
                   "estimator family: the paper's gradient law (eq. 16) or least squares on the sampled-data "
@@ -22,6 +28,11 @@ ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "estimate is plain least squares", minimum=0.0, maximum=1e3),
     ParameterSpec("estimator.forgetting", "estimator", 1.0,
                   "least squares: forgetting factor lambda; 1 = constant parameters", minimum=0.9, maximum=1.0),
+    ParameterSpec("estimator.output_time", "estimator", 10.0,
+                  "least squares: memory of the rate output on 'imu' and in --rate-out (non-dimensional time; "
+                  "10 = 10 ms of physical time, a first-order low-pass with -3 dB at 1/(2 pi memory) = 16 Hz): "
+                  "Omega_z re-estimated with weights exp(-age/memory), D, K and d from the estimate",
+                  minimum=0.0, open_minimum=True, maximum=1e6),
     ParameterSpec("estimator.jump_threshold", "estimator", 100.0,
                   "least squares: reset the disturbance's covariance when an innovation's chi-square exceeds "
                   "this many times the noise variance; 0 = never", minimum=0.0),

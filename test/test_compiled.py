@@ -104,14 +104,14 @@ def test_running_metrics_of_a_long_run_equal_the_recorded_runs(monkeypatch, caps
 
 
 def test_rate_out_holds_the_interval_means_of_the_estimate(tmp_path, capsys):
-    """--rate-interval 0.5 ms = 500 periods of 1 µs: rows t_s (interval centre), Ω̂_z [rad/s]."""
+    """--rate-interval 0.5 ms = 500 periods of 1 µs: rows t_s (interval centre), the rate output [rad/s]."""
     out = tmp_path / "rate.csv"
     assert simulate_tool.main([str(ABC), "--horizon", "2.2", "--rate-out", str(out), "--rate-interval", "5e-4",
                                "--quiet"]) == 0
     rows = np.loadtxt(out, delimiter=",", skiprows=1)
     assert out.read_text().splitlines()[0] == "t_s,omega_hat_rad_s"
     cfg = LoopConfig.from_files(ABC, overrides={"horizon": 2.2})
-    omega = simulate(cfg).estimates[:, 6] * cfg.physical.omega0
+    omega = simulate(cfg).rate_output[:, 0] * cfg.physical.omega0  # the gradient law's Ω̂_z after x_k
     want = omega[:2000].reshape(4, 500).mean(axis=1)  # the last 200 steps make no whole interval
     assert rows.shape == (4, 2)
     np.testing.assert_allclose(rows[:, 0], [2.5e-4, 7.5e-4, 1.25e-3, 1.75e-3], rtol=1e-12)
@@ -123,14 +123,14 @@ def test_rate_out_holds_the_interval_means_of_the_estimate(tmp_path, capsys):
 def test_gyro_simulate_writes_the_bag_the_graph_records(tmp_path):
     """Same topics, same messages (the run id in the frame id aside), least squares with imu messages."""
     files = [ABC, SCENARIOS / "ls_noise.yaml"]
-    overrides = {"horizon": 0.8, "estimator.prior_time": 0.2, "imu.decimation": 7}
+    overrides = {"horizon": 0.8, "estimator.prior_time": 0.2, "estimator.output_time": 0.1, "imu.rate": 125000.0}
     graph_bag, sim_bag = tmp_path / "graph", tmp_path / "sim"
     run = run_graph(files, overrides=overrides, bag=graph_bag)
     assert set(run.exit_codes.values()) == {0}
     args = [str(f) for f in files] + ["--horizon", "0.8", "--bag", str(sim_bag), "--quiet"]
     yaml = tmp_path / "extra.yaml"
-    yaml.write_text("/**:\n  ros__parameters:\n    estimator:\n      prior_time: 0.2\n    imu:\n"
-                    "      decimation: 7\n")
+    yaml.write_text("/**:\n  ros__parameters:\n    estimator:\n      prior_time: 0.2\n      output_time: 0.1\n"
+                    "    imu:\n      rate: 125000.0\n")
     assert simulate_tool.main([*args[:2], str(yaml), *args[2:]]) == 0
     graph, _ = read_raw(graph_bag)
     sim, _ = read_raw(sim_bag)
@@ -150,7 +150,7 @@ def test_gyro_simulate_writes_the_bag_the_graph_records(tmp_path):
         )
     for a, b in zip(frames["graph"], frames["sim"], strict=True):
         assert np.array_equal(np.asarray(a), np.asarray(b))
-    assert len(sim[IMU]) == 115  # steps 0, 7, …, 798
+    assert len(sim[IMU]) == 100  # the means over steps 0–7, 8–15, …, 792–799, stamped t_7, t_15, …
 
 
 def test_an_edit_to_any_file_of_the_math_recompiles_the_core(tmp_path, monkeypatch):

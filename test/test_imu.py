@@ -22,17 +22,20 @@ LS = {"horizon": 1.5, "disturbance.noise_std": 1.0, "estimator.method": "least_s
       "correction.gamma": [100.0, 100.0, 100.0]}
 
 
-def expected(cfg, k):
-    """Ω̂_z [rad/s] and its variance after the data through x_k, from the pure loop."""
-    traj = simulate(cfg)
+def expected(cfg, k, every):
+    """The mean rate output [rad/s] over steps k − every + 1 … k and its variance at k, from the pure loop."""
+    output = simulate(cfg).rate_output
+    total = 0.0
+    for rate in output[k - every + 1:k + 1, 0]:  # summed in step order, as the node does
+        total += float(rate)
     omega0 = cfg.physical.omega0
-    return traj.estimates[k + 1, 6] * omega0, (traj.estimate_stddev[k + 1, 6] * omega0) ** 2
+    return total / every * omega0, (output[k, 1] * omega0) ** 2
 
 
 def test_a_plain_rclpy_subscriber_reads_the_rate_with_its_variance():
     cfg = LoopConfig.from_files(CONFIG, overrides=LS)
     params = [Parameter(k, value=v) for k, v in LS.items()]
-    est = [*params, Parameter("imu.decimation", value=10), Parameter("imu.frame_id", value="test_gyro")]
+    est = [*params, Parameter("imu.rate", value=100000.0), Parameter("imu.frame_id", value="test_gyro")]
     got: list[Imu] = []
     factories = [
         lambda c: EstimatorNode(context=c, cli_args=["--ros-args", "--params-file", str(CONFIG)],
@@ -57,14 +60,18 @@ def test_a_plain_rclpy_subscriber_reads_the_rate_with_its_variance():
     assert [n.exit_code() for n in nodes] == [0, 0, 0]
     assert len(got) == cfg.steps // 10
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got]
-    assert stamps == [k * cfg.dt_ns for k in range(0, cfg.steps, 10)]
+    assert stamps == [k * cfg.dt_ns for k in range(9, cfg.steps, 10)]  # 100 kHz of physical time: every 10 µs
+    assert stamps[1] - stamps[0] == 10_000
     last = got[-1]
-    rate, variance = expected(cfg, cfg.steps - 10)
+    rate, variance = expected(cfg, cfg.steps - 1, 10)
     assert last.header.frame_id == "test_gyro"
     assert last.angular_velocity.z == rate and last.angular_velocity.x == 0.0
     assert last.angular_velocity_covariance[8] == variance > 0
     assert last.angular_velocity_covariance[0] == last.angular_velocity_covariance[4] == 1e6
-    assert last.orientation_covariance[0] == -1.0 and last.linear_acceleration_covariance[0] == -1.0
+    assert last.orientation_covariance[0] == -1.0
+    acc = last.linear_acceleration
+    assert (acc.x, acc.y, acc.z) == (0.0, 0.0, 0.0)
+    assert last.linear_acceleration_covariance[0] == last.linear_acceleration_covariance[8] == 1e6
     assert abs(rate - 10.0) < 10 * np.sqrt(variance)
 
 
@@ -73,11 +80,11 @@ def test_the_bag_holds_imu_and_the_mcap_ros2_decoder_reads_it(tmp_path):
     from mcap_ros2.decoder import DecoderFactory
 
     bag = tmp_path / "bag"
-    run = run_graph([CONFIG], overrides={**LS, "imu.decimation": 25}, bag=bag)
+    run = run_graph([CONFIG], overrides={**LS, "imu.rate": 40000.0}, bag=bag)
     [path] = bag.glob("*.mcap")
     with open(path, "rb") as f:
         imu = [msg for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()])
                .iter_decoded_messages() if channel.topic == "/imu"]  # absolute, as rosbag2 records it
     assert len(imu) == run.cfg.steps // 25 and imu[0].header.frame_id == "gyro_link"
-    rate, variance = expected(run.cfg, run.cfg.steps - 25)
+    rate, variance = expected(run.cfg, run.cfg.steps - 1, 25)
     assert imu[-1].angular_velocity.z == rate and imu[-1].angular_velocity_covariance[8] == variance

@@ -31,7 +31,7 @@ CASES = [
     ("plant_node", "plant_node", "rate:\n      profile: wobble", "rate.profile"),
     ("plant_node", "plant_node", "rate:\n      frequency: -50.0", "rate.frequency"),
     ("plant_node", "plant_node", "rate:\n      sweep: [10.0]", "rate.sweep"),
-    ("estimator_node", "estimator_node", "imu:\n      decimation: -1", "imu.decimation"),
+    ("estimator_node", "estimator_node", "imu:\n      rate: -1.0", "imu.rate"),
 ]
 
 

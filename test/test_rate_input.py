@@ -17,7 +17,7 @@ HERE = Path(__file__).resolve().parent
 CONFIG = HERE.parent / "config" / "abc.yaml"
 RUN = {"horizon": 1.5, "rate.profile": "topic", "estimator.method": "least_squares",
        "correction.gamma": [100.0, 100.0, 100.0], "estimator.forgetting": 0.999}
-PERIOD_NS, SAMPLES = 50_000_000, 31  # a sample every 50 periods, t = 0 … 1.5
+PERIOD_NS, SAMPLES = 50_000, 31  # a sample every 50 periods (50 µs), t = 0 … 1.5 ms
 
 
 def driven_run(bag: Path):

@@ -142,30 +142,30 @@ def test_fast_replay_preserves_counts_and_order(bag):
 
 
 def test_start_and_stop_select_a_time_window(bag):
-    stamps, _, code = _play(bag, mode="fast", topics=["state"], start_time=0.5, stop_time=0.7)
+    stamps, _, code = _play(bag, mode="fast", topics=["state"], start_time=0.5e-3, stop_time=0.7e-3)
     assert code == 0
-    expected = [s for s in _bag_stamps(bag)["state"] if 500_000_000 <= s <= 700_000_000]
+    expected = [s for s in _bag_stamps(bag)["state"] if 500_000 <= s <= 700_000]  # stamps in physical time: 1 µs a step
     assert stamps["state"] == expected and len(expected) == 201
 
 
 def test_realtime_replay_keeps_the_recorded_spacing(bag):
-    """Rate 0.5: 0.4 s of sim time take 0.8 s.
+    """Rate 0.5e-3: 0.4 ms of sim time (400 steps of 1 µs) take 0.8 s.
 
-    Stated tolerance: the pace (least-squares slope of arrival time on stamp) within 5 % of 2 wall
+    Stated tolerance: the pace (least-squares slope of arrival time on stamp) within 5 % of 2,000 wall
     seconds per sim second; no message early (> 2 ms before its due time) and 95 % of them within
     10 ms of it. Before: every message within 10 ms, which failed ~1 run in 100, and with a second
     test suite on the machine one message in 400 came 73 ms late (the OS did not run the player or
     this test for that long; the ones after it were on time again). The first/last difference was
     the pace too, until CI saw the last message alone 57 ms late: one delivery decided the test.
     """
-    stamps, arrivals, code = _play(bag, mode="realtime", rate=0.5, topics=["/clock"], stop_time=0.4)
+    stamps, arrivals, code = _play(bag, mode="realtime", rate=0.5e-3, topics=["/clock"], stop_time=0.4e-3)
     assert code == 0
     t = np.array(arrivals["/clock"])
     s = (np.array(stamps["/clock"]) - stamps["/clock"][0]) * 1e-9
     assert len(t) == 401
     pace = np.polyfit(s, t - t[0], 1)[0]
-    assert abs(pace - 2.0) < 0.1, pace
-    lateness = (t - t[0]) - s / 0.5
+    assert abs(pace - 2000.0) < 100.0, pace
+    lateness = (t - t[0]) - s / 0.5e-3
     dev = lateness - np.median(lateness)
     assert dev.min() > -0.002 and np.mean(np.abs(dev) < 0.010) >= 0.95, np.sort(np.abs(dev))[-5:]
 

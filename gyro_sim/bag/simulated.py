@@ -1,10 +1,11 @@
 """A bag of a run of the compiled core, with the topics and messages the graph's recorder writes.
 
 Per step k, stamped t_k: ``state`` (x_k), ``estimates`` (θ_k and its 1σ; adaptive laws),
-``control`` (u_k), ``/clock``, and ``imu`` every ``imu.decimation`` steps (Ω̂_z from the data
-through x_k, as the estimator node sends it); ``run_parameters`` holds one document per node
-group. The documents name their writer (``/gyro_simulate/<group>``), not the graph's nodes,
-so that a bag says what made it. No rclpy: rosbags and the project's CDR codecs.
+``control`` (u_k), ``/clock``, and ``imu`` every ``LoopConfig.imu_periods`` steps (the mean of
+the rate output over the interval, stamped at its last state, as the estimator node sends it);
+``run_parameters`` holds one document per node group. The documents name their writer
+(``/gyro_simulate/<group>``), not the graph's nodes, so that a bag says what made it. No rclpy:
+rosbags and the project's CDR codecs.
 """
 
 from __future__ import annotations
@@ -15,9 +16,9 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 
+from gyro_estimator.rate_output import RateAverager, published_variance
 from gyro_sim.bag.connections import TYPESTORE, offered_qos
-from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX, Vector
-from gyro_sim.core.parameters import as_int, as_str
+from gyro_sim.core.parameters import as_float, as_str
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
@@ -41,22 +42,19 @@ GROUPS = ("plant", "controller", "estimator")
 WRITER = "/gyro_simulate"
 
 
-def write_bag(path: Path, cfg: LoopConfig, traj: Trajectory, final_theta: Vector, final_stddev: Vector,
-              storage: str = "mcap") -> str:
+def write_bag(path: Path, cfg: LoopConfig, traj: Trajectory, storage: str = "mcap") -> str:
     """Write ``traj`` (of ``cfg``) to a new bag at ``path``; return the run id it carries.
 
     Args:
         path: The bag directory (must not exist).
         cfg: The run's configuration.
-        traj: The recorded run (x_k, u_k, θ_k and 1σ of every step).
-        final_theta: θ_N (the ``imu`` message of the last step carries it).
-        final_stddev: Its 1σ.
+        traj: The recorded run (x_k, u_k, θ_k, 1σ and the rate output of every step).
         storage: ``mcap`` or ``sqlite3``.
     """
     run = secrets.token_hex(8)
     codecs = run_codecs(run)
     plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
-    every = as_int(cfg.values["imu.decimation"]) if traj.estimates is not None else 0
+    every = cfg.imu_periods if traj.rate_output is not None else 0
     with Writer(path, version=9, storage_plugin=plugin) as writer:
         qos = [offered_qos(64)]
         conn = {t.name: writer.add_connection(t.name if t.name.startswith("/") else f"/{t.name}", t.msgtype,  # absolute
@@ -69,8 +67,9 @@ def write_bag(path: Path, cfg: LoopConfig, traj: Trajectory, final_theta: Vector
             own = {s.name: cfg.values[s.name] for s in SCHEMA.for_group(group)}
             writer.write(conn[PARAMETERS], 0, encode_string(run_parameters_text(f"{WRITER}/{group}", own, group, run)))
         imu = ImuCodec(as_str(cfg.values["imu.frame_id"]))
-        omega0 = cfg.physical.omega0
-        est, sd = traj.estimates, traj.estimate_stddev
+        omega0, stated = cfg.physical.omega0, as_float(cfg.values["imu.rate_variance"])
+        est, sd, output = traj.estimates, traj.estimate_stddev, traj.rate_output
+        averager = RateAverager(every) if every else None
         for k in range(len(traj.time)):
             stamp = k * cfg.dt_ns
             writer.write(conn[CLOCK], stamp, CLOCK_CODEC.encode(stamp))
@@ -78,11 +77,11 @@ def write_bag(path: Path, cfg: LoopConfig, traj: Trajectory, final_theta: Vector
             if est is not None and sd is not None:
                 writer.write(conn[ESTIMATES], stamp, codecs.estimates.encode(stamp, np.concatenate([est[k], sd[k]])))
             writer.write(conn[CONTROL], stamp, codecs.control.encode(stamp, traj.control[k]))
-            if every and k % every == 0 and est is not None and sd is not None:
-                after = est[k + 1] if k + 1 < len(est) else final_theta
-                after_sd = sd[k + 1] if k + 1 < len(sd) else final_stddev
-                variance = 0.0 if after_sd[OMEGA_INDEX] == NO_STDDEV else float(after_sd[OMEGA_INDEX] * omega0) ** 2
-                writer.write(conn[IMU], stamp, imu.encode(stamp, float(after[OMEGA_INDEX] * omega0), variance))
+            if averager is not None and output is not None:
+                mean = averager.add(float(output[k, 0]))
+                if mean is not None:
+                    variance = published_variance(float(output[k, 1]), omega0, stated)
+                    writer.write(conn[IMU], stamp, imu.encode(stamp, mean * omega0, variance))
     return run
 
 

@@ -20,6 +20,8 @@ class Trajectory:
         final_state: x_N after the last period, shape (4,).
         estimate_stddev: 1σ of each estimate, shape (N, 9), ``NO_STDDEV`` where the estimator
             gives none; None for a law without adaptation.
+        rate_output: The gyro's rate output o_k after the data through x_k and its 1σ (shape (N, 2),
+            non-dimensional; ``NO_STDDEV`` where none): what 'imu' averages. None if not recorded.
     """
 
     time: Vector
@@ -28,3 +30,4 @@ class Trajectory:
     estimates: Matrix | None
     final_state: Vector
     estimate_stddev: Matrix | None = None
+    rate_output: Matrix | None = None

@@ -5,6 +5,10 @@ Gaussian errors of std σ = ``disturbance.noise_std`` (one sample held per contr
 so the Fisher information of θ given the recorded run is Σ Φ_kᵀ Φ_k / σ² and no unbiased
 estimator has a smaller covariance than its inverse. A step in the disturbance is modelled
 as it is configured: d̄ before and d̄ after ``disturbance.step_time`` are two unknowns.
+Thermal noise (``noise.temperature``) adds its velocity-increment variance S/h per equation
+(the mean of S_xx and S_yy; its small x–y correlation and the noise of the position
+increments are left out). That is the bound of this regression; the limit of the data
+under thermal noise is ``thermal_arw_limit`` (docs/thermal.md).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import numpy as np
 
 from gyro_estimator.least_squares import PARAMETERS, fisher_information, regressors
 from gyro_sim.core.model import Vector
+from gyro_sim.core.thermal import arw_limit
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
 
@@ -45,7 +50,10 @@ def cramer_rao(traj: Trajectory, cfg: LoopConfig) -> Bound:
     periods = len(state) - 1
     if periods < PARAMETERS:
         return Bound(None, "too few periods", periods)
-    if spec.noise_std == 0.0:
+    variance = spec.noise_std**2
+    if cfg.thermal is not None:
+        variance += float(np.trace(cfg.thermal.psd)) / 2.0 / cfg.dt
+    if variance == 0.0:
         return Bound(np.zeros(PARAMETERS), "", periods)
     phi, _ = regressors(state, traj.control, cfg.dt)
     k_step = spec.step_index(cfg.dt)
@@ -55,10 +63,18 @@ def cramer_rao(traj: Trajectory, cfg: LoopConfig) -> Bound:
         before = phi[:, :, 7:].copy()
         before[k_step:] = 0.0
         phi = np.concatenate([phi[:, :, :7], before, after], axis=2)  # d̄ before, d̄ after: the last two
-    info = fisher_information(phi, spec.noise_std)
+    info = fisher_information(phi, float(np.sqrt(variance)))
     try:
         cov = np.linalg.inv(info)
     except np.linalg.LinAlgError:
         return Bound(None, "the regressors are not persistently exciting (singular information)", periods)
     sd = np.sqrt(np.diag(cov))
     return Bound(np.concatenate([sd[:7], sd[-2:]]), "", periods)
+
+
+def thermal_arw_limit(cfg: LoopConfig) -> float | None:
+    """The thermal ARW limit N [rad/√s] of ``cfg``'s device and drive (``arw_limit``), or None at T = 0."""
+    if cfg.thermal is None:
+        return None
+    ref = cfg.reference
+    return arw_limit(ref.amplitude, ref.frequency, ref.phase, cfg.thermal.psd, cfg.physical)

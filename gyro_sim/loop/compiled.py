@@ -18,9 +18,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_estimator.adaptive import GRADIENT, gradient
-from gyro_estimator.least_squares import LEAST_SQUARES, least_squares_stddev, least_squares_step
+from gyro_estimator.least_squares import LEAST_SQUARES, least_squares_output, least_squares_stddev, least_squares_step
 from gyro_sim.core.compiled import inline_kernel, kernel
 from gyro_sim.core.error_signals import errors_of
+from gyro_sim.core.model import NO_STDDEV
 from gyro_sim.core.plant import propagate, rk4, thermal_kick
 from gyro_sim.loop.controller import control_step
 
@@ -57,7 +58,7 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             ls_theta0: NDArray[np.float64], ls_prior_diag: NDArray[np.float64], ls_scale: NDArray[np.float64],
             ls_settings: NDArray[np.float64], ls_work: NDArray[np.float64],
             record: bool, state_out: NDArray[np.float64], control_out: NDArray[np.float64],
-            estimates_out: NDArray[np.float64], stddev_out: NDArray[np.float64],
+            estimates_out: NDArray[np.float64], stddev_out: NDArray[np.float64], output_out: NDArray[np.float64],
             metrics: NDArray[np.float64], tail_start: int, band: float, omega_band: NDArray[np.float64],
             omega_true: NDArray[np.float64], max_state: float, final_theta: NDArray[np.float64],
             mean_every: int, omega_sum: NDArray[np.float64], omega_count: NDArray[np.int64],
@@ -70,7 +71,9 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
     of Ω̂_z. Per chunk (index k − k0): ``rates`` Ω_z(t_k) (empty second axis: constant),
     ``disturbance`` d_k, ``thermal`` z_k (empty second axis: no thermal noise; w_k = L z_k with L =
     ``noise_factor``), ``reference`` (q_d, q̇_d, q̈_d) at t_k (shared by all members). With ``record``
-    the chunk's x_k, u_k, θ_k and 1σ go to the ``*_out`` arrays (index k − k0).
+    the chunk's x_k, u_k, θ_k, 1σ and the rate output o_k with its 1σ go to the ``*_out`` arrays (index
+    k − k0). The means of Ω̂_z are of o_k: the rate output after the data through x_k
+    (``least_squares_output``; the gradient law's Ω̂_z itself).
     """
     members = x.shape[0]
     time_varying = rates.shape[1] > 0
@@ -124,13 +127,6 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             if k == steps - 1:
                 for n in range(9):
                     final_theta[i, n] = ths[n]
-            if mean_every > 0:
-                omega_sum[i] += ths[6]
-                omega_count[i] += 1
-                if omega_count[i] == mean_every:
-                    omega_means[i, means_written[i]] = omega_sum[i] / mean_every
-                    means_written[i] += 1
-                    omega_sum[i], omega_count[i] = 0.0, 0
             if estimator == GRADIENT:
                 ths = gradient(ths, xs, err[4], err[5], adapt_i, dt)
             elif estimator == LEAST_SQUARES:
@@ -141,6 +137,21 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                 ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
                 if record:
                     least_squares_stddev(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, sdi)
+            if estimator != NO_ESTIMATOR and (record or mean_every > 0):
+                # the rate output o_k: after the data through x_k, as the estimator node publishes it
+                if estimator == LEAST_SQUARES:
+                    o_rate, o_sd = least_squares_output(info_i, rhs_i, th, cov_i, scalars_i, ls_settings)
+                else:
+                    o_rate, o_sd = ths[6], NO_STDDEV
+                if record:
+                    output_out[i, j, 0], output_out[i, j, 1] = o_rate, o_sd
+                if mean_every > 0:
+                    omega_sum[i] += o_rate
+                    omega_count[i] += 1
+                    if omega_count[i] == mean_every:
+                        omega_means[i, means_written[i]] = omega_sum[i] / mean_every
+                        means_written[i] += 1
+                        omega_sum[i], omega_count[i] = 0.0, 0
             up = (ux, uy)
             if time_varying and rates[i, j] != rate[i]:
                 rate[i] = rates[i, j]

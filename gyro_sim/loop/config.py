@@ -37,6 +37,20 @@ def _whole(ratio: float, name: str, value: float, unit: str) -> int:
     return n
 
 
+def _imu_periods(imu_rate: float, control_rate: float) -> int:
+    """Control periods per 'imu' message (0 = off), or a ParameterError if the rates do not divide."""
+    if imu_rate == 0.0:
+        return 0
+    ratio = control_rate / imu_rate
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-6 * ratio:
+        near = control_rate / max(n, 1)
+        raise ParameterError(f"parameter 'imu.rate' = {imu_rate:g} Hz does not divide the control rate "
+                             f"omega0/dt = {control_rate:g} Hz (ratio {ratio:.9g}); allowed: the control rate over a "
+                             f"whole number >= 1, e.g. {near:g}")
+    return n
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     """Everything one closed-loop run needs, non-dimensional unless stated.
@@ -44,8 +58,8 @@ class LoopConfig:
     Attributes:
         dt: Control period h.
         steps: Number of control periods N = horizon/dt.
-        dt_ns: Control period as a sim-clock duration [ns] (1 s of sim clock = one
-            non-dimensional time unit).
+        dt_ns: Control period in physical time [ns]: dt/ω0 (1 µs for the paper's dt = 0.001 and
+            ω0 = 1000 rad/s). Stamps and /clock are t_k = k·dt_ns, so ROS tools read true rates.
         reference: Reference trajectory q_d.
         physical: Physical parameters (SI).
         nominal: Nominal plant D0, K0, Ω0 (from ``physical``).
@@ -62,6 +76,7 @@ class LoopConfig:
         least_squares: Settings of the least-squares estimator.
         correction_gains: γ of the controller's correction δ to the estimates, or None (off).
         rate: The true rate's time course Ω_z(t).
+        imu_periods: Control periods per 'imu' message (``imu.rate``; 0 = off).
         values: The validated parameter values this was built from.
     """
 
@@ -84,6 +99,7 @@ class LoopConfig:
     least_squares: LeastSquaresSettings
     correction_gains: AdaptationGains | None
     rate: RateProfile
+    imu_periods: int
     values: Mapping[str, Value]
 
     @classmethod
@@ -97,7 +113,8 @@ class LoopConfig:
 
         dt = f("dt")
         steps = _whole(f("horizon") / dt, "horizon", f("horizon"), f"dt = {dt:g}")
-        dt_ns = _whole(dt * 1e9, "dt", dt, "nanoseconds")
+        dt_ns = _whole(dt / f("physical.omega0") * 1e9, "dt", dt, f"nanoseconds of physical time (dt/omega0 "
+                       f"with omega0 = {f('physical.omega0'):g} rad/s)")
         sample_time = f("disturbance.sample_time") or dt
         sample_steps = _whole(sample_time / dt, "disturbance.sample_time", sample_time, f"dt = {dt:g}")
         physical = PhysicalParameters(**{p.name: f(f"physical.{p.name}") for p in fields(PhysicalParameters)})
@@ -150,7 +167,9 @@ class LoopConfig:
                 prior_stddev=(prior[0], prior[1], prior[2], prior[3]),
                 prior_periods=round(f("estimator.prior_time") / dt),
                 forgetting=f("estimator.forgetting"),
-                jump_threshold=f("estimator.jump_threshold")),
+                jump_threshold=f("estimator.jump_threshold"),
+                output_periods=f("estimator.output_time") / dt),
+            imu_periods=_imu_periods(f("imu.rate"), f("physical.omega0") / dt),
             values=dict(v),
         )
 

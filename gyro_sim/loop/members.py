@@ -42,12 +42,13 @@ def batch_key(cfg: LoopConfig) -> tuple[object, ...]:
 
 @dataclass
 class Recording:
-    """Every member's x_k, u_k, θ_k and 1σ, shapes (N, steps, 4 | 2 | 9 | 9)."""
+    """Every member's x_k, u_k, θ_k, 1σ and rate output o_k with its 1σ, shapes (N, steps, 4 | 2 | 9 | 9 | 2)."""
 
     state: NDArray[np.float64]
     control: NDArray[np.float64]
     estimates: NDArray[np.float64]
     stddev: NDArray[np.float64]
+    output: NDArray[np.float64]
 
 
 def _stack(values: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
@@ -131,7 +132,7 @@ class Members:
         Args:
             record: Keep x_k, u_k, θ_k and 1σ of every step in ``recording`` (memory N × steps).
             chunk: Steps per call of the compiled loop.
-            mean_every: If > 0, the mean of Ω̂_z over each ``mean_every`` steps is passed to
+            mean_every: If > 0, the mean of the rate output over each ``mean_every`` steps is passed to
                 ``on_chunk`` (non-dimensional, shape (N, means in the chunk)).
             on_chunk: Called after each chunk with the steps done and the chunk's means.
             recording: Where ``record`` writes (allocated if None; see ``self.recording``).
@@ -141,14 +142,15 @@ class Members:
         n, steps = self.count, self.steps
         if record and recording is None:
             recording = Recording(np.empty((n, steps, 4)), np.empty((n, steps, 2)),
-                                  np.empty((n, steps, PARAMETERS)), np.empty((n, steps, PARAMETERS)))
+                                  np.empty((n, steps, PARAMETERS)), np.empty((n, steps, PARAMETERS)),
+                                  np.empty((n, steps, 2)))
         self.recording = recording
         omega_sum, omega_count = np.zeros(n), np.zeros(n, dtype=np.int64)
         means = np.empty((n, chunk // mean_every + 1 if mean_every > 0 else 0))
         ls = self.ls
         width = chunk if record else 0
         outs = (np.empty((n, width, 4)), np.empty((n, width, 2)), np.empty((n, width, PARAMETERS)),
-                np.empty((n, width, PARAMETERS)))
+                np.empty((n, width, PARAMETERS)), np.empty((n, width, 2)))
         pool = ThreadPoolExecutor(1) if prefetch else None
         upcoming = pool.submit(self._reference, self.k, min(self.k + chunk, steps)) if pool is not None else None
         while self.k < steps:
@@ -170,8 +172,8 @@ class Members:
                     self.omega_true, self.max_state, self.final_theta, mean_every, omega_sum, omega_count,
                     means, written)
             if record and recording is not None:
-                for full, part in zip((recording.state, recording.control, recording.estimates, recording.stddev),
-                                      outs, strict=True):
+                for full, part in zip((recording.state, recording.control, recording.estimates, recording.stddev,
+                                       recording.output), outs, strict=True):
                     full[:, k0:k1] = part[:, :k1 - k0]
             self.k = k1
             if on_chunk is not None:
@@ -210,7 +212,8 @@ class Members:
         for i in range(self.count):
             est = rec.estimates[i] if self.adaptive else None
             sd = rec.stddev[i] if self.adaptive else None
-            out.append(Trajectory(times, rec.state[i], rec.control[i], est, self.x[i].copy(), sd))
+            output = rec.output[i] if self.adaptive else None
+            out.append(Trajectory(times, rec.state[i], rec.control[i], est, self.x[i].copy(), sd, output))
         return out
 
     def metric(self, name: str) -> NDArray[np.float64]:

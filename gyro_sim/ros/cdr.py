@@ -293,15 +293,17 @@ class WrenchStampedCodec(_FixedCodec):
 class ImuCodec(_FixedCodec):
     """sensor_msgs/msg/Imu of a z-axis rate gyroscope, REP 145.
 
-    angular_velocity = (0, 0, Ω̂_z) [rad/s] with variance ``variance`` on z (0 = unknown, as
-    REP 145 reads an all-zero covariance) and ``UNMEASURED`` on x and y (this gyroscope does
-    not sense them); orientation and linear acceleration are marked unavailable
-    (covariance[0] = −1), orientation the identity quaternion. Decode returns the 37 doubles.
+    angular_velocity = (0, 0, Ω̂_z) [rad/s] with variance ``variance`` on z (always stated, > 0)
+    and ``UNMEASURED`` on x and y (this gyroscope does not sense them); linear_acceleration = 0
+    with variance ``UNMEASURED`` [(m/s²)²] on each axis (finite, so tools that average the
+    accelerometer work, and weightless in any filter); orientation is marked unavailable
+    (covariance[0] = −1, REP 145), the identity quaternion. Decode returns the 37 doubles.
     """
 
     msgtype = "sensor_msgs/msg/Imu"
     UNMEASURED = 1e6
-    """Variance [(rad/s)²] reported for the x and y rates, which a z-axis gyroscope does not measure."""
+    """Variance reported for what a z-axis gyroscope does not measure: the x and y rates [(rad/s)²] and
+    the linear acceleration [(m/s²)²]."""
 
     def __init__(self, frame_id: str) -> None:
         layout = _Layout(frame_id)
@@ -314,7 +316,7 @@ class ImuCodec(_FixedCodec):
         u = self.UNMEASURED
         return self._encode(stamp_ns, (0.0, 0.0, 0.0, 1.0, -1.0, *_ZEROS8,
                                        0.0, 0.0, rate, u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, variance,
-                                       0.0, 0.0, 0.0, -1.0, *_ZEROS8))
+                                       0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, u))
 
 
 _ZEROS8 = (0.0,) * 8

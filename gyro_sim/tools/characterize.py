@@ -75,7 +75,7 @@ def run(out: Path, method: str, name: str, overrides: dict[str, Value],
         if why:
             print(f"    {method} {name}: failed ({why})", file=sys.stderr, flush=True)
             return None
-        write_bag(bag, cfg, traj, members.theta[0], members.sd[0])
+        write_bag(bag, cfg, traj)
     assert traj.estimates is not None
     w0 = cfg.physical.omega0
     return traj.time / w0, cfg.rate.at(traj.time) * w0, traj.estimates[:, OMEGA_INDEX] * w0

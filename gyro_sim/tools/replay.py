@@ -111,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="gyro_replay", description=(__doc__ or "").splitlines()[0])
     parser.add_argument("bag", type=Path)
     parser.add_argument("--mode", choices=("fast", "realtime", "lockstep"), default="realtime")
-    parser.add_argument("--rate", type=float, default=1.0, help="realtime: sim seconds per wall second")
+    parser.add_argument("--rate", type=float, default=1.0,
+                        help="realtime: sim seconds per wall second (stamps are physical time: 1e-3 plays 1 ms in 1 s)")
     parser.add_argument("--topics", nargs="*", default=LOOP_TOPIC_NAMES)
     parser.add_argument("--start", type=float, default=0.0, help="first sim time [s]")
     parser.add_argument("--stop", type=float, default=-1.0, help="last sim time [s]")

@@ -21,12 +21,15 @@ from numpy.typing import NDArray
 from gyro_sim.bag.paths import check_bag_path
 from gyro_sim.bag.simulated import write_bag
 from gyro_sim.core.exit_codes import ExitCode
-from gyro_sim.core.parameters import ParameterError
+from gyro_sim.core.parameters import ParameterError, as_float
+from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.loop.batch import METRICS, summarize_members
+from gyro_sim.loop.bound import thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.loop.metrics import format_summary, summarize
 from gyro_sim.tools.cli import default_config, error
+from gyro_sim.tools.figures_of_merit import allan
 
 RECORD_LIMIT = 1_000_000
 """Runs of at most this many steps are kept whole (192 bytes a step) for the full metrics table."""
@@ -44,8 +47,12 @@ class RateWriter:
         self._written = 0
         out.write("t_s,omega_hat_rad_s\n")
 
+        self.kept: list[float] = []
+        """Every mean [rad/s] (8 bytes each: 8 MB for 10⁹ steps at 1 kHz), for the Allan deviation."""
+
     def write(self, means: NDArray[np.float64]) -> None:
         """Append the means (non-dimensional) of the next intervals."""
+        self.kept.extend((means * self._omega0).tolist())
         for m in means:
             self._out.write(f"{(self._written + 0.5) * self._interval:.9g},{m * self._omega0:.17g}\n")
             self._written += 1
@@ -125,13 +132,30 @@ def main(argv: list[str] | None = None) -> int:
         traj = members.trajectories()[0]
         print(format_summary(summarize(traj, cfg)))
         if args.bag is not None:
-            run = write_bag(args.bag, cfg, traj, members.theta[0], members.sd[0], args.storage)
+            run = write_bag(args.bag, cfg, traj, args.storage)
             print(f"bag: {args.bag} (run '{run}')")
     else:
         print(format_running(summarize_members(members)))
     if args.rate_out:
         print(f"rate: {args.rate_out} ({math.floor(cfg.steps / every)} means over {args.rate_interval:g} s)")
+    print(format_limit(cfg, writer.kept if writer is not None else [], args.rate_interval))
     return ExitCode.OK
+
+
+def format_limit(cfg: LoopConfig, means: list[float], interval_s: float) -> str:
+    """The thermal ARW limit and, from the rate means, the measured ARW and the efficiency (limit / measured)."""
+    limit = thermal_arw_limit(cfg)
+    if limit is None:
+        return "thermal ARW limit: none (noise.temperature = 0)"
+    text = (f"thermal ARW limit at {cfg.thermal.temperature if cfg.thermal else 0:g} K: {limit:.3g} rad/√s = "
+            f"{limit * DEG_PER_ROOT_HOUR:.3g} °/√h")
+    memory_s = as_float(cfg.values["estimator.output_time"]) / cfg.physical.omega0
+    if len(means) * interval_s < 20.0 * memory_s:
+        return text + f" (--rate-out over >= {20 * memory_s:g} s of physical time also measures the ARW)"
+    result = allan(np.array(means), 1.0 / interval_s, white_from_s=5.0 * memory_s)
+    measured = result.arw_deg_sqrt_h / DEG_PER_ROOT_HOUR
+    return text + (f"; measured {measured:.3g} rad/√s = {result.arw_deg_sqrt_h:.3g} °/√h (Allan, τ >= "
+                   f"{5 * memory_s:g} s): efficiency {limit / measured:.2f}")
 
 
 if __name__ == "__main__":
