@@ -51,8 +51,10 @@ class EstimatorNode(LoopNode):
         self._publish_raw = raw_publisher(self._estimates_pub)
         self._imu_codec = ImuCodec(as_str(self.values["imu.frame_id"]))
         self._imu_variance = as_float(self.values["imu.rate_variance"])
-        self._averager = RateAverager(self.cfg.imu_periods) if self.cfg.imu_periods else None
-        self._publish_imu = raw_publisher(self.create_publisher(Imu, IMU, LOOP_QOS)) if self._averager else None
+        self._imu_every = self.cfg.imu_periods
+        sampled = ESTIMATORS[self.cfg.estimator_method].sampled_output
+        self._averager = RateAverager(self._imu_every) if self._imu_every and not sampled else None
+        self._publish_imu = raw_publisher(self.create_publisher(Imu, IMU, LOOP_QOS)) if self._imu_every else None
         self.loop_subscription(JointState, STATE, self._on_state)
         if self._estimator.needs_control:
             self.loop_subscription(WrenchStamped, CONTROL, self._on_control)
@@ -137,7 +139,7 @@ class EstimatorNode(LoopNode):
                       f"(bound safety.max_estimate = {bound:g})")
             return
         sd = self._estimator.stddev()
-        if self._averager is not None:
+        if self._publish_imu is not None:
             self._imu(k)
         self._k = k + 1
         if self._k == cfg.steps:
@@ -147,10 +149,15 @@ class EstimatorNode(LoopNode):
             self.watchdog.progressed("'{}' of step {} from the plant", STATE, self._k)
 
     def _imu(self, k: int) -> None:
-        """Take the rate output o_k; at an interval's last step publish its mean, stamped t_k, in rad/s."""
-        assert self._averager is not None and self._publish_imu is not None
-        rate, sd = self._estimator.output()
-        mean = self._averager.add(rate)
+        """At an interval's last step publish the rate output (sampled, or averaged), stamped t_k, in rad/s."""
+        assert self._publish_imu is not None
+        if self._averager is not None:
+            rate, sd = self._estimator.output()
+            mean = self._averager.add(rate)
+        elif (k + 1) % self._imu_every == 0:
+            mean, sd = self._estimator.output()
+        else:
+            mean = None
         if mean is not None:
             omega0 = self.cfg.physical.omega0
             variance = published_variance(sd, omega0, self._imu_variance)

@@ -23,6 +23,8 @@ class Estimator(Protocol):
     """True if ``update`` uses u_{k−1} (the node then subscribes to ``control``)."""
     code: ClassVar[int]
     """The estimator's code in the compiled loop."""
+    sampled_output: ClassVar[bool]
+    """True if the rate output is band-limited and 'imu' samples it; False: 'imu' averages it."""
     @property
     def theta(self) -> Vector:
         """θ̂ after the last update: the 9 entries of ``ESTIMATE_NAMES``."""
@@ -59,6 +61,7 @@ class GradientEstimator:
 
     needs_control: ClassVar[bool] = False
     code: ClassVar[int] = GRADIENT
+    sampled_output: ClassVar[bool] = False  # Ω̂_z carries the drive's ripple: 'imu' averages it
 
     def __init__(self, initial: PlantParameters, gains: AdaptationGains, dt: float) -> None:
         self.theta = np.array(to_vector(initial))

@@ -49,8 +49,8 @@ MAX_JUMPS = 256
 """Jumps of d̄ whose periods are kept per member (all are counted)."""
 
 # Entries of a member's row of LeastSquaresState.scalars.
-_YY, _UNKNOWNS, _EQUATIONS, _PERIODS, _HAS_LAST, _JUMPS, _SQUARED, _OUT_PP, _OUT_PR, _OUT_WW = range(10)
-SCALARS = 10
+_YY, _UNKNOWNS, _EQUATIONS, _PERIODS, _HAS_LAST, _JUMPS, _SQUARED, _OUT_W, _OUT_W2 = range(9)
+SCALARS = 9
 # Entries of LeastSquaresState.settings.
 _PRIOR_PERIODS, _FORGETTING, _JUMP_THRESHOLD, _NOISE_FLOOR, _OUTPUT_DECAY = range(5)
 
@@ -222,14 +222,18 @@ def least_squares_stddev(info: NDArray[np.float64], rhs: NDArray[np.float64], th
 
 
 @kernel
-def _restart_disturbance(info: NDArray[np.float64], rhs: NDArray[np.float64], scalars: NDArray[np.float64],
-                         theta0: NDArray[np.float64], prior_diag: NDArray[np.float64]) -> None:
-    """Eliminate the old d̄ from the sums (Schur complement); start a new one at a tiny prior."""
+def _eliminate_disturbance(info: NDArray[np.float64], rhs: NDArray[np.float64], theta0: NDArray[np.float64],
+                           prior_diag: NDArray[np.float64]) -> float:
+    """Eliminate the old d̄ from the sums (Schur complement); start a new one at a tiny prior.
+
+    Returns:
+        The decrease of Σ y².
+    """
     a, b, c = info[7, 7], info[7, 8], info[8, 8]
     det = a * c - b * b
     i00, i01, i11 = c / det, -b / det, a / det  # M_dd⁻¹ (symmetric)
     r0, r1 = rhs[7], rhs[8]
-    scalars[_YY] -= r0 * (i00 * r0 + i01 * r1) + r1 * (i01 * r0 + i11 * r1)
+    explained = r0 * (i00 * r0 + i01 * r1) + r1 * (i01 * r0 + i11 * r1)
     coupling = np.empty((7, 2))  # M_cd M_dd⁻¹
     for i in range(7):
         coupling[i, 0] = info[i, 7] * i00 + info[i, 8] * i01
@@ -243,7 +247,7 @@ def _restart_disturbance(info: NDArray[np.float64], rhs: NDArray[np.float64], sc
     for i in range(7, PARAMETERS):  # keeps M invertible until the new d̄'s first equations are in
         info[i, i] = prior_diag[i]
         rhs[i] = prior_diag[i] * theta0[i]
-    scalars[_UNKNOWNS] += 2.0
+    return float(explained)
 
 
 @kernel
@@ -251,12 +255,17 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
                        cov: NDArray[np.float64], last: NDArray[np.float64], scalars: NDArray[np.float64],
                        jumps: NDArray[np.int64], theta0: NDArray[np.float64], prior_diag: NDArray[np.float64],
                        scale: NDArray[np.float64], settings: NDArray[np.float64], x: NDArray[np.float64],
-                       u0: float, u1: float, has_u: bool, dt: float, work: NDArray[np.float64]) -> None:
+                       u0: float, u1: float, has_u: bool, dt: float, work: NDArray[np.float64],
+                       out_sums: NDArray[np.float64]) -> None:
     """Take in x_k; with x_{k−1} and u_{k−1} (``has_u``) it adds the equations of period k − 1 and re-solves.
 
     θ̂ solves (M + Λ) θ̂ = r + Λ θ̂_0, where the prior information Λ = diag(prior 1σ)⁻² acts in full
     for ``prior_periods`` and at ``RESIDUAL_PRIOR`` after; (M + Λ) is inverted in the prior's units.
-    ``work`` is scratch space of shape (5, 9, 9).
+    ``work`` is scratch space of shape (5, 9, 9). ``out_sums`` (10×9, or empty: no rate output) take
+    the same equations with the rate output's weights (``least_squares_output``). They do not follow
+    the jumps of d̄: the jump test also fires on a change of the rate (its innovation is Φ_Ω ΔΩ_z; 98
+    jumps in the 7 ms after a noise-free step of 5 rad/s, measured), which would wipe the output's
+    information; a true step of d̄ is then a transient of the output that fades with its memory.
     """
     had_last = scalars[_HAS_LAST] != 0.0
     prev = (last[0], last[1], last[2], last[3])
@@ -292,7 +301,8 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
         chi2 = (n0 * (s11 * n0 - s01 * n1) + n1 * (s00 * n1 - s01 * n0)) / det
         variance = max(residual_variance(info, rhs, theta, scalars, settings), settings[_NOISE_FLOOR] ** 2)
         if chi2 > settings[_JUMP_THRESHOLD] * variance:
-            _restart_disturbance(info, rhs, scalars, theta0, prior_diag)
+            scalars[_YY] -= _eliminate_disturbance(info, rhs, theta0, prior_diag)
+            scalars[_UNKNOWNS] += 2.0
             count = int(scalars[_JUMPS])
             if count < len(jumps):
                 jumps[count] = int(scalars[_PERIODS])
@@ -302,6 +312,14 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
             info[i, j] += phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j]
         rhs[i] += phi[0, i] * y[0] + phi[1, i] * y[1]
     scalars[_YY] += y[0] * y[0] + y[1] * y[1]
+    if out_sums.shape[0] > 0:
+        decay = settings[_OUTPUT_DECAY]
+        for i in range(PARAMETERS):
+            for j in range(PARAMETERS):
+                out_sums[i, j] = decay * out_sums[i, j] + (phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j])
+            out_sums[PARAMETERS, i] = decay * out_sums[PARAMETERS, i] + (phi[0, i] * y[0] + phi[1, i] * y[1])
+        scalars[_OUT_W] = decay * scalars[_OUT_W] + 1.0
+        scalars[_OUT_W2] = decay * decay * scalars[_OUT_W2] + 1.0
     scalars[_EQUATIONS] += 2.0
     scalars[_SQUARED] += 2.0
     scalars[_PERIODS] += 1.0
@@ -320,49 +338,37 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
             cov[i, j] = scale[i] * inverse[i, j] * scale[j]
             t += inverse[i, j] * z[j]
         theta[i] = scale[i] * t
-    if scalars[_PERIODS] > settings[_PRIOR_PERIODS]:
-        _output_step(phi, y, theta, scalars, settings[_OUTPUT_DECAY])
-
-
-@kernel
-def _output_step(phi: NDArray[np.float64], y: NDArray[np.float64], theta: NDArray[np.float64],
-                 scalars: NDArray[np.float64], decay: float) -> None:
-    """Add the period's equations to the rate output's exponentially weighted sums.
-
-    r = y − Φ θ̂ + Φ_Ω θ̂_Ω is what the period says of the Coriolis term Φ_Ω Ω_z once the other
-    parameters are taken from θ̂; Σw Φ_Ω·r / Σw |Φ_Ω|² is Ω_z's weighted least-squares estimate.
-    """
-    pp, pr = 0.0, 0.0
-    for i in range(2):
-        r = y[i]
-        for j in range(PARAMETERS):
-            if j != OMEGA:
-                r -= phi[i, j] * theta[j]
-        p = phi[i, OMEGA]
-        pp += p * p
-        pr += p * r
-    scalars[_OUT_PP] = decay * scalars[_OUT_PP] + pp
-    scalars[_OUT_PR] = decay * scalars[_OUT_PR] + pr
-    scalars[_OUT_WW] = decay * decay * scalars[_OUT_WW] + pp
 
 
 @kernel
 def least_squares_output(info: NDArray[np.float64], rhs: NDArray[np.float64], theta: NDArray[np.float64],
-                         cov: NDArray[np.float64], scalars: NDArray[np.float64],
-                         settings: NDArray[np.float64]) -> tuple[float, float]:
-    """The gyro's rate output: Ω_z from the last ``output_periods`` (weights e^(−age/memory)), and its 1σ.
+                         cov: NDArray[np.float64], scalars: NDArray[np.float64], settings: NDArray[np.float64],
+                         out_sums: NDArray[np.float64], theta0: NDArray[np.float64], prior_diag: NDArray[np.float64],
+                         scale: NDArray[np.float64], work: NDArray[np.float64]) -> tuple[float, float]:
+    """The gyro's rate output: Ω_z of least squares over the last ``output_periods``, and its 1σ.
 
-    D, K and d̄ come from θ̂ (all the data, or λ's memory); Ω_z alone is re-estimated with a finite
-    memory, so the output is a stationary sensor signal (a first-order low-pass of the periods'
-    information, −3 dB at 1/(2π·memory)) whatever λ. Its 1σ is σ̂ √(Σw²|Φ_Ω|²) / Σw|Φ_Ω|². Until the
-    prior is dropped the output is θ̂_Ω with its 1σ (``least_squares_stddev``).
+    ``out_sums`` (10×9: Σw φᵀφ, then Σw φᵀy) weigh each period by e^(−age/memory), whatever λ, so
+    the output is a stationary sensor signal: all nine parameters re-estimated over the memory, a
+    low-pass of the periods' information (−3 dB near 1/(2π·memory)), unbiased by what the rate did
+    before it. Its 1σ is σ̂ √(P_ΩΩ · Σw²/Σw), σ̂ the estimator's and Σw²/Σw the exponential
+    weights' factor. Until the prior is dropped the output is θ̂_Ω with its 1σ.
     """
-    if scalars[_OUT_PP] <= 0.0:
+    if scalars[_PERIODS] <= settings[_PRIOR_PERIODS] or scalars[_OUT_W] <= 0.0:
         sd = np.empty(PARAMETERS)
         least_squares_stddev(info, rhs, theta, cov, scalars, settings, sd)
         return theta[OMEGA], sd[OMEGA]
+    scaled, inverse = work[2], work[3]
+    for i in range(PARAMETERS):
+        for j in range(PARAMETERS):
+            scaled[i, j] = scale[i] * out_sums[i, j] * scale[j]
+        scaled[i, i] += scale[i] * (RESIDUAL_PRIOR * prior_diag[i]) * scale[i]
+    spd_inverse(scaled, inverse, work[0], work[1])
+    t = 0.0
+    for j in range(PARAMETERS):
+        t += inverse[OMEGA, j] * (scale[j] * (out_sums[PARAMETERS, j] + RESIDUAL_PRIOR * prior_diag[j] * theta0[j]))
     var = max(residual_variance(info, rhs, theta, scalars, settings), settings[_NOISE_FLOOR] ** 2)
-    return scalars[_OUT_PR] / scalars[_OUT_PP], float(np.sqrt(var * scalars[_OUT_WW]) / scalars[_OUT_PP])
+    var *= scalars[_OUT_W2] / scalars[_OUT_W]
+    return scale[OMEGA] * t, float(np.sqrt(var * max(inverse[OMEGA, OMEGA], 0.0)) * scale[OMEGA])
 
 
 class LeastSquaresState:
@@ -402,6 +408,8 @@ class LeastSquaresState:
         self.jump_periods = np.full((members, MAX_JUMPS), -1, dtype=np.int64)
         self.work = np.empty((members, 5, PARAMETERS, PARAMETERS))
         """Scratch space of ``least_squares_step``."""
+        self.out_sums = np.zeros((members, PARAMETERS + 1, PARAMETERS))
+        """The rate output's weighted sums (``least_squares_output``), (N, 10, 9)."""
 
     @classmethod
     def of(cls, initial: list[PlantParameters], settings: LeastSquaresSettings) -> LeastSquaresState:
@@ -437,6 +445,7 @@ class LeastSquaresEstimator:
 
     needs_control: ClassVar[bool] = True
     code: ClassVar[int] = LEAST_SQUARES
+    sampled_output: ClassVar[bool] = True  # the output's memory is its anti-alias filter
 
     def __init__(self, initial: PlantParameters, dt: float, settings: LeastSquaresSettings) -> None:
         self._dt = dt
@@ -470,7 +479,8 @@ class LeastSquaresEstimator:
     def output(self) -> tuple[float, float]:
         """The rate output and its 1σ (``least_squares_output``; non-dimensional)."""
         s = self.state
-        return least_squares_output(s.info[0], s.rhs[0], s.theta[0], s.covariance[0], s.scalars[0], s.settings)
+        return least_squares_output(s.info[0], s.rhs[0], s.theta[0], s.covariance[0], s.scalars[0], s.settings,
+                                    s.out_sums[0], s.theta0[0], s.prior_diag[0], s.scale[0], s.work[0])
 
     def stddev(self) -> Vector:
         """1σ of each entry of θ̂ (``least_squares_stddev``)."""
@@ -492,4 +502,4 @@ class LeastSquaresEstimator:
         least_squares_step(s.info[0], s.rhs[0], s.theta[0], s.covariance[0], s.last[0], s.scalars[0],
                            s.jump_periods[0], s.theta0[0], s.prior_diag[0], s.scale[0], s.settings,
                            np.concatenate([q, dq]).astype(np.float64), u0, u1, u_prev is not None, self._dt,
-                           s.work[0])
+                           s.work[0], s.out_sums[0])

@@ -1,4 +1,4 @@
-"""The gyro's published rate: the rate output averaged over each 'imu' interval."""
+"""The gyro's published rate for an estimator whose output 'imu' averages (the gradient law)."""
 
 from __future__ import annotations
 

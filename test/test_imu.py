@@ -22,14 +22,11 @@ LS = {"horizon": 1.5, "disturbance.noise_std": 1.0, "estimator.method": "least_s
       "correction.gamma": [100.0, 100.0, 100.0]}
 
 
-def expected(cfg, k, every):
-    """The mean rate output [rad/s] over steps k − every + 1 … k and its variance at k, from the pure loop."""
+def expected(cfg, k):
+    """Least squares' rate output [rad/s] after the data through x_k and its variance, from the pure loop."""
     output = simulate(cfg).rate_output
-    total = 0.0
-    for rate in output[k - every + 1:k + 1, 0]:  # summed in step order, as the node does
-        total += float(rate)
     omega0 = cfg.physical.omega0
-    return total / every * omega0, (output[k, 1] * omega0) ** 2
+    return output[k, 0] * omega0, (output[k, 1] * omega0) ** 2
 
 
 def test_a_plain_rclpy_subscriber_reads_the_rate_with_its_variance():
@@ -63,7 +60,7 @@ def test_a_plain_rclpy_subscriber_reads_the_rate_with_its_variance():
     assert stamps == [k * cfg.dt_ns for k in range(9, cfg.steps, 10)]  # 100 kHz of physical time: every 10 µs
     assert stamps[1] - stamps[0] == 10_000
     last = got[-1]
-    rate, variance = expected(cfg, cfg.steps - 1, 10)
+    rate, variance = expected(cfg, cfg.steps - 1)
     assert last.header.frame_id == "test_gyro"
     assert last.angular_velocity.z == rate and last.angular_velocity.x == 0.0
     assert last.angular_velocity_covariance[8] == variance > 0
@@ -86,5 +83,35 @@ def test_the_bag_holds_imu_and_the_mcap_ros2_decoder_reads_it(tmp_path):
         imu = [msg for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()])
                .iter_decoded_messages() if channel.topic == "/imu"]  # absolute, as rosbag2 records it
     assert len(imu) == run.cfg.steps // 25 and imu[0].header.frame_id == "gyro_link"
-    rate, variance = expected(run.cfg, run.cfg.steps - 1, 25)
+    rate, variance = expected(run.cfg, run.cfg.steps - 1)
     assert imu[-1].angular_velocity.z == rate and imu[-1].angular_velocity_covariance[8] == variance
+
+
+def test_the_gradient_law_publishes_its_interval_mean_with_the_stated_variance(tmp_path):
+    """The gradient law's 'imu': its Ω̂_z averaged over each interval, with the stated variance.
+
+    Ω̂_z carries the drive's ripple, so 'imu' averages it (10 kHz: 100 periods); the law gives no 1σ,
+    so it states `imu.rate_variance`.
+    """
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    bag = tmp_path / "bag"
+    overrides = {"horizon": 0.5, "imu.rate": 10000.0, "imu.rate_variance": 4.0e6}
+    run = run_graph([CONFIG], overrides=overrides, bag=bag)
+    assert set(run.exit_codes.values()) == {0}
+    [path] = bag.glob("*.mcap")
+    with open(path, "rb") as f:
+        imu = [msg for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()])
+               .iter_decoded_messages() if channel.topic == "/imu"]
+    cfg = LoopConfig.from_files(CONFIG, overrides=overrides)
+    output = simulate(cfg).rate_output
+    means = []
+    for start in range(0, cfg.steps, 100):
+        total = 0.0
+        for rate in output[start:start + 100, 0]:  # in step order, as the node sums
+            total += float(rate)
+        means.append(total / 100 * cfg.physical.omega0)
+    assert [m.angular_velocity.z for m in imu] == means and len(means) == 5
+    assert {m.angular_velocity_covariance[8] for m in imu} == {4.0e6}
+    assert [m.header.stamp.nanosec for m in imu] == [(k + 1) * 100_000 - 1_000 for k in range(5)]

@@ -131,3 +131,47 @@ def test_least_squares_reaches_the_thermal_limit():
     error = (members.final_theta[:, 6] - c.plant.omega_z) * c.physical.omega0  # rad/s
     ratio = np.sqrt(np.mean(error**2)) / limit
     assert 0.9 < ratio < 1.25, ratio
+
+
+def test_the_rate_output_reaches_the_thermal_limit_in_its_allan_deviation():
+    """Least squares at 300 K, 4 seeds × 1 s of physical time, the rate output with a 1 ms memory.
+
+    Its ARW, fitted on the Allan deviation's −1/2 slope past 5 memories (10 kHz means), over the
+    thermal limit: the seeds' geometric mean within 0.9–1.1 (one seed's fit is good to ~±7 %: its 68 %
+    interval; four give ~±3.5 %).
+    """
+    from gyro_sim.loop.bound import thermal_arw_limit
+    from gyro_sim.tools.figures_of_merit import allan
+
+    memory = 1.0  # time units = ms
+    cfgs = [config(**{"horizon": 1000.0, "estimator.method": "least_squares", "correction.gamma": [100.0] * 3,
+                      "noise.temperature": 300.0, "estimator.output_time": memory, "disturbance.seed": seed})
+            for seed in range(4)]
+    members = Members(cfgs)
+    chunks = []
+    members.run(mean_every=100, on_chunk=lambda _, means: chunks.append(means.copy()), chunk=65536)
+    means = np.concatenate(chunks, axis=1) * cfgs[0].physical.omega0  # rad/s at 10 kHz
+    assert means.shape == (4, 10_000)
+    limit = thermal_arw_limit(cfgs[0]) * DEG_PER_ROOT_HOUR
+    assert limit == pytest.approx(0.221, abs=0.001)
+    skip = int(5 * memory * 10)
+    ratios = [allan(row[skip:], 1e4, white_from_s=5e-3 * memory).arw_deg_sqrt_h / limit for row in means]
+    ratio = float(np.exp(np.mean(np.log(ratios))))
+    assert 0.9 < ratio < 1.1, ratios
+
+
+def test_the_rate_output_has_a_finite_memory():
+    """A rate step of +5 rad/s at t = 3 (noise-free, memory 1): the output follows it as a low-pass.
+
+    30–70 % of the step one memory later, within 0.2 % of it after 7 (measured 42 % and 0.15 %), while
+    the estimate itself (λ = 1, all the data) is still 15 % short of it.
+    """
+    cfg = config(**{"horizon": 10.0, "estimator.method": "least_squares", "correction.gamma": [100.0] * 3,
+                    "estimator.output_time": 1.0, "rate.profile": "step", "rate.amplitude": 5.0, "rate.start": 3.0})
+    run = simulate(cfg)
+    omega0 = cfg.physical.omega0
+    output = run.rate_output[:, 0] * omega0
+    before, after = output[2999], output[-1]
+    assert before == pytest.approx(10.0, abs=1e-4) and after == pytest.approx(15.0, abs=0.01)
+    assert 0.3 < (output[3999] - before) / 5.0 < 0.7
+    assert run.estimates[-1, 6] * omega0 < 14.25

@@ -1,8 +1,8 @@
 """A bag of a run of the compiled core, with the topics and messages the graph's recorder writes.
 
 Per step k, stamped t_k: ``state`` (x_k), ``estimates`` (θ_k and its 1σ; adaptive laws),
-``control`` (u_k), ``/clock``, and ``imu`` every ``LoopConfig.imu_periods`` steps (the mean of
-the rate output over the interval, stamped at its last state, as the estimator node sends it);
+``control`` (u_k), ``/clock``, and ``imu`` every ``LoopConfig.imu_periods`` steps (the rate
+output, stamped at the interval's last state, as the estimator node sends it);
 ``run_parameters`` holds one document per node group. The documents name their writer
 (``/gyro_simulate/<group>``), not the graph's nodes, so that a bag says what made it. No rclpy:
 rosbags and the project's CDR codecs.
@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 
+from gyro_estimator.estimators import ESTIMATORS
 from gyro_estimator.rate_output import RateAverager, published_variance
 from gyro_sim.bag.connections import TYPESTORE, offered_qos
 from gyro_sim.core.parameters import as_float, as_str
@@ -69,7 +70,8 @@ def write_bag(path: Path, cfg: LoopConfig, traj: Trajectory, storage: str = "mca
         imu = ImuCodec(as_str(cfg.values["imu.frame_id"]))
         omega0, stated = cfg.physical.omega0, as_float(cfg.values["imu.rate_variance"])
         est, sd, output = traj.estimates, traj.estimate_stddev, traj.rate_output
-        averager = RateAverager(every) if every else None
+        sampled = ESTIMATORS[cfg.estimator_method].sampled_output
+        averager = RateAverager(every) if every and not sampled else None
         for k in range(len(traj.time)):
             stamp = k * cfg.dt_ns
             writer.write(conn[CLOCK], stamp, CLOCK_CODEC.encode(stamp))
@@ -77,8 +79,9 @@ def write_bag(path: Path, cfg: LoopConfig, traj: Trajectory, storage: str = "mca
             if est is not None and sd is not None:
                 writer.write(conn[ESTIMATES], stamp, codecs.estimates.encode(stamp, np.concatenate([est[k], sd[k]])))
             writer.write(conn[CONTROL], stamp, codecs.control.encode(stamp, traj.control[k]))
-            if averager is not None and output is not None:
-                mean = averager.add(float(output[k, 0]))
+            if every and output is not None:
+                mean = averager.add(float(output[k, 0])) if averager is not None else (
+                    float(output[k, 0]) if (k + 1) % every == 0 else None)
                 if mean is not None:
                     variance = published_variance(float(output[k, 1]), omega0, stated)
                     writer.write(conn[IMU], stamp, imu.encode(stamp, mean * omega0, variance))

@@ -56,7 +56,7 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             ls_info: NDArray[np.float64], ls_rhs: NDArray[np.float64], ls_cov: NDArray[np.float64],
             ls_last: NDArray[np.float64], ls_scalars: NDArray[np.float64], ls_jumps: NDArray[np.int64],
             ls_theta0: NDArray[np.float64], ls_prior_diag: NDArray[np.float64], ls_scale: NDArray[np.float64],
-            ls_settings: NDArray[np.float64], ls_work: NDArray[np.float64],
+            ls_settings: NDArray[np.float64], ls_work: NDArray[np.float64], ls_out_sums: NDArray[np.float64],
             record: bool, state_out: NDArray[np.float64], control_out: NDArray[np.float64],
             estimates_out: NDArray[np.float64], stddev_out: NDArray[np.float64], output_out: NDArray[np.float64],
             metrics: NDArray[np.float64], tail_start: int, band: float, omega_band: NDArray[np.float64],
@@ -86,7 +86,8 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
         phi_i, gamma_i, dist_i, thermal_i, factor_i = phi[i], gamma[i], disturbance[i], thermal[i], noise_factor[i]
         info_i, rhs_i, cov_i, last_i, scalars_i, jumps_i = ls_info[i], ls_rhs[i], ls_cov[i], ls_last[i], \
             ls_scalars[i], ls_jumps[i]
-        theta0_i, prior_i, scale_i, work_i = ls_theta0[i], ls_prior_diag[i], ls_scale[i], ls_work[i]
+        theta0_i, prior_i, scale_i, work_i, out_i = ls_theta0[i], ls_prior_diag[i], ls_scale[i], ls_work[i], \
+            ls_out_sums[i]
         # x_k and θ_k live in tuples (registers) through the chunk, and in the arrays between chunks.
         xs = (xi[0], xi[1], xi[2], xi[3])
         ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
@@ -133,25 +134,33 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                 for n in range(4):
                     xi[n] = xs[n]
                 least_squares_step(info_i, rhs_i, th, cov_i, last_i, scalars_i, jumps_i, theta0_i, prior_i, scale_i,
-                                   ls_settings, xi, up[0], up[1], k > 0, dt, work_i)
+                                   ls_settings, xi, up[0], up[1], k > 0, dt, work_i, out_i)
                 ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
                 if record:
                     least_squares_stddev(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, sdi)
             if estimator != NO_ESTIMATOR and (record or mean_every > 0):
-                # the rate output o_k: after the data through x_k, as the estimator node publishes it
+                # the rate output after the data through x_k, as the estimator node publishes it: least
+                # squares' output sampled at the interval's end (its memory is the anti-alias filter), the
+                # gradient law's Ω̂_z averaged over the interval (it carries the drive's ripple)
+                if mean_every > 0:
+                    omega_count[i] += 1
+                due = mean_every > 0 and omega_count[i] == mean_every
+                o_rate, o_sd = ths[6], NO_STDDEV
                 if estimator == LEAST_SQUARES:
-                    o_rate, o_sd = least_squares_output(info_i, rhs_i, th, cov_i, scalars_i, ls_settings)
+                    if record or due:
+                        o_rate, o_sd = least_squares_output(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, out_i,
+                                                            theta0_i, prior_i, scale_i, work_i)
+                    sample = o_rate
                 else:
-                    o_rate, o_sd = ths[6], NO_STDDEV
+                    if mean_every > 0:
+                        omega_sum[i] += o_rate
+                    sample = omega_sum[i] / mean_every if due else 0.0
                 if record:
                     output_out[i, j, 0], output_out[i, j, 1] = o_rate, o_sd
-                if mean_every > 0:
-                    omega_sum[i] += o_rate
-                    omega_count[i] += 1
-                    if omega_count[i] == mean_every:
-                        omega_means[i, means_written[i]] = omega_sum[i] / mean_every
-                        means_written[i] += 1
-                        omega_sum[i], omega_count[i] = 0.0, 0
+                if due:
+                    omega_means[i, means_written[i]] = sample
+                    means_written[i] += 1
+                    omega_sum[i], omega_count[i] = 0.0, 0
             up = (ux, uy)
             if time_varying and rates[i, j] != rate[i]:
                 rate[i] = rates[i, j]

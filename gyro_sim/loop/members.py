@@ -95,6 +95,7 @@ class Members:
                                         for c in cfgs])
         self.adaptation_gamma = _stack([c.adaptation_gains.array for c in cfgs])
         self.ls = LeastSquaresState.of(models, first.least_squares)
+        self._no_output = np.zeros((n, 0, PARAMETERS))  # runs without a rate output skip its sums
         self.sd = np.full((n, PARAMETERS), NO_STDDEV)
         """1σ of θ_k per member (``NO_STDDEV`` without least squares)."""
         if self.estimator == LEAST_SQUARES:
@@ -132,8 +133,9 @@ class Members:
         Args:
             record: Keep x_k, u_k, θ_k and 1σ of every step in ``recording`` (memory N × steps).
             chunk: Steps per call of the compiled loop.
-            mean_every: If > 0, the mean of the rate output over each ``mean_every`` steps is passed to
-                ``on_chunk`` (non-dimensional, shape (N, means in the chunk)).
+            mean_every: If > 0, the rate output every ``mean_every`` steps is passed to ``on_chunk``
+                (non-dimensional, shape (N, samples in the chunk)): least squares' output at each interval's
+                last step, the gradient law's Ω̂_z averaged over the interval (what 'imu' publishes).
             on_chunk: Called after each chunk with the steps done and the chunk's means.
             recording: Where ``record`` writes (allocated if None; see ``self.recording``).
             prefetch: Tabulate the next chunk's reference in a second thread while this one runs (its
@@ -168,6 +170,7 @@ class Members:
                     self.cfgs[0].law.code, self.c1, self.c2, self.rho, self.layer, self.correction_gamma,
                     self.corrected, self.estimator, self.adaptation_gamma, ls.info, ls.rhs, ls.covariance, ls.last,
                     ls.scalars, ls.jump_periods, ls.theta0, ls.prior_diag, ls.scale, ls.settings, ls.work,
+                    ls.out_sums if record or mean_every > 0 else self._no_output,
                     record, *outs, self.metrics, 3 * steps // 4, SETTLING_BAND, self.omega_band,
                     self.omega_true, self.max_state, self.final_theta, mean_every, omega_sum, omega_count,
                     means, written)

@@ -76,21 +76,33 @@ def bandwidth(freqs_hz: Vector, ratios: Vector, phases_deg: Vector) -> Bandwidth
 
 @dataclass(frozen=True)
 class AllanResult:
-    """The Allan deviation of a rate signal and what a datasheet reads off it.
+    """The Allan deviation of a rate signal and what a datasheet reads off it (IEEE Std 952).
 
     Attributes:
         taus_s: Averaging times [s].
         adev_rad_s: Overlapping Allan deviation [rad/s].
-        arw_deg_sqrt_h: Angle random walk N: σ(τ)·√τ on the −1/2 slope, in °/√h.
+        edf: Equivalent degrees of freedom of each point (Greenhall, white rate noise).
+        arw_deg_sqrt_h: Angle random walk N = σ(1 s) of the −1/2 line fitted to the white region
+            (σ(τ)·√τ averaged in log with the points' EDF as weights), in °/√h.
+        arw_interval_deg_sqrt_h: Its 68 % interval: the χ² interval of the fit's most certain point
+            (conservative: the octave points overlap, so their EDF do not add).
         bias_instability_deg_h: min σ(τ) / 0.664 in °/h (an upper bound where the floor is not reached).
+        minimum_deg_h: The raw minimum of σ(τ) [°/h] and ``minimum_tau_s`` its τ [s].
         floor_reached: True if σ(τ) turns up again before the longest τ (a real minimum).
+        rate_random_walk_deg_h_sqrt_h: K = σ(τ)·√(3/τ) on the +1/2 slope past the minimum in °/h/√h,
+            NaN where the curve never rises at +1/2.
     """
 
     taus_s: Vector
     adev_rad_s: Vector
+    edf: Vector
     arw_deg_sqrt_h: float
+    arw_interval_deg_sqrt_h: tuple[float, float]
     bias_instability_deg_h: float
+    minimum_deg_h: float
+    minimum_tau_s: float
     floor_reached: bool
+    rate_random_walk_deg_h_sqrt_h: float
 
 
 def allan(rate: Vector, sample_rate_hz: float, white_from_s: float = 0.0) -> AllanResult:
@@ -102,15 +114,25 @@ def allan(rate: Vector, sample_rate_hz: float, white_from_s: float = 0.0) -> All
         white_from_s: The ARW is fitted on τ ≥ this (past the output filter's own time constant),
             on the points whose local slope is within ±0.1 of −1/2.
     """
-    taus, adev, _, _ = allantools.oadev(np.asarray(rate, dtype=float), rate=sample_rate_hz, data_type="freq",
-                                        taus="octave")
+    samples = np.asarray(rate, dtype=float)
+    taus, adev, _, _ = allantools.oadev(samples, rate=sample_rate_hz, data_type="freq", taus="octave")
     taus, adev = np.asarray(taus, dtype=float), np.asarray(adev, dtype=float)
+    m = np.rint(taus * sample_rate_hz).astype(int)
+    edf = np.array([allantools.edf_greenhall(alpha=0, d=2, m=int(mi), N=len(samples), overlapping=True)
+                    for mi in m], dtype=float)
     use = taus >= white_from_s
     slope = np.gradient(np.log(adev), np.log(taus))
     white = use & (np.abs(slope + 0.5) < 0.1)
     if not white.any():
         white = use
-    arw = float(np.exp(np.mean(np.log(adev[white] * np.sqrt(taus[white])))))  # N in rad/s·√s
+    n_white = adev[white] * np.sqrt(taus[white])  # N in rad/s·√s at each point
+    arw = float(np.exp(np.average(np.log(n_white), weights=edf[white])))
+    best = int(np.argmax(np.where(white, edf, -1.0)))
+    low, high = allantools.confidence_interval(adev[best], edf[best])
+    scale = DEG * 60.0 * arw / adev[best]  # the fit's N moves with the best point's interval
     i = int(np.argmin(adev))
-    return AllanResult(taus, adev, arw * DEG * 60.0, float(adev[i] / BIAS_INSTABILITY_FACTOR * DEG * 3600.0),
-                       i < len(adev) - 1)
+    rising = (np.arange(len(adev)) > i) & (np.abs(slope - 0.5) < 0.15)
+    rrw = float(np.exp(np.mean(np.log(adev[rising] * np.sqrt(3.0 / taus[rising]))))) if rising.any() else float("nan")
+    return AllanResult(taus, adev, edf, arw * DEG * 60.0, (float(low * scale), float(high * scale)),
+                       float(adev[i] / BIAS_INSTABILITY_FACTOR * DEG * 3600.0), float(adev[i] * DEG * 3600.0),
+                       float(taus[i]), i < len(adev) - 1, rrw * DEG * 3600.0 * 60.0)

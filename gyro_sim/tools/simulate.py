@@ -2,8 +2,10 @@
 
 Runs the same kernels as the node graph (and equals it bit for bit). Up to ``RECORD_LIMIT``
 steps the whole run is kept and the metrics table is ``gyro_run``'s; longer runs are reduced
-while they run (running metrics; memory O(1) in the horizon). ``--rate-out`` writes Ω̂_z
-averaged over each ``--rate-interval`` of physical time, the input of an Allan deviation.
+while they run (running metrics; memory O(1) in the horizon). ``--rate-out`` writes the rate
+output once per ``--rate-interval`` of physical time (what 'imu' publishes: least squares' output
+over its memory ``estimator.output_time``, the gradient law's Ω̂_z averaged over the interval),
+the input of an Allan deviation.
 """
 
 from __future__ import annotations
@@ -40,10 +42,13 @@ LONG_CHUNK = 65_536
 
 
 class RateWriter:
-    """Writes the interval means of Ω̂_z as CSV rows ``t_s,omega_hat_rad_s`` (t_s: the interval's centre)."""
+    """Writes the rate output per interval as CSV rows ``t_s,omega_hat_rad_s``.
 
-    def __init__(self, out: TextIO, interval_s: float, omega0: float) -> None:
-        self._out, self._interval, self._omega0 = out, interval_s, omega0
+    t_s is the time of the interval's last state, as the stamp of the 'imu' message.
+    """
+
+    def __init__(self, out: TextIO, interval_s: float, omega0: float, period_s: float) -> None:
+        self._out, self._interval, self._omega0, self._period = out, interval_s, omega0, period_s
         self._written = 0
         out.write("t_s,omega_hat_rad_s\n")
 
@@ -54,7 +59,7 @@ class RateWriter:
         """Append the means (non-dimensional) of the next intervals."""
         self.kept.extend((means * self._omega0).tolist())
         for m in means:
-            self._out.write(f"{(self._written + 0.5) * self._interval:.9g},{m * self._omega0:.17g}\n")
+            self._out.write(f"{(self._written + 1) * self._interval - self._period:.9g},{m * self._omega0:.17g}\n")
             self._written += 1
 
 
@@ -80,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--horizon", type=float, help="override the run length (non-dimensional time)")
     parser.add_argument("--bag", type=Path, help="also write the run to this bag directory (as the graph's recorder)")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
-    parser.add_argument("--rate-out", type=Path, help="write Omega^_z averaged per --rate-interval (CSV)")
+    parser.add_argument("--rate-out", type=Path, help="write the rate output once per --rate-interval (CSV)")
     parser.add_argument("--rate-interval", type=float, default=1e-3,
                         help="averaging interval of --rate-out [s of physical time] (default 1e-3)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -101,7 +106,8 @@ def main(argv: list[str] | None = None) -> int:
         return error("gyro_simulate", f"cannot write --rate-out: {exc}", ExitCode.BAD_INPUT)
     members = Members([cfg])
     record = cfg.steps <= RECORD_LIMIT
-    writer = RateWriter(out, args.rate_interval, cfg.physical.omega0) if out is not None else None
+    writer = (RateWriter(out, args.rate_interval, cfg.physical.omega0, cfg.dt / cfg.physical.omega0)
+              if out is not None else None)
     start = last = time.perf_counter()
 
     def on_chunk(done: int, means: NDArray[np.float64]) -> None:
