@@ -1,6 +1,7 @@
 """The datasheet's methods on signals whose answer is known (the method, not only the code)."""
 
 import numpy as np
+import pytest
 
 from gyro_sim.tools.figures_of_merit import allan, bandwidth, scale_factor, sine_response
 
@@ -46,7 +47,7 @@ def test_a_perfect_sensor_has_scale_factor_one():
 
 
 def test_gyro_characterize_quick_writes_the_datasheet_and_its_figures(tmp_path, mplcleanup):
-    """--quick (a fifth of the lengths, three sines), least squares: through the graph, recorded."""
+    """--quick (a fifth of the lengths, three sines, a 2 s Allan run at 300 K), least squares, recorded."""
     import json
 
     from gyro_sim.tools.characterize import main
@@ -56,8 +57,35 @@ def test_gyro_characterize_quick_writes_the_datasheet_and_its_figures(tmp_path, 
     assert abs(sheet["scale_factor"]["scale_factor"] - 1.0) < 1e-6  # noise-free staircase: exact
     ratios = sheet["bode"]["amplitude_ratio"]
     assert ratios[0] > ratios[-1] and all(p < 0 for p in sheet["bode"]["phase_deg"])  # a low-pass that lags
-    assert sheet["allan"]["arw_deg_sqrt_h"] > 0
-    assert "| angle random walk [°/√h] |" in (tmp_path / "datasheet.md").read_text()
+    allan_sheet = sheet["allan"]
+    assert allan_sheet["temperature_k"] == 300.0 and allan_sheet["seconds"] == 2.0
+    assert 0.7 < allan_sheet["efficiency"] <= 1.3  # 2 s only: the interval is ±10–15 %
+    assert "| angle random walk [°/√h] (68 % interval) |" in (tmp_path / "datasheet.md").read_text()
     for name in ("allan.png", "bode.png"):
         assert (tmp_path / name).stat().st_size > 20_000
-    assert (tmp_path / "bags" / "least_squares_allan" / "metadata.yaml").is_file()
+    # Kalibr's file: the noise density is the ARW in rad/s/√Hz
+    import yaml
+
+    kalibr = yaml.safe_load((tmp_path / "imu_least_squares.yaml").read_text())
+    assert kalibr["rostopic"] == "/imu" and kalibr["update_rate"] == 100
+    assert kalibr["gyroscope_noise_density"] == pytest.approx(
+        allan_sheet["arw_deg_sqrt_h"] / (180 / np.pi * 60), rel=1e-5)
+    assert kalibr["gyroscope_random_walk"] > 0
+    # the bag of the imu stream, read by the mcap ROS 2 decoder, and an independent overlapping ADEV of it
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    [path] = (tmp_path / "bags" / "least_squares_allan").glob("*.mcap")
+    with open(path, "rb") as f:
+        imu = [msg for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()])
+               .iter_decoded_messages() if channel.topic == "/imu"]
+    assert len(imu) == 200
+    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in imu])
+    assert np.all(np.diff(stamps) == 10_000_000)  # 100 Hz of physical time
+    rate = np.array([m.angular_velocity.z for m in imu])[round(allan_sheet["settle_s"] * 100):]
+    assert all(m.angular_velocity_covariance[8] > 0 for m in imu)
+    phase = np.concatenate([[0.0], np.cumsum(rate)]) / 100.0
+    for tau, adev in zip(allan_sheet["taus_s"], allan_sheet["adev_rad_s"], strict=True):
+        m = round(tau * 100)
+        second = phase[2 * m:] - 2 * phase[m:-m] + phase[:-2 * m]
+        assert np.sqrt(np.mean(second**2) / 2) / tau == pytest.approx(adev, rel=1e-9)

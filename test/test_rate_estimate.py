@@ -139,30 +139,30 @@ def test_the_sampled_equations_hold_for_the_true_plant():
     assert np.abs(residual).max() < 1e-4 < 1e-2 * np.abs(y).max()
 
 
-def test_a_sine_rate_inside_the_bandwidth_is_tracked():
-    """10 ± 5 rad/s at 25 Hz, least squares with λ = 0.999, against what gyro_characterize measured.
+def test_a_sine_rate_inside_the_bandwidth_is_what_the_datasheet_says():
+    """10 ± 5 rad/s at 8 Hz through least squares' rate output, against gyro_characterize's Bode point.
 
-    docs/datasheet.json is gyro_characterize's output (the README's datasheet is printed from it):
-    25 Hz lies inside its −3 dB bandwidth, and the amplitude ratio and phase that the run's metrics
-    print agree with its Bode point at 25 Hz (its window is the last 40 % of the run, ours the second
-    half: a few per cent and degrees apart).
+    docs/datasheet.json is gyro_characterize's output (the README's datasheet is printed from it): its
+    −3 dB frequency lies near 1/(2π·10 ms) = 15.9 Hz, the output's memory, and this run is its 8 Hz
+    experiment (same configuration, same code), so the amplitude ratio and phase agree to rounding.
     """
     import json
 
-    from gyro_sim.loop.metrics import format_summary
+    from gyro_sim.core.signals import sine_response
 
     sheet = next(s for s in json.loads(DATASHEET.read_text()) if s["method"] == "least_squares")
     bode = dict(zip(sheet["bode"]["frequency_hz"], zip(sheet["bode"]["amplitude_ratio"], sheet["bode"]["phase_deg"],
                                                       strict=True), strict=True))
-    assert 25.0 < sheet["bandwidth"]["f3db_hz"]
-    cfg, _, m = run(horizon=100.0, **{"estimator.forgetting": 0.999, "rate.profile": "sine", "rate.amplitude": 5.0,
-                                      "rate.frequency": 25.0})
-    s = m["rate_sine"]
-    assert s["frequency_hz"] == pytest.approx(25.0)
-    assert 1 / np.sqrt(2) < s["amplitude_ratio"] and -90.0 < s["phase_deg"] < 0.0, s
-    ratio, phase = bode[25.0]
-    assert s["amplitude_ratio"] == pytest.approx(ratio, abs=0.05) and s["phase_deg"] == pytest.approx(phase, abs=10.0)
-    assert "sine rate at 25 Hz" in format_summary(m)
+    assert 12.0 < sheet["bandwidth"]["f3db_hz"] < 20.0
+    cfg = LoopConfig.from_files(CONFIG / "abc.yaml", overrides={**LS, "horizon": 312.5, "rate.profile": "sine",
+                                                                 "rate.amplitude": 5.0, "rate.frequency": 8.0})
+    traj = simulate(cfg)
+    omega0 = cfg.physical.omega0
+    t, tail = traj.time / omega0, 6 * cfg.steps // 10
+    ratio, phase = sine_response(t[tail:], cfg.rate.at(traj.time)[tail:] * omega0,
+                                 traj.rate_output[tail:, 0] * omega0, 8.0)
+    assert 1 / np.sqrt(2) < ratio < 1.0 and -90.0 < phase < 0.0
+    assert (ratio, phase) == pytest.approx(bode[8.0], rel=1e-9)
 
 
 def test_the_readme_datasheet_is_gyro_characterize_output():

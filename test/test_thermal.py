@@ -149,7 +149,7 @@ def test_the_rate_output_reaches_the_thermal_limit_in_its_allan_deviation():
             for seed in range(4)]
     members = Members(cfgs)
     chunks = []
-    members.run(mean_every=100, on_chunk=lambda _, means: chunks.append(means.copy()), chunk=65536)
+    members.run(mean_every=100, on_chunk=lambda _, samples: chunks.append(samples[:, :, 0].copy()), chunk=65536)
     means = np.concatenate(chunks, axis=1) * cfgs[0].physical.omega0  # rad/s at 10 kHz
     assert means.shape == (4, 10_000)
     limit = thermal_arw_limit(cfgs[0]) * DEG_PER_ROOT_HOUR
@@ -175,3 +175,22 @@ def test_the_rate_output_has_a_finite_memory():
     assert before == pytest.approx(10.0, abs=1e-4) and after == pytest.approx(15.0, abs=0.01)
     assert 0.3 < (output[3999] - before) / 5.0 < 0.7
     assert run.estimates[-1, 6] * omega0 < 14.25
+
+
+def test_the_run_summary_states_the_limit_and_the_efficiency_of_its_1sigma():
+    """The summary that gyro_run, gyro_analyze and gyro_simulate print states the limit and the efficiency.
+
+    At 300 K, 40 ms, least squares' final 1σ is within 10 % of the limit N/√T (measured 0.97), and not
+    below it by more than its σ̂'s own error.
+    """
+    from gyro_sim.loop.metrics import format_summary, summarize
+
+    cfg = config(**{"horizon": 40.0, "estimator.method": "least_squares", "correction.gamma": [100.0] * 3,
+                    "noise.temperature": 300.0})
+    m = summarize(simulate(cfg), cfg)
+    th = m["thermal"]
+    assert th["arw_limit_deg_sqrt_h"] == pytest.approx(0.221, abs=0.001)
+    assert th["stddev_limit_rad_s"] == pytest.approx(th["arw_limit_rad_sqrt_s"] / np.sqrt(0.04), rel=1e-12)
+    assert 0.9 < th["efficiency"] < 1.02
+    assert "thermal limit at 300 K: ARW 0.221 °/√h" in format_summary(m)
+    assert summarize(simulate(config(**{"horizon": 1.0})), config(**{"horizon": 1.0}))["thermal"] is None

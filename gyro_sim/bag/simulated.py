@@ -14,6 +14,7 @@ import secrets
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from gyro_estimator.estimators import ESTIMATORS
@@ -94,3 +95,48 @@ def encode_string(text: str) -> bytes:
     string = TYPESTORE.types[PARAMETERS_TYPE]
     raw: bytes = bytes(TYPESTORE.serialize_cdr(string(data=text), PARAMETERS_TYPE))
     return raw
+
+
+class ImuBag:
+    """A bag of the 'imu' stream of a long run, written as the samples come (O(1) memory in the horizon).
+
+    It holds ``/imu`` (the messages the estimator node would publish) and the run's parameters, so an
+    Allan tool reading sensor_msgs/Imu from mcap (allan_variance_ros, imu_utils, …) can take it.
+
+    Args:
+        path: The bag directory (must not exist).
+        cfg: The run's configuration (``imu_periods`` > 0).
+        storage: ``mcap`` or ``sqlite3``.
+    """
+
+    def __init__(self, path: Path, cfg: LoopConfig, storage: str = "mcap") -> None:
+        if cfg.imu_periods < 1:
+            raise ValueError("an imu bag needs imu.rate > 0")
+        self._cfg = cfg
+        self._stated = as_float(cfg.values["imu.rate_variance"])
+        self._codec = ImuCodec(as_str(cfg.values["imu.frame_id"]))
+        self._written = 0
+        plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
+        self._writer = Writer(path, version=9, storage_plugin=plugin)
+        self._writer.open()
+        qos = [offered_qos(64)]
+        self._imu = self._writer.add_connection(f"/{IMU}", IMU_TYPE, typestore=TYPESTORE, offered_qos_profiles=qos)
+        params = self._writer.add_connection(f"/{PARAMETERS}", PARAMETERS_TYPE, typestore=TYPESTORE,
+                                             offered_qos_profiles=qos)
+        run = secrets.token_hex(8)
+        for group in GROUPS:
+            own = {s.name: cfg.values[s.name] for s in SCHEMA.for_group(group)}
+            self._writer.write(params, 0, encode_string(run_parameters_text(f"{WRITER}/{group}", own, group, run)))
+
+    def write(self, samples: NDArray[np.float64]) -> None:
+        """Append the next rate samples (shape (n, 2): rate and 1σ, non-dimensional) as Imu messages."""
+        cfg, omega0 = self._cfg, self._cfg.physical.omega0
+        for rate, sd in samples:
+            self._written += 1
+            stamp = (self._written * cfg.imu_periods - 1) * cfg.dt_ns  # the interval's last state
+            variance = published_variance(float(sd), omega0, self._stated)
+            self._writer.write(self._imu, stamp, self._codec.encode(stamp, float(rate) * omega0, variance))
+
+    def close(self) -> None:
+        """Finish the bag (its metadata)."""
+        self._writer.close()

@@ -158,7 +158,8 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                 if record:
                     output_out[i, j, 0], output_out[i, j, 1] = o_rate, o_sd
                 if due:
-                    omega_means[i, means_written[i]] = sample
+                    omega_means[i, means_written[i], 0] = sample
+                    omega_means[i, means_written[i], 1] = o_sd
                     means_written[i] += 1
                     omega_sum[i], omega_count[i] = 0.0, 0
             up = (ux, uy)

@@ -134,9 +134,10 @@ class Members:
             record: Keep x_k, u_k, θ_k and 1σ of every step in ``recording`` (memory N × steps).
             chunk: Steps per call of the compiled loop.
             mean_every: If > 0, the rate output every ``mean_every`` steps is passed to ``on_chunk``
-                (non-dimensional, shape (N, samples in the chunk)): least squares' output at each interval's
-                last step, the gradient law's Ω̂_z averaged over the interval (what 'imu' publishes).
-            on_chunk: Called after each chunk with the steps done and the chunk's means.
+                (non-dimensional, shape (N, samples in the chunk, 2): the rate and its 1σ, ``NO_STDDEV`` if
+                none): least squares' output at each interval's last step, the gradient law's Ω̂_z averaged
+                over the interval (what 'imu' publishes).
+            on_chunk: Called after each chunk with the steps done and the chunk's samples.
             recording: Where ``record`` writes (allocated if None; see ``self.recording``).
             prefetch: Tabulate the next chunk's reference in a second thread while this one runs (its
                 sin/cos take longer than the laws and the draws together: ~1.5× on two cores).
@@ -148,7 +149,7 @@ class Members:
                                   np.empty((n, steps, 2)))
         self.recording = recording
         omega_sum, omega_count = np.zeros(n), np.zeros(n, dtype=np.int64)
-        means = np.empty((n, chunk // mean_every + 1 if mean_every > 0 else 0))
+        means = np.empty((n, chunk // mean_every + 1 if mean_every > 0 else 0, 2))
         ls = self.ls
         width = chunk if record else 0
         outs = (np.empty((n, width, 4)), np.empty((n, width, 2)), np.empty((n, width, PARAMETERS)),

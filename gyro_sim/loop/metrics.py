@@ -9,8 +9,9 @@ from numpy.typing import NDArray
 
 from gyro_sim.core.model import ESTIMATE_NAMES, OMEGA_INDEX, Matrix, Vector, to_vector
 from gyro_sim.core.signals import sine_response
+from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.core.trajectory import Trajectory
-from gyro_sim.loop.bound import cramer_rao
+from gyro_sim.loop.bound import cramer_rao, thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 
 SETTLING_BAND = 0.02
@@ -135,7 +136,21 @@ def _estimate_metrics(traj: Trajectory, estimates: Matrix, cfg: LoopConfig) -> d
             "settling_time": settling_time(traj.time, estimates[:, w] - true[w], band) if band > 0 else float("nan"),
             "settling_band_rad_s": band * omega0,
         },
+        "thermal": _thermal_metrics(cfg, len(traj.time) * cfg.dt, float(sd[w] * omega0) if has_sd and sd is not None
+                                    else None),
     }
+
+
+def _thermal_metrics(cfg: LoopConfig, horizon: float, stddev_rad_s: float | None) -> dict[str, Any] | None:
+    """The thermal ARW limit, its 1σ after the run (N/√T) and the efficiency of the final 1σ (limit / 1σ)."""
+    limit = thermal_arw_limit(cfg)
+    if limit is None:
+        return None
+    after = limit / np.sqrt(horizon / cfg.physical.omega0)
+    return {"temperature_k": cfg.thermal.temperature if cfg.thermal is not None else 0.0,
+            "arw_limit_rad_sqrt_s": limit, "arw_limit_deg_sqrt_h": limit * DEG_PER_ROOT_HOUR,
+            "stddev_limit_rad_s": after,
+            "efficiency": None if stddev_rad_s is None or stddev_rad_s <= 0.0 else after / stddev_rad_s}
 
 
 def format_omega(w: dict[str, Any]) -> str:
@@ -180,6 +195,13 @@ def format_summary(m: dict[str, Any]) -> str:
         lines.append(f"angular rate estimate: {format_omega(w)}")
         lines.append(f"Ω̂ settling time (within ±{w['settling_band_rad_s']:.3g} rad/s for good): "
                      f"{w['settling_time']:.4g}")
+        if m.get("thermal"):
+            th = m["thermal"]
+            eff = "" if th["efficiency"] is None else f"; the final 1σ is {w['stddev_rad_s']:.3g} rad/s: " \
+                f"efficiency {th['efficiency']:.2f}"
+            lines.append(f"thermal limit at {th['temperature_k']:g} K: ARW {th['arw_limit_deg_sqrt_h']:.3g} °/√h "
+                         f"({th['arw_limit_rad_sqrt_s']:.3g} rad/√s), 1σ ≥ {th['stddev_limit_rad_s']:.3g} rad/s "
+                         f"after this run{eff}")
         if m.get("rate_sine"):
             s = m["rate_sine"]
             lines.append(f"sine rate at {s['frequency_hz']:.4g} Hz (second half of the run): Ω̂ / Ω_z amplitude "

@@ -1,11 +1,16 @@
 """gyro_characterize: the experiments of a gyroscope datasheet, run on the compiled core and recorded.
 
 For each estimator method: a staircase of constant rates (scale factor, nonlinearity), the
-zero-rate output over seeds (bias, repeatability), sines of 10 ± 5 rad/s (Bode plot, −3 dB
-bandwidth, group delay) and a long constant-rate run on the paper's noise (Allan deviation:
-angle random walk, bias instability). Least squares is characterized with forgetting
-λ = 0.999 (a memory of ~1,000 periods = 1 ms of physical time): with all the data it has no
-bandwidth at all. Writes datasheet.md, datasheet.json, allan.png, bode.png and the bags.
+zero-rate output over seeds (bias, repeatability) and sines of 10 ± 5 rad/s (Bode plot, −3 dB
+bandwidth, group delay) on the paper's noise, and a long static run of the physical gyro (thermal
+noise at ``--temperature``, 1,000 s of physical time by default) streamed through the rate output
+that 'imu' publishes: its Allan deviation gives the angle random walk with its interval, the bias
+instability (IEEE 952's min/0.664 and the raw minimum with its τ), the rate random walk and the
+thermal limit with the efficiency. Every experiment reads the rate output, what 'imu' publishes
+(least squares: all nine parameters re-estimated over ``estimator.output_time``, 10 ms; the
+gradient law: its Ω̂_z), so bandwidth and noise are those of one sensor signal. Writes datasheet.md,
+datasheet.json, allan.png, bode.png, imu_<method>.yaml (Kalibr's keys) and the bags (the Allan
+run's: ``/imu`` alone).
 
 The runs use the compiled core, which equals the node graph bit for bit, and write the bag
 the graph's recorder would (``gyro_sim.bag.simulated``); ``--graph`` runs them through the
@@ -26,34 +31,43 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from gyro_sim.bag.simulated import write_bag
+from gyro_sim.bag.simulated import ImuBag, write_bag
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.model import OMEGA_INDEX, Vector
 from gyro_sim.core.parameters import ParameterError, Value, as_float
+from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.core.trajectory import Trajectory
+from gyro_sim.loop.bound import thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
+from gyro_sim.ros.cdr import ImuCodec
 from gyro_sim.tools.cli import default_config, error
-from gyro_sim.tools.figures_of_merit import allan, bandwidth, scale_factor, sine_response
+from gyro_sim.tools.figures_of_merit import AllanResult, allan, bandwidth, scale_factor, sine_response
 
 METHODS: dict[str, dict[str, Value]] = {
     "gradient": {},
-    "least_squares": {"estimator.method": "least_squares", "correction.gamma": [100.0, 100.0, 100.0],
-                      "estimator.forgetting": 0.999},
+    "least_squares": {"estimator.method": "least_squares", "correction.gamma": [100.0, 100.0, 100.0]},
 }
 STAIRCASE = (-100.0, -50.0, -20.0, 0.0, 20.0, 50.0, 100.0)
 """Constant rates [rad/s] of the scale-factor staircase (full scale 100 rad/s)."""
-SINE_HZ = (25.0, 50.0, 100.0, 200.0, 400.0, 800.0, 1600.0)
-"""Frequencies of the rate sines [Hz of physical time]: 25 Hz is 40 time units a period."""
-LENGTHS = {"staircase": 5.0, "zero_rate": 5.0, "sine_min": 20.0, "sine_periods": 2.5, "allan": 200.0}
+SINE_HZ = (2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
+"""Frequencies of the rate sines [Hz of physical time]: 2 Hz is 500 time units a period."""
+LENGTHS = {"staircase": 5.0, "zero_rate": 5.0, "sine_min": 20.0, "sine_periods": 2.5}
 """Run lengths (time units = ms of physical time); ``--quick`` divides them by 5."""
+ALLAN_SECONDS, QUICK_ALLAN_SECONDS = 1000.0, 2.0
+"""The Allan run [s of physical time]: 10⁹ control periods, ~30 min for least squares; --quick: 2 s."""
+ALLAN_IMU_RATE = 100.0
+"""Rate of the Allan run's 'imu' [Hz] (1,000 s: 100,000 messages, ~35 MB of bag)."""
+PROGRESS_EVERY = 10.0
+"""Seconds between progress lines of the Allan run."""
 NOISE: dict[str, Value] = {"disturbance.noise_std": 1.0, "disturbance.sample_time": 0.001}
 
 
 def run(out: Path, method: str, name: str, overrides: dict[str, Value],
         graph: bool = False) -> tuple[Vector, Vector, Vector] | None:
-    """One recorded run; (time [s], true rate, Ω̂) in physical units, or None if it diverged."""
+    """One recorded run; (time [s], true rate, rate output) in physical units, or None if it diverged."""
     bag = out / "bags" / f"{method}_{name}"
     if bag.exists():
         shutil.rmtree(bag)
@@ -78,7 +92,8 @@ def run(out: Path, method: str, name: str, overrides: dict[str, Value],
         write_bag(bag, cfg, traj)
     assert traj.estimates is not None
     w0 = cfg.physical.omega0
-    return traj.time / w0, cfg.rate.at(traj.time) * w0, traj.estimates[:, OMEGA_INDEX] * w0
+    output = traj.rate_output[:, 0] if traj.rate_output is not None else traj.estimates[:, OMEGA_INDEX]
+    return traj.time / w0, cfg.rate.at(traj.time) * w0, output * w0
 
 
 def divergence(cfg: LoopConfig, traj: Trajectory) -> str:
@@ -93,7 +108,84 @@ def divergence(cfg: LoopConfig, traj: Trajectory) -> str:
     return ""
 
 
-def characterize(out: Path, method: str, quick: bool = False, graph: bool = False) -> dict[str, Any]:
+def allan_run(out: Path, method: str, seconds: float, temperature: float) -> dict[str, Any] | None:
+    """The static run of the physical gyro: its 'imu' stream to a bag, the Allan deviation, a Kalibr file."""
+    bag = out / "bags" / f"{method}_allan"
+    if bag.exists():
+        shutil.rmtree(bag)
+    base = LoopConfig.from_files(default_config(), overrides=METHODS[method])
+    cfg = LoopConfig.from_files(default_config(), overrides={
+        **METHODS[method], "horizon": seconds * base.physical.omega0, "physical.omega_z": 0.0,
+        "noise.temperature": temperature, "imu.rate": ALLAN_IMU_RATE, "disturbance.seed": 1})
+    members = Members([cfg])
+    samples: list[NDArray[np.float64]] = []
+    writer = ImuBag(bag, cfg)
+    start = last = time.monotonic()
+
+    def on_chunk(done: int, chunk: NDArray[np.float64]) -> None:
+        nonlocal last
+        samples.append(chunk[0].copy())
+        writer.write(chunk[0])
+        now = time.monotonic()
+        if now - last >= PROGRESS_EVERY:
+            print(f"    {method} allan: {done / cfg.steps:6.1%} of {seconds:g} s, ETA "
+                  f"{(now - start) * (cfg.steps - done) / done:.0f} s", file=sys.stderr, flush=True)
+            last = now
+
+    try:
+        members.run(chunk=65_536, mean_every=cfg.imu_periods, on_chunk=on_chunk, prefetch=True)
+    finally:
+        writer.close()
+    if members.metric("diverged_at")[0] >= 0:
+        print(f"    {method} allan: failed (the state diverged)", file=sys.stderr, flush=True)
+        return None
+    omega0 = cfg.physical.omega0
+    rate = np.concatenate(samples)[:, 0] * omega0
+    memory_s = as_float(cfg.values["estimator.output_time"]) / omega0
+    settle = int(np.ceil((as_float(cfg.values["estimator.prior_time"]) / omega0 + 5 * memory_s) * ALLAN_IMU_RATE))
+    result = allan(rate[settle:], ALLAN_IMU_RATE, white_from_s=5 * memory_s)
+    limit = thermal_arw_limit(cfg)
+    limit_deg = None if limit is None else limit * DEG_PER_ROOT_HOUR
+    kalibr = out / f"imu_{method}.yaml"
+    kalibr.write_text(kalibr_yaml(result, method, temperature, seconds))
+    return {"taus_s": result.taus_s.tolist(), "adev_rad_s": result.adev_rad_s.tolist(), "edf": result.edf.tolist(),
+            "arw_deg_sqrt_h": result.arw_deg_sqrt_h, "arw_interval_deg_sqrt_h": list(result.arw_interval_deg_sqrt_h),
+            "bias_instability_deg_h": result.bias_instability_deg_h, "minimum_deg_h": result.minimum_deg_h,
+            "minimum_tau_s": result.minimum_tau_s, "floor_reached": result.floor_reached,
+            "rate_random_walk_deg_h_sqrt_h": result.rate_random_walk_deg_h_sqrt_h,
+            "thermal_limit_deg_sqrt_h": limit_deg,
+            "efficiency": None if limit_deg is None else limit_deg / result.arw_deg_sqrt_h,
+            "seconds": seconds, "temperature_k": temperature, "imu_rate_hz": ALLAN_IMU_RATE,
+            "settle_s": settle / ALLAN_IMU_RATE, "wall_s": time.monotonic() - start, "kalibr": kalibr.name}
+
+
+def kalibr_yaml(result: AllanResult, method: str, temperature: float, seconds: float) -> str:
+    """Kalibr's imu.yaml from the Allan deviation (its continuous-time noise densities).
+
+    gyroscope_noise_density is the ARW N in rad/s/√Hz (= rad/√s), gyroscope_random_walk the rate
+    random walk K in rad/s²/√Hz; where the run never rises at +1/2, K's upper bound from the longest
+    τ (σ(τ)·√(3/τ)). The gyro has no accelerometer: its keys carry the stated variance of 'imu'.
+    """
+    n = result.arw_deg_sqrt_h / DEG_PER_ROOT_HOUR
+    rrw = result.rate_random_walk_deg_h_sqrt_h / (DEG_PER_ROOT_HOUR * 60.0)
+    bound = not np.isfinite(rrw)
+    if bound:
+        rrw = float(result.adev_rad_s[-1] * np.sqrt(3.0 / result.taus_s[-1]))
+    acc = float(np.sqrt(ImuCodec.UNMEASURED / ALLAN_IMU_RATE))
+    return (f"# gyro_loop {method}: {seconds:g} s of physical time at {temperature:g} K, from the Allan deviation\n"
+            f"# of the 'imu' stream (gyro_characterize). z axis only; no accelerometer (its values: the\n"
+            f"# stated variance {ImuCodec.UNMEASURED:g} (m/s^2)^2 of 'imu' at update_rate).\n"
+            f"rostopic: /imu\n"
+            f"update_rate: {ALLAN_IMU_RATE:g}\n"
+            f"gyroscope_noise_density: {n:.6g}      # rad/s/sqrt(Hz): the ARW\n"
+            f"gyroscope_random_walk: {rrw:.6g}      # rad/s^2/sqrt(Hz)"
+            + (": an upper bound, the +1/2 slope is not reached\n" if bound else "\n")
+            + f"accelerometer_noise_density: {acc:.6g}   # m/s^2/sqrt(Hz): not measured\n"
+            f"accelerometer_random_walk: {acc:.6g}     # not measured\n")
+
+
+def characterize(out: Path, method: str, quick: bool = False, graph: bool = False,
+                 allan_seconds: float = ALLAN_SECONDS, temperature: float = 300.0) -> dict[str, Any]:
     """All experiments for one estimator method (``quick``: a fifth of the lengths, three sines)."""
     runner = functools.partial(run, graph=graph)
     t0 = time.monotonic()
@@ -134,23 +226,21 @@ def characterize(out: Path, method: str, quick: bool = False, graph: bool = Fals
     sheet["bode"] = {"frequency_hz": list(sines), "amplitude_ratio": ratios, "phase_deg": phases}
     bw = bandwidth(np.array(sines), np.array(ratios), np.array(phases)) if np.all(np.isfinite(ratios)) else None
     sheet["bandwidth"] = None if bw is None else asdict(bw)
-    r = runner(out, method, "allan", {"horizon": length["allan"], "physical.omega_z": 10.0, **NOISE})
-    if r is not None:
-        t, _, rate_out = r
-        settle = len(t) // 10  # leave out the start-up transient
-        result = allan(rate_out[settle:], 1.0 / (t[1] - t[0]), white_from_s=10e-3 * scale)
-        sheet["allan"] = {"taus_s": result.taus_s.tolist(), "adev_rad_s": result.adev_rad_s.tolist(),
-                          "arw_deg_sqrt_h": result.arw_deg_sqrt_h,
-                          "bias_instability_deg_h": result.bias_instability_deg_h,
-                          "floor_reached": result.floor_reached}
-    else:
-        sheet["allan"] = None
+    sheet["allan"] = allan_run(out, method, QUICK_ALLAN_SECONDS if quick else allan_seconds, temperature)
     sheet["wall_s"] = time.monotonic() - t0
     return sheet
 
 
 def _cell(value: float | None, fmt: str) -> str:
     return "—" if value is None or not np.isfinite(value) else format(value, fmt)
+
+
+def _arw_cell(s: dict[str, Any]) -> str:
+    a = s.get("allan")
+    if not a:
+        return "—"
+    low, high = a["arw_interval_deg_sqrt_h"]
+    return f"{a['arw_deg_sqrt_h']:.3g} ({low:.3g}–{high:.3g})"
 
 
 def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
@@ -171,9 +261,16 @@ def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
          lambda s: _cell(get(s, "zero_rate_output", "repeatability_rad_s"), ".3g")),
         ("bandwidth, −3 dB [Hz]", lambda s: _cell(get(s, "bandwidth", "f3db_hz"), ".4g")),
         ("group delay [µs]", lambda s: _cell(1e6 * (get(s, "bandwidth", "group_delay_s") or np.nan), ".4g")),
-        ("angle random walk [°/√h]", lambda s: _cell(get(s, "allan", "arw_deg_sqrt_h"), ".3g")),
-        ("bias instability [°/h]", lambda s: ("" if (s.get("allan") or {}).get("floor_reached") else "< ")
+        ("angle random walk [°/√h] (68 % interval)", _arw_cell),
+        ("thermal ARW limit [°/√h]; efficiency (limit / ARW)",
+         lambda s: _cell(get(s, "allan", "thermal_limit_deg_sqrt_h"), ".3g") + "; "
+         + _cell(get(s, "allan", "efficiency"), ".2f")),
+        ("bias instability [°/h] (min σ / 0.664)",
+         lambda s: ("" if (s.get("allan") or {}).get("floor_reached") else "< ")
          + _cell(get(s, "allan", "bias_instability_deg_h"), ".3g")),
+        ("Allan minimum [°/h] at τ [s]", lambda s: _cell(get(s, "allan", "minimum_deg_h"), ".3g") + " at "
+         + _cell(get(s, "allan", "minimum_tau_s"), ".3g")),
+        ("rate random walk [°/h/√h]", lambda s: _cell(get(s, "allan", "rate_random_walk_deg_h_sqrt_h"), ".3g")),
         ("experiments' wall time [s]", lambda s: _cell(get(s, "wall_s"), ".0f")),
     ]
     lines = ["| figure of merit | " + " | ".join(s["method"] for s in sheets) + " |",
@@ -195,11 +292,16 @@ def plot_allan(sheets: list[dict[str, Any]], path: Path) -> None:
         ax.loglog(taus, adev, "o-", ms=3, color=f"C{n}", label=f"{s['method']} (ARW {a['arw_deg_sqrt_h']:.3g} °/√h)")
         arw_deg_s = a["arw_deg_sqrt_h"] / 60.0  # °/s·√s
         ax.loglog(taus, arw_deg_s / np.sqrt(taus) * 3600, ":", color=f"C{n}", lw=1)
+        if a.get("thermal_limit_deg_sqrt_h"):
+            ax.loglog(taus, a["thermal_limit_deg_sqrt_h"] / 60.0 / np.sqrt(taus) * 3600, "--", color="0.3", lw=1,
+                      label=f"thermal limit {a['thermal_limit_deg_sqrt_h']:.3g} °/√h" if n == 0 else None)
     ax.set_xlabel("averaging time τ [s of physical time]")
-    ax.set_ylabel("Allan deviation of Ω̂  [°/h]")
+    ax.set_ylabel("Allan deviation of the rate output  [°/h]")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title("Allan deviation, constant 10 rad/s, d = randn (dotted: slope −1/2)")
+    first = next((s["allan"] for s in sheets if s.get("allan")), None)
+    what = "" if first is None else f", {first['seconds']:g} s at {first['temperature_k']:g} K"
+    ax.set_title(f"Allan deviation of 'imu', static{what} (dotted: the −1/2 fit)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -236,14 +338,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("out/characterize"))
     parser.add_argument("--methods", nargs="*", choices=list(METHODS), default=list(METHODS))
     parser.add_argument("--quick", action="store_true", help="a fifth of the run lengths, three sines (a smoke test)")
-    parser.add_argument("--graph", action="store_true", help="run the experiments through the node graph (DDS)")
+    parser.add_argument("--graph", action="store_true", help="run the short experiments through the node graph (DDS)")
+    parser.add_argument("--allan-seconds", type=float, default=ALLAN_SECONDS,
+                        help="length of the Allan run [s of physical time] (default 1000; --quick: 2)")
+    parser.add_argument("--temperature", type=float, default=300.0, help="the Allan run's temperature [K]")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     sheets = []
     try:
         for method in args.methods:
             print(f"[{method}] staircase, zero-rate output, sines, Allan run ...", file=sys.stderr, flush=True)
-            sheets.append(characterize(args.out, method, args.quick, args.graph))
+            sheets.append(characterize(args.out, method, args.quick, args.graph, args.allan_seconds,
+                                       args.temperature))
             print(f"    {method}: {sheets[-1]['wall_s']:.0f} s", file=sys.stderr, flush=True)
     except ParameterError as exc:
         return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
@@ -254,7 +360,8 @@ def main(argv: list[str] | None = None) -> int:
     plot_allan(sheets, args.out / "allan.png")
     plot_bode(sheets, args.out / "bode.png")
     print("\n".join(table))
-    print(f"\nwrote {args.out}/datasheet.md, datasheet.json, allan.png, bode.png")
+    kalibr = ", ".join(f"imu_{m}.yaml" for m in args.methods)
+    print(f"\nwrote {args.out}/datasheet.md, datasheet.json, allan.png, bode.png, {kalibr}")
     return ExitCode.OK
 
 

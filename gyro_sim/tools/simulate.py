@@ -110,10 +110,10 @@ def main(argv: list[str] | None = None) -> int:
               if out is not None else None)
     start = last = time.perf_counter()
 
-    def on_chunk(done: int, means: NDArray[np.float64]) -> None:
+    def on_chunk(done: int, samples: NDArray[np.float64]) -> None:
         nonlocal last
         if writer is not None:
-            writer.write(means[0])
+            writer.write(samples[0, :, 0])
         now = time.perf_counter()
         if not args.quiet and now - last >= PROGRESS_EVERY:
             rate = done / (now - start)
@@ -144,7 +144,8 @@ def main(argv: list[str] | None = None) -> int:
         print(format_running(summarize_members(members)))
     if args.rate_out:
         print(f"rate: {args.rate_out} ({math.floor(cfg.steps / every)} means over {args.rate_interval:g} s)")
-    print(format_limit(cfg, writer.kept if writer is not None else [], args.rate_interval))
+    if args.rate_out or not record:  # a recorded run's table has the limit already
+        print(format_limit(cfg, writer.kept if writer is not None else [], args.rate_interval))
     return ExitCode.OK
 
 
