@@ -70,7 +70,8 @@ class PlantNode(LoopNode):
         self.started = False
         self._rate_input = cfg.rate.kind == "topic"
         self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps, None if self._rate_input else cfg.rate_table(),
-                                      None if cfg.thermal is None else cfg.thermal.factor)
+                                      None if cfg.thermal is None else cfg.thermal.factor, cfg.drift_table(),
+                                      None if cfg.drift is None else cfg.drift.array)
         self._thermal = None if cfg.thermal is None else ThermalTable(cfg.thermal.seed)
         self._input_first: list[int] = []  # 'topic' profile: the samples received (first period, rate)
         self._input_rates: list[float] = []
@@ -122,6 +123,9 @@ class PlantNode(LoopNode):
         """The rate profile and the disturbance."""
         d = self.cfg.disturbance
         thermal = "" if self.cfg.thermal is None else f", thermal noise at {self.cfg.thermal.temperature:g} K"
+        if self.cfg.drift is not None:
+            drift = self.cfg.drift
+            thermal += f", temperature drift {drift.temperature_std:g} K over {drift.time_constant:g} s"
         return (f"rate profile {self.cfg.rate.kind}, Omega_z = {self.cfg.physical.omega_z:g} rad/s, noise std "
                 f"{d.noise_std:g}, step {list(d.step_amplitude)}{thermal}")
 

@@ -27,7 +27,8 @@ def assert_same(a, b):
 
 LEAST_SQUARES = {"estimator.method": "least_squares", "correction.gamma": [100.0, 100.0, 100.0],
                  "disturbance.step_amplitude": [50.0, -30.0], "disturbance.step_time": 1.2,
-                 "rate.profile": "sine", "rate.amplitude": 5.0, "rate.frequency": 200.0, "noise.temperature": 3e5}
+                 "rate.profile": "sine", "rate.amplitude": 5.0, "rate.frequency": 200.0, "noise.temperature": 3e5,
+                 "drift.temperature_std": 1.0, "drift.time_constant": 1e-3}
 
 
 @pytest.mark.parametrize("executor,estimator", [("events", {}), ("single", {}), ("events", LEAST_SQUARES)],
@@ -62,6 +63,7 @@ def test_three_processes_equal_core_loop(abc_yaml, prefix, tmp_path: Path, metho
         "/**:\n  ros__parameters:\n    horizon: 1.5\n"
         "plant_node:\n  ros__parameters:\n    lockstep:\n      subscribers: 3\n      recorder_window: 48\n"
         "    disturbance:\n      noise_std: 1.0\n    noise:\n      temperature: 300.0\n"
+        "    drift:\n      temperature_std: 1.0\n      time_constant: 0.001\n"
         f"estimator_node:\n  ros__parameters:\n    estimator:\n      method: {method}\n"
         "controller_node:\n  ros__parameters:\n    correction:\n      gamma: "
         f"{[100.0] * 3 if method == 'least_squares' else [0.0] * 3}\n"

@@ -194,3 +194,19 @@ def test_the_run_summary_states_the_limit_and_the_efficiency_of_its_1sigma():
     assert 0.9 < th["efficiency"] < 1.02
     assert "thermal limit at 300 K: ARW 0.221 °/√h" in format_summary(m)
     assert summarize(simulate(config(**{"horizon": 1.0})), config(**{"horizon": 1.0}))["thermal"] is None
+
+
+@pytest.mark.parametrize("preset", ["paper_300k", "vacuum_q1e4", "large_drive"])
+def test_each_gyro_preset_states_its_thermal_limit(preset):
+    """config/gyros/*.yaml on config/abc.yaml: the limit its header states (to its 3 digits) is what it gives."""
+    import re
+    from pathlib import Path
+
+    from gyro_sim.loop.bound import thermal_arw_limit
+
+    config_dir = Path(__file__).resolve().parents[1] / "config"
+    path = config_dir / "gyros" / f"{preset}.yaml"
+    stated = float(re.findall(r"limit[^:]*?:? ([0-9.]+) deg/sqrt\(h\)", path.read_text())[-1])
+    cfg = LoopConfig.from_files(config_dir / "abc.yaml", path)
+    assert cfg.thermal is not None and cfg.estimator_method == "least_squares"
+    assert thermal_arw_limit(cfg) * DEG_PER_ROOT_HOUR == pytest.approx(stated, rel=5e-3)

@@ -402,6 +402,16 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "temperature T [K] of the thermomechanical force noise (PSD 2 k_B T d of the true plant's "
                   "damping, discretised exactly over the period); 0 = off. Seeded by disturbance.seed",
                   minimum=0.0, maximum=1e12),
+    ParameterSpec("drift.temperature_std", "plant", 0.0,
+                  "std [K] of the device temperature's Gauss-Markov wander, which moves k_xx, k_yy, k_xy and d_xy "
+                  "by drift.coefficients; 0 = off. Sampled every 1000 periods, seeded by disturbance.seed",
+                  minimum=0.0, maximum=1e3),
+    ParameterSpec("drift.time_constant", "plant", 100.0,
+                  "correlation time tau [s of physical time] of the temperature wander", minimum=0.0,
+                  open_minimum=True),
+    ParameterSpec("drift.coefficients", "plant", [-6e-5, 1e-3, 1e-3],
+                  "[c_k, c_q, c_d]: relative change per kelvin [1/K] of k_xx and k_yy (2 x the frequency's TCF; "
+                  "silicon -30 ppm/K), of k_xy (quadrature) and of d_xy (damping coupling)", length=3),
     ParameterSpec("lockstep.subscribers", "plant", 2,
                   "subscribers of 'state' to wait for before step 0 (controller, estimator; a recorder found "
                   "with lockstep.recorder_window = -1 adds itself)",

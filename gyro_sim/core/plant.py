@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_sim.core.compiled import State, fma, inline_kernel, kernel, matmul
+from gyro_sim.core.drift import DriftTable, drifted
 from gyro_sim.core.model import Matrix, PlantParameters, Vector
 from gyro_sim.core.rate_profile import RateTable
 
@@ -72,6 +73,17 @@ def propagate(phi: NDArray[np.float64], gamma: NDArray[np.float64], x: State, w0
             + fma(gamma[3, 0], w0, gamma[3, 1] * w1))
 
 
+@kernel
+def plant_matrices(damping: NDArray[np.float64], stiffness: NDArray[np.float64], coefficients: NDArray[np.float64],
+                   offset: float, drifting: bool, omega_z: float, dt: float,
+                   substeps: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(Φ, Γ) of ``rk4`` for the plant at Ω_z and, if ``drifting``, at the temperature offset [K]."""
+    if drifting:
+        d, k = drifted(damping, stiffness, coefficients, offset)
+        return rk4(d, k, omega_z, dt, substeps)
+    return rk4(damping, stiffness, omega_z, dt, substeps)
+
+
 @inline_kernel
 def thermal_kick(x: State, factor: NDArray[np.float64], z0: float, z1: float,
                  z2: float, z3: float) -> State:
@@ -123,16 +135,22 @@ class Propagator:
         rates: Ω_z(t_k) per period for a time-varying rate (O(1) memory in the horizon); the
             matrices are recomputed whenever it changes (~1 µs), so a constant stretch costs nothing.
         factor: L of the plant's ``ThermalNoise`` (used by a ``step`` given its draws).
+        drift: ΔT(t_k) of a temperature drift (``gyro_sim.core.drift``), with its ``drift_coefficients``;
+            the matrices are recomputed whenever it or the rate changes.
     """
 
     def __init__(self, plant: PlantParameters, dt: float, substeps: int = 1, rates: RateTable | None = None,
-                 factor: Matrix | None = None) -> None:
+                 factor: Matrix | None = None, drift: DriftTable | None = None,
+                 drift_coefficients: NDArray[np.float64] | None = None) -> None:
         self._damping = np.ascontiguousarray(plant.damping, dtype=np.float64)
         self._stiffness = np.ascontiguousarray(plant.stiffness, dtype=np.float64)
         self._dt, self._substeps, self._rates = dt, substeps, rates
         self._rate = float(plant.omega_z)
         self.phi, self.gamma = rk4(self._damping, self._stiffness, self._rate, dt, substeps)
         self.factor = np.zeros((4, 4)) if factor is None else np.ascontiguousarray(factor, dtype=np.float64)
+        self._drift = drift
+        self._coefficients = np.zeros(3) if drift_coefficients is None else np.asarray(drift_coefficients, dtype=float)
+        self._offset = 0.0
 
     def step(self, x: Vector, force: Vector, k: int = 0, rate: float | None = None,
              thermal: Vector | None = None) -> Vector:
@@ -143,9 +161,16 @@ class Propagator:
         """
         if rate is None and self._rates is not None:
             rate = self._rates.at_step(k)
+        changed = False
         if rate is not None and rate != self._rate:
-            self._rate = float(rate)
-            self.phi, self.gamma = rk4(self._damping, self._stiffness, self._rate, self._dt, self._substeps)
+            self._rate, changed = float(rate), True
+        if self._drift is not None:
+            offset = self._drift.at_step(k)
+            if offset != self._offset:
+                self._offset, changed = offset, True
+        if changed:
+            self.phi, self.gamma = plant_matrices(self._damping, self._stiffness, self._coefficients, self._offset,
+                                                  self._drift is not None, self._rate, self._dt, self._substeps)
         out = np.empty(4)
         z = _NO_DRAWS if thermal is None else thermal
         plant_step(self.phi, self.gamma, x, float(force[0]), float(force[1]), self.factor, z, out)

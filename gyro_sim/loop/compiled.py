@@ -22,7 +22,7 @@ from gyro_estimator.least_squares import LEAST_SQUARES, least_squares_output, le
 from gyro_sim.core.compiled import inline_kernel, kernel
 from gyro_sim.core.error_signals import errors_of
 from gyro_sim.core.model import NO_STDDEV
-from gyro_sim.core.plant import propagate, rk4, thermal_kick
+from gyro_sim.core.plant import plant_matrices, propagate, thermal_kick
 from gyro_sim.loop.controller import control_step
 
 NO_ESTIMATOR = 0
@@ -49,7 +49,8 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             gamma: NDArray[np.float64], rate: NDArray[np.float64],
             damping: NDArray[np.float64], stiffness: NDArray[np.float64],
             rates: NDArray[np.float64], disturbance: NDArray[np.float64], thermal: NDArray[np.float64],
-            noise_factor: NDArray[np.float64], reference: NDArray[np.float64],
+            noise_factor: NDArray[np.float64], offsets: NDArray[np.float64], offset: NDArray[np.float64],
+            drift_coefficients: NDArray[np.float64], reference: NDArray[np.float64],
             law: int, c1: NDArray[np.float64], c2: NDArray[np.float64], rho: NDArray[np.float64],
             boundary_layer: NDArray[np.float64], correction_gamma: NDArray[np.float64], corrected: bool,
             estimator: int, adaptation_gamma: NDArray[np.float64],
@@ -70,14 +71,18 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
     arrays (``ls_*``, see ``LeastSquaresState``), ``metrics`` (``METRIC_FIELDS``) and the running mean
     of Ω̂_z. Per chunk (index k − k0): ``rates`` Ω_z(t_k) (empty second axis: constant),
     ``disturbance`` d_k, ``thermal`` z_k (empty second axis: no thermal noise; w_k = L z_k with L =
-    ``noise_factor``), ``reference`` (q_d, q̇_d, q̈_d) at t_k (shared by all members). With ``record``
+    ``noise_factor``), ``offsets`` the temperature drift's ΔT_k (empty second axis: none; ``offset``
+    holds each member's current one, ``drift_coefficients`` its c_k, c_q, c_d), ``reference``
+    (q_d, q̇_d, q̈_d) at t_k (shared by all members). With ``record``
     the chunk's x_k, u_k, θ_k, 1σ and the rate output o_k with its 1σ go to the ``*_out`` arrays (index
-    k − k0). The means of Ω̂_z are of o_k: the rate output after the data through x_k
-    (``least_squares_output``; the gradient law's Ω̂_z itself).
+    k − k0). Every ``mean_every`` steps the rate output o_k after the data through x_k goes to
+    ``omega_means`` with its 1σ: least squares' output (``least_squares_output``) at the interval's
+    last step, the gradient law's Ω̂_z averaged over the interval.
     """
     members = x.shape[0]
     time_varying = rates.shape[1] > 0
     noisy = thermal.shape[1] > 0
+    drifting = offsets.shape[1] > 0
     for i in range(members):
         # The member's views, taken once: a view costs a reference count inside the step loop.
         xi, th, de, sdi, met = x[i], theta[i], delta[i], sd[i], metrics[i]
@@ -163,9 +168,14 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                     means_written[i] += 1
                     omega_sum[i], omega_count[i] = 0.0, 0
             up = (ux, uy)
+            changed = False
             if time_varying and rates[i, j] != rate[i]:
-                rate[i] = rates[i, j]
-                phi_i[:], gamma_i[:] = rk4(damping[i], stiffness[i], rate[i], dt, substeps)
+                rate[i], changed = rates[i, j], True
+            if drifting and offsets[i, j] != offset[i]:
+                offset[i], changed = offsets[i, j], True
+            if changed:
+                phi_i[:], gamma_i[:] = plant_matrices(damping[i], stiffness[i], drift_coefficients[i], offset[i],
+                                                      drifting, rate[i], dt, substeps)
             xs = propagate(phi_i, gamma_i, xs, ux + dist_i[j, 0], uy + dist_i[j, 1])
             if noisy:
                 xs = thermal_kick(xs, factor_i, thermal_i[j, 0], thermal_i[j, 1], thermal_i[j, 2], thermal_i[j, 3])

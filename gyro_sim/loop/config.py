@@ -13,6 +13,7 @@ from gyro_estimator.adaptive import AdaptationGains
 from gyro_estimator.estimators import ESTIMATORS, Estimator
 from gyro_estimator.least_squares import LeastSquaresSettings
 from gyro_sim.core.disturbance import DisturbanceSpec
+from gyro_sim.core.drift import DRIFT_PERIODS, DriftSpec, DriftTable
 from gyro_sim.core.model import (
     VARIATION_ENTRIES,
     PhysicalParameters,
@@ -68,6 +69,7 @@ class LoopConfig:
         substeps: RK4 steps per control period.
         disturbance: External disturbance.
         thermal: Thermomechanical noise of the true plant, or None (``noise.temperature`` = 0).
+        drift: The temperature drift of the true plant, or None (``drift.temperature_std`` = 0).
         law: Control law.
         control_gains: c1, c2, ρ, boundary layer.
         adaptation_gains: γ_D, γ_K, γ_Ω.
@@ -91,6 +93,7 @@ class LoopConfig:
     substeps: int
     disturbance: DisturbanceSpec
     thermal: ThermalNoise | None
+    drift: DriftSpec | None
     law: ControlLaw
     control_gains: ControlGains
     adaptation_gains: AdaptationGains
@@ -149,6 +152,11 @@ class LoopConfig:
                                         (step[0], step[1]), f("disturbance.step_time")),
             thermal=(ThermalNoise.of(plant, physical, f("noise.temperature"), dt, as_int(v["disturbance.seed"]))
                      if f("noise.temperature") > 0.0 else None),
+            drift=(DriftSpec(f("drift.temperature_std"), f("drift.time_constant"),
+                             (floats("drift.coefficients")[0], floats("drift.coefficients")[1],
+                              floats("drift.coefficients")[2]),
+                             DRIFT_PERIODS * dt / physical.omega0, as_int(v["disturbance.seed"]))
+                   if f("drift.temperature_std") > 0.0 else None),
             law=law,
             control_gains=ControlGains(np.array(floats("gains.c1")).reshape(2, 2),
                                        np.array(floats("gains.c2")).reshape(2, 2),
@@ -176,6 +184,10 @@ class LoopConfig:
     def true_rates(self) -> Vector | None:
         """Ω_z(t_k) of every period, or None for a constant rate (the plant's Ω_z)."""
         return None if self.rate.kind == "constant" else rate_sequence(self.rate, self.steps, self.dt)
+
+    def drift_table(self) -> DriftTable | None:
+        """ΔT(t_k) period by period in O(1) memory, or None without drift."""
+        return None if self.drift is None else DriftTable(self.drift)
 
     def rate_table(self) -> RateTable | None:
         """Ω_z(t_k) period by period in O(1) memory, or None for a constant rate (the plant's Ω_z)."""

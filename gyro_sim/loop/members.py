@@ -1,7 +1,7 @@
 """N closed loops as the compiled loop's arrays, run chunk by chunk: the single run (N = 1) and the batch.
 
 Members share the control grid, the law, the estimator method, the reference and whether
-thermal noise is on (``batch_key``); everything else — the true plant, the rate profile, the
+thermal noise and drift are on (``batch_key``); everything else — the true plant, the rate profile, the
 disturbance, the temperature and the seed, the gains, the initial state and estimates — is each
 member's own. The data of a chunk (the reference table, each member's draws and true rate) are
 tabulated here with numpy, ``gyro_sim.loop.compiled.advance`` runs the laws.
@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from gyro_estimator.estimators import ESTIMATORS
 from gyro_estimator.least_squares import LEAST_SQUARES, PARAMETERS, LeastSquaresState, least_squares_stddev
 from gyro_sim.core.disturbance import DisturbanceStream
+from gyro_sim.core.drift import DriftStream
 from gyro_sim.core.model import NO_STDDEV, PlantParameters, to_vector
 from gyro_sim.core.parameters import as_float
 from gyro_sim.core.plant import rk4_matrices
@@ -37,7 +38,8 @@ def batch_key(cfg: LoopConfig) -> tuple[object, ...]:
     """What the members of one batch must share."""
     ref = cfg.reference
     return (cfg.dt, cfg.steps, cfg.substeps, cfg.law.name, cfg.estimator_method, cfg.correction_gains is not None,
-            cfg.thermal is not None, cfg.least_squares, tuple(ref.amplitude), tuple(ref.frequency), tuple(ref.phase))
+            cfg.thermal is not None, cfg.drift is not None, cfg.least_squares, tuple(ref.amplitude),
+            tuple(ref.frequency), tuple(ref.phase))
 
 
 @dataclass
@@ -107,6 +109,11 @@ class Members:
         self.thermal = [ThermalStream(c.thermal.seed) if c.thermal is not None else None for c in cfgs]
         self.noisy = first.thermal is not None  # shared (batch_key)
         self.noise_factor = _stack([c.thermal.factor if c.thermal is not None else np.zeros((4, 4)) for c in cfgs])
+        self.drift = [DriftStream(c.drift) if c.drift is not None else None for c in cfgs]
+        self.drifting = first.drift is not None  # shared (batch_key)
+        self.offset = np.zeros(n)
+        """Each member's current temperature offset ΔT [K] (the matrices are at 0 until the first step)."""
+        self.drift_coefficients = _stack([c.drift.array if c.drift is not None else np.zeros(3) for c in cfgs])
         ref = first.reference
         self.reference = (ref.amplitude, ref.frequency, ref.phase)
         self.metrics = np.zeros((n, len(METRIC_FIELDS)))
@@ -158,7 +165,7 @@ class Members:
         upcoming = pool.submit(self._reference, self.k, min(self.k + chunk, steps)) if pool is not None else None
         while self.k < steps:
             k0, k1 = self.k, min(self.k + chunk, steps)
-            d, thermal, rates = self._draws(k0, k1)
+            d, thermal, offsets, rates = self._draws(k0, k1)
             if pool is not None and upcoming is not None:
                 ref = upcoming.result()
                 upcoming = pool.submit(self._reference, k1, min(k1 + chunk, steps)) if k1 < steps else None
@@ -167,7 +174,7 @@ class Members:
             written = np.zeros(n, dtype=np.int64)
             advance(k0, k1, steps, self.dt, self.cfgs[0].substeps, self.x, self.theta, self.delta, self.u_prev,
                     self.sd, self.phi, self.gamma, self.rate, self.damping, self.stiffness, rates, d, thermal,
-                    self.noise_factor, ref,
+                    self.noise_factor, offsets, self.offset, self.drift_coefficients, ref,
                     self.cfgs[0].law.code, self.c1, self.c2, self.rho, self.layer, self.correction_gamma,
                     self.corrected, self.estimator, self.adaptation_gamma, ls.info, ls.rhs, ls.covariance, ls.last,
                     ls.scalars, ls.jump_periods, ls.theta0, ls.prior_diag, ls.scale, ls.settings, ls.work,
@@ -191,8 +198,9 @@ class Members:
                                                      np.multiply(np.arange(k0, k1), self.dt, dtype=np.float64))
         return table
 
-    def _draws(self, k0: int, k1: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """Each member's d_k, (with thermal noise) z_k and (if any is time-varying) Ω_z(t_k), k = k0 … k1 − 1."""
+    def _draws(self, k0: int, k1: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                                                 NDArray[np.float64]]:
+        """Each member's d_k, z_k (thermal noise), ΔT_k (drift) and Ω_z(t_k) (if time-varying), k = k0 … k1 − 1."""
         ks = np.arange(k0, k1, dtype=np.int64)
         d = np.empty((self.count, k1 - k0, 2))
         for stream, rows in zip(self.streams, d, strict=True):
@@ -204,7 +212,11 @@ class Members:
         rates = (_stack([c.rate.at_periods(ks) if c.rate.kind != "constant" else np.full(len(ks), r)
                          for c, r in zip(self.cfgs, self.omega_true, strict=True)])
                  if self.time_varying else np.empty((self.count, 0)))
-        return d, z, rates
+        offsets = np.empty((self.count, k1 - k0 if self.drifting else 0))
+        for drift, row in zip(self.drift, offsets, strict=True):
+            if drift is not None:
+                drift.block_into(k0, k1, row)
+        return d, z, offsets, rates
 
     def trajectories(self) -> list[Trajectory]:
         """Each member's recorded trajectory (after ``run(record=True)``), as ``simulate`` returns it."""

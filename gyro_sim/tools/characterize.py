@@ -108,7 +108,8 @@ def divergence(cfg: LoopConfig, traj: Trajectory) -> str:
     return ""
 
 
-def allan_run(out: Path, method: str, seconds: float, temperature: float) -> dict[str, Any] | None:
+def allan_run(out: Path, method: str, seconds: float, temperature: float,
+              drift_std: float) -> dict[str, Any] | None:
     """The static run of the physical gyro: its 'imu' stream to a bag, the Allan deviation, a Kalibr file."""
     bag = out / "bags" / f"{method}_allan"
     if bag.exists():
@@ -116,7 +117,8 @@ def allan_run(out: Path, method: str, seconds: float, temperature: float) -> dic
     base = LoopConfig.from_files(default_config(), overrides=METHODS[method])
     cfg = LoopConfig.from_files(default_config(), overrides={
         **METHODS[method], "horizon": seconds * base.physical.omega0, "physical.omega_z": 0.0,
-        "noise.temperature": temperature, "imu.rate": ALLAN_IMU_RATE, "disturbance.seed": 1})
+        "noise.temperature": temperature, "imu.rate": ALLAN_IMU_RATE, "disturbance.seed": 1,
+        "drift.temperature_std": drift_std})
     members = Members([cfg])
     samples: list[NDArray[np.float64]] = []
     writer = ImuBag(bag, cfg)
@@ -156,6 +158,9 @@ def allan_run(out: Path, method: str, seconds: float, temperature: float) -> dic
             "thermal_limit_deg_sqrt_h": limit_deg,
             "efficiency": None if limit_deg is None else limit_deg / result.arw_deg_sqrt_h,
             "seconds": seconds, "temperature_k": temperature, "imu_rate_hz": ALLAN_IMU_RATE,
+            "drift": None if cfg.drift is None else {"temperature_std_k": cfg.drift.temperature_std,
+                                                     "time_constant_s": cfg.drift.time_constant,
+                                                     "coefficients_per_k": list(cfg.drift.coefficients)},
             "settle_s": settle / ALLAN_IMU_RATE, "wall_s": time.monotonic() - start, "kalibr": kalibr.name}
 
 
@@ -185,7 +190,8 @@ def kalibr_yaml(result: AllanResult, method: str, temperature: float, seconds: f
 
 
 def characterize(out: Path, method: str, quick: bool = False, graph: bool = False,
-                 allan_seconds: float = ALLAN_SECONDS, temperature: float = 300.0) -> dict[str, Any]:
+                 allan_seconds: float = ALLAN_SECONDS, temperature: float = 300.0,
+                 drift_std: float = 0.1) -> dict[str, Any]:
     """All experiments for one estimator method (``quick``: a fifth of the lengths, three sines)."""
     runner = functools.partial(run, graph=graph)
     t0 = time.monotonic()
@@ -226,7 +232,7 @@ def characterize(out: Path, method: str, quick: bool = False, graph: bool = Fals
     sheet["bode"] = {"frequency_hz": list(sines), "amplitude_ratio": ratios, "phase_deg": phases}
     bw = bandwidth(np.array(sines), np.array(ratios), np.array(phases)) if np.all(np.isfinite(ratios)) else None
     sheet["bandwidth"] = None if bw is None else asdict(bw)
-    sheet["allan"] = allan_run(out, method, QUICK_ALLAN_SECONDS if quick else allan_seconds, temperature)
+    sheet["allan"] = allan_run(out, method, QUICK_ALLAN_SECONDS if quick else allan_seconds, temperature, drift_std)
     sheet["wall_s"] = time.monotonic() - t0
     return sheet
 
@@ -300,7 +306,8 @@ def plot_allan(sheets: list[dict[str, Any]], path: Path) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     first = next((s["allan"] for s in sheets if s.get("allan")), None)
-    what = "" if first is None else f", {first['seconds']:g} s at {first['temperature_k']:g} K"
+    what = "" if first is None else f", {first['seconds']:g} s at {first['temperature_k']:g} K" + (
+        f" ± {first['drift']['temperature_std_k']:g} K" if first.get("drift") else "")
     ax.set_title(f"Allan deviation of 'imu', static{what} (dotted: the −1/2 fit)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -342,6 +349,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--allan-seconds", type=float, default=ALLAN_SECONDS,
                         help="length of the Allan run [s of physical time] (default 1000; --quick: 2)")
     parser.add_argument("--temperature", type=float, default=300.0, help="the Allan run's temperature [K]")
+    parser.add_argument("--drift-std", type=float, default=0.1,
+                        help="the Allan run's temperature wander [K] (drift.temperature_std; its drift.time_constant "
+                             "and drift.coefficients from the configuration); 0 = off")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     sheets = []
@@ -349,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
         for method in args.methods:
             print(f"[{method}] staircase, zero-rate output, sines, Allan run ...", file=sys.stderr, flush=True)
             sheets.append(characterize(args.out, method, args.quick, args.graph, args.allan_seconds,
-                                       args.temperature))
+                                       args.temperature, args.drift_std))
             print(f"    {method}: {sheets[-1]['wall_s']:.0f} s", file=sys.stderr, flush=True)
     except ParameterError as exc:
         return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
