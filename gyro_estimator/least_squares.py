@@ -251,6 +251,20 @@ def _eliminate_disturbance(info: NDArray[np.float64], rhs: NDArray[np.float64], 
 
 
 @kernel
+def _scaled_inverse(info: NDArray[np.float64], scale: NDArray[np.float64], prior_diag: NDArray[np.float64],
+                    weight: float, work: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(M + weight·Λ)⁻¹ in the prior's units, S (M + weight·Λ) S with S = diag(scale), into ``work[3]``."""
+    scaled = work[2]
+    inverse: NDArray[np.float64] = work[3]
+    for i in range(PARAMETERS):
+        for j in range(PARAMETERS):
+            scaled[i, j] = scale[i] * info[i, j] * scale[j]
+        scaled[i, i] += scale[i] * (weight * prior_diag[i]) * scale[i]
+    spd_inverse(scaled, inverse, work[0], work[1])
+    return inverse
+
+
+@kernel
 def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], theta: NDArray[np.float64],
                        cov: NDArray[np.float64], last: NDArray[np.float64], scalars: NDArray[np.float64],
                        jumps: NDArray[np.int64], theta0: NDArray[np.float64], prior_diag: NDArray[np.float64],
@@ -324,12 +338,7 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     scalars[_SQUARED] += 2.0
     scalars[_PERIODS] += 1.0
     weight = 1.0 if scalars[_PERIODS] <= settings[_PRIOR_PERIODS] else RESIDUAL_PRIOR
-    scaled, inverse = work[2], work[3]
-    for i in range(PARAMETERS):
-        for j in range(PARAMETERS):
-            scaled[i, j] = scale[i] * info[i, j] * scale[j]
-        scaled[i, i] += scale[i] * (weight * prior_diag[i]) * scale[i]
-    spd_inverse(scaled, inverse, work[0], work[1])
+    inverse = _scaled_inverse(info, scale, prior_diag, weight, work)
     for i in range(PARAMETERS):
         z[i] = scale[i] * (rhs[i] + weight * prior_diag[i] * theta0[i])
     for i in range(PARAMETERS):
@@ -357,12 +366,7 @@ def least_squares_output(info: NDArray[np.float64], rhs: NDArray[np.float64], th
         sd = np.empty(PARAMETERS)
         least_squares_stddev(info, rhs, theta, cov, scalars, settings, sd)
         return theta[OMEGA], sd[OMEGA]
-    scaled, inverse = work[2], work[3]
-    for i in range(PARAMETERS):
-        for j in range(PARAMETERS):
-            scaled[i, j] = scale[i] * out_sums[i, j] * scale[j]
-        scaled[i, i] += scale[i] * (RESIDUAL_PRIOR * prior_diag[i]) * scale[i]
-    spd_inverse(scaled, inverse, work[0], work[1])
+    inverse = _scaled_inverse(out_sums, scale, prior_diag, RESIDUAL_PRIOR, work)
     t = 0.0
     for j in range(PARAMETERS):
         t += inverse[OMEGA, j] * (scale[j] * (out_sums[PARAMETERS, j] + RESIDUAL_PRIOR * prior_diag[j] * theta0[j]))

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_sim.core.lookahead import Lookahead
+
 
 @dataclass(frozen=True)
 class DisturbanceSpec:
@@ -91,30 +93,20 @@ class DisturbanceStream:
         d[max(self._step_from - start, 0):] += self._step
 
 
-class DisturbanceTable:
-    """d_k one step at a time, drawn ``BLOCK`` steps ahead: what a plant needs, in O(BLOCK) memory.
+class DisturbanceTable(Lookahead):
+    """d_k one step at a time (what a plant needs), in O(BLOCK) memory.
 
     Args:
         spec: The disturbance.
         dt: Control period.
     """
 
-    BLOCK = 4096
-
     def __init__(self, spec: DisturbanceSpec, dt: float) -> None:
-        self._stream = DisturbanceStream(spec, dt)
-        self._start = 0
-        self._rows = np.empty((0, 2))
+        super().__init__(DisturbanceStream(spec, dt).block_into, 2)
 
     def at_step(self, k: int) -> NDArray[np.float64]:
         """d_k (k never decreasing by more than what the current block holds)."""
-        i = k - self._start
-        if not 0 <= i < len(self._rows):
-            self._start = k
-            self._rows = self._stream.block(k, k + self.BLOCK)
-            i = 0
-        row: NDArray[np.float64] = self._rows[i]
-        return row
+        return self._row(k)
 
 
 def disturbance_sequence(spec: DisturbanceSpec, steps: int, dt: float) -> NDArray[np.float64]:

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_sim.core.compiled import inline_kernel
+from gyro_sim.core.lookahead import Lookahead
 from gyro_sim.core.model import Matrix
 
 DRIFT_PERIODS = 1000
@@ -91,24 +92,15 @@ class DriftStream:
         self._value, self._sample, self._next = float(values[-1]), last, stop
 
 
-class DriftTable:
-    """ΔT one period at a time (a plant node's view of ``DriftStream``), ``BLOCK`` periods ahead."""
-
-    BLOCK = 4096
+class DriftTable(Lookahead):
+    """ΔT one period at a time (a plant node's view of ``DriftStream``)."""
 
     def __init__(self, spec: DriftSpec) -> None:
-        self._stream = DriftStream(spec)
-        self._start = 0
-        self._rows = np.empty(0)
+        super().__init__(DriftStream(spec).block_into)
 
     def at_step(self, k: int) -> float:
         """ΔT [K] of period k (k consecutive from 0)."""
-        i = k - self._start
-        if not 0 <= i < len(self._rows):
-            self._start, i = k, 0
-            self._rows = np.empty(self.BLOCK)
-            self._stream.block_into(k, k + self.BLOCK, self._rows)
-        return float(self._rows[i])
+        return float(self._row(k))
 
 
 @inline_kernel

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_sim.core.lookahead import Lookahead
 from gyro_sim.core.model import Vector
 
 PROFILES = ("constant", "step", "ramp", "sine", "chirp", "topic")
@@ -101,24 +102,19 @@ def rate_sequence(profile: RateProfile, steps: int, dt: float) -> Vector:
     return profile.at(np.arange(steps, dtype=np.float64) * dt)
 
 
-class RateTable:
+class RateTable(Lookahead):
     """Ω_z(t_k) one period at a time, evaluated ``BLOCK`` periods ahead (memory O(BLOCK), same bits).
 
     Args:
         profile: The rate profile.
     """
 
-    BLOCK = 4096
-
     def __init__(self, profile: RateProfile) -> None:
-        self._profile = profile
-        self._start = 0
-        self._rows = np.empty(0)
+        def fill(start: int, stop: int, out: NDArray[np.float64]) -> None:
+            out[:] = profile.at_periods(np.arange(start, stop, dtype=np.int64))
+
+        super().__init__(fill)
 
     def at_step(self, k: int) -> float:
         """Ω_z of period k."""
-        i = k - self._start
-        if not 0 <= i < len(self._rows):
-            self._start, i = k, 0
-            self._rows = self._profile.at_periods(np.arange(k, k + self.BLOCK, dtype=np.int64))
-        return float(self._rows[i])
+        return float(self._row(k))

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_sim.core.lookahead import Lookahead
 from gyro_sim.core.model import Matrix, PhysicalParameters, PlantParameters
 from gyro_sim.core.plant import state_matrices
 
@@ -123,30 +124,19 @@ class ThermalStream:
         self._next = stop
 
 
-class ThermalTable:
-    """z_k one period at a time, drawn ``BLOCK`` periods ahead (what a plant node needs).
+class ThermalTable(Lookahead):
+    """z_k one period at a time (what a plant node needs).
 
     Args:
         seed: ``ThermalNoise.seed``.
     """
 
-    BLOCK = 4096
-
     def __init__(self, seed: int) -> None:
-        self._stream = ThermalStream(seed)
-        self._start = 0
-        self._rows = np.empty((0, 4))
+        super().__init__(ThermalStream(seed).block_into, 4)
 
     def at_step(self, k: int) -> NDArray[np.float64]:
         """z_k (k consecutive from 0)."""
-        i = k - self._start
-        if not 0 <= i < len(self._rows):
-            self._start = k
-            self._rows = np.empty((self.BLOCK, 4))
-            self._stream.block_into(k, k + self.BLOCK, self._rows)
-            i = 0
-        row: NDArray[np.float64] = self._rows[i]
-        return row
+        return self._row(k)
 
 
 def equivalent_temperature(noise_std: float, hold_time: float, plant: PlantParameters,
