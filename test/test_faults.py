@@ -595,7 +595,7 @@ def test_a_foreign_publisher_on_a_loop_topic_is_ignored_named_and_set_aside(abc_
 def test_a_node_that_copies_the_run_id_stops_the_run_naming_it(abc_yaml, prefix, tmp_path):
     """A forger (the run id copied from the wire, stamps from /clock) stops the run; what ran is the undisturbed.
 
-    Only DDS security keeps such a node out (README, 'Foreign nodes'); without it, its messages fit the
+    Only DDS security keeps such a node out (docs/ros.md, 'Foreign nodes'); without it, its messages fit the
     layout, and the first one that does not fit the lockstep (a stamp already taken) stops the run while
     the topic has a second publisher. A forged message taken before the peer's own could change at most
     the steps after it until the peer's arrives (one or two), so the bag is compared up to those. The

@@ -5,20 +5,38 @@ from pathlib import Path
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.topics import LOOP_TOPICS, PARAMETERS, PROGRESS
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+DOCS = {path.name: path.read_text() for path in sorted((ROOT / "docs").glob("*.md"))}
 
 
-def test_readme_lists_every_parameter_and_topic():
-    missing = [s.name for s in SCHEMA if f"`{s.name}`" not in README]
-    missing += [t for t in [*(t.name for t in LOOP_TOPICS), PARAMETERS, PROGRESS] if f"`{t}`" not in README]
+def test_the_parameter_reference_is_the_schemas_and_every_topic_is_documented():
+    """docs/parameters.md is what gyro_sim.tools.docs writes from the schema; docs/ros.md names every topic."""
+    from gyro_sim.tools.docs import parameter_reference
+
+    assert DOCS["parameters.md"] == parameter_reference(), "run: python -m gyro_sim.tools.docs"
+    assert all(f"`{s.name}`" in DOCS["parameters.md"] for s in SCHEMA)
+    missing = [t for t in [*(t.name for t in LOOP_TOPICS), PARAMETERS, PROGRESS] if f"`{t}`" not in DOCS["ros.md"]]
     assert not missing
     assert "make run" in README and "make test" in README
 
 
+def test_the_readme_is_short_and_its_fences_are_closed():
+    """≤ 300 lines (details in docs/), and every ``` fence alone on its line or opening a language."""
+    assert len(README.splitlines()) <= 300
+    for name, text in [("README.md", README), *DOCS.items()]:
+        fences = [line for line in text.splitlines() if line.startswith("```")]
+        assert len(fences) % 2 == 0, name
+        assert all(line.rstrip() == "```" for line in fences[1::2]), name  # a closing fence carries no text
+    for name, text in DOCS.items():  # links between the documents point at files that are there
+        for target in __import__("re").findall(r"\]\(([a-z_]+\.md)", text):
+            assert target in DOCS, (name, target)
+
+
 def shell_blocks() -> list[str]:
-    """The README's ```sh blocks that run gyro_loop's executables (not make, not the multi-host Dask one)."""
+    """The ```sh blocks of the README and docs/ that run gyro_loop's executables (not make, not the Dask one)."""
     blocks, inside, lines = [], False, []
-    for line in README.splitlines():
+    for line in "\n".join([README, *DOCS.values()]).splitlines():
         if line.startswith("```"):
             if inside and any(".venv/lib/gyro_loop/" in x for x in lines):
                 blocks.append("\n".join(lines))
