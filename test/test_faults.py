@@ -456,6 +456,18 @@ def test_run_time_parameter_changes(harness):
         assert np.array_equal(u, cfg.law.compute(q, dq, err, from_vector(theta), gains)), k
 
 
+def test_a_change_valid_alone_but_not_with_the_others_is_refused(harness):
+    """correction.gamma on a law without estimates (dull) passes its own range check; with the node's other
+    values it is refused (the old value kept), instead of being accepted and crashing the next step."""
+    h = harness((ControllerNode, {"law": "dull"}))
+    ctl = h.nodes[0]
+    refused = ctl.set_parameters([Parameter("correction.gamma", value=[1.0, 1.0, 1.0])])[0]
+    assert not refused.successful and "'correction.gamma'" in refused.reason and "dull" in refused.reason
+    assert list(ctl.get_parameter("correction.gamma").value) == [0.0, 0.0, 0.0]
+    assert ctl.set_parameters([Parameter("robust.rho", value=1.0)])[0].successful  # the others still go through
+    assert ctl.apply_pending(0) and ctl.cfg.control_gains.rho == 1.0 and ctl.cfg.correction_gains is None
+
+
 def _analyze(path) -> tuple[int, str]:
     from ament_index_python.packages import get_package_prefix
 

@@ -94,7 +94,8 @@ class LoopNode(ProcessNode):
         self.contested: set[str] = set()
         """Loop topics on which a second publisher has been seen."""
         self._unnamed_since: dict[str, float] = {}
-        self._changes = ParameterChanges(self, SCHEMA)
+        self._changes = ParameterChanges(self, SCHEMA, lambda changes: LoopConfig.from_values({**self.values,
+                                                                                              **changes}))
         self._params_pub = self.create_publisher(String, PARAMETERS, LOOP_QOS)
         self.rejected: dict[str, int] = {}
         """Rejected incoming messages, by kind ("'state': non-finite values", …)."""

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -63,11 +63,15 @@ class ParameterChanges:
 
     Args:
         node: The node whose parameters change.
-        schema: The schema that validates them.
+        schema: The schema that validates them one by one.
+        check: Validates the node's values with all the accepted changes as a whole (raises
+            ParameterError), so that a change that is valid alone but not with the others (a
+            correction gain for a law that has no estimates) is refused, not crashed on at the next step.
     """
 
-    def __init__(self, node: Node, schema: Schema) -> None:
+    def __init__(self, node: Node, schema: Schema, check: Callable[[dict[str, Value]], object]) -> None:
         self._schema = schema
+        self._check = check
         self._pending: dict[str, Value] = {}
         node.add_on_set_parameters_callback(self._on_set)
 
@@ -78,9 +82,11 @@ class ParameterChanges:
                                        "loop's stamps are its own sim time and its watchdogs run on wall time")
         try:
             checked = self._schema.resolve((p.name, p.value) for p in params if p.name in self._schema.specs)
+            changes = {p.name: checked[p.name] for p in params if p.name in self._schema.specs}
+            self._check({**self._pending, **changes})
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        self._pending.update({p.name: checked[p.name] for p in params if p.name in self._schema.specs})
+        self._pending.update(changes)
         return SetParametersResult(successful=True)
 
     def take(self) -> dict[str, Value]:
