@@ -255,8 +255,8 @@ class PlantNode(LoopNode):
             self._held_force = None
         self._x = self._propagator.step(self._x, force, k, rate,
                                         None if self._thermal is None else self._thermal.at_step(k))
-        norm2 = self._x @ self._x
-        if not norm2 <= self._max_state ** 2:  # also catches NaN and inf
+        norm = float(np.sqrt(self._x @ self._x))  # a bound of 1e300 has no square in a double
+        if not norm <= self._max_state:  # also catches NaN and inf
             self.fail(f"the state diverged at step {k + 1}: x = {self._x.tolist()} "
                       f"(norm bound safety.max_state = {self._max_state:g})")
             return

@@ -417,6 +417,12 @@ def test_divergence_stops_the_run_and_keeps_the_bag(abc_yaml, tmp_path):
         run_graph([abc_yaml], overrides={"horizon": 2.0, "safety.max_estimate": 500.0})  # K0_yy = 532.9
 
 
+def test_a_bound_without_a_square_in_a_double_is_a_bound(abc_yaml):
+    """safety.max_state = 1e300 (allowed: > 0) ran into OverflowError in the plant (max_state ** 2)."""
+    run = run_graph([abc_yaml], overrides={"horizon": 0.05, "safety.max_state": 1e300})
+    assert set(run.exit_codes.values()) == {0} and len(run.trajectory.time) == 50
+
+
 def test_run_time_parameter_changes(harness):
     h = harness((ControllerNode, {}))
     ctl = h.nodes[0]
