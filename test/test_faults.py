@@ -463,8 +463,10 @@ def test_run_time_parameter_changes(harness):
 
 
 def test_a_change_valid_alone_but_not_with_the_others_is_refused(harness):
-    """correction.gamma on a law without estimates (dull) passes its own range check; with the node's other
-    values it is refused (the old value kept), instead of being accepted and crashing the next step."""
+    """A change that passes its own check but not the node's other values is refused, the old value kept.
+
+    correction.gamma on a law without estimates (dull) was accepted, and crashed the next step.
+    """
     h = harness((ControllerNode, {"law": "dull"}))
     ctl = h.nodes[0]
     refused = ctl.set_parameters([Parameter("correction.gamma", value=[1.0, 1.0, 1.0])])[0]

@@ -8,6 +8,7 @@ order and writes them into a new, complete bag beside the old one, which is left
 
 from __future__ import annotations
 
+import shutil
 import sqlite3
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -71,15 +72,19 @@ def recover(path: str | Path, out: str | Path | None = None) -> Recovery:
         unread, storage = 0, StoragePlugin.SQLITE3
     result = Recovery(path, out, {name: 0 for name, _ in topics.values()}, unread)
     writer = Writer(out, version=9, storage_plugin=storage)
-    writer.open()
     try:
-        conns = {key: writer.add_connection(name, msgtype, typestore=TYPESTORE)
-                 for key, (name, msgtype) in topics.items()}
-        for key, stamp, data in messages:
-            writer.write(conns[key], stamp, data)
-            result.messages[topics[key][0]] += 1
-    finally:
-        writer.close()
+        writer.open()
+        try:
+            conns = {key: writer.add_connection(name, msgtype, typestore=TYPESTORE)
+                     for key, (name, msgtype) in topics.items()}
+            for key, stamp, data in messages:
+                writer.write(conns[key], stamp, data)
+                result.messages[topics[key][0]] += 1
+        finally:
+            writer.close()
+    except OSError:
+        shutil.rmtree(out, ignore_errors=True)  # a half-written recovery would block the next attempt
+        raise
     return result
 
 

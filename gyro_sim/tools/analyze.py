@@ -20,7 +20,7 @@ from gyro_sim.bag.reader import BagError, load_run
 from gyro_sim.bag.recover import recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.loop.metrics import format_summary, summarize
-from gyro_sim.tools.cli import error
+from gyro_sim.tools.cli import OutputError, error, output_dir
 from gyro_sim.tools.plots import plot_control, plot_estimates, plot_tracking
 
 
@@ -93,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="another bag: a side-by-side metrics table (and, with --out, its estimates drawn beside)")
     args = parser.parse_args(argv)
     try:
+        if args.out is not None:
+            output_dir(args.out)
         if unfinished(args.bag):  # the recorder died: read what it flushed, as `ros2 bag reindex` would
             done = args.bag.with_name(args.bag.name + ".recovered")
             if (done / "metadata.yaml").exists():
@@ -102,8 +104,10 @@ def main(argv: list[str] | None = None) -> int:
                 print(recover(args.bag, done).describe(), file=sys.stderr)
             args.bag = done
         metrics = analyze(args.bag, args.out, args.compare)
-    except BagError as exc:
+    except (BagError, OutputError) as exc:
         return error("gyro_analyze", exc, ExitCode.BAD_INPUT)
+    except OSError as exc:  # a full disk or a vanished directory while writing the recovery or the figures
+        return error("gyro_analyze", f"{exc.filename or args.bag}: {exc.strerror or exc}", ExitCode.FAILURE)
     bag = metrics["bag"]
     status = "complete" if bag["complete"] else "INCOMPLETE (the run was stopped)"
     print(f"{bag['path']}: law '{bag['law']}', {metrics['steps']} steps, {status}; messages per topic {bag['counts']}")

@@ -43,7 +43,7 @@ from gyro_sim.loop.bound import thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.ros.cdr import ImuCodec
-from gyro_sim.tools.cli import default_config, error
+from gyro_sim.tools.cli import OutputError, default_config, error, output_dir
 from gyro_sim.tools.figures_of_merit import AllanResult, allan, bandwidth, scale_factor, sine_response
 
 METHODS: dict[str, dict[str, Value]] = {
@@ -69,8 +69,7 @@ def run(out: Path, method: str, name: str, overrides: dict[str, Value],
         graph: bool = False) -> tuple[Vector, Vector, Vector] | None:
     """One recorded run; (time [s], true rate, rate output) in physical units, or None if it diverged."""
     bag = out / "bags" / f"{method}_{name}"
-    if bag.exists():
-        shutil.rmtree(bag)
+    _clear(bag)
     if graph:
         from gyro_sim.graph import GraphError, run_graph
 
@@ -96,6 +95,17 @@ def run(out: Path, method: str, name: str, overrides: dict[str, Value],
     return traj.time / w0, cfg.rate.at(traj.time) * w0, output * w0
 
 
+def _clear(bag: Path) -> None:
+    """Remove an earlier run's bag at ``bag``; anything else there is the user's, and stops the tool."""
+    if not bag.exists() and not bag.is_symlink():
+        return
+    own = bag.is_dir() and not bag.is_symlink() and (bag / "metadata.yaml").is_file() and all(
+        p.name == "metadata.yaml" or p.suffix in (".mcap", ".db3") for p in bag.iterdir())
+    if not own:
+        raise OutputError(f"{bag} exists and is not a bag of an earlier run: move it away or choose another --out")
+    shutil.rmtree(bag)
+
+
 def divergence(cfg: LoopConfig, traj: Trajectory) -> str:
     """Why the nodes' safety checks would have stopped the run ('' if they would not)."""
     bound = as_float(cfg.values["safety.max_state"])
@@ -112,8 +122,7 @@ def allan_run(out: Path, method: str, seconds: float, temperature: float,
               drift_std: float) -> dict[str, Any] | None:
     """The static run of the physical gyro: its 'imu' stream to a bag, the Allan deviation, a Kalibr file."""
     bag = out / "bags" / f"{method}_allan"
-    if bag.exists():
-        shutil.rmtree(bag)
+    _clear(bag)
     base = LoopConfig.from_files(default_config(), overrides=METHODS[method])
     cfg = LoopConfig.from_files(default_config(), overrides={
         **METHODS[method], "horizon": seconds * base.physical.omega0, "physical.omega_z": 0.0,
@@ -353,7 +362,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="the Allan run's temperature wander [K] (drift.temperature_std; its drift.time_constant "
                              "and drift.coefficients from the configuration); 0 = off")
     args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        output_dir(args.out)
+    except OutputError as exc:
+        return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
     sheets = []
     try:
         for method in args.methods:
@@ -361,8 +373,10 @@ def main(argv: list[str] | None = None) -> int:
             sheets.append(characterize(args.out, method, args.quick, args.graph, args.allan_seconds,
                                        args.temperature, args.drift_std))
             print(f"    {method}: {sheets[-1]['wall_s']:.0f} s", file=sys.stderr, flush=True)
-    except ParameterError as exc:
+    except (ParameterError, OutputError) as exc:
         return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
+    except OSError as exc:
+        return error("gyro_characterize", f"{exc.filename or args.out}: {exc.strerror or exc}", ExitCode.FAILURE)
     table = datasheet_table(sheets)
     (args.out / "datasheet.json").write_text(json.dumps(sheets, indent=1))
     (args.out / "datasheet.md").write_text("# gyro_loop — datasheet of the default configuration\n\n"

@@ -27,3 +27,21 @@ def error(prog: str, exc: BaseException | str, code: ExitCode) -> int:
     """Print ``prog: error: …`` on stderr, one line; return ``code`` for ``main`` to return."""
     print(f"{prog}: error: {exc}", file=sys.stderr)
     return int(code)
+
+
+class OutputError(ValueError):
+    """An output directory that cannot be made or written."""
+
+
+def output_dir(path: Path, option: str = "--out") -> Path:
+    """Make ``path`` a writable directory (with its parents), or raise ``OutputError`` saying why in one line."""
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{option} {path} is a file, not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".gyro_loop_write_test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(f"{option} {path}: cannot write there ({exc.strerror or exc})") from exc
+    return path

@@ -1,0 +1,39 @@
+"""Every tool ends in one line on a bad output path, and never deletes what it did not write."""
+
+from pathlib import Path
+
+import pytest
+
+from gyro_sim.tools import analyze, characterize, simulate
+
+ABC = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bags") / "run"
+    assert simulate.main([str(ABC), "--horizon", "0.2", "--bag", str(path), "--quiet"]) == 0
+    return path
+
+
+@pytest.mark.parametrize("where", ["file", "proc", "under_a_file"])
+def test_gyro_analyze_refuses_an_out_it_cannot_write(bag, tmp_path, capsys, where):
+    target = {"file": tmp_path / "f", "proc": Path("/proc/gyro_loop_x"), "under_a_file": tmp_path / "f" / "x"}[where]
+    (tmp_path / "f").write_text("mine")
+    assert analyze.main([str(bag), "--out", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gyro_analyze: error: --out ") and len(err.strip().splitlines()) == 1, err
+    assert (tmp_path / "f").read_text() == "mine"
+
+
+def test_gyro_characterize_refuses_a_file_as_out_and_keeps_the_users_files(tmp_path, capsys):
+    (tmp_path / "f").write_text("mine")
+    assert characterize.main(["--out", str(tmp_path / "f"), "--quick"]) == 2
+    assert "is a file" in capsys.readouterr().err
+    mine = tmp_path / "out" / "bags" / "gradient_sf_-100" / "notes.txt"
+    mine.parent.mkdir(parents=True)
+    mine.write_text("mine")
+    assert characterize.main(["--out", str(tmp_path / "out"), "--quick"]) == 2
+    err = capsys.readouterr().err
+    assert "is not a bag of an earlier run" in err and len(err.strip().splitlines()) == 2, err  # the [method] line
+    assert mine.read_text() == "mine"
