@@ -61,6 +61,17 @@ def test_a_bad_spec_exits_2_naming_what_is_wrong(tmp_path, capsys, changes, mess
     assert err.count("\n") == 1 and "Traceback" not in err
 
 
+@pytest.mark.parametrize(("args", "message"), [
+    (["--scheduler", "not an address"], "--scheduler 'not an address' is not a scheduler address"),
+    (["--out", "/proc/gyro_loop_x"], "--out /proc/gyro_loop_x: cannot write there"),
+])
+def test_a_bad_scheduler_or_out_exits_2_in_one_line(tmp_path, capsys, args, message):
+    argv = [str(write_spec(tmp_path)), "--out", str(tmp_path / "out"), *args]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err, err
+
+
 def test_a_normal_draw_outside_the_range_is_caught_before_any_run(tmp_path):
     spec = parse_spec(SPEC | {"draw": {"variation.k_xx": {"normal": [0.0, 5.0]}}}, tmp_path)
     with pytest.raises(ValueError, match=r"member \d+: parameter 'variation.k_xx'"):

@@ -10,6 +10,7 @@ ROS graph), DIR/ecdf.png and DIR/omega_error_vs_parameters.png.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from pathlib import Path
@@ -19,7 +20,10 @@ from gyro_sim.core.parameters import ParameterError
 from gyro_sim.montecarlo.report import point_summary, summary_markdown, write_report
 from gyro_sim.montecarlo.run import CLUSTER_PAYS_S, DEFAULT_CHUNK, Engine, auto_workers, default_workers, run_study
 from gyro_sim.montecarlo.spec import load_spec
-from gyro_sim.tools.cli import error
+from gyro_sim.tools.cli import OutputError, error, output_dir
+
+SCHEDULER = re.compile(r"[a-z]+://[^\s/:]+(:[0-9]{1,5})?")
+"""A Dask scheduler address: protocol, host and optional port."""
 
 
 class ProgressBar:
@@ -69,14 +73,12 @@ def main(argv: list[str] | None = None) -> int:
             if args.members < 1:
                 raise ParameterError(f"--members {args.members}: allowed: >= 1")
             spec = replace(spec, members=args.members)
-        args.out.mkdir(parents=True, exist_ok=True)
-        probe = args.out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except ParameterError as exc:
+        if args.scheduler is not None and not SCHEDULER.fullmatch(args.scheduler):
+            raise ParameterError(f"--scheduler {args.scheduler!r} is not a scheduler address; allowed: "
+                                 "PROTOCOL://HOST:PORT, e.g. tcp://10.0.0.5:8786")
+        output_dir(args.out)
+    except (ParameterError, OutputError) as exc:
         return error("gyro_montecarlo", exc, ExitCode.BAD_INPUT)
-    except OSError as exc:
-        return error("gyro_montecarlo", f"cannot write to {args.out}: {exc.strerror}", ExitCode.BAD_INPUT)
     engine = Engine(auto_workers(spec) if args.workers is None else args.workers, args.scheduler)
     print(f"gyro_montecarlo: {spec.size} members ({spec.members} × {len(spec.points)} grid points) on "
           f"{engine.label}, chunks of {args.chunk}", file=sys.stderr)
@@ -85,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = run_study(spec, engine, args.chunk, ProgressBar())
     except ParameterError as exc:
         return error("gyro_montecarlo", exc, ExitCode.BAD_INPUT)
-    except OSError as exc:  # e.g. no scheduler at that address
+    except (OSError, ValueError) as exc:  # e.g. no scheduler at that address, or one Dask cannot parse
         return error("gyro_montecarlo", f"{engine.label}: {exc}", ExitCode.FAILURE)
     wall = time.perf_counter() - start
     report = write_report(rows, spec, args.out, engine.label, wall)
