@@ -67,6 +67,10 @@ UNKNOWN = [
     ("estimator_node", "/**:\n  ros__parameters:\n    horizon: [1.0\n", (), "not a YAML file"),
     ("plant_node", "- dt: 0.001\n", (), "a parameter file is a mapping of node names, not a list"),
     ("recorder_node", "missing", (), "cannot read the parameter file"),
+    # rcl kept the file's double for a -p of another type: ρ = 0 without a word
+    ("controller_node", None, ("-p", "robust.rho:=abc"), "-p robust.rho:=abc: parameter 'robust.rho' = 'abc'"),
+    ("plant_node", None, ("-p", "dt:=abc"), "-p dt:=abc: parameter 'dt' = 'abc'"),
+    ("controller_node", None, ("-p", "robust.rho:=2"), "-p robust.rho:=2: parameter 'robust.rho' = 2"),
 ]
 
 

@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 import rclpy
+import yaml
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -199,6 +200,28 @@ def command_line_parameters(args: Sequence[str]) -> list[tuple[str, str]]:
     return pairs
 
 
+def check_command_line_parameters(args: Sequence[str]) -> None:
+    """Validate each ``-p`` of a known name as rcl parses it (YAML), before rcl sees it.
+
+    rcl keeps a params file's value when a ``-p`` of another type follows it: ``-p robust.rho:=abc``
+    after ``--params-file`` ran silently with ρ = 0.
+
+    Raises:
+        ParameterError: naming the ``-p`` and what is allowed.
+    """
+    for name, text in command_line_parameters(args):
+        if name not in SCHEMA.specs:
+            continue  # an unknown name is refused, with the closest known one, by the node
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            value = text
+        try:
+            SCHEMA.resolve([(name, value)])
+        except ParameterError as exc:
+            raise ParameterError(f"-p {name}:={text}: {exc}") from None
+
+
 def params_files(args: Sequence[str]) -> list[str]:
     """The ``--params-file`` paths among the ROS arguments of a command line."""
     ros = _ros_arguments(args)
@@ -219,6 +242,7 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
                         help="executor (default: events, the fast one)")
     try:  # rcl would fail on a bad file with a traceback; the schema says what is wrong in one line
         SCHEMA.load_files(*params_files(args))
+        check_command_line_parameters(args)
     except ParameterError as exc:
         print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
