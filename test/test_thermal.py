@@ -198,7 +198,7 @@ def test_the_run_summary_states_the_limit_and_the_efficiency_of_its_1sigma():
 
 @pytest.mark.parametrize("preset", ["paper_300k", "vacuum_q1e4", "large_drive"])
 def test_each_gyro_preset_states_its_thermal_limit(preset):
-    """config/gyros/*.yaml on config/abc.yaml: the limit its header states (to its 3 digits) is what it gives."""
+    """config/gyros/*.yaml on config/abc.yaml: the limit its header states (to its 3 digits), and it runs."""
     import re
     from pathlib import Path
 
@@ -210,3 +210,6 @@ def test_each_gyro_preset_states_its_thermal_limit(preset):
     cfg = LoopConfig.from_files(config_dir / "abc.yaml", path)
     assert cfg.thermal is not None and cfg.estimator_method == "least_squares"
     assert thermal_arw_limit(cfg) * DEG_PER_ROOT_HOUR == pytest.approx(stated, rel=5e-3)
+    run = simulate(LoopConfig.from_files(config_dir / "abc.yaml", path, overrides={"horizon": 5.0}))
+    assert np.isfinite(run.state).all() and np.isfinite(run.rate_output).all()  # 5 um with γ = 100 diverged
+    assert abs(run.rate_output[-1, 0] * cfg.physical.omega0 - 10.0) < 0.01

@@ -13,6 +13,7 @@
       method: least_squares
       output_time: 10.0
     correction:
-      gamma: [100.0, 100.0, 100.0]
+      gamma: [4.0, 4.0, 4.0]     # 100 / 5^2: the correction's gradient law scales with q_dot^2 (explicit
+                                 # Euler at dt = 0.001 diverged within 30 steps with 100 at 2 um)
     disturbance:
       noise_std: 0.0
