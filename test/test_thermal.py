@@ -136,12 +136,12 @@ def test_least_squares_reaches_the_thermal_limit():
 def test_the_rate_output_reaches_the_thermal_limit_in_its_allan_deviation():
     """Least squares at 300 K, 4 seeds × 1 s of physical time, the rate output with a 1 ms memory.
 
-    Its ARW, fitted on the Allan deviation's −1/2 slope past 5 memories (10 kHz means), over the
+    Its ARW, fitted on the Allan deviation's −1/2 slope past 20 memories (10 kHz samples), over the
     thermal limit: the seeds' geometric mean within 0.9–1.1 (one seed's fit is good to ~±7 %: its 68 %
     interval; four give ~±3.5 %).
     """
     from gyro_sim.loop.bound import thermal_arw_limit
-    from gyro_sim.tools.figures_of_merit import allan
+    from gyro_sim.tools.figures_of_merit import WHITE_FROM_MEMORIES, allan
 
     memory = 1.0  # time units = ms
     cfgs = [config(**{"horizon": 1000.0, "estimator.method": "least_squares", "correction.gamma": [100.0] * 3,
@@ -155,7 +155,8 @@ def test_the_rate_output_reaches_the_thermal_limit_in_its_allan_deviation():
     limit = thermal_arw_limit(cfgs[0]) * DEG_PER_ROOT_HOUR
     assert limit == pytest.approx(0.221, abs=0.001)
     skip = int(5 * memory * 10)
-    ratios = [allan(row[skip:], 1e4, white_from_s=5e-3 * memory).arw_deg_sqrt_h / limit for row in means]
+    ratios = [allan(row[skip:], 1e4, white_from_s=WHITE_FROM_MEMORIES * 1e-3 * memory).arw_deg_sqrt_h / limit
+              for row in means]
     ratio = float(np.exp(np.mean(np.log(ratios))))
     assert 0.9 < ratio < 1.1, ratios
 

@@ -44,7 +44,14 @@ from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.ros.cdr import ImuCodec
 from gyro_sim.tools.cli import OutputError, default_config, error, output_dir
-from gyro_sim.tools.figures_of_merit import AllanResult, allan, bandwidth, scale_factor, sine_response
+from gyro_sim.tools.figures_of_merit import (
+    WHITE_FROM_MEMORIES,
+    AllanResult,
+    allan,
+    bandwidth,
+    scale_factor,
+    sine_response,
+)
 
 METHODS: dict[str, dict[str, Value]] = {
     "gradient": {},
@@ -154,7 +161,7 @@ def allan_run(out: Path, method: str, seconds: float, temperature: float,
     rate = np.concatenate(samples)[:, 0] * omega0
     memory_s = as_float(cfg.values["estimator.output_time"]) / omega0
     settle = int(np.ceil((as_float(cfg.values["estimator.prior_time"]) / omega0 + 5 * memory_s) * ALLAN_IMU_RATE))
-    result = allan(rate[settle:], ALLAN_IMU_RATE, white_from_s=5 * memory_s)
+    result = allan(rate[settle:], ALLAN_IMU_RATE, white_from_s=WHITE_FROM_MEMORIES * memory_s)
     limit = thermal_arw_limit(cfg)
     limit_deg = None if limit is None else limit * DEG_PER_ROOT_HOUR
     kalibr = out / f"imu_{method}.yaml"

@@ -20,6 +20,9 @@ __all__ = ["AllanResult", "Bandwidth", "ScaleFactor", "allan", "bandwidth", "sca
 DEG = 180.0 / np.pi
 BIAS_INSTABILITY_FACTOR = 0.664
 """Flicker floor of the Allan deviation = 0.664 × the bias instability (IEEE Std 952)."""
+WHITE_FROM_MEMORIES = 20.0
+"""The ARW is fitted from τ = this many output memories on: below, the output's low-pass bends the
+−1/2 line down (at 5 memories the 1,000 s datasheet read 0.249 °/√h where the plateau is 0.26)."""
 
 
 @dataclass(frozen=True)
