@@ -31,7 +31,15 @@ from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.plant_node import PlantNode
 from gyro_sim.ros.loop_node import LoopNode
-from gyro_sim.ros.runtime import ProcessNode, close_all, make_executor, spin_until_finished, wait_for_acks
+from gyro_sim.ros.runtime import (
+    STOP_REQUESTED,
+    ProcessNode,
+    close_all,
+    make_executor,
+    spin_until_finished,
+    wait_for_acks,
+)
+from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import CLOCK, CONTROL, ESTIMATES, STATE
 
 NodeT = TypeVar("NodeT", bound=ProcessNode)
@@ -148,6 +156,9 @@ def run_graph(
         plant, recorder = nodes[0], nodes[-1]
         assert isinstance(plant, PlantNode) and isinstance(recorder, RecorderNode)
         plant.logger.set_level(LoggingSeverity.WARN)  # its rate line would repeat ours
+        # A busy in-process lockstep keeps the spin from returning to see a requested stop (gyro_run's
+        # SIGINT/SIGTERM); a timer runs among the callbacks and ends the run between steps.
+        steady_timer(plant, 0.1, lambda: plant.interrupt() if STOP_REQUESTED.is_set() else None)
         t0 = last = time.monotonic()
 
         def tick() -> None:

@@ -232,7 +232,13 @@ def test_parameters_over_the_service_arrays_and_use_sim_time(harness):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_gives_a_clean_exit(abc_yaml, prefix, node, sig):
     proc = start_node(prefix, node, [abc_yaml])
-    time.sleep(1.5)  # spinning, waiting for its peers
+    # its start-up line comes once its handlers are in (a fixed 1.5 s sleep lost the race on a loaded
+    # machine: SIGTERM met the default action, exit -15)
+    import select
+
+    ready, _, _ = select.select([proc.stderr], [], [], 60.0)
+    assert ready and "steps of dt" in proc.stderr.readline()
+    time.sleep(0.5)  # spinning, waiting for its peers
     proc.send_signal(sig)
     [(code, err)] = finish([proc], timeout=10)
     assert code == 0, err

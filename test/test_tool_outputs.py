@@ -37,3 +37,35 @@ def test_gyro_characterize_refuses_a_file_as_out_and_keeps_the_users_files(tmp_p
     err = capsys.readouterr().err
     assert "is not a bag of an earlier run" in err and len(err.strip().splitlines()) == 2, err  # the [method] line
     assert mine.read_text() == "mine"
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_gyro_run_stopped_by_a_signal_finishes_its_bag_and_says_so(tmp_path, prefix, sig):
+    """Before: SIGINT gave a traceback and exit −2, SIGTERM exit −15 with the bag unfinished.
+
+    The handler only sets a flag (raising in it could cut the recorder mid-chunk); a timer among the
+    callbacks ends the run between steps, since a busy in-process lockstep keeps the spin from returning.
+    """
+    import signal
+    import subprocess
+    import time
+
+    from gyro_sim.bag.reader import load_run
+
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen([str(prefix / "lib" / "gyro_loop" / "gyro_run"), str(ABC), "--horizon", "1000",
+                             "--bag", str(bag)], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60.0
+        while sum(p.stat().st_size for p in bag.glob("*.mcap")) < 200_000:  # the loop runs, the bag fills
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.1)
+        proc.send_signal(getattr(signal, sig))
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert f"gyro_run: interrupted; the bag {bag} holds the steps recorded before it" in err
+    assert "Traceback" not in err
+    run = load_run(bag)  # finished: metadata written, readable without recovery
+    assert not run.complete and 0 < len(run.trajectory.time) < run.cfg.steps

@@ -70,6 +70,12 @@ class ProcessNode(Node):
             self.failure_is_cause = cause
             self.finished.set_result(code)
 
+    def interrupt(self) -> None:
+        """End the run at a requested stop (a signal), between steps, without an error line."""
+        if not self.finished.done():
+            self.failure = "stopped by a signal"
+            self.finished.set_result(ExitCode.INTERRUPTED)
+
     failure: str | None = None
     """Why the node failed, if it did."""
     failure_is_cause = False
@@ -175,7 +181,7 @@ STOP_REQUESTED = threading.Event()
 """Set by SIGINT/SIGTERM in a node's own process; ``spin_until_finished`` stops at its next slice."""
 
 
-def _interrupt(signum: int, frame: object) -> None:
+def request_stop(signum: int, frame: object) -> None:
     """SIGINT and SIGTERM: ask the spin to stop (within its 0.1 s slice).
 
     Raising here would interrupt whatever callback runs, e.g. the recorder in the middle of writing an
@@ -251,7 +257,7 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
     # tell its peers (who would then wait for their whole lockstep.timeout).
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _interrupt)
+        signal.signal(sig, request_stop)
     node: ProcessNode | None = None
     executor = None
     stopped = False  # by a signal: exit 0 whatever the node's state

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -10,7 +11,7 @@ from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.graph import GraphError, run_graph
 from gyro_sim.loop.metrics import format_summary, summarize
-from gyro_sim.ros.runtime import EXECUTORS
+from gyro_sim.ros.runtime import EXECUTORS, STOP_REQUESTED, request_stop
 from gyro_sim.tools.cli import default_config, error
 
 
@@ -29,13 +30,19 @@ def main(argv: list[str] | None = None) -> int:
     def progress(done: int, steps: int, rate: float) -> None:
         print(f"  step {done:>8d}/{steps}  {rate:8.0f} steps/s", file=sys.stderr, flush=True)
 
+    for sig in (signal.SIGINT, signal.SIGTERM):  # the plant stops between steps: nodes closed, bag finished
+        signal.signal(sig, request_stop)
     try:
         run = run_graph(files, overrides=overrides, bag=args.bag, storage=args.storage,
                         executor=args.executor, progress=progress)
     except ParameterError as exc:
         return error("gyro_run", exc, ExitCode.BAD_INPUT)
-    except GraphError as exc:
-        return error("gyro_run", exc, ExitCode.FAILURE)
+    except (GraphError, KeyboardInterrupt) as exc:
+        if not STOP_REQUESTED.is_set():
+            return error("gyro_run", exc, ExitCode.FAILURE)
+        where = f"; the bag {args.bag} holds the steps recorded before it" if args.bag else ""
+        print(f"gyro_run: interrupted{where}", file=sys.stderr)
+        return ExitCode.INTERRUPTED
     cfg = run.cfg
     print(f"closed-loop run through the graph ({cfg.law.name}): {cfg.steps} steps of dt = {cfg.dt:g} in "
           f"{run.wall_time:.2f} s = {run.steps_per_second:.0f} steps/s ({args.executor} executor)")
