@@ -35,7 +35,8 @@ class ControllerNode(LoopNode):
         self._states: dict[int, tuple[float, ...]] = {}
         self._estimates: dict[int, Vector] = {}
         cfg = self.cfg
-        self._controller = Controller(cfg.law, cfg.reference, cfg.control_gains, cfg.correction_gains, cfg.dt)
+        self._controller = Controller(cfg.law, cfg.reference, cfg.control_gains, cfg.correction_gains, cfg.drive,
+                                      cfg.dt)
         warmup.controller(cfg)  # load the compiled law before the first step
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
         self._publish_control = raw_publisher(self._control_pub)

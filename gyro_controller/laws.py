@@ -3,7 +3,8 @@
 ``control_force`` is the one implementation of every law; ``CONTROL_LAWS`` maps the
 ``law`` parameter of the controller node to a law and is the only list of law names
 (the parameter schema takes its choices from it). To add a law, give it a code, a branch
-in ``control_force`` and one entry. The model is the 9-vector θ of
+in ``control_force`` and one entry. The force-to-rebalance loop (``ftr``) has a state of its own
+and its branch in ``gyro_sim.loop.controller.control_step`` (``gyro_controller.ftr``). The model is the 9-vector θ of
 ``gyro_sim.core.model.ESTIMATE_NAMES`` (D_xx, D_xy, D_yy, K_xx, K_xy, K_yy, Ω_z, d̄_x, d̄_y).
 """
 
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_controller.ftr import FTR
 from gyro_sim.core.compiled import fma, inline_kernel, matvec2
 from gyro_sim.core.error_signals import TrackingErrors
 from gyro_sim.core.model import Matrix, PlantParameters, Vector, to_vector
@@ -102,8 +104,8 @@ class ControlLaw:
 
     Attributes:
         name: Value of the controller's ``law`` parameter.
-        adaptive: True if the model comes from the estimator; False if it is the
-            nominal plant D0, K0, Ω0 (no adaptation).
+        adaptive: True if the loop has an estimator: the law's model comes from it, or (ftr) the rate is
+            read by it; False if the law uses the nominal plant D0, K0, Ω0 and nothing estimates.
         code: The law's code in ``control_force``.
     """
 
@@ -125,4 +127,5 @@ CONTROL_LAWS: dict[str, ControlLaw] = {
     "abc": ControlLaw("abc", True, BACKSTEPPING),
     "dull": ControlLaw("dull", False, BACKSTEPPING),
     "park": ControlLaw("park", True, PARK),
+    "ftr": ControlLaw("ftr", True, FTR),
 }

@@ -18,4 +18,26 @@ CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("robust.boundary_layer", "controller", 0.0,
                   "boundary layer phi: sat(e2/phi) instead of sgn(e2); 0 = plain sgn",
                   minimum=0.0, read_only=False),
+    ParameterSpec("ftr.amplitude", "controller", 1e-6,
+                  "law ftr: drive amplitude A held by the AGC [m] (1e-6 = q0 of the paper's device)",
+                  minimum=0.0, open_minimum=True),
+    ParameterSpec("ftr.pll_bandwidth", "controller", 2.0,
+                  "law ftr: natural frequency of the drive PLL (units of omega0; 2.0 = 2,000 rad/s, damping "
+                  "0.7); it starts at the nominal resonance sqrt(K0_xx) and locks to the true one",
+                  minimum=0.0, open_minimum=True),
+    ParameterSpec("ftr.agc_bandwidth", "controller", 2.0,
+                  "law ftr: bandwidth of the amplitude loop (units of omega0), critically damped",
+                  minimum=0.0, open_minimum=True),
+    ParameterSpec("ftr.rebalance_bandwidth", "controller", 2.0,
+                  "law ftr: bandwidth of the rebalance loop that nulls y in phase with dx/dt (units of omega0)",
+                  minimum=0.0, open_minimum=True),
+    ParameterSpec("ftr.quadrature_bandwidth", "controller", 2.0,
+                  "law ftr: bandwidth of the quadrature loop that nulls y in phase with x (units of omega0)",
+                  minimum=0.0, open_minimum=True),
+    ParameterSpec("ftr.sense_stiffness", "controller", 1000.0,
+                  "law ftr: position feedback k_s on y (non-dimensional stiffness, as K): keeps the sense "
+                  "mode above the drive for any mode split", minimum=0.0),
+    ParameterSpec("ftr.sense_damping", "controller", 10.0,
+                  "law ftr: velocity feedback k_d on y (non-dimensional damping, as D): damps the sense mode's "
+                  "ringing", minimum=0.0),
 )

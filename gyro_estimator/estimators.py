@@ -12,6 +12,7 @@ from typing import ClassVar, Protocol
 import numpy as np
 
 from gyro_estimator.adaptive import GRADIENT, AdaptationGains, gradient_step
+from gyro_estimator.demodulator import DemodulatorEstimator
 from gyro_estimator.least_squares import LeastSquaresEstimator, LeastSquaresSettings
 from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX, PlantParameters, Vector, from_vector, to_vector
 
@@ -97,5 +98,6 @@ class GradientEstimator:
         self._gamma = gains.array
 
 
-ESTIMATORS: dict[str, type[Estimator]] = {"gradient": GradientEstimator, "least_squares": LeastSquaresEstimator}
+ESTIMATORS: dict[str, type[Estimator]] = {"gradient": GradientEstimator, "least_squares": LeastSquaresEstimator,
+                                          "demodulator": DemodulatorEstimator}
 """``estimator.method`` → the estimator class (``create`` builds one)."""

@@ -17,8 +17,9 @@ ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
                   minimum=0.0, open_minimum=True),
     ParameterSpec("imu.frame_id", "estimator", "gyro_link", "header.frame_id of the 'imu' messages"),
     ParameterSpec("estimator.method", "estimator", "gradient",
-                  "estimator family: the paper's gradient law (eq. 16) or least squares on the sampled-data "
-                  "model (D, K, Omega_z and a constant disturbance, with 1 sigma)", choices=tuple(ESTIMATORS)),
+                  "estimator family: the paper's gradient law (eq. 16), least squares on the sampled-data "
+                  "model (D, K, Omega_z and a constant disturbance, with 1 sigma), or the demodulator of law "
+                  "ftr (the rebalance force against the drive, with 1 sigma)", choices=tuple(ESTIMATORS)),
     ParameterSpec("estimator.prior_stddev", "estimator", [1.0, 1.0, 0.1, 100.0],
                   "least squares: 1 sigma of the initial estimate [D and K relative to the largest nominal "
                   "diagonal entry, Omega_z (units of omega0), d (non-dim force)]", length=4, minimum=0.0,
@@ -29,9 +30,10 @@ ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("estimator.forgetting", "estimator", 1.0,
                   "least squares: forgetting factor lambda; 1 = constant parameters", minimum=0.9, maximum=1.0),
     ParameterSpec("estimator.output_time", "estimator", 10.0,
-                  "least squares: memory of the rate output on 'imu' and in --rate-out (non-dimensional time; "
-                  "10 = 10 ms of physical time, a first-order low-pass with -3 dB at 1/(2 pi memory) = 16 Hz): "
-                  "Omega_z re-estimated with weights exp(-age/memory), D, K and d from the estimate",
+                  "least squares and the demodulator: memory of the rate output on 'imu' and in --rate-out "
+                  "(non-dimensional time; 10 = 10 ms of physical time, a first-order low-pass with -3 dB at "
+                  "1/(2 pi memory) = 16 Hz): Omega_z re-estimated with weights exp(-age/memory), D, K and d "
+                  "from the estimate",
                   minimum=0.0, open_minimum=True, maximum=1e6),
     ParameterSpec("estimator.jump_threshold", "estimator", 100.0,
                   "least squares: reset the disturbance's covariance when an innovation's chi-square exceeds "

@@ -56,8 +56,9 @@ def test_dull_controller_runs_without_estimator(abc_yaml):
     assert_same(simulate(LoopConfig.from_files(abc_yaml, overrides=overrides)), run.trajectory)
 
 
-@pytest.mark.parametrize("method", ["gradient", "least_squares"])
+@pytest.mark.parametrize("method", ["gradient", "least_squares", "demodulator"])
 def test_three_processes_equal_core_loop(abc_yaml, prefix, tmp_path: Path, method):
+    """Each node reads its own block; the demodulator runs with the controller's law ftr."""
     extra = tmp_path / "multi.yaml"
     extra.write_text(
         "/**:\n  ros__parameters:\n    horizon: 1.5\n"
@@ -67,6 +68,7 @@ def test_three_processes_equal_core_loop(abc_yaml, prefix, tmp_path: Path, metho
         f"estimator_node:\n  ros__parameters:\n    estimator:\n      method: {method}\n"
         "controller_node:\n  ros__parameters:\n    correction:\n      gamma: "
         f"{[100.0] * 3 if method == 'least_squares' else [0.0] * 3}\n"
+        f"    law: {'ftr' if method == 'demodulator' else 'abc'}\n"
     )
     params = [abc_yaml, extra]
     procs = [start_node(prefix, exe, params) for exe in ("plant_node", "controller_node", "estimator_node")]

@@ -18,10 +18,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_estimator.adaptive import GRADIENT, gradient
+from gyro_estimator.demodulator import DEMODULATOR, QUADRATURE_INDEX, demodulator_step
 from gyro_estimator.least_squares import LEAST_SQUARES, least_squares_output, least_squares_stddev, least_squares_step
 from gyro_sim.core.compiled import inline_kernel, kernel
 from gyro_sim.core.error_signals import errors_of
-from gyro_sim.core.model import NO_STDDEV
+from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX
 from gyro_sim.core.plant import plant_matrices, propagate, thermal_kick
 from gyro_sim.loop.controller import control_step
 
@@ -53,11 +54,12 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             drift_coefficients: NDArray[np.float64], reference: NDArray[np.float64],
             law: int, c1: NDArray[np.float64], c2: NDArray[np.float64], rho: NDArray[np.float64],
             boundary_layer: NDArray[np.float64], correction_gamma: NDArray[np.float64], corrected: bool,
-            estimator: int, adaptation_gamma: NDArray[np.float64],
+            drive: NDArray[np.float64], estimator: int, adaptation_gamma: NDArray[np.float64],
             ls_info: NDArray[np.float64], ls_rhs: NDArray[np.float64], ls_cov: NDArray[np.float64],
             ls_last: NDArray[np.float64], ls_scalars: NDArray[np.float64], ls_jumps: NDArray[np.int64],
             ls_theta0: NDArray[np.float64], ls_prior_diag: NDArray[np.float64], ls_scale: NDArray[np.float64],
             ls_settings: NDArray[np.float64], ls_work: NDArray[np.float64], ls_out_sums: NDArray[np.float64],
+            demodulator: NDArray[np.float64], demodulator_settings: NDArray[np.float64], theta0: NDArray[np.float64],
             record: bool, state_out: NDArray[np.float64], control_out: NDArray[np.float64],
             estimates_out: NDArray[np.float64], stddev_out: NDArray[np.float64], output_out: NDArray[np.float64],
             metrics: NDArray[np.float64], tail_start: int, band: float, omega_band: NDArray[np.float64],
@@ -66,18 +68,18 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             omega_means: NDArray[np.float64], means_written: NDArray[np.int64]) -> None:
     """Run steps k0 … k1 − 1 of every member i (arrays with a leading member axis).
 
-    Per member, carried from chunk to chunk: ``x`` (4), ``theta`` θ_k (9), ``delta`` δ (9), ``u_prev``
-    u_{k−1} (2), ``sd`` 1σ of θ_k (9), the RK4 pair ``phi``/``gamma`` for Ω_z = ``rate``, the estimator's
-    arrays (``ls_*``, see ``LeastSquaresState``), ``metrics`` (``METRIC_FIELDS``) and the running mean
-    of Ω̂_z. Per chunk (index k − k0): ``rates`` Ω_z(t_k) (empty second axis: constant),
-    ``disturbance`` d_k, ``thermal`` z_k (empty second axis: no thermal noise; w_k = L z_k with L =
-    ``noise_factor``), ``offsets`` the temperature drift's ΔT_k (empty second axis: none; ``offset``
-    holds each member's current one, ``drift_coefficients`` its c_k, c_q, c_d), ``reference``
-    (q_d, q̇_d, q̈_d) at t_k (shared by all members). With ``record``
-    the chunk's x_k, u_k, θ_k, 1σ and the rate output o_k with its 1σ go to the ``*_out`` arrays (index
-    k − k0). Every ``mean_every`` steps the rate output o_k after the data through x_k goes to
-    ``omega_means`` with its 1σ: least squares' output (``least_squares_output``) at the interval's
-    last step, the gradient law's Ω̂_z averaged over the interval.
+    Per member, carried from chunk to chunk: ``x`` (4), ``theta`` θ_k (9), ``delta`` the controller's state (9: δ,
+    or the force-to-rebalance loop's with its gains ``drive``), ``u_prev`` u_{k−1} (2), ``sd`` 1σ of θ_k (9), the
+    RK4 pair ``phi``/``gamma`` for Ω_z = ``rate``, the estimator's arrays (``ls_*``, see ``LeastSquaresState``;
+    ``demodulator`` with its settings and model ``theta0``), ``metrics`` (``METRIC_FIELDS``) and the running mean of
+    Ω̂_z. Per chunk (index k − k0): ``rates`` Ω_z(t_k) (empty second axis: constant), ``disturbance`` d_k,
+    ``thermal`` z_k (empty second axis: no thermal noise; w_k = L z_k with L = ``noise_factor``), ``offsets`` the
+    temperature drift's ΔT_k (empty second axis: none; ``offset`` holds each member's current one,
+    ``drift_coefficients`` its c_k, c_q, c_d), ``reference`` (q_d, q̇_d, q̈_d) at t_k (shared by all members). With
+    ``record`` the chunk's x_k, u_k, θ_k, 1σ and the rate output o_k with its 1σ go to the ``*_out`` arrays (index k
+    − k0). Every ``mean_every`` steps the rate output o_k after the data through x_k goes to ``omega_means`` with
+    its 1σ: least squares' and the demodulator's output at the interval's last step, the gradient law's Ω̂_z
+    averaged over the interval.
     """
     members = x.shape[0]
     time_varying = rates.shape[1] > 0
@@ -93,6 +95,8 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             ls_scalars[i], ls_jumps[i]
         theta0_i, prior_i, scale_i, work_i, out_i = ls_theta0[i], ls_prior_diag[i], ls_scale[i], ls_work[i], \
             ls_out_sums[i]
+        drive_i, demod_i, demod_settings_i, model_i = drive[i], demodulator[i], demodulator_settings[i], theta0[i]
+        demodulated = np.empty(4)
         # x_k and θ_k live in tuples (registers) through the chunk, and in the arrays between chunks.
         xs = (xi[0], xi[1], xi[2], xi[3])
         ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
@@ -103,7 +107,7 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             ref = (reference[j, 0], reference[j, 1], reference[j, 2], reference[j, 3], reference[j, 4],
                    reference[j, 5])
             err = errors_of(xs, ref, c1i)
-            ux, uy, des = control_step(law, xs, err, ths, des, c2i, rho_i, layer_i, corr_i, corrected, dt)
+            ux, uy, des = control_step(law, xs, err, ths, des, c2i, rho_i, layer_i, corr_i, corrected, drive_i, dt)
             omega_now = rates[i, j] if time_varying else omega_true[i]
             # running metrics of step k (x_k, e1_k, u_k, θ_k)
             for a, e in ((0, err[0]), (1, err[1])):
@@ -143,6 +147,15 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                 ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
                 if record:
                     least_squares_stddev(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, sdi)
+            elif estimator == DEMODULATOR:
+                for n in range(4):
+                    xi[n] = xs[n]
+                demodulator_step(demod_i, xi, up[0], up[1], k > 0, dt, demod_settings_i, demodulated)
+                defined = demodulated[2] != NO_STDDEV
+                ths = (model_i[0], model_i[1], model_i[2], model_i[3],
+                       demodulated[1] if defined else model_i[4], model_i[5],
+                       demodulated[0] if defined else model_i[6], model_i[7], model_i[8])
+                sdi[QUADRATURE_INDEX], sdi[OMEGA_INDEX] = demodulated[3], demodulated[2]
             if estimator != NO_ESTIMATOR and (record or mean_every > 0):
                 # the rate output after the data through x_k, as the estimator node publishes it: least
                 # squares' output sampled at the interval's end (its memory is the anti-alias filter), the
@@ -155,6 +168,9 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                     if record or due:
                         o_rate, o_sd = least_squares_output(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, out_i,
                                                             theta0_i, prior_i, scale_i, work_i)
+                    sample = o_rate
+                elif estimator == DEMODULATOR:
+                    o_sd = sdi[OMEGA_INDEX]
                     sample = o_rate
                 else:
                     if mean_every > 0:

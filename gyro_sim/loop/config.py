@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gyro_controller.ftr import FTR, FtrGains
 from gyro_controller.laws import CONTROL_LAWS, ControlGains, ControlLaw
 from gyro_estimator.adaptive import AdaptationGains
 from gyro_estimator.estimators import ESTIMATORS, Estimator
@@ -77,6 +78,7 @@ class LoopConfig:
         estimator_method: ``estimator.method`` (a key of ``ESTIMATORS``).
         least_squares: Settings of the least-squares estimator.
         correction_gains: γ of the controller's correction δ to the estimates, or None (off).
+        drive: Gains of the force-to-rebalance loop (``law`` ftr).
         rate: The true rate's time course Ω_z(t).
         imu_periods: Control periods per 'imu' message (``imu.rate``; 0 = off).
         values: The validated parameter values this was built from.
@@ -101,13 +103,18 @@ class LoopConfig:
     estimator_method: str
     least_squares: LeastSquaresSettings
     correction_gains: AdaptationGains | None
+    drive: FtrGains
     rate: RateProfile
     imu_periods: int
     values: Mapping[str, Value]
 
     @classmethod
-    def from_values(cls, v: Mapping[str, Value]) -> LoopConfig:
-        """Build from validated values (``SCHEMA.resolve``, ``SCHEMA.load_files`` or a node's)."""
+    def from_values(cls, v: Mapping[str, Value], whole: bool = True) -> LoopConfig:
+        """Build from validated values (``SCHEMA.resolve``, ``SCHEMA.load_files`` or a node's).
+
+        ``whole``: the values are the run's, so that parameters of different nodes can be checked
+        together; a node's (False) hold the defaults of the other nodes' groups.
+        """
         def f(name: str) -> float:
             return as_float(v[name])
 
@@ -135,9 +142,13 @@ class LoopConfig:
         sweep = floats("rate.sweep")
         law = CONTROL_LAWS[as_str(v["law"])]
         correction = floats("correction.gamma")
-        if any(correction) and not law.adaptive:
+        if any(correction) and (not law.adaptive or law.code == FTR):
             raise ParameterError(f"parameter 'correction.gamma' = {correction} corrects the estimates, which "
                                  f"law '{law.name}' does not use; allowed: [0.0, 0.0, 0.0] with this law")
+        method = as_str(v["estimator.method"])
+        if whole and law.adaptive and (law.code == FTR) != (method == "demodulator"):
+            raise ParameterError(f"parameters 'law' = '{law.name}' and 'estimator.method' = '{method}' do not go "
+                                 "together: the demodulator reads the rate of law 'ftr', and only it does")
         return cls(
             dt=dt,
             steps=steps,
@@ -162,6 +173,9 @@ class LoopConfig:
                                        np.array(floats("gains.c2")).reshape(2, 2),
                                        f("robust.rho"), f("robust.boundary_layer")),
             correction_gains=AdaptationGains(*correction) if any(correction) else None,
+            drive=FtrGains(f("ftr.amplitude") / physical.q0, f("ftr.pll_bandwidth"), f("ftr.agc_bandwidth"),
+                           f("ftr.rebalance_bandwidth"), f("ftr.quadrature_bandwidth"), f("ftr.sense_stiffness"),
+                           f("ftr.sense_damping"), nominal),
             rate=RateProfile.physical(as_str(v["rate.profile"]), physical.omega0, physical.omega_z,
                                       f("rate.amplitude"), f("rate.start"), f("rate.slope"), f("rate.frequency"),
                                       f("rate.phase"), (sweep[0], sweep[1]),
@@ -170,7 +184,7 @@ class LoopConfig:
                                              f("adaptation.gamma_omega")),
             initial_estimate=PlantParameters(scale * nominal.damping, scale * nominal.stiffness,
                                              f("initial_estimate.omega_z")),
-            estimator_method=as_str(v["estimator.method"]),
+            estimator_method=method,
             least_squares=LeastSquaresSettings(
                 prior_stddev=(prior[0], prior[1], prior[2], prior[3]),
                 prior_periods=round(f("estimator.prior_time") / dt),

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_controller.ftr import FTR, FtrGains, ftr_step
 from gyro_controller.laws import ControlGains, ControlLaw, Values, control_force
 from gyro_estimator.adaptive import AdaptationGains, gradient
 from gyro_sim.core.compiled import Theta, inline_kernel, kernel
@@ -25,8 +26,14 @@ from gyro_sim.core.reference import Reference
 @inline_kernel
 def control_step(law: int, x: Values, err: Values, theta: Values, delta: Theta, c2: NDArray[np.float64],
                  rho: float, boundary_layer: float, correction_gamma: NDArray[np.float64], corrected: bool,
-                 dt: float) -> tuple[float, float, Theta]:
-    """(u_x, u_y, δ_{k+1}) from x_k, its error signals and the received model θ (with ``corrected``, θ + δ_k)."""
+                 drive: NDArray[np.float64], dt: float) -> tuple[float, float, Theta]:
+    """(u_x, u_y, s_{k+1}) from x_k, its error signals, the received model θ and the controller's state s_k.
+
+    s is δ (with ``corrected``, u uses θ + δ_k), or for ``law`` = ``FTR`` the loop's state, ``drive`` its
+    gains (``FtrGains.array``; the model is then not used).
+    """
+    if law == FTR:
+        return ftr_step((x[0], x[1], x[2], x[3]), delta, drive, dt)
     if not corrected:
         ux, uy = control_force(law, x, err, theta, c2, rho, boundary_layer)
         return ux, uy, delta
@@ -40,13 +47,14 @@ def control_step(law: int, x: Values, err: Values, theta: Values, delta: Theta, 
 def control_at(k: int, x: NDArray[np.float64], amplitude: NDArray[np.float64], frequency: NDArray[np.float64],
                phase: NDArray[np.float64], c1: NDArray[np.float64], law: int, theta: NDArray[np.float64],
                delta: NDArray[np.float64], c2: NDArray[np.float64], rho: float, boundary_layer: float,
-               correction_gamma: NDArray[np.float64], corrected: bool, dt: float,
+               correction_gamma: NDArray[np.float64], corrected: bool, drive: NDArray[np.float64], dt: float,
                out: NDArray[np.float64]) -> None:
     """Write u_k into out for x_k at t_k = k·dt: the reference, the error signals and ``control_step`` in one call."""
     err = np.empty(ERRORS)
     error_signals_at(k, dt, x, amplitude, frequency, phase, c1, err)
     d = (delta[0], delta[1], delta[2], delta[3], delta[4], delta[5], delta[6], delta[7], delta[8])
-    out[0], out[1], d = control_step(law, x, err, theta, d, c2, rho, boundary_layer, correction_gamma, corrected, dt)
+    out[0], out[1], d = control_step(law, x, err, theta, d, c2, rho, boundary_layer, correction_gamma, corrected,
+                                     drive, dt)
     delta[0], delta[1], delta[2], delta[3], delta[4], delta[5], delta[6], delta[7], delta[8] = d
 
 
@@ -58,15 +66,18 @@ class Controller:
         reference: The reference trajectory.
         gains: c1, c2, ρ, boundary layer.
         correction: The γ of δ, or None (off).
+        drive: The force-to-rebalance loop's gains (used by ``law`` ftr only).
         dt: Control period h.
     """
 
     def __init__(self, law: ControlLaw, reference: Reference, gains: ControlGains,
-                 correction: AdaptationGains | None, dt: float) -> None:
+                 correction: AdaptationGains | None, drive: FtrGains, dt: float) -> None:
         self._law, self._reference, self._dt = law, reference, dt
+        self._drive = drive.array
         self.retune(gains, correction)
-        self.delta = np.zeros(len(ESTIMATE_NAMES))
-        """δ: what the controller adds to the received D̂, K̂, Ω̂_z (zero while off)."""
+        self.delta = drive.initial_state() if law.code == FTR else np.zeros(len(ESTIMATE_NAMES))
+        """The controller's state: δ, what it adds to the received D̂, K̂, Ω̂_z (zero while off), or the
+        force-to-rebalance loop's (``gyro_controller.ftr``)."""
         self._u = np.empty(2)
 
     def retune(self, gains: ControlGains, correction: AdaptationGains | None) -> None:
@@ -86,5 +97,5 @@ class Controller:
         """u_k for the state x_k = [q, q̇] and the model θ (9 entries)."""
         ref = self._reference
         control_at(k, x, ref.amplitude, ref.frequency, ref.phase, self._c1, self._law.code, theta, self.delta,
-                   self._c2, self._rho, self._layer, self._gamma, self._corrected, self._dt, self._u)
+                   self._c2, self._rho, self._layer, self._gamma, self._corrected, self._drive, self._dt, self._u)
         return self._u.copy()

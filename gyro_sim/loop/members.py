@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_controller.ftr import FTR
+from gyro_estimator.demodulator import SUMS, settings_of
 from gyro_estimator.estimators import ESTIMATORS
 from gyro_estimator.least_squares import LEAST_SQUARES, PARAMETERS, LeastSquaresState, least_squares_stddev
 from gyro_sim.core.disturbance import DisturbanceStream
@@ -80,7 +82,9 @@ class Members:
         self.x = _stack([c.initial_state for c in cfgs])
         models: list[PlantParameters] = [c.initial_estimate if self.adaptive else c.nominal for c in cfgs]
         self.theta = _stack([np.array(to_vector(m)) for m in models])
-        self.delta = np.zeros((n, PARAMETERS))
+        self.delta = _stack([c.drive.initial_state() if c.law.code == FTR else np.zeros(PARAMETERS) for c in cfgs])
+        """Each member's controller state: δ, or the force-to-rebalance loop's."""
+        self.drive = _stack([c.drive.array for c in cfgs])
         self.u_prev = np.zeros((n, 2))
         self.damping = _stack([c.plant.damping for c in cfgs])
         self.stiffness = _stack([c.plant.stiffness for c in cfgs])
@@ -97,6 +101,9 @@ class Members:
                                         for c in cfgs])
         self.adaptation_gamma = _stack([c.adaptation_gains.array for c in cfgs])
         self.ls = LeastSquaresState.of(models, first.least_squares)
+        self.demodulator = np.zeros((n, SUMS))
+        self.demodulator_settings = _stack([settings_of(m, first.least_squares) for m in models])
+        self.theta0 = self.theta.copy()
         self._no_output = np.zeros((n, 0, PARAMETERS))  # runs without a rate output skip its sums
         self.sd = np.full((n, PARAMETERS), NO_STDDEV)
         """1σ of θ_k per member (``NO_STDDEV`` without least squares)."""
@@ -176,9 +183,11 @@ class Members:
                     self.sd, self.phi, self.gamma, self.rate, self.damping, self.stiffness, rates, d, thermal,
                     self.noise_factor, offsets, self.offset, self.drift_coefficients, ref,
                     self.cfgs[0].law.code, self.c1, self.c2, self.rho, self.layer, self.correction_gamma,
-                    self.corrected, self.estimator, self.adaptation_gamma, ls.info, ls.rhs, ls.covariance, ls.last,
-                    ls.scalars, ls.jump_periods, ls.theta0, ls.prior_diag, ls.scale, ls.settings, ls.work,
-                    ls.out_sums if record or mean_every > 0 else self._no_output,
+                    self.corrected, self.drive, self.estimator, self.adaptation_gamma, ls.info, ls.rhs,
+                    ls.covariance, ls.last, ls.scalars, ls.jump_periods, ls.theta0, ls.prior_diag, ls.scale,
+                    ls.settings, ls.work,
+                    ls.out_sums if record or mean_every > 0 else self._no_output, self.demodulator,
+                    self.demodulator_settings, self.theta0,
                     record, *outs, self.metrics, 3 * steps // 4, SETTLING_BAND, self.omega_band,
                     self.omega_true, self.max_state, self.final_theta, mean_every, omega_sum, omega_count,
                     means, written)

@@ -34,7 +34,7 @@ def plant(cfg: LoopConfig) -> None:
 
 def controller(cfg: LoopConfig) -> None:
     """The controller's per-message kernels, on a throw-away controller."""
-    law = Controller(cfg.law, cfg.reference, cfg.control_gains, cfg.correction_gains, cfg.dt)
+    law = Controller(cfg.law, cfg.reference, cfg.control_gains, cfg.correction_gains, cfg.drive, cfg.dt)
     law.control(0, cfg.initial_state.copy(), np.zeros(9))
 
 
@@ -53,15 +53,16 @@ def estimator(cfg: LoopConfig) -> None:
 def warm_up() -> None:
     """Run each per-message law once and a few steps of each loop kind."""
     base = SCHEMA.resolve([("horizon", 0.01), ("disturbance.noise_std", 1.0)])
-    for law in ("abc", "park", "dull"):
-        for method in ESTIMATORS:
-            cfg = LoopConfig.from_values(base | {"law": law, "estimator.method": method,
-                                                 "correction.gamma": [100.0] * 3 if law != "dull" else [0.0] * 3})
-            simulate(cfg)
-            simulate_batch([cfg, cfg])
-            plant(cfg)
-            controller(cfg)
-            estimator(cfg)
+    pairs = [(law, method) for law in ("abc", "park", "dull") for method in ESTIMATORS if method != "demodulator"]
+    for law, method in [*pairs, ("ftr", "demodulator")]:
+        corrected = law in ("abc", "park")
+        cfg = LoopConfig.from_values(base | {"law": law, "estimator.method": method,
+                                             "correction.gamma": [100.0 if corrected else 0.0] * 3})
+        simulate(cfg)
+        simulate_batch([cfg, cfg])
+        plant(cfg)
+        controller(cfg)
+        estimator(cfg)
     sine = LoopConfig.from_values(base | {"rate.profile": "sine", "rate.amplitude": 1.0, "rate.frequency": 10.0})
     simulate(sine)
     Propagator(sine.plant, sine.dt, sine.substeps, RateTable(sine.rate)).step(np.zeros(4), np.zeros(2), 3, 0.5)

@@ -80,7 +80,7 @@ class LoopNode(ProcessNode):
         super().__init__(**kwargs)
         self._created = time.monotonic()
         self.values: dict[str, Value] = declare_parameters(self, SCHEMA, self.group)
-        self.cfg = LoopConfig.from_values(self.values)
+        self.cfg = LoopConfig.from_values(self.values, whole=False)
         run = str(self.values["lockstep.run_id"])
         if run and not RUN_ID.fullmatch(run):
             raise ParameterError(f"parameter 'lockstep.run_id' = {run!r}; allowed: 1 to 32 letters, digits, "
@@ -94,8 +94,8 @@ class LoopNode(ProcessNode):
         self.contested: set[str] = set()
         """Loop topics on which a second publisher has been seen."""
         self._unnamed_since: dict[str, float] = {}
-        self._changes = ParameterChanges(self, SCHEMA, lambda changes: LoopConfig.from_values({**self.values,
-                                                                                              **changes}))
+        self._changes = ParameterChanges(self, SCHEMA, lambda changes: LoopConfig.from_values(
+            {**self.values, **changes}, whole=False))
         self._params_pub = self.create_publisher(String, PARAMETERS, LOOP_QOS)
         self.rejected: dict[str, int] = {}
         """Rejected incoming messages, by kind ("'state': non-finite values", …)."""
@@ -377,5 +377,5 @@ class LoopNode(ProcessNode):
         self._changes_pub.publish(String(data=parameter_change_text(self.get_fully_qualified_name(), k, changes,
                                                                     self.run_id or "")))
         self.values.update(changes)
-        self.cfg = LoopConfig.from_values(self.values)
+        self.cfg = LoopConfig.from_values(self.values, whole=False)
         return True

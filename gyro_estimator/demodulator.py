@@ -1,0 +1,150 @@
+"""The rate of a force-to-rebalance gyro: the rebalance force demodulated against the measured drive.
+
+With the sense axis held at zero (``gyro_controller.ftr``), its equation leaves
+u_y = (D_xy + 2Ω_z) ẋ + K_xy x − n: the force that holds y is the Coriolis force plus the damping
+coupling, in phase with the drive's velocity, and the coupling spring (quadrature), in phase with
+its position. The demodulator fits u_y = c ẋ + k x by least squares with weights e^(−age/memory)
+(``estimator.output_time``), so the scale factor comes from the measured drive (its amplitude and
+frequency are in ẋ), and reads
+
+    Ω̂_z = (ĉ − D̂_xy)/2,   K̂_xy = k̂,
+
+D̂_xy the model's (the nominal) damping coupling: the true one cannot be told from the rate with the
+drive on one axis, and its difference is the loop's zero-rate output (d_xy − d0_xy)/(2m). The
+force u_{k−1} is held over period k − 1, so it is paired with the period's mid-point state
+(x_{k−1} + x_k)/2. Its 1σ is that of weighted least squares, σ̂ √([M⁻¹ (Σw² r rᵀ) M⁻¹]), with σ̂² the
+weighted mean square of the sense axis' force residual
+n = Δẏ/h + D̂_yy ẏ + K̂_yy y + ĉ ẋ + k̂ x − u_y (the noise force per period, white).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gyro_estimator.adaptive import AdaptationGains
+from gyro_estimator.least_squares import LeastSquaresSettings
+from gyro_sim.core.compiled import inline_kernel, kernel
+from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX, PlantParameters, Vector, from_vector, to_vector
+
+DEMODULATOR = 3
+"""Code of the demodulator in the compiled loop (``gyro_sim.loop.compiled``)."""
+QUADRATURE_INDEX = 4
+"""Entry of θ that K̂_xy (the quadrature stiffness) takes."""
+(_VV, _VX, _XX, _VU, _XU, _QVV, _QVX, _QXX, _NOISE, _WEIGHT, _LAST) = range(11)
+SUMS = _LAST + 4
+"""Entries of a demodulator's state: the weighted sums, then x_{k−1}."""
+_DECAY, _D_XY, _D_YY, _K_YY, _FLOOR = range(5)
+
+
+def settings_of(model: PlantParameters, settings: LeastSquaresSettings) -> NDArray[np.float64]:
+    """(decay e^(−1/output_periods), D̂_xy, D̂_yy, K̂_yy, noise floor) as ``demodulator_step`` takes them."""
+    return np.array([math.exp(-1.0 / settings.output_periods), float(model.damping[0, 1]),
+                     float(model.damping[1, 1]), float(model.stiffness[1, 1]), settings.noise_floor])
+
+
+@inline_kernel
+def _fit(s: NDArray[np.float64]) -> tuple[float, float, float]:
+    """(ĉ, k̂, det M) of the sums (det M = 0: not yet defined)."""
+    det = s[_VV] * s[_XX] - s[_VX] * s[_VX]
+    if not det > 1e-9 * s[_VV] * s[_XX] or s[_VV] <= 0.0:
+        return 0.0, 0.0, 0.0
+    return (s[_XX] * s[_VU] - s[_VX] * s[_XU]) / det, (s[_VV] * s[_XU] - s[_VX] * s[_VU]) / det, det
+
+
+@kernel
+def demodulator_step(s: NDArray[np.float64], x: NDArray[np.float64], ux: float, uy: float, has_previous: bool,
+                     h: float, settings: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+    """Take in x_k (and u_{k−1} with x_{k−1}); write (Ω̂_z, K̂_xy, 1σ of Ω̂_z, 1σ of K̂_xy) into ``out``.
+
+    The 1σ are ``NO_STDDEV`` and the estimates the model's until the fit is defined (the drive moving).
+    """
+    if has_previous:
+        v = 0.5 * (s[_LAST + 2] + x[2])
+        p = 0.5 * (s[_LAST] + x[0])
+        c, k, det = _fit(s)
+        if det > 0.0:  # the noise force of this period, from the fit so far
+            n = ((x[3] - s[_LAST + 3]) / h + settings[_D_YY] * 0.5 * (s[_LAST + 3] + x[3])
+                 + settings[_K_YY] * 0.5 * (s[_LAST + 1] + x[1]) + c * v + k * p - uy)
+            s[_NOISE] = settings[_DECAY] * s[_NOISE] + n * n
+            s[_WEIGHT] = settings[_DECAY] * s[_WEIGHT] + 1.0
+        lam, lam2 = settings[_DECAY], settings[_DECAY] * settings[_DECAY]
+        s[_VV], s[_VX], s[_XX] = lam * s[_VV] + v * v, lam * s[_VX] + v * p, lam * s[_XX] + p * p
+        s[_VU], s[_XU] = lam * s[_VU] + v * uy, lam * s[_XU] + p * uy
+        s[_QVV], s[_QVX], s[_QXX] = lam2 * s[_QVV] + v * v, lam2 * s[_QVX] + v * p, lam2 * s[_QXX] + p * p
+    for i in range(4):
+        s[_LAST + i] = x[i]
+    c, k, det = _fit(s)
+    if det == 0.0 or s[_WEIGHT] <= 0.0:
+        out[0], out[1], out[2], out[3] = 0.0, 0.0, NO_STDDEV, NO_STDDEV
+        return
+    variance = max(s[_NOISE] / s[_WEIGHT], settings[_FLOOR] * settings[_FLOOR]) / (det * det)
+    var_c = variance * (s[_XX] * s[_XX] * s[_QVV] - 2.0 * s[_XX] * s[_VX] * s[_QVX] + s[_VX] * s[_VX] * s[_QXX])
+    var_k = variance * (s[_VX] * s[_VX] * s[_QVV] - 2.0 * s[_VX] * s[_VV] * s[_QVX] + s[_VV] * s[_VV] * s[_QXX])
+    out[0], out[1] = 0.5 * (c - settings[_D_XY]), k
+    out[2], out[3] = 0.5 * math.sqrt(max(var_c, 0.0)), math.sqrt(max(var_k, 0.0))
+
+
+class DemodulatorEstimator:
+    """The rate of the force-to-rebalance loop (``law: ftr``), for one gyro.
+
+    Args:
+        initial: The model: its D_xy, D_yy, K_yy enter the readout; θ̂ is it, with Ω̂_z and K̂_xy
+            from the fit once it is defined (Ω̂_z = ``initial.omega_z`` before).
+        dt: Control period h.
+        settings: Least squares' settings: the output's memory and the noise floor.
+    """
+
+    needs_control: ClassVar[bool] = True
+    code: ClassVar[int] = DEMODULATOR
+    sampled_output: ClassVar[bool] = True  # the fit's memory is its anti-alias filter
+
+    def __init__(self, initial: PlantParameters, dt: float, settings: LeastSquaresSettings) -> None:
+        self._dt = dt
+        self._theta0 = np.array(to_vector(initial))
+        self.theta = self._theta0.copy()
+        """θ̂ (9,)."""
+        self._settings = settings_of(initial, settings)
+        self._sums = np.zeros(SUMS)
+        self._out = np.array([self._theta0[OMEGA_INDEX], self._theta0[QUADRATURE_INDEX], NO_STDDEV, NO_STDDEV])
+
+    @classmethod
+    def create(cls, initial: PlantParameters, gains: AdaptationGains, settings: LeastSquaresSettings,
+               dt: float) -> DemodulatorEstimator:
+        """The demodulator with ``initial`` as its model (the gradient law's γ are not its)."""
+        return cls(initial, dt, settings)
+
+    def update(self, q: Vector, dq: Vector, e2: Vector | None, u_prev: Vector | None) -> None:
+        """Take in x_k = (q, q̇) and u_{k−1} (None at k = 0)."""
+        u0, u1 = (0.0, 0.0) if u_prev is None else (float(u_prev[0]), float(u_prev[1]))
+        demodulator_step(self._sums, np.concatenate([q, dq]).astype(np.float64), u0, u1, u_prev is not None,
+                         self._dt, self._settings, self._out)
+        self.theta = demodulated_theta(self._theta0, self._out)
+
+    def estimate(self) -> PlantParameters:
+        """θ̂ after the last update."""
+        return from_vector(self.theta)
+
+    def stddev(self) -> Vector | None:
+        """1σ of Ω̂_z and K̂_xy (``NO_STDDEV`` for the entries it does not estimate)."""
+        sd = np.full(len(self.theta), NO_STDDEV)
+        sd[OMEGA_INDEX], sd[QUADRATURE_INDEX] = self._out[2], self._out[3]
+        return sd
+
+    def output(self) -> tuple[float, float]:
+        """Ω̂_z and its 1σ (non-dimensional)."""
+        return float(self.theta[OMEGA_INDEX]), float(self._out[2])
+
+    def retune(self, gains: AdaptationGains) -> None:
+        """Nothing to do: the γ are the gradient law's."""
+
+
+def demodulated_theta(theta0: NDArray[np.float64], out: NDArray[np.float64]) -> NDArray[np.float64]:
+    """θ̂: the model with Ω̂_z and K̂_xy of ``demodulator_step``'s output (the model's while undefined)."""
+    theta = theta0.copy()
+    if out[2] != NO_STDDEV:
+        theta[OMEGA_INDEX], theta[QUADRATURE_INDEX] = out[0], out[1]
+    return theta
