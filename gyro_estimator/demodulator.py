@@ -1,20 +1,23 @@
 """The rate of a force-to-rebalance gyro: the rebalance force demodulated against the measured drive.
 
-With the sense axis held at zero (``gyro_controller.ftr``), its equation leaves
-u_y = (D_xy + 2Ω_z) ẋ + K_xy x − n: the force that holds y is the Coriolis force plus the damping
-coupling, in phase with the drive's velocity, and the coupling spring (quadrature), in phase with
-its position. The demodulator fits u_y = c ẋ + k x by least squares with weights e^(−age/memory)
-(``estimator.output_time``), so the scale factor comes from the measured drive (its amplitude and
-frequency are in ẋ), and reads
+The sense axis' equation, ÿ + D_yy ẏ + K_yy y = u_y − (D_xy + 2Ω_z) ẋ − K_xy x + n, with y held near
+zero (``gyro_controller.ftr``), says that the force that holds y is the Coriolis force plus the
+damping coupling, in phase with the drive's velocity, and the coupling spring (quadrature), in
+phase with its position. The demodulator fits f = c ẋ + k x, f = u_y − (ÿ + D̂_yy ẏ + K̂_yy y) the
+rebalance force less what the sense axis' small residual motion takes of it (the model's D̂_yy,
+K̂_yy), by least squares with weights e^(−age/memory) (``estimator.output_time``), so the scale
+factor comes from the measured drive (its amplitude and frequency are in ẋ), and reads
 
     Ω̂_z = (ĉ − D̂_xy)/2,   K̂_xy = k̂,
 
 D̂_xy the model's (the nominal) damping coupling: the true one cannot be told from the rate with the
 drive on one axis, and its difference is the loop's zero-rate output (d_xy − d0_xy)/(2m). The
-force u_{k−1} is held over period k − 1, so it is paired with the period's mid-point state
-(x_{k−1} + x_k)/2. Its 1σ is that of weighted least squares, σ̂ √([M⁻¹ (Σw² r rᵀ) M⁻¹]), with σ̂² the
-weighted mean square of the sense axis' force residual
-n = Δẏ/h + D̂_yy ẏ + K̂_yy y + ĉ ẋ + k̂ x − u_y (the noise force per period, white).
+force u_{k−1} is held over period k − 1, so it is paired with the period's mean state: the
+trapezoid (x_{k−1} + x_k)/2 times tan(ωh/2)/(ωh/2), which makes it the exact mean of a sinusoid of
+the drive frequency ω (from the fit's own ⟨ẋ²⟩/⟨x²⟩; without it the trapezoid's error on the
+quadrature force, (ωh)²/12 of it, is 9× the thermal force noise at 300 K). Its 1σ is that of
+weighted least squares, σ̂ √([M⁻¹ (Σw² r rᵀ) M⁻¹]), with σ̂² the weighted mean square of the
+residual n = ĉ ẋ + k̂ x − f (the noise force per period, white).
 """
 
 from __future__ import annotations
@@ -63,17 +66,23 @@ def demodulator_step(s: NDArray[np.float64], x: NDArray[np.float64], ux: float, 
     The 1σ are ``NO_STDDEV`` and the estimates the model's until the fit is defined (the drive moving).
     """
     if has_previous:
-        v = 0.5 * (s[_LAST + 2] + x[2])
-        p = 0.5 * (s[_LAST] + x[0])
         c, k, det = _fit(s)
+        g = 1.0
+        if det > 0.0:  # the trapezoid's error on a sinusoid of the drive frequency ω² = ⟨ẋ²⟩/⟨x²⟩, undone
+            half = 0.5 * h * math.sqrt(s[_VV] / s[_XX])
+            g = math.tan(half) / half
+        v = g * 0.5 * (s[_LAST + 2] + x[2])
+        p = g * 0.5 * (s[_LAST] + x[0])
+        # the force of the coupling terms: u_y less the sense axis' own (Δẏ/h + D̂_yy ẏ + K̂_yy y)
+        f = uy - ((x[3] - s[_LAST + 3]) / h + g * settings[_D_YY] * 0.5 * (s[_LAST + 3] + x[3])
+                  + g * settings[_K_YY] * 0.5 * (s[_LAST + 1] + x[1]))
         if det > 0.0:  # the noise force of this period, from the fit so far
-            n = ((x[3] - s[_LAST + 3]) / h + settings[_D_YY] * 0.5 * (s[_LAST + 3] + x[3])
-                 + settings[_K_YY] * 0.5 * (s[_LAST + 1] + x[1]) + c * v + k * p - uy)
+            n = c * v + k * p - f
             s[_NOISE] = settings[_DECAY] * s[_NOISE] + n * n
             s[_WEIGHT] = settings[_DECAY] * s[_WEIGHT] + 1.0
         lam, lam2 = settings[_DECAY], settings[_DECAY] * settings[_DECAY]
         s[_VV], s[_VX], s[_XX] = lam * s[_VV] + v * v, lam * s[_VX] + v * p, lam * s[_XX] + p * p
-        s[_VU], s[_XU] = lam * s[_VU] + v * uy, lam * s[_XU] + p * uy
+        s[_VU], s[_XU] = lam * s[_VU] + v * f, lam * s[_XU] + p * f
         s[_QVV], s[_QVX], s[_QXX] = lam2 * s[_QVV] + v * v, lam2 * s[_QVX] + v * p, lam2 * s[_QXX] + p * p
     for i in range(4):
         s[_LAST + i] = x[i]

@@ -92,3 +92,50 @@ def test_the_graph_equals_the_pure_loop_for_ftr():
                  (core.estimates, run.trajectory.estimates), (core.estimate_stddev, run.trajectory.estimate_stddev)):
         assert a is not None and b is not None and np.array_equal(a, b)
     assert (run.trajectory.estimate_stddev[-1, [4, 6]] > 0).all()
+
+
+def test_ftr_reaches_its_thermal_limit_with_a_calibrated_one_sigma():
+    """300 K, 4 seeds × 1 s of physical time, the rate output with a 1 ms memory, sampled at 10 kHz.
+
+    The ARW fitted past 20 memories over the loop's own thermal limit (x driven alone at its resonance,
+    0.0857 °/√h for abc.yaml's true plant: 2.6× below the two-axis drive's 0.221): the seeds'
+    geometric mean within 0.9–1.1 (measured 1.01: 1.12, 1.02, 0.99, 0.92); the output's scatter over
+    its stated 1σ within 0.85–1.15 for each seed (measured 0.93–1.03).
+    """
+    from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
+    from gyro_sim.loop.bound import thermal_arw_limit
+    from gyro_sim.loop.members import Members
+    from gyro_sim.tools.figures_of_merit import WHITE_FROM_MEMORIES, allan
+
+    memory = 1.0
+    cfgs = [config(**{"horizon": 1000.0, "noise.temperature": 300.0, "estimator.output_time": memory,
+                      "disturbance.seed": seed}) for seed in range(4)]
+    chunks = []
+    Members(cfgs).run(mean_every=100, on_chunk=lambda _, samples: chunks.append(samples.copy()), chunk=65536)
+    samples = np.concatenate(chunks, axis=1) * cfgs[0].physical.omega0  # rad/s at 10 kHz
+    limit = thermal_arw_limit(cfgs[0]) * DEG_PER_ROOT_HOUR
+    assert limit == pytest.approx(0.0857, abs=0.0005)
+    settled = samples[:, 200:]  # after 20 memories
+    ratios = [allan(row, 1e4, white_from_s=WHITE_FROM_MEMORIES * 1e-3 * memory).arw_deg_sqrt_h / limit
+              for row in settled[:, :, 0]]
+    assert 0.9 < float(np.exp(np.mean(np.log(ratios)))) < 1.1, ratios
+    calibration = settled[:, :, 0].std(axis=1) / settled[:, :, 1].mean(axis=1)
+    assert ((0.85 < calibration) & (calibration < 1.15)).all(), calibration
+
+
+def test_the_analysis_reports_the_drive_start_up_and_draws_it(tmp_path, mplcleanup):
+    """gyro_analyze of an ftr bag: the lock time (measured: 5.8 ms) with the final errors, and drive.png."""
+    import json
+
+    from gyro_sim.bag.simulated import write_bag
+    from gyro_sim.tools.analyze import main
+
+    cfg = config(horizon=30.0)
+    write_bag(tmp_path / "bag", cfg, simulate(cfg))
+    assert main([str(tmp_path / "bag"), "--out", str(tmp_path / "out")]) == 0
+    drive = json.loads((tmp_path / "out" / "metrics.json").read_text())["drive"]
+    assert 1.0 < drive["lock_time"] < 20.0, drive
+    assert abs(drive["final_amplitude_error"]) < 1e-5 and abs(drive["final_frequency_error"]) < 1e-5
+    assert abs(drive["final_phase_error_rad"]) < 1e-3
+    data = (tmp_path / "out" / "drive.png").read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gyro_controller.ftr import FTR
 from gyro_estimator.least_squares import PARAMETERS, fisher_information, regressors
 from gyro_sim.core.model import Vector
 from gyro_sim.core.thermal import arw_limit
@@ -73,8 +74,15 @@ def cramer_rao(traj: Trajectory, cfg: LoopConfig) -> Bound:
 
 
 def thermal_arw_limit(cfg: LoopConfig) -> float | None:
-    """The thermal ARW limit N [rad/√s] of ``cfg``'s device and drive (``arw_limit``), or None at T = 0."""
+    """The thermal ARW limit N [rad/√s] of ``cfg``'s device and drive (``arw_limit``), or None at T = 0.
+
+    The drive is the reference's, or for law ftr the x axis alone at amplitude ``ftr.amplitude`` and the
+    true plant's resonance √K_xx (where the PLL holds it).
+    """
     if cfg.thermal is None:
         return None
+    if cfg.law.code == FTR:
+        drive = np.array([cfg.drive.amplitude, 0.0]), np.array([np.sqrt(cfg.plant.stiffness[0, 0]), 0.0])
+        return arw_limit(*drive, np.zeros(2), cfg.thermal.psd, cfg.physical)
     ref = cfg.reference
     return arw_limit(ref.amplitude, ref.frequency, ref.phase, cfg.thermal.psd, cfg.physical)

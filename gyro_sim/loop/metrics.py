@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_controller.ftr import FTR
 from gyro_sim.core.model import ESTIMATE_NAMES, OMEGA_INDEX, Matrix, Vector, to_vector
 from gyro_sim.core.signals import sine_response
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
@@ -18,6 +19,9 @@ SETTLING_BAND = 0.02
 """|e1| band for the settling time: 2 % of the unit reference amplitude."""
 OMEGA_SETTLING = 0.01
 """Ω̂ settles when it stays within 1 % of the true rate (or 2× the bound, if that is wider)."""
+LOCK_BANDS = (1e-3, 1e-4, 1e-2)
+"""The drive (law ftr) is locked when |Â/A − 1|, |ω/√K_xx − 1| and |phase of u_x against ẋ| [rad] stay
+within these."""
 
 
 def tracking_error(traj: Trajectory, cfg: LoopConfig) -> NDArray[np.float64]:
@@ -76,7 +80,45 @@ def summarize(traj: Trajectory, cfg: LoopConfig) -> dict[str, Any]:
                              "max_e1": np.abs(after).max(axis=0).tolist()}
     if traj.estimates is not None:
         out.update(_estimate_metrics(traj, traj.estimates, cfg))
+    if cfg.law.code == FTR:
+        out["drive"] = {k: v for k, v in drive_startup(traj, cfg).items() if k != "series"}
     return out
+
+
+def drive_startup(traj: Trajectory, cfg: LoopConfig) -> dict[str, Any]:
+    """The force-to-rebalance drive's start-up, drive period by drive period (whole periods of √K_xx).
+
+    Per period: the amplitude Â = √(x² + (ẋ/ω_r)²) at its end, the frequency (the phase atan2(x ω_r, ẋ)
+    advanced over it, unwrapped) and the phase of u_x against ẋ, atan2(ω_r⟨u_x x⟩, ⟨u_x ẋ⟩) (0 at
+    resonance; u_k is held over period k, so against the period's mean state (x_k + x_{k+1})/2), with
+    ω_r = √K_xx of the true plant. ``lock_time`` is the first time after which all three
+    stay within ``LOCK_BANDS`` (NaN if they never do); the ``final_*`` are the last period's.
+    """
+    resonance = float(np.sqrt(cfg.plant.stiffness[0, 0]))
+    span = max(int(round(2.0 * np.pi / resonance / cfg.dt)), 2)
+    blocks = len(traj.time) // span
+    x = traj.state[: blocks * span]
+    ux = traj.control[: blocks * span, 0].reshape(blocks, span)
+    phase = np.unwrap(np.arctan2(x[:, 0] * resonance, x[:, 2])).reshape(blocks, span)
+    frequency = (phase[:, -1] - phase[:, 0]) / ((span - 1) * cfg.dt)
+    ends = x[span - 1 :: span]
+    amplitude = np.sqrt(ends[:, 0] ** 2 + (ends[:, 2] / resonance) ** 2)
+    following = np.vstack([traj.state[1:], traj.final_state])[: blocks * span]
+    pos = (0.5 * (x[:, 0] + following[:, 0])).reshape(blocks, span)
+    vel = (0.5 * (x[:, 2] + following[:, 2])).reshape(blocks, span)
+    force_phase = np.arctan2(resonance * np.sum(ux * pos, axis=1), np.sum(ux * vel, axis=1))
+    time = traj.time[span - 1 :: span][:blocks]
+    errors = (amplitude / cfg.drive.amplitude - 1.0, frequency / resonance - 1.0, force_phase)
+    outside = np.zeros(blocks, dtype=bool)
+    for e, band in zip(errors, LOCK_BANDS, strict=True):
+        outside |= ~(np.abs(e) < band)
+    lock = float("nan") if blocks == 0 or outside[-1] else float(time[np.flatnonzero(outside)[-1] + 1]
+                                                                      if outside.any() else time[0])
+    return {"lock_time": lock, "lock_bands": list(LOCK_BANDS), "resonance": resonance,
+            "final_amplitude_error": float(errors[0][-1]) if blocks else float("nan"),
+            "final_frequency_error": float(errors[1][-1]) if blocks else float("nan"),
+            "final_phase_error_rad": float(errors[2][-1]) if blocks else float("nan"),
+            "series": {"time": time, "amplitude": amplitude, "frequency": frequency, "force_phase": force_phase}}
 
 
 def true_estimates(cfg: LoopConfig, time: float) -> Vector:
@@ -202,6 +244,12 @@ def format_summary(m: dict[str, Any]) -> str:
             lines.append(f"thermal limit at {th['temperature_k']:g} K: ARW {th['arw_limit_deg_sqrt_h']:.3g} °/√h "
                          f"({th['arw_limit_rad_sqrt_s']:.3g} rad/√s), 1σ ≥ {th['stddev_limit_rad_s']:.3g} rad/s "
                          f"after this run{eff}")
+        if m.get("drive"):
+            d = m["drive"]
+            lines.append(f"drive (PLL + AGC): locked at t = {d['lock_time']:.4g} (|A/A_set − 1| < {d['lock_bands'][0]:g}, "
+                         f"|ω/√K_xx − 1| < {d['lock_bands'][1]:g}, |phase| < {d['lock_bands'][2]:g} rad); at the end "
+                         f"{d['final_amplitude_error']:+.2g}, {d['final_frequency_error']:+.2g}, "
+                         f"{d['final_phase_error_rad']:+.2g} rad")
         if m.get("rate_sine"):
             s = m["rate_sine"]
             lines.append(f"sine rate at {s['frequency_hz']:.4g} Hz (second half of the run): Ω̂ / Ω_z amplitude "

@@ -18,10 +18,11 @@ from matplotlib.figure import Figure
 
 from gyro_sim.bag.reader import BagError, load_run
 from gyro_sim.bag.recover import recover, unfinished
+from gyro_controller.ftr import FTR
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.loop.metrics import format_summary, summarize
 from gyro_sim.tools.cli import OutputError, error, output_dir
-from gyro_sim.tools.plots import plot_control, plot_estimates, plot_tracking
+from gyro_sim.tools.plots import plot_control, plot_drive, plot_estimates, plot_tracking
 
 
 def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path | None = None) -> dict[str, Any]:
@@ -46,6 +47,8 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
         figs: dict[str, Figure] = {"tracking_error.png": plot_tracking(run.trajectory, run.cfg),
                 "control.png": plot_control(run.trajectory)}
+        if run.cfg.law.code == FTR:
+            figs["drive.png"] = plot_drive(run.trajectory, run.cfg)
         if run.trajectory.estimates is not None:
             figs["estimates.png"] = plot_estimates(run.trajectory, run.cfg)
             if compare is not None:

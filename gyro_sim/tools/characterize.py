@@ -42,6 +42,7 @@ from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.bound import thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
+from gyro_sim.loop.metrics import settling_time
 from gyro_sim.ros.cdr import ImuCodec
 from gyro_sim.tools.cli import OutputError, default_config, error, output_dir
 from gyro_sim.tools.figures_of_merit import (
@@ -56,7 +57,13 @@ from gyro_sim.tools.figures_of_merit import (
 METHODS: dict[str, dict[str, Value]] = {
     "gradient": {},
     "least_squares": {"estimator.method": "least_squares", "correction.gamma": [100.0, 100.0, 100.0]},
+    "ftr": {"law": "ftr", "estimator.method": "demodulator"},
 }
+STARTUP = {"ftr": 100.0}
+"""Time [units = ms] each run of a method adds before its experiment: the PLL and AGC lock from rest (~6 ms)
+and the demodulator's memory (10 ms) forgets the start (e^−9)."""
+STARTUP_BAND = 0.01
+"""The start-up time: until the rate output stays within this fraction of the staircase's largest rate."""
 STAIRCASE = (-100.0, -50.0, -20.0, 0.0, 20.0, 50.0, 100.0)
 """Constant rates [rad/s] of the scale-factor staircase (full scale 100 rad/s)."""
 SINE_HZ = (2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
@@ -73,8 +80,8 @@ NOISE: dict[str, Value] = {"disturbance.noise_std": 1.0, "disturbance.sample_tim
 
 
 def run(out: Path, method: str, name: str, overrides: dict[str, Value],
-        graph: bool = False) -> tuple[Vector, Vector, Vector] | None:
-    """One recorded run; (time [s], true rate, rate output) in physical units, or None if it diverged."""
+        graph: bool = False) -> tuple[Vector, Vector, Vector, float] | None:
+    """One recorded run; (time [s], true rate, rate output, peak |u| [N]) in SI units, or None if it diverged."""
     bag = out / "bags" / f"{method}_{name}"
     _clear(bag)
     if graph:
@@ -97,9 +104,10 @@ def run(out: Path, method: str, name: str, overrides: dict[str, Value],
             return None
         write_bag(bag, cfg, traj)
     assert traj.estimates is not None
-    w0 = cfg.physical.omega0
+    p = cfg.physical
     output = traj.rate_output[:, 0] if traj.rate_output is not None else traj.estimates[:, OMEGA_INDEX]
-    return traj.time / w0, cfg.rate.at(traj.time) * w0, output * w0
+    peak = float(np.abs(traj.control).max()) * p.mass * p.q0 * p.omega0**2
+    return traj.time / p.omega0, cfg.rate.at(traj.time) * p.omega0, output * p.omega0, peak
 
 
 def _clear(bag: Path) -> None:
@@ -160,7 +168,8 @@ def allan_run(out: Path, method: str, seconds: float, temperature: float,
     omega0 = cfg.physical.omega0
     rate = np.concatenate(samples)[:, 0] * omega0
     memory_s = as_float(cfg.values["estimator.output_time"]) / omega0
-    settle = int(np.ceil((as_float(cfg.values["estimator.prior_time"]) / omega0 + 5 * memory_s) * ALLAN_IMU_RATE))
+    settle = int(np.ceil(((as_float(cfg.values["estimator.prior_time"]) + STARTUP.get(method, 0.0)) / omega0
+                          + 5 * memory_s) * ALLAN_IMU_RATE))
     result = allan(rate[settle:], ALLAN_IMU_RATE, white_from_s=WHITE_FROM_MEMORIES * memory_s)
     limit = thermal_arw_limit(cfg)
     limit_deg = None if limit is None else limit * DEG_PER_ROOT_HOUR
@@ -215,33 +224,43 @@ def characterize(out: Path, method: str, quick: bool = False, graph: bool = Fals
     length = {k: v * scale if k != "sine_periods" else v for k, v in LENGTHS.items()}
     for k in ("staircase", "zero_rate"):  # past least squares' prior (estimator.prior_time = 1)
         length[k] = max(length[k], 2.0)
+    startup = STARTUP.get(method, 0.0)
     sines = SINE_HZ[2:5] if quick else SINE_HZ
-    sheet: dict[str, Any] = {"method": method}
-    finals = []
+    sheet: dict[str, Any] = {"method": method, "startup_ms": startup}
+    finals, peaks = [], []
     for rate in STAIRCASE:
-        r = runner(out, method, f"sf_{rate:+.0f}", {"horizon": length["staircase"], "physical.omega_z": rate})
+        r = runner(out, method, f"sf_{rate:+.0f}", {"horizon": startup + length["staircase"],
+                                                    "physical.omega_z": rate})
         finals.append(np.nan if r is None else r[2][-1])
+        peaks.append(np.nan if r is None else r[3])
+        if r is not None and rate == max(STAIRCASE):
+            t, true, output, _ = r
+            sheet["startup_time_ms"] = 1e3 * settling_time(t, output - true, STARTUP_BAND * rate)
+            sheet["startup_run_ms"] = 1e3 * float(t[-1])
+    sheet["peak_force_n"] = float(np.max(peaks))
     if np.all(np.isfinite(finals)):
         sf = scale_factor(np.array(STAIRCASE), np.array(finals), max(abs(x) for x in STAIRCASE))
         sheet["scale_factor"] = {k: v for k, v in asdict(sf).items() if k != "residuals"}
     else:
         sheet["scale_factor"] = None
     zero = [r[2][-1] for seed in range(1, 6)
-            if (r := runner(out, method, f"zro_{seed}", {"horizon": length["zero_rate"], "physical.omega_z": 0.0,
-                                                    "disturbance.seed": seed, **NOISE})) is not None]
+            if (r := runner(out, method, f"zro_{seed}", {"horizon": startup + length["zero_rate"],
+                                                    "physical.omega_z": 0.0, "disturbance.seed": seed,
+                                                    **NOISE})) is not None]
     sheet["zero_rate_output"] = {"bias_rad_s": float(np.mean(zero)), "repeatability_rad_s": float(np.std(zero, ddof=1)),
                                  "seeds": len(zero)} if len(zero) > 1 else None
     ratios, phases = [], []
     for f in sines:
         horizon = round(max(length["sine_min"], length["sine_periods"] * 1000.0 / f), 3)  # 1 unit = 1 ms
-        r = runner(out, method, f"sine_{f:.0f}", {"horizon": horizon, "rate.profile": "sine", "rate.amplitude": 5.0,
-                                               "rate.frequency": f})
+        r = runner(out, method, f"sine_{f:.0f}", {"horizon": startup + horizon, "rate.profile": "sine",
+                                               "rate.amplitude": 5.0, "rate.frequency": f})
         if r is None:
             ratios.append(np.nan)
             phases.append(np.nan)
             continue
-        t, rate_in, rate_out = r
-        tail = 6 * len(t) // 10  # the last 40 %, past the start-up transient
+        t, rate_in, rate_out, _ = r
+        first = int(np.searchsorted(t, startup / 1e3))
+        tail = first + 6 * (len(t) - first) // 10  # the last 40 % of the experiment, past its transient
         ratio, phase = sine_response(t[tail:], rate_in[tail:], rate_out[tail:], f)
         ratios.append(ratio)
         phases.append(phase)
@@ -263,6 +282,13 @@ def _arw_cell(s: dict[str, Any]) -> str:
         return "—"
     low, high = a["arw_interval_deg_sqrt_h"]
     return f"{a['arw_deg_sqrt_h']:.3g} ({low:.3g}–{high:.3g})"
+
+
+def _startup_cell(s: dict[str, Any]) -> str:
+    t = s.get("startup_time_ms")
+    if t is None:
+        return "—"
+    return f"> {s['startup_run_ms']:.3g}" if not np.isfinite(t) else f"{t:.3g}"
 
 
 def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
@@ -293,6 +319,8 @@ def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
         ("Allan minimum [°/h] at τ [s]", lambda s: _cell(get(s, "allan", "minimum_deg_h"), ".3g") + " at "
          + _cell(get(s, "allan", "minimum_tau_s"), ".3g")),
         ("rate random walk [°/h/√h]", lambda s: _cell(get(s, "allan", "rate_random_walk_deg_h_sqrt_h"), ".3g")),
+        ("start-up from rest [ms] (within 1 % of 100 rad/s for good)", _startup_cell),
+        ("peak force [µN] (staircase)", lambda s: _cell(1e6 * (get(s, "peak_force_n") or np.nan), ".3g")),
         ("experiments' wall time [s]", lambda s: _cell(get(s, "wall_s"), ".0f")),
     ]
     lines = ["| figure of merit | " + " | ".join(s["method"] for s in sheets) + " |",

@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 from gyro_sim.core.model import ESTIMATE_NAMES, OMEGA_INDEX, Vector
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
-from gyro_sim.loop.metrics import tracking_error, true_estimates
+from gyro_sim.loop.metrics import LOCK_BANDS, drive_startup, tracking_error, true_estimates
 
 TIME_LABEL = "time t  [1/ω0 = 1 ms]"
 LINE_STYLES = ({"lw": 1.6}, {"lw": 0.9, "ls": "--"})
@@ -164,6 +164,33 @@ def plot_control(traj: Trajectory, title: str = "Control forces") -> Figure:
             inset.plot(traj.time[start], u[start], lw=0.6, color=f"C{i}")
             inset.tick_params(labelsize=6)
             inset.set_title("start", fontsize=7)
+    axes[-1].set_xlabel(TIME_LABEL)
+    fig.suptitle(title)
+    return fig
+
+
+def plot_drive(traj: Trajectory, cfg: LoopConfig, title: str = "Drive start-up (PLL + AGC)") -> Figure:
+    """Law ftr: the drive's amplitude, frequency and force phase per drive period, and the lock time."""
+    import matplotlib.pyplot as plt
+
+    d = drive_startup(traj, cfg)
+    s = d["series"]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True, constrained_layout=True)
+    amp_err = s["amplitude"] / cfg.drive.amplitude - 1.0
+    freq_err = s["frequency"] / d["resonance"] - 1.0
+    for ax, values, band, label in ((axes[0], amp_err, LOCK_BANDS[0], "Â / A_set − 1"),
+                                    (axes[1], freq_err, LOCK_BANDS[1], "ω / √K_xx − 1"),
+                                    (axes[2], s["force_phase"], LOCK_BANDS[2], "phase of u_x vs ẋ  [rad]")):
+        ax.plot(s["time"], values, lw=0.8)
+        ax.set_yscale("symlog", linthresh=band / 10)
+        ax.axhspan(-band, band, color="0.85", zorder=0)
+        _style(ax, label)
+        if np.isfinite(d["lock_time"]):
+            ax.axvline(d["lock_time"], color="C3", ls="--", lw=0.8)
+    nominal = float(np.sqrt(cfg.nominal.stiffness[0, 0])) / d["resonance"] - 1.0
+    axes[1].axhline(nominal, color="0.4", ls=":", lw=0.8)
+    axes[1].set_title(f"dotted: the PLL's start, the nominal resonance ({nominal:+.2%})", fontsize=9, loc="right")
+    axes[0].set_title(f"locked at t = {d['lock_time']:.4g} (dashed; grey: the lock bands)", fontsize=9, loc="right")
     axes[-1].set_xlabel(TIME_LABEL)
     fig.suptitle(title)
     return fig
