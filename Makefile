@@ -18,7 +18,7 @@ $(VENV)/.requirements: requirements.txt
 # The installed copy is removed first, so a module moved or deleted in the tree cannot linger there;
 # it is rebuilt only when a file of the package changed, and its kernels are compiled once into the
 # venv's numba cache (gyro_sim.loop.warmup, run outside the tree so that it imports the installed copy).
-SOURCES := setup.py setup.cfg package.xml $(shell find gyro_sim gyro_controller gyro_estimator config resource -type f -not -path '*/__pycache__/*')
+SOURCES := setup.py setup.cfg package.xml docs/datasheet.json $(shell find gyro_sim gyro_controller gyro_estimator config resource -type f -not -path '*/__pycache__/*')
 
 install: $(VENV)/.installed
 

@@ -13,7 +13,7 @@ setup(
               "gyro_sim.tools", "gyro_controller", "gyro_estimator"],
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name, ["package.xml", "docs/datasheet.json"]),
         ("share/" + package_name + "/config", sorted(glob("config/*.yaml") + glob("config/*.xml"))),
         ("share/" + package_name + "/config/scenarios", sorted(glob("config/scenarios/*.yaml"))),
         ("share/" + package_name + "/config/montecarlo", sorted(glob("config/montecarlo/*.yaml"))),

@@ -109,7 +109,8 @@ def test_park_lyapunov_derivative_matches_minus_s_kv_s_pointwise():
 def test_gyro_reproduce_writes_figures_and_report(tmp_path, mplcleanup):
     from gyro_sim.tools.reproduce import main
 
-    assert main(["--out", str(tmp_path), "--horizon", "2.0", "--seeds", "2", "--members", "3", "--workers", "1"]) == 0
+    assert main(["--out", str(tmp_path), "--horizon", "2.0", "--seeds", "2", "--members", "3", "--workers", "1",
+                 "--loop-members", "2"]) == 0
     for n in range(3, 12):
         assert (tmp_path / f"fig{n:02d}.png").stat().st_size > 20_000
     assert (tmp_path / "ls_noise_estimates.png").stat().st_size > 20_000
@@ -120,8 +121,14 @@ def test_gyro_reproduce_writes_figures_and_report(tmp_path, mplcleanup):
     # refutes nothing: what does not hold yet is "not decided (horizon T = 2 < 40, the paper's)"
     assert sum(verdicts) == 7 + 2 * 3 + 2 * 4 and verdicts[1] == 0 and verdicts[2] >= 1 + 2 * 2 + 2 * 4
     assert "not decided (horizon T = 2 < 40, the paper's)" in report
-    assert "## The rate estimate on 2 seeds" in report and report.count("| least_squares |") == 3
+    seeds_part = report.split("## The paper's loop against the industry's")[0]
+    assert "## The rate estimate on 2 seeds" in report and seeds_part.count("| least_squares |") == 3
     assert "## Robustness on 24 members" in report and "(not decided: the horizon ends before the step)" in report
     assert len((tmp_path / "robustness" / "members.csv").read_text().splitlines()) == 1 + 24
     assert "(1σ; bound " in report
+    # the comparison of the loops: its own 150 ms horizon, the installed datasheet, the verdicts
+    assert "## The paper's loop against the industry's" in report and "| FTR |" in report
+    assert "- rate error over the ±20 % devices (p95 of the relative error): **" in report
+    assert "| angle random walk [°/√h] (68 % interval) |" in report
+    assert len((tmp_path / "loops" / "members.csv").read_text().splitlines()) == 1 + 3 * 2
     assert "fig09_park" in report and (tmp_path / "bags" / "fig09_park" / "metadata.yaml").is_file()

@@ -246,8 +246,9 @@ def format_summary(m: dict[str, Any]) -> str:
                          f"after this run{eff}")
         if m.get("drive"):
             d = m["drive"]
-            lines.append(f"drive (PLL + AGC): locked at t = {d['lock_time']:.4g} (|A/A_set − 1| < {d['lock_bands'][0]:g}, "
-                         f"|ω/√K_xx − 1| < {d['lock_bands'][1]:g}, |phase| < {d['lock_bands'][2]:g} rad); at the end "
+            bands = d["lock_bands"]
+            lines.append(f"drive (PLL + AGC): locked at t = {d['lock_time']:.4g} (|A/A_set − 1| < {bands[0]:g}, "
+                         f"|ω/√K_xx − 1| < {bands[1]:g}, |phase| < {bands[2]:g} rad); at the end "
                          f"{d['final_amplitude_error']:+.2g}, {d['final_frequency_error']:+.2g}, "
                          f"{d['final_phase_error_rad']:+.2g} rad")
         if m.get("rate_sine"):

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from gyro_controller.ftr import FTR
 from gyro_sim.bag.reader import BagError, load_run
 from gyro_sim.bag.recover import recover, unfinished
-from gyro_controller.ftr import FTR
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.loop.metrics import format_summary, summarize
 from gyro_sim.tools.cli import OutputError, error, output_dir

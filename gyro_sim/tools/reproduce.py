@@ -30,6 +30,7 @@ from gyro_sim.montecarlo.report import criteria_text, point_summary, summary_mar
 from gyro_sim.montecarlo.report import write_report as write_mc_report
 from gyro_sim.montecarlo.run import Engine, Row, default_workers, meets, run_study
 from gyro_sim.montecarlo.spec import MonteCarloSpec, parse_spec
+from gyro_sim.tools.characterize import datasheet_table
 from gyro_sim.tools.cli import default_config, error
 from gyro_sim.tools.plots import plot_control, plot_estimates, plot_tracking
 from gyro_sim.tools.seed_study import ESTIMATORS, SEEDS, seed_study, seeds_table, summarize_seeds
@@ -38,6 +39,8 @@ PAPER_HORIZON = 40.0
 """The paper's run length; a shorter study cannot refute its claims."""
 MEMBERS = 500
 """Members per case of the robustness study in ``make run``."""
+LOOP_MEMBERS = 100
+"""Devices per loop in ``make run``'s comparison of the loops (~45 s on one core)."""
 
 
 @dataclass(frozen=True)
@@ -274,17 +277,19 @@ ROBUST_SHARE = 0.95
 """A robustness claim holds when at least this share of the members meets its criterion."""
 
 
-def robustness_study(configs: Path, out: Path, horizon: float | None, members: int,
-                     workers: int) -> tuple[MonteCarloSpec, list[Row], Path]:
-    """``config/montecarlo/robustness.yaml`` (``members`` per grid point) on the batch core; its report."""
-    path = configs / "montecarlo" / "robustness.yaml"
+def robustness_study(configs: Path, out: Path, horizon: float | None, members: int, workers: int,
+                     name: str = "robustness",
+                     title: str = "Robustness: ±20 % on every plant coefficient, per member"
+                     ) -> tuple[MonteCarloSpec, list[Row], Path]:
+    """``config/montecarlo/<name>.yaml`` (``members`` per grid point) on the batch core; its report in out/<name>."""
+    path = configs / "montecarlo" / f"{name}.yaml"
     doc = yaml.safe_load(path.read_text())
     doc["members"] = members
     if horizon is not None:
         doc["fixed"]["horizon"] = horizon
     spec = parse_spec(doc, path.parent, path)
     engine = Engine(workers)
-    print(f"robustness study: {spec.size} members ({members} × {len(spec.points)} grid points, batch core, "
+    print(f"{name} study: {spec.size} members ({members} × {len(spec.points)} grid points, batch core, "
           f"{engine.label})", file=sys.stderr, flush=True)
     t0 = time.monotonic()
     shown = [-1]
@@ -295,9 +300,86 @@ def robustness_study(configs: Path, out: Path, horizon: float | None, members: i
             print(f"    members {done}/{total}", file=sys.stderr, flush=True)
 
     rows = run_study(spec, engine, progress=progress)
-    report = write_mc_report(rows, spec, out / "robustness", engine.label, time.monotonic() - t0,
-                             title="Robustness: ±20 % on every plant coefficient, per member")
+    report = write_mc_report(rows, spec, out / name, engine.label, time.monotonic() - t0, title=title)
     return spec, rows, report
+
+
+LOOPS_TITLE = "The paper's loop against the industry's: ±20 % on every plant coefficient, 300 K"
+
+
+def loops_section(spec: MonteCarloSpec, rows: list[Row], report: Path,
+                  sheets: list[dict[str, Any]] | None) -> list[str]:
+    """The report's comparison of ABC + gradient, ABC + least squares and FTR: datasheet, Monte Carlo, verdicts."""
+    summary = point_summary(rows, spec)
+    lines = ["", "## The paper's loop against the industry's", "",
+             "ABC + the gradient law, ABC + least squares and the conventional loop (law `ftr`: drive PLL + AGC, "
+             "force-to-rebalance with quadrature nulling, the rate demodulated from the rebalance force; "
+             "docs/ftr.md) on the same device."]
+    if sheets:
+        first: dict[str, Any] = next((s["allan"] for s in sheets if s.get("allan")), {})
+        lines += ["", f"Datasheet (`gyro_characterize`, share/gyro_loop/datasheet.json: not re-run by `make run`; "
+                  f"the Allan run {first.get('seconds', 0):g} s at {first.get('temperature_k', 0):g} K; the other "
+                  "experiments on the paper's noise):", ""] + datasheet_table(sheets)
+    lines += ["", f"Monte Carlo ({spec.members} devices per loop; every coefficient drawn within ±20 %, thermal noise "
+              f"at 300 K, 10 rad/s, {spec.fixed.get('horizon', 0):g} ms from rest; "
+              f"[{report.parent.name}/{report.name}]({report.parent.name}/{report.name})):", "",
+              "| loop | abs(Ω̂/Ω_z − 1) at the end, p50 / p95 | within 1 % (95 % CI) | peak abs u_x, u_y (p50) |",
+              "|---|---|---|---|"]
+    for s in summary:
+        p, (lo, hi) = s["percentiles"], s["interval"]
+        error = p["omega_error_rel"]
+        lines.append(f"| {s['label'].split('=', 1)[-1]} | {error[1]:.2g} / {error[2]:.2g} "
+                     f"| {100 * s['success'] / s['members']:.1f} % ({100 * lo:.1f}–{100 * hi:.1f}) "
+                     f"| {p['peak_u_x'][1]:.3g}, {p['peak_u_y'][1]:.3g} |")
+    lines += ["", "Which wins what (decided from the numbers above):", ""] + verdicts(summary, sheets)
+    return lines
+
+
+def verdicts(summary: list[dict[str, Any]], sheets: list[dict[str, Any]] | None) -> list[str]:
+    """One sentence per figure of merit: the best loop, and by how much."""
+    def best(values: dict[str, float], lowest: bool = True) -> tuple[str, str]:
+        ranked = sorted(((v, k) for k, v in values.items() if np.isfinite(v)), reverse=not lowest)
+        return ranked[0][1], ", ".join(f"{k} {v:.3g}" for v, k in ranked)
+
+    out = []
+    error = {s["label"].split("=", 1)[-1]: s["percentiles"]["omega_error_rel"][2] for s in summary}
+    force = {s["label"].split("=", 1)[-1]: max(s["percentiles"]["peak_u_x"][1], s["percentiles"]["peak_u_y"][1])
+             for s in summary}
+    for what, values, lowest in (("rate error over the ±20 % devices (p95 of the relative error)", error, True),
+                                 ("peak force (median over the devices, non-dimensional)", force, True)):
+        name, ranked = best(values, lowest)
+        out.append(f"- {what}: **{name}** ({ranked})")
+    if sheets:
+        names = {"gradient": "ABC + gradient", "least_squares": "ABC + least squares", "ftr": "FTR"}
+        for what, key, lowest in (("angle random walk [°/√h]", ("allan", "arw_deg_sqrt_h"), True),
+                                  ("efficiency (thermal limit / ARW)", ("allan", "efficiency"), False),
+                                  ("bias instability [°/h]", ("allan", "bias_instability_deg_h"), True),
+                                  ("zero-rate output, abs [rad/s]", ("zero_rate_output", "bias_rad_s"), True),
+                                  ("bandwidth [Hz]", ("bandwidth", "f3db_hz"), False),
+                                  ("start-up from rest [ms]", ("startup_time_ms",), True)):
+            values = {}
+            for s in sheets:
+                v: Any = s
+                for k in key:
+                    v = v.get(k) if isinstance(v, dict) else None
+                values[names.get(s["method"], s["method"])] = abs(float(v)) if v is not None else float("nan")
+            if sum(np.isfinite(v) for v in values.values()) > 1:
+                name, ranked = best(values, lowest)
+                out.append(f"- {what}: **{name}** ({ranked})")
+    out.append("- what only ABC does: it identifies D and K (and separates d_xy from Ω_z: FTR reads "
+               "Ω_z + (d_xy − d0_xy)/(2m), its zero-rate output); what only FTR does: it needs no model of the "
+               "plant beyond the sense axis' nominal K_yy, and drives at resonance, where the Coriolis force per "
+               "unit of drive force is ~Q times larger")
+    return out
+
+
+def load_datasheet(configs: Path) -> list[dict[str, Any]] | None:
+    """The measured datasheet installed beside the configuration (share/gyro_loop/datasheet.json), if any."""
+    path = configs.parent / "datasheet.json"
+    if not path.is_file():
+        return None
+    sheets: list[dict[str, Any]] = json.loads(path.read_text())
+    return sheets
 
 
 def robustness_claims(spec: MonteCarloSpec, rows: list[Row], step_seen: bool) -> list[Claim]:
@@ -335,7 +417,8 @@ def _fmt(v: list[float], f: str = ".2e") -> str:
 
 def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]], claims: list[Claim], out: Path,
                  wall: float, figures: list[Path], seeds: list[dict[str, Any]] | None = None,
-                 robust: tuple[MonteCarloSpec, list[Row], Path] | None = None) -> Path:
+                 robust: tuple[MonteCarloSpec, list[Row], Path] | None = None,
+                 loops: list[str] | None = None) -> Path:
     """report.md: settings, metrics table, claims."""
     cfg = runs[next(iter(runs))].cfg
     lines = ["# gyro_loop — the paper's simulation study through the ROS 2 graph", "",
@@ -381,6 +464,7 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
                   f"the command that re-runs it through the ROS graph): [{report.parent.name}/{report.name}]"
                   f"({report.parent.name}/{report.name}).", "", summary_markdown(point_summary(rows, spec), spec),
                   "", f"![ECDF]({report.parent.name}/ecdf.png)"]
+    lines += loops or []
     lines += ["", "## The paper's claims", "",
               "A claim marked [estimator, N seeds] is decided on the seed study; the others on one run each "
               "(seed 1 where noise is drawn).", ""]
@@ -394,11 +478,12 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
 
 def reproduce(out: Path, configs: Path | None = None, horizon: float | None = None,
               names: list[str] | None = None, seeds: int = len(SEEDS), members: int = MEMBERS,
-              workers: int = 1) -> tuple[dict[str, dict[str, Any]], list[Claim]]:
+              workers: int = 1, loop_members: int = LOOP_MEMBERS) -> tuple[dict[str, dict[str, Any]], list[Claim]]:
     """Run the whole study into ``out``; return (metrics per scenario, claims).
 
     With ``seeds`` > 0, also the seed study (``seed_study``) of that many seeds; with ``members`` > 0,
-    the robustness study (``robustness_study``) with that many members per grid point.
+    the robustness study (``robustness_study``) with that many members per grid point; with
+    ``loop_members`` > 0, the comparison of the loops (config/montecarlo/loops.yaml) with that many.
     """
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
@@ -424,6 +509,10 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
         spec, rows, robust_report = robustness_study(configs, out, horizon, members, workers)
         claims += robustness_claims(spec, rows, horizon is None or horizon > 20.0)
         robust = (spec, rows, robust_report)
+    loops = None
+    if loop_members > 0:  # its horizon is its own: FTR needs ~100 ms from rest, whatever the study's
+        spec, rows, loops_report = robustness_study(configs, out, None, loop_members, workers, "loops", LOOPS_TITLE)
+        loops = loops_section(spec, rows, loops_report, load_datasheet(configs))
     if horizon is not None and horizon < PAPER_HORIZON:  # a failed claim may hold by t = 40: not decided
         claims = [c if c.holds is not False else
                   Claim(c.text, None, f"not decided (horizon T = {horizon:g} < {PAPER_HORIZON:g}, the paper's): "
@@ -431,7 +520,7 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
     figures = write_figures(runs, out)
     wall = time.monotonic() - t0
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    write_report(runs, metrics, claims, out, wall, figures, summary, robust)
+    write_report(runs, metrics, claims, out, wall, figures, summary, robust, loops)
     return metrics, claims
 
 
@@ -445,13 +534,15 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"seeds per estimator and scenario in the seed study (default {len(SEEDS)}; 0 = none)")
     parser.add_argument("--members", type=int, default=MEMBERS,
                         help=f"members per case in the robustness study (default {MEMBERS}; 0 = none)")
+    parser.add_argument("--loop-members", type=int, default=LOOP_MEMBERS,
+                        help=f"devices per loop in the comparison of the loops (default {LOOP_MEMBERS}; 0 = none)")
     parser.add_argument("--workers", type=int, default=default_workers(),
                         help="worker processes for the robustness study (default: one per core)")
     args = parser.parse_args(argv)
     t0 = time.monotonic()
     try:
         metrics, claims = reproduce(args.out, horizon=args.horizon, names=args.only, seeds=args.seeds,
-                                    members=args.members, workers=args.workers)
+                                    members=args.members, workers=args.workers, loop_members=args.loop_members)
     except (ParameterError, BagError) as exc:
         return error("gyro_reproduce", exc, ExitCode.BAD_INPUT)
     except GraphError as exc:
