@@ -21,19 +21,13 @@ CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("ftr.amplitude", "controller", 1e-6,
                   "law ftr: drive amplitude A held by the AGC [m] (1e-6 = q0 of the paper's device)",
                   minimum=0.0, open_minimum=True),
-    ParameterSpec("ftr.pll_bandwidth", "controller", 2.0,
-                  "law ftr: natural frequency of the drive PLL (units of omega0; 2.0 = 2,000 rad/s, damping "
-                  "0.7); it starts at the nominal resonance sqrt(K0_xx) and locks to the true one",
-                  minimum=0.0, open_minimum=True),
-    ParameterSpec("ftr.agc_bandwidth", "controller", 2.0,
-                  "law ftr: bandwidth of the amplitude loop (units of omega0), critically damped",
-                  minimum=0.0, open_minimum=True),
-    ParameterSpec("ftr.rebalance_bandwidth", "controller", 2.0,
-                  "law ftr: bandwidth of the rebalance loop that nulls y in phase with dx/dt (units of omega0)",
-                  minimum=0.0, open_minimum=True),
-    ParameterSpec("ftr.quadrature_bandwidth", "controller", 2.0,
-                  "law ftr: bandwidth of the quadrature loop that nulls y in phase with x (units of omega0)",
-                  minimum=0.0, open_minimum=True),
+    *(ParameterSpec(f"ftr.{loop}_bandwidth", "controller", 2.0,
+                    f"law ftr: {what} (units of omega0; 2.0 = 2,000 rad/s)", minimum=0.0, open_minimum=True)
+      for loop, what in (("pll", "natural frequency of the drive PLL (damping 0.7); it starts at the nominal "
+                                 "resonance sqrt(K0_xx) and locks to the true one"),
+                         ("agc", "bandwidth of the amplitude loop, critically damped"),
+                         ("rebalance", "bandwidth of the rebalance loop that nulls y in phase with dx/dt"),
+                         ("quadrature", "bandwidth of the quadrature loop that nulls y in phase with x"))),
     ParameterSpec("ftr.sense_stiffness", "controller", 1000.0,
                   "law ftr: position feedback k_s on y (non-dimensional stiffness, as K): keeps the sense "
                   "mode above the drive for any mode split", minimum=0.0),
