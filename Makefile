@@ -8,7 +8,7 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export MPLBACKEND := Agg
 
-.PHONY: run test lint install bench clean
+.PHONY: run test test-fast lint install bench clean
 
 $(VENV)/.requirements: requirements.txt
 	@test -x $(PY) || python3 -m venv $(VENV)
@@ -35,6 +35,10 @@ run: install
 
 test: install
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+# The tests that start no DDS participant (pytest -m "not ros"): the math, the tools, the bags.
+test-fast: install
+	$(PY) -m pytest -m "not ros" $(PYTEST_ARGS)
 
 # ruff (rules in pyproject.toml) over everything, mypy --strict over the three packages.
 lint: $(VENV)/.requirements

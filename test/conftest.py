@@ -45,6 +45,42 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"
 
 
+DDS_EXECUTABLES = ("plant_node", "controller_node", "estimator_node", "recorder_node", "player_node", "gyro_run",
+                   "gyro_replay", "intruder.py", "rate_driver.py")
+"""Programs that start DDS participants (the package's nodes and the tools that run them, the tests' helpers)."""
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "ros: starts DDS participants (rclpy nodes in the test or node processes); "
+                                       "`make test-fast` (pytest -m 'not ros') leaves these out")
+
+
+@pytest.fixture(autouse=True)
+def dds_only_where_marked(request, monkeypatch):
+    """A test without the ``ros`` marker that starts DDS fails at once, naming itself: the marker stays true."""
+    if request.node.get_closest_marker("ros") is not None:
+        yield
+        return
+    import subprocess
+
+    from rclpy.context import Context
+
+    def refuse(what):
+        raise AssertionError(f"{request.node.nodeid} starts DDS ({what}): mark it @pytest.mark.ros")
+
+    real_popen = subprocess.Popen.__init__
+
+    def popen(self, args, *rest, **kwargs):
+        words = [args] if isinstance(args, (str, Path)) else list(args)
+        if any(str(w).endswith(DDS_EXECUTABLES) or any(f"/{e} " in str(w) for e in DDS_EXECUTABLES) for w in words):
+            refuse(" ".join(map(str, words))[:200])
+        real_popen(self, args, *rest, **kwargs)
+
+    monkeypatch.setattr(Context, "init", lambda *a, **k: refuse("an rclpy Context"))
+    monkeypatch.setattr(subprocess.Popen, "__init__", popen)
+    yield
+
+
 @pytest.fixture(scope="session", autouse=True)
 def no_shared_memory_left_behind():
     """Remove the Fast DDS segments this run's killed processes left in /dev/shm (and only those)."""

@@ -18,6 +18,8 @@ from gyro_sim.loop.simulate import simulate
 from gyro_sim.ros.topics import CLOCK, CONTROL, ESTIMATES, PARAMETERS, STATE
 from gyro_sim.tools.analyze import analyze
 
+pytestmark = pytest.mark.ros  # every test here starts DDS participants
+
 OVERRIDES = {"horizon": 2.0, "disturbance.noise_std": 1.0}
 LOOP = (STATE, ESTIMATES, CONTROL, CLOCK)
 

@@ -123,6 +123,7 @@ def test_rate_out_holds_the_interval_means_of_the_estimate(tmp_path, capsys):
     assert "not a whole number of control periods" in capsys.readouterr().err
 
 
+@pytest.mark.ros
 def test_gyro_simulate_writes_the_bag_the_graph_records(tmp_path):
     """Same topics, same messages (the run id in the frame id aside), least squares with imu messages."""
     files = [ABC, SCENARIOS / "ls_noise.yaml"]

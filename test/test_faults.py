@@ -27,6 +27,8 @@ from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import close_all, make_executor
 from gyro_sim.ros.topics import CONTROL, ESTIMATES, STATE, run_codecs
 
+pytestmark = pytest.mark.ros  # every test here starts DDS participants
+
 HARNESS_RUN = "harness"
 """The run id of the nodes under a ``Harness``: the test plays their peers, with this id."""
 STATE_CODEC, CONTROL_CODEC, ESTIMATES_CODEC = (run_codecs(HARNESS_RUN).state, run_codecs(HARNESS_RUN).control,

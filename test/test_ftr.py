@@ -82,6 +82,7 @@ def test_law_and_estimator_must_go_together():
         config(**{"correction.gamma": [1.0, 1.0, 1.0]})
 
 
+@pytest.mark.ros
 def test_the_graph_equals_the_pure_loop_for_ftr():
     """Plant, controller (law ftr), estimator (demodulator) over DDS: bit for bit, thermal noise on."""
     overrides = {"horizon": 1.5, "noise.temperature": 300.0, "disturbance.noise_std": 0.01}

@@ -12,6 +12,8 @@ from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.metrics import summarize
 from gyro_sim.loop.simulate import simulate
 
+pytestmark = pytest.mark.ros  # every test here starts DDS participants
+
 SHORT = {"horizon": 1.5}  # 1,500 steps
 
 

@@ -4,6 +4,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu
@@ -16,6 +17,8 @@ from gyro_sim.loop.simulate import simulate
 from gyro_sim.plant_node import PlantNode
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import spin_until_finished
+
+pytestmark = pytest.mark.ros  # every test here starts DDS participants
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
 LS = {"horizon": 1.5, "disturbance.noise_std": 1.0, "estimator.method": "least_squares",

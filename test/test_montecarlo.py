@@ -132,6 +132,7 @@ def test_the_scheduler_path_on_a_cluster_started_from_the_command_line(tmp_path,
     assert (tmp_path / "tcp" / "members.csv").read_bytes() == (local / "members.csv").read_bytes()
 
 
+@pytest.mark.ros
 def test_the_report_and_a_worst_member_rerun_through_the_graph(tmp_path, mplcleanup):
     """The worst member's command re-runs it through the ROS graph; its metrics equal the table's row."""
     from gyro_sim.graph import run_graph

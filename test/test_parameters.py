@@ -42,6 +42,7 @@ def _bad_file(tmp_path: Path, block: str, body: str) -> Path:
     return path
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("node,block,body,name", CASES, ids=[c[3] + ":" + c[2].split()[-1] for c in CASES])
 def test_node_rejects_bad_parameter(abc_yaml, prefix, tmp_path, node, block, body, name):
     proc = start_node(prefix, node, [abc_yaml, _bad_file(tmp_path, block, body)])
@@ -74,6 +75,7 @@ UNKNOWN = [
 ]
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("node,text,ros_args,message", UNKNOWN, ids=[u[3].split(" (")[0] for u in UNKNOWN])
 def test_unknown_names_and_bad_files_exit_2_in_one_line(abc_yaml, prefix, tmp_path, node, text, ros_args, message):
     """Before: rclpy dropped undeclared names silently, and rcl failed on a bad file with a traceback."""
@@ -88,6 +90,7 @@ def test_unknown_names_and_bad_files_exit_2_in_one_line(abc_yaml, prefix, tmp_pa
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
 
 
+@pytest.mark.ros
 def test_a_command_line_p_takes_effect_or_the_node_says_why_not(abc_yaml, prefix, tmp_path):
     """Before: `--params-file config/abc.yaml -p robust.rho:=2.0` ran with rho = 0 without a word.
 
@@ -102,3 +105,21 @@ def test_a_command_line_p_takes_effect_or_the_node_says_why_not(abc_yaml, prefix
     [(_, err)] = finish([start_node(prefix, "controller_node", [abc_yaml, own], ros_args=args)], timeout=20)
     assert "-p robust.rho:=2.0 did not take effect: robust.rho = 0.5 comes from a params file" in err, err
     assert "rho = 0.5" in err and "law park" in err
+
+
+def test_a_huge_parameter_file_is_refused_at_once_in_one_line(tmp_path):
+    """A 5 MB file (issue 23, case 13: 220 s and 750 MB before its error): refused in well under a second."""
+    import subprocess
+    import sys
+    import time
+
+    big = tmp_path / "big.yaml"
+    big.write_text("/**:\n  ros__parameters:\n    horizon: 1.0\n" + "# padding\n" * 500_000)
+    assert big.stat().st_size > 5e6
+    start = time.monotonic()
+    with pytest.raises(ParameterError, match=r"big.yaml: the parameter file is 5.0 MB; allowed: at most 1 MiB"):
+        LoopConfig.from_files(big)
+    assert time.monotonic() - start < 1.0
+    out = subprocess.run([sys.executable, "-m", "gyro_sim.tools.simulate", str(big)], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr

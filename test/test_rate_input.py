@@ -6,12 +6,15 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from gyro_sim.bag.reader import load_run, read_raw
 from gyro_sim.graph import run_graph
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.simulate import simulate
 from gyro_sim.ros.cdr import decode_vector3_stamped
+
+pytestmark = pytest.mark.ros  # every test here starts DDS participants
 
 HERE = Path(__file__).resolve().parent
 CONFIG = HERE.parent / "config" / "abc.yaml"

@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+import pytest
+
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.topics import LOOP_TOPICS, PARAMETERS, PROGRESS
 
@@ -46,6 +48,7 @@ def shell_blocks() -> list[str]:
     return blocks
 
 
+@pytest.mark.ros
 def test_the_readme_examples_run_as_written(tmp_path):
     """Every README shell example that runs our executables, in a scratch directory, on a short horizon.
 

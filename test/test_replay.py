@@ -20,6 +20,8 @@ from gyro_sim.ros.runtime import close_all, make_executor
 from gyro_sim.ros.topics import LOOP_TOPICS
 from gyro_sim.tools.replay import reestimate
 
+pytestmark = pytest.mark.ros  # every test here starts DDS participants
+
 TOPICS = [t.name for t in LOOP_TOPICS]
 
 

@@ -106,6 +106,7 @@ def test_park_lyapunov_derivative_matches_minus_s_kv_s_pointwise():
         assert vdot == pytest.approx(expected, rel=1e-4, abs=1e-6)
 
 
+@pytest.mark.ros
 def test_gyro_reproduce_writes_figures_and_report(tmp_path, mplcleanup):
     from gyro_sim.tools.reproduce import main
 

@@ -178,6 +178,7 @@ def test_the_rate_output_has_a_finite_memory():
     assert run.estimates[-1, 6] * omega0 < 14.25
 
 
+@pytest.mark.ros
 def test_the_run_summary_states_the_limit_and_the_efficiency_of_its_1sigma():
     """The summary that gyro_run, gyro_analyze and gyro_simulate print states the limit and the efficiency.
 

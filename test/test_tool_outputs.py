@@ -39,6 +39,7 @@ def test_gyro_characterize_refuses_a_file_as_out_and_keeps_the_users_files(tmp_p
     assert mine.read_text() == "mine"
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_gyro_run_stopped_by_a_signal_finishes_its_bag_and_says_so(tmp_path, prefix, sig):
     """Before: SIGINT gave a traceback and exit −2, SIGTERM exit −15 with the bag unfinished.

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import array
 import difflib
+import os
 import math
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -255,15 +256,26 @@ def _flatten(block: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
+MAX_YAML_BYTES = 1 << 20
+"""The largest parameter file or spec read (1 MiB; the shipped ones are ~2 KB): a 5 MB file took the
+pure-Python parser 220 s and 750 MB before its error."""
+_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's, ~10× faster; the same safe tags
+
+
 def read_yaml_mapping(path: str | Path, what: str, shape: str) -> Mapping[str, Any]:
-    """A YAML file that must hold a mapping (empty file: an empty one).
+    """A YAML file that must hold a mapping (empty file: an empty one), at most ``MAX_YAML_BYTES``.
 
     Raises:
-        ParameterError: one line: ``{path}: cannot read {what}: …``, not YAML, or ``{shape}, not a list``.
+        ParameterError: one line: ``{path}: cannot read {what}: …``, too large, not YAML, or
+            ``{shape}, not a list``.
     """
     try:
         with open(path, encoding="utf-8") as f:
-            doc = yaml.safe_load(f) or {}
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_YAML_BYTES:
+                raise ParameterError(f"{path}: {what} is {size / 1e6:.1f} MB; allowed: at most "
+                                     f"{MAX_YAML_BYTES >> 20} MiB")
+            doc = yaml.load(f, Loader=_LOADER) or {}  # noqa: S506 - a safe loader
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read {what}: {exc.strerror}") from None
     except yaml.YAMLError as exc:
