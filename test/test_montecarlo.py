@@ -169,3 +169,62 @@ def test_a_diverging_member_is_flagged_in_the_table_and_listed_first(tmp_path, m
     assert "| adaptation.gamma_d=10000.0 | 3 | 0.0 % (0.0–56.2) | 3 |" in report  # Wilson: 0 of 3
     first = next(line for line in report.splitlines() if line.startswith("- member "))
     assert "diverged True" in first
+
+
+def test_a_study_too_large_to_enumerate_is_refused_before_anything_runs(tmp_path, capsys):
+    """Nine axes of ten values are 10⁹ grid points (issue 23, case 9: accepted, then hung): refused at once."""
+    grid = {"law": ["abc", "park"], "robust.rho": [float(r) for r in range(10)],
+            **{f"variation.{n}": [0.01 * i for i in range(10)] for n in ("k_xx", "k_yy", "k_xy", "d_xx", "d_yy",
+                                                                          "d_xy")},
+            "adaptation.gamma_d": [10.0 * (i + 1) for i in range(10)]}
+    start = time.monotonic()
+    code = main([str(write_spec(tmp_path, grid=grid, draw={})), "--out", str(tmp_path / "out"), "--workers", "1"])
+    err = capsys.readouterr().err
+    assert code == 2 and "the study has 200,000,000 grid points × 6 members" in err and "at most 10,000,000" in err, err
+    assert time.monotonic() - start < 5.0
+    assert not (tmp_path / "out").exists()
+
+
+def test_out_keeps_foreign_and_linked_files_and_replaces_an_earlier_study(tmp_path, capsys):
+    """--out: another file there or a symlink where the study writes: exit 2, untouched; an earlier study: replaced."""
+    spec = write_spec(tmp_path, members=1)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert main([str(spec), "--out", str(out), "--workers", "1"]) == 2
+    assert "holds files that are not a study's (notes.txt)" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "mine" and not (out / "members.csv").exists()
+    (out / "notes.txt").unlink()
+    target = tmp_path / "elsewhere.csv"
+    target.write_text("keep")
+    (out / "members.csv").symlink_to(target)
+    assert main([str(spec), "--out", str(out), "--workers", "1"]) == 2
+    assert "members.csv is a symbolic link" in capsys.readouterr().err and target.read_text() == "keep"
+    (out / "members.csv").unlink()
+    assert main([str(spec), "--out", str(out), "--workers", "1"]) == 0
+    assert main([str(spec), "--out", str(out), "--workers", "1"]) == 0
+    assert f"replacing the earlier study in {out}" in capsys.readouterr().err
+    assert len(read_table(out / "members.csv")) == 2
+
+
+def test_ctrl_c_keeps_what_finished_and_exits_130(tmp_path):
+    """SIGINT in the middle (in process, chunks of 2): one line, exit 130, the finished members' table and report."""
+    import signal
+
+    spec = write_spec(tmp_path, members=200, fixed={"horizon": 20.0, "disturbance.noise_std": 1.0})
+    proc = subprocess.Popen([sys.executable, "-m", "gyro_sim.tools.montecarlo", str(spec), "--out",
+                             str(tmp_path / "out"), "--workers", "1", "--chunk", "2"],
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stderr is not None
+    for line in proc.stderr:  # the first progress line: some chunks have finished
+        if line.startswith("members "):
+            break
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    lines = [x for x in err.strip().splitlines() if x and not x.startswith("members ")]
+    assert len(lines) == 1 and "gyro_montecarlo: interrupted: " in lines[0] and "of 400 members finished" in lines[0]
+    assert "Traceback" not in err
+    rows = read_table(tmp_path / "out" / "members.csv")
+    assert 2 <= len(rows) < 400 and len(rows) % 2 == 0
+    assert (tmp_path / "out" / "report.md").is_file()

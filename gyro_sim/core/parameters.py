@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import array
 import difflib
-import os
 import math
+import os
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path

@@ -105,6 +105,14 @@ def auto_workers(spec: MonteCarloSpec) -> int:
     return 1 if work < CLUSTER_PAYS_S else default_workers()
 
 
+class StudyInterrupted(Exception):
+    """Ctrl-C (SIGINT) during a study: the rows of the chunks that had finished, in member order."""
+
+    def __init__(self, rows: list[Row], total: int) -> None:
+        super().__init__(f"interrupted: {len(rows)} of {total} members finished")
+        self.rows, self.total = rows, total
+
+
 def run_study(spec: MonteCarloSpec, engine: Engine = Engine(), chunk: int = DEFAULT_CHUNK,
               progress: Callable[[int, int], None] | None = None) -> list[Row]:
     """Every member's row, in member order.
@@ -117,6 +125,7 @@ def run_study(spec: MonteCarloSpec, engine: Engine = Engine(), chunk: int = DEFA
 
     Raises:
         ParameterError: if a member's parameters are invalid (before anything runs).
+        StudyInterrupted: on Ctrl-C, with the rows that had finished (the workers are stopped).
     """
     members = spec.members_all()
     for m in members:  # every configuration builds before the first step
@@ -125,26 +134,36 @@ def run_study(spec: MonteCarloSpec, engine: Engine = Engine(), chunk: int = DEFA
     total, done = len(members), 0
     rows: list[Row] = []
     if engine.scheduler is None and engine.workers == 1:
-        for part in parts:
-            rows += run_members(spec.base_values, part)
-            done += len(part)
-            if progress is not None:
-                progress(done, total)
+        try:
+            for part in parts:
+                rows += run_members(spec.base_values, part)
+                done += len(part)
+                if progress is not None:
+                    progress(done, total)
+        except KeyboardInterrupt:
+            raise StudyInterrupted(rows, total) from None
         return rows
     from dask.distributed import Client, LocalCluster, as_completed
 
-    cluster = None if engine.scheduler else LocalCluster(n_workers=engine.workers, threads_per_worker=1,
-                                                         processes=True, dashboard_address=":0")
+    cluster = None
     try:
+        cluster = None if engine.scheduler else LocalCluster(n_workers=engine.workers, threads_per_worker=1,
+                                                             processes=True, dashboard_address=":0")
         with Client(engine.scheduler or cluster) as client:
             base = client.scatter(dict(spec.base_values), broadcast=True)
             futures = [client.submit(run_members, base, part, pure=False) for part in parts]
-            for future in as_completed(futures):
-                part_rows = future.result()
-                rows += part_rows
-                done += len(part_rows)
-                if progress is not None:
-                    progress(done, total)
+            try:
+                for future in as_completed(futures):
+                    part_rows = future.result()
+                    rows += part_rows
+                    done += len(part_rows)
+                    if progress is not None:
+                        progress(done, total)
+            except KeyboardInterrupt:
+                client.cancel(futures)  # a scheduler's workers stop too, not only this client
+                raise
+    except KeyboardInterrupt:
+        raise StudyInterrupted(sorted(rows, key=lambda r: int(r["member"])), total) from None
     finally:
         if cluster is not None:
             cluster.close()

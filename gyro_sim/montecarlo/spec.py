@@ -52,6 +52,9 @@ DEFAULT_CRITERIA: dict[str, dict[str, float]] = {
 """Success unless the spec says otherwise: no divergence, RMS e1 in the last quarter inside the
 2 % settling band, |Ω̂ − Ω_z| ≤ 5 % of Ω_z at the end (adaptive laws only: NaN passes for dull)."""
 MAX_MEMBERS = 1_000_000
+MAX_STUDY = 10_000_000
+"""Members of a whole study (grid points × members) at most: a grid is a product, and nine axes of ten
+values are 10⁹ points (such a spec was accepted and hung enumerating them)."""
 
 
 @dataclass(frozen=True)
@@ -154,6 +157,17 @@ class MonteCarloSpec:
     criteria: dict[str, dict[str, float]] = field(default_factory=lambda: dict(DEFAULT_CRITERIA))
     path: Path | None = None
 
+    def __post_init__(self) -> None:
+        """Refuse a study larger than ``MAX_STUDY`` members before anything enumerates it."""
+        if self.point_count * self.members > MAX_STUDY:
+            raise ParameterError(f"the study has {self.point_count:,} grid points × {self.members:,} members = "
+                                 f"{self.point_count * self.members:,} members; allowed: at most {MAX_STUDY:,}")
+
+    @property
+    def point_count(self) -> int:
+        """Number of grid points (the product of the axes' lengths), without enumerating them."""
+        return math.prod(len(a.values) for a in self.grid)
+
     @property
     def points(self) -> list[dict[str, Value]]:
         """The grid's points, in order (one empty point without a grid): the parameters each sets.
@@ -173,7 +187,7 @@ class MonteCarloSpec:
     @property
     def size(self) -> int:
         """Number of members: points × members."""
-        return len(self.points) * self.members
+        return self.point_count * self.members
 
     def member(self, index: int) -> Member:
         """Member ``index``: its grid point's values, then its draws (in name order)."""

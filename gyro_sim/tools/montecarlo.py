@@ -18,12 +18,46 @@ from pathlib import Path
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.montecarlo.report import point_summary, summary_markdown, write_report
-from gyro_sim.montecarlo.run import CLUSTER_PAYS_S, DEFAULT_CHUNK, Engine, auto_workers, default_workers, run_study
+from gyro_sim.montecarlo.run import (
+    CLUSTER_PAYS_S,
+    DEFAULT_CHUNK,
+    Engine,
+    StudyInterrupted,
+    auto_workers,
+    default_workers,
+    run_study,
+)
 from gyro_sim.montecarlo.spec import load_spec
 from gyro_sim.tools.cli import OutputError, error, output_dir
 
 SCHEDULER = re.compile(r"[a-z]+://[^\s/:]+(:[0-9]{1,5})?")
 """A Dask scheduler address: protocol, host and optional port."""
+OUTPUTS = ("members.csv", "report.md", "ecdf.png", "omega_error_vs_parameters.png", "members")
+"""What a study writes into --out (``members/``: the worst members' parameter files)."""
+
+
+def study_dir(out: Path) -> bool:
+    """Check that ``out`` is new, empty or an earlier study's; True if an earlier study is there (to be replaced).
+
+    Raises:
+        OutputError: if it holds other files, or a symbolic link where the study writes (writing through
+            it would change a file elsewhere).
+    """
+    if not out.is_dir():
+        return False
+    present = sorted(p.name for p in out.iterdir())
+    members = out / "members"
+    inner = sorted(p.name for p in members.iterdir()) if members.is_dir() and not members.is_symlink() else []
+    foreign = [n for n in present if n not in OUTPUTS] + [f"members/{n}" for n in inner
+                                                           if not (n.startswith("member_") and n.endswith(".yaml"))]
+    if foreign:
+        raise OutputError(f"--out {out} holds files that are not a study's ({', '.join(foreign[:3])}"
+                          f"{', …' if len(foreign) > 3 else ''}): choose a new or empty directory")
+    links = [n for n in present if (out / n).is_symlink()] + [f"members/{n}" for n in inner
+                                                               if (members / n).is_symlink()]
+    if links:
+        raise OutputError(f"--out {out}: {links[0]} is a symbolic link; a study writes only files of its own")
+    return bool(present)
 
 
 class ProgressBar:
@@ -76,17 +110,28 @@ def main(argv: list[str] | None = None) -> int:
         if args.scheduler is not None and not SCHEDULER.fullmatch(args.scheduler):
             raise ParameterError(f"--scheduler {args.scheduler!r} is not a scheduler address; allowed: "
                                  "PROTOCOL://HOST:PORT, e.g. tcp://10.0.0.5:8786")
+        replacing = study_dir(args.out)
         output_dir(args.out)
     except (ParameterError, OutputError) as exc:
         return error("gyro_montecarlo", exc, ExitCode.BAD_INPUT)
+    if replacing:
+        print(f"gyro_montecarlo: replacing the earlier study in {args.out}", file=sys.stderr)
+        for old in (args.out / "members").glob("member_*.yaml"):
+            old.unlink()
     engine = Engine(auto_workers(spec) if args.workers is None else args.workers, args.scheduler)
-    print(f"gyro_montecarlo: {spec.size} members ({spec.members} × {len(spec.points)} grid points) on "
+    print(f"gyro_montecarlo: {spec.size} members ({spec.members} × {spec.point_count} grid points) on "
           f"{engine.label}, chunks of {args.chunk}", file=sys.stderr)
     start = time.perf_counter()
     try:
         rows = run_study(spec, engine, args.chunk, ProgressBar())
     except ParameterError as exc:
         return error("gyro_montecarlo", exc, ExitCode.BAD_INPUT)
+    except StudyInterrupted as stop:
+        if stop.rows:
+            write_report(stop.rows, spec, args.out, engine.label, time.perf_counter() - start)
+        where = f"; their table and report in {args.out}" if stop.rows else ""
+        print(f"\ngyro_montecarlo: {stop}{where}", file=sys.stderr)
+        return int(ExitCode.INTERRUPTED)
     except (OSError, ValueError) as exc:  # e.g. no scheduler at that address, or one Dask cannot parse
         return error("gyro_montecarlo", f"{engine.label}: {exc}", ExitCode.FAILURE)
     wall = time.perf_counter() - start
