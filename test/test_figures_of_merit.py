@@ -16,6 +16,28 @@ def test_white_rate_noise_gives_back_its_angle_random_walk():
     assert not got.floor_reached  # white noise only: no flicker floor within the run
 
 
+def test_a_rate_random_walk_is_read_with_its_interval():
+    """White noise N plus a random walk K (10⁶ samples at 100 Hz): K and the intervals.
+
+    K within 10 % (measured +5 %: the lower rising points still carry some white noise), its 68 %
+    interval around it and 2–50 % wide; the bias instability's interval brackets it (the minimum's χ²
+    interval with its EDF).
+    """
+    fs, n, k = 100.0, 1e-4, 1e-5  # Hz, rad/√s, rad/s/√s: the slopes cross at τ = √3 N/K = 17 s
+    rng = np.random.default_rng(5)
+    white, walk = rng.standard_normal(1_000_000), rng.standard_normal(1_000_000)
+    rate = n * np.sqrt(fs) * white + np.cumsum(k / np.sqrt(fs) * walk)
+    got = allan(rate, fs)
+    expected = k * (180 / np.pi) * 3600 * 60  # °/h/√h
+    low, high = got.rate_random_walk_interval_deg_h_sqrt_h
+    value = got.rate_random_walk_deg_h_sqrt_h
+    assert low < value < high and 0.02 < (high - low) / value < 0.5, (low, value, high)
+    assert abs(value / expected - 1) < 0.1, (value, expected)
+    assert got.floor_reached
+    b_low, b_high = got.bias_instability_interval_deg_h
+    assert b_low < got.bias_instability_deg_h < b_high < 2 * got.bias_instability_deg_h
+
+
 def test_a_first_order_lag_gives_back_its_corner_frequency():
     """Sines through y' = (x − y)/T: the −3 dB frequency 1/(2πT) within 5 %, delay T at low f."""
     tc, fs = 1e-3, 1e6  # time constant [s], sample rate [Hz]

@@ -177,9 +177,12 @@ def allan_run(out: Path, method: str, seconds: float, temperature: float,
     kalibr.write_text(kalibr_yaml(result, method, temperature, seconds))
     return {"taus_s": result.taus_s.tolist(), "adev_rad_s": result.adev_rad_s.tolist(), "edf": result.edf.tolist(),
             "arw_deg_sqrt_h": result.arw_deg_sqrt_h, "arw_interval_deg_sqrt_h": list(result.arw_interval_deg_sqrt_h),
-            "bias_instability_deg_h": result.bias_instability_deg_h, "minimum_deg_h": result.minimum_deg_h,
+            "bias_instability_deg_h": result.bias_instability_deg_h,
+            "bias_instability_interval_deg_h": list(result.bias_instability_interval_deg_h),
+            "minimum_deg_h": result.minimum_deg_h,
             "minimum_tau_s": result.minimum_tau_s, "floor_reached": result.floor_reached,
             "rate_random_walk_deg_h_sqrt_h": result.rate_random_walk_deg_h_sqrt_h,
+            "rate_random_walk_interval_deg_h_sqrt_h": list(result.rate_random_walk_interval_deg_h_sqrt_h),
             "thermal_limit_deg_sqrt_h": limit_deg,
             "efficiency": None if limit_deg is None else limit_deg / result.arw_deg_sqrt_h,
             "seconds": seconds, "temperature_k": temperature, "imu_rate_hz": ALLAN_IMU_RATE,
@@ -284,6 +287,23 @@ def _arw_cell(s: dict[str, Any]) -> str:
     return f"{a['arw_deg_sqrt_h']:.3g} ({low:.3g}–{high:.3g})"
 
 
+def _interval_cell(s: dict[str, Any], key: str, interval: str) -> str:
+    a = s.get("allan") or {}
+    value, bounds = a.get(key), a.get(interval)
+    if value is None or not np.isfinite(value):
+        return "—"
+    if not bounds or not all(np.isfinite(bounds)):
+        return f"{value:.3g}"
+    return f"{value:.3g} ({bounds[0]:.3g}–{bounds[1]:.3g})"
+
+
+def _bias_cell(s: dict[str, Any]) -> str:
+    a = s.get("allan") or {}
+    if not a.get("floor_reached", True):  # σ never turned up: an upper bound, no interval
+        return "< " + _cell(a.get("bias_instability_deg_h"), ".3g")
+    return _interval_cell(s, "bias_instability_deg_h", "bias_instability_interval_deg_h")
+
+
 def _startup_cell(s: dict[str, Any]) -> str:
     t = s.get("startup_time_ms")
     if t is None:
@@ -313,12 +333,11 @@ def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
         ("thermal ARW limit [°/√h]; efficiency (limit / ARW)",
          lambda s: _cell(get(s, "allan", "thermal_limit_deg_sqrt_h"), ".3g") + "; "
          + _cell(get(s, "allan", "efficiency"), ".2f")),
-        ("bias instability [°/h] (min σ / 0.664)",
-         lambda s: ("" if (s.get("allan") or {}).get("floor_reached") else "< ")
-         + _cell(get(s, "allan", "bias_instability_deg_h"), ".3g")),
+        ("bias instability [°/h] (min σ / 0.664; 68 % interval)", _bias_cell),
         ("Allan minimum [°/h] at τ [s]", lambda s: _cell(get(s, "allan", "minimum_deg_h"), ".3g") + " at "
          + _cell(get(s, "allan", "minimum_tau_s"), ".3g")),
-        ("rate random walk [°/h/√h]", lambda s: _cell(get(s, "allan", "rate_random_walk_deg_h_sqrt_h"), ".3g")),
+        ("rate random walk [°/h/√h] (68 % interval)", lambda s: _interval_cell(
+            s, "rate_random_walk_deg_h_sqrt_h", "rate_random_walk_interval_deg_h_sqrt_h")),
         ("start-up from rest [ms] (within 1 % of 100 rad/s for good)", _startup_cell),
         ("peak force [µN] (staircase)", lambda s: _cell(1e6 * (get(s, "peak_force_n") or np.nan), ".3g")),
         ("experiments' wall time [s]", lambda s: _cell(get(s, "wall_s"), ".0f")),

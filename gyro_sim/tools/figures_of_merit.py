@@ -7,6 +7,7 @@ deviation is allantools' overlapping ADEV of the rate samples (``data_type="freq
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import allantools
@@ -94,6 +95,11 @@ class AllanResult:
         floor_reached: True if σ(τ) turns up again before the longest τ (a real minimum).
         rate_random_walk_deg_h_sqrt_h: K = σ(τ)·√(3/τ) on the +1/2 slope past the minimum in °/h/√h,
             NaN where the curve never rises at +1/2.
+        bias_instability_interval_deg_h: The 68 % χ² interval of the bias instability (the minimum's
+            point, with its EDF).
+        rate_random_walk_interval_deg_h_sqrt_h: The 68 % interval of K, from its most certain point on
+            the +1/2 slope (NaN where there is none). The EDF are Greenhall's for white rate noise at
+            every τ: for the flicker and random-walk regions they are approximate.
     """
 
     taus_s: Vector
@@ -106,6 +112,8 @@ class AllanResult:
     minimum_tau_s: float
     floor_reached: bool
     rate_random_walk_deg_h_sqrt_h: float
+    bias_instability_interval_deg_h: tuple[float, float] = (math.nan, math.nan)
+    rate_random_walk_interval_deg_h_sqrt_h: tuple[float, float] = (math.nan, math.nan)
 
 
 def allan(rate: Vector, sample_rate_hz: float, white_from_s: float = 0.0) -> AllanResult:
@@ -123,6 +131,17 @@ def allan(rate: Vector, sample_rate_hz: float, white_from_s: float = 0.0) -> All
     m = np.rint(taus * sample_rate_hz).astype(int)
     edf = np.array([allantools.edf_greenhall(alpha=0, d=2, m=int(mi), N=len(samples), overlapping=True)
                     for mi in m], dtype=float)
+    return allan_figures(taus, adev, edf, white_from_s)
+
+
+def _interval(value: float, sigma: float, edf: float) -> tuple[float, float]:
+    """The 68 % χ² interval of a figure proportional to the Allan deviation ``sigma`` with ``edf``."""
+    low, high = allantools.confidence_interval(sigma, edf)
+    return float(low / sigma * value), float(high / sigma * value)
+
+
+def allan_figures(taus: Vector, adev: Vector, edf: Vector, white_from_s: float = 0.0) -> AllanResult:
+    """What a datasheet reads off an Allan deviation σ(τ) [rad/s] with its points' EDF (see ``allan``)."""
     use = taus >= white_from_s
     slope = np.gradient(np.log(adev), np.log(taus))
     white = use & (np.abs(slope + 0.5) < 0.1)
@@ -136,6 +155,12 @@ def allan(rate: Vector, sample_rate_hz: float, white_from_s: float = 0.0) -> All
     i = int(np.argmin(adev))
     rising = (np.arange(len(adev)) > i) & (np.abs(slope - 0.5) < 0.15)
     rrw = float(np.exp(np.mean(np.log(adev[rising] * np.sqrt(3.0 / taus[rising]))))) if rising.any() else float("nan")
+    rrw_deg = rrw * DEG * 3600.0 * 60.0
+    rrw_interval = (math.nan, math.nan)
+    if rising.any():
+        k = int(np.argmax(np.where(rising, edf, -1.0)))
+        rrw_interval = _interval(rrw_deg, float(adev[k]), float(edf[k]))
+    bias = float(adev[i] / BIAS_INSTABILITY_FACTOR * DEG * 3600.0)
     return AllanResult(taus, adev, edf, arw * DEG * 60.0, (float(low * scale), float(high * scale)),
-                       float(adev[i] / BIAS_INSTABILITY_FACTOR * DEG * 3600.0), float(adev[i] * DEG * 3600.0),
-                       float(taus[i]), i < len(adev) - 1, rrw * DEG * 3600.0 * 60.0)
+                       bias, float(adev[i] * DEG * 3600.0), float(taus[i]), i < len(adev) - 1, rrw_deg,
+                       _interval(bias, float(adev[i]), float(edf[i])), rrw_interval)
