@@ -53,6 +53,16 @@ _YY, _UNKNOWNS, _EQUATIONS, _PERIODS, _HAS_LAST, _JUMPS, _SQUARED, _OUT_W, _OUT_
 SCALARS = 9
 # Entries of LeastSquaresState.settings.
 _PRIOR_PERIODS, _FORGETTING, _JUMP_THRESHOLD, _NOISE_FLOOR, _OUTPUT_DECAY = range(5)
+MEMORIES = (1.0, 2.0, 4.0)
+"""The output's memories, in units of ``output_periods``: o_τ is the output, o_2τ and o_4τ measure its lag."""
+OUTPUT_SUMS = len(MEMORIES) * (PARAMETERS + 1)
+"""Rows of a member's output sums: Σw φᵀφ and Σw φᵀy for each of ``MEMORIES``."""
+LAG = (-5.0 / 3.0, 2.0, -1.0 / 3.0)
+"""The lag of o_τ behind Ω_z, b = Σ c_i o_i over the outputs of ``MEMORIES``: −(5/3)(o_τ − o_2τ) +
+(1/3)(o_2τ − o_4τ), exact for a ramp (−r·τ) and for a sine to O((ωτ)²) in amplitude and phase (first-order
+exponential filters: o_a = A/(1 + iωa))."""
+LAG_NOISE = 0.361
+"""Var(b) / Var(o_τ) under white noise alone: Σ c_i c_j 2/(m_i + m_j) (Cov(o_a, o_b) = Var(o_τ)·2τ/(a + b))."""
 
 
 @dataclass(frozen=True)
@@ -275,7 +285,7 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
 
     θ̂ solves (M + Λ) θ̂ = r + Λ θ̂_0, where the prior information Λ = diag(prior 1σ)⁻² acts in full
     for ``prior_periods`` and at ``RESIDUAL_PRIOR`` after; (M + Λ) is inverted in the prior's units.
-    ``work`` is scratch space of shape (5, 9, 9). ``out_sums`` (10×9, or empty: no rate output) take
+    ``work`` is scratch space of shape (5, 9, 9). ``out_sums`` (``OUTPUT_SUMS``×9, or empty: no rate output) take
     the same equations with the rate output's weights (``least_squares_output``). They do not follow
     the jumps of d̄: the jump test also fires on a change of the rate (its innovation is Φ_Ω ΔΩ_z; 98
     jumps in the 7 ms after a noise-free step of 5 rad/s, measured), which would wipe the output's
@@ -328,10 +338,13 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     scalars[_YY] += y[0] * y[0] + y[1] * y[1]
     if out_sums.shape[0] > 0:
         decay = settings[_OUTPUT_DECAY]
-        for i in range(PARAMETERS):
-            for j in range(PARAMETERS):
-                out_sums[i, j] = decay * out_sums[i, j] + (phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j])
-            out_sums[PARAMETERS, i] = decay * out_sums[PARAMETERS, i] + (phi[0, i] * y[0] + phi[1, i] * y[1])
+        for n in range(len(MEMORIES)):  # memories τ, 2τ, 4τ
+            half, d = n * (PARAMETERS + 1), decay ** (1.0 / MEMORIES[n])
+            for i in range(PARAMETERS):
+                for j in range(PARAMETERS):
+                    out_sums[half + i, j] = d * out_sums[half + i, j] + (phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j])
+                out_sums[half + PARAMETERS, i] = d * out_sums[half + PARAMETERS, i] + (phi[0, i] * y[0]
+                                                                                       + phi[1, i] * y[1])
         scalars[_OUT_W] = decay * scalars[_OUT_W] + 1.0
         scalars[_OUT_W2] = decay * decay * scalars[_OUT_W2] + 1.0
     scalars[_EQUATIONS] += 2.0
@@ -356,23 +369,34 @@ def least_squares_output(info: NDArray[np.float64], rhs: NDArray[np.float64], th
                          scale: NDArray[np.float64], work: NDArray[np.float64]) -> tuple[float, float]:
     """The gyro's rate output: Ω_z of least squares over the last ``output_periods``, and its 1σ.
 
-    ``out_sums`` (10×9: Σw φᵀφ, then Σw φᵀy) weigh each period by e^(−age/memory), whatever λ, so
-    the output is a stationary sensor signal: all nine parameters re-estimated over the memory, a
-    low-pass of the periods' information (−3 dB near 1/(2π·memory)), unbiased by what the rate did
-    before it. Its 1σ is σ̂ √(P_ΩΩ · Σw²/Σw), σ̂ the estimator's and Σw²/Σw the exponential
-    weights' factor. Until the prior is dropped the output is θ̂_Ω with its 1σ.
+    ``out_sums`` (``OUTPUT_SUMS``×9: Σw φᵀφ, then Σw φᵀy, for memories τ and 2τ) weigh each period
+    by e^(−age/memory), whatever λ, so the output o_τ is a stationary sensor signal: all nine
+    parameters re-estimated over the memory, a low-pass of the periods' information (−3 dB near
+    1/(2π·memory)), unbiased by what the rate did before it. Its 1σ has two parts: the noise,
+    σ̂ √(P_ΩΩ · Σw²/Σw) (σ̂ the estimator's, Σw²/Σw the exponential weights' factor), and the lag
+    of a changing rate, ``LAG`` from the same fit over 2 and 4 memories, less its own noise:
+    1σ² = noise² + max(b² − ``LAG_NOISE``·noise², 0). Until the prior is dropped the output is θ̂_Ω
+    with its 1σ.
     """
     if scalars[_PERIODS] <= settings[_PRIOR_PERIODS] or scalars[_OUT_W] <= 0.0:
         sd = np.empty(PARAMETERS)
         least_squares_stddev(info, rhs, theta, cov, scalars, settings, sd)
         return theta[OMEGA], sd[OMEGA]
-    inverse = _scaled_inverse(out_sums, scale, prior_diag, RESIDUAL_PRIOR, work)
-    t = 0.0
-    for j in range(PARAMETERS):
-        t += inverse[OMEGA, j] * (scale[j] * (out_sums[PARAMETERS, j] + RESIDUAL_PRIOR * prior_diag[j] * theta0[j]))
-    var = max(residual_variance(info, rhs, theta, scalars, settings), settings[_NOISE_FLOOR] ** 2)
-    var *= scalars[_OUT_W2] / scalars[_OUT_W]
-    return scale[OMEGA] * t, float(np.sqrt(var * max(inverse[OMEGA, OMEGA], 0.0)) * scale[OMEGA])
+    rates = np.empty(len(MEMORIES))
+    noise = 0.0
+    for n in range(len(MEMORIES)):
+        half = n * (PARAMETERS + 1)
+        sums = out_sums[half:half + PARAMETERS + 1]
+        inverse = _scaled_inverse(sums, scale, prior_diag, RESIDUAL_PRIOR, work)
+        t = 0.0
+        for j in range(PARAMETERS):
+            t += inverse[OMEGA, j] * (scale[j] * (sums[PARAMETERS, j] + RESIDUAL_PRIOR * prior_diag[j] * theta0[j]))
+        rates[n] = scale[OMEGA] * t
+        if n == 0:
+            var = max(residual_variance(info, rhs, theta, scalars, settings), settings[_NOISE_FLOOR] ** 2)
+            noise = var * scalars[_OUT_W2] / scalars[_OUT_W] * max(inverse[OMEGA, OMEGA], 0.0) * scale[OMEGA] ** 2
+    lag = LAG[0] * rates[0] + LAG[1] * rates[1] + LAG[2] * rates[2]
+    return rates[0], float(np.sqrt(noise + max(lag * lag - LAG_NOISE * noise, 0.0)))
 
 
 class LeastSquaresState:
@@ -412,7 +436,7 @@ class LeastSquaresState:
         self.jump_periods = np.full((members, MAX_JUMPS), -1, dtype=np.int64)
         self.work = np.empty((members, 5, PARAMETERS, PARAMETERS))
         """Scratch space of ``least_squares_step``."""
-        self.out_sums = np.zeros((members, PARAMETERS + 1, PARAMETERS))
+        self.out_sums = np.zeros((members, OUTPUT_SUMS, PARAMETERS))
         """The rate output's weighted sums (``least_squares_output``), (N, 10, 9)."""
 
     @classmethod

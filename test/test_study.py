@@ -23,6 +23,7 @@ def graph_metrics(scenario: str, **overrides):
     return summarize(run.trajectory, cfg), run
 
 
+@pytest.mark.ros  # its scenarios run through the graph
 def test_fig03_fig04_abc_tracks_far_better_than_dull():
     dull, _ = graph_metrics("fig03_dull", horizon=10.0)
     abc, _ = graph_metrics("fig04_abc", horizon=10.0)
@@ -30,6 +31,7 @@ def test_fig03_fig04_abc_tracks_far_better_than_dull():
     assert min(dull["rms_e1_last_quarter"]) > 0.05  # the +20 % error is visible without adaptation
 
 
+@pytest.mark.ros  # its scenarios run through the graph
 def test_fig05_estimates_converge_to_the_plant_without_disturbance():
     """The full 40 time units: Ω̂ within 5 % and K̂ within 1 % of the plant's values."""
     m, _ = graph_metrics("fig04_abc")
@@ -37,6 +39,7 @@ def test_fig05_estimates_converge_to_the_plant_without_disturbance():
     assert max(abs(m["estimate_errors"][k]) for k in ("K_xx", "K_xy", "K_yy")) < 0.01
 
 
+@pytest.mark.ros  # its scenarios run through the graph
 def test_fig07_fig08_robust_term_keeps_the_error_small_after_a_step():
     step = {"horizon": 8.0, "disturbance.step_time": 4.0}
     without, _ = graph_metrics("fig07_step", **step)
@@ -45,6 +48,7 @@ def test_fig07_fig08_robust_term_keeps_the_error_small_after_a_step():
     assert max(robust["after_step"]["max_e1"]) < 0.5 * max(without["after_step"]["max_e1"])
 
 
+@pytest.mark.ros  # its scenarios run through the graph
 def test_fig09_park_tracks_and_nearly_coincides_with_abc_at_like_for_like_gains():
     """The finding the report states: with λ = c1 and K_v = c2 the laws differ only by −e1."""
     park, run = graph_metrics("fig09_park", horizon=10.0)

@@ -215,3 +215,43 @@ def test_each_gyro_preset_states_its_thermal_limit(preset):
     run = simulate(LoopConfig.from_files(config_dir / "abc.yaml", path, overrides={"horizon": 5.0}))
     assert np.isfinite(run.state).all() and np.isfinite(run.rate_output).all()  # 5 um with γ = 100 diverged
     assert abs(run.rate_output[-1, 0] * cfg.physical.omega0 - 10.0) < 0.01
+
+
+CHANGING = {
+    "static": ({}, 300.0),
+    "ramp": ({"rate.profile": "ramp", "rate.slope": 200.0, "rate.start": 5.0}, 300.0),
+    "sine 2 Hz": ({"rate.profile": "sine", "rate.amplitude": 5.0, "rate.frequency": 2.0}, 300.0),
+    "ramp, paper's noise": ({"rate.profile": "ramp", "rate.slope": 200.0, "rate.start": 5.0}, 0.0),
+    "sine 4 Hz, paper's noise": ({"rate.profile": "sine", "rate.amplitude": 5.0, "rate.frequency": 4.0}, 0.0),
+    "step, paper's noise": ({"rate.profile": "step", "rate.amplitude": 5.0, "rate.start": 40.0}, 0.0),
+}
+"""Rate profiles and the temperature (0: the paper's randn noise instead) of the calibration test."""
+CALIBRATED = {"static": (0.8, 1.15), "ramp": (0.75, 1.25), "sine 2 Hz": (0.0, 1.5), "ramp, paper's noise": (0.75, 1.25),
+              "sine 4 Hz, paper's noise": (0.0, 1.5), "step, paper's noise": (0.7, 1.15)}
+"""Bounds of the RMS of (output − Ω_z)/1σ; measured 0.96, 0.90, 1.27, 0.95, 1.21, 0.89."""
+
+
+@pytest.mark.parametrize("case", list(CHANGING))
+def test_the_output_1sigma_states_the_lag_of_a_changing_rate(case):
+    """RMS of (output − Ω_z)/1σ over 3 seeds from 60 ms on (a sine: one period), least squares, 10 ms memory.
+
+    The 1σ's lag term (least_squares_output: o_τ against the same fit over 2 and 4 memories) makes a
+    200 rad/s² ramp's 2 rad/s lag, 4,000× the noise at 300 K, a stated error; sines are stated to
+    O((ωτ)²) (over-confident where the noise is 1,000× below the lag, near the lag's zero crossings,
+    by its phase error: 0.07 rad at 2 Hz); 20 ms after a 5 rad/s step, calibrated again (before, the
+    1σ grows to the lag over ~1.5 memories). Without the lag term the 1σ was the noise alone (the
+    ramp's ratio ~4,000). Measured: ``CALIBRATED``'s docstring.
+    """
+    profile, temperature = CHANGING[case]
+    noise = {"noise.temperature": temperature} if temperature else {"disturbance.noise_std": 1.0}
+    horizon = 60.0 + (1000.0 / float(profile["rate.frequency"]) if "rate.frequency" in profile else 90.0)
+    cfgs = [config(**{"estimator.method": "least_squares", "correction.gamma": [100.0] * 3, "horizon": horizon,
+                      **noise, **profile, "disturbance.seed": seed}) for seed in range(3)]
+    samples = []
+    Members(cfgs).run(mean_every=100, on_chunk=lambda _, chunk: samples.append(chunk.copy()), chunk=65536)
+    out = np.concatenate(samples, axis=1)
+    t = np.arange(1, out.shape[1] + 1) * 100 * cfgs[0].dt - cfgs[0].dt  # each sample's last state
+    keep = t > 60.0
+    z = np.concatenate([(o[keep, 0] - c.rate.at(t[keep])) / o[keep, 1] for o, c in zip(out, cfgs, strict=True)])
+    low, high = CALIBRATED[case]
+    assert low < float(np.sqrt(np.mean(z * z))) < high, float(np.sqrt(np.mean(z * z)))
