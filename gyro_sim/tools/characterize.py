@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from gyro_sim.bag.simulated import ImuBag, write_bag
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.model import OMEGA_INDEX, Vector
-from gyro_sim.core.parameters import ParameterError, Value, as_float
+from gyro_sim.core.parameters import ParameterError, Value, as_float, read_parameter_file
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.bound import thermal_arw_limit
@@ -79,6 +79,21 @@ PROGRESS_EVERY = 10.0
 NOISE: dict[str, Value] = {"disturbance.noise_std": 1.0, "disturbance.sample_time": 0.001}
 
 
+OVERLAYS: list[Path] = []
+"""``--config`` files over the default configuration (a device preset of config/gyros/)."""
+
+
+def files() -> list[Path]:
+    """The default configuration and the ``--config`` overlays."""
+    return [default_config(), *OVERLAYS]
+
+
+def method_overrides(method: str) -> dict[str, Value]:
+    """``METHODS[method]`` less what the overlays set themselves (a preset's correction.gamma is its own)."""
+    given = {name for path in OVERLAYS for block in read_parameter_file(path).values() for name in block}
+    return {k: v for k, v in METHODS[method].items() if k not in given or k == "estimator.method"}
+
+
 def run(out: Path, method: str, name: str, overrides: dict[str, Value],
         graph: bool = False) -> tuple[Vector, Vector, Vector, float] | None:
     """One recorded run; (time [s], true rate, rate output, peak |u| [N]) in SI units, or None if it diverged."""
@@ -88,13 +103,13 @@ def run(out: Path, method: str, name: str, overrides: dict[str, Value],
         from gyro_sim.graph import GraphError, run_graph
 
         try:
-            result = run_graph([default_config()], overrides={**METHODS[method], **overrides}, bag=bag)
+            result = run_graph(files(), overrides={**method_overrides(method), **overrides}, bag=bag)
         except GraphError as exc:
             print(f"    {method} {name}: failed ({exc})", file=sys.stderr, flush=True)
             return None
         cfg, traj = result.cfg, result.trajectory
     else:
-        cfg = LoopConfig.from_files(default_config(), overrides={**METHODS[method], **overrides})
+        cfg = LoopConfig.from_files(*files(), overrides={**method_overrides(method), **overrides})
         members = Members([cfg])
         members.run(record=True)
         traj = members.trajectories()[0]
@@ -138,9 +153,9 @@ def allan_run(out: Path, method: str, seconds: float, temperature: float,
     """The static run of the physical gyro: its 'imu' stream to a bag, the Allan deviation, a Kalibr file."""
     bag = out / "bags" / f"{method}_allan"
     _clear(bag)
-    base = LoopConfig.from_files(default_config(), overrides=METHODS[method])
-    cfg = LoopConfig.from_files(default_config(), overrides={
-        **METHODS[method], "horizon": seconds * base.physical.omega0, "physical.omega_z": 0.0,
+    base = LoopConfig.from_files(*files(), overrides=method_overrides(method))
+    cfg = LoopConfig.from_files(*files(), overrides={
+        **method_overrides(method), "horizon": seconds * base.physical.omega0, "physical.omega_z": 0.0,
         "noise.temperature": temperature, "imu.rate": ALLAN_IMU_RATE, "disturbance.seed": 1,
         "drift.temperature_std": drift_std})
     members = Members([cfg])
@@ -411,6 +426,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--graph", action="store_true", help="run the short experiments through the node graph (DDS)")
     parser.add_argument("--allan-seconds", type=float, default=ALLAN_SECONDS,
                         help="length of the Allan run [s of physical time] (default 1000; --quick: 2)")
+    parser.add_argument("--config", type=Path, nargs="*", default=[],
+                        help="parameter files over the default configuration, e.g. a device preset of config/gyros/ "
+                             "(what they set of a method's overrides, e.g. correction.gamma, stays theirs)")
     parser.add_argument("--temperature", type=float, default=300.0, help="the Allan run's temperature [K]")
     parser.add_argument("--drift-std", type=float, default=0.1,
                         help="the Allan run's temperature wander [K] (drift.temperature_std; its drift.time_constant "
@@ -418,7 +436,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         output_dir(args.out)
-    except OutputError as exc:
+        OVERLAYS[:] = args.config
+        for path in OVERLAYS:
+            read_parameter_file(path)
+    except (OutputError, ParameterError) as exc:
         return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
     sheets = []
     try:
@@ -433,7 +454,8 @@ def main(argv: list[str] | None = None) -> int:
         return error("gyro_characterize", f"{exc.filename or args.out}: {exc.strerror or exc}", ExitCode.FAILURE)
     table = datasheet_table(sheets)
     (args.out / "datasheet.json").write_text(json.dumps(sheets, indent=1))
-    (args.out / "datasheet.md").write_text("# gyro_loop — datasheet of the default configuration\n\n"
+    what = "the default configuration" + "".join(f" + {p.name}" for p in OVERLAYS)
+    (args.out / "datasheet.md").write_text(f"# gyro_loop — datasheet of {what}\n\n"
                                            + "\n".join(table) + "\n\n![Allan](allan.png)\n\n![Bode](bode.png)\n")
     plot_allan(sheets, args.out / "allan.png")
     plot_bode(sheets, args.out / "bode.png")
