@@ -206,3 +206,18 @@ def test_forgetting_keeps_the_noise_variance_and_a_calibrated_1sigma():
     error = members.recording.estimates[:, -1, OMEGA_INDEX] - members.cfgs[0].plant.omega_z
     sigma = members.recording.stddev[:, -1, OMEGA_INDEX]
     assert np.sqrt(np.mean(error**2)) / sigma.mean() == pytest.approx(1.0, abs=0.15)
+
+
+def test_the_readme_preset_datasheets_are_gyro_characterize_output():
+    """The presets' table in the README is ``preset_table`` of docs/datasheet_presets.json (one row each)."""
+    import json
+
+    from gyro_sim.tools.characterize import preset_table
+
+    root = Path(__file__).resolve().parents[1]
+    sheets = json.loads((root / "docs" / "datasheet_presets.json").read_text())
+    assert sorted(sheets) == sorted(p.stem for p in (root / "config" / "gyros").glob("*.yaml"))
+    table = preset_table(sheets)
+    readme = (root / "README.md").read_text().splitlines()
+    start = readme.index(table[0])
+    assert readme[start:start + len(table)] == table

@@ -363,6 +363,19 @@ def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def preset_table(sheets: dict[str, dict[str, Any]]) -> list[str]:
+    """One row per device preset (name → its one-method datasheet): limit, ARW, efficiency, bias, bandwidth, force."""
+    lines = ["| preset | thermal ARW limit [°/√h] | ARW [°/√h] (68 %) | efficiency | bias instability [°/h] "
+             "| −3 dB [Hz] | peak force [µN] |", "|---|---|---|---|---|---|---|"]
+    for name, s in sheets.items():
+        a = s["allan"]
+        low, high = a["arw_interval_deg_sqrt_h"]
+        lines.append(f"| `{name}` | {a['thermal_limit_deg_sqrt_h']:.3g} | {a['arw_deg_sqrt_h']:.3g} "
+                     f"({low:.3g}–{high:.3g}) | {a['efficiency']:.2f} | {_bias_cell(s)} "
+                     f"| {s['bandwidth']['f3db_hz']:.3g} | {1e6 * s['peak_force_n']:.3g} |")
+    return lines
+
+
 def plot_allan(sheets: list[dict[str, Any]], path: Path) -> None:
     """Allan deviation of Ω̂ [°/h] against τ [s], log-log, with the −1/2 slope of the ARW."""
     import matplotlib.pyplot as plt
