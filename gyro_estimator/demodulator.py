@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from gyro_estimator.adaptive import AdaptationGains
 from gyro_estimator.least_squares import LeastSquaresSettings
-from gyro_sim.core.compiled import inline_kernel, kernel
+from gyro_sim.core.compiled import Theta, inline_kernel, kernel
 from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX, PlantParameters, Vector, from_vector, to_vector
 
 DEMODULATOR = 3
@@ -131,7 +131,7 @@ class DemodulatorEstimator:
         u0, u1 = (0.0, 0.0) if u_prev is None else (float(u_prev[0]), float(u_prev[1]))
         demodulator_step(self._sums, np.concatenate([q, dq]).astype(np.float64), u0, u1, u_prev is not None,
                          self._dt, self._settings, self._out)
-        self.theta = demodulated_theta(self._theta0, self._out)
+        self.theta = np.array(demodulated(self._theta0, self._out))
 
     def estimate(self) -> PlantParameters:
         """θ̂ after the last update."""
@@ -151,9 +151,9 @@ class DemodulatorEstimator:
         """Nothing to do: the γ are the gradient law's."""
 
 
-def demodulated_theta(theta0: NDArray[np.float64], out: NDArray[np.float64]) -> NDArray[np.float64]:
+@inline_kernel
+def demodulated(model: NDArray[np.float64], out: NDArray[np.float64]) -> Theta:
     """θ̂: the model with Ω̂_z and K̂_xy of ``demodulator_step``'s output (the model's while undefined)."""
-    theta = theta0.copy()
-    if out[2] != NO_STDDEV:
-        theta[OMEGA_INDEX], theta[QUADRATURE_INDEX] = out[0], out[1]
-    return theta
+    defined = out[2] != NO_STDDEV
+    return (model[0], model[1], model[2], model[3], out[1] if defined else model[QUADRATURE_INDEX], model[5],
+            out[0] if defined else model[OMEGA_INDEX], model[7], model[8])

@@ -52,7 +52,7 @@ MAX_JUMPS = 256
 _YY, _UNKNOWNS, _EQUATIONS, _PERIODS, _HAS_LAST, _JUMPS, _SQUARED, _OUT_W, _OUT_W2 = range(9)
 SCALARS = 9
 # Entries of LeastSquaresState.settings.
-_PRIOR_PERIODS, _FORGETTING, _JUMP_THRESHOLD, _NOISE_FLOOR, _OUTPUT_DECAY = range(5)
+_PRIOR_PERIODS, _FORGETTING, _JUMP_THRESHOLD, _NOISE_FLOOR, _OUTPUT_DECAY = range(5)  # then the decays of MEMORIES
 MEMORIES = (1.0, 2.0, 4.0)
 """The output's memories, in units of ``output_periods``: o_τ is the output, o_2τ and o_4τ measure its lag."""
 OUTPUT_SUMS = len(MEMORIES) * (PARAMETERS + 1)
@@ -92,9 +92,13 @@ class LeastSquaresSettings:
 
     @property
     def array(self) -> Vector:
-        """(prior_periods, forgetting, jump_threshold, noise_floor, output decay) as the kernels take them."""
+        """The settings as the kernels take them.
+
+        (prior_periods, forgetting, jump_threshold, noise_floor, then the output's decay per period for
+        each of ``MEMORIES``).
+        """
         return np.array([self.prior_periods, self.forgetting, self.jump_threshold, self.noise_floor,
-                         np.exp(-1.0 / self.output_periods)], dtype=np.float64)
+                         *(np.exp(-1.0 / (m * self.output_periods)) for m in MEMORIES)], dtype=np.float64)
 
 
 @kernel
@@ -339,7 +343,7 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     if out_sums.shape[0] > 0:
         decay = settings[_OUTPUT_DECAY]
         for n in range(len(MEMORIES)):  # memories τ, 2τ, 4τ
-            half, d = n * (PARAMETERS + 1), decay ** (1.0 / MEMORIES[n])
+            half, d = n * (PARAMETERS + 1), settings[_OUTPUT_DECAY + n]
             for i in range(PARAMETERS):
                 for j in range(PARAMETERS):
                     out_sums[half + i, j] = d * out_sums[half + i, j] + (phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j])

@@ -111,3 +111,19 @@ def test_gyro_characterize_quick_writes_the_datasheet_and_its_figures(tmp_path, 
         m = round(tau * 100)
         second = phase[2 * m:] - 2 * phase[m:-m] + phase[:-2 * m]
         assert np.sqrt(np.mean(second**2) / 2) / tau == pytest.approx(adev, rel=1e-9)
+
+
+def test_a_preset_keeps_what_it_sets_of_a_methods_overrides():
+    """gyro_characterize --config: large_drive's correction.gamma (4, its Euler step's bound) is not replaced by 100."""
+    from conftest import CONFIG
+
+    from gyro_sim.loop.config import LoopConfig
+    from gyro_sim.tools.characterize import Setup
+
+    preset = CONFIG / "gyros" / "large_drive.yaml"
+    setup = Setup.of("least_squares", [preset])
+    assert setup.files[-1] == preset and "correction.gamma" not in setup.overrides
+    cfg = LoopConfig.from_files(*setup.files, overrides=setup.overrides)
+    assert cfg.estimator_method == "least_squares" and cfg.correction_gains is not None
+    assert cfg.correction_gains.gamma_d == 4.0
+    assert Setup.of("least_squares").overrides["correction.gamma"] == [100.0, 100.0, 100.0]

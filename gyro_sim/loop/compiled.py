@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_estimator.adaptive import GRADIENT, gradient
-from gyro_estimator.demodulator import DEMODULATOR, QUADRATURE_INDEX, demodulator_step
+from gyro_estimator.demodulator import DEMODULATOR, QUADRATURE_INDEX, demodulated, demodulator_step
 from gyro_estimator.least_squares import LEAST_SQUARES, least_squares_output, least_squares_stddev, least_squares_step
 from gyro_sim.core.compiled import inline_kernel, kernel
 from gyro_sim.core.error_signals import errors_of
@@ -96,7 +96,7 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
         theta0_i, prior_i, scale_i, work_i, out_i = ls_theta0[i], ls_prior_diag[i], ls_scale[i], ls_work[i], \
             ls_out_sums[i]
         drive_i, demod_i, demod_settings_i, model_i = drive[i], demodulator[i], demodulator_settings[i], theta0[i]
-        demodulated = np.empty(4)
+        demodulated_i = np.empty(4)
         # x_k and θ_k live in tuples (registers) through the chunk, and in the arrays between chunks.
         xs = (xi[0], xi[1], xi[2], xi[3])
         ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
@@ -150,12 +150,9 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             elif estimator == DEMODULATOR:
                 for n in range(4):
                     xi[n] = xs[n]
-                demodulator_step(demod_i, xi, up[0], up[1], k > 0, dt, demod_settings_i, demodulated)
-                defined = demodulated[2] != NO_STDDEV
-                ths = (model_i[0], model_i[1], model_i[2], model_i[3],
-                       demodulated[1] if defined else model_i[4], model_i[5],
-                       demodulated[0] if defined else model_i[6], model_i[7], model_i[8])
-                sdi[QUADRATURE_INDEX], sdi[OMEGA_INDEX] = demodulated[3], demodulated[2]
+                demodulator_step(demod_i, xi, up[0], up[1], k > 0, dt, demod_settings_i, demodulated_i)
+                ths = demodulated(model_i, demodulated_i)
+                sdi[QUADRATURE_INDEX], sdi[OMEGA_INDEX] = demodulated_i[3], demodulated_i[2]
             if estimator != NO_ESTIMATOR and (record or mean_every > 0):
                 # the rate output after the data through x_k, as the estimator node publishes it: least
                 # squares' output sampled at the interval's end (its memory is the anti-alias filter), the

@@ -25,8 +25,8 @@ import json
 import shutil
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import asdict
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -79,37 +79,45 @@ PROGRESS_EVERY = 10.0
 NOISE: dict[str, Value] = {"disturbance.noise_std": 1.0, "disturbance.sample_time": 0.001}
 
 
-OVERLAYS: list[Path] = []
-"""``--config`` files over the default configuration (a device preset of config/gyros/)."""
+@dataclass(frozen=True)
+class Setup:
+    """What a method's experiments run on: the parameter files and the method's overrides.
+
+    Attributes:
+        method: A key of ``METHODS``.
+        files: The default configuration, then the ``--config`` overlays (a device preset).
+        overrides: ``METHODS[method]`` less what the overlays set (a preset's correction.gamma is its own).
+    """
+
+    method: str
+    files: tuple[Path, ...]
+    overrides: dict[str, Value]
+
+    @classmethod
+    def of(cls, method: str, overlays: Sequence[Path] = ()) -> Setup:
+        """The setup of ``method`` over ``overlays`` (ParameterError: an overlay is not a parameter file)."""
+        given = {name for path in overlays for block in read_parameter_file(path).values() for name in block}
+        overrides = {k: v for k, v in METHODS[method].items() if k not in given or k == "estimator.method"}
+        return cls(method, (default_config(), *overlays), overrides)
 
 
-def files() -> list[Path]:
-    """The default configuration and the ``--config`` overlays."""
-    return [default_config(), *OVERLAYS]
-
-
-def method_overrides(method: str) -> dict[str, Value]:
-    """``METHODS[method]`` less what the overlays set themselves (a preset's correction.gamma is its own)."""
-    given = {name for path in OVERLAYS for block in read_parameter_file(path).values() for name in block}
-    return {k: v for k, v in METHODS[method].items() if k not in given or k == "estimator.method"}
-
-
-def run(out: Path, method: str, name: str, overrides: dict[str, Value],
+def run(out: Path, setup: Setup, name: str, overrides: dict[str, Value],
         graph: bool = False) -> tuple[Vector, Vector, Vector, float] | None:
     """One recorded run; (time [s], true rate, rate output, peak |u| [N]) in SI units, or None if it diverged."""
+    method = setup.method
     bag = out / "bags" / f"{method}_{name}"
     _clear(bag)
     if graph:
         from gyro_sim.graph import GraphError, run_graph
 
         try:
-            result = run_graph(files(), overrides={**method_overrides(method), **overrides}, bag=bag)
+            result = run_graph(list(setup.files), overrides={**setup.overrides, **overrides}, bag=bag)
         except GraphError as exc:
             print(f"    {method} {name}: failed ({exc})", file=sys.stderr, flush=True)
             return None
         cfg, traj = result.cfg, result.trajectory
     else:
-        cfg = LoopConfig.from_files(*files(), overrides={**method_overrides(method), **overrides})
+        cfg = LoopConfig.from_files(*setup.files, overrides={**setup.overrides, **overrides})
         members = Members([cfg])
         members.run(record=True)
         traj = members.trajectories()[0]
@@ -148,14 +156,15 @@ def divergence(cfg: LoopConfig, traj: Trajectory) -> str:
     return ""
 
 
-def allan_run(out: Path, method: str, seconds: float, temperature: float,
+def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
               drift_std: float) -> dict[str, Any] | None:
     """The static run of the physical gyro: its 'imu' stream to a bag, the Allan deviation, a Kalibr file."""
+    method = setup.method
     bag = out / "bags" / f"{method}_allan"
     _clear(bag)
-    base = LoopConfig.from_files(*files(), overrides=method_overrides(method))
-    cfg = LoopConfig.from_files(*files(), overrides={
-        **method_overrides(method), "horizon": seconds * base.physical.omega0, "physical.omega_z": 0.0,
+    base = LoopConfig.from_files(*setup.files, overrides=setup.overrides)
+    cfg = LoopConfig.from_files(*setup.files, overrides={
+        **setup.overrides, "horizon": seconds * base.physical.omega0, "physical.omega_z": 0.0,
         "noise.temperature": temperature, "imu.rate": ALLAN_IMU_RATE, "disturbance.seed": 1,
         "drift.temperature_std": drift_std})
     members = Members([cfg])
@@ -234,8 +243,9 @@ def kalibr_yaml(result: AllanResult, method: str, temperature: float, seconds: f
 
 def characterize(out: Path, method: str, quick: bool = False, graph: bool = False,
                  allan_seconds: float = ALLAN_SECONDS, temperature: float = 300.0,
-                 drift_std: float = 0.1) -> dict[str, Any]:
-    """All experiments for one estimator method (``quick``: a fifth of the lengths, three sines)."""
+                 drift_std: float = 0.1, overlays: Sequence[Path] = ()) -> dict[str, Any]:
+    """All experiments for one estimator method (``quick``: a fifth of the lengths, three sines) over ``overlays``."""
+    setup = Setup.of(method, overlays)
     runner = functools.partial(run, graph=graph)
     t0 = time.monotonic()
     scale = 0.2 if quick else 1.0
@@ -247,7 +257,7 @@ def characterize(out: Path, method: str, quick: bool = False, graph: bool = Fals
     sheet: dict[str, Any] = {"method": method, "startup_ms": startup}
     finals, peaks = [], []
     for rate in STAIRCASE:
-        r = runner(out, method, f"sf_{rate:+.0f}", {"horizon": startup + length["staircase"],
+        r = runner(out, setup, f"sf_{rate:+.0f}", {"horizon": startup + length["staircase"],
                                                     "physical.omega_z": rate})
         finals.append(np.nan if r is None else r[2][-1])
         peaks.append(np.nan if r is None else r[3])
@@ -262,7 +272,7 @@ def characterize(out: Path, method: str, quick: bool = False, graph: bool = Fals
     else:
         sheet["scale_factor"] = None
     zero = [r[2][-1] for seed in range(1, 6)
-            if (r := runner(out, method, f"zro_{seed}", {"horizon": startup + length["zero_rate"],
+            if (r := runner(out, setup, f"zro_{seed}", {"horizon": startup + length["zero_rate"],
                                                     "physical.omega_z": 0.0, "disturbance.seed": seed,
                                                     **NOISE})) is not None]
     sheet["zero_rate_output"] = {"bias_rad_s": float(np.mean(zero)), "repeatability_rad_s": float(np.std(zero, ddof=1)),
@@ -270,7 +280,7 @@ def characterize(out: Path, method: str, quick: bool = False, graph: bool = Fals
     ratios, phases = [], []
     for f in sines:
         horizon = round(max(length["sine_min"], length["sine_periods"] * 1000.0 / f), 3)  # 1 unit = 1 ms
-        r = runner(out, method, f"sine_{f:.0f}", {"horizon": startup + horizon, "rate.profile": "sine",
+        r = runner(out, setup, f"sine_{f:.0f}", {"horizon": startup + horizon, "rate.profile": "sine",
                                                "rate.amplitude": 5.0, "rate.frequency": f})
         if r is None:
             ratios.append(np.nan)
@@ -285,7 +295,7 @@ def characterize(out: Path, method: str, quick: bool = False, graph: bool = Fals
     sheet["bode"] = {"frequency_hz": list(sines), "amplitude_ratio": ratios, "phase_deg": phases}
     bw = bandwidth(np.array(sines), np.array(ratios), np.array(phases)) if np.all(np.isfinite(ratios)) else None
     sheet["bandwidth"] = None if bw is None else asdict(bw)
-    sheet["allan"] = allan_run(out, method, QUICK_ALLAN_SECONDS if quick else allan_seconds, temperature, drift_std)
+    sheet["allan"] = allan_run(out, setup, QUICK_ALLAN_SECONDS if quick else allan_seconds, temperature, drift_std)
     sheet["wall_s"] = time.monotonic() - t0
     return sheet
 
@@ -449,8 +459,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         output_dir(args.out)
-        OVERLAYS[:] = args.config
-        for path in OVERLAYS:
+        for path in args.config:
             read_parameter_file(path)
     except (OutputError, ParameterError) as exc:
         return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
@@ -459,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
         for method in args.methods:
             print(f"[{method}] staircase, zero-rate output, sines, Allan run ...", file=sys.stderr, flush=True)
             sheets.append(characterize(args.out, method, args.quick, args.graph, args.allan_seconds,
-                                       args.temperature, args.drift_std))
+                                       args.temperature, args.drift_std, args.config))
             print(f"    {method}: {sheets[-1]['wall_s']:.0f} s", file=sys.stderr, flush=True)
     except (ParameterError, OutputError) as exc:
         return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
@@ -467,7 +476,7 @@ def main(argv: list[str] | None = None) -> int:
         return error("gyro_characterize", f"{exc.filename or args.out}: {exc.strerror or exc}", ExitCode.FAILURE)
     table = datasheet_table(sheets)
     (args.out / "datasheet.json").write_text(json.dumps(sheets, indent=1))
-    what = "the default configuration" + "".join(f" + {p.name}" for p in OVERLAYS)
+    what = "the default configuration" + "".join(f" + {p.name}" for p in args.config)
     (args.out / "datasheet.md").write_text(f"# gyro_loop — datasheet of {what}\n\n"
                                            + "\n".join(table) + "\n\n![Allan](allan.png)\n\n![Bode](bode.png)\n")
     plot_allan(sheets, args.out / "allan.png")
