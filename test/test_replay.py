@@ -40,7 +40,10 @@ def test_reestimation_reproduces_the_recorded_estimates_bit_for_bit(bag, tmp_pat
 
 
 def test_reestimation_refuses_a_non_empty_directory_unless_forced(bag, tmp_path, capfd, mplcleanup):
-    """Before: --out DIR silently deleted whatever was in DIR/bag."""
+    """--out DIR must be empty, or with --force DIR/bag an earlier run's bag; user files stay either way.
+
+    Before: --out DIR silently deleted whatever was in DIR/bag (with --force until this session too).
+    """
     from gyro_sim.tools.replay import main
 
     out = tmp_path / "used"
@@ -50,8 +53,16 @@ def test_reestimation_refuses_a_non_empty_directory_unless_forced(bag, tmp_path,
     err = capfd.readouterr().err
     assert "not empty" in err and "--force" in err and len(err.strip().splitlines()) == 1, err
     assert (out / "bag" / "precious.txt").read_text() == "mine"
-    assert main([str(bag), "--reestimate", "--out", str(out), "--force"]) == 0
-    assert load_run(out / "bag").complete and not (out / "bag" / "precious.txt").exists()
+    assert main([str(bag), "--reestimate", "--out", str(out), "--force"]) == 2
+    err = capfd.readouterr().err
+    assert "is not a bag of an earlier run" in err and len(err.strip().splitlines()) == 1, err
+    assert (out / "bag" / "precious.txt").read_text() == "mine"
+    (out / "bag" / "precious.txt").unlink()
+    (out / "bag").rmdir()
+    assert not any(out.iterdir())  # the refusals wrote nothing
+    assert main([str(bag), "--reestimate", "--out", str(out)]) == 0
+    assert main([str(bag), "--reestimate", "--out", str(out), "--force"]) == 0  # an earlier run's bag: replaced
+    assert load_run(out / "bag").complete
     assert main([str(bag), "--params-out", str(tmp_path / "no" / "such" / "dir.yaml")]) == 2
     assert "--params-out" in capfd.readouterr().err
 
@@ -196,3 +207,36 @@ def test_a_bag_without_what_the_consumer_needs_is_one_clear_error(tmp_path):
     assert code == 2 and "no topic 'estimates' (sensor_msgs/msg/JointState)" in err, err
     code, err = _replay_cli(other, "--reestimate", "--out", tmp_path / "x")
     assert code == 2 and "gyro_replay: error:" in err and "Traceback" not in err, err
+
+
+def test_reestimation_never_destroys_its_source_or_follows_a_link(bag, tmp_path, capfd):
+    """Issue 23, case 7: DIR/bag the source bag itself, or a symlink; a -p value with a YAML tag: one line each.
+
+    Before: --force removed the source bag, a symlinked DIR/bag and a tagged -p value gave tracebacks.
+    """
+    import shutil
+
+    from gyro_sim.tools.replay import main
+
+    source = tmp_path / "run"
+    shutil.copytree(bag, source / "bag")
+    before = sorted(p.name for p in (source / "bag").iterdir())
+    assert main([str(source / "bag"), "--reestimate", "--out", str(source), "--force"]) == 2
+    err = capfd.readouterr().err
+    assert "is where the source bag" in err and len(err.strip().splitlines()) == 1, err
+    assert sorted(p.name for p in (source / "bag").iterdir()) == before and load_run(source / "bag").complete
+    assert not (source / "recorded_parameters.yaml").exists()  # nothing written before the refusal
+    out = tmp_path / "linked"
+    out.mkdir()
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "keep.txt").write_text("keep")
+    (out / "bag").symlink_to(elsewhere)
+    assert main([str(bag), "--reestimate", "--out", str(out), "--force"]) == 2
+    err = capfd.readouterr().err
+    assert "is a symbolic link" in err and len(err.strip().splitlines()) == 1, err
+    assert (elsewhere / "keep.txt").read_text() == "keep"
+    assert main([str(bag), "--reestimate", "--out", str(tmp_path / "tagged"), "-p",
+                 "robust.rho=!!python/object/apply:os.system ['true']"]) == 2
+    err = capfd.readouterr().err
+    assert "not a YAML value" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 from gyro_sim.core.parameters import ParameterError
@@ -28,3 +29,30 @@ def check_bag_path(path: Path, name: str = "parameter 'recorder.path'") -> None:
         raise ParameterError(f"{name} = '{path}': '{ancestor}' is not a directory")
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise ParameterError(f"{name} = '{path}': the directory '{ancestor}' is not writable")
+
+
+def remove_earlier_bag(path: Path, keep: Path | None = None) -> None:
+    """Remove the bag an earlier run left at ``path``; anything else there is the user's and stays.
+
+    Args:
+        path: Where the new bag goes.
+        keep: A bag that must survive (the source of a re-estimation), if any.
+
+    Raises:
+        ParameterError: if ``path`` is a symbolic link, holds other files, or is (or holds, or lies in) ``keep``.
+    """
+    if not path.exists() and not path.is_symlink():
+        return
+    if path.is_symlink():
+        raise ParameterError(f"{path} is a symbolic link: it is not followed or removed; move it away or choose "
+                             "another --out")
+    if keep is not None:
+        a, b = path.resolve(), keep.resolve()
+        if a == b or a in b.parents or b in a.parents:
+            raise ParameterError(f"{path} is where the source bag {keep} lies: it would be destroyed; choose "
+                                 "another --out")
+    own = path.is_dir() and (path / "metadata.yaml").is_file() and all(
+        p.name == "metadata.yaml" or p.suffix in (".mcap", ".db3") for p in path.iterdir())
+    if not own:
+        raise ParameterError(f"{path} exists and is not a bag of an earlier run: move it away or choose another --out")
+    shutil.rmtree(path)

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import shutil
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -33,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_sim.bag.paths import remove_earlier_bag
 from gyro_sim.bag.simulated import ImuBag, write_bag
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.model import OMEGA_INDEX, Vector
@@ -106,7 +106,7 @@ def run(out: Path, setup: Setup, name: str, overrides: dict[str, Value],
     """One recorded run; (time [s], true rate, rate output, peak |u| [N]) in SI units, or None if it diverged."""
     method = setup.method
     bag = out / "bags" / f"{method}_{name}"
-    _clear(bag)
+    remove_earlier_bag(bag)
     if graph:
         from gyro_sim.graph import GraphError, run_graph
 
@@ -133,17 +133,6 @@ def run(out: Path, setup: Setup, name: str, overrides: dict[str, Value],
     return traj.time / p.omega0, cfg.rate.at(traj.time) * p.omega0, output * p.omega0, peak
 
 
-def _clear(bag: Path) -> None:
-    """Remove an earlier run's bag at ``bag``; anything else there is the user's, and stops the tool."""
-    if not bag.exists() and not bag.is_symlink():
-        return
-    own = bag.is_dir() and not bag.is_symlink() and (bag / "metadata.yaml").is_file() and all(
-        p.name == "metadata.yaml" or p.suffix in (".mcap", ".db3") for p in bag.iterdir())
-    if not own:
-        raise OutputError(f"{bag} exists and is not a bag of an earlier run: move it away or choose another --out")
-    shutil.rmtree(bag)
-
-
 def divergence(cfg: LoopConfig, traj: Trajectory) -> str:
     """Why the nodes' safety checks would have stopped the run ('' if they would not)."""
     bound = as_float(cfg.values["safety.max_state"])
@@ -161,7 +150,7 @@ def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
     """The static run of the physical gyro: its 'imu' stream to a bag, the Allan deviation, a Kalibr file."""
     method = setup.method
     bag = out / "bags" / f"{method}_allan"
-    _clear(bag)
+    remove_earlier_bag(bag)
     base = LoopConfig.from_files(*setup.files, overrides=setup.overrides)
     cfg = LoopConfig.from_files(*setup.files, overrides={
         **setup.overrides, "horizon": seconds * base.physical.omega0, "physical.omega_z": 0.0,

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
+from gyro_sim.bag.paths import remove_earlier_bag
 from gyro_sim.bag.reader import BagError, load_run, read_parameters
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import LOOP_TOPIC_NAMES, NODE_GROUPS, ParameterError, Value
@@ -48,7 +48,12 @@ def parse_overrides(texts: list[str]) -> dict[str, Value]:
     Raises:
         ParameterError: on an unknown name or a bad value.
     """
-    pairs = [(name, yaml.safe_load(value)) for name, _, value in (t.partition("=") for t in texts)]
+    pairs = []
+    for name, _, value in (t.partition("=") for t in texts):
+        try:
+            pairs.append((name, yaml.safe_load(value)))
+        except yaml.YAMLError as exc:  # e.g. a tag: !!python/object is never constructed
+            raise ParameterError(f"-p {name}={value}: not a YAML value ({' '.join(str(exc).split())})") from None
     checked = SCHEMA.resolve(pairs)
     return {name: checked[name] for name, _ in pairs}
 
@@ -83,10 +88,9 @@ def reestimate(bag: Path, out: Path, overrides: dict[str, Value], force: bool = 
     if not recorded.complete or recorded.trajectory.estimates is None:
         raise BagError(f"{bag}: the bag is incomplete or has no estimates; re-estimation needs every step")
     output_directory(out, force)
-    params = parameter_file(recorded.parameters, out / "recorded_parameters.yaml")
     new_bag = out / "bag"
-    if new_bag.exists():  # only with force
-        shutil.rmtree(new_bag)
+    remove_earlier_bag(new_bag, keep=bag)  # before anything is written; only with force (else --out is empty)
+    params = parameter_file(recorded.parameters, out / "recorded_parameters.yaml")
     codes = run_reestimation(bag, params, new_bag, overrides)
     if any(codes.values()):
         raise RuntimeError(f"re-estimation failed: exit codes {codes}")
