@@ -59,7 +59,7 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             ls_last: NDArray[np.float64], ls_scalars: NDArray[np.float64], ls_jumps: NDArray[np.int64],
             ls_theta0: NDArray[np.float64], ls_prior_diag: NDArray[np.float64], ls_scale: NDArray[np.float64],
             ls_settings: NDArray[np.float64], ls_work: NDArray[np.float64], ls_out_sums: NDArray[np.float64],
-            demodulator: NDArray[np.float64], demodulator_settings: NDArray[np.float64], theta0: NDArray[np.float64],
+            demodulator: NDArray[np.float64], demodulator_settings: NDArray[np.float64],
             record: bool, state_out: NDArray[np.float64], control_out: NDArray[np.float64],
             estimates_out: NDArray[np.float64], stddev_out: NDArray[np.float64], output_out: NDArray[np.float64],
             metrics: NDArray[np.float64], tail_start: int, band: float, omega_band: NDArray[np.float64],
@@ -71,15 +71,15 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
     Per member, carried from chunk to chunk: ``x`` (4), ``theta`` θ_k (9), ``delta`` the controller's state (9: δ,
     or the force-to-rebalance loop's with its gains ``drive``), ``u_prev`` u_{k−1} (2), ``sd`` 1σ of θ_k (9), the
     RK4 pair ``phi``/``gamma`` for Ω_z = ``rate``, the estimator's arrays (``ls_*``, see ``LeastSquaresState``;
-    ``demodulator`` with its settings and model ``theta0``), ``metrics`` (``METRIC_FIELDS``) and the running mean of
-    Ω̂_z. Per chunk (index k − k0): ``rates`` Ω_z(t_k) (empty second axis: constant), ``disturbance`` d_k,
-    ``thermal`` z_k (empty second axis: no thermal noise; w_k = L z_k with L = ``noise_factor``), ``offsets`` the
-    temperature drift's ΔT_k (empty second axis: none; ``offset`` holds each member's current one,
-    ``drift_coefficients`` its c_k, c_q, c_d), ``reference`` (q_d, q̇_d, q̈_d) at t_k (shared by all members). With
-    ``record`` the chunk's x_k, u_k, θ_k, 1σ and the rate output o_k with its 1σ go to the ``*_out`` arrays (index k
-    − k0). Every ``mean_every`` steps the rate output o_k after the data through x_k goes to ``omega_means`` with
-    its 1σ: least squares' and the demodulator's output at the interval's last step, the gradient law's Ω̂_z
-    averaged over the interval.
+    ``demodulator`` with its settings, its model the initial estimate ``ls_theta0``), ``metrics``
+    (``METRIC_FIELDS``) and the running mean of Ω̂_z. Per chunk (index k − k0): ``rates`` Ω_z(t_k) (empty second
+    axis: constant), ``disturbance`` d_k, ``thermal`` z_k (empty second axis: no thermal noise; w_k = L z_k with L =
+    ``noise_factor``), ``offsets`` the temperature drift's ΔT_k (empty second axis: none; ``offset`` holds each
+    member's current one, ``drift_coefficients`` its c_k, c_q, c_d), ``reference`` (q_d, q̇_d, q̈_d) at t_k (shared
+    by all members). With ``record`` the chunk's x_k, u_k, θ_k, 1σ and the rate output o_k with its 1σ go to the
+    ``*_out`` arrays (index k − k0). Every ``mean_every`` steps the rate output o_k after the data through x_k goes
+    to ``omega_means`` with its 1σ: least squares' and the demodulator's output at the interval's last step, the
+    gradient law's Ω̂_z averaged over the interval.
     """
     members = x.shape[0]
     time_varying = rates.shape[1] > 0
@@ -95,7 +95,7 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
             ls_scalars[i], ls_jumps[i]
         theta0_i, prior_i, scale_i, work_i, out_i = ls_theta0[i], ls_prior_diag[i], ls_scale[i], ls_work[i], \
             ls_out_sums[i]
-        drive_i, demod_i, demod_settings_i, model_i = drive[i], demodulator[i], demodulator_settings[i], theta0[i]
+        drive_i, demod_i, demod_settings_i = drive[i], demodulator[i], demodulator_settings[i]
         demodulated_i = np.empty(4)
         # x_k and θ_k live in tuples (registers) through the chunk, and in the arrays between chunks.
         xs = (xi[0], xi[1], xi[2], xi[3])
@@ -151,7 +151,7 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                 for n in range(4):
                     xi[n] = xs[n]
                 demodulator_step(demod_i, xi, up[0], up[1], k > 0, dt, demod_settings_i, demodulated_i)
-                ths = demodulated(model_i, demodulated_i)
+                ths = demodulated(theta0_i, demodulated_i)  # the model: the initial estimate
                 sdi[QUADRATURE_INDEX], sdi[OMEGA_INDEX] = demodulated_i[3], demodulated_i[2]
             if estimator != NO_ESTIMATOR and (record or mean_every > 0):
                 # the rate output after the data through x_k, as the estimator node publishes it: least

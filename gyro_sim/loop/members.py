@@ -103,7 +103,6 @@ class Members:
         self.ls = LeastSquaresState.of(models, first.least_squares)
         self.demodulator = np.zeros((n, SUMS))
         self.demodulator_settings = _stack([settings_of(m, first.least_squares) for m in models])
-        self.theta0 = self.theta.copy()
         self._no_output = np.zeros((n, 0, PARAMETERS))  # runs without a rate output skip its sums
         self.sd = np.full((n, PARAMETERS), NO_STDDEV)
         """1σ of θ_k per member (``NO_STDDEV`` without least squares)."""
@@ -187,7 +186,7 @@ class Members:
                     ls.covariance, ls.last, ls.scalars, ls.jump_periods, ls.theta0, ls.prior_diag, ls.scale,
                     ls.settings, ls.work,
                     ls.out_sums if record or mean_every > 0 else self._no_output, self.demodulator,
-                    self.demodulator_settings, self.theta0,
+                    self.demodulator_settings,
                     record, *outs, self.metrics, 3 * steps // 4, SETTLING_BAND, self.omega_band,
                     self.omega_true, self.max_state, self.final_theta, mean_every, omega_sum, omega_count,
                     means, written)
