@@ -373,7 +373,7 @@ def least_squares_output(info: NDArray[np.float64], rhs: NDArray[np.float64], th
                          scale: NDArray[np.float64], work: NDArray[np.float64]) -> tuple[float, float]:
     """The gyro's rate output: Ω_z of least squares over the last ``output_periods``, and its 1σ.
 
-    ``out_sums`` (``OUTPUT_SUMS``×9: Σw φᵀφ, then Σw φᵀy, for memories τ and 2τ) weigh each period
+    ``out_sums`` (``OUTPUT_SUMS``×9: Σw φᵀφ, then Σw φᵀy, for each of ``MEMORIES``) weigh each period
     by e^(−age/memory), whatever λ, so the output o_τ is a stationary sensor signal: all nine
     parameters re-estimated over the memory, a low-pass of the periods' information (−3 dB near
     1/(2π·memory)), unbiased by what the rate did before it. Its 1σ has two parts: the noise,
