@@ -122,7 +122,7 @@ def run_graph(
         storage: ``mcap`` or ``sqlite3``.
         executor: ``events`` (fast) or ``single``.
         domain_id: ROS domain id; None takes ROS_DOMAIN_ID.
-        progress: Called about once a second with (steps done, steps, steps/s).
+        progress: Called once a second of wall time with (steps done, steps, steps/s).
 
     Returns:
         The configuration, the recorded trajectory and the nodes' exit codes.
@@ -159,16 +159,10 @@ def run_graph(
         # A busy in-process lockstep keeps the spin from returning to see a requested stop (gyro_run's
         # SIGINT/SIGTERM); a timer runs among the callbacks and ends the run between steps.
         steady_timer(plant, 0.1, lambda: plant.interrupt() if STOP_REQUESTED.is_set() else None)
-        t0 = last = time.monotonic()
-
-        def tick() -> None:
-            nonlocal last
-            now = time.monotonic()
-            if progress is not None and now - last >= 1.0:
-                progress(plant.step, cfg.steps, plant.step / (now - t0))
-                last = now
-
-        spin_until_finished(ex, nodes, tick)
+        t0 = time.monotonic()
+        if progress is not None:  # a timer: a busy EventsExecutor returns from its spin only at the end
+            steady_timer(plant, 1.0, lambda: progress(plant.step, cfg.steps, plant.step / (time.monotonic() - t0)))
+        spin_until_finished(ex, nodes)
         # A run that failed early may stop before every node's latched run_parameters reached
         # the recorder; the bag needs them to be analysable, so wait for them (at most 1 s).
         deadline = time.monotonic() + 1.0

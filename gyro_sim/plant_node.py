@@ -37,6 +37,7 @@ from gyro_sim.ros.topics import (
     ESTIMATES,
     PROGRESS,
     PROGRESS_EVERY,
+    RATE_APPLIED,
     RATE_INPUT,
     STATE,
 )
@@ -73,8 +74,10 @@ class PlantNode(LoopNode):
                                       None if cfg.thermal is None else cfg.thermal.factor, cfg.drift_table(),
                                       None if cfg.drift is None else cfg.drift.array)
         self._thermal = None if cfg.thermal is None else ThermalTable(cfg.thermal.seed)
-        self._input_first: list[int] = []  # 'topic' profile: the samples received (first period, rate)
+        self._input_first: list[int] = []  # 'topic' profile: the samples accepted (first period, rate)
         self._input_rates: list[float] = []
+        self._input_rad_s: list[float] = []  # as received, for 'angular_rate_applied'
+        self._applied = -1  # index of the sample in effect (-1: none yet, physical.omega_z)
         self._input_required = as_bool(self.values["rate.input_required"])
         self._held_force: Vector | None = None  # u_k + d_k waiting for the rate of period k
         self._disturbance = DisturbanceTable(cfg.disturbance, cfg.dt)  # O(1) in the horizon
@@ -104,6 +107,7 @@ class PlantNode(LoopNode):
                               if self._window else None)  # -1 (find out) subscribes too
         if self._rate_input:  # a driver's frame id is its own: not attributed
             self.loop_subscription(Vector3Stamped, RATE_INPUT, self._on_rate_input, INPUT_QOS, attributed=False)
+            self._publish_applied = raw_publisher(self.create_publisher(Vector3Stamped, RATE_APPLIED, INPUT_QOS))
         self.watchdog.progressed(f"{self._subscribers} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
         self._start_timer = steady_timer(self, 0.01, self._try_start)
 
@@ -221,14 +225,24 @@ class PlantNode(LoopNode):
             return
         self._input_first.append(first)
         self._input_rates.append(rate / self.cfg.physical.omega0)
+        self._input_rad_s.append(rate)
         if self._held_force is not None and not self.finished.done():
             self._integrate(self._held_force)
 
     def _input_rate(self, k: int) -> float | None:
-        """Ω_z of period k from the input samples; None while a required later sample may still change it."""
+        """Ω_z of period k from the input samples; None while a required later sample may still change it.
+
+        A sample that came late (stamped before t_k) acts from period k; one superseded before its period
+        never acts. So the bag's account of Ω_z(t) is what the plant sends on 'angular_rate_applied' when
+        the sample in effect changes, stamped at the period it acts from.
+        """
         if self._input_required and (not self._input_first or self._input_first[-1] < k):
             return None
         i = bisect.bisect_right(self._input_first, k) - 1  # as RateProfile.at_periods, for one period
+        if i != self._applied:
+            self._applied = i
+            self._publish_applied(self.codecs.rate_applied.encode(k * self.cfg.dt_ns, (0.0, 0.0,
+                                                                                       self._input_rad_s[i])))
         return self._input_rates[i] if i >= 0 else self.cfg.rate.offset
 
     def _on_control(self, raw: bytes) -> None:

@@ -88,37 +88,11 @@ def lyapunov_along(cfg, with_e1: bool = True):
     return np.array(v)
 
 
-def stale_fastdds_segments(since: float, keep: set[str], shm: Path = Path("/dev/shm")) -> list[Path]:
-    """Fast DDS shared-memory segments made after ``since`` (not in ``keep``) whose owner is gone.
+def stale_fastdds_segments(since: float, keep: set[str]) -> list[Path]:
+    """Fast DDS segments made after ``since`` (not in ``keep``) whose owner is gone: provably this run's."""
+    from gyro_sim.ros.shm import stale_segments
 
-    A live participant holds an exclusive ``flock`` on its segment's ``_el`` file for its whole life
-    (Fast DDS's RobustExclusiveLock); a lock we can take means its owner is dead, whoever it was.
-    Made after ``since`` and not there before: provably this run's, not another project's.
-    """
-    import fcntl
-
-    stale = []
-    if not shm.is_dir():
-        return stale
-    for el in shm.glob("fastrtps_*_el"):
-        if el.name.startswith("fastrtps_port"):
-            continue  # a port's files are shared by every participant of its domain: not provably ours
-        segment = el.with_name(el.name[:-3])
-        if el.name in keep or segment.name in keep:
-            continue
-        try:
-            if el.stat().st_mtime < since:
-                continue
-            with el.open("rb") as f:
-                try:
-                    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                except OSError:
-                    continue  # a live participant holds it
-                fcntl.flock(f, fcntl.LOCK_UN)
-        except FileNotFoundError:
-            continue
-        stale += [p for p in (segment, el) if p.exists()]
-    return stale
+    return stale_segments(since=since, keep=keep, min_age=0.0)
 
 
 def wait_until_recording(bag: Path, procs: Sequence[subprocess.Popen] = (), min_bytes: int = 100_000,

@@ -3,6 +3,10 @@
 rate_driver.py PERIOD_NS COUNT    publishes COUNT samples, one every PERIOD_NS of sim time,
 Ω_z = 10 + 5 sin(j / 3) rad/s, then stays until its
 subscribers have them (the README shows the same code).
+rate_driver.py careless           what the plant must not take as it comes: a NaN, an inf, a
+sample out of order and a repeated stamp before the run, then
+during it a sample every 10 ms stamped 1 µs after the last,
+so far behind the run that each is late (until the plant goes).
 """
 
 import math
@@ -14,18 +18,41 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 
+def sample(stamp_ns: int, rate: float) -> Vector3Stamped:
+    msg = Vector3Stamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+    msg.vector.z = rate  # rad/s
+    return msg
+
+
+def careless(node, pub) -> None:
+    for stamp, rate in ((0, 10.0), (2000, math.nan), (3000, math.inf), (5000, 12.0), (4000, 99.0), (5000, 13.0)):
+        pub.publish(sample(stamp, rate))
+    print("ready", flush=True)
+    deadline = time.monotonic() + 60.0
+    while pub.get_subscription_count() < 2 and time.monotonic() < deadline:  # the plant and the recorder
+        rclpy.spin_once(node, timeout_sec=0.05)
+    j = 6
+    while pub.get_subscription_count() >= 2 and time.monotonic() < deadline:
+        pub.publish(sample(j * 1000, 20.0 + 0.1 * j))
+        j += 1
+        time.sleep(0.01)
+
+
 def main() -> None:
-    period_ns, count = int(sys.argv[1]), int(sys.argv[2])
     rclpy.init()
     node = rclpy.create_node("rate_driver")
     qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)  # late subscribers get every sample
     pub = node.create_publisher(Vector3Stamped, "angular_rate_input", qos)
+    if sys.argv[1] == "careless":
+        careless(node, pub)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return
+    period_ns, count = int(sys.argv[1]), int(sys.argv[2])
     for j in range(count):
-        msg = Vector3Stamped()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(j * period_ns, 10**9)
-        msg.vector.z = 10.0 + 5.0 * math.sin(j / 3)  # rad/s
-        pub.publish(msg)
+        pub.publish(sample(j * period_ns, 10.0 + 5.0 * math.sin(j / 3)))
     deadline = time.monotonic() + 60.0
     while pub.get_subscription_count() < 2 and time.monotonic() < deadline:  # the plant and the recorder
         rclpy.spin_once(node, timeout_sec=0.05)

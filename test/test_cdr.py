@@ -4,14 +4,21 @@ import math
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from gyro_sim.ros.cdr import CdrError
-from gyro_sim.ros.topics import CLOCK_CODEC, CONTROL_CODEC, ESTIMATES_CODEC, LEGACY_ESTIMATES_CODEC, STATE_CODEC
+from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped
+from gyro_sim.ros.topics import (
+    CLOCK_CODEC,
+    CONTROL_CODEC,
+    ESTIMATES_CODEC,
+    LEGACY_ESTIMATES_CODEC,
+    STATE_CODEC,
+    run_codecs,
+)
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 SPECIAL = [math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, 1.7976931348623157e308]
@@ -73,6 +80,21 @@ def test_wrench_and_clock_round_trip_against_rclpy():
         clock.clock.sec, clock.clock.nanosec = divmod(stamp, 1_000_000_000)
         assert CLOCK_CODEC.encode(stamp) == serialize_message(clock)
         assert CLOCK_CODEC.decode(serialize_message(clock)) == stamp
+
+
+def test_the_applied_rate_round_trips_against_rclpy():
+    codec = run_codecs("3f2a").rate_applied
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        stamp, v = int(rng.integers(0, 2**62 // 4)), _values(rng, 3)
+        msg = Vector3Stamped()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        msg.header.frame_id = "3f2a"
+        msg.vector.x, msg.vector.y, msg.vector.z = v
+        ours = codec.encode(stamp, v)
+        assert _significant_equal(codec, ours, serialize_message(msg))
+        got_stamp, got = decode_vector3_stamped(ours)
+        assert got_stamp == stamp and _same_bits(got, v)
 
 
 def test_decode_rejects_other_layouts():

@@ -646,13 +646,18 @@ def test_a_node_that_copies_the_run_id_stops_the_run_naming_it(abc_yaml, prefix,
     assert np.array_equal(run.trajectory.control[:kept], core.control[:kept])
 
 
-def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, prefix):
-    """What conftest removes at the end of the run: segments made since, whose owner is dead.
+def test_a_killed_nodes_shared_memory_is_reclaimed_by_the_next_node_and_a_live_ones_is_not(abc_yaml, prefix):
+    """A SIGKILLed node's Fast DDS segment stays in /dev/shm; the next node to start removes it.
 
-    Each node's own segment lock is the ``fastrtps_*_el`` file it holds open (/proc/PID/fd), so the
-    test knows which is whose even with another test run on the machine.
+    Before, it stayed until someone ran ``rm`` (the README said Fast DDS reclaims it; Fast DDS 2.14 does
+    not). Each node's own segment lock is the ``fastrtps_*_el`` file it holds open (/proc/PID/fd), so the
+    test knows which is whose even with another test run on the machine. The victim's lock file is aged
+    past ``shm.MIN_AGE`` (a lock is judged only once older, so a starting participant is never taken for
+    a dead one).
     """
     from helpers import stale_fastdds_segments
+
+    from gyro_sim.ros.shm import MIN_AGE
 
     def held_by(pid: int) -> set[str]:
         names = set()
@@ -670,6 +675,7 @@ def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, 
     since = time.time()
     domain = fresh_domain()
     live, victim = (start_node(prefix, "recorder_node", [abc_yaml], domain=domain) for _ in range(2))
+    procs = [live, victim]
     try:
         deadline = time.monotonic() + 10
         while not (held_by(live.pid) and held_by(victim.pid)) and time.monotonic() < deadline:
@@ -680,15 +686,22 @@ def test_a_killed_nodes_shared_memory_is_found_and_a_live_ones_is_not(abc_yaml, 
         assert not stale & (live_segments | victim_segments)  # both alive: neither is stale
         victim.kill()
         victim.wait(timeout=10)
-        stale = {p.name for p in stale_fastdds_segments(since, before)}
-        assert victim_segments <= stale and not live_segments & stale
-        for name in victim_segments:
-            for p in (shm / name, shm / name.removesuffix("_el")):
-                p.unlink(missing_ok=True)
+        victim_files = [shm / n for name in victim_segments for n in (name, name.removesuffix("_el"))]
+        assert all(p.exists() for p in victim_files)  # what Fast DDS leaves behind
+        aged = time.time() - 2 * MIN_AGE
+        for p in victim_files:
+            os.utime(p, (aged, aged))
+        procs.append(start_node(prefix, "recorder_node", [abc_yaml], domain=domain))
+        deadline = time.monotonic() + 20
+        while any(p.exists() for p in victim_files) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(p.exists() for p in victim_files)
+        assert all((shm / name).exists() for name in live_segments)
     finally:
-        for p in (live, victim):
-            p.kill()
-        finish([live, victim])
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        results = finish(procs)
+    assert "MiB of shared memory that dead Fast DDS participants left in /dev/shm" in results[2][1], results[2][1]
 
 
 def test_four_nodes_with_only_the_params_file_record_every_step(abc_yaml, prefix, tmp_path):

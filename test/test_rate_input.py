@@ -68,3 +68,38 @@ def test_an_optional_input_that_never_comes_leaves_the_constant_rate(tmp_path):
     recorded = load_run(tmp_path / "optional")
     rates = recorded.cfg.true_rates()
     assert rates is not None and np.all(rates == recorded.cfg.plant.omega_z)
+
+
+def test_the_bag_holds_the_rate_the_plant_applied_not_what_a_driver_sent(tmp_path):
+    """A careless driver (test/rate_driver.py careless): NaN, inf, out of order, a repeated stamp, then late samples.
+
+    The plant refuses the first three kinds, applies a late sample from the period it reaches the plant,
+    and a sample superseded before its period never (which ones are late depends on when the plant
+    starts: with ``rate.input_required: false`` it does not wait for the driver); the bag's own
+    configuration must then reproduce the run bit for bit (before 'angular_rate_applied', the analysis rebuilt Ω_z(t) from every input sample at its
+    stamp: NaN from period 2 on, and the late samples 1,000s of periods too early).
+    """
+    driver = subprocess.Popen([sys.executable, str(HERE / "rate_driver.py"), "careless"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert driver.stdout is not None and driver.stdout.readline() == "ready\n"
+        run_graph([CONFIG], overrides=RUN | {"horizon": 8.0, "rate.input_required": False}, bag=tmp_path / "bag")
+    finally:
+        _, err = driver.communicate(timeout=60)
+    assert driver.returncode == 0, err
+    raw, _ = read_raw(tmp_path / "bag", ["angular_rate_input", "angular_rate_applied"])
+    sent = [(s, v[2]) for s, v in map(decode_vector3_stamped, raw["angular_rate_input"])]
+    applied = [(s, v[2]) for s, v in map(decode_vector3_stamped, raw["angular_rate_applied"])]
+    assert sorted(map(str, sent[:6])) == sorted(map(str, [(0, 10.0), (2000, math.nan), (3000, math.inf), (5000, 12.0),
+                                                          (4000, 99.0), (5000, 13.0)]))  # the bag keeps what was sent
+    values = [v for _, v in applied]
+    assert 99.0 not in values and all(map(math.isfinite, values))  # out of order, NaN, inf: refused
+    stamp_of = {v: s for s, v in sent}
+    assert all(s >= stamp_of[v] for s, v in applied)  # from its stamp on, or from when it came if later
+    late = [(s, v) for s, v in applied if s > stamp_of[v]]
+    assert len(late) >= 3, "the run ended before the driver's late samples reached the plant"
+    assert [s for s, _ in applied] == sorted({s for s, _ in applied})
+    run = load_run(tmp_path / "bag")
+    core = simulate(run.cfg)
+    assert np.array_equal(core.state, run.trajectory.state) and np.array_equal(core.estimates,
+                                                                              run.trajectory.estimates)

@@ -30,6 +30,7 @@ from gyro_sim.ros.topics import (
     ESTIMATES,
     PARAMETER_CHANGES,
     PARAMETERS,
+    RATE_APPLIED,
     RATE_INPUT,
     SET_ASIDE,
     STATE,
@@ -179,8 +180,10 @@ def config_from_parameters(params: dict[str, dict[str, Any]]) -> LoopConfig:
     return LoopConfig.from_values(SCHEMA.resolve(pairs))
 
 
-def recorded_rate(cfg: LoopConfig, raw: list[bytes]) -> RateProfile:
-    """The 'topic' rate profile of a run from the input samples its bag recorded.
+def recorded_rate(cfg: LoopConfig, raw: list[bytes], topic: str = RATE_APPLIED) -> RateProfile:
+    """The 'topic' rate profile of a run from the samples its plant applied (``RATE_APPLIED``).
+
+    Bags recorded before the plant sent them hold only the input (``RATE_INPUT``): read as stamped.
 
     Raises:
         BagError: if a recorded sample is not a Vector3Stamped.
@@ -190,7 +193,7 @@ def recorded_rate(cfg: LoopConfig, raw: list[bytes]) -> RateProfile:
         try:
             stamp, (_, _, rate) = decode_vector3_stamped(r)
         except CdrError as exc:
-            raise BagError(f"'{RATE_INPUT}': {exc}") from None
+            raise BagError(f"'{topic}': {exc}") from None
         first.append(first_period(stamp, cfg.dt_ns))
         rates.append(rate / cfg.physical.omega0)
     return replace(cfg.rate, samples=(np.array(first, dtype=np.int64), np.array(rates)))
@@ -216,7 +219,8 @@ def load_run(path: str | Path) -> RecordedRun:
     except ParameterError as exc:
         raise BagError(f"{path}: recorded parameters are invalid: {exc}") from None
     if cfg.rate.kind == "topic":
-        cfg = replace(cfg, rate=recorded_rate(cfg, raw.get(RATE_INPUT, [])))
+        topic = RATE_APPLIED if RATE_APPLIED in types else RATE_INPUT
+        cfg = replace(cfg, rate=recorded_rate(cfg, raw.get(topic, []), topic))
     if cfg.law.adaptive and not raw.get(ESTIMATES):
         raise BagError(f"{path}: law '{cfg.law.name}' is adaptive but the bag has no '{ESTIMATES}'")
     try:

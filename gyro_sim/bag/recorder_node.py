@@ -30,6 +30,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Header, String
 
+from gyro_controller.laws import CONTROL_LAWS
 from gyro_sim.bag.connections import TYPESTORE, offered_qos
 from gyro_sim.bag.paths import check_bag_path
 from gyro_sim.core.parameters import ParameterError, as_str, as_strs
@@ -50,6 +51,7 @@ from gyro_sim.ros.topics import (
     PARAMETERS_TYPE,
     PROGRESS,
     PROGRESS_EVERY,
+    RATE_APPLIED,
     RATE_INPUT,
     RATE_INPUT_TYPE,
     SET_ASIDE,
@@ -106,14 +108,15 @@ class RecorderNode(LoopNode):
             except (OSError, WriterError) as exc:
                 raise ParameterError(f"parameter 'recorder.path' = '{path}': cannot create the bag: {exc}") from None
             extras = (TopicInfo(IMU, IMU_TYPE), TopicInfo(RATE_INPUT, RATE_INPUT_TYPE),
-                      TopicInfo(PARAMETER_CHANGES, PARAMETERS_TYPE))
+                      TopicInfo(RATE_APPLIED, RATE_INPUT_TYPE), TopicInfo(PARAMETER_CHANGES, PARAMETERS_TYPE))
             for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE), *extras):
-                depth = INPUT_QOS.depth if topic.name == RATE_INPUT else LOOP_QOS.depth
+                depth = INPUT_QOS.depth if topic.name in (RATE_INPUT, RATE_APPLIED) else LOOP_QOS.depth
                 self._connections[topic.name] = self._writer.add_connection(  # absolute, as rosbag2 names them
                     self.resolve_topic_name(topic.name), topic.msgtype, typestore=TYPESTORE,
                     offered_qos_profiles=[offered_qos(depth)])
         self._publish_progress = raw_publisher(self.create_publisher(Header, PROGRESS, LOOP_QOS))
         self._counts = [0] * len(self._expected)
+        self._counted = [True] * len(self._expected)  # which topics make a step complete ('estimates': adaptive laws)
         self._loop_subs: list[Subscription] = []
         for index, topic in enumerate(self._expected):
             self.raw[topic.name] = []
@@ -131,12 +134,14 @@ class RecorderNode(LoopNode):
         self.raw[PARAMETER_CHANGES] = []
         self._on_parameter_change = self._document_recorder(PARAMETER_CHANGES, self._store_parameter_change)
         self.create_subscription(String, PARAMETER_CHANGES, self._on_parameter_change, LOOP_QOS, raw=True)
-        # 'imu' (every imu.decimation steps) and the true-rate input are recorded as they come,
-        # not counted for the lockstep.
-        self.raw[IMU], self.raw[RATE_INPUT] = [], []
+        # 'imu' (every imu.decimation steps), the true-rate input and the plant's account of the rate it
+        # applied are recorded as they come, not counted for the lockstep.
+        self.raw[IMU], self.raw[RATE_INPUT], self.raw[RATE_APPLIED] = [], [], []
         self.create_subscription(Imu, IMU, self._extra_recorder(IMU), LOOP_QOS, raw=True)
         self.loop_subscription(Vector3Stamped, RATE_INPUT, self._extra_recorder(RATE_INPUT), INPUT_QOS,
                                attributed=False, on_foreign=self._set_aside_for(TopicInfo(RATE_INPUT, RATE_INPUT_TYPE)))
+        self.loop_subscription(Vector3Stamped, RATE_APPLIED, self._extra_recorder(RATE_APPLIED), INPUT_QOS,
+                               on_foreign=self._set_aside_for(TopicInfo(RATE_APPLIED, RATE_INPUT_TYPE)))
         self._topic_names = ", ".join(t.name for t in self._expected)
         self.watchdog.progressed("the loop's first step")
         self._ready_timer: Timer | None = steady_timer(self, 0.01, self._announce_ready)
@@ -354,6 +359,11 @@ class RecorderNode(LoopNode):
         node = doc["node"]
         self.parameters.append(raw)
         self._parameter_nodes.add(node)
+        law = CONTROL_LAWS.get(str(doc["parameters"].get("law"))) if doc.get("group") == "controller" else None
+        if law is not None and not law.adaptive and ESTIMATES in (t.name for t in self._expected):
+            # No estimator takes part: a step is complete without 'estimates' (else the plant waits forever).
+            self._counted[[t.name for t in self._expected].index(ESTIMATES)] = False
+            self._on_recorded()
         if self._writer is not None:
             try:
                 self._writer.write(self._connections[PARAMETERS], 0, raw)
@@ -361,7 +371,7 @@ class RecorderNode(LoopNode):
                 self._write_failed(exc)
 
     def _on_recorded(self) -> None:
-        complete = min(self._counts)
+        complete = min(c for c, counted in zip(self._counts, self._counted, strict=True) if counted)
         if complete == self._complete:
             return
         self.last_at = time.monotonic()

@@ -290,6 +290,21 @@ class WrenchStampedCodec(_FixedCodec):
         return self._encode(stamp_ns, (force[0], force[1], fz, *torque))
 
 
+class Vector3StampedCodec(_FixedCodec):
+    """geometry_msgs/msg/Vector3Stamped; decode returns (x, y, z)."""
+
+    msgtype = "geometry_msgs/msg/Vector3Stamped"
+
+    def __init__(self, frame_id: str = "") -> None:
+        layout = _Layout(frame_id)
+        layout.doubles(3)
+        super().__init__(layout, f"with frame id {frame_id!r}")
+
+    def encode(self, stamp_ns: int, vector: Floats) -> bytes:
+        """Serialize the vector (x, y, z)."""
+        return self._encode(stamp_ns, vector)
+
+
 class ImuCodec(_FixedCodec):
     """sensor_msgs/msg/Imu of a z-axis rate gyroscope, REP 145.
 

@@ -192,6 +192,12 @@ class LoopNode(ProcessNode):
         sender, run, why = doc["node"], doc["run"], doc["why"]
         if sender == self.get_fully_qualified_name() or self.finished.done() or STOP_REQUESTED.is_set():
             return  # our own, too late, or this process is being stopped by a signal as well
+        if self.run_id is None and run:
+            # Before the plant's run_parameters came (the plant may be gone already): the first run heard
+            # of is this node's run, as the first plant heard of would be.
+            self.fail(f"peer {sender} of run '{run}' stopped ({why}) before this node had the run id; stopping "
+                      "too", cause=False)
+            return
         if run != self.run_id:
             self.count_foreign(STOP, f"a stop of run '{run}' from {sender}")
             return

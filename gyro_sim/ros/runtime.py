@@ -26,6 +26,7 @@ from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.exit_deadline import arm_exit_deadline
+from gyro_sim.ros.shm import reclaim_stale_segments
 from gyro_sim.ros.topics import LOOP_TOPICS
 
 EXECUTORS = ("events", "single")
@@ -253,6 +254,7 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
     opts = parser.parse_args(remove_ros_args(args)[1:])
+    freed = reclaim_stale_segments()  # of nodes SIGKILLed earlier: Fast DDS leaves them in /dev/shm
     # Our own handlers: rclpy's would shut the context down at once, and a stopped node could not
     # tell its peers (who would then wait for their whole lockstep.timeout).
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -267,6 +269,9 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         except ParameterError as exc:
             print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
             return ExitCode.BAD_INPUT
+        if freed:
+            node.logger.info(f"removed {freed / 2**20:.1f} MiB of shared memory that dead Fast DDS participants "
+                             "left in /dev/shm")
         for warning in node.unapplied_overrides(args):
             node.logger.warning(warning)
         if line := node.startup_line():

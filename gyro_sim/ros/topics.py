@@ -17,7 +17,15 @@ import yaml
 
 from gyro_sim.core.model import ESTIMATE_NAMES
 from gyro_sim.core.parameters import LOOP_TOPIC_NAMES
-from gyro_sim.ros.cdr import CdrError, ClockCodec, JointStateCodec, WrenchStampedCodec, decode_string, frame_prefix
+from gyro_sim.ros.cdr import (
+    CdrError,
+    ClockCodec,
+    JointStateCodec,
+    Vector3StampedCodec,
+    WrenchStampedCodec,
+    decode_string,
+    frame_prefix,
+)
 
 STATE = "state"
 CONTROL = "control"
@@ -30,6 +38,10 @@ IMU_TYPE = "sensor_msgs/msg/Imu"
 RATE_INPUT = "angular_rate_input"
 """geometry_msgs/msg/Vector3Stamped: vector.z = the true rate [rad/s] from its stamp on (``rate.profile: topic``)."""
 RATE_INPUT_TYPE = "geometry_msgs/msg/Vector3Stamped"
+RATE_APPLIED = "angular_rate_applied"
+"""geometry_msgs/msg/Vector3Stamped from the plant (``rate.profile: topic``): vector.z = the input sample [rad/s]
+it integrates from the period at the stamp on, sent when the sample in effect changes; frame_id = the run id.
+The analysis rebuilds Ω_z(t) from these, never from the input (whose samples may be rejected, late or superseded)."""
 PARAMETER_CHANGES = "parameter_changes"
 """std_msgs/String YAML ``{node, step, changes: {name: value}}``: a run-time change, when it took effect."""
 STOP = "lockstep/stop"
@@ -59,6 +71,7 @@ class RunCodecs:
             their 1σ (``NO_STDDEV`` = −1: the estimator gives none).
         legacy_estimates: The layout of bags recorded before d̂ and 1σ were added: the first seven.
         control: force.x = u_x, force.y = u_y; the other fields are zero.
+        rate_applied: vector.z = the true rate [rad/s] the plant integrates from the stamp on.
         prefix: The bytes every message of the run has at ``cdr.FRAME_OFFSET``.
     """
 
@@ -67,6 +80,7 @@ class RunCodecs:
     estimates: JointStateCodec
     legacy_estimates: JointStateCodec
     control: WrenchStampedCodec
+    rate_applied: Vector3StampedCodec
     prefix: bytes
 
 
@@ -76,7 +90,7 @@ def run_codecs(run: str) -> RunCodecs:
     return RunCodecs(run, JointStateCodec(STATE_NAMES, velocity=True, frame_id=run),
                      JointStateCodec(ESTIMATE_NAMES, velocity=True, frame_id=run),
                      JointStateCodec(ESTIMATE_NAMES[:7], velocity=False, frame_id=run),
-                     WrenchStampedCodec(frame_id=run), frame_prefix(run))
+                     WrenchStampedCodec(frame_id=run), Vector3StampedCodec(frame_id=run), frame_prefix(run))
 
 
 STATE_CODEC = run_codecs("").state

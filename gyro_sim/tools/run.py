@@ -10,9 +10,11 @@ from pathlib import Path
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.graph import GraphError, run_graph
+from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.metrics import format_summary, summarize
 from gyro_sim.ros.runtime import EXECUTORS, STOP_REQUESTED, request_stop
 from gyro_sim.tools.cli import default_config, error
+from gyro_sim.tools.simulate import RECORD_LIMIT
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,8 +30,18 @@ def main(argv: list[str] | None = None) -> int:
     overrides = {} if args.horizon is None else {"horizon": args.horizon}
 
     def progress(done: int, steps: int, rate: float) -> None:
-        print(f"  step {done:>8d}/{steps}  {rate:8.0f} steps/s", file=sys.stderr, flush=True)
+        eta = f"ETA {(steps - done) / rate:6.0f} s" if rate > 0 else "waiting for the peers"
+        print(f"  step {done:>8d}/{steps} ({100 * done / steps:5.1f} %)  {rate:8.0f} steps/s  {eta}", file=sys.stderr,
+              flush=True)
 
+    try:
+        cfg = LoopConfig.from_files(*files, overrides=overrides)
+    except ParameterError as exc:
+        return error("gyro_run", exc, ExitCode.BAD_INPUT)
+    if cfg.steps > RECORD_LIMIT:
+        return error("gyro_run", f"{cfg.steps} steps: this process keeps the whole run for its metrics (~200 bytes "
+                     f"a step), at most {RECORD_LIMIT}; run the nodes as processes with a recorder (flat memory) "
+                     "or gyro_simulate (the same loop, compiled, with running metrics)", ExitCode.BAD_INPUT)
     for sig in (signal.SIGINT, signal.SIGTERM):  # the plant stops between steps: nodes closed, bag finished
         signal.signal(sig, request_stop)
     try:

@@ -1,0 +1,81 @@
+"""Start-up, as `ros2 run` starts the nodes: in any order, with or without an estimator, stopped early."""
+
+import signal
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from helpers import finish, fresh_domain, start_node, write_yaml
+from rclpy.context import Context
+
+from gyro_sim.bag.reader import load_run
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.simulate import simulate
+from gyro_sim.ros.topics import STOP
+
+pytestmark = pytest.mark.ros  # every test here starts DDS participants
+
+
+def _wait_for_graph(domain: int, topic: str, publishers: int, subscribers: int, timeout: float = 30.0) -> None:
+    """Wait until ``topic`` has that many publishers and subscribers in ``domain`` (seen from a probe)."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = rclpy.create_node("probe", context=context)
+        deadline = time.monotonic() + timeout
+        while (node.count_publishers(topic) < publishers or node.count_subscribers(topic) < subscribers):
+            assert time.monotonic() < deadline, f"'{topic}' never had {publishers} publishers"
+            time.sleep(0.05)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_a_stop_before_a_peer_has_the_run_id_stops_it_at_once(abc_yaml, prefix, tmp_path):
+    """A peer that stops while another node still waits for the plant's run id: that node stops too.
+
+    Before, the stop was "not of this run" (the waiting node had no run yet) and the node waited its
+    whole start-up timeout (here 20 s; 30 s by default). The estimator has a run id of its own and no
+    plant comes: the controller, which takes the id from a plant, hears only the estimator's stop.
+    """
+    domain = fresh_domain()
+    params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {"/**": {"lockstep.startup_timeout": 20.0},
+                                                         "estimator_node": {"lockstep.run_id": "early"}})]
+    controller = start_node(prefix, "controller_node", params, domain=domain)
+    estimator = start_node(prefix, "estimator_node", params, domain=domain)
+    try:
+        _wait_for_graph(domain, f"/{STOP}", 2, 2)
+        time.sleep(0.5)  # the two nodes' stop readers and writers match each other
+        estimator.send_signal(signal.SIGINT)
+        stopped = time.monotonic()
+        controller.wait(timeout=25)
+        took = time.monotonic() - stopped
+    finally:
+        (c_code, c_err), (e_code, e_err) = finish([controller, estimator])
+    assert e_code == 0 and "stopped by signal" in e_err, e_err
+    assert c_code == 1 and "peer /estimator_node of run 'early' stopped (stopped by signal) before this node had " \
+                           "the run id" in c_err, c_err
+    assert took < 5.0, took
+
+
+def test_a_loop_without_estimator_records_every_step(abc_yaml, prefix, tmp_path):
+    """law: dull as three processes (plant, controller, recorder): no estimator, no 'estimates'.
+
+    Before, the recorder counted a step complete only with its 'estimates' and the plant stalled at the
+    recorder window (48 steps) until every node timed out. The recorder now reads the law from the
+    controller's run_parameters.
+    """
+    bag = tmp_path / "bag"
+    params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {
+        "/**": {"law": "dull", "horizon": 0.5},
+        "plant_node": {"lockstep.subscribers": 1},
+        "recorder_node": {"recorder.path": str(bag)},
+    })]
+    domain = fresh_domain()
+    procs = [start_node(prefix, n, params, domain=domain) for n in ("recorder_node", "plant_node", "controller_node")]
+    results = finish(procs, timeout=60)
+    assert [c for c, _ in results] == [0, 0, 0], [e for _, e in results]
+    run = load_run(bag)
+    assert run.complete and run.counts["state"] == 500 and run.counts["estimates"] == 0
+    assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)
