@@ -76,8 +76,9 @@ def test_the_bag_holds_the_rate_the_plant_applied_not_what_a_driver_sent(tmp_pat
     The plant refuses the first three kinds, applies a late sample from the period it reaches the plant,
     and a sample superseded before its period never (which ones are late depends on when the plant
     starts: with ``rate.input_required: false`` it does not wait for the driver); the bag's own
-    configuration must then reproduce the run bit for bit (before 'angular_rate_applied', the analysis rebuilt Ω_z(t) from every input sample at its
-    stamp: NaN from period 2 on, and the late samples 1,000s of periods too early).
+    configuration must then reproduce the run bit for bit (before 'angular_rate_applied', the analysis
+    rebuilt Ω_z(t) from every input sample at its stamp: NaN from period 2 on, and the late samples
+    1,000s of periods too early).
     """
     driver = subprocess.Popen([sys.executable, str(HERE / "rate_driver.py"), "careless"],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
