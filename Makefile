@@ -33,12 +33,14 @@ $(VENV)/.installed: $(VENV)/.requirements $(SOURCES)
 run: install
 	$(VENV)/lib/gyro_loop/gyro_reproduce --out out $(ARGS)
 
+# -P: the tests import the installed copy (as the node processes they start do), whose kernels the
+# install compiled; the tree's copy would compile them again (tens of seconds on a clean clone).
 test: install
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -P -m pytest $(PYTEST_ARGS)
 
 # The tests that start no DDS participant (pytest -m "not ros"): the math, the tools, the bags.
 test-fast: install
-	$(PY) -m pytest -m "not ros" $(PYTEST_ARGS)
+	$(PY) -P -m pytest -m "not ros" $(PYTEST_ARGS)
 
 # ruff (rules in pyproject.toml) over everything, mypy --strict over the three packages.
 lint: $(VENV)/.requirements

@@ -87,6 +87,8 @@ class ControllerNode(LoopNode):
 
     def _step(self, k: int) -> None:
         cfg = self.cfg
+        if self.finished.done():  # failed (or done): a failed node in a graph of one process must not go on
+            return
         if k not in self._states or (cfg.law.adaptive and k not in self._estimates):
             if k in self._states:
                 self.watchdog.progressed("'{}' of step {} from the estimator", ESTIMATES, k)

@@ -173,6 +173,9 @@ def run_graph(
         codes = exit_codes(nodes)
         failed = {k: v for k, v in codes.items() if v != ExitCode.OK}
         if failed:
+            for n in nodes:  # the bag says why the run stopped, as the peers' stops say it across processes
+                if n.failure and n.failure_is_cause:
+                    recorder.record_stop(n.get_fully_qualified_name(), f"failed: {n.failure}")
             reasons = "; ".join(f"{n.get_name()}: {n.failure}" for n in nodes if n.failure)
             raise GraphError(f"nodes failed: {failed}"
                              + (f" ({reasons})" if reasons else " (see their log lines above)"))

@@ -206,8 +206,20 @@ class PlantNode(LoopNode):
         self.fail(f"rejected '{CONTROL}' at step {k}: {kind} ({detail}); refusing to integrate it")
 
     def _on_progress(self, raw: bytes) -> None:
+        """The recorder's progress: a rising sequence of steps it holds, every ``PROGRESS_EVERY``.
+
+        Anything else (a step already confirmed, one the plant has not reached, off the sequence) is not
+        the recorder's: with a second publisher on the topic (a second recorder, a node that copies the run
+        id), ``reject`` stops the run, naming both; before, the plant followed whichever came.
+        """
+        step, rest = divmod(stamp_ns(raw), self.cfg.dt_ns)
+        if rest or (self._recorder_ready and step <= self._recorded + 1) or step > self._k + 1 or (
+                step % PROGRESS_EVERY and step != self.cfg.steps):
+            self.reject(PROGRESS, "out of the recorder's sequence",
+                        f"step {step} after step {self._recorded + 1}, while the plant is at step {self._k}")
+            return
         waiting = self._window > 0 and self._k - self._window > self._recorded
-        self._recorded = max(self._recorded, stamp_ns(raw) // self.cfg.dt_ns - 1)
+        self._recorded = step - 1
         self._recorder_ready = True
         if waiting and self.started and not self.finished.done():
             self._advance()

@@ -73,7 +73,7 @@ def test_replayed_metrics_equal_live_core_loop(recorded):
     live = summarize(core, cfg)
     replay = analyze(bag)
     replay.pop("bag")
-    assert replay.pop("parameter_changes") == []
+    assert replay.pop("parameter_changes") == [] and replay.pop("stops") == []
     assert json.dumps(replay, sort_keys=True) == json.dumps(live, sort_keys=True)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -164,9 +165,10 @@ def test_an_edit_to_any_file_of_the_math_recompiles_the_core(tmp_path, monkeypat
     """
     import shutil
 
+    from gyro_sim.core import compiled
     from gyro_sim.core.compiled import CACHE_DIR, MATH_DIRS, cache_dir
 
-    root = CONFIG.parent
+    root = Path(compiled.__file__).resolve().parents[2]  # the tree, or the installed copy `make test` tests
     assert CACHE_DIR == cache_dir(root)
     for d in MATH_DIRS:
         shutil.copytree(root / d, tmp_path / d, ignore=shutil.ignore_patterns("__pycache__"))

@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState
 
 from gyro_controller.controller_node import ControllerNode
 from gyro_estimator.estimator_node import EstimatorNode
-from gyro_sim.bag.reader import load_run
+from gyro_sim.bag.reader import BagError, load_run
 from gyro_sim.core.error_signals import tracking_errors
 from gyro_sim.graph import GraphError, run_graph
 from gyro_sim.loop.config import LoopConfig
@@ -644,6 +644,98 @@ def test_a_node_that_copies_the_run_id_stops_the_run_naming_it(abc_yaml, prefix,
     kept = max(done - 2, 0)
     assert np.array_equal(run.trajectory.state[:kept], core.state[:kept])
     assert np.array_equal(run.trajectory.control[:kept], core.control[:kept])
+
+
+def test_a_node_that_forges_the_recorders_progress_stops_the_run_naming_it(abc_yaml, prefix, tmp_path):
+    """Plausible progress with the run id copied, ahead of the recorder: the plant stops at the first misfit.
+
+    Before, the plant took it, ran ahead of the recorder's window, and the recorder filed the plant's own
+    later messages under '*/set_aside' (1,718 of 4,000 steps missing) while every node exited 0. Now the
+    real recorder's next progress repeats a step the forger confirmed: the plant rejects it while the topic
+    has two publishers, and stops the run naming both. Every step in the bag is the undisturbed run's.
+    """
+    intruder = _intruder("progress-forger")
+    try:
+        with pytest.raises(GraphError, match=r"a second publisher on '/recorder/progress': .*/intruder") as caught:
+            run_graph([abc_yaml], overrides={"horizon": 100.0}, bag=tmp_path / "bag")
+    finally:
+        intruder.kill()
+        intruder.communicate()
+    assert "/recorder_node" in str(caught.value)  # both publishers named
+    run = load_run(tmp_path / "bag")
+    done = len(run.trajectory.time)
+    assert 0 < done < 100_000 and not run.set_aside  # nothing of the run's own was filed apart
+    core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": done * 1e-3}))
+    assert np.array_equal(run.trajectory.state, core.state) and np.array_equal(run.trajectory.control, core.control)
+
+
+def test_a_document_of_a_node_that_does_not_take_part_is_set_aside(abc_yaml, prefix, tmp_path):
+    """A 'run_parameters' with the run id copied, naming a controller /park_node (law park) that sends no control.
+
+    Before, it was stored as the run's own and gyro_analyze reported law 'park' (the run used ABC). Now
+    the recorder stores a document only once the node it names publishes its group's topic; this one is
+    set aside after 2 s, and the bag analyses as the ABC run it was.
+    """
+    intruder = _intruder("documents")
+    try:
+        run_graph([abc_yaml], overrides={"horizon": 8.0}, bag=tmp_path / "bag")
+    finally:
+        intruder.kill()
+        _, said = intruder.communicate()
+    run = load_run(tmp_path / "bag")
+    assert run.complete and run.cfg.law.name == "abc" and "/park_node" not in run.parameters
+    assert run.set_aside.get("run_parameters") == 1, (run.counts, said)
+
+
+def test_a_forged_change_in_a_nodes_name_stops_the_run_naming_the_publishers(abc_yaml, prefix, tmp_path):
+    """A 'parameter_changes' with the run id copied, in the controller's name: rho = 0 at step 100.
+
+    Before, it was stored and gyro_analyze reported a rho change that never happened. The node a document
+    names knows what it sent: the controller stops the run, naming the topic's publishers, and the bag
+    says so (gyro_analyze: "STOPPED before the end by /controller_node: …").
+    """
+    intruder = _intruder("change-forger")
+    try:
+        with pytest.raises(GraphError, match=r"'parameter_changes' document of run '\w+' names this node, which did "
+                                             r"not send it \(publishers of '/parameter_changes': .*/intruder"):
+            run_graph([abc_yaml], overrides={"horizon": 100.0}, bag=tmp_path / "bag")
+    finally:
+        intruder.kill()
+        intruder.communicate()
+    run = load_run(tmp_path / "bag")  # the change may be in it (the recorder cannot tell), but so is the stop
+    assert [s["node"] for s in run.stops] == ["/controller_node"] and "did not send it" in run.stops[0]["why"]
+    out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_analyze"), str(tmp_path / "bag")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and "STOPPED before the end by /controller_node: failed: a 'parameter_changes' " \
+                                   "document" in out.stdout, out.stdout
+
+
+def test_a_second_recorder_of_the_run_stops_it_naming_both(abc_yaml, prefix, tmp_path):
+    """A second recorder_node in the domain takes the run id like any peer and confirms steps too.
+
+    Before, the plant followed whichever confirmed first; the intended bag had 0 steps and every node
+    exited 0. Now its progress repeats the other's steps, and its run_parameters are a second recorder's:
+    the run stops, naming both recorders.
+    """
+    other = start_node(prefix, "recorder_node", [abc_yaml], ros_args=["-r", "__node:=other_recorder"])
+    try:
+        time.sleep(2.0)  # it is up (its start-up timeout is 30 s)
+        with pytest.raises(GraphError) as caught:
+            run_graph([abc_yaml], overrides={"horizon": 100.0}, bag=tmp_path / "bag")
+    finally:
+        other.send_signal(signal.SIGINT)
+        finish([other])
+    # Whichever sees it first: the plant (two progress sequences) or a recorder (two recorders' documents).
+    assert "/other_recorder" in str(caught.value) and "/recorder_node" in str(caught.value), str(caught.value)
+    try:
+        run = load_run(tmp_path / "bag")
+    except BagError as exc:  # stopped at step 0: the bag has no whole step
+        assert "the bag has no messages on" in str(exc)
+        return
+    done = len(run.trajectory.time)
+    assert done < 100_000
+    core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": max(done, 1) * 1e-3}))
+    assert np.array_equal(run.trajectory.state, core.state[:done])
 
 
 def test_a_killed_nodes_shared_memory_is_reclaimed_by_the_next_node_and_a_live_ones_is_not(abc_yaml, prefix):

@@ -79,3 +79,43 @@ def test_a_loop_without_estimator_records_every_step(abc_yaml, prefix, tmp_path)
     run = load_run(bag)
     assert run.complete and run.counts["state"] == 500 and run.counts["estimates"] == 0
     assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)
+
+
+def test_a_recorder_that_joins_a_run_under_way_records_from_there_and_says_what_it_missed(abc_yaml, prefix,
+                                                                                           tmp_path):
+    """The plant started without a recorder (none within ``lockstep.recorder_grace``); one comes later.
+
+    Before, it filed every message under '*/set_aside' ("not of this run", though they were), recorded
+    0 steps and exited 1 after its 30 s start-up timeout. Now it records from the first message it gets
+    on each topic, says from which step, and the bag analyses as partial: the steps it holds equal the
+    pure loop's bit for bit.
+    """
+    from gyro_sim.tools.analyze import analyze
+
+    bag = tmp_path / "bag"
+    params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {"/**": {"horizon": 40.0},
+                                                         "plant_node": {"lockstep.recorder_grace": 0.5}})]
+    domain = fresh_domain()
+    loop = [start_node(prefix, n, params, domain=domain) for n in ("plant_node", "controller_node", "estimator_node")]
+    try:
+        said = []
+        while not any("starting without one" in line for line in said):
+            line = loop[0].stderr.readline()
+            assert line, "".join(said)
+            said.append(line)
+        recorder = start_node(prefix, "recorder_node", params, domain=domain, ros_args=["-p", f"recorder.path:={bag}"])
+        (code, err), *others = finish([recorder, *loop], timeout=90)
+    finally:
+        for p in loop:
+            p.kill()
+    assert [c for c, _ in others] == [0, 0, 0], [e for _, e in others]
+    assert code == 0 and "joined the run at step" in err, err
+    run = load_run(bag)
+    first, n = round(run.trajectory.time[0] / run.cfg.dt), len(run.trajectory.time)
+    assert not run.complete and first > 0 and n > 0
+    if "lost steps" not in err:
+        assert first + n == run.cfg.steps
+    core = simulate(LoopConfig.from_files(*params))
+    assert np.array_equal(run.trajectory.state, core.state[first : first + n])
+    assert np.array_equal(run.trajectory.estimates, core.estimates[first : first + n])
+    assert analyze(bag)["first_step"] == first

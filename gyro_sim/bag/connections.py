@@ -5,6 +5,8 @@ from __future__ import annotations
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.typesys import Stores, get_typestore
 
+from gyro_sim.ros.topics import PARAMETERS_TYPE
+
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 """The message definitions of ROS 2 Jazzy, as rosbags knows them."""
 
@@ -14,3 +16,10 @@ def offered_qos(depth: int) -> Qos:
     infinite = QosTime(2147483647, 4294967295)  # rmw's "infinite", as rosbag2 records it
     return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, infinite,
                infinite, QosLiveliness.AUTOMATIC, infinite, False)
+
+
+def encode_string(text: str) -> bytes:
+    """The CDR bytes of a std_msgs/msg/String."""
+    string = TYPESTORE.types[PARAMETERS_TYPE]
+    raw: bytes = bytes(TYPESTORE.serialize_cdr(string(data=text), PARAMETERS_TYPE))
+    return raw

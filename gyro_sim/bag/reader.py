@@ -34,8 +34,10 @@ from gyro_sim.ros.topics import (
     RATE_INPUT,
     SET_ASIDE,
     STATE,
+    STOP,
     parse_parameter_change,
     parse_run_parameters,
+    parse_stop,
 )
 
 
@@ -55,6 +57,7 @@ class RecordedRun:
         counts: Messages per topic.
         complete: True if the bag holds every step of the configured horizon.
         changes: Run-time parameter changes, ``{node, step, changes}`` in step order (empty if none).
+        stops: Why the run stopped early, ``{node, run, why}`` per node that said so (empty if it did not).
     """
 
     path: Path
@@ -64,6 +67,7 @@ class RecordedRun:
     counts: dict[str, int]
     complete: bool
     changes: list[dict[str, Any]] = field(default_factory=list)
+    stops: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def set_aside(self) -> dict[str, int]:
@@ -230,8 +234,9 @@ def load_run(path: str | Path) -> RecordedRun:
     counts = {t: len(v) for t, v in raw.items()}
     try:
         changes = sorted((parse_parameter_change(r) for r in raw.get(PARAMETER_CHANGES, [])), key=lambda c: c["step"])
+        stops = [parse_stop(r) for r in raw.get(STOP, [])]
     except CdrError as exc:
         raise BagError(f"{path}: {exc}") from None
-    return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps, changes)
+    return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps, changes, stops)
 
 

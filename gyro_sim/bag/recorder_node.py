@@ -31,17 +31,19 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Header, String
 
 from gyro_controller.laws import CONTROL_LAWS
-from gyro_sim.bag.connections import TYPESTORE, offered_qos
+from gyro_sim.bag.connections import TYPESTORE, encode_string, offered_qos
 from gyro_sim.bag.paths import check_bag_path
 from gyro_sim.core.parameters import ParameterError, as_str, as_strs
+from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import CdrError, encode_header, stamp_ns
 from gyro_sim.ros.loop_node import LoopNode
 from gyro_sim.ros.messages import message_class
-from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS, reading
+from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS, STOP_QOS, reading
 from gyro_sim.ros.runtime import main_for, raw_publisher
 from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import (
     CLOCK,
+    CONTROL,
     ESTIMATES,
     IMU,
     IMU_TYPE,
@@ -55,10 +57,15 @@ from gyro_sim.ros.topics import (
     RATE_INPUT,
     RATE_INPUT_TYPE,
     SET_ASIDE,
+    STATE,
+    STOP,
     TopicInfo,
+    document_group,
     document_run,
     parse_parameter_change,
     parse_run_parameters,
+    parse_stop,
+    stop_text,
 )
 
 
@@ -94,6 +101,10 @@ class RecorderNode(LoopNode):
         self.set_aside: dict[str, int] = {}
         """Per topic, messages that are not of the run (filed under ``<topic>/set_aside``)."""
         self._held_documents: list[tuple[Callable[[bytes], None], bytes]] = []  # before the run id is known
+        self._asides: dict[str, Callable[[bytes], None]] = {}
+        self._groups: dict[str, str] = {}  # node -> group, of the run_parameters vouched for
+        self._unvouched: list[tuple[float, bytes, dict[str, Any]]] = []  # (deadline, raw, document)
+        self._vouch_timer: Timer | None = None
         self.unstorable: dict[str, int] = {}
         """Per topic, messages that could not be stored (no stamp, a stamp before 1970): counted, not written."""
         path = as_str(self.values["recorder.path"])
@@ -108,7 +119,8 @@ class RecorderNode(LoopNode):
             except (OSError, WriterError) as exc:
                 raise ParameterError(f"parameter 'recorder.path' = '{path}': cannot create the bag: {exc}") from None
             extras = (TopicInfo(IMU, IMU_TYPE), TopicInfo(RATE_INPUT, RATE_INPUT_TYPE),
-                      TopicInfo(RATE_APPLIED, RATE_INPUT_TYPE), TopicInfo(PARAMETER_CHANGES, PARAMETERS_TYPE))
+                      TopicInfo(RATE_APPLIED, RATE_INPUT_TYPE), TopicInfo(PARAMETER_CHANGES, PARAMETERS_TYPE),
+                      TopicInfo(STOP, PARAMETERS_TYPE))
             for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE), *extras):
                 depth = INPUT_QOS.depth if topic.name in (RATE_INPUT, RATE_APPLIED) else LOOP_QOS.depth
                 self._connections[topic.name] = self._writer.add_connection(  # absolute, as rosbag2 names them
@@ -116,6 +128,9 @@ class RecorderNode(LoopNode):
                     offered_qos_profiles=[offered_qos(depth)])
         self._publish_progress = raw_publisher(self.create_publisher(Header, PROGRESS, LOOP_QOS))
         self._counts = [0] * len(self._expected)
+        self._first_steps: list[int | None] = [None] * len(self._expected)  # of each topic's first message
+        self.missed: dict[str, int] = {}
+        """Per topic, steps lost (only by a recorder that joined a run under way)."""
         self._counted = [True] * len(self._expected)  # which topics make a step complete ('estimates': adaptive laws)
         self._loop_subs: list[Subscription] = []
         for index, topic in enumerate(self._expected):
@@ -129,7 +144,7 @@ class RecorderNode(LoopNode):
             else:
                 sub = self.loop_subscription(message_class(topic.msgtype), topic.name, record, on_foreign=aside)
             self._loop_subs.append(sub)
-        self._on_parameters = self._document_recorder(PARAMETERS, self._store_parameters)
+        self._on_parameters = self._document_recorder(PARAMETERS, self._vouch_parameters)
         self.create_subscription(String, PARAMETERS, self._on_parameters, LOOP_QOS, raw=True)
         self.raw[PARAMETER_CHANGES] = []
         self._on_parameter_change = self._document_recorder(PARAMETER_CHANGES, self._store_parameter_change)
@@ -142,6 +157,10 @@ class RecorderNode(LoopNode):
                                attributed=False, on_foreign=self._set_aside_for(TopicInfo(RATE_INPUT, RATE_INPUT_TYPE)))
         self.loop_subscription(Vector3Stamped, RATE_APPLIED, self._extra_recorder(RATE_APPLIED), INPUT_QOS,
                                on_foreign=self._set_aside_for(TopicInfo(RATE_APPLIED, RATE_INPUT_TYPE)))
+        # Why the run stopped early, if it did: peers' stops, its own, those of an in-process graph's nodes.
+        self.create_subscription(String, STOP, self._on_stop_document, STOP_QOS, raw=True)
+        self.stops: list[str] = []
+        """The run's stop documents (YAML) written to the bag."""
         self._topic_names = ", ".join(t.name for t in self._expected)
         self.watchdog.progressed("the loop's first step")
         self._ready_timer: Timer | None = steady_timer(self, 0.01, self._announce_ready)
@@ -174,6 +193,9 @@ class RecorderNode(LoopNode):
     def summary_line(self) -> str:
         """Steps recorded, the bag, and what could not be stored."""
         left_out = f"; not stored (no valid stamp): {self.unstorable}" if self.unstorable else ""
+        joined = max(k or 0 for k in self._first_steps)
+        if joined:
+            left_out += f"; joined at step {joined}" + (f", lost steps per topic {self.missed}" if self.missed else "")
         bag = f"; bag {self._path}" if as_str(self.values["recorder.path"]) else ""
         return f"{super().summary_line()}{bag}{left_out}"
 
@@ -214,21 +236,132 @@ class RecorderNode(LoopNode):
         whoever sent the next one, the bytes stored are the plant's. On the other topics it keeps the
         messages of a node that copies the run id out of the loop's topics (the run then stops, see
         ``LoopNode.reject``). A stamp that cannot be stored (< 0) goes on to ``unstorable``.
+
+        A recorder that joins a run under way (the plant started without it, after
+        ``lockstep.recorder_grace``) records from the first message it gets on each topic (the writers'
+        transient-local history, then what comes); the plant does not wait for it, so it may lose
+        messages: a later step then goes on, and the steps lost are counted in ``missed``.
         """
-        counts, dt_ns = self._counts, self.cfg.dt_ns
+        counts, dt_ns, steps = self._counts, self.cfg.dt_ns, self.cfg.steps
 
         def on_message(raw: bytes) -> None:
             stamp = stamp_ns(raw) if len(raw) >= 12 else -1
-            if stamp < 0 or stamp == counts[index] * dt_ns:
+            k, rest = divmod(stamp, dt_ns) if stamp >= 0 else (-1, 0)
+            expected = counts[index]
+            if stamp < 0 or (not rest and k == expected):
                 record(raw)
-            else:
-                self.count_foreign(topic, f"stamp {stamp} ns, while the run's next is {counts[index] * dt_ns} ns")
-                aside(raw)
+                return
+            joined = self._first_steps[index]
+            if not rest and expected < k < steps and (joined is None or joined > 0):
+                if joined is None:
+                    self._first_steps[index] = k
+                else:
+                    self._lost(topic, expected, k)
+                counts[index] = k
+                record(raw)
+                return
+            self.count_foreign(topic, f"stamp {stamp} ns, while the run's next is {expected * dt_ns} ns")
+            aside(raw)
 
         return on_message
 
+    def _lost(self, topic: str, first: int, stop: int) -> None:
+        """Steps ``first`` … ``stop − 1`` of ``topic`` never came (a late recorder that fell behind)."""
+        n = self.missed.get(topic, 0)
+        self.missed[topic] = n + stop - first
+        if n == 0:
+            self.logger.warning(f"lost steps {first} to {stop - 1} of '{topic}': the plant does not wait for a "
+                                "recorder that joined late, and this one fell behind; further losses are counted")
+
+    def _on_stop_document(self, raw: bytes) -> None:
+        try:
+            doc = parse_stop(raw)
+        except CdrError:
+            return  # LoopNode._on_stop counts it
+        if self.run_id is not None and doc["run"] == self.run_id:
+            self.record_stop(doc["node"], doc["why"])
+
+    def record_stop(self, node: str, why: str) -> None:
+        """Write why ``node`` stopped the run early (``lockstep/stop``, at the sim time of the steps recorded)."""
+        text = stop_text(node, self.run_id or "", why)
+        if text in self.stops:
+            return
+        self.stops.append(text)
+        if self._writer is not None:
+            try:
+                self._writer.write(self._connections[STOP], self._complete * self.cfg.dt_ns, encode_string(text))
+            except OSError as exc:
+                self._write_failed(exc)
+
+    def announce_stop(self, why: str) -> None:
+        """Tell the peers, and the bag (a process's own stop is announced after its last spin)."""
+        self.record_stop(self.get_fully_qualified_name(), why)
+        super().announce_stop(why)
+
+    def _vouch_parameters(self, raw: bytes, doc: dict[str, Any]) -> None:
+        """A ``run_parameters`` document of the run: stored once the node it names is seen doing its part.
+
+        rclpy 7.1.6 does not say who sent a message, and any node can copy the run id: a document
+        naming a node that does not publish its group's topic (a player that republishes a bag's
+        documents vouches for them by publishing that topic itself) is set aside after
+        ``NAMING_WAIT`` s (discovery lags), and a second document for a node, or for a group the
+        run has one of, stops the run naming both: the bag cannot tell which is the run's.
+        """
+        self._unvouched.append((time.monotonic() + self.NAMING_WAIT, raw, doc))
+        self._check_documents()
+
+    def _check_documents(self, final: bool = False) -> None:
+        """Store the documents now vouched for; set aside those past their wait (all that are left if ``final``)."""
+        progressed = True
+        while progressed and self._unvouched:
+            progressed, waiting = False, []
+            for deadline, raw, doc in self._unvouched:
+                node, group = str(doc["node"]), document_group(doc)
+                topic = GROUP_TOPICS.get(group)
+                doers = self.publisher_nodes(topic) if topic is not None else []
+                if node in doers or any(self._groups.get(d) == "player" for d in doers):
+                    self._accept_parameters(raw, doc, node, group)
+                    progressed = True
+                elif topic is None or final or time.monotonic() > deadline:
+                    what = f"of group '{group}', which the loop has not" if topic is None else \
+                        f"of group '{group}', which publishes no '{topic}'"
+                    self.count_foreign(PARAMETERS, f"a document naming {node} {what}")
+                    self._set_aside_for(TopicInfo(PARAMETERS, PARAMETERS_TYPE))(raw)
+                else:
+                    waiting.append((deadline, raw, doc))
+            self._unvouched = waiting
+        if self._unvouched and self._vouch_timer is None:
+            self._vouch_timer = steady_timer(self, 0.1, self._check_documents)
+        elif not self._unvouched and self._vouch_timer is not None:
+            self._vouch_timer.cancel()
+            self._vouch_timer = None
+
+    def _accept_parameters(self, raw: bytes, doc: dict[str, Any], node: str, group: str) -> None:
+        rival = node if node in self._groups else next(
+            (n for n, g in self._groups.items() if g == group and group in ONE_PER_RUN), None)
+        if rival is not None:
+            self.fail(f"two '{PARAMETERS}' documents of run '{self.run_id}' for its {group}: {rival} and {node} "
+                      f"(publishers of '{PARAMETERS}': {', '.join(self.publisher_nodes(PARAMETERS))}); a second "
+                      f"{group}, or a node that copies the run id: the bag cannot tell which is the run's")
+            return
+        self._groups[node] = group
+        self._store_parameters(raw, doc)
+
     def _store_parameter_change(self, raw: bytes, doc: dict[str, Any]) -> None:
-        """A run-time change, stored at the sim time of the step it took effect."""
+        """A run-time change, stored at the sim time of the step it took effect.
+
+        Only of a node whose ``run_parameters`` were vouched for, and of its own group's parameters;
+        anything else is set aside.
+        """
+        node, changes = str(doc["node"]), doc["changes"]
+        group = self._groups.get(node)
+        own = {spec.name for spec in SCHEMA.for_group(group)} if group in GROUP_TOPICS else set()
+        if group is None or not set(changes) <= own:
+            why = "no run_parameters of it were vouched for" if group is None else \
+                f"changes {sorted(set(changes) - own)}, not of its group '{group}'"
+            self.count_foreign(PARAMETER_CHANGES, f"a change naming {node}: {why}")
+            self._set_aside_for(TopicInfo(PARAMETER_CHANGES, PARAMETERS_TYPE))(raw)
+            return
         step = int(doc["step"])
         if self._keep:
             self.raw[PARAMETER_CHANGES].append(raw)
@@ -263,7 +396,10 @@ class RecorderNode(LoopNode):
         """Messages of ``topic`` that are not of the run: filed under ``<topic>/set_aside``.
 
         They are kept as they came, apart, and the analysis leaves them out (and says how many).
+        One filer per topic (its bag connection is made at the first message).
         """
+        if topic.name in self._asides:
+            return self._asides[topic.name]
         name = f"{topic.name}{SET_ASIDE}"
         store: Callable[[bytes], bool] | None = None
 
@@ -285,6 +421,7 @@ class RecorderNode(LoopNode):
                 store = self._storer(name, (lambda _: 0) if topic.msgtype == PARAMETERS_TYPE else stamp_ns)
             store(raw)
 
+        self._asides[topic.name] = on_message
         return on_message
 
     def _storer(self, topic: str, stamp_of: Callable[[bytes], int] = stamp_ns) -> Callable[[bytes], bool]:
@@ -377,6 +514,11 @@ class RecorderNode(LoopNode):
         self.last_at = time.monotonic()
         if not self.started:
             self.started, self.first_at = True, self.last_at
+            joined = max(k or 0 for k in self._first_steps)
+            if joined:
+                self.logger.warning(f"joined the run at step {joined} of {self.cfg.steps}: steps 0 to {joined - 1} "
+                                    "are not in the bag (the plant started without a recorder; give it the "
+                                    "recorder's params file, or a longer lockstep.recorder_grace, to wait for one)")
         self._complete = complete
         self.watchdog.progressed("step {} of {}", complete, self._topic_names)
         if complete % PROGRESS_EVERY == 0 or complete == self.cfg.steps:
@@ -406,6 +548,8 @@ class RecorderNode(LoopNode):
 
     def close(self) -> None:
         """Finalise the bag (metadata included); safe to call twice."""
+        if self._unvouched and self._writer is not None:
+            self._check_documents(final=True)
         writer, self._writer = self._writer, None
         if writer is not None:
             try:
@@ -424,6 +568,12 @@ class RecorderNode(LoopNode):
         self.close()
         Node.destroy_node(self)
 
+
+GROUP_TOPICS = {"plant": STATE, "controller": CONTROL, "estimator": ESTIMATES, "recorder": PROGRESS,
+                "player": PARAMETERS}
+"""The topic a node of each group publishes: a document naming a node is vouched for by the graph."""
+ONE_PER_RUN = ("plant", "controller", "estimator", "recorder")
+"""Groups a run has one node of."""
 
 FLUSH_PERIOD = 0.25
 """Wall time [s] after which what is written is put on disk: a SIGKILL loses at most this (plus 256 messages)."""

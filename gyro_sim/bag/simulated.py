@@ -19,7 +19,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from gyro_estimator.estimators import ESTIMATORS
 from gyro_estimator.rate_output import RateAverager, published_variance
-from gyro_sim.bag.connections import TYPESTORE, offered_qos
+from gyro_sim.bag.connections import TYPESTORE, encode_string, offered_qos
 from gyro_sim.core.parameters import as_float, as_str
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
@@ -87,14 +87,6 @@ def write_bag(path: Path, cfg: LoopConfig, traj: Trajectory, storage: str = "mca
                     variance = published_variance(float(output[k, 1]), omega0, stated)
                     writer.write(conn[IMU], stamp, imu.encode(stamp, mean * omega0, variance))
     return run
-
-
-
-def encode_string(text: str) -> bytes:
-    """The CDR bytes of a std_msgs/msg/String."""
-    string = TYPESTORE.types[PARAMETERS_TYPE]
-    raw: bytes = bytes(TYPESTORE.serialize_cdr(string(data=text), PARAMETERS_TYPE))
-    return raw
 
 
 class ImuBag:

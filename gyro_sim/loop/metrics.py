@@ -61,8 +61,10 @@ def summarize(traj: Trajectory, cfg: LoopConfig) -> dict[str, Any]:
     """
     e1 = tracking_error(traj, cfg)
     tail = e1[3 * len(e1) // 4 :]
+    first = int(round(traj.time[0] / cfg.dt)) if len(traj.time) else 0  # > 0: a recorder that joined late
     out: dict[str, Any] = {
         "steps": len(traj.time),
+        "first_step": first,
         "dt": cfg.dt,
         "rms_e1": _rms(e1),
         "max_e1": np.abs(e1).max(axis=0).tolist(),
@@ -73,7 +75,7 @@ def summarize(traj: Trajectory, cfg: LoopConfig) -> dict[str, Any]:
         "overshoot": [overshoot(e1[:, i]) for i in range(2)],
         "peak_u": np.abs(traj.control).max(axis=0).tolist(),
     }
-    step_from = cfg.disturbance.step_index(cfg.dt)
+    step_from = max(cfg.disturbance.step_index(cfg.dt) - first, 0)
     if any(cfg.disturbance.step_amplitude) and step_from < len(e1):
         after = e1[step_from:]
         out["after_step"] = {"time": cfg.disturbance.step_time, "rms_e1": _rms(after),

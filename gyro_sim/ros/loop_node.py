@@ -13,6 +13,7 @@ from typing import Any, Protocol
 
 import yaml
 from rclpy.duration import Duration
+from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from std_msgs.msg import String
@@ -20,7 +21,7 @@ from std_msgs.msg import String
 from gyro_sim.core.parameters import ParameterError, Value, as_float
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
-from gyro_sim.ros.cdr import FRAME_OFFSET, CdrError, frame_id
+from gyro_sim.ros.cdr import FRAME_OFFSET, CdrError, decode_string, frame_id
 from gyro_sim.ros.diagnostics import Diagnostics
 from gyro_sim.ros.parameters import ParameterChanges, declare_parameters
 from gyro_sim.ros.qos import LOOP_QOS, STOP_QOS, reading
@@ -31,8 +32,10 @@ from gyro_sim.ros.topics import (
     RUN_ID,
     STOP,
     RunCodecs,
+    document_group,
     document_run,
     parameter_change_text,
+    parse_parameter_change,
     parse_run_parameters,
     parse_stop,
     run_codecs,
@@ -89,6 +92,7 @@ class LoopNode(ProcessNode):
         """The id of the run this node takes part in (None until the plant's is known)."""
         self.codecs: RunCodecs = run_codecs(self.run_id or "")
         self._pending: list[tuple[Callable[[Any], None], Any]] = []
+        self._sent: set[str] = set()  # the documents this node published (run_parameters, parameter_changes)
         self.foreign: dict[str, int] = {}
         """Per topic, messages of other runs (or of no run) that were ignored."""
         self.contested: set[str] = set()
@@ -104,6 +108,7 @@ class LoopNode(ProcessNode):
         self.create_subscription(String, STOP, self._on_stop, STOP_QOS, raw=True)
         self._plants: dict[str, str] = {}  # run id -> plant, from the run_parameters seen
         self.create_subscription(String, PARAMETERS, self._on_run_parameters, LOOP_QOS, raw=True)
+        self.create_subscription(String, PARAMETER_CHANGES, self._check_parameter_change, LOOP_QOS, raw=True)
         self.guarded: list[Subscription] = []
         """Subscriptions to loop topics made with ``loop_subscription``."""
         self.attributed: set[str] = set()
@@ -116,8 +121,33 @@ class LoopNode(ProcessNode):
 
     def _publish_run_parameters(self) -> None:
         own = {s.name: self.values[s.name] for s in SCHEMA.for_group(self.group)}
-        self._params_pub.publish(String(data=run_parameters_text(self.get_fully_qualified_name(), own, self.group,
-                                                                 self.run_id or "")))
+        self._publish_document(self._params_pub, run_parameters_text(self.get_fully_qualified_name(), own, self.group,
+                                                                     self.run_id or ""))
+
+    def _publish_document(self, publisher: Publisher, text: str) -> None:
+        self._sent.add(text)
+        publisher.publish(String(data=text))
+
+    def _not_sent_by_me(self, topic: str, raw: bytes, doc: dict[str, Any]) -> bool:
+        """A document of this run that names this node but that it did not send: stop, naming the publishers.
+
+        Any node can copy the run id and a node's name (rclpy 7.1.6 does not say who sent a message); the
+        node named knows what it sent, so a forgery of its documents cannot pass for the run's.
+        """
+        if doc["node"] != self.get_fully_qualified_name() or document_run(doc) != self.run_id or \
+                decode_string(raw) in self._sent:
+            return False
+        self.fail(f"a '{topic}' document of run '{self.run_id}' names this node, which did not send it "
+                  f"(publishers of '{self.resolve_topic_name(topic)}': {', '.join(self.publisher_nodes(topic))}): "
+                  "a node copies the run id; stopping, so the bag cannot hold it as the run's")
+        return True
+
+    def _check_parameter_change(self, raw: bytes) -> None:
+        try:
+            doc = parse_parameter_change(raw)
+        except CdrError:
+            return  # the recorder counts and reports these
+        self._not_sent_by_me(PARAMETER_CHANGES, raw, doc)
 
     def _on_run_parameters(self, raw: bytes) -> None:
         """A plant's document names its run: the first one is this node's run, if it has none yet."""
@@ -125,8 +155,9 @@ class LoopNode(ProcessNode):
             doc = parse_run_parameters(raw)
         except CdrError:
             return  # the recorder counts and reports these; the others only look for the plant's
-        group = doc.get("group") or ("plant" if str(doc["node"]).endswith("/plant_node") else "")  # older bags
-        if group != "plant":
+        if self._not_sent_by_me(PARAMETERS, raw, doc):
+            return
+        if document_group(doc) != "plant":
             return
         run, plant = document_run(doc), str(doc["node"])
         if run in self._plants:
@@ -380,8 +411,8 @@ class LoopNode(ProcessNode):
             return False
         for name, value in changes.items():
             self.logger.info(f"parameter '{name}' = {value!r} takes effect at step {k}")
-        self._changes_pub.publish(String(data=parameter_change_text(self.get_fully_qualified_name(), k, changes,
-                                                                    self.run_id or "")))
+        self._publish_document(self._changes_pub, parameter_change_text(self.get_fully_qualified_name(), k, changes,
+                                                                         self.run_id or ""))
         self.values.update(changes)
         self.cfg = LoopConfig.from_values(self.values, whole=False)
         return True

@@ -137,6 +137,16 @@ def stop_text(node: str, run: str, why: str) -> str:
     return yaml.safe_dump({"node": node, "run": run, "why": why}, sort_keys=False)
 
 
+def document_group(doc: Mapping[str, Any]) -> str:
+    """The group of the node a ``run_parameters`` document is of (older bags: from the node's name)."""
+    group = doc.get("group")
+    if isinstance(group, str) and group:
+        return group
+    name = str(doc.get("node", "")).rsplit("/", 1)[-1]
+    return name.removesuffix("_node") if name in ("plant_node", "controller_node", "estimator_node",
+                                                   "recorder_node") else ""
+
+
 def document_run(doc: Mapping[str, Any]) -> str:
     """The run a document belongs to ("" for documents recorded before runs had ids)."""
     run = doc.get("run", "")

@@ -36,9 +36,10 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
     """
     run = load_run(path)
     metrics = summarize(run.trajectory, run.cfg)
-    metrics["bag"] = {"path": str(run.path), "counts": run.counts, "complete": run.complete,
+    metrics["bag"] = {"path": str(run.path), "counts": run.counts, "complete": run.complete, "steps": run.cfg.steps,
                       "law": run.cfg.law.name, "set_aside": run.set_aside}
     metrics["parameter_changes"] = [c | {"time": c["step"] * run.cfg.dt} for c in run.changes]
+    metrics["stops"] = run.stops
     if out is not None:
         import matplotlib.pyplot as plt
 
@@ -112,8 +113,13 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a full disk or a vanished directory while writing the recovery or the figures
         return error("gyro_analyze", f"{exc.filename or args.bag}: {exc.strerror or exc}", ExitCode.FAILURE)
     bag = metrics["bag"]
-    status = "complete" if bag["complete"] else "INCOMPLETE (the run was stopped)"
+    first, last = metrics["first_step"], metrics["first_step"] + metrics["steps"] - 1
+    status = ("complete" if bag["complete"] else
+              f"PARTIAL: steps {first} to {last} of 0 to {bag['steps'] - 1} (the recorder joined late or lost "
+              "messages)" if first else "INCOMPLETE (the run was stopped)")
     print(f"{bag['path']}: law '{bag['law']}', {metrics['steps']} steps, {status}; messages per topic {bag['counts']}")
+    for stop in metrics["stops"]:
+        print(f"STOPPED before the end by {stop['node']}: {stop['why']}")
     if bag["set_aside"]:
         aside = ", ".join(f"{n} on '{t}'" for t, n in bag["set_aside"].items())
         print(f"set aside, not analysed: {aside} (received while the topic had a second publisher; "
@@ -121,6 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     print(format_summary(metrics))
     if metrics["parameter_changes"]:
         print("\nrun-time parameter changes (the recorded parameters are those at the start):")
+        if metrics["stops"]:
+            print("  (the run was stopped, see above: a change may be one that the node named did not send)")
         for c in metrics["parameter_changes"]:
             changes = ", ".join(f"{k} = {v!r}" for k, v in c["changes"].items())
             print(f"  step {c['step']} (t = {c['time']:g}): {c['node']}: {changes}")
