@@ -70,3 +70,31 @@ def test_gyro_run_stopped_by_a_signal_finishes_its_bag_and_says_so(tmp_path, pre
     assert "Traceback" not in err
     run = load_run(bag)  # finished: metadata written, readable without recovery
     assert not run.complete and 0 < len(run.trajectory.time) < run.cfg.steps
+
+
+def test_gyro_run_refuses_a_run_it_would_keep_in_memory_beyond_its_bound(capsys):
+    """Before: `gyro_run --horizon 1e6 --bag` grew ~93 B a step (~90 GB at the end), with no word."""
+    from gyro_sim.tools import run
+
+    assert run.main([str(ABC), "--horizon", "1e6", "--bag", "/nonexistent/bag"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gyro_run: error: 1000000000 steps: this process keeps the whole run") and \
+        "gyro_simulate" in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.ros
+def test_gyro_run_reports_its_progress_every_second(prefix):
+    """A progress line every second of wall time, with the EventsExecutor (the default) too.
+
+    Before, the line came once in a 15-unit run: the spin that was to call it did not return while the
+    loop was busy. Now a 1 s timer among the callbacks prints it.
+    """
+    import re
+    import subprocess
+
+    out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_run"), str(ABC), "--horizon", "15"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    wall = float(re.search(r"steps of dt = 0.001 in ([0-9.]+) s", out.stdout).group(1))
+    lines = re.findall(r"step +\d+/15000 \( *[0-9.]+ %\) +\d+ steps/s", out.stderr)
+    assert len(lines) >= max(int(wall) - 1, 1), (wall, out.stderr)

@@ -341,7 +341,7 @@ class RecorderNode(LoopNode):
             (n for n, g in self._groups.items() if g == group and group in ONE_PER_RUN), None)
         if rival is not None:
             self.fail(f"two '{PARAMETERS}' documents of run '{self.run_id}' for its {group}: {rival} and {node} "
-                      f"(publishers of '{PARAMETERS}': {', '.join(self.publisher_nodes(PARAMETERS))}); a second "
+                      f"(publishers of '{PARAMETERS}': {', '.join(self.named_publishers(PARAMETERS))}); a second "
                       f"{group}, or a node that copies the run id: the bag cannot tell which is the run's")
             return
         self._groups[node] = group

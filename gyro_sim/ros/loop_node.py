@@ -138,7 +138,7 @@ class LoopNode(ProcessNode):
                 decode_string(raw) in self._sent:
             return False
         self.fail(f"a '{topic}' document of run '{self.run_id}' names this node, which did not send it "
-                  f"(publishers of '{self.resolve_topic_name(topic)}': {', '.join(self.publisher_nodes(topic))}): "
+                  f"(publishers of '{self.resolve_topic_name(topic)}': {', '.join(self.named_publishers(topic, 2))}): "
                   "a node copies the run id; stopping, so the bag cannot hold it as the run's")
         return True
 
@@ -340,11 +340,7 @@ class LoopNode(ProcessNode):
         """Stop, naming the publishers of ``topic``: a message there may not be the peer's (discovery lags ~0.1 s)."""
         if self.finished.done():
             return
-        deadline = time.monotonic() + 1.0
-        names = self.publisher_nodes(topic)
-        while (len(names) < 2 or any("_UNKNOWN_" in n for n in names)) and time.monotonic() < deadline:
-            time.sleep(0.02)
-            names = self.publisher_nodes(topic)
+        names = self.named_publishers(topic, 2)
         self.fail(f"a second publisher on '{self.resolve_topic_name(topic)}': {', '.join(names) or 'not yet named'}; "
                   "it sends messages that the loop cannot tell from its peer's, and one could change the run, so "
                   "it stops here (see the README, 'Foreign nodes'; a node killed in the last ~20 s lingers in the "
@@ -393,6 +389,19 @@ class LoopNode(ProcessNode):
     def peers_report(self) -> str:
         """Node-specific additions to the timeout message (none by default)."""
         return ""
+
+    def named_publishers(self, topic: str, at_least: int = 1, wait: float = 1.0) -> list[str]:
+        """The publishers of ``topic`` once the graph names them, for an error line.
+
+        A writer is matched ~0.1 s before its node's name is known: this waits at most ``wait`` s for
+        ``at_least`` named publishers.
+        """
+        deadline = time.monotonic() + wait
+        names = self.publisher_nodes(topic)
+        while (len(names) < at_least or any("_UNKNOWN_" in n for n in names)) and time.monotonic() < deadline:
+            time.sleep(0.02)
+            names = self.publisher_nodes(topic)
+        return names
 
     def publisher_nodes(self, topic: str) -> list[str]:
         """Fully qualified names of the nodes publishing ``topic`` now."""
