@@ -581,6 +581,18 @@ def _intruder(mode: str) -> subprocess.Popen[str]:
     return intruder
 
 
+def _stopped_beside(mode: str, match: str, abc_yaml: Path, tmp_path: Path):
+    """A 100-unit run in one process beside ``intruder.py MODE``: it must stop (``match``); (error, its bag)."""
+    intruder = _intruder(mode)
+    try:
+        with pytest.raises(GraphError, match=match) as caught:
+            run_graph([abc_yaml], overrides={"horizon": 100.0}, bag=tmp_path / "bag")
+    finally:
+        intruder.kill()
+        intruder.communicate()
+    return str(caught.value), load_run(tmp_path / "bag")
+
+
 @pytest.mark.parametrize("topic", ["state", "recorder/progress", "control"])
 def test_a_foreign_publisher_on_a_loop_topic_is_ignored_named_and_set_aside(abc_yaml, prefix, tmp_path, topic, capfd):
     """A foreign node on a loop topic changes nothing: the run equals the undisturbed one bit for bit.
@@ -629,15 +641,8 @@ def test_a_node_that_copies_the_run_id_stops_the_run_naming_it(abc_yaml, prefix,
     the steps after it until the peer's arrives (one or two), so the bag is compared up to those. The
     forger may be caught at its first message (seen: stopped at step 1), so the run may be that short.
     """
-    intruder = _intruder("forger")
-    try:
-        with pytest.raises(GraphError, match=r"a second publisher on '/state': .*/intruder") as caught:
-            run_graph([abc_yaml], overrides={"horizon": 100.0}, bag=tmp_path / "bag")
-    finally:
-        intruder.kill()
-        intruder.communicate()
-    assert "/plant_node" in str(caught.value)  # both publishers named
-    run = load_run(tmp_path / "bag")
+    error, run = _stopped_beside("forger", r"a second publisher on '/state': .*/intruder", abc_yaml, tmp_path)
+    assert "/plant_node" in error  # both publishers named
     done = len(run.trajectory.time)
     assert 0 < done < 100_000
     core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": done * 1e-3}))
@@ -654,15 +659,9 @@ def test_a_node_that_forges_the_recorders_progress_stops_the_run_naming_it(abc_y
     real recorder's next progress repeats a step the forger confirmed: the plant rejects it while the topic
     has two publishers, and stops the run naming both. Every step in the bag is the undisturbed run's.
     """
-    intruder = _intruder("progress-forger")
-    try:
-        with pytest.raises(GraphError, match=r"a second publisher on '/recorder/progress': .*/intruder") as caught:
-            run_graph([abc_yaml], overrides={"horizon": 100.0}, bag=tmp_path / "bag")
-    finally:
-        intruder.kill()
-        intruder.communicate()
-    assert "/recorder_node" in str(caught.value)  # both publishers named
-    run = load_run(tmp_path / "bag")
+    error, run = _stopped_beside("progress-forger", r"a second publisher on '/recorder/progress': .*/intruder",
+                                 abc_yaml, tmp_path)
+    assert "/recorder_node" in error  # both publishers named
     done = len(run.trajectory.time)
     assert 0 < done < 100_000 and not run.set_aside  # nothing of the run's own was filed apart
     core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": done * 1e-3}))
@@ -694,15 +693,9 @@ def test_a_forged_change_in_a_nodes_name_stops_the_run_naming_the_publishers(abc
     names knows what it sent: the controller stops the run, naming the topic's publishers, and the bag
     says so (gyro_analyze: "STOPPED before the end by /controller_node: …").
     """
-    intruder = _intruder("change-forger")
-    try:
-        with pytest.raises(GraphError, match=r"'parameter_changes' document of run '\w+' names this node, which did "
-                                             r"not send it \(publishers of '/parameter_changes': .*/intruder"):
-            run_graph([abc_yaml], overrides={"horizon": 100.0}, bag=tmp_path / "bag")
-    finally:
-        intruder.kill()
-        intruder.communicate()
-    run = load_run(tmp_path / "bag")  # the change may be in it (the recorder cannot tell), but so is the stop
+    _, run = _stopped_beside("change-forger", r"'parameter_changes' document of run '\w+' names this node, which "
+                             r"did not send it \(publishers of '/parameter_changes': .*/intruder", abc_yaml, tmp_path)
+    # The change may be in the bag (the recorder cannot tell), but so is the stop.
     assert [s["node"] for s in run.stops] == ["/controller_node"] and "did not send it" in run.stops[0]["why"]
     out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_analyze"), str(tmp_path / "bag")],
                          capture_output=True, text=True, timeout=120)
