@@ -9,8 +9,10 @@ intruder.py MODE    prints "up" once its publisher exists; from the loop's first
                         the loop's own 'state' (header.frame_id): what only DDS security can keep out;
   'progress-forger'     every 10 ms a plausible 'recorder/progress' with the run id copied: the current sim time,
                         rounded down to the recorder's 16 steps (ahead of the recorder, which lags the plant);
-  'documents'           once, with the run id copied: a 'run_parameters' of a controller /park_node (law park);
-  'change-forger'       once, with the run id copied: a 'parameter_changes' naming /controller_node (rho = 0).
+  'documents'           once, after 100 steps, with the run id copied: a 'run_parameters' of a controller
+                        /park_node (law park);
+  'change-forger'       once, after 100 steps, with the run id copied: a 'parameter_changes' naming
+                        /controller_node (rho = 0).
 """
 
 import sys
@@ -55,7 +57,7 @@ def main() -> None:
             if run:
                 pub.handle.publish_raw(run_codecs(run[-1]).state.encode(now[-1], [0.0, 0.0, 0.0, 0.0]))
         elif mode in ("documents", "change-forger"):
-            if run and not sent:
+            if run and not sent and now[-1] >= 100_000:  # after 100 steps: the bag has some
                 text = (run_parameters_text("/park_node", {"law": "park"}, "controller", run[-1]) if mode == "documents"
                         else parameter_change_text("/controller_node", 100, {"robust.rho": 0.0}, run[-1]))
                 pub.publish(String(data=text))

@@ -211,10 +211,15 @@ def load_run(path: str | Path) -> RecordedRun:
     """
     path = Path(path)
     raw, types = read_raw(path)
+    try:
+        stops = [parse_stop(r) for r in raw.get(STOP, [])]
+    except CdrError as exc:
+        raise BagError(f"{path}: {exc}") from None
     missing = [t for t in (PARAMETERS, STATE, CONTROL) if not raw.get(t)]
     if missing:
+        stopped = "".join(f"; the run was stopped by {d['node']}: {d['why']}" for d in stops)
         raise BagError(f"{path}: the bag has no messages on {', '.join(repr(t) for t in missing)} "
-                       f"(topics found: {sorted(types) or 'none'})")
+                       f"(topics found: {sorted(types) or 'none'}){stopped}")
     try:
         params = recorded_parameters(raw[PARAMETERS])
         cfg = config_from_parameters(params)
@@ -234,7 +239,6 @@ def load_run(path: str | Path) -> RecordedRun:
     counts = {t: len(v) for t, v in raw.items()}
     try:
         changes = sorted((parse_parameter_change(r) for r in raw.get(PARAMETER_CHANGES, [])), key=lambda c: c["step"])
-        stops = [parse_stop(r) for r in raw.get(STOP, [])]
     except CdrError as exc:
         raise BagError(f"{path}: {exc}") from None
     return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps, changes, stops)
