@@ -125,3 +125,17 @@ def write_params(path: Path, text: str) -> Path:
     return path
 
 
+@pytest.fixture
+def harness():
+    """``harness(*(NodeClass, {overrides}))``: nodes under test with a probe in a private context, closed after."""
+    from helpers import Harness
+
+    made = []
+
+    def make(*nodes):
+        made.append(Harness(*nodes))
+        return made[-1]
+
+    yield make
+    for h in made:
+        h.close()

@@ -1,11 +1,20 @@
-"""Helpers for the tests: processes started like `ros2 run`, fresh domains, parameter files."""
+"""Helpers for the tests: processes started like `ros2 run`, fresh domains, parameter files, the harness."""
 
 from __future__ import annotations
 
 import os
 import subprocess
+import time
 from collections.abc import Sequence
 from pathlib import Path
+
+import rclpy
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+
+from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.runtime import close_all, make_executor
+from gyro_sim.ros.topics import run_codecs
 
 _used_domains: set[int] = set()
 
@@ -114,3 +123,75 @@ def wait_until_recording(bag: Path, procs: Sequence[subprocess.Popen] = (), min_
     said = "".join(f"\n--- {' '.join(map(str, p.args))[-60:]} (exit {code}):\n{err[-2000:]}"
                    for p, (code, err) in zip(procs, finish(procs, timeout=1.0), strict=True))
     raise AssertionError(f"{bag}: nothing recorded after {timeout:g} s{said}")
+
+
+HARNESS_RUN = "harness"
+"""The run id of the nodes under a ``Harness``: the test plays their peers, with this id."""
+STATE_CODEC, CONTROL_CODEC, ESTIMATES_CODEC = (run_codecs(HARNESS_RUN).state, run_codecs(HARNESS_RUN).control,
+                                               run_codecs(HARNESS_RUN).estimates)
+
+LOOP = ("state", "estimates", "control", "/clock")
+
+
+NODES = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
+
+
+def start_loop(prefix: Path, params: list[Path], domain: int | None = None):
+    """The four nodes as processes, like `ros2 run`, in a fresh domain (or ``domain``): (names, {name: proc})."""
+    domain = fresh_domain() if domain is None else domain
+    return NODES, {n: start_node(prefix, n, params, domain=domain) for n in NODES}
+
+
+def start_probe(name: str, domain: int):
+    """A node of the test's own, in a private context on ``domain``, with its executor."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node(name, context=context)
+    executor = make_executor("events", context)
+    executor.add_node(node)
+    return context, node, executor
+
+
+def long_run(tmp_path: Path, abc: Path, **extra) -> list[Path]:
+    bag = tmp_path / "bag"
+    return [abc, write_yaml(tmp_path / "p.yaml", {
+        # 3 s: a recorder that starts late on a loaded machine can lag its plant by > 1.5 s at the first
+        # steps (seen once in a clean-clone CI run: "nothing recorded after 30 s", every node timed out).
+        "/**": {"horizon": 1000.0, "lockstep.timeout": 3.0, **extra},
+        "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": 48},
+        "recorder_node": {"recorder.path": str(bag)},
+    })], bag
+
+
+class Harness:
+    """Nodes under test plus a probe node in one private context and executor."""
+
+    def __init__(self, *nodes_and_overrides):
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = make_executor("events", self.context)
+        self.nodes = []
+        for cls, overrides in nodes_and_overrides:
+            overrides = {"lockstep.run_id": HARNESS_RUN, **overrides}
+            node = cls(context=self.context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+            self.nodes.append(node)
+            self.executor.add_node(node)
+        self.probe = rclpy.create_node("probe", context=self.context)
+        self.executor.add_node(self.probe)
+        self.received: dict[str, list[bytes]] = {}
+
+    def publisher(self, msg_class, topic):
+        return self.probe.create_publisher(msg_class, topic, LOOP_QOS)
+
+    def listen(self, msg_class, topic):
+        self.received[topic] = []
+        self.probe.create_subscription(msg_class, topic, self.received[topic].append, LOOP_QOS, raw=True)
+
+    def spin(self, seconds: float, until=lambda: False):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not until():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        close_all(self.executor, self.nodes + [self.probe], self.context)
+        self.executor = self.nodes = self.probe = None

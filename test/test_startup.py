@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from helpers import finish, fresh_domain, start_node, write_yaml
+from helpers import LOOP, finish, fresh_domain, start_node, write_yaml
 from rclpy.context import Context
 
 from gyro_sim.bag.reader import load_run
@@ -119,3 +119,23 @@ def test_a_recorder_that_joins_a_run_under_way_records_from_there_and_says_what_
     assert np.array_equal(run.trajectory.state, core.state[first : first + n])
     assert np.array_equal(run.trajectory.estimates, core.estimates[first : first + n])
     assert analyze(bag)["first_step"] == first
+
+
+def test_four_nodes_with_only_the_params_file_record_every_step(abc_yaml, prefix, tmp_path):
+    """Before: without -p lockstep.subscribers:=3 -p lockstep.recorder_window:=48 the recorder missed steps.
+
+    The recorder is started last, 0.5 s after the others: the plant waits for it (recorder_grace 2 s).
+    """
+    bag = tmp_path / "bag"
+    params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {"/**": {"horizon": 3.0},
+                                                        "recorder_node": {"recorder.path": str(bag)}})]
+    domain = fresh_domain()
+    procs = [start_node(prefix, n, params, domain=domain) for n in ("plant_node", "controller_node", "estimator_node")]
+    time.sleep(0.5)
+    procs.append(start_node(prefix, "recorder_node", params, domain=domain))
+    results = finish(procs, timeout=60)
+    assert all(code == 0 for code, _ in results), results
+    assert "a recorder is there" in results[0][1]
+    run = load_run(bag)
+    assert run.complete and all(run.counts[t] == 3000 for t in LOOP), run.counts
+    assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)
