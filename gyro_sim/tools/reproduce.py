@@ -23,14 +23,16 @@ from matplotlib.figure import Figure
 
 from gyro_sim.bag.reader import BagError, RecordedRun, load_run
 from gyro_sim.core.exit_codes import ExitCode
-from gyro_sim.core.parameters import ParameterError
+from gyro_sim.core.parameters import ParameterError, as_float
 from gyro_sim.graph import GraphError, run_graph
+from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.metrics import format_omega, summarize
 from gyro_sim.montecarlo.report import criteria_text, point_summary, summary_markdown, wilson
 from gyro_sim.montecarlo.report import write_report as write_mc_report
 from gyro_sim.montecarlo.run import Engine, Row, default_workers, meets, run_study
 from gyro_sim.montecarlo.spec import MonteCarloSpec, parse_spec
 from gyro_sim.tools.characterize import datasheet_table
+from gyro_sim.tools.claims import Claim, Criterion
 from gyro_sim.tools.cli import default_config, error
 from gyro_sim.tools.plots import plot_control, plot_estimates, plot_tracking
 from gyro_sim.tools.seed_study import ESTIMATORS, SEEDS, seed_study, seeds_table, summarize_seeds
@@ -61,20 +63,6 @@ SCENARIOS = (
     Scenario("ls_noise", "least squares + ABC with an adapted correction, d = randn"),
     Scenario("ls_step_robust", "least squares + ABC with an adapted correction, step of 100 at t = 20, ρ = 150"),
 )
-
-
-@dataclass(frozen=True)
-class Claim:
-    """A claim of the paper, checked against the study's numbers."""
-
-    text: str
-    holds: bool | None  # None: the runs cannot decide it (e.g. the horizon ends before the step)
-    evidence: str
-
-    @property
-    def verdict(self) -> str:
-        """``holds``, ``does not hold`` or ``not assessed``."""
-        return "not assessed" if self.holds is None else "holds" if self.holds else "does not hold"
 
 
 def config_dir() -> Path:
@@ -161,21 +149,20 @@ def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun
     abc, dull = metrics.get("fig04_abc"), metrics.get("fig03_dull")
     if abc and dull:
         a, d = max(abc["rms_e1_last_quarter"]), min(dull["rms_e1_last_quarter"])
-        claims.append(Claim(
+        claims.append(Claim.decided(
             "ABC's tracking error converges near zero and is far below the dull controller's (Figs 3, 4).",
-            a < 1e-3 and a < 0.01 * d,
-            f"RMS e1 over the last quarter: ABC {a:.2e}, dull {d:.2e} (ratio {d / a:.0f}); "
-            f"criterion: ABC < 1e-3 and < 1 % of dull."))
+            Criterion("RMS e1 over the last quarter, ABC", a, min(1e-3, 0.01 * d),
+                      f"1e-3 and 1 % of the dull controller's {d:.2e}"), f"Ratio {d / a:.0f}."))
     if abc:
         w = abc["omega_z"]
-        claims.append(Claim(
+        claims.append(Claim.decided(
             "Ω̂ converges to the true Ω_z (within 5 % at the end of the undisturbed ABC run, Fig 5).",
-            abs(w["relative_error"]) < 0.05,
-            f"Ω̂ = {w['estimate_rad_s']:.4f} rad/s vs {w['true_rad_s']:.4f} rad/s "
-            f"({100 * w['relative_error']:+.2f} %)."))
+            Criterion("final |Ω̂ − Ω_z|", abs(w["error_rad_s"]), 0.05 * abs(w["true_rad_s"]),
+                      f"5 % of the true rate, {w['true_rad_s']:.4g} rad/s", " rad/s"),
+            f"Ω̂ = {w['estimate_rad_s']:.4f} rad/s."))
         k = _rel(abc, ("K_xx", "K_xy", "K_yy"))
-        claims.append(Claim("K̂ converges to the plant's K (Fig 5).", k < 0.01,
-                            f"largest relative error of K̂: {100 * k:.3f} % (criterion < 1 %)."))
+        claims.append(Claim.decided("K̂ converges to the plant's K (Fig 5).",
+                                    Criterion("largest relative error of K̂", k, 0.01, "1 %")))
         dmax = _rel(abc, ("D_xx", "D_xy", "D_yy"))
         run = runs["fig04_abc"]
         cfg = run.cfg
@@ -184,9 +171,9 @@ def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun
         got = np.array([[abc["final_estimates"]["D_xx"], abc["final_estimates"]["D_xy"]],
                         [abc["final_estimates"]["D_xy"], abc["final_estimates"]["D_yy"]]])
         dev = np.abs(got / predicted - 1).max()
-        claims.append(Claim(
-            "D̂ converges to the plant's D (Fig 5).", dmax < 0.1,
-            f"largest relative error of D̂: {100 * dmax:.0f} %. Reason: u is held over each period h = "
+        claims.append(Claim.decided(
+            "D̂ converges to the plant's D (Fig 5).", Criterion("largest relative error of D̂", dmax, 0.1, "10 %"),
+            f"Reason: u is held over each period h = "
             f"{cfg.dt:g} (zero-order hold); the half-period lag acts as extra damping and D̂ converges to "
             f"D + (h/2)(K − diag(ω1², ω2²)) = [[{predicted[0, 0]:.4f}, {predicted[0, 1]:.4f}], "
             f"[{predicted[1, 0]:.4f}, {predicted[1, 1]:.4f}]] (derived); measured D̂ is within "
@@ -194,26 +181,31 @@ def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun
     noise = metrics.get("fig04_abc_noise")
     if noise:
         w = noise["omega_z"]
-        claims.append(Claim(
+        claims.append(Claim.decided(
             "With the random disturbance the estimates still converge, Ω̂ included (Figs 4–6; one run, seed 1).",
-            abs(w["relative_error"]) < 0.05,
-            f"Ω̂ ends at {w['estimate_rad_s']:.2f} rad/s vs {w['true_rad_s']:.2f} ({100 * w['relative_error']:+.0f} %); "
-            f"K̂ within {100 * _rel(noise, ('K_xx', 'K_xy', 'K_yy')):.3f} %. The Coriolis force 2Ω_z q̇ ≈ 0.12 is "
+            Criterion("final |Ω̂ − Ω_z|", abs(w["error_rad_s"]), 0.05 * abs(w["true_rad_s"]),
+                      f"5 % of the true rate, {w['true_rad_s']:.4g} rad/s", " rad/s"),
+            f"Ω̂ ends at {w['estimate_rad_s']:.2f} rad/s; K̂ within "
+            f"{100 * _rel(noise, ('K_xx', 'K_xy', 'K_yy')):.3f} %. The Coriolis force 2Ω_z q̇ ≈ 0.12 is "
             f"about a tenth of the noise (std 1.0), which the γ_Ω-law integrates; RMS e1 still "
             f"{max(noise['rms_e1_last_quarter']):.1e}."))
     step, robust = metrics.get("fig07_step"), metrics.get("fig08_step_robust")
     step_claim = ("With the robust term the tracking error stays small after the step, clearly smaller than "
                   "without (Figs 7, 8).")
+    if step and robust:
+        robust_cfg = runs["fig08_step_robust"].cfg
+        at, rho = robust_cfg.disturbance.step_time, as_float(robust_cfg.values["robust.rho"])
     if step and robust and not ("after_step" in step and "after_step" in robust):
-        claims.append(Claim(step_claim, None, "the horizon ends before the step at t = 20."))
+        claims.append(Claim(step_claim, None, f"the horizon ends before the step at t = {at:g}."))
     elif step and robust:
         s, r_ = max(step["after_step"]["rms_e1"]), max(robust["after_step"]["rms_e1"])
         sm, rm = max(step["after_step"]["max_e1"]), max(robust["after_step"]["max_e1"])
-        claims.append(Claim(
-            step_claim, r_ < 0.5 * s,
-            f"after t = 20: RMS e1 {r_:.2e} with ρ = 150 vs {s:.2e} without ({s / r_:.1f}× smaller); "
-            f"max |e1| {rm:.3f} vs {sm:.3f}. Ω̂ is lost in both runs, in different ways: without ρ the step "
-            f"drives it to {step['omega_z']['estimate_rad_s']:.0f} rad/s; with ρ = 150 the sgn chatter under "
+        claims.append(Claim.decided(
+            step_claim, Criterion(f"after t = {at:g}: RMS e1 with ρ = {rho:g}", r_, 0.5 * s,
+                                  f"half of the {s:.2e} without"),
+            f"{s / r_:.1f}× smaller; max |e1| {rm:.3f} vs {sm:.3f}. Ω̂ is lost in both runs, in different ways: "
+            f"without ρ the step drives it to {step['omega_z']['estimate_rad_s']:.0f} rad/s; with ρ = {rho:g} "
+            f"the sgn chatter under "
             f"the hold ruins it from the start ({_before_step(runs['fig08_step_robust']):.0f} rad/s just before "
             f"the step, {robust['omega_z']['estimate_rad_s']:.0f} rad/s at the end). One run each, seed-free."))
     park, abcn = metrics.get("fig09_park"), metrics.get("fig04_abc_noise")
@@ -221,15 +213,21 @@ def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun
         po, ao = max(park["overshoot"]), max(abcn["overshoot"])
         ps, as_ = max(park["settling_time"]), max(abcn["settling_time"])
         pu, au = max(park["peak_u"]), max(abcn["peak_u"])
-        holds = po > 1.1 * ao or ps > 1.1 * as_
         claims.append(Claim(
             "Park's controller shows a larger transient or slower settling than ABC under the same conditions "
-            "(Figs 9–11).", holds,
+            "(Figs 9–11).", po > 1.1 * ao or ps > 1.1 * as_,
             f"overshoot of e1: Park {po:.3f} vs ABC {ao:.3f}; settling time (|e1| < 0.02): {ps:.2f} vs {as_:.2f}; "
             f"peak |u| {pu:.0f} vs {au:.0f}. With like-for-like gains (λ = c1, K_v = c2, same γ) the two laws "
             f"differ only by ABC's −e1 term (and ρ = 0 here), so the responses nearly coincide; criterion: "
             f"Park > 1.1× ABC in overshoot or settling."))
     return claims
+
+
+def step_seen(configs: Path, horizon: float | None) -> bool:
+    """Does the study's horizon reach past the step of the step scenarios (``disturbance.step_time``)?"""
+    cfg = LoopConfig.from_files(configs / "abc.yaml", configs / "scenarios" / "fig07_step.yaml",
+                                overrides={} if horizon is None else {"horizon": horizon})
+    return cfg.steps > cfg.disturbance.step_index(cfg.dt)
 
 
 def _before_step(run: RecordedRun) -> float:
@@ -243,33 +241,42 @@ def seed_claims(summary: list[dict[str, Any]], step_seen: bool) -> list[Claim]:
     """The paper's estimation and robustness claims, re-decided per estimator on the seeds.
 
     ``step_seen``: False if the horizon ends before the step (the step claims are then not assessed).
+    The bounds come from each scenario's configuration (its true rate, ρ and step time, in the rows).
     """
     claims = []
     by = {(s["scenario"], s["estimator"]): s for s in summary}
+
+    def within(row: dict[str, Any], what: str) -> Criterion:
+        rate = abs(row["omega_true_rad_s"])
+        return Criterion(f"RMS of the final Ω̂ error{what}", row["omega_error_rms_rad_s"], 0.05 * rate,
+                         f"5 % of the true rate, {rate:g} rad/s", " rad/s")
+
     for est in ESTIMATORS:
         noise = by.get(("fig04_abc_noise", est))
         if noise:
-            claims.append(Claim(
+            claims.append(Claim.decided(
                 f"[{est}, {noise['seeds']} seeds] With the random disturbance Ω̂ converges (RMS final error < 5 % "
-                f"of the rate).", noise["omega_error_rms_rad_s"] < 0.5,
-                f"RMS of the final Ω̂ error {noise['omega_error_rms_rad_s']:.3g} rad/s (bound "
-                f"{noise['bound_rad_s']:.3g}); K̂ within {100 * noise['k_error_max']:.3g} %."))
+                f"of the rate).", within(noise, ""),
+                f"Bound {noise['bound_rad_s']:.3g} rad/s; K̂ within {100 * noise['k_error_max']:.3g} %."))
         step, robust = by.get(("fig07_step", est)), by.get(("fig08_step_robust", est))
         if step and robust and not step_seen:
             for text in ("With the robust term the tracking error is smaller than without.", "Ω̂ survives the step."):
                 claims.append(Claim(f"[{est}, {step['seeds']} seeds] {text}", None,
-                                    "the horizon ends before the step at t = 20."))
+                                    f"the horizon ends before the step at t = {step['step_time']:g}."))
         elif step and robust:
-            claims.append(Claim(
+            rho = robust["rho"]
+            claims.append(Claim.decided(
                 f"[{est}, {step['seeds']} seeds, step + noise] With the robust term the tracking error is smaller "
-                f"than without.", robust["rms_e1_last_quarter_mean"] < step["rms_e1_last_quarter_mean"],
-                f"RMS e1 of the last quarter (mean over seeds): {robust['rms_e1_last_quarter_mean']:.3g} with "
-                f"ρ = 150, {step['rms_e1_last_quarter_mean']:.3g} without."))
-            claims.append(Claim(
+                f"than without.", Criterion(f"RMS e1 of the last quarter (mean over seeds) with ρ = {rho:g}",
+                                            robust["rms_e1_last_quarter_mean"], step["rms_e1_last_quarter_mean"],
+                                            "the same without ρ")))
+            worst, which = max((step, " without ρ"), (robust, f" with ρ = {rho:g}"),
+                               key=lambda r: r[0]["omega_error_rms_rad_s"])
+            claims.append(Claim.decided(
                 f"[{est}, {step['seeds']} seeds] Ω̂ survives the step (RMS final error < 5 % of the rate, with and "
-                f"without ρ).", max(step["omega_error_rms_rad_s"], robust["omega_error_rms_rad_s"]) < 0.5,
-                f"RMS of the final Ω̂ error {step['omega_error_rms_rad_s']:.3g} rad/s without ρ, "
-                f"{robust['omega_error_rms_rad_s']:.3g} with ρ = 150 (bound {step['bound_rad_s']:.3g})."))
+                f"without ρ).", within(worst, which),
+                f"Without ρ {step['omega_error_rms_rad_s']:.3g} rad/s, with ρ = {rho:g} "
+                f"{robust['omega_error_rms_rad_s']:.3g} (bound {step['bound_rad_s']:.3g})."))
     return claims
 
 
@@ -503,11 +510,11 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
         rows = seed_study(configs, list(SEEDS)[:seeds], horizon, progress=progress)
         (out / "seeds.json").write_text(json.dumps(rows, indent=1))
         summary = summarize_seeds(rows)
-        claims += seed_claims(summary, horizon is None or horizon > 20.0)
+        claims += seed_claims(summary, step_seen(configs, horizon))
     robust = None
     if members > 0:
         spec, rows, robust_report = robustness_study(configs, out, horizon, members, workers)
-        claims += robustness_claims(spec, rows, horizon is None or horizon > 20.0)
+        claims += robustness_claims(spec, rows, step_seen(configs, horizon))
         robust = (spec, rows, robust_report)
     loops = None
     if loop_members > 0:  # its horizon is its own: FTR needs ~100 ms from rest, whatever the study's

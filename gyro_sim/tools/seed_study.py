@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from gyro_sim.core.model import ESTIMATE_NAMES, OMEGA_INDEX
-from gyro_sim.core.parameters import Value
+from gyro_sim.core.parameters import Value, as_float
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.metrics import summarize
 from gyro_sim.loop.simulate import simulate
@@ -64,6 +64,7 @@ def run_member(member: tuple[Path, str, str, int, float | None]) -> dict[str, An
         "scenario": scenario, "estimator": estimator, "seed": seed,
         "omega_error_rad_s": w["error_rad_s"], "omega_stddev_rad_s": w["stddev_rad_s"],
         "omega_bound_rad_s": w["bound_rad_s"], "omega_true_rad_s": w["true_rad_s"],
+        "rho": as_float(cfg.values["robust.rho"]), "step_time": cfg.disturbance.step_time,
         "omega_settling_time": w["settling_time"],
         "k_error": max(abs(rel[n]) for n in ("K_xx", "K_xy", "K_yy")),
         "d_error": max(abs(rel[n]) for n in ("D_xx", "D_xy", "D_yy")),
@@ -102,6 +103,8 @@ def summarize_seeds(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             rms = float(np.sqrt(np.mean(err**2)))
             out.append({
                 "scenario": sc.name, "label": sc.label, "estimator": est, "seeds": len(group),
+                "omega_true_rad_s": group[0]["omega_true_rad_s"], "rho": group[0]["rho"],
+                "step_time": group[0]["step_time"],
                 "omega_error_mean_rad_s": float(err.mean()), "omega_error_std_rad_s": float(err.std(ddof=1))
                 if len(err) > 1 else 0.0,
                 "omega_error_rms_rad_s": rms, "bound_rad_s": bound, "rms_over_bound": rms / bound if bound else None,

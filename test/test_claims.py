@@ -1,0 +1,37 @@
+"""A claim's verdict and its sentence come from one criterion, whose bound is the run's own."""
+
+import math
+
+from gyro_sim.tools.claims import Claim, Criterion
+from gyro_sim.tools.reproduce import seed_claims
+
+
+def test_one_criterion_gives_the_verdict_and_the_sentence():
+    c = Criterion("final |Ω̂ − Ω_z|", 0.4, 0.5, "5 % of the true rate, 10 rad/s", " rad/s")
+    assert c.holds and c.sentence() == "final |Ω̂ − Ω_z| 0.4 rad/s; criterion < 0.5 rad/s (5 % of the true rate, 10 rad/s)."
+    assert not Criterion("x", 0.6, 0.5, "b").holds and Criterion("x", 0.6, 0.5, "b", below=False).holds
+    assert not Criterion("x", math.nan, 0.5, "b").holds and not Criterion("x", math.nan, 0.5, "b", below=False).holds
+    claim = Claim.decided("Ω̂ converges.", c, "Ω̂ = 9.6 rad/s.")
+    assert claim.verdict == "holds" and claim.evidence == c.sentence() + " Ω̂ = 9.6 rad/s."
+
+
+def _row(scenario: str, rate: float, error_rms: float, rho: float = 0.0) -> dict:
+    return {"scenario": scenario, "estimator": "gradient", "seeds": 3, "omega_true_rad_s": rate,
+            "omega_error_rms_rad_s": error_rms, "bound_rad_s": 0.1, "k_error_max": 0.001, "rho": rho,
+            "step_time": 20.0, "rms_e1_last_quarter_mean": 1e-3}
+
+
+def test_the_seed_claims_bound_is_five_percent_of_the_configured_rate():
+    """Before: '< 5 % of the rate' was decided by a fixed 0.5 rad/s (true only at 10 rad/s)."""
+    for rate, error, holds in ((10.0, 0.4, True), (20.0, 0.9, True), (4.0, 0.4, False)):
+        [claim] = seed_claims([_row("fig04_abc_noise", rate, error)], step_seen=True)
+        assert claim.holds is holds and f"criterion < {0.05 * rate:.3g} rad/s" in claim.evidence, claim
+
+
+def test_the_step_claims_name_the_configured_rho_and_step_time():
+    rows = [_row("fig07_step", 10.0, 0.3), _row("fig08_step_robust", 10.0, 0.2, rho=75.0)]
+    claims = seed_claims(rows, step_seen=True)
+    assert len(claims) == 2 and all("ρ = 75" in c.evidence or "ρ = 75" in c.text for c in claims)
+    assert all("ρ = 150" not in c.evidence for c in claims)
+    not_seen = seed_claims(rows, step_seen=False)
+    assert [c.holds for c in not_seen] == [None, None] and "before the step at t = 20" in not_seen[0].evidence
