@@ -8,7 +8,8 @@ from gyro_sim.tools.reproduce import seed_claims
 
 def test_one_criterion_gives_the_verdict_and_the_sentence():
     c = Criterion("final |Ω̂ − Ω_z|", 0.4, 0.5, "5 % of the true rate, 10 rad/s", " rad/s")
-    assert c.holds and c.sentence() == "final |Ω̂ − Ω_z| 0.4 rad/s; criterion < 0.5 rad/s (5 % of the true rate, 10 rad/s)."
+    assert c.holds
+    assert c.sentence() == "final |Ω̂ − Ω_z| 0.4 rad/s; criterion < 0.5 rad/s (5 % of the true rate, 10 rad/s)."
     assert not Criterion("x", 0.6, 0.5, "b").holds and Criterion("x", 0.6, 0.5, "b", below=False).holds
     assert not Criterion("x", math.nan, 0.5, "b").holds and not Criterion("x", math.nan, 0.5, "b", below=False).holds
     claim = Claim.decided("Ω̂ converges.", c, "Ω̂ = 9.6 rad/s.")

@@ -97,6 +97,31 @@ def test_every_import_flows_downward():
     assert violations([(p, module_name(p)) for p in files]) == []
 
 
+def import_cycles(modules: dict[str, Path]) -> list[list[str]]:
+    """Cycles among ``modules`` (name → file), imports under ``if TYPE_CHECKING:`` and inside functions included."""
+    edges = {m: sorted({t for _, t in imports(p) if t in modules and t != m}) for m, p in modules.items()}
+    cycles, state = [], dict.fromkeys(modules, 0)  # 0 new, 1 on the path, 2 done
+
+    def visit(m: str, path: list[str]) -> None:
+        state[m] = 1
+        for t in edges[m]:
+            if state[t] == 1:
+                cycles.append(path[path.index(t):] + [t])
+            elif state[t] == 0:
+                visit(t, path + [t])
+        state[m] = 2
+
+    for m in sorted(modules):
+        if state[m] == 0:
+            visit(m, [m])
+    return cycles
+
+
+def test_no_module_imports_itself_round_a_cycle():
+    """Before: loop_node → watchdog → loop_node (and diagnostics), hidden under TYPE_CHECKING."""
+    assert import_cycles({module_name(p): p for p in sources()}) == []
+
+
 def test_an_upward_import_is_caught(tmp_path):
     """The checker itself: a core module that imports the graph runner and matplotlib is reported twice."""
     probe = tmp_path / "probe.py"

@@ -12,15 +12,50 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.subscription import Subscription
 
 from gyro_sim.ros.qos import STOP_QOS
+from gyro_sim.ros.runtime import ProcessNode
 from gyro_sim.ros.timers import steady_timer
+from gyro_sim.ros.watchdog import Watchdog
 
-if TYPE_CHECKING:
-    from gyro_sim.ros.loop_node import LoopNode
+
+class Diagnosed(Protocol):
+    """What the report reads of a loop node, beyond a ``ProcessNode``'s."""
+
+    @property
+    def started(self) -> bool:
+        """False while the node waits for its peers before step 0."""
+
+    @property
+    def progress_step(self) -> int:
+        """The step the node is at."""
+
+    @property
+    def watchdog(self) -> Watchdog:
+        """What the node waits for."""
+
+    @property
+    def rejected(self) -> dict[str, int]:
+        """Rejected messages by kind."""
+
+    @property
+    def foreign(self) -> dict[str, int]:
+        """Messages of other runs ignored, per topic."""
+
+    @property
+    def run_id(self) -> str | None:
+        """The run the node takes part in."""
+
+    @property
+    def guarded(self) -> list[Subscription]:
+        """The loop subscriptions (their publishers are the peers)."""
+
+    def publisher_nodes(self, topic: str) -> list[str]:
+        """The publishers of ``topic`` now."""
 
 DIAGNOSTICS = "/diagnostics"
 PERIOD = 1.0
@@ -34,12 +69,13 @@ class Diagnostics:
     """Publishes the node's health on ``/diagnostics`` every ``PERIOD`` s (wall time).
 
     Args:
-        node: The loop node.
+        node: The loop node, whose publisher and timer these are.
+        status: What the report reads of it (the same node, as ``Diagnosed``).
         values: Extra key-values of the node (its step, backlog, Ω̂ 1σ …), called at each report.
     """
 
-    def __init__(self, node: LoopNode, values: Callable[[], dict[str, str]]) -> None:
-        self._node = node
+    def __init__(self, node: ProcessNode, status: Diagnosed, values: Callable[[], dict[str, str]]) -> None:
+        self._node, self._status = node, status
         self._values = values
         self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, STOP_QOS)
         self._last_step, self._last_at, self._changed_at = -1, time.monotonic(), time.monotonic()
@@ -48,24 +84,24 @@ class Diagnostics:
 
     def report(self) -> DiagnosticArray:
         """Publish (and return) the current status."""
-        node = self._node
+        node, status = self._node, self._status
         now = time.monotonic()
         values = self._values()
-        step = node.progress_step
+        step = status.progress_step
         rate = (step - self._last_step) / (now - self._last_at) if self._last_step >= 0 else 0.0
         if step != self._last_step:
             self._changed_at = now
         self._last_step, self._last_at = step, now
         level = DiagnosticStatus.OK
-        message = "running" if node.started else f"waiting for {node.watchdog.waiting_for()}"
-        rejected = sum(node.rejected.values())
-        foreign = sum(node.foreign.values())
+        message = "running" if status.started else f"waiting for {status.watchdog.waiting_for()}"
+        rejected = sum(status.rejected.values())
+        foreign = sum(status.foreign.values())
         backlog = int(values.get("recorder_backlog", "0"))
         if node.finished.done():
             failed = node.exit_code() != 0
             level = DiagnosticStatus.ERROR if failed else DiagnosticStatus.OK
             message = node.failure or ("failed" if failed else "run complete")
-        elif node.started and now - self._changed_at > STALE_AFTER:
+        elif status.started and now - self._changed_at > STALE_AFTER:
             level, message = DiagnosticStatus.STALE, f"no step for {now - self._changed_at:.0f} s"
         elif rejected or foreign or backlog > BACKLOG_WARN:
             level = DiagnosticStatus.WARN
@@ -74,9 +110,10 @@ class Diagnostics:
                        f"the recorder lags {backlog} steps (window 48)")
         self.level = level
         kv = {"steps_per_s": f"{rate:.0f}", **values, "rejected": str(rejected),
-              **{f"rejected {kind}": str(n) for kind, n in node.rejected.items()},
-              "run": node.run_id or "", **{f"ignored (other runs) '{t}'": str(n) for t, n in node.foreign.items()},
-              "peers": ", ".join(sorted({p for sub in node.guarded for p in node.publisher_nodes(sub.topic_name)}))}
+              **{f"rejected {kind}": str(n) for kind, n in status.rejected.items()},
+              "run": status.run_id or "",
+              **{f"ignored (other runs) '{t}'": str(n) for t, n in status.foreign.items()},
+              "peers": ", ".join(sorted({p for sub in status.guarded for p in status.publisher_nodes(sub.topic_name)}))}
         status = DiagnosticStatus(level=level, name=f"gyro_loop: {node.get_name()}", message=message,
                                   hardware_id="gyro_loop", values=[KeyValue(key=k, value=v) for k, v in kv.items()])
         msg = DiagnosticArray(status=[status])

@@ -114,8 +114,8 @@ class LoopNode(ProcessNode):
         self.attributed: set[str] = set()
         """Topics of ``guarded`` whose messages are told apart one by one (by the run id; the recorder's
         ``/clock`` by its sequence): a second publisher there is logged, not fatal."""
-        self.watchdog = Watchdog(self, self.watched())
-        self.diagnostics = Diagnostics(self, self.diagnostic_values)
+        self.watchdog = Watchdog(self, self, self.watched)  # watched() once the subclass is built
+        self.diagnostics = Diagnostics(self, self, self.diagnostic_values)
         if self.run_id is not None:
             self._publish_run_parameters()
 

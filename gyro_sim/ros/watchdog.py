@@ -10,18 +10,54 @@ answers, who is listed but silent, who is gone, or that nobody publishes it.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from rclpy.subscription import Subscription
 
-from gyro_sim.core.parameters import as_float
+from gyro_sim.core.parameters import Value, as_float
+from gyro_sim.loop.config import LoopConfig
 from gyro_sim.ros.cdr import stamp_ns
 from gyro_sim.ros.qos import LOOP_QOS
+from gyro_sim.ros.runtime import ProcessNode
 from gyro_sim.ros.timers import steady_timer
 
-if TYPE_CHECKING:
-    from gyro_sim.ros.loop_node import LoopNode
+
+class Watched(Protocol):
+    """What the watchdog reads of the loop node it watches, beyond a ``ProcessNode``'s."""
+
+    @property
+    def started(self) -> bool:
+        """False while the node waits for its peers before step 0 (the start-up timeout applies)."""
+
+    @property
+    def values(self) -> dict[str, Value]:
+        """The node's parameters (the timeouts)."""
+
+    @property
+    def cfg(self) -> LoopConfig:
+        """The run's configuration (its period, for the stamps)."""
+
+    @property
+    def guarded(self) -> list[Subscription]:
+        """The loop subscriptions, checked for a second publisher."""
+
+    @property
+    def attributed(self) -> set[str]:
+        """Topics whose messages are told apart by run id (a second publisher there is only logged)."""
+
+    def intruded(self, topic: str) -> None:
+        """Stop the run: a second publisher where messages cannot be told apart."""
+
+    def second_publisher(self, topic: str) -> None:
+        """Log a second publisher on an attributed topic."""
+
+    def publisher_nodes(self, topic: str) -> list[str]:
+        """The publishers of ``topic`` now."""
+
+    def peers_report(self) -> str:
+        """Node-specific additions to a timeout's line."""
 
 
 @dataclass(frozen=True)
@@ -45,16 +81,20 @@ class Watchdog:
     """Fails ``node`` when its lockstep makes no progress for ``lockstep.timeout`` (or startup_timeout).
 
     Args:
-        node: The node to watch; its ``started`` flag selects the timeout.
-        topics: The peers' topics to report on.
+        node: The node that fails, and whose timer and probe subscriptions these are.
+        watched: What the watchdog reads of it (the same node, as ``Watched``); its ``started`` flag
+            selects the timeout.
+        topics: The peers' topics to report on, asked for at the first check (after the node is built).
         period: Wall-clock period of the check [s] (a steady timer: not sim time).
     """
 
     PROBE_TIME = 0.5
 
-    def __init__(self, node: LoopNode, topics: tuple[WatchedTopic, ...], period: float = 0.25) -> None:
-        self._node = node
-        self.topics = topics
+    def __init__(self, node: ProcessNode, watched: Watched, topics: Callable[[], tuple[WatchedTopic, ...]],
+                 period: float = 0.25) -> None:
+        self._node, self._watched = node, watched
+        self._topics_of = topics
+        self._topics: tuple[WatchedTopic, ...] | None = None
         self._count = 0
         self._seen = -1
         self._last = time.monotonic()
@@ -80,24 +120,31 @@ class Watchdog:
         w = self._waiting_for
         return str(w[0]).format(*w[1:]) if len(w) > 1 else str(w[0])
 
+    @property
+    def topics(self) -> tuple[WatchedTopic, ...]:
+        """The peers' topics the node waits on."""
+        if self._topics is None:
+            self._topics = self._topics_of()
+        return self._topics
+
     def _check(self) -> None:
-        node = self._node
+        node, watched = self._node, self._watched
         if node.finished.done():
             return
-        for sub in node.guarded:  # a second publisher on a loop topic, before or between messages
+        for sub in watched.guarded:  # a second publisher on a loop topic, before or between messages
             if sub.get_publisher_count() > 1:
-                if sub.topic_name not in node.attributed:
-                    node.intruded(sub.topic_name)
+                if sub.topic_name not in watched.attributed:
+                    watched.intruded(sub.topic_name)
                     return
-                node.second_publisher(sub.topic_name)
+                watched.second_publisher(sub.topic_name)
         now = time.monotonic()
         if self._count != self._seen:
             self._seen, self._last = self._count, now
-            if self._publishers_seen is None and node.started:  # to tell later who is gone
-                self._publishers_seen = {t.topic: node.publisher_nodes(t.topic) for t in self.topics}
+            if self._publishers_seen is None and watched.started:  # to tell later who is gone
+                self._publishers_seen = {t.topic: watched.publisher_nodes(t.topic) for t in self.topics}
             return
-        started = node.started
-        limit = as_float(node.values["lockstep.timeout" if started else "lockstep.startup_timeout"])
+        started = watched.started
+        limit = as_float(watched.values["lockstep.timeout" if started else "lockstep.startup_timeout"])
         if now - self._last <= limit:
             return
         if self._probe is None and started and self.topics:
@@ -107,12 +154,12 @@ class Watchdog:
             return
         kind = "lockstep" if started else "startup"
         node.fail(f"{kind} timeout: no progress for {limit:g} s while waiting for {self.waiting_for()}"
-                  f"{self._report()}{node.peers_report()}", cause=False)
+                  f"{self._report()}{watched.peers_report()}", cause=False)
 
     def _start_probe(self, now: float) -> None:
         probe: dict[str, int] = {}
         self._probe, self._probe_started = probe, now
-        dt_ns = self._node.cfg.dt_ns
+        dt_ns = self._watched.cfg.dt_ns
         for watched in self.topics:
             def got(raw: bytes, topic: str = watched.topic) -> None:
                 probe[topic] = max(stamp_ns(raw) // dt_ns, probe.get(topic, -1))
@@ -126,7 +173,7 @@ class Watchdog:
         """
         parts = []
         for t in self.topics:
-            now = self._node.publisher_nodes(t.topic)
+            now = self._watched.publisher_nodes(t.topic)
             before = (self._publishers_seen or {}).get(t.topic, [])
             if self._probe is not None and t.topic in self._probe:
                 who = f"{', '.join(now)} answers" if now else "answered, then its publisher left"
