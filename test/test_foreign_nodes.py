@@ -124,7 +124,7 @@ def test_a_foreign_publisher_on_a_loop_topic_is_ignored_named_and_set_aside(abc_
     foreign progress count disabled the recorder's no-loss window (563 of 20,000 messages lost); the
     recorder stored foreign messages with the loop's, and gyro_analyze refused the bag; a flood of
     stale controls evicted the lockstep message from the keep-last queue and the loop hung until every
-    node timed out. Last session: the run stopped at the first foreign message. Now the messages carry
+    node timed out; a later version stopped the run at the first foreign message. Now the messages carry
     the run id, the foreign ones (another frame id) are ignored and counted, the second publisher is
     named at once, the recorder files them under '<topic>/set_aside' and gyro_analyze says how many it
     left out; readers keep all, so the flood (~10,000 messages a second) evicts nothing.
