@@ -98,3 +98,29 @@ def test_gyro_run_reports_its_progress_every_second(prefix):
     wall = float(re.search(r"steps of dt = 0.001 in ([0-9.]+) s", out.stdout).group(1))
     lines = re.findall(r"step +\d+/15000 \( *[0-9.]+ %\) +\d+ steps/s", out.stderr)
     assert len(lines) >= max(int(wall) - 1, 1), (wall, out.stderr)
+
+
+def test_every_tool_ends_a_ctrl_c_or_sigterm_in_one_line_with_exit_130(capsys):
+    """Before: gyro_analyze, gyro_characterize and gyro_reproduce gave a KeyboardInterrupt traceback, exit −2.
+
+    The real signals, sent to this process inside a wrapped main; every tool's main is wrapped (those that
+    stop more finely, gyro_run, gyro_simulate and gyro_montecarlo, handle it themselves).
+    """
+    import os
+    import signal
+
+    from gyro_sim.tools import replay, reproduce
+    from gyro_sim.tools.cli import interruptible
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        @interruptible("gyro_x")
+        def main(argv=None, sig=sig):
+            os.kill(os.getpid(), sig)
+            raise AssertionError("the signal did not stop it")
+
+        assert main([]) == 130
+        err = capsys.readouterr().err
+        assert err == "gyro_x: interrupted; what it wrote so far may be incomplete\n", err
+    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # given back
+    for tool in (analyze, characterize, reproduce, replay):
+        assert hasattr(tool.main, "__wrapped__"), tool.__name__

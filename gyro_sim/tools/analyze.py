@@ -21,7 +21,7 @@ from gyro_sim.bag.reader import BagError, load_run
 from gyro_sim.bag.recover import recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.loop.metrics import format_summary, summarize
-from gyro_sim.tools.cli import OutputError, error, output_dir
+from gyro_sim.tools.cli import OutputError, error, interruptible, output_dir
 from gyro_sim.tools.plots import plot_control, plot_drive, plot_estimates, plot_tracking
 
 
@@ -88,6 +88,7 @@ def compare_table(a: dict[str, Any], b: dict[str, Any], name_a: str, name_b: str
     return "\n".join(lines)
 
 
+@interruptible("gyro_analyze")
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``gyro_analyze``."""
     parser = argparse.ArgumentParser(prog="gyro_analyze", description=(__doc__ or "").splitlines()[0])

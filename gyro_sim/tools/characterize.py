@@ -44,7 +44,7 @@ from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.loop.metrics import settling_time
 from gyro_sim.ros.cdr import ImuCodec
-from gyro_sim.tools.cli import OutputError, default_config, error, output_dir
+from gyro_sim.tools.cli import OutputError, default_config, error, interruptible, output_dir
 from gyro_sim.tools.figures_of_merit import (
     WHITE_FROM_MEMORIES,
     AllanResult,
@@ -429,6 +429,7 @@ def plot_bode(sheets: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+@interruptible("gyro_characterize")
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``gyro_characterize``."""
     parser = argparse.ArgumentParser(prog="gyro_characterize", description=(__doc__ or "").splitlines()[0])

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import functools
+import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
+from typing import Protocol
 
 from gyro_sim.core.exit_codes import ExitCode
 
@@ -45,3 +50,35 @@ def output_dir(path: Path, option: str = "--out") -> Path:
     except OSError as exc:
         raise OutputError(f"{option} {path}: cannot write there ({exc.strerror or exc})") from exc
     return path
+
+
+class Main(Protocol):
+    """A tool's entry point: ``main(argv)`` → exit code."""
+
+    def __call__(self, argv: list[str] | None = None) -> int:
+        """Run the tool on ``argv`` (default: ``sys.argv[1:]``)."""
+
+
+def interruptible(prog: str) -> Callable[[Main], Main]:
+    """``main`` ends at Ctrl-C or SIGTERM in one line with exit 130, not a traceback and −2 (or −15).
+
+    What the tool wrote so far stays; the line says that it may be incomplete.
+    """
+    def wrap(main: Main) -> Main:
+        @functools.wraps(main)
+        def run(argv: list[str] | None = None) -> int:
+            def terminate(signum: int, frame: FrameType | None) -> None:
+                raise KeyboardInterrupt
+
+            previous = signal.signal(signal.SIGTERM, terminate)
+            try:
+                return main(argv)
+            except KeyboardInterrupt:
+                print(f"{prog}: interrupted; what it wrote so far may be incomplete", file=sys.stderr)
+                return int(ExitCode.INTERRUPTED)
+            finally:
+                signal.signal(signal.SIGTERM, previous)
+
+        return run
+
+    return wrap

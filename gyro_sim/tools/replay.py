@@ -27,7 +27,7 @@ from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import LOOP_TOPIC_NAMES, NODE_GROUPS, ParameterError, Value
 from gyro_sim.graph import play, run_reestimation
 from gyro_sim.loop.schema import SCHEMA
-from gyro_sim.tools.cli import error
+from gyro_sim.tools.cli import error, interruptible
 from gyro_sim.tools.plots import plot_estimates
 
 
@@ -110,6 +110,7 @@ def reestimate(bag: Path, out: Path, overrides: dict[str, Value], force: bool = 
     return new_bag, summary
 
 
+@interruptible("gyro_replay")
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``gyro_replay``."""
     parser = argparse.ArgumentParser(prog="gyro_replay", description=(__doc__ or "").splitlines()[0])

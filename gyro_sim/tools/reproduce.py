@@ -33,7 +33,7 @@ from gyro_sim.montecarlo.run import Engine, Row, default_workers, meets, run_stu
 from gyro_sim.montecarlo.spec import MonteCarloSpec, parse_spec
 from gyro_sim.tools.characterize import datasheet_table
 from gyro_sim.tools.claims import Claim, Criterion
-from gyro_sim.tools.cli import default_config, error
+from gyro_sim.tools.cli import default_config, error, interruptible
 from gyro_sim.tools.plots import plot_control, plot_estimates, plot_tracking
 from gyro_sim.tools.seed_study import ESTIMATORS, SEEDS, seed_study, seeds_table, summarize_seeds
 
@@ -531,6 +531,7 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
     return metrics, claims
 
 
+@interruptible("gyro_reproduce")
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``gyro_reproduce``."""
     parser = argparse.ArgumentParser(prog="gyro_reproduce", description=(__doc__ or "").splitlines()[0])
