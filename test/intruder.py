@@ -7,8 +7,8 @@ intruder.py MODE    prints "up" once its publisher exists; from the loop's first
   'control'             a flood, as fast as it can, of stale controls stamped t = 0;
   'forger'              every 10 ms a plausible state stamped with the current sim time and the run id copied from
                         the loop's own 'state' (header.frame_id): what only DDS security can keep out;
-  'progress-forger'     every 10 ms a plausible 'recorder/progress' with the run id copied: the current sim time,
-                        rounded down to the recorder's 16 steps (ahead of the recorder, which lags the plant);
+  'progress-forger'     after 100 steps, every 10 ms a plausible 'recorder/progress' with the run id copied: the
+                        sim time, rounded down to the recorder's 16 steps (ahead of the recorder, which lags);
   'documents'           once, after 100 steps, with the run id copied: a 'run_parameters' of a controller
                         /park_node (law park);
   'change-forger'       once, after 100 steps, with the run id copied: a 'parameter_changes' naming
@@ -63,7 +63,7 @@ def main() -> None:
                 pub.publish(String(data=text))
                 sent.append(text)
         elif mode == "progress-forger":
-            if run:
+            if run and now[-1] >= 100_000:  # after 100 steps: the bag has some
                 pub.handle.publish_raw(encode_header(now[-1] // 16_000 * 16_000, run[-1]))  # 16 steps of 1 µs
         else:
             pub.handle.publish_raw(encode_header(10**15, ""))

@@ -341,7 +341,11 @@ class LoopNode(ProcessNode):
         if self.finished.done():
             return
         names = self.named_publishers(topic, 2)
-        self.fail(f"a second publisher on '{self.resolve_topic_name(topic)}': {', '.join(names) or 'not yet named'}; "
+        name = self.resolve_topic_name(topic)
+        matched = max((sub.get_publisher_count() for sub in self.guarded if sub.topic_name == name), default=0)
+        if matched > len(names):  # DDS matched a writer whose node the ROS graph does not list yet
+            names.append(f"{matched - len(names)} more not yet in the ROS graph")
+        self.fail(f"a second publisher on '{name}': {', '.join(names) or 'not yet named'}; "
                   "it sends messages that the loop cannot tell from its peer's, and one could change the run, so "
                   "it stops here (see the README, 'Foreign nodes'; a node killed in the last ~20 s lingers in the "
                   "graph until its lease ends: wait, or use another ROS_DOMAIN_ID)")
@@ -390,7 +394,7 @@ class LoopNode(ProcessNode):
         """Node-specific additions to the timeout message (none by default)."""
         return ""
 
-    def named_publishers(self, topic: str, at_least: int = 1, wait: float = 1.0) -> list[str]:
+    def named_publishers(self, topic: str, at_least: int = 1, wait: float = 3.0) -> list[str]:
         """The publishers of ``topic`` once the graph names them, for an error line.
 
         A writer is matched ~0.1 s before its node's name is known: this waits at most ``wait`` s for
