@@ -36,3 +36,27 @@ def test_the_step_claims_name_the_configured_rho_and_step_time():
     assert all("ρ = 150" not in c.evidence for c in claims)
     not_seen = seed_claims(rows, step_seen=False)
     assert [c.holds for c in not_seen] == [None, None] and "before the step at t = 20" in not_seen[0].evidence
+
+
+def test_the_single_run_step_claim_reads_rho_and_the_step_time_from_the_bag():
+    """The branch a full-length study takes (past the step): ρ and t of the step from the run's configuration."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from gyro_sim.loop.config import LoopConfig
+    from gyro_sim.tools.reproduce import check_claims
+
+    configs = Path(__file__).resolve().parents[1] / "config"
+    cfg = LoopConfig.from_files(configs / "abc.yaml", configs / "scenarios" / "fig08_step_robust.yaml",
+                                overrides={"robust.rho": 75.0})
+    run = SimpleNamespace(cfg=cfg, trajectory=SimpleNamespace(estimates=np.zeros((cfg.steps, 9)),
+                                                              time=np.arange(cfg.steps) * cfg.dt))
+    metrics = {"fig07_step": {"after_step": {"rms_e1": [0.02, 0.01], "max_e1": [0.1, 0.1]},
+                              "omega_z": {"estimate_rad_s": -40.0}},
+               "fig08_step_robust": {"after_step": {"rms_e1": [0.004, 0.003], "max_e1": [0.02, 0.02]},
+                                     "omega_z": {"estimate_rad_s": 3.0}}}
+    [claim] = check_claims(metrics, {"fig08_step_robust": run})
+    assert claim.holds and f"after t = {cfg.disturbance.step_time:g}: RMS e1 with ρ = 75 0.004" in claim.evidence
+    assert "ρ = 150" not in claim.evidence and "criterion < 0.01 (half of the 2.00e-02 without)" in claim.evidence
