@@ -2,6 +2,7 @@
 
 
 import os
+import select
 import signal
 import subprocess
 import time
@@ -144,10 +145,11 @@ def test_signal_gives_a_clean_exit(abc_yaml, prefix, node, sig):
     proc = start_node(prefix, node, [abc_yaml])
     # its start-up line comes once its handlers are in (a fixed 1.5 s sleep lost the race on a loaded
     # machine: SIGTERM met the default action, exit -15)
-    import select
-
-    ready, _, _ = select.select([proc.stderr], [], [], 60.0)
-    assert ready and "steps of dt" in proc.stderr.readline()
+    said, deadline = "", time.monotonic() + 60.0  # (a line on reclaimed shared memory may come first)
+    while "steps of dt" not in said and time.monotonic() < deadline:
+        if select.select([proc.stderr], [], [], 0.5)[0]:
+            said += proc.stderr.readline()
+    assert "steps of dt" in said, said
     time.sleep(0.5)  # spinning, waiting for its peers
     proc.send_signal(sig)
     [(code, err)] = finish([proc], timeout=10)
@@ -282,13 +284,14 @@ def test_a_killed_nodes_shared_memory_is_reclaimed_by_the_next_node_and_a_live_o
         for p in victim_files:
             os.utime(p, (aged, aged))
         procs.append(start_node(prefix, "recorder_node", [abc_yaml], domain=domain))
-        deadline = time.monotonic() + 20
-        while any(p.exists() for p in victim_files) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        said, deadline = "", time.monotonic() + 30
+        while "left in /dev/shm" not in said and time.monotonic() < deadline:  # it says so once it is up
+            if select.select([procs[2].stderr], [], [], 0.5)[0]:
+                said += procs[2].stderr.readline()
         assert not any(p.exists() for p in victim_files)
         assert all((shm / name).exists() for name in live_segments)
     finally:
         for p in procs:
             p.send_signal(signal.SIGINT)
         results = finish(procs)
-    assert "MiB of shared memory that dead Fast DDS participants left in /dev/shm" in results[2][1], results[2][1]
+    assert "MiB of shared memory that dead Fast DDS participants left in /dev/shm" in said, said + results[2][1]

@@ -254,12 +254,13 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
     opts = parser.parse_args(remove_ros_args(args)[1:])
-    freed = reclaim_stale_segments()  # of nodes SIGKILLed earlier: Fast DDS leaves them in /dev/shm
     # Our own handlers: rclpy's would shut the context down at once, and a stopped node could not
-    # tell its peers (who would then wait for their whole lockstep.timeout).
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    # tell its peers (who would then wait for their whole lockstep.timeout). Installed before rclpy.init,
+    # which takes seconds on a loaded machine: a signal during it stops the node at its first spin.
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, request_stop)
+    freed = reclaim_stale_segments()  # of nodes SIGKILLed earlier: Fast DDS leaves them in /dev/shm
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: ProcessNode | None = None
     executor = None
     stopped = False  # by a signal: exit 0 whatever the node's state
