@@ -284,14 +284,14 @@ def test_a_killed_nodes_shared_memory_is_reclaimed_by_the_next_node_and_a_live_o
         for p in victim_files:
             os.utime(p, (aged, aged))
         procs.append(start_node(prefix, "recorder_node", [abc_yaml], domain=domain))
-        said, deadline = "", time.monotonic() + 30
-        while "left in /dev/shm" not in said and time.monotonic() < deadline:  # it says so once it is up
-            if select.select([procs[2].stderr], [], [], 0.5)[0]:
-                said += procs[2].stderr.readline()
+        deadline = time.monotonic() + 30
+        while any(p.exists() for p in victim_files) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        # Gone: removed by the node just started (it logs the MiB), or by another that started meanwhile (a
+        # second test run on the machine shares /dev/shm); before, no node removed them.
         assert not any(p.exists() for p in victim_files)
         assert all((shm / name).exists() for name in live_segments)
     finally:
         for p in procs:
             p.send_signal(signal.SIGINT)
-        results = finish(procs)
-    assert "MiB of shared memory that dead Fast DDS participants left in /dev/shm" in said, said + results[2][1]
+        finish(procs)
