@@ -75,8 +75,7 @@ class PlantNode(LoopNode):
                                       None if cfg.drift is None else cfg.drift.array)
         self._thermal = None if cfg.thermal is None else ThermalTable(cfg.thermal.seed)
         self._input_first: list[int] = []  # 'topic' profile: the samples accepted (first period, rate)
-        self._input_rates: list[float] = []
-        self._input_rad_s: list[float] = []  # as received, for 'angular_rate_applied'
+        self._input_rad_s: list[float] = []  # as received (also sent on 'angular_rate_applied')
         self._applied = -1  # index of the sample in effect (-1: none yet, physical.omega_z)
         self._input_required = as_bool(self.values["rate.input_required"])
         self._held_force: Vector | None = None  # u_k + d_k waiting for the rate of period k
@@ -236,7 +235,6 @@ class PlantNode(LoopNode):
             self.reject(RATE_INPUT, "non-finite or out of order", f"stamp {stamp} ns, {rate} rad/s")
             return
         self._input_first.append(first)
-        self._input_rates.append(rate / self.cfg.physical.omega0)
         self._input_rad_s.append(rate)
         if self._held_force is not None and not self.finished.done():
             self._integrate(self._held_force)
@@ -255,7 +253,7 @@ class PlantNode(LoopNode):
             self._applied = i
             self._publish_applied(self.codecs.rate_applied.encode(k * self.cfg.dt_ns, (0.0, 0.0,
                                                                                        self._input_rad_s[i])))
-        return self._input_rates[i] if i >= 0 else self.cfg.rate.offset
+        return self._input_rad_s[i] / self.cfg.physical.omega0 if i >= 0 else self.cfg.rate.offset
 
     def _on_control(self, raw: bytes) -> None:
         if self.finished.done():
