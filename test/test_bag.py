@@ -167,3 +167,37 @@ def test_a_namespaced_run_records_and_analyses_as_such(abc_yaml, prefix, tmp_pat
     run = load_run(bag)
     assert run.complete and run.counts[CLOCK] == 1000 and "/gyro1/plant_node" in run.parameters
     assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)
+
+
+def test_a_partial_recording_gives_its_longest_run_of_steps_on_every_topic():
+    """A late recorder that lost messages: its trajectory is the longest run of steps on every topic.
+
+    The latest of equal runs; never an empty trajectory: a bag with no step on every topic is a ValueError.
+
+    Before, it took the steps from the latest first message on, up to the first gap: a topic whose message of
+    that step was lost gave a trajectory of 0 steps (seen under load in the late-recorder test).
+    """
+    from gyro_sim.bag.trajectory import trajectory_from_raw
+    from gyro_sim.loop.schema import SCHEMA
+    from gyro_sim.ros.topics import run_codecs
+
+    cfg = LoopConfig.from_values(SCHEMA.resolve([("horizon", 0.1)]))  # 100 steps
+    codecs = run_codecs("run")
+    core = simulate(cfg)
+
+    def raw(steps_by_topic):
+        enc = {STATE: lambda k: codecs.state.encode(k * cfg.dt_ns, core.state[k]),
+               CONTROL: lambda k: codecs.control.encode(k * cfg.dt_ns, (*core.control[k], 0.0)),
+               ESTIMATES: lambda k: codecs.estimates.encode(k * cfg.dt_ns, np.append(core.estimates[k],
+                                                                                     core.estimate_stddev[k]))}
+        return {t: [enc[t](k) for k in steps] for t, steps in steps_by_topic.items()}
+
+    # state from 10, control from 12 with step 13 lost, estimates from 11 with 40-49 lost: run 50..99
+    traj = trajectory_from_raw(raw({STATE: range(10, 100), CONTROL: [12, *range(14, 100)],
+                                    ESTIMATES: [*range(11, 40), *range(50, 100)]}), cfg, complete=False)
+    assert round(traj.time[0] / cfg.dt) == 50 and len(traj.time) == 50
+    assert np.array_equal(traj.state, core.state[50:]) and np.array_equal(traj.control, core.control[50:])
+    assert np.array_equal(traj.estimates, core.estimates[50:])
+    with pytest.raises(ValueError, match="no step has its message on every topic"):
+        trajectory_from_raw(raw({STATE: range(10, 20), CONTROL: range(20, 30), ESTIMATES: range(10, 30)}), cfg,
+                            complete=False)

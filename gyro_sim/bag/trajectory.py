@@ -23,15 +23,16 @@ def trajectory_from_raw(raw: Mapping[str, Sequence[bytes]], cfg: LoopConfig,
         cfg: The run's configuration.
         final_state: x_N, if known.
         complete: If True, every topic must hold one message per step of the run;
-            if False (a run that was stopped, a recorder that joined late), the steps present on
-            every topic from the latest first one on, up to the first missing one.
+            if False (a run that was stopped, a recorder that joined late or lost messages), the
+            longest run of consecutive steps present on every topic (the latest of equal ones).
 
     Estimates recorded in the older 7-value layout (no d̂, no 1σ) are read with d̂ = 0
     and 1σ = ``NO_STDDEV``. The run id is the ``header.frame_id`` of the first state; every
     message must carry it.
 
     Raises:
-        ValueError: if a topic does not hold one message per step, in order.
+        ValueError: if a topic does not hold one message per step, in order (``complete``), or its
+            messages are out of order or no step is on every topic (not ``complete``).
         CdrError: if a topic's messages do not have the loop's layout.
     """
     topics = [STATE, CONTROL] + ([ESTIMATES] if raw.get(ESTIMATES) else [])
@@ -48,21 +49,40 @@ def trajectory_from_raw(raw: Mapping[str, Sequence[bytes]], cfg: LoopConfig,
             stamps, old = run.legacy_estimates.decode_many(messages)
             values = np.hstack([old, np.zeros((len(old), 2)), np.full((len(old), len(ESTIMATE_NAMES)), NO_STDDEV)])
         decoded[topic] = stamps, values
-    first = 0 if complete else max((int(s[0]) // cfg.dt_ns if len(s) else 0) for s, _ in decoded.values())
-    rows: dict[str, Matrix] = {}
-    steps = cfg.steps
-    for topic, (stamps, values) in decoded.items():
-        start = int(np.searchsorted(stamps, first * cfg.dt_ns))
-        expected = (first + np.arange(len(stamps) - start, dtype=np.int64)) * cfg.dt_ns
-        run_length = len(expected) if complete else int(np.argmin(np.append(stamps[start:] == expected, False)))
-        if complete and (len(stamps) < cfg.steps or not np.array_equal(stamps, expected[: cfg.steps])):
-            raise ValueError(f"'{topic}' does not hold one message per step in order "
-                             f"({len(raw[topic])} messages for {cfg.steps} steps)")
-        steps = min(steps, run_length)
-        rows[topic] = values[start:]
+    if complete:
+        for topic, (stamps, _) in decoded.items():
+            if len(stamps) < cfg.steps or not np.array_equal(stamps[: cfg.steps],
+                                                             np.arange(cfg.steps, dtype=np.int64) * cfg.dt_ns):
+                raise ValueError(f"'{topic}' does not hold one message per step in order "
+                                 f"({len(raw[topic])} messages for {cfg.steps} steps)")
+        first, steps = 0, cfg.steps
+        rows = {topic: values[:steps] for topic, (_, values) in decoded.items()}
+    else:
+        first, steps, rows = _longest_common_run(decoded, cfg.dt_ns)
     n = len(ESTIMATE_NAMES)
     est = rows[ESTIMATES][:steps] if ESTIMATES in rows else None
     return Trajectory((first + np.arange(steps, dtype=np.float64)) * cfg.dt, rows[STATE][:steps],
                       rows[CONTROL][:steps, :2].copy(), None if est is None else est[:, :n].copy(),
                       np.full(4, np.nan) if final_state is None else final_state,
                       None if est is None else est[:, n:].copy())
+
+
+def _longest_common_run(decoded: Mapping[str, tuple[NDArray[np.int64], Matrix]],
+                        dt_ns: int) -> tuple[int, int, dict[str, Matrix]]:
+    """The longest run of consecutive steps on every topic (the latest of equal ones): first step, length, rows."""
+    common: NDArray[np.int64] | None = None
+    for topic, (stamps, _) in decoded.items():
+        if np.any(np.diff(stamps) <= 0):
+            raise ValueError(f"'{topic}' holds messages out of order")
+        on_step = stamps[stamps % dt_ns == 0] // dt_ns
+        common = on_step if common is None else np.intersect1d(common, on_step, assume_unique=True)
+    if common is None or len(common) == 0:
+        raise ValueError("no step has its message on every topic (" + ", ".join(
+            f"'{t}': {len(s)}" for t, (s, _) in decoded.items()) + " messages)")
+    breaks = np.flatnonzero(np.diff(common) != 1) + 1
+    starts, ends = np.append(0, breaks), np.append(breaks, len(common))
+    best = int(np.flatnonzero((ends - starts) == (ends - starts).max())[-1])
+    first, steps = int(common[starts[best]]), int(ends[best] - starts[best])
+    rows = {topic: values[np.searchsorted(stamps, first * dt_ns) + np.arange(steps)]
+            for topic, (stamps, values) in decoded.items()}
+    return first, steps, rows
