@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import random
+import signal
 import sys
 from pathlib import Path
 
@@ -51,6 +52,10 @@ DDS_EXECUTABLES = ("plant_node", "controller_node", "estimator_node", "recorder_
 
 
 def pytest_configure(config):
+    # A suite started in the background by a non-interactive shell inherits SIGINT ignored, and so would every
+    # process it starts: the Ctrl-C tests would then test nothing (and fail). Python's own handler instead.
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     config.addinivalue_line("markers", "ros: starts DDS participants (rclpy nodes in the test or node processes); "
                                        "`make test-fast` (pytest -m 'not ros') leaves these out")
 
