@@ -49,20 +49,46 @@ MAX_JUMPS = 256
 """Jumps of d̄ whose periods are kept per member (all are counted)."""
 
 # Entries of a member's row of LeastSquaresState.scalars.
-_YY, _UNKNOWNS, _EQUATIONS, _PERIODS, _HAS_LAST, _JUMPS, _SQUARED, _OUT_W, _OUT_W2 = range(9)
-SCALARS = 9
+_YY, _UNKNOWNS, _EQUATIONS, _PERIODS, _HAS_LAST, _JUMPS, _SQUARED, _OUT_W, _OUT_W2, _SHORT_W, _SHORT_YY = range(11)
+SCALARS = 11
 # Entries of LeastSquaresState.settings.
 _PRIOR_PERIODS, _FORGETTING, _JUMP_THRESHOLD, _NOISE_FLOOR, _OUTPUT_DECAY = range(5)  # then the decays of MEMORIES
-MEMORIES = (1.0, 2.0, 4.0)
-"""The output's memories, in units of ``output_periods``: o_τ is the output, o_2τ and o_4τ measure its lag."""
+MEMORIES = (1.0, 0.5, 0.25, 2.0, 4.0)
+"""The output's memories, in units of ``output_periods``: o_τ is the output, the others measure its lag."""
+SHORTEST = 2
+"""Index of the shortest of ``MEMORIES``: the output's σ̂ comes from its residuals."""
 OUTPUT_SUMS = len(MEMORIES) * (PARAMETERS + 1)
 """Rows of a member's output sums: Σw φᵀφ and Σw φᵀy for each of ``MEMORIES``."""
-LAG = (-5.0 / 3.0, 2.0, -1.0 / 3.0)
-"""The lag of o_τ behind Ω_z, b = Σ c_i o_i over the outputs of ``MEMORIES``: −(5/3)(o_τ − o_2τ) +
-(1/3)(o_2τ − o_4τ), exact for a ramp (−r·τ) and for a sine to O((ωτ)²) in amplitude and phase (first-order
-exponential filters: o_a = A/(1 + iωa))."""
-LAG_NOISE = 0.361
-"""Var(b) / Var(o_τ) under white noise alone: Σ c_i c_j 2/(m_i + m_j) (Cov(o_a, o_b) = Var(o_τ)·2τ/(a + b))."""
+
+
+def _noise(*combinations: tuple[float, ...]) -> float:
+    """E[Σ (c·o)²] / Var(o_τ) under white noise alone (Cov(o_a, o_b) = Var(o_τ)·2/(a + b), memories in τ)."""
+    n = len(MEMORIES)
+    return float(sum(c[i] * c[j] * 2.0 / (MEMORIES[i] + MEMORIES[j])
+                     for c in combinations for i in range(n) for j in range(n)))
+
+
+LAG = (2.0 / 3.0, 2.0, -8.0 / 3.0, 0.0, 0.0)
+"""The lag of o_τ behind Ω_z, b = Σ c_i o_i: o_τ less the rate extrapolated to zero memory through o_τ, o_τ/2,
+o_τ/4 (exponential filters: o_a = Ω − a·τΩ̇ + a²·τ²Ω̈ − …, so Ω ≈ (1/3)o_τ − 2 o_τ/2 + (8/3) o_τ/4). Exact for a
+ramp (−r·τ); for a sine (o_a = A/(1 + iωa)) its relative error is 0.8 % at ωτ = 1/4, 3 % at 1/2 and 11 % at 1
+(the −3 dB point)."""
+MARGIN = (0.75, -0.75, 0.0, 0.0, 0.0)
+"""The lag's own error bound, m = 0.75 (o_τ − o_τ/2): √(b² + m²) bounds |o_τ − Ω_z| at every phase of a sine
+to ωτ = 1.41 (computed from the filters' responses), overstating its peak by 7–13 %; a ramp's by 7 %; the
+tail of a step (e^(−t/τ), of which b is 2/3) by 0.3 %."""
+LAG_NOISE = _noise(LAG, MARGIN)
+"""E[b² + m²] / Var(o_τ) under noise alone: 6.50."""
+QUIET_LAG = (-5.0 / 3.0, 0.0, 0.0, 2.0, -1.0 / 3.0)
+"""A lag estimate of a twentieth of that noise, from o_τ, o_2τ, o_4τ: −(5/3)(o_τ − o_2τ) + (1/3)(o_2τ − o_4τ),
+exact for a ramp, 11 % off at ωτ = 1/8 and 32 % at 1/4. It states the lags too small for b (a ramp's on
+the paper's noise: 2.6 output σ)."""
+QUIET_NOISE = _noise(QUIET_LAG)
+"""E[b_q²] / Var(o_τ) under noise alone: 0.361."""
+LAG_GATE = 4.0
+"""A lag estimate counts above ``LAG_GATE`` times its noise's mean square (2σ of its own noise): noise alone
+then inflates a static 1σ² by ~4 % (E[(Z² − 4)⁺] = 0.08 of each estimate's noise, the larger of two taken),
+where subtracting the mean (E[(Z² − 1)⁺] = 0.48) would inflate it 4-fold."""
 
 
 @dataclass(frozen=True)
@@ -290,7 +316,8 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     θ̂ solves (M + Λ) θ̂ = r + Λ θ̂_0, where the prior information Λ = diag(prior 1σ)⁻² acts in full
     for ``prior_periods`` and at ``RESIDUAL_PRIOR`` after; (M + Λ) is inverted in the prior's units.
     ``work`` is scratch space of shape (5, 9, 9). ``out_sums`` (``OUTPUT_SUMS``×9, or empty: no rate output) take
-    the same equations with the rate output's weights (``least_squares_output``). They do not follow
+    the same equations with the rate output's weights (``least_squares_output``; the upper triangles of
+    Σw φᵀφ only, which the output mirrors: 16 % of a step for five memories). They do not follow
     the jumps of d̄: the jump test also fires on a change of the rate (its innovation is Φ_Ω ΔΩ_z; 98
     jumps in the 7 ms after a noise-free step of 5 rad/s, measured), which would wipe the output's
     information; a true step of d̄ is then a transient of the output that fades with its memory.
@@ -342,15 +369,22 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     scalars[_YY] += y[0] * y[0] + y[1] * y[1]
     if out_sums.shape[0] > 0:
         decay = settings[_OUTPUT_DECAY]
-        for n in range(len(MEMORIES)):  # memories τ, 2τ, 4τ
-            half, d = n * (PARAMETERS + 1), settings[_OUTPUT_DECAY + n]
-            for i in range(PARAMETERS):
-                for j in range(PARAMETERS):
-                    out_sums[half + i, j] = d * out_sums[half + i, j] + (phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j])
-                out_sums[half + PARAMETERS, i] = d * out_sums[half + PARAMETERS, i] + (phi[0, i] * y[0]
-                                                                                       + phi[1, i] * y[1])
+        decays = settings[_OUTPUT_DECAY:_OUTPUT_DECAY + len(MEMORIES)]
+        for i in range(PARAMETERS):  # the upper triangle only (least_squares_output mirrors it)
+            for j in range(i, PARAMETERS):
+                p = phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j]
+                for n in range(len(MEMORIES)):
+                    row = n * (PARAMETERS + 1) + i
+                    out_sums[row, j] = decays[n] * out_sums[row, j] + p
+            p = phi[0, i] * y[0] + phi[1, i] * y[1]
+            for n in range(len(MEMORIES)):
+                row = n * (PARAMETERS + 1) + PARAMETERS
+                out_sums[row, i] = decays[n] * out_sums[row, i] + p
         scalars[_OUT_W] = decay * scalars[_OUT_W] + 1.0
         scalars[_OUT_W2] = decay * decay * scalars[_OUT_W2] + 1.0
+        short = settings[_OUTPUT_DECAY + SHORTEST]
+        scalars[_SHORT_W] = short * scalars[_SHORT_W] + 1.0
+        scalars[_SHORT_YY] = short * scalars[_SHORT_YY] + (y[0] * y[0] + y[1] * y[1])
     scalars[_EQUATIONS] += 2.0
     scalars[_SQUARED] += 2.0
     scalars[_PERIODS] += 1.0
@@ -377,30 +411,56 @@ def least_squares_output(info: NDArray[np.float64], rhs: NDArray[np.float64], th
     by e^(−age/memory), whatever λ, so the output o_τ is a stationary sensor signal: all nine
     parameters re-estimated over the memory, a low-pass of the periods' information (−3 dB near
     1/(2π·memory)), unbiased by what the rate did before it. Its 1σ has two parts: the noise,
-    σ̂ √(P_ΩΩ · Σw²/Σw) (σ̂ the estimator's, Σw²/Σw the exponential weights' factor), and the lag
-    of a changing rate, ``LAG`` from the same fit over 2 and 4 memories, less its own noise:
-    1σ² = noise² + max(b² − ``LAG_NOISE``·noise², 0). Until the prior is dropped the output is θ̂_Ω
-    with its 1σ.
+    σ̂ √(P_ΩΩ · Σw²/Σw) (σ̂ from the residuals over the shortest memory, Σw²/Σw the exponential
+    weights' factor), and the lag of a changing rate: b² + m² (``LAG``, ``MARGIN``) where it exceeds
+    ``LAG_GATE`` times its noise, else the quiet b_q² (``QUIET_LAG``) where that does, less that
+    gate: 1σ² = noise² + lag². Until the prior is dropped the output is θ̂_Ω with its 1σ.
     """
     if scalars[_PERIODS] <= settings[_PRIOR_PERIODS] or scalars[_OUT_W] <= 0.0:
         sd = np.empty(PARAMETERS)
         least_squares_stddev(info, rhs, theta, cov, scalars, settings, sd)
         return theta[OMEGA], sd[OMEGA]
     rates = np.empty(len(MEMORIES))
-    noise = 0.0
+    fit = work[4, 3]
+    inverse_omega = 0.0
+    var = settings[_NOISE_FLOOR] ** 2
     for n in range(len(MEMORIES)):
         half = n * (PARAMETERS + 1)
         sums = out_sums[half:half + PARAMETERS + 1]
+        for i in range(1, PARAMETERS):
+            for j in range(i):
+                sums[i, j] = sums[j, i]
         inverse = _scaled_inverse(sums, scale, prior_diag, RESIDUAL_PRIOR, work)
-        t = 0.0
-        for j in range(PARAMETERS):
-            t += inverse[OMEGA, j] * (scale[j] * (sums[PARAMETERS, j] + RESIDUAL_PRIOR * prior_diag[j] * theta0[j]))
-        rates[n] = scale[OMEGA] * t
+        for i in range(PARAMETERS) if n == SHORTEST else range(OMEGA, OMEGA + 1):  # all nine for σ̂², else Ω_z
+            t = 0.0
+            for j in range(PARAMETERS):
+                t += inverse[i, j] * (scale[j] * (sums[PARAMETERS, j] + RESIDUAL_PRIOR * prior_diag[j] * theta0[j]))
+            fit[i] = scale[i] * t
+        rates[n] = fit[OMEGA]
         if n == 0:
-            var = max(residual_variance(info, rhs, theta, scalars, settings), settings[_NOISE_FLOOR] ** 2)
-            noise = var * scalars[_OUT_W2] / scalars[_OUT_W] * max(inverse[OMEGA, OMEGA], 0.0) * scale[OMEGA] ** 2
-    lag = LAG[0] * rates[0] + LAG[1] * rates[1] + LAG[2] * rates[2]
-    return rates[0], float(np.sqrt(noise + max(lag * lag - LAG_NOISE * noise, 0.0)))
+            inverse_omega = max(inverse[OMEGA, OMEGA], 0.0) * scale[OMEGA] ** 2
+        if n == SHORTEST:
+            # σ̂² from the shortest memory's own residuals: the misfit of a changing rate (that the all-data
+            # fit keeps for ever after a step) leaves it 4 times faster than the output's memory.
+            ssr = scalars[_SHORT_YY]
+            for i in range(PARAMETERS):
+                row = 0.0
+                for j in range(PARAMETERS):
+                    row += sums[i, j] * fit[j]
+                ssr += fit[i] * (row - 2.0 * sums[PARAMETERS, i])
+            dof = 2.0 * scalars[_SHORT_W] - PARAMETERS
+            if dof > 0.0:
+                var = max(ssr / dof, var)
+    noise = var * scalars[_OUT_W2] / scalars[_OUT_W] * inverse_omega
+    lag, margin, quiet = 0.0, 0.0, 0.0
+    for n in range(len(MEMORIES)):
+        lag += LAG[n] * rates[n]
+        margin += MARGIN[n] * rates[n]
+        quiet += QUIET_LAG[n] * rates[n]
+    stated = lag * lag + margin * margin - LAG_GATE * LAG_NOISE * noise
+    if stated <= 0.0:  # a lag below b's noise: the quiet estimate's
+        stated = max(quiet * quiet - LAG_GATE * QUIET_NOISE * noise, 0.0)
+    return rates[0], float(np.sqrt(noise + stated))
 
 
 class LeastSquaresState:

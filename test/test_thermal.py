@@ -221,26 +221,33 @@ CHANGING = {
     "static": ({}, 300.0),
     "ramp": ({"rate.profile": "ramp", "rate.slope": 200.0, "rate.start": 5.0}, 300.0),
     "sine 2 Hz": ({"rate.profile": "sine", "rate.amplitude": 5.0, "rate.frequency": 2.0}, 300.0),
+    "sine 8 Hz": ({"rate.profile": "sine", "rate.amplitude": 5.0, "rate.frequency": 8.0}, 300.0),
+    "sine 16 Hz": ({"rate.profile": "sine", "rate.amplitude": 5.0, "rate.frequency": 16.0}, 300.0),
+    "sine 4 Hz, 0.01 rad/s": ({"rate.profile": "sine", "rate.amplitude": 0.01, "rate.frequency": 4.0}, 300.0),
+    "step": ({"rate.profile": "step", "rate.amplitude": 5.0, "rate.start": 40.0}, 300.0),
     "ramp, paper's noise": ({"rate.profile": "ramp", "rate.slope": 200.0, "rate.start": 5.0}, 0.0),
-    "sine 4 Hz, paper's noise": ({"rate.profile": "sine", "rate.amplitude": 5.0, "rate.frequency": 4.0}, 0.0),
     "step, paper's noise": ({"rate.profile": "step", "rate.amplitude": 5.0, "rate.start": 40.0}, 0.0),
 }
 """Rate profiles and the temperature (0: the paper's randn noise instead) of the calibration test."""
-CALIBRATED = {"static": (0.8, 1.15), "ramp": (0.75, 1.25), "sine 2 Hz": (0.0, 1.5), "ramp, paper's noise": (0.75, 1.25),
-              "sine 4 Hz, paper's noise": (0.0, 1.5), "step, paper's noise": (0.7, 1.15)}
-"""Bounds of the RMS of (output − Ω_z)/1σ; measured 0.96, 0.90, 1.27, 0.95, 1.21, 0.89."""
+CALIBRATED = {"static": (0.85, 1.15), "ramp": (0.85, 1.15), "sine 2 Hz": (0.85, 1.15), "sine 8 Hz": (0.85, 1.15),
+              "sine 16 Hz": (0.85, 1.15), "sine 4 Hz, 0.01 rad/s": (0.8, 1.6), "step": (0.8, 1.15),
+              "ramp, paper's noise": (0.75, 1.25), "step, paper's noise": (0.8, 1.6)}
+"""Bounds of the RMS of (output − Ω_z)/1σ; measured 1.00, 0.98, 0.98, 0.95, 0.95, 1.31, 0.91, 1.06, 1.39."""
 
 
 @pytest.mark.parametrize("case", list(CHANGING))
 def test_the_output_1sigma_states_the_lag_of_a_changing_rate(case):
-    """RMS of (output − Ω_z)/1σ over 3 seeds from 60 ms on (a sine: one period), least squares, 10 ms memory.
+    """RMS of (output − Ω_z)/1σ over 3 seeds: least squares, 10 ms memory, from 60 ms (a step: 1 ms after it).
 
-    The 1σ's lag term (least_squares_output: o_τ against the same fit over 2 and 4 memories) makes a
-    200 rad/s² ramp's 2 rad/s lag, 4,000× the noise at 300 K, a stated error; sines are stated to
-    O((ωτ)²) (over-confident where the noise is 1,000× below the lag, near the lag's zero crossings,
-    by its phase error: 0.07 rad at 2 Hz); 20 ms after a 5 rad/s step, calibrated again (before, the
-    1σ grows to the lag over ~1.5 memories). Without the lag term the 1σ was the noise alone (the
-    ramp's ratio ~4,000). Measured: ``CALIBRATED``'s docstring.
+    A sine's run is one period. The output and Ω_z are both means over the output's 100-period samples.
+    The 1σ's lag term (least_squares_output: o_τ against the rate extrapolated through the same fit over
+    τ/2 and τ/4, with its own error bound) makes a 200 rad/s² ramp's 2 rad/s lag, 4,000× the noise at
+    300 K, a stated error, and a sine's to the −3 dB frequency (16 Hz) at every phase. With the lag
+    estimated over 2τ and 4τ alone (the last release) it was 3.6 at 4 Hz and 6.5 at 8 Hz near the lag's
+    zero crossings; without any, the ramp's ratio was ~4,000. A step stays over-confident in its first
+    ~1 ms (the lag estimates start at 0), and lags of a few output σ are stated by the quiet estimate
+    alone (``QUIET_LAG``, 11–32 % off at 2–4 Hz): the small sine's and the paper noise's step's wider
+    bounds. Measured: ``CALIBRATED``'s docstring.
     """
     profile, temperature = CHANGING[case]
     noise = {"noise.temperature": temperature} if temperature else {"disturbance.noise_std": 1.0}
@@ -250,8 +257,10 @@ def test_the_output_1sigma_states_the_lag_of_a_changing_rate(case):
     samples = []
     Members(cfgs).run(mean_every=100, on_chunk=lambda _, chunk: samples.append(chunk.copy()), chunk=65536)
     out = np.concatenate(samples, axis=1)
-    t = np.arange(1, out.shape[1] + 1) * 100 * cfgs[0].dt - cfgs[0].dt  # each sample's last state
-    keep = t > 60.0
-    z = np.concatenate([(o[keep, 0] - c.rate.at(t[keep])) / o[keep, 1] for o, c in zip(out, cfgs, strict=True)])
+    periods = np.arange(out.shape[1] * 100) * cfgs[0].dt
+    t = periods[99::100]  # each sample's last period
+    keep = t > (41.0 if "step" in case else 60.0)
+    z = np.concatenate([(o[keep, 0] - c.rate.at(periods).reshape(-1, 100).mean(axis=1)[keep]) / o[keep, 1]
+                        for o, c in zip(out, cfgs, strict=True)])
     low, high = CALIBRATED[case]
     assert low < float(np.sqrt(np.mean(z * z))) < high, float(np.sqrt(np.mean(z * z)))
