@@ -124,3 +124,47 @@ def test_every_tool_ends_a_ctrl_c_or_sigterm_in_one_line_with_exit_130(capsys):
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # given back
     for tool in (analyze, characterize, reproduce, replay):
         assert hasattr(tool.main, "__wrapped__"), tool.__name__
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_while_a_program_still_imports_ends_it_in_one_line(tmp_path, sig):
+    """``tools.entry.run`` imports a program under a one-line handler (a real process, a real signal).
+
+    Before, a Ctrl-C in a tool's or node's first 1–4 s (numpy, numba, rclpy, matplotlib importing) gave
+    Python's traceback from inside an import. Here the program's import waits until the signal comes.
+    """
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    import gyro_sim
+
+    (tmp_path / "slow_program.py").write_text("import sys, time\nprint('importing', file=sys.stderr, flush=True)\n"
+                                              "time.sleep(60)\n\ndef main():\n    return 0\n")
+    code = ("import sys\nfrom gyro_sim.tools import entry\nentry.PROGRAMS['slow'] = 'slow_program'\n"
+            "sys.exit(entry.run('slow'))\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": os.pathsep.join(
+                                [str(tmp_path), str(Path(gyro_sim.__file__).parents[1])])})
+    try:
+        assert proc.stderr is not None and proc.stderr.readline() == "importing\n"
+        proc.send_signal(getattr(signal, sig))
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and err == f"slow: interrupted while starting ({sig})\n", (proc.returncode, err)
+
+
+def test_every_executable_starts_through_the_signal_safe_entry():
+    """setup.py's console scripts are exactly ``tools.entry.PROGRAMS``, each a module with a ``main``."""
+    import importlib.util
+    import re
+
+    from gyro_sim.tools import entry
+
+    setup = (Path(__file__).resolve().parents[1] / "setup.py").read_text()
+    scripts = dict(re.findall(r'"(\w+) = ([\w.:]+)"', setup))
+    assert scripts == {name: f"gyro_sim.tools.entry:{name}" for name in entry.PROGRAMS}
+    assert all(importlib.util.find_spec(module) is not None and callable(getattr(entry, name))
+               for name, module in entry.PROGRAMS.items())
