@@ -52,24 +52,14 @@ def run(name: str) -> int:
     return int(main() or 0)
 
 
-def _entry(name: str) -> Callable[[], int]:
+def __getattr__(name: str) -> Callable[[], int]:
+    """``entry.plant_node``, ``entry.gyro_run``, …: the entry point of each of ``PROGRAMS`` (PEP 562)."""
+    if name not in PROGRAMS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
     def entry() -> int:
         return run(name)
 
     entry.__name__ = entry.__qualname__ = name
     entry.__doc__ = f"``{name}``: ``{PROGRAMS[name]}.main()``."
     return entry
-
-
-plant_node = _entry("plant_node")
-controller_node = _entry("controller_node")
-estimator_node = _entry("estimator_node")
-recorder_node = _entry("recorder_node")
-player_node = _entry("player_node")
-gyro_run = _entry("gyro_run")
-gyro_analyze = _entry("gyro_analyze")
-gyro_reproduce = _entry("gyro_reproduce")
-gyro_replay = _entry("gyro_replay")
-gyro_montecarlo = _entry("gyro_montecarlo")
-gyro_characterize = _entry("gyro_characterize")
-gyro_simulate = _entry("gyro_simulate")
