@@ -2,7 +2,8 @@
 
 1. member-steps/s of ``simulate_batch`` for N = 1, 10, 100, 1,000 (gradient law, noisy ABC),
    interleaved with the scalar ``simulate`` in the same run, median of ``--repeat`` passes;
-2. the same study (``--members`` × 10,000 steps) in this process vs a 2-worker LocalCluster;
+2. the same study (``--members`` × 40,000 steps, chunks of 250) in this process vs a running 2-worker
+   LocalCluster whose workers have loaded the kernels (a small study first), and a cluster started for it;
 3. peak RSS of one process running the study in chunks, for N × steps growing 16-fold;
 4. ``gyro_montecarlo`` from the command line: 1,000 members × 40,000 steps, wall time.
 """
@@ -72,7 +73,7 @@ def child_peak_rss(members: int, horizon: float, chunk: int) -> float:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--members", type=int, default=400, help="members of the Dask speed-up study")
+    parser.add_argument("--members", type=int, default=2000, help="members of the Dask speed-up study")
     parser.add_argument("--skip-cli", action="store_true", help="skip the 1,000 × 40,000 command-line run")
     args = parser.parse_args()
     results: dict[str, object] = {}
@@ -87,20 +88,22 @@ def main() -> int:
 
     from dask.distributed import LocalCluster
 
-    spec = parse_spec(spec_doc(args.members, 10.0), Path("."))
+    spec = parse_spec(spec_doc(args.members, 40.0), Path("."))
     walls: dict[str, list[float]] = {"1 process": [], "LocalCluster 2 workers": [], "with start-up": []}
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0") as cluster:
+        # Each worker imports numba and loads the kernels at its first task (~1-3 s): not the study's speed.
+        run_study(parse_spec(spec_doc(8, 0.1), Path(".")), Engine(scheduler=cluster.scheduler_address), chunk=1)
         for _ in range(args.repeat):
             for label, engine in (("1 process", Engine(1)),
                                   ("LocalCluster 2 workers", Engine(scheduler=cluster.scheduler_address))):
                 t = time.perf_counter()
-                run_study(spec, engine, chunk=50)
+                run_study(spec, engine)
                 walls[label].append(time.perf_counter() - t)
     t = time.perf_counter()
-    run_study(spec, Engine(2), chunk=50)
+    run_study(spec, Engine(2))
     walls["with start-up"].append(time.perf_counter() - t)
     one, two = statistics.median(walls["1 process"]), statistics.median(walls["LocalCluster 2 workers"])
-    print(f"\n{args.members} members x 10,000 steps, median of {args.repeat}: 1 process {one:.2f} s, running "
+    print(f"\n{args.members} members x 40,000 steps, median of {args.repeat}: 1 process {one:.2f} s, running "
           f"2-worker LocalCluster {two:.2f} s: speed-up {one / two:.2f}x (spread "
           f"{min(walls['1 process']) / max(walls['LocalCluster 2 workers']):.2f}-"
           f"{max(walls['1 process']) / min(walls['LocalCluster 2 workers']):.2f}); a cluster started for the "

@@ -86,9 +86,9 @@ the paper's noise: 2.6 output σ)."""
 QUIET_NOISE = _noise(QUIET_LAG)
 """E[b_q²] / Var(o_τ) under noise alone: 0.361."""
 LAG_GATE = 4.0
-"""A lag estimate counts above ``LAG_GATE`` times its noise's mean square (2σ of its own noise): noise alone
-then inflates a static 1σ² by ~4 % (E[(Z² − 4)⁺] = 0.08 of each estimate's noise, the larger of two taken),
-where subtracting the mean (E[(Z² − 1)⁺] = 0.48) would inflate it 4-fold."""
+"""A lag estimate counts above ``LAG_GATE`` times its noise's mean square (2σ of its own noise, in the filters'
+model), less that: noise alone then inflates a static 1σ² by ~9 % (measured: the static RMS of error/1σ is
+1.00, 1.04 with a gate of 9), where subtracting the mean alone would inflate it several-fold."""
 
 
 @dataclass(frozen=True)
