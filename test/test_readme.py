@@ -80,3 +80,12 @@ def test_the_readme_examples_run_as_written(tmp_path):
     assert (tmp_path / "bags" / "run1" / "metadata.yaml").is_file()
     assert (tmp_path / "out" / "reestimate" / "analysis" / "estimates_compare.png").is_file()
     assert (tmp_path / "out" / "mc" / "report.md").is_file()
+
+
+def test_the_layout_names_every_module():
+    """docs/layout.md, the one-line-per-module map, names each module of the three packages (it had drifted)."""
+    layout = (ROOT / "docs" / "layout.md").read_text()
+    modules = [p for package in ("gyro_sim", "gyro_controller", "gyro_estimator")
+               for p in (ROOT / package).rglob("*.py") if p.name != "__init__.py"]
+    assert len(modules) > 50
+    assert [str(p.relative_to(ROOT)) for p in modules if p.name not in layout] == []
