@@ -60,3 +60,20 @@ def test_the_single_run_step_claim_reads_rho_and_the_step_time_from_the_bag():
     [claim] = check_claims(metrics, {"fig08_step_robust": run})
     assert claim.holds and f"after t = {cfg.disturbance.step_time:g}: RMS e1 with ρ = 75 0.004" in claim.evidence
     assert "ρ = 150" not in claim.evidence and "criterion < 0.01 (half of the 2.00e-02 without)" in claim.evidence
+
+
+def test_scenario_labels_take_their_numbers_from_the_run():
+    """The report's scenario labels and figure titles read step, step time and ρ from the run (were typed as 150)."""
+    from pathlib import Path
+
+    from gyro_sim.loop.config import LoopConfig
+    from gyro_sim.tools.claims import with_run_values
+    from gyro_sim.tools.reproduce import SCENARIOS
+
+    configs = Path(__file__).resolve().parents[1] / "config"
+    robust = next(sc for sc in SCENARIOS if sc.name == "fig08_step_robust")
+    files = (configs / "abc.yaml", configs / "scenarios" / "fig08_step_robust.yaml")
+    assert with_run_values(robust.label, LoopConfig.from_files(*files)).endswith(
+        "step of 100 at t = 20, robust term ρ = 150")
+    other = LoopConfig.from_files(*files, overrides={"robust.rho": 42.5, "disturbance.step_time": 7.0})
+    assert with_run_values(robust.label, other).endswith("step of 100 at t = 7, robust term ρ = 42.5")

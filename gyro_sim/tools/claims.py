@@ -4,6 +4,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from gyro_sim.core.parameters import as_float
+from gyro_sim.loop.config import LoopConfig
+
+
+def with_values(template: str, step: float, step_time: float, rho: float) -> str:
+    """``template`` with ``{step}`` (the disturbance step's largest component), ``{step_time}`` and ``{rho}``."""
+    return template.format(step=f"{step:g}", step_time=f"{step_time:g}", rho=f"{rho:g}")
+
+
+def with_run_values(template: str, cfg: LoopConfig) -> str:
+    """``with_values`` from a run's configuration (a bag's, in the report)."""
+    d = cfg.disturbance
+    return with_values(template, max(abs(a) for a in d.step_amplitude), d.step_time, as_float(cfg.values["robust.rho"]))
+
 
 @dataclass(frozen=True)
 class Criterion:

@@ -32,7 +32,7 @@ from gyro_sim.montecarlo.report import write_report as write_mc_report
 from gyro_sim.montecarlo.run import Engine, Row, default_workers, meets, run_study
 from gyro_sim.montecarlo.spec import MonteCarloSpec, parse_spec
 from gyro_sim.tools.characterize import datasheet_table
-from gyro_sim.tools.claims import Claim, Criterion
+from gyro_sim.tools.claims import Claim, Criterion, with_run_values
 from gyro_sim.tools.cli import default_config, error, interruptible
 from gyro_sim.tools.plots import plot_control, plot_estimates, plot_tracking
 from gyro_sim.tools.seed_study import ESTIMATORS, SEEDS, seed_study, seeds_table, summarize_seeds
@@ -57,11 +57,12 @@ SCENARIOS = (
     Scenario("fig03_dull", "dull controller (nominal D0, K0, Ω0, no adaptation)"),
     Scenario("fig04_abc", "ABC, no disturbance"),
     Scenario("fig04_abc_noise", "ABC, random disturbance d = randn"),
-    Scenario("fig07_step", "ABC, step of 100 at t = 20, no robust term (ρ = 0)"),
-    Scenario("fig08_step_robust", "ABC, step of 100 at t = 20, robust term ρ = 150"),
+    Scenario("fig07_step", "ABC, step of {step} at t = {step_time}, no robust term (ρ = {rho})"),
+    Scenario("fig08_step_robust", "ABC, step of {step} at t = {step_time}, robust term ρ = {rho}"),
     Scenario("fig09_park", "Park's adaptive controller, random disturbance"),
     Scenario("ls_noise", "least squares + ABC with an adapted correction, d = randn"),
-    Scenario("ls_step_robust", "least squares + ABC with an adapted correction, step of 100 at t = 20, ρ = 150"),
+    Scenario("ls_step_robust", "least squares + ABC with an adapted correction, step of {step} at t = {step_time}, "
+                               "ρ = {rho}"),
 )
 
 
@@ -85,12 +86,13 @@ def run_scenarios(out: Path, configs: Path, horizon: float | None = None,
         def progress(done: int, steps: int, rate: float, sc: Scenario = sc) -> None:
             print(f"    {sc.name}: step {done:>6d}/{steps}  {rate:7.0f} steps/s", file=sys.stderr, flush=True)
 
-        print(f"[{i}/{len(chosen)}] {sc.name}: {sc.label}", file=sys.stderr, flush=True)
+        print(f"[{i}/{len(chosen)}] {sc.name}", file=sys.stderr, flush=True)
         result = run_graph([configs / "abc.yaml", configs / "scenarios" / f"{sc.name}.yaml"],
                            overrides=overrides, bag=bag, progress=progress)
-        print(f"    {sc.name}: {len(result.trajectory.time)} steps in {result.wall_time:.1f} s = "
-              f"{result.steps_per_second:.0f} steps/s, bag {bag}", file=sys.stderr, flush=True)
         runs[sc.name] = load_run(bag)
+        print(f"    {sc.name}: {with_run_values(sc.label, runs[sc.name].cfg)}: {len(result.trajectory.time)} steps "
+              f"in {result.wall_time:.1f} s = {result.steps_per_second:.0f} steps/s, bag {bag}", file=sys.stderr,
+              flush=True)
     return runs
 
 
@@ -114,8 +116,8 @@ def write_figures(runs: dict[str, RecordedRun], out: Path) -> list[Path]:
         figs["fig07.png"] = plot_tracking(run.trajectory, run.cfg,
                                           "Fig 7 — tracking errors under a step, ABC without robust term")
     if run := r("fig08_step_robust"):
-        figs["fig08.png"] = plot_tracking(run.trajectory, run.cfg,
-                                          "Fig 8 — tracking errors under a step, ABC with robust term ρ = 150")
+        figs["fig08.png"] = plot_tracking(run.trajectory, run.cfg, with_run_values(
+            "Fig 8 — tracking errors under a step, ABC with robust term ρ = {rho}", run.cfg))
     park, abc = r("fig09_park"), r("fig04_abc_noise")
     if park:
         figs["fig09.png"] = plot_tracking(park.trajectory, park.cfg, "Fig 9 — tracking errors, Park's controller",
@@ -124,11 +126,12 @@ def write_figures(runs: dict[str, RecordedRun], out: Path) -> list[Path]:
                                            compare=abc.trajectory if abc else None, labels=("Park", "ABC"))
         figs["fig11.png"] = plot_control(park.trajectory, "Fig 11 — control forces, Park's controller")
     for name, base, what in (("ls_noise", "fig04_abc_noise", "d = randn"),
-                             ("ls_step_robust", "fig08_step_robust", "step of 100 at t = 20, ρ = 150")):
+                             ("ls_step_robust", "fig08_step_robust", "step of {step} at t = {step_time}, ρ = {rho}")):
         ls, grad = r(name), r(base)
         if ls:
             figs[f"{name}_estimates.png"] = plot_estimates(
-                ls.trajectory, ls.cfg, f"Estimates, least squares vs the gradient law (eq. 16), {what}",
+                ls.trajectory, ls.cfg,
+                f"Estimates, least squares vs the gradient law (eq. 16), {with_run_values(what, ls.cfg)}",
                 compare=grad.trajectory if grad else None, labels=("least squares", "gradient (eq. 16)"))
     paths = []
     for name, fig in figs.items():
@@ -418,6 +421,17 @@ def robustness_claims(spec: MonteCarloSpec, rows: list[Row], step_seen: bool) ->
     return claims
 
 
+def _step_rhos(spec: MonteCarloSpec) -> list[float]:
+    """The robust term's ρ of the study's grid points that have a step."""
+    rhos = set()
+    for point in spec.points:
+        values = spec.base_values | spec.fixed | point
+        amplitude = values["disturbance.step_amplitude"]
+        if isinstance(amplitude, (list, tuple)) and any(as_float(a) for a in amplitude):
+            rhos.add(as_float(values["robust.rho"]))
+    return sorted(rhos)
+
+
 def _fmt(v: list[float], f: str = ".2e") -> str:
     return " / ".join(format(x, f) for x in v)
 
@@ -435,7 +449,8 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
              f"{cfg.steps} steps per scenario; whole study {wall:.0f} s wall time.", "",
              "## Metrics", "",
              "Per axis x / y. e1 = q − q_d in units of q0 = 1 µm; u non-dimensional; settling: first time after "
-             "which |e1| < 0.02 for good (nan: never); Ω̂ at the end, in rad/s (true 10 rad/s).", "",
+             f"which |e1| < 0.02 for good (nan: never); Ω̂ at the end, in rad/s (true "
+             f"{float(cfg.plant.omega_z) * cfg.physical.omega0:g} rad/s).", "",
              "| scenario | RMS e1 whole run | RMS e1 last quarter | max abs e1 last quarter | settling time "
              "| overshoot | peak abs u | Ω̂ [rad/s] (error) | K̂ max error | D̂ max error |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -449,7 +464,8 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
             est = (f"{w['estimate_rad_s']:.3f} ({100 * w['relative_error']:+.1f} %)",
                    f"{100 * _rel(m, ('K_xx', 'K_xy', 'K_yy')):.3f} %",
                    f"{100 * _rel(m, ('D_xx', 'D_xy', 'D_yy')):.0f} %")
-        lines.append(f"| {sc.name}: {sc.label} | {_fmt(m['rms_e1'])} | {_fmt(m['rms_e1_last_quarter'])} | "
+        label = with_run_values(sc.label, runs[sc.name].cfg)
+        lines.append(f"| {sc.name}: {label} | {_fmt(m['rms_e1'])} | {_fmt(m['rms_e1_last_quarter'])} | "
                      f"{_fmt(m['max_e1_last_quarter'])} | {_fmt(m['settling_time'], '.2f')} | "
                      f"{_fmt(m['overshoot'], '.3f')} | {_fmt(m['peak_u'], '.0f')} | {est[0]} | {est[1]} | {est[2]} |")
     lines += ["", "Ω̂ at the end with the estimator's 1σ and the run's Cramér–Rao bound:", ""]
@@ -467,7 +483,8 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
                   f"Batch core (every member equals its single run bit for bit), {spec.members} members per case: "
                   "k_xx, k_yy, k_xy, d_xx, d_yy, d_xy of the true plant each drawn uniformly within ±20 % of the "
                   "nominal, a noise seed per member (d = randn per period); with the step the robust term is on "
-                  f"(ρ = 150). Success: {criteria_text(spec)}. Table, figures and the worst members (each with "
+                  f"(ρ = {', '.join(f'{r:g}' for r in _step_rhos(spec))}). Success: {criteria_text(spec)}. "
+                  "Table, figures and the worst members (each with "
                   f"the command that re-runs it through the ROS graph): [{report.parent.name}/{report.name}]"
                   f"({report.parent.name}/{report.name}).", "", summary_markdown(point_summary(rows, spec), spec),
                   "", f"![ECDF]({report.parent.name}/ecdf.png)"]

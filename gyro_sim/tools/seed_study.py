@@ -22,6 +22,7 @@ from gyro_sim.core.parameters import Value, as_float
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.metrics import summarize
 from gyro_sim.loop.simulate import simulate
+from gyro_sim.tools.claims import with_values
 
 
 @dataclass(frozen=True)
@@ -36,8 +37,8 @@ class SeedScenario:
 NOISE = {"disturbance.noise_std": 1.0, "disturbance.sample_time": 0.001}
 SEED_SCENARIOS = (
     SeedScenario("fig04_abc_noise", "noise (randn, std 1 per period)"),
-    SeedScenario("fig07_step", "step of 100 at t = 20 + noise, ρ = 0", dict(NOISE)),
-    SeedScenario("fig08_step_robust", "step of 100 at t = 20 + noise, ρ = 150", dict(NOISE)),
+    SeedScenario("fig07_step", "step of {step} at t = {step_time} + noise, ρ = {rho}", dict(NOISE)),
+    SeedScenario("fig08_step_robust", "step of {step} at t = {step_time} + noise, ρ = {rho}", dict(NOISE)),
 )
 ESTIMATORS: dict[str, dict[str, Value]] = {
     "gradient": {},
@@ -65,6 +66,7 @@ def run_member(member: tuple[Path, str, str, int, float | None]) -> dict[str, An
         "omega_error_rad_s": w["error_rad_s"], "omega_stddev_rad_s": w["stddev_rad_s"],
         "omega_bound_rad_s": w["bound_rad_s"], "omega_true_rad_s": w["true_rad_s"],
         "rho": as_float(cfg.values["robust.rho"]), "step_time": cfg.disturbance.step_time,
+        "step": max(abs(a) for a in cfg.disturbance.step_amplitude),
         "omega_settling_time": w["settling_time"],
         "k_error": max(abs(rel[n]) for n in ("K_xx", "K_xy", "K_yy")),
         "d_error": max(abs(rel[n]) for n in ("D_xx", "D_xy", "D_yy")),
@@ -102,7 +104,9 @@ def summarize_seeds(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                        else None)
             rms = float(np.sqrt(np.mean(err**2)))
             out.append({
-                "scenario": sc.name, "label": sc.label, "estimator": est, "seeds": len(group),
+                "scenario": sc.name, "estimator": est,
+                "label": with_values(sc.label, group[0]["step"], group[0]["step_time"], group[0]["rho"]),
+                "seeds": len(group),
                 "omega_true_rad_s": group[0]["omega_true_rad_s"], "rho": group[0]["rho"],
                 "step_time": group[0]["step_time"],
                 "omega_error_mean_rad_s": float(err.mean()), "omega_error_std_rad_s": float(err.std(ddof=1))
