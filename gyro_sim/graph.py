@@ -26,7 +26,7 @@ from gyro_sim.bag.player_node import PlayerNode
 from gyro_sim.bag.recorder_node import RecorderNode
 from gyro_sim.bag.trajectory import trajectory_from_raw
 from gyro_sim.core.exit_codes import ExitCode
-from gyro_sim.core.parameters import LOOP_TOPIC_NAMES, Value
+from gyro_sim.core.parameters import LOOP_TOPIC_NAMES, RECORDER_WINDOW, Value
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.plant_node import PlantNode
@@ -138,7 +138,7 @@ def run_graph(
     common = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
     per_node: dict[type[LoopNode], list[Parameter]] = {
         PlantNode: [Parameter("lockstep.subscribers", value=3 if adaptive else 2),
-                    Parameter("lockstep.recorder_window", value=48)],
+                    Parameter("lockstep.recorder_window", value=RECORDER_WINDOW)],
         ControllerNode: [],
         EstimatorNode: [],
         RecorderNode: [Parameter("recorder.path", value=str(bag or "")),

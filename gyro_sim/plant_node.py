@@ -20,7 +20,7 @@ from std_msgs.msg import Header
 
 from gyro_sim.core.disturbance import DisturbanceTable
 from gyro_sim.core.model import Vector
-from gyro_sim.core.parameters import ParameterError, as_bool, as_float, as_int, read_parameter_file
+from gyro_sim.core.parameters import RECORDER_WINDOW, ParameterError, as_bool, as_float, as_int, read_parameter_file
 from gyro_sim.core.plant import Propagator
 from gyro_sim.core.rate_profile import first_period
 from gyro_sim.core.thermal import ThermalTable
@@ -90,7 +90,7 @@ class PlantNode(LoopNode):
         self._max_state = as_float(self.values["safety.max_state"])
         if 0 < self._window < PROGRESS_EVERY:
             raise ParameterError(f"parameter 'lockstep.recorder_window' = {self._window} is below "
-                                 f"{PROGRESS_EVERY}; allowed: -1, 0 or {PROGRESS_EVERY} to 48")
+                                 f"{PROGRESS_EVERY}; allowed: -1, 0 or {PROGRESS_EVERY} to {RECORDER_WINDOW}")
         self._grace = as_float(self.values["lockstep.recorder_grace"])
         # A params file of this process that gives the recorder a bag says that a recorder takes part.
         self._recorder_expected = self._window < 0 and recorder_in(params_files(sys.argv))
@@ -162,8 +162,8 @@ class PlantNode(LoopNode):
             now = time.monotonic()
             self._ready_at = self._ready_at or now
             if recorder and subscribers >= self._subscribers + 1:
-                self._window = 48
-                self.logger.info("a recorder is there: each step waits for it to confirm step k - 48")
+                self._window = RECORDER_WINDOW
+                self.logger.info(f"a recorder is there: each step waits for it to confirm step k - {RECORDER_WINDOW}")
             elif self._recorder_expected:
                 self.watchdog.progressed("the recorder (a params file gives recorder_node a recorder.path)")
                 return

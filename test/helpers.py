@@ -12,6 +12,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
+from gyro_sim.core.parameters import RECORDER_WINDOW
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import close_all, make_executor
 from gyro_sim.ros.topics import run_codecs
@@ -158,7 +159,7 @@ def long_run(tmp_path: Path, abc: Path, **extra) -> list[Path]:
         # 3 s: a recorder that starts late on a loaded machine can lag its plant by > 1.5 s at the first
         # steps (seen once in a clean-clone CI run: "nothing recorded after 30 s", every node timed out).
         "/**": {"horizon": 1000.0, "lockstep.timeout": 3.0, **extra},
-        "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": 48},
+        "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": RECORDER_WINDOW},
         "recorder_node": {"recorder.path": str(bag)},
     })], bag
 

@@ -11,6 +11,7 @@ from helpers import finish, start_node, wait_until_recording, write_yaml
 from rosbags.highlevel import AnyReader
 
 from gyro_sim.bag.reader import load_run
+from gyro_sim.core.parameters import RECORDER_WINDOW
 from gyro_sim.graph import run_graph
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.metrics import summarize
@@ -121,7 +122,7 @@ def test_bag_is_complete_after_signal(abc_yaml, prefix, tmp_path, storage, sig, 
     bag = tmp_path / "bag"
     params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {
         "/**": {"horizon": 1000.0, "lockstep.timeout": 3.0},
-        "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": 48},
+        "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": RECORDER_WINDOW},
         "recorder_node": {"recorder.path": str(bag), "recorder.storage": storage},
     })]
     procs = [start_node(prefix, n, params) for n in ("recorder_node", "plant_node", "controller_node",

@@ -24,6 +24,7 @@ from helpers import (
 )
 
 from gyro_sim.bag.reader import load_run
+from gyro_sim.core.parameters import RECORDER_WINDOW
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.simulate import simulate
 from gyro_sim.ros.runtime import close_all
@@ -232,7 +233,7 @@ def test_every_node_reports_on_diagnostics_and_a_stalled_plant_goes_stale(abc_ya
             status.level == DiagnosticStatus.WARN and lagging), status
         assert int(values["step"]) > 0 and float(values["steps_per_s"]) > 100, values
     plant = {kv.key: kv.value for kv in running["gyro_loop: plant_node"].values}
-    assert 0 <= int(plant["recorder_backlog"]) <= 48
+    assert 0 <= int(plant["recorder_backlog"]) <= RECORDER_WINDOW
     estimator = {kv.key: kv.value for kv in running["gyro_loop: estimator_node"].values}
     assert estimator["omega_stddev_rad_s"] == "n/a" and "omega_estimate_rad_s" in estimator
     assert stale is not None and stale.message.startswith("no step for")

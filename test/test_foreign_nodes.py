@@ -23,6 +23,7 @@ from sensor_msgs.msg import JointState
 
 from gyro_controller.controller_node import ControllerNode
 from gyro_sim.bag.reader import BagError, load_run
+from gyro_sim.core.parameters import RECORDER_WINDOW
 from gyro_sim.graph import GraphError, run_graph
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.simulate import simulate
@@ -78,7 +79,7 @@ def test_two_runs_at_once_do_not_change_each_other(abc_yaml, prefix, tmp_path, d
         bag = tmp_path / f"bag{i}"
         params = [abc_yaml, write_yaml(tmp_path / f"p{i}.yaml", {
             "/**": {"horizon": 1.5, "lockstep.run_id": f"run{i}" if domains == "same" else ""},
-            "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": 48,
+            "plant_node": {"lockstep.subscribers": 3, "lockstep.recorder_window": RECORDER_WINDOW,
                            "disturbance.noise_std": 1.0, "disturbance.seed": i},
             "recorder_node": {"recorder.path": str(bag)},
         })]

@@ -348,6 +348,9 @@ def as_bool(value: Value) -> bool:
 
 LOOP_TOPIC_NAMES = ["state", "estimates", "control", "/clock"]
 """Default of the topic lists below; ``gyro_sim.ros.topics.LOOP_TOPICS`` holds the same names."""
+RECORDER_WINDOW = 48
+"""The largest (and the found) ``lockstep.recorder_window``: the loop topics keep 64 messages, so a recorder
+that confirms every 16 steps can lag 48 without a loss."""
 
 CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
     # Shared by every node of the loop (the ``/**`` block).
@@ -430,11 +433,11 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   minimum=1, maximum=64),
     ParameterSpec("lockstep.recorder_window", "plant", -1,
                   "if > 0, state k waits for the recorder to confirm step k - window; 0 = no recorder; -1 = "
-                  "find out: 48 if a recorder (a publisher of 'recorder/progress') is there when the other peers "
-                  "are, or within lockstep.recorder_grace after, else 0. At least 16 (the recorder confirms every "
-                  "16 steps) and at most 48 (the loop topics keep 64 messages, so the recorder can lag 48 steps "
-                  "without a loss)",
-                  minimum=-1, maximum=48),
+                  f"find out: {RECORDER_WINDOW} if a recorder (a publisher of 'recorder/progress') is there when "
+                  "the other peers are, or within lockstep.recorder_grace after, else 0. At least 16 (the recorder "
+                  f"confirms every 16 steps) and at most {RECORDER_WINDOW} (the loop topics keep 64 messages, so "
+                  f"the recorder can lag {RECORDER_WINDOW} steps without a loss)",
+                  minimum=-1, maximum=RECORDER_WINDOW),
     ParameterSpec("lockstep.recorder_grace", "plant", 2.0,
                   "with lockstep.recorder_window = -1: wall time [s] the plant waits for a recorder once its "
                   "other peers are there, before it starts without one", minimum=0.0),

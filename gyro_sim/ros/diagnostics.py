@@ -17,6 +17,7 @@ from typing import Protocol
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.subscription import Subscription
 
+from gyro_sim.core.parameters import RECORDER_WINDOW
 from gyro_sim.ros.qos import STOP_QOS
 from gyro_sim.ros.runtime import ProcessNode
 from gyro_sim.ros.timers import steady_timer
@@ -62,7 +63,7 @@ PERIOD = 1.0
 """Wall time between two reports [s]."""
 STALE_AFTER = 2.0
 BACKLOG_WARN = 32
-"""Steps the plant may run ahead of the recorder's confirmation before WARN (the window is 48)."""
+"""Steps the plant may run ahead of the recorder's confirmation before WARN (the window is ``RECORDER_WINDOW``)."""
 
 
 class Diagnostics:
@@ -107,7 +108,7 @@ class Diagnostics:
             level = DiagnosticStatus.WARN
             message = (f"{rejected} rejected messages" if rejected else
                        f"{foreign} messages of other runs ignored" if foreign else
-                       f"the recorder lags {backlog} steps (window 48)")
+                       f"the recorder lags {backlog} steps (window {RECORDER_WINDOW})")
         self.level = level
         kv = {"steps_per_s": f"{rate:.0f}", **values, "rejected": str(rejected),
               **{f"rejected {kind}": str(n) for kind, n in status.rejected.items()},

@@ -15,7 +15,7 @@ LOOP_QOS = QoSProfile(
 )
 """Reliable and transient-local, so a message sent before a late peer matched still
 reaches it. Depth 64 covers what can be in flight: one or two messages between
-lockstep peers, at most ``lockstep.recorder_window`` (<= 48) to the recorder.
+lockstep peers, at most ``lockstep.recorder_window`` (≤ ``RECORDER_WINDOW``, 48) to the recorder.
 (Depth 1000 cost ~10 % of the loop's speed.)"""
 
 INPUT_QOS = QoSProfile(
