@@ -202,3 +202,36 @@ def test_a_partial_recording_gives_its_longest_run_of_steps_on_every_topic():
     with pytest.raises(ValueError, match="no step has its message on every topic"):
         trajectory_from_raw(raw({STATE: range(10, 20), CONTROL: range(20, 30), ESTIMATES: range(10, 30)}), cfg,
                             complete=False)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_the_bag_writer_flushes_and_finishes_as_rosbag2(tmp_path, storage):
+    """``BagWriter`` over rosbags: what is flushed is recoverable without the bag's end; ``close`` writes
+    the metadata rosbag2 writes. These use rosbags' internals (its module docstring): a rosbags upgrade that
+    moves them fails here first, by name, not inside a recorder.
+    """
+    from gyro_sim.bag.recover import recover, unfinished
+    from gyro_sim.bag.writer import BagWriter
+    from gyro_sim.ros.topics import STATE_CODEC
+
+    def state(k):
+        return STATE_CODEC.encode(k * 1000, [float(k), 0.0, 0.0, 0.0])
+
+    bag = BagWriter(tmp_path / "bag", storage)
+    bag.add(STATE, "/state", STATE_CODEC.msgtype, 64)
+    assert STATE in bag and CONTROL not in bag
+    for k in range(10):
+        bag.write(STATE, k * 1000, state(k))
+    bag.flush()
+    assert unfinished(tmp_path / "bag")
+    recovered = recover(tmp_path / "bag", tmp_path / "copy")
+    assert recovered.messages == {"/state": 10}
+    for k in range(10, 20):
+        bag.write(STATE, k * 1000, state(k))
+    bag.close()
+    bag.close()
+    bag.write(STATE, 20_000, state(20))  # after the end: nothing
+    assert "ros_distro: jazzy" in (tmp_path / "bag" / "metadata.yaml").read_text()
+    with AnyReader([tmp_path / "bag"]) as reader:
+        stamps = [t for _, t, _ in reader.messages()]
+    assert stamps == [k * 1000 for k in range(20)]

@@ -22,17 +22,14 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
-from rosbags.interfaces import Connection
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.storage_mcap import McapWriter
-from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Header, String
 
 from gyro_controller.laws import CONTROL_LAWS
-from gyro_sim.bag.connections import TYPESTORE, encode_string, offered_qos
+from gyro_sim.bag.connections import encode_string
 from gyro_sim.bag.paths import check_bag_path
+from gyro_sim.bag.writer import BagWriter
 from gyro_sim.core.parameters import ParameterError, as_str, as_strs
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import CdrError, encode_header, stamp_ns
@@ -92,12 +89,9 @@ class RecorderNode(LoopNode):
         self._expected = [t for t in LOOP_TOPICS if t.name in as_strs(self.values["recorder.topics"])]
         self._complete = 0
         self.first_at = self.last_at = 0.0
-        self._writer: Writer | None = None
-        self._connections: dict[str, Connection] = {}
+        self._bag: BagWriter | None = None
         self._drain_timer: Timer | None = None
         self._drain_deadline = 0.0
-        self._written = 0
-        self._flush_at = time.monotonic() + FLUSH_PERIOD
         self.set_aside: dict[str, int] = {}
         """Per topic, messages that are not of the run (filed under ``<topic>/set_aside``)."""
         self._held_documents: list[tuple[Callable[[bytes], None], bytes]] = []  # before the run id is known
@@ -111,21 +105,16 @@ class RecorderNode(LoopNode):
         self._path = Path(path)
         if path:
             check_bag_path(self._path)
-            storage = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[
-                as_str(self.values["recorder.storage"])]
-            self._writer = Writer(self._path, version=9, storage_plugin=storage)
             try:
-                self._writer.open()
-            except (OSError, WriterError) as exc:
+                self._bag = BagWriter(self._path, as_str(self.values["recorder.storage"]))
+            except OSError as exc:
                 raise ParameterError(f"parameter 'recorder.path' = '{path}': cannot create the bag: {exc}") from None
             extras = (TopicInfo(IMU, IMU_TYPE), TopicInfo(RATE_INPUT, RATE_INPUT_TYPE),
                       TopicInfo(RATE_APPLIED, RATE_INPUT_TYPE), TopicInfo(PARAMETER_CHANGES, PARAMETERS_TYPE),
                       TopicInfo(STOP, PARAMETERS_TYPE))
             for topic in (*self._expected, TopicInfo(PARAMETERS, PARAMETERS_TYPE), *extras):
                 depth = INPUT_QOS.depth if topic.name in (RATE_INPUT, RATE_APPLIED) else LOOP_QOS.depth
-                self._connections[topic.name] = self._writer.add_connection(  # absolute, as rosbag2 names them
-                    self.resolve_topic_name(topic.name), topic.msgtype, typestore=TYPESTORE,
-                    offered_qos_profiles=[offered_qos(depth)])
+                self._bag.add(topic.name, self.resolve_topic_name(topic.name), topic.msgtype, depth)
         self._publish_progress = raw_publisher(self.create_publisher(Header, PROGRESS, LOOP_QOS))
         self._counts = [0] * len(self._expected)
         self._first_steps: list[int | None] = [None] * len(self._expected)  # of each topic's first message
@@ -188,7 +177,7 @@ class RecorderNode(LoopNode):
 
     def describe(self) -> str:
         """Where it records."""
-        return f"bag {self._path}" if self._writer is not None else "no bag (recorder.path is empty)"
+        return f"bag {self._path}" if self._bag is not None else "no bag (recorder.path is empty)"
 
     def summary_line(self) -> str:
         """Steps recorded, the bag, and what could not be stored."""
@@ -287,11 +276,7 @@ class RecorderNode(LoopNode):
         if text in self.stops:
             return
         self.stops.append(text)
-        if self._writer is not None:
-            try:
-                self._writer.write(self._connections[STOP], self._complete * self.cfg.dt_ns, encode_string(text))
-            except OSError as exc:
-                self._write_failed(exc)
+        self._write(STOP, self._complete * self.cfg.dt_ns, encode_string(text))
 
     def announce_stop(self, why: str) -> None:
         """Tell the peers, and the bag (a process's own stop is announced after its last spin)."""
@@ -365,11 +350,7 @@ class RecorderNode(LoopNode):
         step = int(doc["step"])
         if self._keep:
             self.raw[PARAMETER_CHANGES].append(raw)
-        if self._writer is not None:
-            try:
-                self._writer.write(self._connections[PARAMETER_CHANGES], step * self.cfg.dt_ns, raw)
-            except OSError as exc:
-                self._write_failed(exc)
+        self._write(PARAMETER_CHANGES, step * self.cfg.dt_ns, raw)
 
     def _recorder_for(self, index: int, topic: str) -> Callable[[bytes], None]:
         """A lockstep topic: kept and written as it comes, and counted towards the complete steps."""
@@ -409,11 +390,9 @@ class RecorderNode(LoopNode):
             if store is None:
                 self.logger.warning(f"messages on '{self.resolve_topic_name(topic.name)}' that are not of run "
                                     f"'{self.run_id}' are filed under '{self.resolve_topic_name(name)}'")
-                if self._writer is not None:
+                if self._bag is not None:
                     try:
-                        self._connections[name] = self._writer.add_connection(
-                            self.resolve_topic_name(name), topic.msgtype, typestore=TYPESTORE,
-                            offered_qos_profiles=[offered_qos(LOOP_QOS.depth)])
+                        self._bag.add(name, self.resolve_topic_name(name), topic.msgtype, LOOP_QOS.depth)
                     except OSError as exc:
                         self._write_failed(exc)
                 self.raw[name] = []
@@ -431,7 +410,7 @@ class RecorderNode(LoopNode):
         ``unstorable`` and logged once per topic, and the recorder goes on.
         """
         store = self.raw[topic].append if self._keep else None
-        conn = self._connections.get(topic)
+        writable = self._bag is not None and topic in self._bag
 
         def on_message(raw: bytes) -> bool:
             try:
@@ -442,34 +421,20 @@ class RecorderNode(LoopNode):
                 return self._unstorable(topic, f"stamp {stamp} ns is before 1970 (a bag stores unsigned stamps)")
             if store is not None:
                 store(raw)
-            if self._writer is not None and conn is not None:
-                try:
-                    self._writer.write(conn, stamp, raw)
-                    self._written += 1
-                    if self._written % 256 == 0 and time.monotonic() >= self._flush_at:
-                        self._flush()
-                except OSError as exc:
-                    self._write_failed(exc)
-                    return False
-            return True
+            return self._write(topic, stamp, raw) if writable else True
 
         return on_message
 
-    def _flush(self) -> None:
-        """Put what is written so far on disk, readable without the bag's end (``gyro_sim.bag.recover``).
-
-        rosbags closes an mcap chunk every 1 MiB and commits sqlite3 only at the end; a recorder
-        killed with SIGKILL would lose everything since. Every ``FLUSH_PERIOD`` the open chunk is
-        closed and flushed (mcap) or the transaction committed (sqlite3).
-        """
-        self._flush_at = time.monotonic() + FLUSH_PERIOD
-        storage = self._writer.storage if self._writer is not None else None
-        if isinstance(storage, McapWriter):
-            if storage.chunk.msgs:
-                storage.close_chunk()
-            storage.bio.flush()
-        elif isinstance(storage, Sqlite3Writer):
-            storage.conn.commit()
+    def _write(self, topic: str, stamp: int, raw: bytes) -> bool:
+        """Write to the bag, if there is one; a failed write ends the recording (``_write_failed``)."""
+        if self._bag is None:
+            return True
+        try:
+            self._bag.write(topic, stamp, raw)
+        except OSError as exc:
+            self._write_failed(exc)
+            return False
+        return True
 
     def _unstorable(self, topic: str, why: str) -> bool:
         count = self.unstorable.get(topic, 0) + 1
@@ -484,12 +449,9 @@ class RecorderNode(LoopNode):
             free = f"{shutil.disk_usage(self._path.parent).free / 2**20:.1f} MiB free"
         except OSError:
             free = "free space unknown"
-        writer, self._writer = self._writer, None
-        if writer is not None:
-            try:
-                writer.close()
-            except (OSError, WriterError):
-                pass
+        bag, self._bag = self._bag, None
+        if bag is not None:
+            bag.abandon()
         self.fail(f"cannot write the bag {self._path}: {exc.strerror or exc} ({free} on its file system)")
 
     def _store_parameters(self, raw: bytes, doc: dict[str, Any]) -> None:
@@ -501,11 +463,7 @@ class RecorderNode(LoopNode):
             # No estimator takes part: a step is complete without 'estimates' (else the plant waits forever).
             self._counted[[t.name for t in self._expected].index(ESTIMATES)] = False
             self._on_recorded()
-        if self._writer is not None:
-            try:
-                self._writer.write(self._connections[PARAMETERS], 0, raw)
-            except OSError as exc:
-                self._write_failed(exc)
+        self._write(PARAMETERS, 0, raw)
 
     def _on_recorded(self) -> None:
         complete = min(c for c, counted in zip(self._counts, self._counted, strict=True) if counted)
@@ -548,14 +506,12 @@ class RecorderNode(LoopNode):
 
     def close(self) -> None:
         """Finalise the bag (metadata included); safe to call twice."""
-        if self._unvouched and self._writer is not None:
+        if self._unvouched and self._bag is not None:
             self._check_documents(final=True)
-        writer, self._writer = self._writer, None
-        if writer is not None:
+        bag, self._bag = self._bag, None
+        if bag is not None:
             try:
-                writer.close()
-                meta = self._path / "metadata.yaml"  # rosbags writes its own name where rosbag2 writes the distro
-                meta.write_text(meta.read_text().replace("ros_distro: rosbags", "ros_distro: jazzy"))
+                bag.close()
             except OSError as exc:
                 self.fail(f"cannot finish the bag {self._path}: {exc.strerror or exc}")
 
@@ -574,9 +530,6 @@ GROUP_TOPICS = {"plant": STATE, "controller": CONTROL, "estimator": ESTIMATES, "
 """The topic a node of each group publishes: a document naming a node is vouched for by the graph."""
 ONE_PER_RUN = ("plant", "controller", "estimator", "recorder")
 """Groups a run has one node of."""
-
-FLUSH_PERIOD = 0.25
-"""Wall time [s] after which what is written is put on disk: a SIGKILL loses at most this (plus 256 messages)."""
 
 
 def main(args: Sequence[str] | None = None) -> int:

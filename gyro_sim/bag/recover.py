@@ -2,7 +2,7 @@
 
 Without its end a bag has no ``metadata.yaml`` (mcap: no summary or footer either), so no reader
 opens it. What the recorder flushed is on disk, though: every complete mcap chunk (the recorder
-closes one every ``FLUSH_PERIOD``), or every committed sqlite3 row. ``recover`` reads those in file
+closes one every ``gyro_sim.bag.writer.FLUSH_PERIOD``), or every committed sqlite3 row. ``recover`` reads those in file
 order and writes them into a new, complete bag beside the old one, which is left as it is.
 """
 

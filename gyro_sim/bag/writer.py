@@ -1,0 +1,115 @@
+"""A rosbag2 bag being written: connections by topic, periodic flushes a killed recorder's bag recovers from.
+
+Over rosbags' ``Writer`` (pinned in requirements.txt). Two things its public API does not offer, and the
+reason this module reaches past it (``test_bag::test_the_bag_writer_flushes_and_finishes_as_rosbag2``
+fails first if a rosbags upgrade moves them):
+
+- a flush: rosbags closes an mcap chunk every 1 MiB and commits sqlite3 only at the end, so a recorder
+  killed with SIGKILL would lose everything since; ``flush`` closes the open chunk and flushes the file
+  (``McapWriter.chunk``, ``close_chunk``, ``bio``) or commits the transaction (``Sqlite3Writer.conn``);
+- the distribution: rosbags writes ``ros_distro: rosbags`` where rosbag2 writes the distro; ``close``
+  puts ``jazzy`` there, as ``ros2 bag info`` shows for a bag rosbag2 wrote.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from rosbags.interfaces import Connection
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
+
+from gyro_sim.bag.connections import TYPESTORE, offered_qos
+
+FLUSH_PERIOD = 0.25
+"""Wall time [s] after which what is written is put on disk: a SIGKILL loses at most this (plus
+``FLUSH_CHECK_EVERY`` messages)."""
+FLUSH_CHECK_EVERY = 256
+"""Writes between two looks at the clock."""
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+
+
+class BagWriter:
+    """An open bag: ``add`` a topic, ``write`` its CDR bytes at a stamp, ``close`` once.
+
+    Args:
+        path: The bag directory to create (it must not exist).
+        storage: ``mcap`` or ``sqlite3``.
+
+    Raises:
+        OSError: if the bag cannot be created (``WriterError`` included, as its cause).
+    """
+
+    def __init__(self, path: Path, storage: str) -> None:
+        self.path = path
+        """The bag directory."""
+        self._writer: Writer | None = Writer(path, version=9, storage_plugin=STORAGES[storage])
+        try:
+            self._writer.open()
+        except WriterError as exc:
+            raise OSError(str(exc)) from exc
+        self._connections: dict[str, Connection] = {}
+        self._written = 0
+        self._flush_at = time.monotonic() + FLUSH_PERIOD
+
+    def __contains__(self, topic: str) -> bool:
+        """Has ``topic`` a connection in the bag?"""
+        return topic in self._connections
+
+    def add(self, topic: str, name: str, msgtype: str, depth: int) -> None:
+        """A connection for ``topic`` named ``name`` in the bag (absolute, as rosbag2 names them).
+
+        ``depth``: the keep-last depth of the publishers' QoS, stored as the offered profile.
+        """
+        if self._writer is None or topic in self._connections:
+            return
+        self._connections[topic] = self._writer.add_connection(name, msgtype, typestore=TYPESTORE,
+                                                               offered_qos_profiles=[offered_qos(depth)])
+
+    def write(self, topic: str, stamp: int, raw: bytes) -> None:
+        """Write one message of ``topic`` (added before) at ``stamp`` [ns]; nothing once closed.
+
+        Raises:
+            OSError: the disk is full or gone (the bag so far stays readable: ``gyro_sim.bag.recover``).
+        """
+        if self._writer is None:
+            return
+        self._writer.write(self._connections[topic], stamp, raw)
+        self._written += 1
+        if self._written % FLUSH_CHECK_EVERY == 0 and time.monotonic() >= self._flush_at:
+            self.flush()
+
+    def flush(self) -> None:
+        """Put what is written so far on disk, readable without the bag's end (module docstring)."""
+        self._flush_at = time.monotonic() + FLUSH_PERIOD
+        storage = self._writer.storage if self._writer is not None else None
+        if isinstance(storage, McapWriter):
+            if storage.chunk.msgs:
+                storage.close_chunk()
+            storage.bio.flush()
+        elif isinstance(storage, Sqlite3Writer):
+            storage.conn.commit()
+
+    def close(self) -> None:
+        """Finish the bag, its metadata as rosbag2 writes it; safe to call twice.
+
+        Raises:
+            OSError: the bag cannot be finished.
+        """
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        writer.close()
+        meta = self.path / "metadata.yaml"
+        meta.write_text(meta.read_text().replace("ros_distro: rosbags", "ros_distro: jazzy"))
+
+    def abandon(self) -> None:
+        """Close after a failed write, ignoring what fails now (the bag is recovered from its flushes)."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            try:
+                writer.close()
+            except (OSError, WriterError):
+                pass
