@@ -206,9 +206,10 @@ def test_a_partial_recording_gives_its_longest_run_of_steps_on_every_topic():
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_the_bag_writer_flushes_and_finishes_as_rosbag2(tmp_path, storage):
-    """``BagWriter`` over rosbags: what is flushed is recoverable without the bag's end; ``close`` writes
-    the metadata rosbag2 writes. These use rosbags' internals (its module docstring): a rosbags upgrade that
-    moves them fails here first, by name, not inside a recorder.
+    """``BagWriter``: what it flushed is recoverable without the bag's end; ``close`` writes rosbag2's metadata.
+
+    Both use rosbags' internals (the module's docstring): a rosbags upgrade that moves them fails here first,
+    by name, not inside a recorder.
     """
     from gyro_sim.bag.recover import recover, unfinished
     from gyro_sim.bag.writer import BagWriter
