@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import bisect
 import math
-import sys
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -93,7 +92,7 @@ class PlantNode(LoopNode):
                                  f"{PROGRESS_EVERY}; allowed: -1, 0 or {PROGRESS_EVERY} to {RECORDER_WINDOW}")
         self._grace = as_float(self.values["lockstep.recorder_grace"])
         # A params file of this process that gives the recorder a bag says that a recorder takes part.
-        self._recorder_expected = self._window < 0 and recorder_in(params_files(sys.argv))
+        self._recorder_expected = self._window < 0 and recorder_in(params_files(self.arguments))
         self._ready_at: float | None = None  # auto window: when the other peers were all there
         self.final_state: Vector | None = None
         self.started_at: float | None = None  # monotonic time of step 0 and of the last step

@@ -15,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
-from rosbags.rosbag2 import StoragePlugin, Writer
 
 from gyro_estimator.estimators import ESTIMATORS
 from gyro_estimator.rate_output import RateAverager, published_variance
-from gyro_sim.bag.connections import TYPESTORE, encode_string, offered_qos
-from gyro_sim.core.parameters import as_float, as_str
+from gyro_sim.bag.connections import encode_string
+from gyro_sim.bag.writer import BagWriter
+from gyro_sim.core.parameters import LOOP_DEPTH, as_float, as_str
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
@@ -55,19 +55,16 @@ def write_bag(path: Path, cfg: LoopConfig, traj: Trajectory, storage: str = "mca
     """
     run = secrets.token_hex(8)
     codecs = run_codecs(run)
-    plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
     every = cfg.imu_periods if traj.rate_output is not None else 0
-    with Writer(path, version=9, storage_plugin=plugin) as writer:
-        qos = [offered_qos(64)]
-        conn = {t.name: writer.add_connection(t.name if t.name.startswith("/") else f"/{t.name}", t.msgtype,  # absolute
-                                              typestore=TYPESTORE, offered_qos_profiles=qos) for t in LOOP_TOPICS}
-        conn[PARAMETERS] = writer.add_connection(f"/{PARAMETERS}", PARAMETERS_TYPE, typestore=TYPESTORE,
-                                                 offered_qos_profiles=qos)
+    with BagWriter(path, storage) as bag:
+        for t in LOOP_TOPICS:
+            bag.add(t.name, t.name if t.name.startswith("/") else f"/{t.name}", t.msgtype, LOOP_DEPTH)  # absolute
+        bag.add(PARAMETERS, f"/{PARAMETERS}", PARAMETERS_TYPE, LOOP_DEPTH)
         if every:
-            conn[IMU] = writer.add_connection(f"/{IMU}", IMU_TYPE, typestore=TYPESTORE, offered_qos_profiles=qos)
+            bag.add(IMU, f"/{IMU}", IMU_TYPE, LOOP_DEPTH)
         for group in GROUPS:
             own = {s.name: cfg.values[s.name] for s in SCHEMA.for_group(group)}
-            writer.write(conn[PARAMETERS], 0, encode_string(run_parameters_text(f"{WRITER}/{group}", own, group, run)))
+            bag.write(PARAMETERS, 0, encode_string(run_parameters_text(f"{WRITER}/{group}", own, group, run)))
         imu = ImuCodec(as_str(cfg.values["imu.frame_id"]))
         omega0, stated = cfg.physical.omega0, as_float(cfg.values["imu.rate_variance"])
         est, sd, output = traj.estimates, traj.estimate_stddev, traj.rate_output
@@ -75,17 +72,17 @@ def write_bag(path: Path, cfg: LoopConfig, traj: Trajectory, storage: str = "mca
         averager = RateAverager(every) if every and not sampled else None
         for k in range(len(traj.time)):
             stamp = k * cfg.dt_ns
-            writer.write(conn[CLOCK], stamp, CLOCK_CODEC.encode(stamp))
-            writer.write(conn[STATE], stamp, codecs.state.encode(stamp, traj.state[k]))
+            bag.write(CLOCK, stamp, CLOCK_CODEC.encode(stamp))
+            bag.write(STATE, stamp, codecs.state.encode(stamp, traj.state[k]))
             if est is not None and sd is not None:
-                writer.write(conn[ESTIMATES], stamp, codecs.estimates.encode(stamp, np.concatenate([est[k], sd[k]])))
-            writer.write(conn[CONTROL], stamp, codecs.control.encode(stamp, traj.control[k]))
+                bag.write(ESTIMATES, stamp, codecs.estimates.encode(stamp, np.concatenate([est[k], sd[k]])))
+            bag.write(CONTROL, stamp, codecs.control.encode(stamp, traj.control[k]))
             if every and output is not None:
                 mean = averager.add(float(output[k, 0])) if averager is not None else (
                     float(output[k, 0]) if (k + 1) % every == 0 else None)
                 if mean is not None:
                     variance = published_variance(float(output[k, 1]), omega0, stated)
-                    writer.write(conn[IMU], stamp, imu.encode(stamp, mean * omega0, variance))
+                    bag.write(IMU, stamp, imu.encode(stamp, mean * omega0, variance))
     return run
 
 
@@ -108,17 +105,13 @@ class ImuBag:
         self._stated = as_float(cfg.values["imu.rate_variance"])
         self._codec = ImuCodec(as_str(cfg.values["imu.frame_id"]))
         self._written = 0
-        plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
-        self._writer = Writer(path, version=9, storage_plugin=plugin)
-        self._writer.open()
-        qos = [offered_qos(64)]
-        self._imu = self._writer.add_connection(f"/{IMU}", IMU_TYPE, typestore=TYPESTORE, offered_qos_profiles=qos)
-        params = self._writer.add_connection(f"/{PARAMETERS}", PARAMETERS_TYPE, typestore=TYPESTORE,
-                                             offered_qos_profiles=qos)
+        self._bag = BagWriter(path, storage)
+        self._bag.add(IMU, f"/{IMU}", IMU_TYPE, LOOP_DEPTH)
+        self._bag.add(PARAMETERS, f"/{PARAMETERS}", PARAMETERS_TYPE, LOOP_DEPTH)
         run = secrets.token_hex(8)
         for group in GROUPS:
             own = {s.name: cfg.values[s.name] for s in SCHEMA.for_group(group)}
-            self._writer.write(params, 0, encode_string(run_parameters_text(f"{WRITER}/{group}", own, group, run)))
+            self._bag.write(PARAMETERS, 0, encode_string(run_parameters_text(f"{WRITER}/{group}", own, group, run)))
 
     def write(self, samples: NDArray[np.float64]) -> None:
         """Append the next rate samples (shape (n, 2): rate and 1σ, non-dimensional) as Imu messages."""
@@ -127,8 +120,8 @@ class ImuBag:
             self._written += 1
             stamp = (self._written * cfg.imu_periods - 1) * cfg.dt_ns  # the interval's last state
             variance = published_variance(float(sd), omega0, self._stated)
-            self._writer.write(self._imu, stamp, self._codec.encode(stamp, float(rate) * omega0, variance))
+            self._bag.write(IMU, stamp, self._codec.encode(stamp, float(rate) * omega0, variance))
 
     def close(self) -> None:
         """Finish the bag (its metadata)."""
-        self._writer.close()
+        self._bag.close()

@@ -54,6 +54,14 @@ class BagWriter:
         self._written = 0
         self._flush_at = time.monotonic() + FLUSH_PERIOD
 
+    def __enter__(self) -> BagWriter:
+        """The bag, closed at the end of the ``with`` block."""
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Close the bag (also after an exception, as rosbags' ``Writer`` does)."""
+        self.close()
+
     def __contains__(self, topic: str) -> bool:
         """Has ``topic`` a connection in the bag?"""
         return topic in self._connections

@@ -348,9 +348,11 @@ def as_bool(value: Value) -> bool:
 
 LOOP_TOPIC_NAMES = ["state", "estimates", "control", "/clock"]
 """Default of the topic lists below; ``gyro_sim.ros.topics.LOOP_TOPICS`` holds the same names."""
+LOOP_DEPTH = 64
+"""Messages a loop topic keeps (``gyro_sim.ros.qos.LOOP_QOS``; a bag states it as the offered QoS)."""
 RECORDER_WINDOW = 48
-"""The largest (and the found) ``lockstep.recorder_window``: the loop topics keep 64 messages, so a recorder
-that confirms every 16 steps can lag 48 without a loss."""
+"""The largest (and the found) ``lockstep.recorder_window``: the loop topics keep ``LOOP_DEPTH`` messages, so a
+recorder that confirms every 16 steps can lag 48 without a loss."""
 
 CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
     # Shared by every node of the loop (the ``/**`` block).

@@ -42,10 +42,15 @@ class ProcessNode(Node):
 
     node_name: ClassVar[str] = ""
 
-    def __init__(self, **kwargs: Any) -> None:
-        """Create the node named ``node_name``; ``kwargs`` go to ``rclpy.node.Node``."""
+    def __init__(self, process_args: Sequence[str] = (), **kwargs: Any) -> None:
+        """Create the node named ``node_name``; ``kwargs`` go to ``rclpy.node.Node``.
+
+        ``process_args``: the command line of the process the node runs in (``main_for``'s), if any.
+        """
         super().__init__(self.node_name, **kwargs)
         self.finished = Future()
+        self.arguments: list[str] = [*process_args, *(kwargs.get("cli_args") or [])]
+        """The ROS arguments the node was given: its process's command line, then its own ``cli_args``."""
 
     @property
     def logger(self) -> RcutilsLogger:
@@ -266,7 +271,7 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
     stopped = False  # by a signal: exit 0 whatever the node's state
     try:
         try:
-            node = node_class()
+            node = node_class(process_args=args)
         except ParameterError as exc:
             print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
             return ExitCode.BAD_INPUT
