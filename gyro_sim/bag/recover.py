@@ -13,10 +13,9 @@ import sqlite3
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rosbags.rosbag2 import StoragePlugin, Writer
-
-from gyro_sim.bag.connections import TYPESTORE
 from gyro_sim.bag.reader import BagError
+from gyro_sim.bag.writer import BagWriter
+from gyro_sim.core.parameters import LOOP_DEPTH
 
 
 @dataclass
@@ -66,22 +65,18 @@ def recover(path: str | Path, out: str | Path | None = None) -> Recovery:
     source = files[0]
     if source.suffix == ".mcap":
         topics, messages, unread = _read_mcap(source)
-        storage = StoragePlugin.MCAP
+        storage = "mcap"
     else:
         topics, messages = _read_sqlite3(source)
-        unread, storage = 0, StoragePlugin.SQLITE3
+        unread, storage = 0, "sqlite3"
     result = Recovery(path, out, {name: 0 for name, _ in topics.values()}, unread)
-    writer = Writer(out, version=9, storage_plugin=storage)
     try:
-        writer.open()
-        try:
-            conns = {key: writer.add_connection(name, msgtype, typestore=TYPESTORE)
-                     for key, (name, msgtype) in topics.items()}
+        with BagWriter(out, storage) as bag:
+            for key, (name, msgtype) in topics.items():
+                bag.add(str(key), name, msgtype, LOOP_DEPTH)  # the offered QoS is not in the records
             for key, stamp, data in messages:
-                writer.write(conns[key], stamp, data)
+                bag.write(str(key), stamp, data)
                 result.messages[topics[key][0]] += 1
-        finally:
-            writer.close()
     except OSError:
         shutil.rmtree(out, ignore_errors=True)  # a half-written recovery would block the next attempt
         raise
