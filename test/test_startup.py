@@ -46,7 +46,9 @@ def test_a_stop_before_a_peer_has_the_run_id_stops_it_at_once(abc_yaml, prefix, 
     estimator = start_node(prefix, "estimator_node", params, domain=domain)
     try:
         _wait_for_graph(domain, f"/{STOP}", 2, 2)
-        time.sleep(0.5)  # the two nodes' stop readers and writers match each other
+        # The graph lists the endpoints before DDS matches them (0.5 s was short once, beside two suites): a
+        # stop sent before the match is lost (stops are volatile), and the node waits its start-up timeout.
+        time.sleep(2.0)
         estimator.send_signal(signal.SIGINT)
         stopped = time.monotonic()
         controller.wait(timeout=25)
