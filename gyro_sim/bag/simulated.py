@@ -56,7 +56,7 @@ def write_bag(path: Path, cfg: LoopConfig, traj: Trajectory, storage: str = "mca
     run = secrets.token_hex(8)
     codecs = run_codecs(run)
     every = cfg.imu_periods if traj.rate_output is not None else 0
-    with BagWriter(path, storage) as bag:
+    with BagWriter(path, storage, flushing=False) as bag:
         for t in LOOP_TOPICS:
             bag.add(t.name, t.name if t.name.startswith("/") else f"/{t.name}", t.msgtype, LOOP_DEPTH)  # absolute
         bag.add(PARAMETERS, f"/{PARAMETERS}", PARAMETERS_TYPE, LOOP_DEPTH)
@@ -105,7 +105,7 @@ class ImuBag:
         self._stated = as_float(cfg.values["imu.rate_variance"])
         self._codec = ImuCodec(as_str(cfg.values["imu.frame_id"]))
         self._written = 0
-        self._bag = BagWriter(path, storage)
+        self._bag = BagWriter(path, storage, flushing=False)
         self._bag.add(IMU, f"/{IMU}", IMU_TYPE, LOOP_DEPTH)
         self._bag.add(PARAMETERS, f"/{PARAMETERS}", PARAMETERS_TYPE, LOOP_DEPTH)
         run = secrets.token_hex(8)

@@ -37,12 +37,14 @@ class BagWriter:
     Args:
         path: The bag directory to create (it must not exist).
         storage: ``mcap`` or ``sqlite3``.
+        flushing: Flush every ``FLUSH_PERIOD`` while messages come (a recorder that may be killed); a
+            bag written in one go from data at hand has nothing to recover and skips it.
 
     Raises:
         OSError: if the bag cannot be created (``WriterError`` included, as its cause).
     """
 
-    def __init__(self, path: Path, storage: str) -> None:
+    def __init__(self, path: Path, storage: str, flushing: bool = True) -> None:
         self.path = path
         """The bag directory."""
         self._writer: Writer | None = Writer(path, version=9, storage_plugin=STORAGES[storage])
@@ -51,6 +53,7 @@ class BagWriter:
         except WriterError as exc:
             raise OSError(str(exc)) from exc
         self._connections: dict[str, Connection] = {}
+        self._flushing = flushing
         self._written = 0
         self._flush_at = time.monotonic() + FLUSH_PERIOD
 
@@ -86,7 +89,7 @@ class BagWriter:
             return
         self._writer.write(self._connections[topic], stamp, raw)
         self._written += 1
-        if self._written % FLUSH_CHECK_EVERY == 0 and time.monotonic() >= self._flush_at:
+        if self._flushing and self._written % FLUSH_CHECK_EVERY == 0 and time.monotonic() >= self._flush_at:
             self.flush()
 
     def flush(self) -> None:
