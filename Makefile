@@ -38,9 +38,9 @@ run: install
 test: install
 	$(PY) -P -m pytest $(PYTEST_ARGS)
 
-# The tests that start no DDS participant (pytest -m "not ros"): the math, the tools, the bags.
+# The tests that start no DDS participant and take under 4 s alone: the math, the tools, the bags.
 test-fast: install
-	$(PY) -P -m pytest -m "not ros" $(PYTEST_ARGS)
+	$(PY) -P -m pytest -m "not ros and not slow" $(PYTEST_ARGS)
 
 # ruff (rules in pyproject.toml) over everything, mypy --strict over the three packages.
 lint: $(VENV)/.requirements

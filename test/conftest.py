@@ -57,7 +57,9 @@ def pytest_configure(config):
     if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     config.addinivalue_line("markers", "ros: starts DDS participants (rclpy nodes in the test or node processes); "
-                                       "`make test-fast` (pytest -m 'not ros') leaves these out")
+                                       "`make test-fast` leaves these out")
+    config.addinivalue_line("markers", "slow: takes more than 4 s alone without DDS (an end-to-end tool run, a Dask "
+                                       "cluster, statistics over many seeds); `make test-fast` leaves these out")
 
 
 @pytest.fixture(autouse=True)

@@ -68,6 +68,7 @@ def test_a_perfect_sensor_has_scale_factor_one():
     assert 300 < bent.nonlinearity_ppm < 700
 
 
+@pytest.mark.slow
 def test_gyro_characterize_quick_writes_the_datasheet_and_its_figures(tmp_path, mplcleanup):
     """--quick (a fifth of the lengths, three sines, a 2 s Allan run at 300 K), least squares, recorded."""
     import json

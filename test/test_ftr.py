@@ -124,6 +124,7 @@ def test_ftr_reaches_its_thermal_limit_with_a_calibrated_one_sigma():
     assert ((0.85 < calibration) & (calibration < 1.15)).all(), calibration
 
 
+@pytest.mark.slow
 def test_the_analysis_reports_the_drive_start_up_and_draws_it(tmp_path, mplcleanup):
     """gyro_analyze of an ftr bag: the lock time (measured: 5.8 ms) with the final errors, and drive.png."""
     import json

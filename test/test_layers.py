@@ -7,6 +7,7 @@ hide behind a lazy import at run time.
 from __future__ import annotations
 
 import ast
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -118,7 +119,7 @@ def import_cycles(modules: dict[str, Path]) -> list[list[str]]:
 
 
 def test_no_module_imports_itself_round_a_cycle():
-    """Before: loop_node → watchdog → loop_node (and diagnostics), hidden under TYPE_CHECKING."""
+    """No import cycle among the sources, counting imports under ``TYPE_CHECKING`` and inside functions."""
     assert import_cycles({module_name(p): p for p in sources()}) == []
 
 
@@ -133,9 +134,14 @@ def test_an_upward_import_is_caught(tmp_path):
     assert "imports figures or a CLI" in violations([(node, "gyro_sim.plant_node")])[-1]
 
 
-@pytest.mark.parametrize("module", OFFLINE_MODULES)
-def test_offline_modules_load_without_rclpy(module):
-    code = f"import sys, {module}; bad = [m for m in sys.modules if m.split('.')[0] == 'rclpy']; print(bad)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=60)
+def test_offline_modules_load_without_rclpy():
+    """Each offline module, imported in turn in one fresh process, leaves rclpy unloaded (checked after each)."""
+    code = ("import importlib, json, sys\n"
+            f"for name in {list(OFFLINE_MODULES)!r}:\n"
+            "    importlib.import_module(name)\n"
+            "    print(json.dumps([name, [m for m in sys.modules if m.split('.')[0] == 'rclpy']]))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "[]"
+    loaded = dict(json.loads(line) for line in out.stdout.splitlines())
+    assert list(loaded) == list(OFFLINE_MODULES)
+    assert {name: mods for name, mods in loaded.items() if mods} == {}

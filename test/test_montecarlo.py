@@ -78,6 +78,7 @@ def test_a_normal_draw_outside_the_range_is_caught_before_any_run(tmp_path):
         run_study(spec)
 
 
+@pytest.mark.slow
 def test_members_do_not_depend_on_the_chunking_or_the_workers(tmp_path):
     """One process, chunks of 12, against a 2-worker LocalCluster with chunks of 5: the same table, byte for byte."""
     spec = load_spec(write_spec(tmp_path))
@@ -101,6 +102,7 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+@pytest.mark.slow
 def test_the_scheduler_path_on_a_cluster_started_from_the_command_line(tmp_path, prefix):
     """`dask scheduler` and two `dask worker` processes on localhost (TCP): the same table as in-process."""
     port = free_port()

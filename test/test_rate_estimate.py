@@ -177,6 +177,7 @@ def test_the_readme_datasheet_is_gyro_characterize_output():
     assert readme[start:start + len(table)] == table
 
 
+@pytest.mark.slow
 def test_forgetting_keeps_the_noise_variance_and_a_calibrated_1sigma():
     """λ < 1 discounts the degrees of freedom with the sums: σ̂² ≈ 1 (std-1 noise), no false jumps of d̄.
 

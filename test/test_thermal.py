@@ -133,6 +133,7 @@ def test_least_squares_reaches_the_thermal_limit():
     assert 0.9 < ratio < 1.25, ratio
 
 
+@pytest.mark.slow
 def test_the_rate_output_reaches_the_thermal_limit_in_its_allan_deviation():
     """Least squares at 300 K, 4 seeds × 1 s of physical time, the rate output with a 1 ms memory.
 
