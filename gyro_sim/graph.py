@@ -181,7 +181,7 @@ def run_graph(
                              + (f" ({reasons})" if reasons else " (see their log lines above)"))
         wait_for_acks(nodes)
         traj = trajectory_from_raw(recorder.raw, cfg, plant.final_state)
-        ignored = {n.get_name(): dict(n.foreign) for n in nodes if n.foreign}
+        ignored = {n.get_name(): dict(n.guard.foreign) for n in nodes if n.guard.foreign}
         return GraphRun(cfg, traj, codes, wall, cfg.steps / wall, ignored)
 
 

@@ -25,6 +25,7 @@ from gyro_sim.core.rate_profile import first_period
 from gyro_sim.core.thermal import ThermalTable
 from gyro_sim.loop import warmup
 from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped, stamp_ns
+from gyro_sim.ros.graph_names import subscriber_nodes
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS
 from gyro_sim.ros.runtime import main_for, params_files, raw_publisher
@@ -148,7 +149,7 @@ class PlantNode(LoopNode):
         """Before step 0: which subscribers of 'state' are there."""
         if self.started:
             return ""
-        subs = self.subscriber_nodes(STATE)
+        subs = subscriber_nodes(self, STATE)
         return (f"; subscribers of '{STATE}': {', '.join(subs) or 'none'} "
                 f"({len(subs)} of {self._subscribers})")
 

@@ -52,15 +52,15 @@ def test_a_node_takes_the_plants_run_id_and_handles_what_came_before(harness):
     state.publish(STATE_CODEC.encode(0, [0.0] * 4))  # the harness id: not of the run to come
     state.publish(ours.state.encode(0, [0.1, 0.0, 0.0, 0.0]))
     h.spin(0.5)
-    assert ctl.run_id is None and h.received[CONTROL] == [] and len(ctl._pending) == 2
+    assert ctl.run_id is None and h.received[CONTROL] == [] and ctl.guard.held == 2
     params.publish(String(data=run_parameters_text("/plant_node", {}, "plant", "r1")))
     h.spin(5.0, until=lambda: h.received[CONTROL])
     assert ctl.run_id == "r1" and ctl.codecs is ours
     assert [ours.control.decode(r)[0] for r in h.received[CONTROL]] == [0]  # its control carries the run id
     params.publish(String(data=run_parameters_text("/other/plant_node", {}, "plant", "r2")))
     state.publish(other.state.encode(ctl.cfg.dt_ns, [0.0] * 4))
-    h.spin(2.0, until=lambda: ctl.foreign.get(STATE, 0) >= 2)
-    assert ctl.run_id == "r1" and ctl.foreign == {STATE: 2} and len(h.received[CONTROL]) == 1
+    h.spin(2.0, until=lambda: ctl.guard.foreign.get(STATE, 0) >= 2)
+    assert ctl.run_id == "r1" and ctl.guard.foreign == {STATE: 2} and len(h.received[CONTROL]) == 1
     assert ctl.rejected == {}
 
 

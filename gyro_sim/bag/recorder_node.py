@@ -33,9 +33,11 @@ from gyro_sim.bag.writer import BagWriter
 from gyro_sim.core.parameters import ParameterError, as_str, as_strs
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import CdrError, encode_header, stamp_ns
+from gyro_sim.ros.graph_names import named_publishers, publisher_nodes
 from gyro_sim.ros.loop_node import LoopNode
 from gyro_sim.ros.messages import message_class
 from gyro_sim.ros.qos import INPUT_QOS, LOOP_QOS, STOP_QOS, reading
+from gyro_sim.ros.run_guard import RunGuard
 from gyro_sim.ros.runtime import main_for, raw_publisher
 from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import (
@@ -128,8 +130,7 @@ class RecorderNode(LoopNode):
             record = self._in_sequence(index, topic.name, self._recorder_for(index, topic.name), aside)
             if topic.name == CLOCK:  # a Clock has no header, no run id: only the sequence tells
                 sub = self.create_subscription(Clock, CLOCK, record, reading(LOOP_QOS), raw=True)
-                self.guarded.append(sub)
-                self.attributed.add(self.resolve_topic_name(CLOCK))  # a second publisher is logged, not fatal
+                self.guard.guard(sub, attributed=True)  # a second publisher is logged, not fatal
             else:
                 sub = self.loop_subscription(message_class(topic.msgtype), topic.name, record, on_foreign=aside)
             self._loop_subs.append(sub)
@@ -203,7 +204,7 @@ class RecorderNode(LoopNode):
                 self.reject(topic, "not a document of the loop", str(exc))
                 return
             if document_run(doc) != self.run_id:
-                self.count_foreign(topic, f"of run '{document_run(doc)}' from {doc['node']}")
+                self.guard.count_foreign(topic, f"of run '{document_run(doc)}' from {doc['node']}")
                 aside(raw)
                 return
             store(raw, doc)
@@ -249,7 +250,7 @@ class RecorderNode(LoopNode):
                 counts[index] = k
                 record(raw)
                 return
-            self.count_foreign(topic, f"stamp {stamp} ns, while the run's next is {expected * dt_ns} ns")
+            self.guard.count_foreign(topic, f"stamp {stamp} ns, while the run's next is {expected * dt_ns} ns")
             aside(raw)
 
         return on_message
@@ -289,10 +290,10 @@ class RecorderNode(LoopNode):
         rclpy 7.1.6 does not say who sent a message, and any node can copy the run id: a document
         naming a node that does not publish its group's topic (a player that republishes a bag's
         documents vouches for them by publishing that topic itself) is set aside after
-        ``NAMING_WAIT`` s (discovery lags), and a second document for a node, or for a group the
+        ``RunGuard.NAMING_WAIT`` s (discovery lags), and a second document for a node, or for a group the
         run has one of, stops the run naming both: the bag cannot tell which is the run's.
         """
-        self._unvouched.append((time.monotonic() + self.NAMING_WAIT, raw, doc))
+        self._unvouched.append((time.monotonic() + RunGuard.NAMING_WAIT, raw, doc))
         self._check_documents()
 
     def _check_documents(self, final: bool = False) -> None:
@@ -303,14 +304,14 @@ class RecorderNode(LoopNode):
             for deadline, raw, doc in self._unvouched:
                 node, group = str(doc["node"]), document_group(doc)
                 topic = GROUP_TOPICS.get(group)
-                doers = self.publisher_nodes(topic) if topic is not None else []
+                doers = publisher_nodes(self, topic) if topic is not None else []
                 if node in doers or any(self._groups.get(d) == "player" for d in doers):
                     self._accept_parameters(raw, doc, node, group)
                     progressed = True
                 elif topic is None or final or time.monotonic() > deadline:
                     what = f"of group '{group}', which the loop has not" if topic is None else \
                         f"of group '{group}', which publishes no '{topic}'"
-                    self.count_foreign(PARAMETERS, f"a document naming {node} {what}")
+                    self.guard.count_foreign(PARAMETERS, f"a document naming {node} {what}")
                     self._set_aside_for(TopicInfo(PARAMETERS, PARAMETERS_TYPE))(raw)
                 else:
                     waiting.append((deadline, raw, doc))
@@ -326,7 +327,7 @@ class RecorderNode(LoopNode):
             (n for n, g in self._groups.items() if g == group and group in ONE_PER_RUN), None)
         if rival is not None:
             self.fail(f"two '{PARAMETERS}' documents of run '{self.run_id}' for its {group}: {rival} and {node} "
-                      f"(publishers of '{PARAMETERS}': {', '.join(self.named_publishers(PARAMETERS))}); a second "
+                      f"(publishers of '{PARAMETERS}': {', '.join(named_publishers(self, PARAMETERS))}); a second "
                       f"{group}, or a node that copies the run id: the bag cannot tell which is the run's")
             return
         self._groups[node] = group
@@ -344,7 +345,7 @@ class RecorderNode(LoopNode):
         if group is None or not set(changes) <= own:
             why = "no run_parameters of it were vouched for" if group is None else \
                 f"changes {sorted(set(changes) - own)}, not of its group '{group}'"
-            self.count_foreign(PARAMETER_CHANGES, f"a change naming {node}: {why}")
+            self.guard.count_foreign(PARAMETER_CHANGES, f"a change naming {node}: {why}")
             self._set_aside_for(TopicInfo(PARAMETER_CHANGES, PARAMETERS_TYPE))(raw)
             return
         step = int(doc["step"])
@@ -488,7 +489,7 @@ class RecorderNode(LoopNode):
     def missing_parameters(self, nodes: Iterable[str] | None = None) -> set[str]:
         """Which of ``nodes`` (default: the recorded topics' publishers) have not sent ``run_parameters`` yet."""
         if nodes is None:
-            nodes = {n for topic in self._expected for n in self.publisher_nodes(topic.name)}
+            nodes = {n for topic in self._expected for n in publisher_nodes(self, topic.name)}
         return set(nodes) - self._parameter_nodes
 
     def _drain(self) -> None:

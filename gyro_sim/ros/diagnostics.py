@@ -15,10 +15,10 @@ from collections.abc import Callable
 from typing import Protocol
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.subscription import Subscription
 
 from gyro_sim.core.parameters import RECORDER_WINDOW
 from gyro_sim.ros.qos import STOP_QOS
+from gyro_sim.ros.run_guard import RunGuard
 from gyro_sim.ros.runtime import ProcessNode
 from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.watchdog import Watchdog
@@ -44,19 +44,8 @@ class Diagnosed(Protocol):
         """Rejected messages by kind."""
 
     @property
-    def foreign(self) -> dict[str, int]:
-        """Messages of other runs ignored, per topic."""
-
-    @property
-    def run_id(self) -> str | None:
-        """The run the node takes part in."""
-
-    @property
-    def guarded(self) -> list[Subscription]:
-        """The loop subscriptions (their publishers are the peers)."""
-
-    def publisher_nodes(self, topic: str) -> list[str]:
-        """The publishers of ``topic`` now."""
+    def guard(self) -> RunGuard:
+        """The run id, the messages of other runs ignored, the peers."""
 
 DIAGNOSTICS = "/diagnostics"
 PERIOD = 1.0
@@ -96,7 +85,8 @@ class Diagnostics:
         level = DiagnosticStatus.OK
         message = "running" if status.started else f"waiting for {status.watchdog.waiting_for()}"
         rejected = sum(status.rejected.values())
-        foreign = sum(status.foreign.values())
+        guard = status.guard
+        foreign = sum(guard.foreign.values())
         backlog = int(values.get("recorder_backlog", "0"))
         if node.finished.done():
             failed = node.exit_code() != 0
@@ -112,9 +102,9 @@ class Diagnostics:
         self.level = level
         kv = {"steps_per_s": f"{rate:.0f}", **values, "rejected": str(rejected),
               **{f"rejected {kind}": str(n) for kind, n in status.rejected.items()},
-              "run": status.run_id or "",
-              **{f"ignored (other runs) '{t}'": str(n) for t, n in status.foreign.items()},
-              "peers": ", ".join(sorted({p for sub in status.guarded for p in status.publisher_nodes(sub.topic_name)}))}
+              "run": guard.run_id or "",
+              **{f"ignored (other runs) '{t}'": str(n) for t, n in guard.foreign.items()},
+              "peers": ", ".join(guard.peers())}
         status = DiagnosticStatus(level=level, name=f"gyro_loop: {node.get_name()}", message=message,
                                   hardware_id="gyro_loop", values=[KeyValue(key=k, value=v) for k, v in kv.items()])
         msg = DiagnosticArray(status=[status])

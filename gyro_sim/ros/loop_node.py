@@ -1,12 +1,12 @@
-"""Base of the lockstep nodes: parameters from the schema, the latched run_parameters, message checks.
+"""Base of the lockstep nodes: parameters from the schema, the latched run documents, the stop, message checks.
 
-The watchdog (``watchdog``) and the process around a node (``runtime``) are their own modules.
+The run id and the defence against other runs (``run_guard``), the watchdog (``watchdog``), the node's
+``/diagnostics`` (``diagnostics``) and the process around a node (``runtime``) are their own modules.
 """
 
 from __future__ import annotations
 
 import math
-import secrets
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
@@ -21,11 +21,14 @@ from std_msgs.msg import String
 from gyro_sim.core.parameters import ParameterError, Value, as_float
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
-from gyro_sim.ros.cdr import FRAME_OFFSET, CdrError, decode_string, frame_id
+from gyro_sim.ros.cdr import CdrError, decode_string
 from gyro_sim.ros.diagnostics import Diagnostics
+from gyro_sim.ros.graph_names import named_publishers
 from gyro_sim.ros.parameters import ParameterChanges, declare_parameters
-from gyro_sim.ros.qos import LOOP_QOS, STOP_QOS, reading
+from gyro_sim.ros.qos import LOOP_QOS, STOP_QOS
+from gyro_sim.ros.run_guard import RunGuard
 from gyro_sim.ros.runtime import STOP_REQUESTED, ProcessNode, command_line_parameters
+from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import (
     PARAMETER_CHANGES,
     PARAMETERS,
@@ -38,7 +41,6 @@ from gyro_sim.ros.topics import (
     parse_parameter_change,
     parse_run_parameters,
     parse_stop,
-    run_codecs,
     run_parameters_text,
     stop_text,
 )
@@ -73,10 +75,6 @@ class LoopNode(ProcessNode):
     """False while a node waits for its peers before step 0 (the startup timeout applies)."""
     draws_run_id = False
     """True for the plant: with an empty ``lockstep.run_id`` it draws the run's id; the others take it."""
-    NAMING_WAIT = 2.0
-    """Wall time [s] a second publisher's line waits for the graph to know its node's name."""
-    PENDING_LIMIT = 4096
-    """Loop messages held while the run id is not known yet (then handled in order)."""
 
     def __init__(self, **kwargs: Any) -> None:
         """Create the node; raises ParameterError before any step on a bad value."""
@@ -88,16 +86,9 @@ class LoopNode(ProcessNode):
         if run and not RUN_ID.fullmatch(run):
             raise ParameterError(f"parameter 'lockstep.run_id' = {run!r}; allowed: 1 to 32 letters, digits, "
                                  "'_' or '-' (it is sent as header.frame_id), or '' (the plant draws one)")
-        self.run_id: str | None = run or (secrets.token_hex(8) if self.draws_run_id else None)
-        """The id of the run this node takes part in (None until the plant's is known)."""
-        self.codecs: RunCodecs = run_codecs(self.run_id or "")
-        self._pending: list[tuple[Callable[[Any], None], Any]] = []
+        self.guard = RunGuard(self, run, self.draws_run_id)
+        """The run id, the messages held before it and those of other runs, the loop topics' publishers."""
         self._sent: set[str] = set()  # the documents this node published (run_parameters, parameter_changes)
-        self.foreign: dict[str, int] = {}
-        """Per topic, messages of other runs (or of no run) that were ignored."""
-        self.contested: set[str] = set()
-        """Loop topics on which a second publisher has been seen."""
-        self._unnamed_since: dict[str, float] = {}
         self._changes = ParameterChanges(self, SCHEMA, lambda changes: LoopConfig.from_values(
             {**self.values, **changes}, whole=False))
         self._params_pub = self.create_publisher(String, PARAMETERS, LOOP_QOS)
@@ -109,15 +100,27 @@ class LoopNode(ProcessNode):
         self._plants: dict[str, str] = {}  # run id -> plant, from the run_parameters seen
         self.create_subscription(String, PARAMETERS, self._on_run_parameters, LOOP_QOS, raw=True)
         self.create_subscription(String, PARAMETER_CHANGES, self._check_parameter_change, LOOP_QOS, raw=True)
-        self.guarded: list[Subscription] = []
-        """Subscriptions to loop topics made with ``loop_subscription``."""
-        self.attributed: set[str] = set()
-        """Topics of ``guarded`` whose messages are told apart one by one (by the run id; the recorder's
-        ``/clock`` by its sequence): a second publisher there is logged, not fatal."""
         self.watchdog = Watchdog(self, self, self.watched)  # watched() once the subclass is built
+        self._checks = steady_timer(self, 0.25, self._check)
         self.diagnostics = Diagnostics(self, self, self.diagnostic_values)
         if self.run_id is not None:
             self._publish_run_parameters()
+
+    @property
+    def run_id(self) -> str | None:
+        """The id of the run this node takes part in (None until the plant's is known)."""
+        return self.guard.run_id
+
+    @property
+    def codecs(self) -> RunCodecs:
+        """The loop messages' codecs, with this run's id as frame id."""
+        return self.guard.codecs
+
+    def _check(self) -> None:
+        """The steady check (4 Hz of wall time): second publishers, then the lockstep's progress."""
+        if not self.finished.done():
+            self.guard.check_publishers()
+        self.watchdog.check()
 
     def _publish_run_parameters(self) -> None:
         own = {s.name: self.values[s.name] for s in SCHEMA.for_group(self.group)}
@@ -138,7 +141,7 @@ class LoopNode(ProcessNode):
                 decode_string(raw) in self._sent:
             return False
         self.fail(f"a '{topic}' document of run '{self.run_id}' names this node, which did not send it "
-                  f"(publishers of '{self.resolve_topic_name(topic)}': {', '.join(self.named_publishers(topic, 2))}): "
+                  f"(publishers of '{self.resolve_topic_name(topic)}': {', '.join(named_publishers(self, topic, 2))}): "
                   "a node copies the run id; stopping, so the bag cannot hold it as the run's")
         return True
 
@@ -171,10 +174,9 @@ class LoopNode(ProcessNode):
 
     def adopt_run(self, run: str, plant: str) -> None:
         """Take part in run ``run`` (of ``plant``): publish the parameters, then handle the messages held."""
-        self.run_id, self.codecs = run, run_codecs(run)
+        pending = self.guard.adopt(run)
         self.logger.info(f"run '{run}' (of {plant})")
         self._publish_run_parameters()
-        pending, self._pending = self._pending, []
         for handle, msg in pending:
             if not self.finished.done():
                 handle(msg)
@@ -230,7 +232,7 @@ class LoopNode(ProcessNode):
                       "too", cause=False)
             return
         if run != self.run_id:
-            self.count_foreign(STOP, f"a stop of run '{run}' from {sender}")
+            self.guard.count_foreign(STOP, f"a stop of run '{run}' from {sender}")
             return
         self.fail(f"peer {sender} stopped ({why}) before the end of the run; stopping too", cause=False)
 
@@ -263,92 +265,8 @@ class LoopNode(ProcessNode):
     def loop_subscription(self, msg_class: type, topic: str, callback: Callable[[Any], None],
                           qos: QoSProfile = LOOP_QOS, raw: bool = True, attributed: bool = True,
                           on_foreign: Callable[[Any], None] | None = None) -> Subscription:
-        """Subscribe to a topic on which the node hears one peer of its run.
-
-        rclpy 7.1.6 does not say which writer sent a message (no GID in the message info), so the
-        messages say it: ``attributed`` topics carry the run id as ``header.frame_id``, and a message
-        of another run (or of none) is ignored and counted in ``foreign`` (the recorder files it
-        through ``on_foreign``) before it reaches ``callback``. Two runs in one domain, a player, a
-        ``ros2 topic pub`` cannot change the run. A node that copies the run id can: a second publisher
-        is logged at once (``contested``), and a run message rejected while it is there stops the run,
-        naming both (``reject``). Readers keep every message (``LOOP_QOS`` is keep-all on the
-        reading side), so a flood cannot evict the peer's. Without ``attributed`` (no header: the
-        rate input) a message that arrives while there are two publishers stops the node, or goes to
-        ``on_foreign``. Messages that arrive before the run id is known are held, then handled.
-        """
-        publishers: list[Callable[[], int]] = []
-        name = self.resolve_topic_name(topic)
-
-        def by_count(msg: Any) -> None:
-            if publishers[0]() > 1:
-                if on_foreign is None:
-                    self.intruded(topic)
-                else:
-                    on_foreign(msg)
-                return
-            callback(msg)
-
-        def by_run(msg: Any) -> None:
-            if self.run_id is None:
-                if len(self._pending) < self.PENDING_LIMIT:
-                    self._pending.append((by_run, msg))
-                else:
-                    self.count_foreign(topic, "held before the run id was known, beyond the limit")
-                return
-            prefix = self.codecs.prefix
-            if msg[FRAME_OFFSET : FRAME_OFFSET + len(prefix)] == prefix:
-                callback(msg)
-                return
-            self.count_foreign(topic, f"frame id {frame_id(msg)!r}, not the run id '{self.run_id}'")
-            if on_foreign is not None:
-                on_foreign(msg)
-
-        sub = self.create_subscription(msg_class, topic, by_run if attributed else by_count, reading(qos), raw=raw)
-        publishers.append(sub.handle.get_publisher_count)
-        self.guarded.append(sub)
-        if attributed:
-            self.attributed.add(name)
-        return sub
-
-    def count_foreign(self, topic: str, what: str) -> None:
-        """Count a message that is not of this run; the first per topic is logged with the publishers."""
-        n = self.foreign.get(topic, 0)
-        self.foreign[topic] = n + 1
-        if n == 0:
-            self.logger.warning(f"ignoring a message on '{self.resolve_topic_name(topic)}' that is not of this run "
-                                f"({what}; publishers: {', '.join(self.publisher_nodes(topic)) or 'gone'}); further "
-                                "ones are only counted (/diagnostics)")
-
-    def second_publisher(self, topic: str) -> None:
-        """A second publisher on a loop topic (the watchdog's steady check): logged once per topic.
-
-        A writer is matched before its node's name is known (``_NODE_NAME_UNKNOWN_`` for ~0.1 s), so
-        the line waits for the names, at most ``NAMING_WAIT`` s, checked again on the next calls.
-        """
-        if topic in self.contested:
-            return
-        names = self.publisher_nodes(topic)
-        first = self._unnamed_since.setdefault(topic, time.monotonic())
-        if any("_UNKNOWN_" in n for n in names) and time.monotonic() - first < self.NAMING_WAIT:
-            return
-        self.contested.add(topic)
-        self.logger.warning(f"a second publisher on '{topic}': {', '.join(names) or 'not yet named'}; only the "
-                            f"messages of run '{self.run_id}' take part (a node that copies the run id is caught "
-                            "by the lockstep checks and stops the run)")
-
-    def intruded(self, topic: str) -> None:
-        """Stop, naming the publishers of ``topic``: a message there may not be the peer's (discovery lags ~0.1 s)."""
-        if self.finished.done():
-            return
-        names = self.named_publishers(topic, 2)
-        name = self.resolve_topic_name(topic)
-        matched = max((sub.get_publisher_count() for sub in self.guarded if sub.topic_name == name), default=0)
-        if matched > len(names):  # DDS matched a writer whose node the ROS graph does not list yet
-            names.append(f"{matched - len(names)} more not yet in the ROS graph")
-        self.fail(f"a second publisher on '{name}': {', '.join(names) or 'not yet named'}; "
-                  "it sends messages that the loop cannot tell from its peer's, and one could change the run, so "
-                  "it stops here (see the README, 'Foreign nodes'; a node killed in the last ~20 s lingers in the "
-                  "graph until its lease ends: wait, or use another ROS_DOMAIN_ID)")
+        """Subscribe to a topic on which the node hears one peer of its run (``RunGuard.subscribe``)."""
+        return self.guard.subscribe(msg_class, topic, callback, qos, raw, attributed, on_foreign)
 
     def decode_step(self, codec: StepCodec, raw: bytes, first: int, last: int) -> tuple[int, tuple[float, ...]]:
         """Decode a loop message that must belong to a step k in [first, last], with finite values.
@@ -376,9 +294,7 @@ class LoopNode(ProcessNode):
     def reject(self, topic: str, kind: str, detail: str) -> None:
         """Count a rejected message; log the first of each kind (the loop does not advance on it).
 
-        A message of this run that does not fit the lockstep while its topic has a second publisher
-        may come from a node that copies the run id; the one it replaced may already have been
-        used, so the run stops, naming both.
+        With a second publisher on ``topic`` the run stops, naming both (``RunGuard.after_rejection``).
         """
         key = f"'{topic}': {kind}"
         n = self.rejected.get(key, 0)
@@ -386,36 +302,11 @@ class LoopNode(ProcessNode):
         if n == 0:
             self.logger.warning(f"rejected a message on {key} ({detail}); "
                                       f"further ones of this kind are only counted")
-        name = self.resolve_topic_name(topic)
-        if name in self.attributed and (name in self.contested or len(self.publisher_nodes(topic)) > 1):
-            self.intruded(topic)
+        self.guard.after_rejection(topic)
 
     def peers_report(self) -> str:
         """Node-specific additions to the timeout message (none by default)."""
         return ""
-
-    def named_publishers(self, topic: str, at_least: int = 1, wait: float = 3.0) -> list[str]:
-        """The publishers of ``topic`` once the graph names them, for an error line.
-
-        A writer is matched ~0.1 s before its node's name is known: this waits at most ``wait`` s for
-        ``at_least`` named publishers.
-        """
-        deadline = time.monotonic() + wait
-        names = self.publisher_nodes(topic)
-        while (len(names) < at_least or any("_UNKNOWN_" in n for n in names)) and time.monotonic() < deadline:
-            time.sleep(0.02)
-            names = self.publisher_nodes(topic)
-        return names
-
-    def publisher_nodes(self, topic: str) -> list[str]:
-        """Fully qualified names of the nodes publishing ``topic`` now."""
-        return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                      for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topic)))
-
-    def subscriber_nodes(self, topic: str) -> list[str]:
-        """Fully qualified names of the nodes subscribed to ``topic`` now."""
-        return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                      for i in self.get_subscriptions_info_by_topic(self.resolve_topic_name(topic)))
 
     def apply_pending(self, k: int) -> bool:
         """Apply accepted run-time parameter changes before step k; True if any."""

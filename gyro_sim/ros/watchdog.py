@@ -19,9 +19,9 @@ from rclpy.subscription import Subscription
 from gyro_sim.core.parameters import Value, as_float
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.ros.cdr import stamp_ns
+from gyro_sim.ros.graph_names import publisher_nodes
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import ProcessNode
-from gyro_sim.ros.timers import steady_timer
 
 
 class Watched(Protocol):
@@ -38,23 +38,6 @@ class Watched(Protocol):
     @property
     def cfg(self) -> LoopConfig:
         """The run's configuration (its period, for the stamps)."""
-
-    @property
-    def guarded(self) -> list[Subscription]:
-        """The loop subscriptions, checked for a second publisher."""
-
-    @property
-    def attributed(self) -> set[str]:
-        """Topics whose messages are told apart by run id (a second publisher there is only logged)."""
-
-    def intruded(self, topic: str) -> None:
-        """Stop the run: a second publisher where messages cannot be told apart."""
-
-    def second_publisher(self, topic: str) -> None:
-        """Log a second publisher on an attributed topic."""
-
-    def publisher_nodes(self, topic: str) -> list[str]:
-        """The publishers of ``topic`` now."""
 
     def peers_report(self) -> str:
         """Node-specific additions to a timeout's line."""
@@ -80,18 +63,18 @@ class WatchedTopic:
 class Watchdog:
     """Fails ``node`` when its lockstep makes no progress for ``lockstep.timeout`` (or startup_timeout).
 
+    The node calls ``check`` from a wall-clock timer (not sim time: ``timers.steady_timer``).
+
     Args:
-        node: The node that fails, and whose timer and probe subscriptions these are.
+        node: The node that fails, and whose probe subscriptions these are.
         watched: What the watchdog reads of it (the same node, as ``Watched``); its ``started`` flag
             selects the timeout.
         topics: The peers' topics to report on, asked for at the first check (after the node is built).
-        period: Wall-clock period of the check [s] (a steady timer: not sim time).
     """
 
     PROBE_TIME = 0.5
 
-    def __init__(self, node: ProcessNode, watched: Watched, topics: Callable[[], tuple[WatchedTopic, ...]],
-                 period: float = 0.25) -> None:
+    def __init__(self, node: ProcessNode, watched: Watched, topics: Callable[[], tuple[WatchedTopic, ...]]) -> None:
         self._node, self._watched = node, watched
         self._topics_of = topics
         self._topics: tuple[WatchedTopic, ...] | None = None
@@ -103,7 +86,6 @@ class Watchdog:
         self._probe: dict[str, int] | None = None
         self._probe_started = 0.0
         self._probe_subs: list[Subscription] = []
-        self._timer = steady_timer(node, period, self._check)
 
     def progressed(self, *waiting_for: object) -> None:
         """Note that the lockstep advanced and what the node waits for next.
@@ -127,21 +109,16 @@ class Watchdog:
             self._topics = self._topics_of()
         return self._topics
 
-    def _check(self) -> None:
+    def check(self) -> None:
+        """Fail the node if it made no progress for its timeout (after probing its peers)."""
         node, watched = self._node, self._watched
         if node.finished.done():
             return
-        for sub in watched.guarded:  # a second publisher on a loop topic, before or between messages
-            if sub.get_publisher_count() > 1:
-                if sub.topic_name not in watched.attributed:
-                    watched.intruded(sub.topic_name)
-                    return
-                watched.second_publisher(sub.topic_name)
         now = time.monotonic()
         if self._count != self._seen:
             self._seen, self._last = self._count, now
             if self._publishers_seen is None and watched.started:  # to tell later who is gone
-                self._publishers_seen = {t.topic: watched.publisher_nodes(t.topic) for t in self.topics}
+                self._publishers_seen = {t.topic: publisher_nodes(node, t.topic) for t in self.topics}
             return
         started = watched.started
         limit = as_float(watched.values["lockstep.timeout" if started else "lockstep.startup_timeout"])
@@ -173,7 +150,7 @@ class Watchdog:
         """
         parts = []
         for t in self.topics:
-            now = self._watched.publisher_nodes(t.topic)
+            now = publisher_nodes(self._node, t.topic)
             before = (self._publishers_seen or {}).get(t.topic, [])
             if self._probe is not None and t.topic in self._probe:
                 who = f"{', '.join(now)} answers" if now else "answered, then its publisher left"
