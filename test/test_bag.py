@@ -73,9 +73,8 @@ def test_replayed_metrics_equal_live_core_loop(recorded):
     assert np.array_equal(run.trajectory.estimates, core.estimates)
     live = summarize(core, cfg)
     replay = analyze(bag)
-    replay.pop("bag")
-    assert replay.pop("parameter_changes") == [] and replay.pop("stops") == []
-    assert json.dumps(replay, sort_keys=True) == json.dumps(live, sort_keys=True)
+    assert replay.parameter_changes == [] and replay.stops == []
+    assert json.dumps(replay.metrics.to_dict(), sort_keys=True) == json.dumps(live.to_dict(), sort_keys=True)
 
 
 @pytest.mark.parametrize("recorded", ["mcap"], indirect=True)

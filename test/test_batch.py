@@ -85,14 +85,14 @@ def test_metrics_equal_summarize_of_the_single_run():
         m = summarize(simulate(cfg), cfg)
         got = result.metrics
         for axis, name in enumerate("xy"):
-            assert got[f"rms_e1_{name}"][i] == pytest.approx(m["rms_e1"][axis], rel=1e-12)
-            assert got[f"rms_e1_last_quarter_{name}"][i] == pytest.approx(m["rms_e1_last_quarter"][axis], rel=1e-12)
-            assert got[f"max_e1_{name}"][i] == m["max_e1"][axis]
-            assert got[f"peak_u_{name}"][i] == m["peak_u"][axis]
-            assert got[f"settling_time_{name}"][i] == pytest.approx(m["settling_time"][axis], rel=1e-15, nan_ok=True)
-        assert got["omega_error_rel"][i] == pytest.approx(m["omega_z"]["relative_error"], rel=1e-12)
-        assert got["omega_estimate_rad_s"][i] == pytest.approx(m["omega_z"]["estimate_rad_s"], rel=1e-15)
-        k_errors = [abs(m["estimate_errors"][n]) for n in ("K_xx", "K_xy", "K_yy")]
+            assert got[f"rms_e1_{name}"][i] == pytest.approx(m.rms_e1[axis], rel=1e-12)
+            assert got[f"rms_e1_last_quarter_{name}"][i] == pytest.approx(m.rms_e1_last_quarter[axis], rel=1e-12)
+            assert got[f"max_e1_{name}"][i] == m.max_e1[axis]
+            assert got[f"peak_u_{name}"][i] == m.peak_u[axis]
+            assert got[f"settling_time_{name}"][i] == pytest.approx(m.settling_time[axis], rel=1e-15, nan_ok=True)
+        assert got["omega_error_rel"][i] == pytest.approx(m.estimates.omega_z.relative_error, rel=1e-12)
+        assert got["omega_estimate_rad_s"][i] == pytest.approx(m.estimates.omega_z.estimate_rad_s, rel=1e-15)
+        k_errors = [abs(m.estimates.estimate_errors[n]) for n in ("K_xx", "K_xy", "K_yy")]
         assert got["k_error_max_rel"][i] == pytest.approx(max(k_errors), rel=1e-12)
         assert got["diverged"][i] == 0.0
 

@@ -53,10 +53,12 @@ def test_the_single_run_step_claim_reads_rho_and_the_step_time_from_the_bag():
                                 overrides={"robust.rho": 75.0})
     run = SimpleNamespace(cfg=cfg, trajectory=SimpleNamespace(estimates=np.zeros((cfg.steps, 9)),
                                                               time=np.arange(cfg.steps) * cfg.dt))
-    metrics = {"fig07_step": {"after_step": {"rms_e1": [0.02, 0.01], "max_e1": [0.1, 0.1]},
-                              "omega_z": {"estimate_rad_s": -40.0}},
-               "fig08_step_robust": {"after_step": {"rms_e1": [0.004, 0.003], "max_e1": [0.02, 0.02]},
-                                     "omega_z": {"estimate_rad_s": 3.0}}}
+    def metrics_of(rms_e1, max_e1, omega):
+        return SimpleNamespace(after_step=SimpleNamespace(rms_e1=rms_e1, max_e1=max_e1),
+                               estimates=SimpleNamespace(omega_z=SimpleNamespace(estimate_rad_s=omega)))
+
+    metrics = {"fig07_step": metrics_of([0.02, 0.01], [0.1, 0.1], -40.0),
+               "fig08_step_robust": metrics_of([0.004, 0.003], [0.02, 0.02], 3.0)}
     [claim] = check_claims(metrics, {"fig08_step_robust": run})
     assert claim.holds and f"after t = {cfg.disturbance.step_time:g}: RMS e1 with ρ = 75 0.004" in claim.evidence
     assert "ρ = 150" not in claim.evidence and "criterion < 0.01 (half of the 2.00e-02 without)" in claim.evidence

@@ -93,15 +93,15 @@ def test_running_metrics_of_a_long_run_equal_the_recorded_runs(monkeypatch, caps
     m.run(chunk=1000)
     running = summarize_members(m)
     whole = summarize(simulate(cfg), cfg)
-    assert running["rms_e1_x"][0] == pytest.approx(whole["rms_e1"][0], rel=1e-12)
-    assert running["max_e1_y"][0] == whole["max_e1"][1]
-    assert running["omega_estimate_rad_s"][0] == pytest.approx(whole["omega_z"]["estimate_rad_s"], rel=1e-15)
+    assert running["rms_e1_x"][0] == pytest.approx(whole.rms_e1[0], rel=1e-12)
+    assert running["max_e1_y"][0] == whole.max_e1[1]
+    assert running["omega_estimate_rad_s"][0] == pytest.approx(whole.estimates.omega_z.estimate_rad_s, rel=1e-15)
     monkeypatch.setattr(simulate_tool, "RECORD_LIMIT", 1000)
     assert simulate_tool.main([str(ABC), "--horizon", "3.0", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "3000 steps in" in out and "steps/s" in out
     line = next(line for line in out.splitlines() if line.startswith("rms_e1_x "))
-    assert float(line.split()[1]) == pytest.approx(whole["rms_e1"][0], rel=1e-5)  # printed to 6 digits
+    assert float(line.split()[1]) == pytest.approx(whole.rms_e1[0], rel=1e-5)  # printed to 6 digits
 
 
 def test_rate_out_holds_the_interval_means_of_the_estimate(tmp_path, capsys):

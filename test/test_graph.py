@@ -47,7 +47,7 @@ def test_one_process_graph_equals_core_loop(abc_yaml, executor, estimator):
     if estimator:  # the least-squares path: a step found, a 1σ published
         assert np.abs(run.trajectory.estimates[-1, 7:] - [50.0, -30.0]).max() < 0.5
         assert (run.trajectory.estimate_stddev[-1] > 0).all()
-        true_rate = summarize(run.trajectory, run.cfg)["true_values"]["Omega_z"] * 1000.0  # the sine at the end
+        true_rate = summarize(run.trajectory, run.cfg).estimates.true_values["Omega_z"] * 1000.0  # the sine at the end
         assert true_rate == pytest.approx(10.0 + 5.0 * np.sin(2 * np.pi * 200.0 * 1.499e-3), rel=1e-12)
 
 

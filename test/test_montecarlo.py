@@ -152,9 +152,9 @@ def test_the_report_and_a_worst_member_rerun_through_the_graph(tmp_path, mplclea
     row = read_table(out / "members.csv")[member]
     run = run_graph(files)
     m = summarize(run.trajectory, run.cfg)
-    assert float(row["rms_e1_x"]) == pytest.approx(m["rms_e1"][0], rel=1e-12)
-    assert float(row["omega_error_rel"]) == pytest.approx(m["omega_z"]["relative_error"], rel=1e-12)
-    assert float(row["peak_u_y"]) == m["peak_u"][1]
+    assert float(row["rms_e1_x"]) == pytest.approx(m.rms_e1[0], rel=1e-12)
+    assert float(row["omega_error_rel"]) == pytest.approx(m.estimates.omega_z.relative_error, rel=1e-12)
+    assert float(row["peak_u_y"]) == m.peak_u[1]
     assert np.isfinite(float(row["k_error_max_rel"]))
 
 

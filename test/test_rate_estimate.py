@@ -31,15 +31,15 @@ def run(scenario: str = "fig04_abc", **overrides):
 
 
 def k_error(m) -> float:
-    return max(abs(m["estimate_errors"][n]) for n in ("K_xx", "K_xy", "K_yy"))
+    return max(abs(m.estimates.estimate_errors[n]) for n in ("K_xx", "K_xy", "K_yy"))
 
 
 def test_without_disturbance_every_estimate_is_exact():
     """T = 5: Ω̂ within 0.01 %, K̂ within 0.01 %, D̂ within 1 % (the gradient law's D̂ is 2,500 % off)."""
     _, traj, m = run(horizon=5.0)
-    assert abs(m["omega_z"]["relative_error"]) < 1e-4, m["omega_z"]
+    assert abs(m.estimates.omega_z.relative_error) < 1e-4, m.estimates.omega_z
     assert k_error(m) < 1e-4
-    assert max(abs(m["estimate_errors"][n]) for n in ("D_xx", "D_xy", "D_yy")) < 1e-2
+    assert max(abs(m.estimates.estimate_errors[n]) for n in ("D_xx", "D_xy", "D_yy")) < 1e-2
     assert np.abs(traj.estimates[-1, 7:]).max() < 1e-6  # no disturbance is found where there is none
 
 
@@ -48,7 +48,7 @@ def test_tracking_is_at_least_as_good_as_abc_with_the_gradient_law():
     _, _, ls = run(horizon=8.0)
     cfg = LoopConfig.from_files(CONFIG / "abc.yaml", overrides={"horizon": 8.0})
     gradient = summarize(simulate(cfg), cfg)
-    assert max(ls["rms_e1_last_quarter"]) <= 1.1 * max(gradient["rms_e1_last_quarter"])
+    assert max(ls.rms_e1_last_quarter) <= 1.1 * max(gradient.rms_e1_last_quarter)
 
 
 def test_under_noise_the_error_is_at_the_bound_and_the_1sigma_is_honest():
@@ -60,10 +60,10 @@ def test_under_noise_the_error_is_at_the_bound_and_the_1sigma_is_honest():
     errors, sigmas, bounds = [], [], []
     for seed in range(201, 209):
         _, _, m = run("fig04_abc_noise", horizon=10.0, **{"disturbance.seed": seed})
-        w = m["omega_z"]
-        errors.append(w["error_rad_s"])
-        sigmas.append(w["stddev_rad_s"])
-        bounds.append(w["bound_rad_s"])
+        w = m.estimates.omega_z
+        errors.append(w.error_rad_s)
+        sigmas.append(w.stddev_rad_s)
+        bounds.append(w.bound_rad_s)
     errors, sigmas = np.array(errors), np.array(sigmas)
     rms, bound = np.sqrt(np.mean(errors**2)), np.mean(bounds)
     assert 0.1 < bound < 3.0  # rad/s: 10 time units of the paper's noise
@@ -83,8 +83,8 @@ def test_a_step_is_one_unknown_more(scenario):
     for seed in range(211, 216):
         _, traj, m = run(scenario, horizon=8.0, **{"disturbance.step_time": 4.0, "disturbance.noise_std": 1.0,
                                                    "disturbance.seed": seed})
-        errors.append(m["omega_z"]["error_rad_s"])
-        bounds.append(m["omega_z"]["bound_rad_s"])
+        errors.append(m.estimates.omega_z.error_rad_s)
+        bounds.append(m.estimates.omega_z.bound_rad_s)
         assert k_error(m) < 0.01
         np.testing.assert_allclose(traj.estimates[-1, 7:], [100.0, 100.0], rtol=0.01)
     assert np.sqrt(np.mean(np.square(errors))) <= 1.8 * np.mean(bounds), (errors, bounds)
@@ -96,7 +96,7 @@ def test_no_divergence_over_rates_and_parameter_variations(rate, variation):
     _, traj, m = run(horizon=3.0, **{"physical.omega_z": rate, "variation.spring": variation,
                                      "variation.damping": variation, "variation.coupling": variation})
     assert np.isfinite(traj.state).all() and np.abs(traj.state).max() < 50
-    assert abs(m["omega_z"]["error_rad_s"]) < 0.01, m["omega_z"]
+    assert abs(m.estimates.omega_z.error_rad_s) < 0.01, m.estimates.omega_z
 
 
 def test_the_bound_agrees_with_an_independent_fisher_information():

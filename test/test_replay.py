@@ -104,8 +104,8 @@ def test_an_old_run_is_re_read_with_least_squares(bag, tmp_path, capfd, mplclean
     new = load_run(new_bag)
     assert new.cfg.estimator_method == "least_squares" and np.array_equal(new.trajectory.state,
                                                                           load_run(bag).trajectory.state)
-    w = summarize(new.trajectory, new.cfg)["omega_z"]
-    assert w["stddev_rad_s"] > 0 and abs(w["error_rad_s"]) <= 4 * w["bound_rad_s"], w
+    w = summarize(new.trajectory, new.cfg).estimates.omega_z
+    assert w.stddev_rad_s > 0 and abs(w.error_rad_s) <= 4 * w.bound_rad_s, w
     assert main([str(new_bag)]) == 0
     line = next(x for x in capfd.readouterr().out.splitlines() if x.startswith("angular rate estimate"))
     assert " ± " in line and "(1σ; bound " in line, line

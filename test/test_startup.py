@@ -120,7 +120,7 @@ def test_a_recorder_that_joins_a_run_under_way_records_from_there_and_says_what_
     core = simulate(LoopConfig.from_files(*params))
     assert np.array_equal(run.trajectory.state, core.state[first : first + n])
     assert np.array_equal(run.trajectory.estimates, core.estimates[first : first + n])
-    assert analyze(bag)["first_step"] == first
+    assert analyze(bag).metrics.first_step == first
 
 
 def test_four_nodes_with_only_the_params_file_record_every_step(abc_yaml, prefix, tmp_path):

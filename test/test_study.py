@@ -35,8 +35,8 @@ def test_fig03_fig04_abc_tracks_far_better_than_dull():
 def test_fig05_estimates_converge_to_the_plant_without_disturbance():
     """The full 40 time units: Ω̂ within 5 % and K̂ within 1 % of the plant's values."""
     m, _ = graph_metrics("fig04_abc")
-    assert abs(m["omega_z"]["relative_error"]) < 0.05, m["omega_z"]
-    assert max(abs(m["estimate_errors"][k]) for k in ("K_xx", "K_xy", "K_yy")) < 0.01
+    assert abs(m.estimates.omega_z.relative_error) < 0.05, m.estimates.omega_z
+    assert max(abs(m.estimates.estimate_errors[k]) for k in ("K_xx", "K_xy", "K_yy")) < 0.01
 
 
 @pytest.mark.ros  # its scenarios run through the graph

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,32 +21,58 @@ from gyro_controller.ftr import FTR
 from gyro_sim.bag.reader import BagError, load_run
 from gyro_sim.bag.recover import recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
-from gyro_sim.loop.metrics import format_summary, summarize
+from gyro_sim.loop.metrics import RunMetrics, format_summary, summarize
 from gyro_sim.tools.cli import OutputError, error, interruptible, output_dir
 from gyro_sim.tools.plots import plot_control, plot_drive, plot_estimates, plot_tracking
 
 
-def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path | None = None) -> dict[str, Any]:
+@dataclass(frozen=True)
+class BagFacts:
+    """What the bag says of itself: messages per topic, complete or not, the run's steps and law.
+
+    ``set_aside``: per topic, messages received while it had a second publisher (not analysed).
+    """
+
+    path: str
+    counts: dict[str, int]
+    complete: bool
+    steps: int
+    law: str
+    set_aside: dict[str, int]
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """A bag's metrics, its facts, its run-time parameter changes (with their ``time``) and stops."""
+
+    metrics: RunMetrics
+    bag: BagFacts
+    parameter_changes: list[dict[str, Any]]
+    stops: list[dict[str, Any]]
+
+    def to_dict(self) -> dict[str, Any]:
+        """``metrics.json``: the metrics at the top level, then ``bag``, ``parameter_changes``, ``stops``."""
+        return self.metrics.to_dict() | {"bag": vars(self.bag), "parameter_changes": self.parameter_changes,
+                                         "stops": self.stops}
+
+
+def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path | None = None) -> Analysis:
     """Metrics of a bag; with ``out``, also write ``metrics.json`` and three PNG figures.
 
     With ``compare`` (another bag of the same reference, e.g. a re-estimation),
     also ``estimates_compare.png`` with both estimate trajectories.
-
-    Returns:
-        ``metrics.summarize`` of the recorded trajectory, plus ``bag`` facts.
     """
     run = load_run(path)
-    metrics = summarize(run.trajectory, run.cfg)
-    metrics["bag"] = {"path": str(run.path), "counts": run.counts, "complete": run.complete, "steps": run.cfg.steps,
-                      "law": run.cfg.law.name, "set_aside": run.set_aside}
-    metrics["parameter_changes"] = [c | {"time": c["step"] * run.cfg.dt} for c in run.changes]
-    metrics["stops"] = run.stops
+    analysis = Analysis(summarize(run.trajectory, run.cfg),
+                        BagFacts(str(run.path), run.counts, run.complete, run.cfg.steps, run.cfg.law.name,
+                                 run.set_aside),
+                        [c | {"time": c["step"] * run.cfg.dt} for c in run.changes], run.stops)
     if out is not None:
         import matplotlib.pyplot as plt
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        (out / "metrics.json").write_text(json.dumps(analysis.to_dict(), indent=2))
         figs: dict[str, Figure] = {"tracking_error.png": plot_tracking(run.trajectory, run.cfg),
                 "control.png": plot_control(run.trajectory)}
         if run.cfg.law.code == FTR:
@@ -59,27 +86,30 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
                     compare=other.trajectory, labels=(Path(path).name, Path(compare).name))
         for name, fig in figs.items():
             for ax in fig.axes:  # where a run-time parameter change took effect
-                for c in metrics["parameter_changes"]:
+                for c in analysis.parameter_changes:
                     ax.axvline(c["time"], color="0.3", ls="--", lw=0.8)
-            if metrics["parameter_changes"]:
+            if analysis.parameter_changes:
                 fig.text(0.01, 0.005, "dashed: run-time parameter changes ("
                          + "; ".join(f"t = {c['time']:g}: " + ", ".join(f"{k} = {v}" for k, v in c["changes"].items())
-                                     for c in metrics["parameter_changes"]) + ")", fontsize=7)
+                                     for c in analysis.parameter_changes) + ")", fontsize=7)
             fig.savefig(out / name, dpi=110)
             plt.close(fig)
-    return metrics
+    return analysis
 
 
-def compare_table(a: dict[str, Any], b: dict[str, Any], name_a: str, name_b: str) -> str:
+def compare_table(a: RunMetrics, b: RunMetrics, name_a: str, name_b: str) -> str:
     """The two runs' main metrics side by side, with their ratio (a / b)."""
     rows: list[tuple[str, float, float]] = []
-    for key, label in (("rms_e1", "RMS e1"), ("rms_e1_last_quarter", "RMS e1, last quarter"),
-                       ("max_e1_last_quarter", "max |e1|, last quarter"), ("peak_u", "peak |u|")):
-        rows += [(f"{label} {axis}", a[key][i], b[key][i]) for i, axis in enumerate("xy")]
-    if "omega_z" in a and "omega_z" in b:
-        rows.append(("Ω̂ at the end [rad/s]", a["omega_z"]["estimate_rad_s"], b["omega_z"]["estimate_rad_s"]))
-        rows.append(("|Ω̂ error| [rad/s]", abs(a["omega_z"]["error_rad_s"]), abs(b["omega_z"]["error_rad_s"])))
-        rows.append(("Ω̂ settling time", a["omega_z"]["settling_time"], b["omega_z"]["settling_time"]))
+    for label, pa, pb in (("RMS e1", a.rms_e1, b.rms_e1),
+                          ("RMS e1, last quarter", a.rms_e1_last_quarter, b.rms_e1_last_quarter),
+                          ("max |e1|, last quarter", a.max_e1_last_quarter, b.max_e1_last_quarter),
+                          ("peak |u|", a.peak_u, b.peak_u)):
+        rows += [(f"{label} {axis}", pa[i], pb[i]) for i, axis in enumerate("xy")]
+    if a.estimates is not None and b.estimates is not None:
+        wa, wb = a.estimates.omega_z, b.estimates.omega_z
+        rows.append(("Ω̂ at the end [rad/s]", wa.estimate_rad_s, wb.estimate_rad_s))
+        rows.append(("|Ω̂ error| [rad/s]", abs(wa.error_rad_s), abs(wb.error_rad_s)))
+        rows.append(("Ω̂ settling time", wa.settling_time, wb.settling_time))
     width = max(12, len(name_a), len(name_b))
     lines = [f"{'comparison':28s} {name_a:>{width}s} {name_b:>{width}s} {'ratio':>9s}"]
     for label, x, y in rows:
@@ -108,29 +138,29 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print(recover(args.bag, done).describe(), file=sys.stderr)
             args.bag = done
-        metrics = analyze(args.bag, args.out, args.compare)
+        analysis = analyze(args.bag, args.out, args.compare)
     except (BagError, OutputError) as exc:
         return error("gyro_analyze", exc, ExitCode.BAD_INPUT)
     except OSError as exc:  # a full disk or a vanished directory while writing the recovery or the figures
         return error("gyro_analyze", f"{exc.filename or args.bag}: {exc.strerror or exc}", ExitCode.FAILURE)
-    bag = metrics["bag"]
-    first, last = metrics["first_step"], metrics["first_step"] + metrics["steps"] - 1
-    status = ("complete" if bag["complete"] else
-              f"PARTIAL: steps {first} to {last} of 0 to {bag['steps'] - 1} (the recorder joined late or lost "
+    metrics, bag = analysis.metrics, analysis.bag
+    first, last = metrics.first_step, metrics.first_step + metrics.steps - 1
+    status = ("complete" if bag.complete else
+              f"PARTIAL: steps {first} to {last} of 0 to {bag.steps - 1} (the recorder joined late or lost "
               "messages)" if first else "INCOMPLETE (the run was stopped)")
-    print(f"{bag['path']}: law '{bag['law']}', {metrics['steps']} steps, {status}; messages per topic {bag['counts']}")
-    for stop in metrics["stops"]:
+    print(f"{bag.path}: law '{bag.law}', {metrics.steps} steps, {status}; messages per topic {bag.counts}")
+    for stop in analysis.stops:
         print(f"STOPPED before the end by {stop['node']}: {stop['why']}")
-    if bag["set_aside"]:
-        aside = ", ".join(f"{n} on '{t}'" for t, n in bag["set_aside"].items())
+    if bag.set_aside:
+        aside = ", ".join(f"{n} on '{t}'" for t, n in bag.set_aside.items())
         print(f"set aside, not analysed: {aside} (received while the topic had a second publisher; "
               "see the README, 'Foreign nodes')")
     print(format_summary(metrics))
-    if metrics["parameter_changes"]:
+    if analysis.parameter_changes:
         print("\nrun-time parameter changes (the recorded parameters are those at the start):")
-        if metrics["stops"]:
+        if analysis.stops:
             print("  (the run was stopped, see above: a change may be one that the node named did not send)")
-        for c in metrics["parameter_changes"]:
+        for c in analysis.parameter_changes:
             changes = ", ".join(f"{k} = {v!r}" for k, v in c["changes"].items())
             print(f"  step {c['step']} (t = {c['time']:g}): {c['node']}: {changes}")
     if args.compare:
@@ -139,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         except BagError as exc:
             return error("gyro_analyze", exc, ExitCode.BAD_INPUT)
         print()
-        print(compare_table(metrics, other, args.bag.name, args.compare.name))
+        print(compare_table(metrics, other.metrics, args.bag.name, args.compare.name))
     if args.out:
         print(f"wrote {args.out}/metrics.json and figures")
     return 0

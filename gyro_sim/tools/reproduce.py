@@ -26,7 +26,7 @@ from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError, as_float
 from gyro_sim.graph import GraphError, run_graph
 from gyro_sim.loop.config import LoopConfig
-from gyro_sim.loop.metrics import format_omega, summarize
+from gyro_sim.loop.metrics import EstimateMetrics, RunMetrics, format_omega, summarize
 from gyro_sim.montecarlo.report import criteria_text, point_summary, summary_markdown, wilson
 from gyro_sim.montecarlo.report import write_report as write_mc_report
 from gyro_sim.montecarlo.run import Engine, Row, default_workers, meets, run_study
@@ -141,38 +141,46 @@ def write_figures(runs: dict[str, RecordedRun], out: Path) -> list[Path]:
     return paths
 
 
-def _rel(m: dict[str, Any], names: tuple[str, ...]) -> float:
-    """Largest relative error of the estimates ``names`` in metrics ``m``."""
-    return max(abs(float(m["estimate_errors"][n])) for n in names)
+def _rel(m: EstimateMetrics, names: tuple[str, ...]) -> float:
+    """Largest relative error of the estimates ``names`` in ``m``."""
+    return max(abs(float(m.estimate_errors[n])) for n in names)
 
 
-def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun]) -> list[Claim]:
+def _estimates(m: RunMetrics) -> EstimateMetrics:
+    """The estimate metrics of a scenario run with an adaptive law (all but the dull controller's)."""
+    if m.estimates is None:
+        raise ValueError("a claim on the estimates of a run without estimator")
+    return m.estimates
+
+
+def check_claims(metrics: dict[str, RunMetrics], runs: dict[str, RecordedRun]) -> list[Claim]:
     """The paper's claims with the numbers that decide them."""
     claims = []
     abc, dull = metrics.get("fig04_abc"), metrics.get("fig03_dull")
     if abc and dull:
-        a, d = max(abc["rms_e1_last_quarter"]), min(dull["rms_e1_last_quarter"])
+        a, d = max(abc.rms_e1_last_quarter), min(dull.rms_e1_last_quarter)
         claims.append(Claim.decided(
             "ABC's tracking error converges near zero and is far below the dull controller's (Figs 3, 4).",
             Criterion("RMS e1 over the last quarter, ABC", a, min(1e-3, 0.01 * d),
                       f"1e-3 and 1 % of the dull controller's {d:.2e}"), f"Ratio {d / a:.0f}."))
     if abc:
-        w = abc["omega_z"]
+        abc_estimates = _estimates(abc)
+        w = abc_estimates.omega_z
         claims.append(Claim.decided(
             "Ω̂ converges to the true Ω_z (within 5 % at the end of the undisturbed ABC run, Fig 5).",
-            Criterion("final |Ω̂ − Ω_z|", abs(w["error_rad_s"]), 0.05 * abs(w["true_rad_s"]),
-                      f"5 % of the true rate, {w['true_rad_s']:.4g} rad/s", " rad/s"),
-            f"Ω̂ = {w['estimate_rad_s']:.4f} rad/s."))
-        k = _rel(abc, ("K_xx", "K_xy", "K_yy"))
+            Criterion("final |Ω̂ − Ω_z|", abs(w.error_rad_s), 0.05 * abs(w.true_rad_s),
+                      f"5 % of the true rate, {w.true_rad_s:.4g} rad/s", " rad/s"),
+            f"Ω̂ = {w.estimate_rad_s:.4f} rad/s."))
+        k = _rel(abc_estimates, ("K_xx", "K_xy", "K_yy"))
         claims.append(Claim.decided("K̂ converges to the plant's K (Fig 5).",
                                     Criterion("largest relative error of K̂", k, 0.01, "1 %")))
-        dmax = _rel(abc, ("D_xx", "D_xy", "D_yy"))
+        dmax = _rel(abc_estimates, ("D_xx", "D_xy", "D_yy"))
         run = runs["fig04_abc"]
         cfg = run.cfg
         w2 = np.diag(cfg.reference.frequency**2)
         predicted = cfg.plant.damping + 0.5 * cfg.dt * (cfg.plant.stiffness - w2)
-        got = np.array([[abc["final_estimates"]["D_xx"], abc["final_estimates"]["D_xy"]],
-                        [abc["final_estimates"]["D_xy"], abc["final_estimates"]["D_yy"]]])
+        final = abc_estimates.final_estimates
+        got = np.array([[final["D_xx"], final["D_xy"]], [final["D_xy"], final["D_yy"]]])
         dev = np.abs(got / predicted - 1).max()
         claims.append(Claim.decided(
             "D̂ converges to the plant's D (Fig 5).", Criterion("largest relative error of D̂", dmax, 0.1, "10 %"),
@@ -183,39 +191,40 @@ def check_claims(metrics: dict[str, dict[str, Any]], runs: dict[str, RecordedRun
             f"{100 * dev:.1f} % of that. The paper's continuous-time analysis has no hold."))
     noise = metrics.get("fig04_abc_noise")
     if noise:
-        w = noise["omega_z"]
+        noise_estimates = _estimates(noise)
+        w = noise_estimates.omega_z
         claims.append(Claim.decided(
             "With the random disturbance the estimates still converge, Ω̂ included (Figs 4–6; one run, seed 1).",
-            Criterion("final |Ω̂ − Ω_z|", abs(w["error_rad_s"]), 0.05 * abs(w["true_rad_s"]),
-                      f"5 % of the true rate, {w['true_rad_s']:.4g} rad/s", " rad/s"),
-            f"Ω̂ ends at {w['estimate_rad_s']:.2f} rad/s; K̂ within "
-            f"{100 * _rel(noise, ('K_xx', 'K_xy', 'K_yy')):.3f} %. The Coriolis force 2Ω_z q̇ ≈ 0.12 is "
+            Criterion("final |Ω̂ − Ω_z|", abs(w.error_rad_s), 0.05 * abs(w.true_rad_s),
+                      f"5 % of the true rate, {w.true_rad_s:.4g} rad/s", " rad/s"),
+            f"Ω̂ ends at {w.estimate_rad_s:.2f} rad/s; K̂ within "
+            f"{100 * _rel(noise_estimates, ('K_xx', 'K_xy', 'K_yy')):.3f} %. The Coriolis force 2Ω_z q̇ ≈ 0.12 is "
             f"about a tenth of the noise (std 1.0), which the γ_Ω-law integrates; RMS e1 still "
-            f"{max(noise['rms_e1_last_quarter']):.1e}."))
+            f"{max(noise.rms_e1_last_quarter):.1e}."))
     step, robust = metrics.get("fig07_step"), metrics.get("fig08_step_robust")
     step_claim = ("With the robust term the tracking error stays small after the step, clearly smaller than "
                   "without (Figs 7, 8).")
     if step and robust:
         robust_cfg = runs["fig08_step_robust"].cfg
         at, rho = robust_cfg.disturbance.step_time, as_float(robust_cfg.values["robust.rho"])
-    if step and robust and not ("after_step" in step and "after_step" in robust):
+    if step and robust and (step.after_step is None or robust.after_step is None):
         claims.append(Claim(step_claim, None, f"the horizon ends before the step at t = {at:g}."))
-    elif step and robust:
-        s, r_ = max(step["after_step"]["rms_e1"]), max(robust["after_step"]["rms_e1"])
-        sm, rm = max(step["after_step"]["max_e1"]), max(robust["after_step"]["max_e1"])
+    elif step and robust and step.after_step is not None and robust.after_step is not None:
+        s, r_ = max(step.after_step.rms_e1), max(robust.after_step.rms_e1)
+        sm, rm = max(step.after_step.max_e1), max(robust.after_step.max_e1)
         claims.append(Claim.decided(
             step_claim, Criterion(f"after t = {at:g}: RMS e1 with ρ = {rho:g}", r_, 0.5 * s,
                                   f"half of the {s:.2e} without"),
             f"{s / r_:.1f}× smaller; max |e1| {rm:.3f} vs {sm:.3f}. Ω̂ is lost in both runs, in different ways: "
-            f"without ρ the step drives it to {step['omega_z']['estimate_rad_s']:.0f} rad/s; with ρ = {rho:g} "
+            f"without ρ the step drives it to {_estimates(step).omega_z.estimate_rad_s:.0f} rad/s; with ρ = {rho:g} "
             f"the sgn chatter under "
             f"the hold ruins it from the start ({_before_step(runs['fig08_step_robust']):.0f} rad/s just before "
-            f"the step, {robust['omega_z']['estimate_rad_s']:.0f} rad/s at the end). One run each, seed-free."))
+            f"the step, {_estimates(robust).omega_z.estimate_rad_s:.0f} rad/s at the end). One run each, seed-free."))
     park, abcn = metrics.get("fig09_park"), metrics.get("fig04_abc_noise")
     if park and abcn:
-        po, ao = max(park["overshoot"]), max(abcn["overshoot"])
-        ps, as_ = max(park["settling_time"]), max(abcn["settling_time"])
-        pu, au = max(park["peak_u"]), max(abcn["peak_u"])
+        po, ao = max(park.overshoot), max(abcn.overshoot)
+        ps, as_ = max(park.settling_time), max(abcn.settling_time)
+        pu, au = max(park.peak_u), max(abcn.peak_u)
         claims.append(Claim(
             "Park's controller shows a larger transient or slower settling than ABC under the same conditions "
             "(Figs 9–11).", po > 1.1 * ao or ps > 1.1 * as_,
@@ -436,7 +445,7 @@ def _fmt(v: list[float], f: str = ".2e") -> str:
     return " / ".join(format(x, f) for x in v)
 
 
-def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]], claims: list[Claim], out: Path,
+def write_report(runs: dict[str, RecordedRun], metrics: dict[str, RunMetrics], claims: list[Claim], out: Path,
                  wall: float, figures: list[Path], seeds: list[dict[str, Any]] | None = None,
                  robust: tuple[MonteCarloSpec, list[Row], Path] | None = None,
                  loops: list[str] | None = None) -> Path:
@@ -459,17 +468,18 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
         if m is None:
             continue
         est = ("—", "—", "—")
-        if "omega_z" in m:
-            w = m["omega_z"]
-            est = (f"{w['estimate_rad_s']:.3f} ({100 * w['relative_error']:+.1f} %)",
-                   f"{100 * _rel(m, ('K_xx', 'K_xy', 'K_yy')):.3f} %",
-                   f"{100 * _rel(m, ('D_xx', 'D_xy', 'D_yy')):.0f} %")
+        if m.estimates is not None:
+            w = m.estimates.omega_z
+            est = (f"{w.estimate_rad_s:.3f} ({100 * w.relative_error:+.1f} %)",
+                   f"{100 * _rel(m.estimates, ('K_xx', 'K_xy', 'K_yy')):.3f} %",
+                   f"{100 * _rel(m.estimates, ('D_xx', 'D_xy', 'D_yy')):.0f} %")
         label = with_run_values(sc.label, runs[sc.name].cfg)
-        lines.append(f"| {sc.name}: {label} | {_fmt(m['rms_e1'])} | {_fmt(m['rms_e1_last_quarter'])} | "
-                     f"{_fmt(m['max_e1_last_quarter'])} | {_fmt(m['settling_time'], '.2f')} | "
-                     f"{_fmt(m['overshoot'], '.3f')} | {_fmt(m['peak_u'], '.0f')} | {est[0]} | {est[1]} | {est[2]} |")
+        lines.append(f"| {sc.name}: {label} | {_fmt(m.rms_e1)} | {_fmt(m.rms_e1_last_quarter)} | "
+                     f"{_fmt(m.max_e1_last_quarter)} | {_fmt(m.settling_time, '.2f')} | "
+                     f"{_fmt(m.overshoot, '.3f')} | {_fmt(m.peak_u, '.0f')} | {est[0]} | {est[1]} | {est[2]} |")
     lines += ["", "Ω̂ at the end with the estimator's 1σ and the run's Cramér–Rao bound:", ""]
-    lines += [f"- {name}: {format_omega(m['omega_z'])}" for name, m in metrics.items() if "omega_z" in m]
+    lines += [f"- {name}: {format_omega(m.estimates.omega_z)}" for name, m in metrics.items()
+              if m.estimates is not None]
     if seeds:
         lines += ["", f"## The rate estimate on {seeds[0]['seeds']} seeds", "",
                   "Each estimator × scenario × seed through the pure loop (which the graph equals bit for bit). "
@@ -502,7 +512,7 @@ def write_report(runs: dict[str, RecordedRun], metrics: dict[str, dict[str, Any]
 
 def reproduce(out: Path, configs: Path | None = None, horizon: float | None = None,
               names: list[str] | None = None, seeds: int = len(SEEDS), members: int = MEMBERS,
-              workers: int = 1, loop_members: int = LOOP_MEMBERS) -> tuple[dict[str, dict[str, Any]], list[Claim]]:
+              workers: int = 1, loop_members: int = LOOP_MEMBERS) -> tuple[dict[str, RunMetrics], list[Claim]]:
     """Run the whole study into ``out``; return (metrics per scenario, claims).
 
     With ``seeds`` > 0, also the seed study (``seed_study``) of that many seeds; with ``members`` > 0,
@@ -543,7 +553,7 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
                         f"{c.evidence}") for c in claims]
     figures = write_figures(runs, out)
     wall = time.monotonic() - t0
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    (out / "metrics.json").write_text(json.dumps({name: m.to_dict() for name, m in metrics.items()}, indent=2))
     write_report(runs, metrics, claims, out, wall, figures, summary, robust, loops)
     return metrics, claims
 
@@ -574,9 +584,9 @@ def main(argv: list[str] | None = None) -> int:
         return error("gyro_reproduce", exc, ExitCode.FAILURE)
     print(f"\n{'scenario':20s} {'RMS e1 last quarter (x / y)':>30s} {'peak |u|':>9s} {'Ω̂ [rad/s]':>12s}")
     for name, m in metrics.items():
-        w = f"{m['omega_z']['estimate_rad_s']:12.4f}" if "omega_z" in m else f"{'—':>12s}"
-        print(f"{name:20s} {m['rms_e1_last_quarter'][0]:14.3e} / {m['rms_e1_last_quarter'][1]:.3e} "
-              f"{max(m['peak_u']):9.0f} {w}")
+        w = f"{m.estimates.omega_z.estimate_rad_s:12.4f}" if m.estimates is not None else f"{'—':>12s}"
+        print(f"{name:20s} {m.rms_e1_last_quarter[0]:14.3e} / {m.rms_e1_last_quarter[1]:.3e} "
+              f"{max(m.peak_u):9.0f} {w}")
     print(f"\n{args.out}/report.md, metrics.json and figures written in {time.monotonic() - t0:.1f} s")
     for c in claims:
         print(f"  [{c.verdict}] {c.text}")

@@ -59,18 +59,19 @@ def run_member(member: tuple[Path, str, str, int, float | None]) -> dict[str, An
     cfg = LoopConfig.from_files(configs / "abc.yaml", configs / "scenarios" / f"{scenario}.yaml", overrides=overrides)
     traj = simulate(cfg)
     m = summarize(traj, cfg)
-    w = m["omega_z"]
-    rel = {n: m["estimate_errors"][n] for n in ESTIMATE_NAMES[:OMEGA_INDEX]}
+    assert m.estimates is not None  # every seed-study estimator is adaptive
+    w = m.estimates.omega_z
+    rel = {n: m.estimates.estimate_errors[n] for n in ESTIMATE_NAMES[:OMEGA_INDEX]}
     return {
         "scenario": scenario, "estimator": estimator, "seed": seed,
-        "omega_error_rad_s": w["error_rad_s"], "omega_stddev_rad_s": w["stddev_rad_s"],
-        "omega_bound_rad_s": w["bound_rad_s"], "omega_true_rad_s": w["true_rad_s"],
+        "omega_error_rad_s": w.error_rad_s, "omega_stddev_rad_s": w.stddev_rad_s,
+        "omega_bound_rad_s": w.bound_rad_s, "omega_true_rad_s": w.true_rad_s,
         "rho": as_float(cfg.values["robust.rho"]), "step_time": cfg.disturbance.step_time,
         "step": max(abs(a) for a in cfg.disturbance.step_amplitude),
-        "omega_settling_time": w["settling_time"],
+        "omega_settling_time": w.settling_time,
         "k_error": max(abs(rel[n]) for n in ("K_xx", "K_xy", "K_yy")),
         "d_error": max(abs(rel[n]) for n in ("D_xx", "D_xy", "D_yy")),
-        "rms_e1_last_quarter": max(m["rms_e1_last_quarter"]),
+        "rms_e1_last_quarter": max(m.rms_e1_last_quarter),
         "diverged": not bool(np.isfinite(traj.state).all()),
     }
 
