@@ -3,9 +3,8 @@
 Plant, controller, estimator and recorder (no bag: a process recorder keeps nothing) run
 ``--steps`` steps (default 2,000,000) started like `ros2 run` with only the params file;
 /proc/<pid>/status VmRSS of each is sampled every second. Prints RSS at start (after 5 % of
-the wall time), middle and end, per node [MiB]. Before the disturbance was drawn in blocks the
-plant allocated 16 bytes per step at start (32 MB for 2,000,000 steps; 14.9 GiB at the largest
-horizon).
+the wall time), middle and end, per node [MiB]: flat in the steps (the disturbance is drawn in
+blocks; a whole-run table would be 16 bytes a step).
 """
 
 from __future__ import annotations

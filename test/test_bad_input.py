@@ -31,7 +31,7 @@ pytestmark = pytest.mark.ros  # every test here starts DDS participants
 
 
 def test_the_recorder_survives_messages_it_cannot_store(harness, tmp_path):
-    """Before: one state with a negative stamp killed the recorder (OverflowError in the writer and in close)."""
+    """A state with a negative stamp is counted as unstorable; the recorder keeps recording and closes its bag."""
     from gyro_sim.bag.reader import open_bag
     from gyro_sim.bag.recorder_node import RecorderNode
 

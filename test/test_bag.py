@@ -149,7 +149,7 @@ def test_bag_is_complete_after_signal(abc_yaml, prefix, tmp_path, storage, sig, 
 
 
 def test_a_namespaced_run_records_and_analyses_as_such(abc_yaml, prefix, tmp_path):
-    """Before: topics were recorded relative ('state'), so a namespaced bag lost its namespace."""
+    """Topics are recorded by their absolute names, so a namespaced run's bag keeps its namespace."""
     from helpers import fresh_domain
 
     bag = tmp_path / "bag"
@@ -173,9 +173,6 @@ def test_a_partial_recording_gives_its_longest_run_of_steps_on_every_topic():
     """A late recorder that lost messages: its trajectory is the longest run of steps on every topic.
 
     The latest of equal runs; never an empty trajectory: a bag with no step on every topic is a ValueError.
-
-    Before, it took the steps from the latest first message on, up to the first gap: a topic whose message of
-    that step was lost gave a trajectory of 0 steps (seen under load in the late-recorder test).
     """
     from gyro_sim.bag.trajectory import trajectory_from_raw
     from gyro_sim.loop.schema import SCHEMA

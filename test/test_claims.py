@@ -23,7 +23,7 @@ def _row(scenario: str, rate: float, error_rms: float, rho: float = 0.0) -> dict
 
 
 def test_the_seed_claims_bound_is_five_percent_of_the_configured_rate():
-    """Before: '< 5 % of the rate' was decided by a fixed 0.5 rad/s (true only at 10 rad/s)."""
+    """'< 5 % of the rate' is decided by 5 % of each run's own true rate, not by a fixed bound."""
     for rate, error, holds in ((10.0, 0.4, True), (20.0, 0.9, True), (4.0, 0.4, False)):
         [claim] = seed_claims([_row("fig04_abc_noise", rate, error)], step_seen=True)
         assert claim.holds is holds and f"criterion < {0.05 * rate:.3g} rad/s" in claim.evidence, claim

@@ -58,7 +58,7 @@ def test_killed_peer_stops_the_plant_naming_it_and_the_bag_is_kept(abc_yaml, pre
 def test_a_killed_recorder_loses_at_most_the_last_second(abc_yaml, prefix, tmp_path):
     """SIGKILL of the recorder mid-run: gyro_analyze recovers every flushed chunk into BAG.recovered.
 
-    Before: a 0-byte mcap, nothing recoverable. The plant cannot run more than
+    The plant cannot run more than
     lockstep.recorder_window (48) steps ahead of what the recorder has taken in, so its last step
     bounds what the recorder had; what is recovered is at most ~1 s (a few thousand steps) short of it.
     """
@@ -93,8 +93,7 @@ def test_a_full_disk_stops_the_recorder_in_one_line_and_its_peers_within_seconds
     Not less: the limit holds for the process's Fast DDS shared-memory segment too (549,408 bytes);
     at 400 kB the recorder fell back to UDP and twice in twelve runs took over 1.5 s to start.
 
-    Before: a traceback and a bag that could not be read, and peers that waited for their timeout.
-    Now: one line naming the bag and the free space, exit 1; the peers stop on the recorder's
+    One line naming the bag and the free space, exit 1; the peers stop on the recorder's
     stop message (not on their 3 s lockstep timeout); gyro_analyze recovers the steps on disk,
     which equal the pure loop's.
     """
@@ -132,7 +131,7 @@ def test_peer_that_never_appears_gives_a_startup_timeout(abc_yaml, prefix, tmp_p
 
 @pytest.mark.parametrize("node", ["plant_node", "controller_node", "estimator_node", "recorder_node"])
 def test_use_sim_time_cannot_stop_the_watchdog(abc_yaml, prefix, tmp_path, node):
-    """Before: with use_sim_time the watchdog ran on /clock, which nobody publishes here: the node hung."""
+    """With use_sim_time and no /clock the watchdog still runs (on wall time): the node times out, not hangs."""
     params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {"/**": {"lockstep.startup_timeout": 1.0}})]
     start = time.monotonic()
     [(code, err)] = finish([start_node(prefix, node, params, ros_args=("-p", "use_sim_time:=true"))], timeout=20)
@@ -160,9 +159,9 @@ def test_signal_gives_a_clean_exit(abc_yaml, prefix, node, sig):
 
 @pytest.mark.parametrize("victim", ["controller_node", "recorder_node"])
 def test_a_node_stopped_cleanly_stops_its_peers_within_a_second(abc_yaml, prefix, tmp_path, victim):
-    """Before: after a clean Ctrl-C of one node its peers waited the whole lockstep.timeout and exited 1.
+    """A clean Ctrl-C of one node stops its peers at once, not after their lockstep.timeout.
 
-    Now the stopped node says so on 'lockstep/stop'; its peers stop at once (exit 1: the run is not
+    The stopped node says so on 'lockstep/stop'; its peers stop at once (exit 1: the run is not
     complete) and the recorder closes the bag, readable with every step it had.
     """
     params, bag = long_run(tmp_path, abc_yaml, **{"lockstep.timeout": 10.0})
@@ -242,11 +241,10 @@ def test_every_node_reports_on_diagnostics_and_a_stalled_plant_goes_stale(abc_ya
 def test_a_killed_nodes_shared_memory_is_reclaimed_by_the_next_node_and_a_live_ones_is_not(abc_yaml, prefix):
     """A SIGKILLed node's Fast DDS segment stays in /dev/shm; the next node to start removes it.
 
-    Before, it stayed until someone ran ``rm`` (the README said Fast DDS reclaims it; Fast DDS 2.14 does
-    not). Each node's own segment lock is the ``fastrtps_*_el`` file it holds open (/proc/PID/fd), so the
-    test knows which is whose even with another test run on the machine. The victim's lock file is aged
-    past ``shm.MIN_AGE`` (a lock is judged only once older, so a starting participant is never taken for
-    a dead one).
+    Fast DDS 2.14 does not reclaim it itself. Each node's own segment lock is the ``fastrtps_*_el`` file it
+    holds open (/proc/PID/fd), so the test knows which is whose even with another test run on the machine.
+    The victim's lock file is aged past ``shm.MIN_AGE`` (a lock is judged only once older, so a starting
+    participant is never taken for a dead one).
     """
     from helpers import stale_fastdds_segments
 

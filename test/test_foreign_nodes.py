@@ -68,8 +68,7 @@ def test_a_node_takes_the_plants_run_id_and_handles_what_came_before(harness):
 def test_two_runs_at_once_do_not_change_each_other(abc_yaml, prefix, tmp_path, domains):
     """Two loops side by side: in two domains, or in one with their own run ids (``lockstep.run_id``).
 
-    Before: a second plant_node in the same domain raised no warning and the loops mixed. In one domain
-    now each node uses its run's messages only, names the other plant, and both runs equal the pure
+    In one domain each node uses its run's messages only, names the other plant, and both runs equal the pure
     loop bit for bit. (Two loops in one domain that both leave the run id to the plant are ambiguous:
     a node takes the first plant it hears; give them ids, or domains.)
     """
@@ -124,12 +123,8 @@ def _stopped_beside(mode: str, match: str, abc_yaml: Path, tmp_path: Path):
 def test_a_foreign_publisher_on_a_loop_topic_is_ignored_named_and_set_aside(abc_yaml, prefix, tmp_path, topic, capfd):
     """A foreign node on a loop topic changes nothing: the run equals the undisturbed one bit for bit.
 
-    Before: a plausible foreign 'state' changed 9,476 of 10,000 controls and every node exited 0; a
-    foreign progress count disabled the recorder's no-loss window (563 of 20,000 messages lost); the
-    recorder stored foreign messages with the loop's, and gyro_analyze refused the bag; a flood of
-    stale controls evicted the lockstep message from the keep-last queue and the loop hung until every
-    node timed out; a later version stopped the run at the first foreign message. Now the messages carry
-    the run id, the foreign ones (another frame id) are ignored and counted, the second publisher is
+    The messages carry the run id, the foreign ones (another frame id) are ignored and counted, the second
+    publisher is
     named at once, the recorder files them under '<topic>/set_aside' and gyro_analyze says how many it
     left out; readers keep all, so the flood (~10,000 messages a second) evicts nothing.
     """
@@ -181,9 +176,7 @@ def test_a_node_that_copies_the_run_id_stops_the_run_naming_it(abc_yaml, prefix,
 def test_a_node_that_forges_the_recorders_progress_stops_the_run_naming_it(abc_yaml, prefix, tmp_path):
     """Plausible progress with the run id copied, ahead of the recorder: the plant stops at the first misfit.
 
-    Before, the plant took it, ran ahead of the recorder's window, and the recorder filed the plant's own
-    later messages under '*/set_aside' (1,718 of 4,000 steps missing) while every node exited 0. Now the
-    real recorder's next progress repeats a step the forger confirmed: the plant rejects it while the topic
+    The real recorder's next progress repeats a step the forger confirmed: the plant rejects it while the topic
     has two publishers, and stops the run naming both. Every step in the bag is the undisturbed run's.
     """
     error, run = _stopped_beside("progress-forger", r"a second publisher on '/recorder/progress': .*/intruder",
@@ -198,8 +191,7 @@ def test_a_node_that_forges_the_recorders_progress_stops_the_run_naming_it(abc_y
 def test_a_document_of_a_node_that_does_not_take_part_is_set_aside(abc_yaml, prefix, tmp_path):
     """A 'run_parameters' with the run id copied, naming a controller /park_node (law park) that sends no control.
 
-    Before, it was stored as the run's own and gyro_analyze reported law 'park' (the run used ABC). Now
-    the recorder stores a document only once the node it names publishes its group's topic; this one is
+    The recorder stores a document only once the node it names publishes its group's topic; this one is
     set aside after 2 s, and the bag analyses as the ABC run it was.
     """
     intruder = _intruder("documents")
@@ -216,9 +208,8 @@ def test_a_document_of_a_node_that_does_not_take_part_is_set_aside(abc_yaml, pre
 def test_a_forged_change_in_a_nodes_name_stops_the_run_naming_the_publishers(abc_yaml, prefix, tmp_path):
     """A 'parameter_changes' with the run id copied, in the controller's name: rho = 0 at step 100.
 
-    Before, it was stored and gyro_analyze reported a rho change that never happened. The node a document
-    names knows what it sent: the controller stops the run, naming the topic's publishers, and the bag
-    says so (gyro_analyze: "STOPPED before the end by /controller_node: …").
+    The node a document names knows what it sent: the controller stops the run, naming the topic's
+    publishers, and the bag says so (gyro_analyze: "STOPPED before the end by /controller_node: …").
     """
     _, run = _stopped_beside("change-forger", r"'parameter_changes' document of run '\w+' names this node, which "
                              r"did not send it \(publishers of '/parameter_changes': .*/intruder", abc_yaml, tmp_path)
@@ -233,8 +224,7 @@ def test_a_forged_change_in_a_nodes_name_stops_the_run_naming_the_publishers(abc
 def test_a_second_recorder_of_the_run_stops_it_naming_both(abc_yaml, prefix, tmp_path):
     """A second recorder_node in the domain takes the run id like any peer and confirms steps too.
 
-    Before, the plant followed whichever confirmed first; the intended bag had 0 steps and every node
-    exited 0. Now its progress repeats the other's steps, and its run_parameters are a second recorder's:
+    Its progress repeats the other's steps, and its run_parameters are a second recorder's:
     the run stops, naming both recorders.
     """
     other = start_node(prefix, "recorder_node", [abc_yaml], ros_args=["-r", "__node:=other_recorder"])

@@ -78,7 +78,7 @@ UNKNOWN = [
 @pytest.mark.ros
 @pytest.mark.parametrize("node,text,ros_args,message", UNKNOWN, ids=[u[3].split(" (")[0] for u in UNKNOWN])
 def test_unknown_names_and_bad_files_exit_2_in_one_line(abc_yaml, prefix, tmp_path, node, text, ros_args, message):
-    """Before: rclpy dropped undeclared names silently, and rcl failed on a bad file with a traceback."""
+    """An undeclared name or a bad params file is one error line naming it, exit 2 (not silence, not a traceback)."""
     params = [abc_yaml]
     if text is not None:
         path = tmp_path / "extra.yaml"
@@ -92,7 +92,7 @@ def test_unknown_names_and_bad_files_exit_2_in_one_line(abc_yaml, prefix, tmp_pa
 
 @pytest.mark.ros
 def test_a_command_line_p_takes_effect_or_the_node_says_why_not(abc_yaml, prefix, tmp_path):
-    """Before: `--params-file config/abc.yaml -p robust.rho:=2.0` ran with rho = 0 without a word.
+    """`--params-file config/abc.yaml -p robust.rho:=2.0` runs with rho = 2.
 
     config/abc.yaml keeps its values in '/**', which a later -p overrides; a node-specific block
     still beats -p (rcl), and the node then says so in one line.

@@ -182,8 +182,8 @@ def test_forgetting_keeps_the_noise_variance_and_a_calibrated_1sigma():
     """λ < 1 discounts the degrees of freedom with the sums: σ̂² ≈ 1 (std-1 noise), no false jumps of d̄.
 
     100 seeds, 20 time units, λ = 0.9999 (a memory of 10,000 periods, two of them in the run): the RMS
-    of the final Ω̂ error equals the mean published 1σ within 15 % (100 seeds: ±7 %). Before the
-    fix σ̂² fell as 1/((1 − λ) N) and a jump was declared every period from t ≈ 25 at λ = 0.999.
+    of the final Ω̂ error equals the mean published 1σ within 15 % (100 seeds: ±7 %), and
+    no jump of d̄ is declared at λ = 0.999.
     """
     from gyro_estimator.least_squares import residual_variance
     from gyro_sim.loop.members import Members

@@ -40,10 +40,7 @@ def test_reestimation_reproduces_the_recorded_estimates_bit_for_bit(bag, tmp_pat
 
 
 def test_reestimation_refuses_a_non_empty_directory_unless_forced(bag, tmp_path, capfd, mplcleanup):
-    """--out DIR must be empty, or with --force DIR/bag an earlier run's bag; user files stay either way.
-
-    Before: --out DIR silently deleted whatever was in DIR/bag (with --force until this session too).
-    """
+    """--out DIR must be empty, or with --force DIR/bag an earlier run's bag; user files stay either way."""
     from gyro_sim.tools.replay import main
 
     out = tmp_path / "used"
@@ -166,10 +163,8 @@ def test_realtime_replay_keeps_the_recorded_spacing(bag):
 
     Stated tolerance: the pace (least-squares slope of arrival time on stamp) within 5 % of 2,000 wall
     seconds per sim second; no message early (> 2 ms before its due time) and 95 % of them within
-    10 ms of it. Before: every message within 10 ms, which failed ~1 run in 100, and with a second
-    test suite on the machine one message in 400 came 73 ms late (the OS did not run the player or
-    this test for that long; the ones after it were on time again). The first/last difference was
-    the pace too, until CI saw the last message alone 57 ms late: one delivery decided the test.
+    10 ms of it: beside a second test suite one message in 400 came 73 ms late (the OS did not run the
+    player or this test for that long), so neither every message nor the last one alone decides.
     """
     stamps, arrivals, code = _play(bag, mode="realtime", rate=0.5e-3, topics=["/clock"], stop_time=0.4e-3)
     assert code == 0
@@ -210,10 +205,7 @@ def test_a_bag_without_what_the_consumer_needs_is_one_clear_error(tmp_path):
 
 
 def test_reestimation_never_destroys_its_source_or_follows_a_link(bag, tmp_path, capfd):
-    """Issue 23, case 7: DIR/bag the source bag itself, or a symlink; a -p value with a YAML tag: one line each.
-
-    Before: --force removed the source bag, a symlinked DIR/bag and a tagged -p value gave tracebacks.
-    """
+    """DIR/bag the source bag itself, or a symlink; a -p value with a YAML tag: one error line each, nothing removed."""
     import shutil
 
     from gyro_sim.tools.replay import main

@@ -108,7 +108,7 @@ def test_a_change_valid_alone_but_not_with_the_others_is_refused(harness):
 
 
 def test_run_time_changes_are_recorded_with_their_step_and_analysed(abc_yaml, prefix, tmp_path):
-    """Before: `ros2 param set … robust.rho 5.0` took effect but the bag still said rho = 0."""
+    """`ros2 param set … robust.rho 5.0` is in the bag as a parameter change at the step it took effect."""
     from rclpy.parameter_client import AsyncParameterClient
 
     params, bag = long_run(tmp_path, abc_yaml, horizon=8.0)

@@ -35,8 +35,7 @@ def _wait_for_graph(domain: int, topic: str, publishers: int, subscribers: int, 
 def test_a_stop_before_a_peer_has_the_run_id_stops_it_at_once(abc_yaml, prefix, tmp_path):
     """A peer that stops while another node still waits for the plant's run id: that node stops too.
 
-    Before, the stop was "not of this run" (the waiting node had no run yet) and the node waited its
-    whole start-up timeout (here 20 s; 30 s by default). The estimator has a run id of its own and no
+    It does not wait its start-up timeout (here 20 s; 30 s by default). The estimator has a run id of its own and no
     plant comes: the controller, which takes the id from a plant, hears only the estimator's stop.
     """
     domain = fresh_domain()
@@ -64,9 +63,8 @@ def test_a_stop_before_a_peer_has_the_run_id_stops_it_at_once(abc_yaml, prefix, 
 def test_a_loop_without_estimator_records_every_step(abc_yaml, prefix, tmp_path):
     """law: dull as three processes (plant, controller, recorder): no estimator, no 'estimates'.
 
-    Before, the recorder counted a step complete only with its 'estimates' and the plant stalled at the
-    recorder window (48 steps) until every node timed out. The recorder now reads the law from the
-    controller's run_parameters.
+    The recorder reads the law from the controller's run_parameters and counts a step complete without
+    'estimates' (else the plant would stall at the recorder window until every node timed out).
     """
     bag = tmp_path / "bag"
     params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {
@@ -87,8 +85,7 @@ def test_a_recorder_that_joins_a_run_under_way_records_from_there_and_says_what_
                                                                                            tmp_path):
     """The plant started without a recorder (none within ``lockstep.recorder_grace``); one comes later.
 
-    Before, it filed every message under '*/set_aside' ("not of this run", though they were), recorded
-    0 steps and exited 1 after its 30 s start-up timeout. Now it records from the first message it gets
+    It records from the first message it gets
     on each topic, says from which step, and the bag analyses as partial: the steps it holds equal the
     pure loop's bit for bit.
     """
@@ -124,7 +121,7 @@ def test_a_recorder_that_joins_a_run_under_way_records_from_there_and_says_what_
 
 
 def test_four_nodes_with_only_the_params_file_record_every_step(abc_yaml, prefix, tmp_path):
-    """Before: without -p lockstep.subscribers:=3 -p lockstep.recorder_window:=48 the recorder missed steps.
+    """The default configuration records every step without -p lockstep.subscribers or recorder_window.
 
     The recorder is started last, 0.5 s after the others: the plant waits for it (recorder_grace 2 s).
     """

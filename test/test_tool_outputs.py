@@ -42,7 +42,7 @@ def test_gyro_characterize_refuses_a_file_as_out_and_keeps_the_users_files(tmp_p
 @pytest.mark.ros
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_gyro_run_stopped_by_a_signal_finishes_its_bag_and_says_so(tmp_path, prefix, sig):
-    """Before: SIGINT gave a traceback and exit −2, SIGTERM exit −15 with the bag unfinished.
+    """SIGINT and SIGTERM end the run between steps: one line, exit 130, the bag finished.
 
     The handler only sets a flag (raising in it could cut the recorder mid-chunk); a timer among the
     callbacks ends the run between steps, since a busy in-process lockstep keeps the spin from returning.
@@ -73,7 +73,7 @@ def test_gyro_run_stopped_by_a_signal_finishes_its_bag_and_says_so(tmp_path, pre
 
 
 def test_gyro_run_refuses_a_run_it_would_keep_in_memory_beyond_its_bound(capsys):
-    """Before: `gyro_run --horizon 1e6 --bag` grew ~93 B a step (~90 GB at the end), with no word."""
+    """`gyro_run --horizon 1e6 --bag` refuses, before it starts, a run it would keep in memory (~93 B a step)."""
     from gyro_sim.tools import run
 
     assert run.main([str(ABC), "--horizon", "1e6", "--bag", "/nonexistent/bag"]) == 2
@@ -86,8 +86,7 @@ def test_gyro_run_refuses_a_run_it_would_keep_in_memory_beyond_its_bound(capsys)
 def test_gyro_run_reports_its_progress_every_second(prefix):
     """A progress line every second of wall time, with the EventsExecutor (the default) too.
 
-    Before, the line came once in a 15-unit run: the spin that was to call it did not return while the
-    loop was busy. Now a 1 s timer among the callbacks prints it.
+    A 1 s timer among the callbacks prints it: a spin that returns between steps does not while the loop is busy.
     """
     import re
     import subprocess
@@ -101,7 +100,7 @@ def test_gyro_run_reports_its_progress_every_second(prefix):
 
 
 def test_every_tool_ends_a_ctrl_c_or_sigterm_in_one_line_with_exit_130(capsys):
-    """Before: gyro_analyze, gyro_characterize and gyro_reproduce gave a KeyboardInterrupt traceback, exit −2.
+    """gyro_analyze, gyro_characterize and gyro_reproduce end a Ctrl-C or SIGTERM in one line, exit 130.
 
     The real signals, sent to this process inside a wrapped main; every tool's main is wrapped (those that
     stop more finely, gyro_run, gyro_simulate and gyro_montecarlo, handle it themselves).
@@ -130,8 +129,8 @@ def test_every_tool_ends_a_ctrl_c_or_sigterm_in_one_line_with_exit_130(capsys):
 def test_a_signal_while_a_program_still_imports_ends_it_in_one_line(tmp_path, sig):
     """``tools.entry.run`` imports a program under a one-line handler (a real process, a real signal).
 
-    Before, a Ctrl-C in a tool's or node's first 1–4 s (numpy, numba, rclpy, matplotlib importing) gave
-    Python's traceback from inside an import. Here the program's import waits until the signal comes.
+    A Ctrl-C in a program's first 1–4 s (numpy, numba, rclpy, matplotlib importing) is one line, not a
+    traceback from inside an import. Here the program's import waits until the signal comes.
     """
     import os
     import signal

@@ -347,7 +347,8 @@ def as_bool(value: Value) -> bool:
 
 
 LOOP_TOPIC_NAMES = ["state", "estimates", "control", "/clock"]
-"""Default of the topic lists below; ``gyro_sim.ros.topics.LOOP_TOPICS`` holds the same names."""
+"""The loop's topics of one step (``gyro_sim.ros.topics`` names them STATE, ESTIMATES, CONTROL, CLOCK); the
+default of the topic lists below."""
 LOOP_DEPTH = 64
 """Messages a loop topic keeps (``gyro_sim.ros.qos.LOOP_QOS``; a bag states it as the offered QoS)."""
 RECORDER_WINDOW = 48

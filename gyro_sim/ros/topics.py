@@ -27,10 +27,7 @@ from gyro_sim.ros.cdr import (
     frame_prefix,
 )
 
-STATE = "state"
-CONTROL = "control"
-ESTIMATES = "estimates"
-CLOCK = "/clock"
+STATE, ESTIMATES, CONTROL, CLOCK = LOOP_TOPIC_NAMES  # the names are the recorder's default topics
 PARAMETERS = "run_parameters"
 IMU = "imu"
 """sensor_msgs/msg/Imu: Ω̂_z as a ROS rate sensor (every ``imu.decimation`` steps); not part of the lockstep."""
@@ -118,7 +115,6 @@ LOOP_TOPICS: tuple[TopicInfo, ...] = (
 )
 """The topics of one step, in the order of ``LOOP_TOPIC_NAMES``."""
 LOOP_TYPES: dict[str, str] = {t.name: t.msgtype for t in LOOP_TOPICS}
-assert [t.name for t in LOOP_TOPICS] == LOOP_TOPIC_NAMES
 
 
 def run_parameters_text(node: str, parameters: Mapping[str, object], group: str = "", run: str = "") -> str:
