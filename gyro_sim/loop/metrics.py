@@ -132,9 +132,9 @@ class RunMetrics:
     settling_band: float
     overshoot: Pair
     peak_u: Pair
-    after_step: AfterStep | None = None
-    estimates: EstimateMetrics | None = None
-    drive: DriveMetrics | None = None
+    after_step: AfterStep | None
+    estimates: EstimateMetrics | None
+    drive: DriveMetrics | None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready, flat: the estimate metrics at the top level; absent parts left out."""

@@ -26,7 +26,7 @@ from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError, as_float
 from gyro_sim.graph import GraphError, run_graph
 from gyro_sim.loop.config import LoopConfig
-from gyro_sim.loop.metrics import EstimateMetrics, RunMetrics, format_omega, summarize
+from gyro_sim.loop.metrics import EstimateMetrics, RateMetrics, RunMetrics, format_omega, summarize
 from gyro_sim.montecarlo.report import criteria_text, point_summary, summary_markdown, wilson
 from gyro_sim.montecarlo.report import write_report as write_mc_report
 from gyro_sim.montecarlo.run import Engine, Row, default_workers, meets, run_study
@@ -153,6 +153,12 @@ def _estimates(m: RunMetrics) -> EstimateMetrics:
     return m.estimates
 
 
+def _within_5_percent(w: RateMetrics) -> Criterion:
+    """The final |Ω̂ − Ω_z| against 5 % of the run's true rate."""
+    return Criterion("final |Ω̂ − Ω_z|", abs(w.error_rad_s), 0.05 * abs(w.true_rad_s),
+                     f"5 % of the true rate, {w.true_rad_s:.4g} rad/s", " rad/s")
+
+
 def check_claims(metrics: dict[str, RunMetrics], runs: dict[str, RecordedRun]) -> list[Claim]:
     """The paper's claims with the numbers that decide them."""
     claims = []
@@ -168,9 +174,7 @@ def check_claims(metrics: dict[str, RunMetrics], runs: dict[str, RecordedRun]) -
         w = abc_estimates.omega_z
         claims.append(Claim.decided(
             "Ω̂ converges to the true Ω_z (within 5 % at the end of the undisturbed ABC run, Fig 5).",
-            Criterion("final |Ω̂ − Ω_z|", abs(w.error_rad_s), 0.05 * abs(w.true_rad_s),
-                      f"5 % of the true rate, {w.true_rad_s:.4g} rad/s", " rad/s"),
-            f"Ω̂ = {w.estimate_rad_s:.4f} rad/s."))
+            _within_5_percent(w), f"Ω̂ = {w.estimate_rad_s:.4f} rad/s."))
         k = _rel(abc_estimates, ("K_xx", "K_xy", "K_yy"))
         claims.append(Claim.decided("K̂ converges to the plant's K (Fig 5).",
                                     Criterion("largest relative error of K̂", k, 0.01, "1 %")))
@@ -195,8 +199,7 @@ def check_claims(metrics: dict[str, RunMetrics], runs: dict[str, RecordedRun]) -
         w = noise_estimates.omega_z
         claims.append(Claim.decided(
             "With the random disturbance the estimates still converge, Ω̂ included (Figs 4–6; one run, seed 1).",
-            Criterion("final |Ω̂ − Ω_z|", abs(w.error_rad_s), 0.05 * abs(w.true_rad_s),
-                      f"5 % of the true rate, {w.true_rad_s:.4g} rad/s", " rad/s"),
+            _within_5_percent(w),
             f"Ω̂ ends at {w.estimate_rad_s:.2f} rad/s; K̂ within "
             f"{100 * _rel(noise_estimates, ('K_xx', 'K_xy', 'K_yy')):.3f} %. The Coriolis force 2Ω_z q̇ ≈ 0.12 is "
             f"about a tenth of the noise (std 1.0), which the γ_Ω-law integrates; RMS e1 still "
