@@ -2,8 +2,9 @@
 
 1. member-steps/s of ``simulate_batch`` for N = 1, 10, 100, 1,000 (gradient law, noisy ABC),
    interleaved with the scalar ``simulate`` in the same run, median of ``--repeat`` passes;
-2. the same study (``--members`` × 40,000 steps, chunks of 250) in this process vs a running 2-worker
-   LocalCluster whose workers have loaded the kernels (a small study first), and a cluster started for it;
+2. the same study (``--members`` × 40,000 steps, chunks of 250) on one thread, on two threads of this
+   process (the default engine), on a running 2-worker LocalCluster whose workers have loaded the
+   kernels (a small study first), and on a LocalCluster started for it;
 3. peak RSS of one process running the study in chunks, for N × steps growing 16-fold;
 4. ``gyro_montecarlo`` from the command line: 1,000 members × 40,000 steps, wall time.
 """
@@ -89,26 +90,35 @@ def main() -> int:
     from dask.distributed import LocalCluster
 
     spec = parse_spec(spec_doc(args.members, 40.0), Path("."))
-    walls: dict[str, list[float]] = {"1 process": [], "LocalCluster 2 workers": [], "with start-up": []}
+    labels = ("1 thread", "2 threads", "LocalCluster 2 workers")
+    walls: dict[str, list[float]] = {label: [] for label in (*labels, "LocalCluster with start-up")}
+
+    def timed(label: str, engine: Engine) -> None:
+        t = time.perf_counter()
+        run_study(spec, engine)
+        walls[label].append(time.perf_counter() - t)
+
+    for _ in range(args.repeat):  # threads first, with no cluster idling beside them
+        timed("1 thread", Engine(1))
+        timed("2 threads", Engine(2))
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0") as cluster:
         # Each worker imports numba and loads the kernels at its first task (~1-3 s): not the study's speed.
         run_study(parse_spec(spec_doc(8, 0.1), Path(".")), Engine(scheduler=cluster.scheduler_address), chunk=1)
         for _ in range(args.repeat):
-            for label, engine in (("1 process", Engine(1)),
-                                  ("LocalCluster 2 workers", Engine(scheduler=cluster.scheduler_address))):
-                t = time.perf_counter()
-                run_study(spec, engine)
-                walls[label].append(time.perf_counter() - t)
+            timed("1 thread", Engine(1))
+            timed("LocalCluster 2 workers", Engine(scheduler=cluster.scheduler_address))
     t = time.perf_counter()
-    run_study(spec, Engine(2))
-    walls["with start-up"].append(time.perf_counter() - t)
-    one, two = statistics.median(walls["1 process"]), statistics.median(walls["LocalCluster 2 workers"])
-    print(f"\n{args.members} members x 40,000 steps, median of {args.repeat}: 1 process {one:.2f} s, running "
-          f"2-worker LocalCluster {two:.2f} s: speed-up {one / two:.2f}x (spread "
-          f"{min(walls['1 process']) / max(walls['LocalCluster 2 workers']):.2f}-"
-          f"{max(walls['1 process']) / min(walls['LocalCluster 2 workers']):.2f}); a cluster started for the "
-          f"run: {walls['with start-up'][0]:.2f} s")
-    results["dask"] = {"one": one, "two": two, "speedup": one / two, "all": walls}
+    run_study(spec, Engine(2, processes=True))
+    walls["LocalCluster with start-up"].append(time.perf_counter() - t)
+    one = statistics.median(walls["1 thread"])
+    print(f"\n{args.members} members x 40,000 steps, median of {args.repeat} interleaved with 1 thread (speed-up "
+          "against 1 thread's median, spread):")
+    for label in labels:
+        w = walls[label]
+        print(f"  {label:24s} {statistics.median(w):6.2f} s  {one / statistics.median(w):5.2f}x "
+              f"({min(walls['1 thread']) / max(w):.2f}-{max(walls['1 thread']) / min(w):.2f})")
+    print(f"  {'LocalCluster started':24s} {walls['LocalCluster with start-up'][0]:6.2f} s")
+    results["study"] = {"all": walls, **{label: statistics.median(walls[label]) for label in labels}}
 
     print("\npeak RSS of one process running a study in chunks of 250 (bounded by the chunk, not N x steps):")
     rss = {}

@@ -80,14 +80,19 @@ def test_a_normal_draw_outside_the_range_is_caught_before_any_run(tmp_path):
 
 @pytest.mark.slow
 def test_members_do_not_depend_on_the_chunking_or_the_workers(tmp_path):
-    """One process, chunks of 12, against a 2-worker LocalCluster with chunks of 5: the same table, byte for byte."""
+    """The same table, byte for byte, whatever the chunks and the workers.
+
+    One thread with chunks of 12, two threads with chunks of 5, a 2-process LocalCluster with chunks of 7.
+    """
     spec = load_spec(write_spec(tmp_path))
-    one = run_study(spec, Engine(workers=1), chunk=12)
-    two = run_study(spec, Engine(workers=2), chunk=5)
-    a, b = tmp_path / "one", tmp_path / "two"
-    write_report(one, spec, a, "one", 1.0)
-    write_report(two, spec, b, "two", 1.0)
-    assert (a / "members.csv").read_bytes() == (b / "members.csv").read_bytes()
+    tables = []
+    for name, engine, chunk in (("one", Engine(workers=1), 12), ("threads", Engine(workers=2), 5),
+                                ("cluster", Engine(workers=2, processes=True), 7)):
+        write_report(run_study(spec, engine, chunk=chunk), spec, tmp_path / name, name, 1.0)
+        tables.append((tmp_path / name / "members.csv").read_bytes())
+    assert tables[1] == tables[0] and tables[2] == tables[0]
+    a = tmp_path / "one"
+
     rows = read_table(a / "members.csv")
     assert len(rows) == 12 and [r["member"] for r in rows] == [str(i) for i in range(12)]
     # Each member's draws are its own: a spec with more members keeps the first ones' parameters.
@@ -209,13 +214,17 @@ def test_out_keeps_foreign_and_linked_files_and_replaces_an_earlier_study(tmp_pa
     assert len(read_table(out / "members.csv")) == 2
 
 
-def test_ctrl_c_keeps_what_finished_and_exits_130(tmp_path):
-    """SIGINT in the middle (in process, chunks of 2): one line, exit 130, the finished members' table and report."""
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_keeps_what_finished_and_exits_130(tmp_path, workers):
+    """SIGINT in the middle (chunks of 2): one line, exit 130, the finished members' table and report.
+
+    With two threads a running chunk stops after its chunk of steps; the finished chunks' rows are kept.
+    """
     import signal
 
     spec = write_spec(tmp_path, members=200, fixed={"horizon": 20.0, "disturbance.noise_std": 1.0})
     proc = subprocess.Popen([sys.executable, "-m", "gyro_sim.tools.montecarlo", str(spec), "--out",
-                             str(tmp_path / "out"), "--workers", "1", "--chunk", "2"],
+                             str(tmp_path / "out"), "--workers", workers, "--chunk", "2"],
                             stderr=subprocess.PIPE, text=True)
     assert proc.stderr is not None
     for line in proc.stderr:  # the first progress line: some chunks have finished

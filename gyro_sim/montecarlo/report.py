@@ -158,7 +158,9 @@ def plot_ecdf(rows: Sequence[Row], spec: MonteCarloSpec, path: Path) -> Path:
               ("Ω̂ settling time [1/ω0]", lambda r: r["omega_settling_time"], False),
               ("max |K̂ − K| / |K| at the end", lambda r: r["k_error_max_rel"], True),
               ("max |D̂ − D| / |D| at the end", lambda r: r["d_error_max_rel"], True)]
-    fig, axes = plt.subplots(2, 3, figsize=(15, 9.5), constrained_layout=True)
+    # A fixed layout: constrained_layout measured every tick label's box, half of the figure's 1.2 s.
+    fig, axes = plt.subplots(2, 3, figsize=(15, 9.5))
+    fig.subplots_adjust(left=0.05, right=0.985, top=0.92, bottom=0.11, wspace=0.22, hspace=0.28)
     for ax, (title, value, log) in zip(axes.flat, panels, strict=True):
         spans: list[float] = []
         for point in range(len(spec.points)):
@@ -174,13 +176,15 @@ def plot_ecdf(rows: Sequence[Row], spec: MonteCarloSpec, path: Path) -> Path:
             spans += [float(v[0]), float(v[-1])]
         if log and spans and max(spans) > 10 * min(spans):  # a log axis only where values span decades
             ax.set_xscale("log")
+        else:
+            ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))  # 8.5e-05, not 0.000085 overlapping
         ax.set_title(title, fontsize=10)
         ax.set_ylabel("fraction of members")
         ax.set_ylim(0, 1.02)
         ax.grid(True, which="both", alpha=0.3)
     handles, labels = axes.flat[0].get_legend_handles_labels()
     if labels:
-        fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 2), fontsize=9)
+        fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 2), fontsize=9)
     fig.suptitle(f"Monte Carlo: {len(rows)} members, ECDF per grid point (a line short of 1: the rest is "
                  "NaN — never settled, not adaptive, or diverged)", fontsize=11)
     fig.savefig(path, dpi=110)
@@ -197,7 +201,9 @@ def plot_omega_vs_parameters(rows: Sequence[Row], spec: MonteCarloSpec, path: Pa
         return None
     cols = min(3, len(names))
     nrows = -(-len(names) // cols)
-    fig, axes = plt.subplots(nrows, cols, figsize=(5 * cols, 3.6 * nrows), squeeze=False, constrained_layout=True)
+    fig, axes = plt.subplots(nrows, cols, figsize=(5 * cols, 3.6 * nrows + 0.8), squeeze=False)
+    fig.subplots_adjust(left=0.08, right=0.98, top=1 - 0.5 / (3.6 * nrows + 0.8), bottom=1.1 / (3.6 * nrows + 0.8),
+                        wspace=0.3, hspace=0.45)
     for ax, name in zip(axes.flat, names, strict=False):
         for point in range(len(spec.points)):
             mine = [r for r in rows if r["point"] == point]
@@ -210,7 +216,7 @@ def plot_omega_vs_parameters(rows: Sequence[Row], spec: MonteCarloSpec, path: Pa
     for ax in list(axes.flat)[len(names):]:
         ax.set_visible(False)
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 2), fontsize=9, markerscale=4)
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 2), fontsize=9, markerscale=4)
     fig.suptitle("Final Ω̂ error against each drawn parameter", fontsize=11)
     fig.savefig(path, dpi=110)
     plt.close(fig)

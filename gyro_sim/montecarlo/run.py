@@ -1,15 +1,18 @@
-"""Running a study: chunks of members are Dask tasks, each one batch core call per batch key.
+"""Running a study: chunks of members are tasks, each one batch core call per batch key.
 
-With one worker and no scheduler the chunks run in this process (no Dask set-up at all);
-otherwise on a ``LocalCluster`` of that many worker processes, or on an existing cluster
-(``scheduler="tcp://host:8786"``). A chunk's members are its own: their parameters come
-from the spec and their index, so the table does not depend on the chunking or the workers.
+The chunks run in this process, on ``workers`` threads (the compiled core releases the GIL, and so do
+numpy's draws: no start-up, 1.8× on two cores), or as Dask tasks: on a ``LocalCluster`` of worker
+processes (``processes``) or on an existing cluster (``scheduler="tcp://host:8786"``). A chunk's members
+are its own: their parameters come from the spec and their index, so the table does not depend on the
+chunking or the workers.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,11 +35,23 @@ def member_config(base_values: Mapping[str, Value], member: Member) -> LoopConfi
     return LoopConfig.from_values(SCHEMA.resolve(member.overrides.items(), base_values))
 
 
-def run_members(base_values: Mapping[str, Value], members: Sequence[Member]) -> list[Row]:
+class _Stopped(Exception):
+    """A task given up between two chunks of steps because the study was interrupted."""
+
+
+def run_members(base_values: Mapping[str, Value], members: Sequence[Member],
+                stop: threading.Event | None = None) -> list[Row]:
     """One task: simulate ``members`` (batched by ``batch_key``) and return their rows.
 
-    Only the metrics leave the task; the trajectories are reduced inside ``simulate_batch``.
+    Only the metrics leave the task; the trajectories are reduced inside ``simulate_batch``. A set
+    ``stop`` ends the task after the chunk of steps that runs (``_Stopped``).
     """
+
+    def check(_: int) -> None:
+        if stop is not None and stop.is_set():
+            raise _Stopped
+
+
     cfgs = [member_config(base_values, m) for m in members]
     groups: dict[tuple[object, ...], list[int]] = {}
     for i, cfg in enumerate(cfgs):
@@ -45,7 +60,7 @@ def run_members(base_values: Mapping[str, Value], members: Sequence[Member]) -> 
                         "adaptive": c.law.adaptive}
                        for m, c in zip(members, cfgs, strict=True)]
     for indices in groups.values():
-        result = simulate_batch([cfgs[i] for i in indices])
+        result = simulate_batch([cfgs[i] for i in indices], progress=None if stop is None else check)
         for name in METRICS:
             values = result.metrics[name]
             for j, i in enumerate(indices):
@@ -67,19 +82,25 @@ class Engine:
     """Where the chunks run.
 
     Attributes:
-        workers: Worker processes of a local cluster; 1 runs in this process (no Dask).
+        workers: Threads of this process that run the chunks (1: one after the other), or with
+            ``processes`` the worker processes of a Dask LocalCluster.
         scheduler: Address of an existing Dask scheduler (``tcp://host:8786``); overrides ``workers``.
+        processes: Run the workers as a Dask LocalCluster of processes (each loads numba: ~3-5 s).
     """
 
     workers: int = 1
     scheduler: str | None = None
+    processes: bool = False
 
     @property
     def label(self) -> str:
         """How the study ran, for the report."""
         if self.scheduler:
             return f"Dask cluster at {self.scheduler}"
-        return "this process" if self.workers == 1 else f"Dask LocalCluster of {self.workers} worker processes"
+        if self.workers == 1:
+            return "this process"
+        return (f"Dask LocalCluster of {self.workers} worker processes" if self.processes else
+                f"{self.workers} threads of this process")
 
 
 def default_workers() -> int:
@@ -87,22 +108,10 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-STEP_COST_S = {"gradient": 1e-7, "least_squares": 1.5e-6}
-"""Seconds of one core a member-step takes in the batch core, by estimator (bench/core.py: ~80 ns and
-~1.3 µs, rounded up)."""
-CLUSTER_PAYS_S = 15.0
-"""One-core work below which a local cluster is slower than this process: starting two workers, each
-importing numba and loading the kernels, takes ~3-5 s of the machine (bench/montecarlo.py)."""
-
-
-def auto_workers(spec: MonteCarloSpec) -> int:
-    """``default_workers()``, or 1 for a study too small for a cluster to pay (``CLUSTER_PAYS_S``)."""
-    work = 0.0
-    for point in spec.points:
-        values = spec.base_values | spec.fixed | point
-        steps = float(values["horizon"]) / float(values["dt"])  # type: ignore[arg-type]
-        work += spec.members * steps * STEP_COST_S.get(str(values["estimator.method"]), STEP_COST_S["least_squares"])
-    return 1 if work < CLUSTER_PAYS_S else default_workers()
+def auto_workers(spec: MonteCarloSpec, chunk: int = DEFAULT_CHUNK) -> int:
+    """``default_workers()`` threads, but no more than the study has chunks."""
+    per_point = -(-spec.members // chunk)
+    return max(1, min(default_workers(), per_point * spec.point_count))
 
 
 class StudyInterrupted(Exception):
@@ -143,7 +152,10 @@ def run_study(spec: MonteCarloSpec, engine: Engine = Engine(), chunk: int = DEFA
         except KeyboardInterrupt:
             raise StudyInterrupted(rows, total) from None
         return rows
-    from dask.distributed import Client, LocalCluster, as_completed
+    if engine.scheduler is None and not engine.processes:
+        return _on_threads(spec.base_values, parts, engine.workers, total, progress)
+    from dask.distributed import Client, LocalCluster
+    from dask.distributed import as_completed as dask_completed
 
     cluster = None
     try:
@@ -153,7 +165,7 @@ def run_study(spec: MonteCarloSpec, engine: Engine = Engine(), chunk: int = DEFA
             base = client.scatter(dict(spec.base_values), broadcast=True)
             futures = [client.submit(run_members, base, part, pure=False) for part in parts]
             try:
-                for future in as_completed(futures):
+                for future in dask_completed(futures):
                     part_rows = future.result()
                     rows += part_rows
                     done += len(part_rows)
@@ -167,6 +179,34 @@ def run_study(spec: MonteCarloSpec, engine: Engine = Engine(), chunk: int = DEFA
     finally:
         if cluster is not None:
             cluster.close()
+    return sorted(rows, key=lambda r: int(r["member"]))
+
+
+def _on_threads(base_values: Mapping[str, Value], parts: Sequence[Sequence[Member]], threads: int, total: int,
+                progress: Callable[[int, int], None] | None) -> list[Row]:
+    """The chunks on ``threads`` threads of this process.
+
+    On Ctrl-C the running ones stop after their chunk of steps; the finished ones' rows are kept
+    (``StudyInterrupted``).
+    """
+    stop = threading.Event()
+    rows: list[Row] = []
+    pool = ThreadPoolExecutor(threads, thread_name_prefix="gyro_montecarlo")
+    futures: list[Future[list[Row]]] = []
+    try:
+        futures = [pool.submit(run_members, base_values, part, stop) for part in parts]
+        for future in as_completed(futures):
+            rows += future.result()
+            if progress is not None:
+                progress(len(rows), total)
+    except KeyboardInterrupt:
+        stop.set()
+        pool.shutdown(wait=True, cancel_futures=True)
+        rows = [r for f in futures if f.done() and not f.cancelled() and f.exception() is None for r in f.result()]
+        raise StudyInterrupted(sorted(rows, key=lambda r: int(r["member"])), total) from None
+    finally:
+        stop.set()  # an error in one task: the others stop after their chunk of steps
+        pool.shutdown(wait=True, cancel_futures=True)
     return sorted(rows, key=lambda r: int(r["member"]))
 
 

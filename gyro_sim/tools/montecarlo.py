@@ -1,6 +1,6 @@
-"""gyro_montecarlo: a Monte Carlo study of the closed loop, on the batch core, chunked as Dask tasks.
+"""gyro_montecarlo: a Monte Carlo study of the closed loop on the batch core, in chunks (threads or Dask tasks).
 
-    gyro_montecarlo SPEC.yaml --out DIR [--workers N | --scheduler tcp://HOST:8786]
+    gyro_montecarlo SPEC.yaml --out DIR [--workers N [--processes] | --scheduler tcp://HOST:8786]
 
 writes DIR/members.csv (one row per member: parameters and metrics), DIR/report.md (success rate
 and percentiles per grid point, the worst members with the command that re-runs each through the
@@ -19,7 +19,6 @@ from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.montecarlo.report import point_summary, summary_markdown, write_report
 from gyro_sim.montecarlo.run import (
-    CLUSTER_PAYS_S,
     DEFAULT_CHUNK,
     Engine,
     StudyInterrupted,
@@ -90,11 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("spec", type=Path, help="Monte Carlo spec (YAML; see gyro_sim/montecarlo/spec.py)")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--workers", type=int,
-                        help="worker processes of a local Dask cluster; 1 = this process, no Dask "
-                             f"(default: one per core, {default_workers()} here, for a study of more than about "
-                             f"{CLUSTER_PAYS_S:g} s of one core; else 1)")
+                        help="threads of this process that run the chunks (the compiled core releases the GIL); "
+                             f"1 = one chunk after the other (default: one per core, {default_workers()} here)")
+    parser.add_argument("--processes", action="store_true",
+                        help="run the --workers as a Dask LocalCluster of processes instead (each loads numba: "
+                             "~3-5 s more)")
     parser.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
-    parser.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="members per Dask task")
+    parser.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="members per task")
     parser.add_argument("--members", type=int, help="override the spec's draws per grid point")
     args = parser.parse_args(argv)
     if (args.workers is not None and args.workers < 1) or args.chunk < 1:
@@ -118,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gyro_montecarlo: replacing the earlier study in {args.out}", file=sys.stderr)
         for old in (args.out / "members").glob("member_*.yaml"):
             old.unlink()
-    engine = Engine(auto_workers(spec) if args.workers is None else args.workers, args.scheduler)
+    engine = Engine(auto_workers(spec, args.chunk) if args.workers is None else args.workers, args.scheduler,
+                    args.processes)
     print(f"gyro_montecarlo: {spec.size} members ({spec.members} × {spec.point_count} grid points) on "
           f"{engine.label}, chunks of {args.chunk}", file=sys.stderr)
     start = time.perf_counter()
