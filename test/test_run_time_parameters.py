@@ -107,6 +107,22 @@ def test_a_change_valid_alone_but_not_with_the_others_is_refused(harness):
     assert ctl.apply_pending(0) and ctl.cfg.control_gains.rho == 1.0 and ctl.cfg.correction_gains is None
 
 
+def test_a_request_is_applied_whole_or_not_at_all(harness):
+    """robust.rho with correction.gamma on law dull in one atomic request: refused as a whole, rho kept at 0.
+
+    Checked with what is pending: rho accepted alone, a later gamma still refused, and rho then applied.
+    """
+    h = harness((ControllerNode, {"law": "dull"}))
+    ctl = h.nodes[0]
+    result = ctl.set_parameters_atomically([Parameter("robust.rho", value=2.0),
+                                            Parameter("correction.gamma", value=[0.0, 1.0, 0.0])])
+    assert not result.successful and "'correction.gamma'" in result.reason, result
+    assert ctl.get_parameter("robust.rho").value == 0.0 and not ctl.apply_pending(0)
+    assert ctl.set_parameters([Parameter("robust.rho", value=2.0)])[0].successful
+    assert not ctl.set_parameters([Parameter("correction.gamma", value=[0.0, 1.0, 0.0])])[0].successful
+    assert ctl.apply_pending(1) and ctl.cfg.control_gains.rho == 2.0 and ctl.cfg.correction_gains is None
+
+
 def test_run_time_changes_are_recorded_with_their_step_and_analysed(abc_yaml, prefix, tmp_path):
     """`ros2 param set … robust.rho 5.0` is in the bag as a parameter change at the step it took effect."""
     from rclpy.parameter_client import AsyncParameterClient
