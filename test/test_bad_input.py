@@ -42,8 +42,8 @@ def test_the_recorder_survives_messages_it_cannot_store(harness, tmp_path):
     h.spin(5.0, until=state.get_subscription_count)
     state.publish(STATE_CODEC.encode(-5_000_000, [0.0, 0.0, 0.0, 0.0]))  # t = -5 ms
     state.publish(STATE_CODEC.encode(0, [0.1, 0.2, 0.3, 0.4]))
-    h.spin(5.0, until=lambda: rec.unstorable.get(STATE, 0) >= 1 and rec._counts[0] >= 1)
-    assert rec.unstorable == {STATE: 1} and rec._counts[0] == 1 and not rec.finished.done()
+    h.spin(5.0, until=lambda: rec.unstorable.get(STATE, 0) >= 1 and rec.recorded[STATE] >= 1)
+    assert rec.unstorable == {STATE: 1} and rec.recorded[STATE] == 1 and not rec.finished.done()
     rec.close()
     with open_bag(bag) as reader:
         stamps = [t for c, t, _ in reader.messages() if c.topic == "/" + STATE]

@@ -176,6 +176,11 @@ class RecorderNode(LoopNode):
         """Steps recorded completely (every loop topic)."""
         return self._complete
 
+    @property
+    def recorded(self) -> dict[str, int]:
+        """Messages recorded so far, per loop topic."""
+        return {topic.name: n for topic, n in zip(self._expected, self._counts, strict=True)}
+
     def describe(self) -> str:
         """Where it records."""
         return f"bag {self._path}" if self._bag is not None else "no bag (recorder.path is empty)"
