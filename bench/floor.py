@@ -15,12 +15,14 @@ its floor.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import struct
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 ROLES = ("controller", "estimator", "plant")
 
@@ -180,6 +182,8 @@ def main() -> int:
         of_floor = f"  {statistics.median(r) / statistics.median(rates[floor]):5.2f} of its floor" if floor else ""
         print(f"  {where:28s} {statistics.median(r):8,.0f} steps/s  (min-max {min(r):,.0f}-{max(r):,.0f})"
               f"  {statistics.median(r) / core:6.3f} of the core{of_floor}")
+    Path(__file__).with_name("floor_results.json").write_text(json.dumps(
+        {"median": {label: statistics.median(r) for label, r in rates.items()}, "runs": rates}, indent=1))
     return 0
 
 

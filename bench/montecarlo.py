@@ -138,7 +138,7 @@ def main() -> int:
             wall = time.perf_counter() - t
         print(f"\ngyro_montecarlo, 1,000 members x 40,000 steps, default workers: {wall:.1f} s wall")
         results["cli_1000x40000_s"] = wall
-    print(json.dumps(results, default=float), file=sys.stderr)
+    Path(__file__).with_name("montecarlo_results.json").write_text(json.dumps(results, default=float, indent=1))
     return 0
 
 
