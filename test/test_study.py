@@ -27,8 +27,8 @@ def graph_metrics(scenario: str, **overrides):
 def test_fig03_fig04_abc_tracks_far_better_than_dull():
     dull, _ = graph_metrics("fig03_dull", horizon=10.0)
     abc, _ = graph_metrics("fig04_abc", horizon=10.0)
-    assert max(abc["rms_e1_last_quarter"]) < 0.1 * min(dull["rms_e1_last_quarter"])
-    assert min(dull["rms_e1_last_quarter"]) > 0.05  # the +20 % error is visible without adaptation
+    assert max(abc.rms_e1_last_quarter) < 0.1 * min(dull.rms_e1_last_quarter)
+    assert min(dull.rms_e1_last_quarter) > 0.05  # the +20 % error is visible without adaptation
 
 
 @pytest.mark.ros  # its scenarios run through the graph
@@ -44,8 +44,8 @@ def test_fig07_fig08_robust_term_keeps_the_error_small_after_a_step():
     step = {"horizon": 8.0, "disturbance.step_time": 4.0}
     without, _ = graph_metrics("fig07_step", **step)
     robust, _ = graph_metrics("fig08_step_robust", **step)
-    assert max(robust["after_step"]["rms_e1"]) < 0.5 * max(without["after_step"]["rms_e1"])
-    assert max(robust["after_step"]["max_e1"]) < 0.5 * max(without["after_step"]["max_e1"])
+    assert max(robust.after_step.rms_e1) < 0.5 * max(without.after_step.rms_e1)
+    assert max(robust.after_step.max_e1) < 0.5 * max(without.after_step.max_e1)
 
 
 @pytest.mark.ros  # its scenarios run through the graph
@@ -54,9 +54,9 @@ def test_fig09_park_tracks_and_nearly_coincides_with_abc_at_like_for_like_gains(
     park, run = graph_metrics("fig09_park", horizon=10.0)
     abc, _ = graph_metrics("fig04_abc_noise", horizon=10.0)
     assert run.exit_codes.keys() >= {"plant_node", "controller_node", "estimator_node"}
-    assert max(park["rms_e1_last_quarter"]) < 1e-2
-    np.testing.assert_allclose(park["overshoot"], abc["overshoot"], rtol=0.1)
-    np.testing.assert_allclose(park["rms_e1_last_quarter"], abc["rms_e1_last_quarter"], rtol=0.1)
+    assert max(park.rms_e1_last_quarter) < 1e-2
+    np.testing.assert_allclose(park.overshoot, abc.overshoot, rtol=0.1)
+    np.testing.assert_allclose(park.rms_e1_last_quarter, abc.rms_e1_last_quarter, rtol=0.1)
 
 
 def test_park_lyapunov_derivative_is_non_positive_without_disturbance():
