@@ -1,5 +1,6 @@
 """The README documents every parameter and topic of the code, and its shell examples run as written."""
 
+import re
 from pathlib import Path
 
 import pytest
@@ -83,9 +84,11 @@ def test_the_readme_examples_run_as_written(tmp_path):
 
 
 def test_the_layout_names_every_module():
-    """docs/layout.md, the one-line-per-module map, names each module of the three packages (it had drifted)."""
+    """docs/layout.md, the one-line-per-module map, names each module of the three packages."""
     layout = (ROOT / "docs" / "layout.md").read_text()
     modules = [p for package in ("gyro_sim", "gyro_controller", "gyro_estimator")
                for p in (ROOT / package).rglob("*.py") if p.name != "__init__.py"]
     assert len(modules) > 50
-    assert [str(p.relative_to(ROOT)) for p in modules if p.name not in layout] == []
+    # a whole name: 'signals.py' inside 'error_signals.py' does not count
+    named = [p for p in modules if re.search(rf"(?<![\w.]){re.escape(p.name)}", layout)]
+    assert [str(p.relative_to(ROOT)) for p in modules if p not in named] == []
