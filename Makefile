@@ -48,11 +48,9 @@ lint: $(VENV)/.requirements
 	$(VENV)/bin/mypy
 
 bench: install
-	$(PY) bench/core.py
 	$(PY) bench/loop.py
-	$(PY) bench/floor.py
 	$(PY) bench/estimator.py
-	$(PY) bench/montecarlo.py
+	$(PY) bench/targets.py --long
 
 clean:
 	rm -rf $(VENV) build install log out

@@ -26,6 +26,12 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "bench"
 
 
+# What `make` exports: the venv is the ROS prefix (bench/loop.py starts the nodes from it).
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
 def run(*args: str) -> None:
     """Run a bench script of this folder (its table goes to this terminal)."""
     subprocess.run([sys.executable, *args], check=True, cwd=ROOT)
