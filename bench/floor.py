@@ -123,7 +123,11 @@ def run(steps: int, mode: str) -> float:
     pin = ["taskset", "-c", "0"] if mode == "one core" else []
     procs = [subprocess.Popen([*pin, sys.executable, __file__, "--role", g, "--steps", str(steps)],
                               stdout=subprocess.PIPE, text=True) for g in groups]
-    out = [p.communicate(timeout=120)[0] for p in procs]
+    try:
+        out = [p.communicate(timeout=120)[0] for p in procs]
+    finally:  # a role left waiting for its peers would spin on, and a later run would hear it
+        for p in procs:
+            p.kill()
     return float(out[-1].strip())
 
 
