@@ -1,10 +1,10 @@
 """Running a study: chunks of members are tasks, each one batch core call per batch key.
 
-The chunks run in this process, on ``workers`` threads (the compiled core releases the GIL, and so do
-numpy's draws: no start-up, 1.8× on two cores), or as Dask tasks: on a ``LocalCluster`` of worker
-processes (``processes``) or on an existing cluster (``scheduler="tcp://host:8786"``). A chunk's members
-are its own: their parameters come from the spec and their index, so the table does not depend on the
-chunking or the workers.
+The chunks run in this process on ``workers`` threads (the compiled core releases the GIL, and so do
+numpy's draws: no start-up, 1.6× one thread on two cores, as fast as two worker processes), or as Dask
+tasks: on a ``LocalCluster`` of worker processes (``processes``) or on an existing cluster
+(``scheduler="tcp://host:8786"``). A chunk's members are its own: their parameters come from the spec
+and their index, so the table does not depend on the chunking or the workers.
 """
 
 from __future__ import annotations
@@ -50,7 +50,6 @@ def run_members(base_values: Mapping[str, Value], members: Sequence[Member],
     def check(_: int) -> None:
         if stop is not None and stop.is_set():
             raise _Stopped
-
 
     cfgs = [member_config(base_values, m) for m in members]
     groups: dict[tuple[object, ...], list[int]] = {}
