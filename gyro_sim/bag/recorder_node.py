@@ -130,7 +130,7 @@ class RecorderNode(LoopNode):
             record = self._in_sequence(index, topic.name, self._recorder_for(index, topic.name), aside)
             if topic.name == CLOCK:  # a Clock has no header, no run id: only the sequence tells
                 sub = self.create_subscription(Clock, CLOCK, record, reading(LOOP_QOS), raw=True)
-                self.guard.guard(sub, attributed=True)  # a second publisher is logged, not fatal
+                self.guard.watch(sub, attributed=True)  # a second publisher is logged, not fatal
             else:
                 sub = self.loop_subscription(message_class(topic.msgtype), topic.name, record, on_foreign=aside)
             self._loop_subs.append(sub)

@@ -55,7 +55,7 @@ class RunGuard:
         """Loop topics on which a second publisher has been seen."""
         self._unnamed_since: dict[str, float] = {}
         self.guarded: list[Subscription] = []
-        """Subscriptions to loop topics (``subscribe``, ``guard``), checked for a second publisher."""
+        """Subscriptions to loop topics (``subscribe``, ``watch``), checked for a second publisher."""
         self.attributed: set[str] = set()
         """Topics of ``guarded`` whose messages are told apart one by one (by the run id; the recorder's
         ``/clock`` by its sequence): a second publisher there is logged, not fatal."""
@@ -108,10 +108,10 @@ class RunGuard:
 
         sub = node.create_subscription(msg_class, topic, by_run if attributed else by_count, reading(qos), raw=raw)
         publishers.append(sub.handle.get_publisher_count)
-        self.guard(sub, attributed)
+        self.watch(sub, attributed)
         return sub
 
-    def guard(self, sub: Subscription, attributed: bool) -> None:
+    def watch(self, sub: Subscription, attributed: bool) -> None:
         """Check ``sub``'s topic for a second publisher (``attributed``: its messages are told apart)."""
         self.guarded.append(sub)
         if attributed:
