@@ -54,8 +54,9 @@ def test_the_single_run_step_claim_reads_rho_and_the_step_time_from_the_bag():
     run = SimpleNamespace(cfg=cfg, trajectory=SimpleNamespace(estimates=np.zeros((cfg.steps, 9)),
                                                               time=np.arange(cfg.steps) * cfg.dt))
     def metrics_of(rms_e1, max_e1, omega):
-        return SimpleNamespace(after_step=SimpleNamespace(rms_e1=rms_e1, max_e1=max_e1),
-                               estimates=SimpleNamespace(omega_z=SimpleNamespace(estimate_rad_s=omega)))
+        estimates = SimpleNamespace(omega_z=SimpleNamespace(estimate_rad_s=omega))
+        return SimpleNamespace(after_step=SimpleNamespace(rms_e1=rms_e1, max_e1=max_e1), estimates=estimates,
+                               require_estimates=lambda: estimates)
 
     metrics = {"fig07_step": metrics_of([0.02, 0.01], [0.1, 0.1], -40.0),
                "fig08_step_robust": metrics_of([0.004, 0.003], [0.02, 0.02], 3.0)}

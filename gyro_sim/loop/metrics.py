@@ -136,6 +136,12 @@ class RunMetrics:
     estimates: EstimateMetrics | None
     drive: DriveMetrics | None
 
+    def require_estimates(self) -> EstimateMetrics:
+        """``estimates`` of a run that must have them (ValueError for a law without estimator)."""
+        if self.estimates is None:
+            raise ValueError("the run has no estimates: its law uses no estimator")
+        return self.estimates
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready, flat: the estimate metrics at the top level; absent parts left out."""
         out = asdict(self)

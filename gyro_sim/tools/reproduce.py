@@ -146,13 +146,6 @@ def _rel(m: EstimateMetrics, names: tuple[str, ...]) -> float:
     return max(abs(float(m.estimate_errors[n])) for n in names)
 
 
-def _estimates(m: RunMetrics) -> EstimateMetrics:
-    """The estimate metrics of a scenario run with an adaptive law (all but the dull controller's)."""
-    if m.estimates is None:
-        raise ValueError("a claim on the estimates of a run without estimator")
-    return m.estimates
-
-
 def _within_5_percent(w: RateMetrics) -> Criterion:
     """The final |Ω̂ − Ω_z| against 5 % of the run's true rate."""
     return Criterion("final |Ω̂ − Ω_z|", abs(w.error_rad_s), 0.05 * abs(w.true_rad_s),
@@ -170,7 +163,7 @@ def check_claims(metrics: dict[str, RunMetrics], runs: dict[str, RecordedRun]) -
             Criterion("RMS e1 over the last quarter, ABC", a, min(1e-3, 0.01 * d),
                       f"1e-3 and 1 % of the dull controller's {d:.2e}"), f"Ratio {d / a:.0f}."))
     if abc:
-        abc_estimates = _estimates(abc)
+        abc_estimates = abc.require_estimates()
         w = abc_estimates.omega_z
         claims.append(Claim.decided(
             "Ω̂ converges to the true Ω_z (within 5 % at the end of the undisturbed ABC run, Fig 5).",
@@ -195,7 +188,7 @@ def check_claims(metrics: dict[str, RunMetrics], runs: dict[str, RecordedRun]) -
             f"{100 * dev:.1f} % of that. The paper's continuous-time analysis has no hold."))
     noise = metrics.get("fig04_abc_noise")
     if noise:
-        noise_estimates = _estimates(noise)
+        noise_estimates = noise.require_estimates()
         w = noise_estimates.omega_z
         claims.append(Claim.decided(
             "With the random disturbance the estimates still converge, Ω̂ included (Figs 4–6; one run, seed 1).",
@@ -219,10 +212,11 @@ def check_claims(metrics: dict[str, RunMetrics], runs: dict[str, RecordedRun]) -
             step_claim, Criterion(f"after t = {at:g}: RMS e1 with ρ = {rho:g}", r_, 0.5 * s,
                                   f"half of the {s:.2e} without"),
             f"{s / r_:.1f}× smaller; max |e1| {rm:.3f} vs {sm:.3f}. Ω̂ is lost in both runs, in different ways: "
-            f"without ρ the step drives it to {_estimates(step).omega_z.estimate_rad_s:.0f} rad/s; with ρ = {rho:g} "
-            f"the sgn chatter under "
+            f"without ρ the step drives it to {step.require_estimates().omega_z.estimate_rad_s:.0f} rad/s; with "
+            f"ρ = {rho:g} the sgn chatter under "
             f"the hold ruins it from the start ({_before_step(runs['fig08_step_robust']):.0f} rad/s just before "
-            f"the step, {_estimates(robust).omega_z.estimate_rad_s:.0f} rad/s at the end). One run each, seed-free."))
+            f"the step, {robust.require_estimates().omega_z.estimate_rad_s:.0f} rad/s at the end). One run each, "
+            "seed-free."))
     park, abcn = metrics.get("fig09_park"), metrics.get("fig04_abc_noise")
     if park and abcn:
         po, ao = max(park.overshoot), max(abcn.overshoot)

@@ -59,9 +59,9 @@ def run_member(member: tuple[Path, str, str, int, float | None]) -> dict[str, An
     cfg = LoopConfig.from_files(configs / "abc.yaml", configs / "scenarios" / f"{scenario}.yaml", overrides=overrides)
     traj = simulate(cfg)
     m = summarize(traj, cfg)
-    assert m.estimates is not None  # every seed-study estimator is adaptive
-    w = m.estimates.omega_z
-    rel = {n: m.estimates.estimate_errors[n] for n in ESTIMATE_NAMES[:OMEGA_INDEX]}
+    estimates = m.require_estimates()  # every seed-study estimator is adaptive
+    w = estimates.omega_z
+    rel = {n: estimates.estimate_errors[n] for n in ESTIMATE_NAMES[:OMEGA_INDEX]}
     return {
         "scenario": scenario, "estimator": estimator, "seed": seed,
         "omega_error_rad_s": w.error_rad_s, "omega_stddev_rad_s": w.stddev_rad_s,
