@@ -77,42 +77,39 @@ def main() -> int:
     mc = json.loads((BENCH / "montecarlo_results.json").read_text())
     robust = robustness_seconds()
     study = mc["study"]
-    rows: list[tuple[str, str, float, str, str, bool]] = [
-        ("one member, gradient law [M steps/s]", ">= 10", core["compiled gradient_prefetch"] / 1e6,
-         f"{core['compiled gradient'] / 1e6:.2f} single thread", f"{core.get('numpy gradient', 0) / 1e6:.4f}",
-         core["compiled gradient_prefetch"] >= 10e6),
-        ("one member, least squares [M steps/s]", ">= 0.5", core["compiled least_squares"] / 1e6, "",
-         f"{core.get('numpy least_squares', 0) / 1e6:.4f}", core["compiled least_squares"] >= 0.5e6),
-        ("batch of 1,000, one core [M member-steps/s]", ">= 30", core["compiled batch_1000"] / 1e6, "",
-         f"{core.get('numpy batch_1000', 0) / 1e6:.3f}", core["compiled batch_1000"] >= 30e6),
-        ("2,000 × 40,000 on two workers [× one]", ">= 1.8", study["1 thread"] / study["2 threads"],
-         f"threads; Dask {study['1 thread'] / study['LocalCluster 2 workers']:.2f}", "",
-         study["1 thread"] / study["2 threads"] >= 1.8),
-        ("1,000 × 40,000 from the command line [s]", "<= 5", mc["cli_1000x40000_s"], "", "",
-         mc["cli_1000x40000_s"] <= 5.0),
-        ("the robustness study of make run [s]", "<= 20", robust, "", "", robust <= 20.0),
-        ("graph, one process [× its floor]", ">= 0.5", floor["graph, one process"] / floor["one process"], "", "",
-         floor["graph, one process"] / floor["one process"] >= 0.5),
-        ("graph, three processes [× its floor]", ">= 0.8", floor["graph, three processes"] / floor["two cores"],
-         "", "", floor["graph, three processes"] / floor["two cores"] >= 0.8),
+    # (target, ">=" or "<=", its bound, measured, note, the numpy core's figure): met is derived, never typed
+    rows: list[tuple[str, str, float, float, str, str]] = [
+        ("one member, gradient law [M steps/s]", ">=", 10, core["compiled gradient_prefetch"] / 1e6,
+         f"{core['compiled gradient'] / 1e6:.2f} single thread", f"{core.get('numpy gradient', 0) / 1e6:.4f}"),
+        ("one member, least squares [M steps/s]", ">=", 0.5, core["compiled least_squares"] / 1e6, "",
+         f"{core.get('numpy least_squares', 0) / 1e6:.4f}"),
+        ("batch of 1,000, one core [M member-steps/s]", ">=", 30, core["compiled batch_1000"] / 1e6, "",
+         f"{core.get('numpy batch_1000', 0) / 1e6:.3f}"),
+        ("2,000 × 40,000 on two workers [× one]", ">=", 1.8, study["1 thread"] / study["2 threads"],
+         f"threads; Dask {study['1 thread'] / study['LocalCluster 2 workers']:.2f}", ""),
+        ("1,000 × 40,000 from the command line [s]", "<=", 5, mc["cli_1000x40000_s"], "", ""),
+        ("the robustness study of make run [s]", "<=", 20, robust, "", ""),
+        ("graph, one process [× its floor]", ">=", 0.5, floor["graph, one process"] / floor["one process"], "", ""),
+        ("graph, three processes [× its floor]", ">=", 0.8, floor["graph, three processes"] / floor["two cores"],
+         "", ""),
     ]
     if args.long:
         with tempfile.TemporaryDirectory() as tmp:
             wall, rss = timed_child([str(Path(sys.prefix) / "lib" / "gyro_loop" / "gyro_simulate"), "--horizon", "1e6",
                                      "--rate-out", str(Path(tmp) / "rate.csv")])
-        rows.append(("10^9 steps, gyro_simulate --rate-out [s]", "<= 180", wall, f"peak RSS {rss:.0f} MiB", "",
-                     wall <= 180.0))
+        rows.append(("10^9 steps, gyro_simulate --rate-out [s]", "<=", 180, wall, f"peak RSS {rss:.0f} MiB", ""))
     if args.make:
         with tempfile.TemporaryDirectory() as tmp:
             subprocess.run(["git", "clone", "-q", str(ROOT), tmp], check=True)
             subprocess.run(["make", "install"], cwd=tmp, check=True, stdout=subprocess.DEVNULL)  # not timed
-            for target, bound in (("run", 120.0), ("test", 240.0)):
+            for target, bound in (("run", 120), ("test", 240)):
                 wall, _ = timed_child(["make", target], cwd=Path(tmp))
-                rows.append((f"make {target} (venv built) [s]", f"<= {bound:g}", wall, "", "", wall <= bound))
+                rows.append((f"make {target} (venv built) [s]", "<=", bound, wall, "", ""))
     print(f"\nthe targets of issue 20, {time.strftime('%Y-%m-%d %H:%M')}, load {os.getloadavg()[0]:.2f} at the end")
     print(f"{'target':46s} {'asks':>7s} {'measured':>10s}  {'numpy core':>11s}  met  note")
-    for name, bound, value, note, numpy, met in rows:
-        print(f"{name:46s} {bound:>7s} {value:10.3g}  {numpy:>11s}  {'yes' if met else 'NO ':3s}  {note}")
+    for name, op, bound, value, note, numpy in rows:
+        met = value >= bound if op == ">=" else value <= bound
+        print(f"{name:46s} {f'{op} {bound:g}':>7s} {value:10.3g}  {numpy:>11s}  {'yes' if met else 'NO ':3s}  {note}")
     return 0
 
 
