@@ -35,8 +35,7 @@ class ControllerNode(LoopNode):
         self._states: dict[int, tuple[float, ...]] = {}
         self._estimates: dict[int, Vector] = {}
         cfg = self.cfg
-        self._controller = Controller(cfg.law, cfg.reference, cfg.control_gains, cfg.correction_gains, cfg.drive,
-                                      cfg.dt)
+        self._controller = Controller(cfg)
         warmup.controller(cfg)  # load the compiled law before the first step
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
         self._publish_control = raw_publisher(self._control_pub)
@@ -97,7 +96,7 @@ class ControllerNode(LoopNode):
             return
         if self.apply_pending(k):
             cfg = self.cfg
-            self._controller.retune(cfg.control_gains, cfg.correction_gains)
+            self._controller.retune(cfg)
         x = np.array(self._states.pop(k))
         theta = self._estimates.pop(k) if cfg.law.adaptive else np.array(to_vector(cfg.nominal))
         u = self._controller.control(k, x, theta)

@@ -33,17 +33,19 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import Theta, inline_kernel
+from gyro_sim.core.compiled import inline_kernel
 from gyro_sim.core.model import PlantParameters
+from gyro_sim.core.parameters import ParameterSpec
 
-FTR = 2
-"""Code of the force-to-rebalance loop in ``control_step``."""
 PLL_DAMPING = 0.7
 """ζ of the PLL's second-order loop."""
 PHASE, FREQUENCY, AMPLITUDE_INTEGRAL, REBALANCE, QUADRATURE = range(5)
-"""Where the loop keeps its state in the controller's 9-entry state (the others stay 0):
-φ [rad], ω̂ [units of ω0], ∫(A − Â) dt, r_I and r_Q [force]."""
+"""Where the loop keeps its state: φ [rad], ω̂ [units of ω0], ∫(A − Â) dt, r_I and r_Q [force]."""
+STATE = 5
+"""Entries of the loop's state."""
 _AMPLITUDE, _PLL, _AGC, _REBALANCE_BW, _QUADRATURE_BW, _STIFFNESS, _DAMPING, _SENSE_K = range(8)
+FtrState = tuple[float, float, float, float, float]
+"""The loop's state as a kernel holds it (``STATE`` entries)."""
 GAINS = 8
 """Entries of ``FtrGains.array``."""
 
@@ -81,14 +83,14 @@ class FtrGains:
 
     def initial_state(self) -> NDArray[np.float64]:
         """The loop at rest: φ = 0, ω̂ = √K0_xx (the nominal resonance), no force."""
-        state = np.zeros(9)
+        state = np.zeros(STATE)
         state[FREQUENCY] = math.sqrt(float(self.nominal.stiffness[0, 0]))
         return state
 
 
 @inline_kernel
-def ftr_step(x: tuple[float, float, float, float], state: Theta, gains: NDArray[np.float64],
-             h: float) -> tuple[float, float, Theta]:
+def ftr_step(x: tuple[float, float, float, float], state: FtrState, gains: NDArray[np.float64],
+             h: float) -> tuple[float, float, FtrState]:
     """(u_x, u_y, state_{k+1}) from x_k and the loop's state (see the module's equations)."""
     phase, w, integral, r_i, r_q = state[PHASE], state[FREQUENCY], state[AMPLITUDE_INTEGRAL], state[REBALANCE], \
         state[QUADRATURE]
@@ -116,4 +118,25 @@ def ftr_step(x: tuple[float, float, float, float], state: Theta, gains: NDArray[
     integral = integral + amplitude_error * h
     r_i = r_i - gains[_REBALANCE_BW] * stiffness * y_i * h
     r_q = r_q - gains[_QUADRATURE_BW] * stiffness * y_q * h
-    return ux, uy, (phase, w, integral, r_i, r_q, state[5], state[6], state[7], state[8])
+    return ux, uy, (phase, w, integral, r_i, r_q)
+
+
+FTR_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("ftr.amplitude", "controller", 1e-6,
+                  "law ftr: drive amplitude A held by the AGC [m] (1e-6 = q0 of the paper's device)",
+                  minimum=0.0, open_minimum=True),
+    *(ParameterSpec(f"ftr.{loop}_bandwidth", "controller", 2.0,
+                    f"law ftr: {what} (units of omega0; 2.0 = 2,000 rad/s)", minimum=0.0, open_minimum=True)
+      for loop, what in (("pll", "natural frequency of the drive PLL (damping 0.7); it starts at the nominal "
+                                 "resonance sqrt(K0_xx) and locks to the true one"),
+                         ("agc", "bandwidth of the amplitude loop, critically damped"),
+                         ("rebalance", "bandwidth of the rebalance loop that nulls y in phase with dx/dt"),
+                         ("quadrature", "bandwidth of the quadrature loop that nulls y in phase with x"))),
+    ParameterSpec("ftr.sense_stiffness", "controller", 1000.0,
+                  "law ftr: position feedback k_s on y (non-dimensional stiffness, as K): keeps the sense "
+                  "mode above the drive for any mode split", minimum=0.0),
+    ParameterSpec("ftr.sense_damping", "controller", 10.0,
+                  "law ftr: velocity feedback k_d on y (non-dimensional damping, as D): damps the sense mode's "
+                  "ringing", minimum=0.0),
+)
+"""The parameters of law ftr (group ``controller``)."""

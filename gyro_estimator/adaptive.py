@@ -9,46 +9,12 @@ e2 when λ = c1. The updates keep D̂, K̂ symmetric to the last bit and Ω̂ sk
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import State, Theta, inline_kernel
+from gyro_sim.core.adaptation import AdaptationGains, gradient
+from gyro_sim.core.compiled import inline_kernel
 from gyro_sim.core.model import PlantParameters, Vector, from_vector, to_vector
-
-GRADIENT = 1
-"""Code of the gradient law in the compiled loop (``gyro_sim.loop.compiled``)."""
-
-
-@dataclass(frozen=True)
-class AdaptationGains:
-    """Adaptation gains γ_D, γ_K, γ_Ω > 0 (non-dimensional)."""
-
-    gamma_d: float
-    gamma_k: float
-    gamma_omega: float
-
-    @property
-    def array(self) -> Vector:
-        """(γ_D, γ_K, γ_Ω) as the kernels take them."""
-        return np.array([self.gamma_d, self.gamma_k, self.gamma_omega], dtype=np.float64)
-
-
-@inline_kernel
-def gradient(theta: Theta, x: State, sigma0: float, sigma1: float, gamma: NDArray[np.float64], dt: float) -> Theta:
-    """θ_{k+1}: one explicit-Euler period of eq. (16) from θ_k, x_k = (q, q̇) and σ = e2_k.
-
-    θ is the 9-tuple of ``ESTIMATE_NAMES``; ``gamma`` = (γ_D, γ_K, γ_Ω); d̄̂ (entries 7, 8) is not
-    adapted (it stays as it is).
-    """
-    q0, q1, v0, v1 = x
-    cd, ck = 0.5 * gamma[0] * dt, 0.5 * gamma[1] * dt
-    omega_rate = sigma0 * v1 - sigma1 * v0
-    return (theta[0] - cd * (v0 * sigma0 + v0 * sigma0), theta[1] - cd * (v0 * sigma1 + v1 * sigma0),
-            theta[2] - cd * (v1 * sigma1 + v1 * sigma1), theta[3] - ck * (q0 * sigma0 + q0 * sigma0),
-            theta[4] - ck * (q0 * sigma1 + q1 * sigma0), theta[5] - ck * (q1 * sigma1 + q1 * sigma1),
-            theta[6] + gamma[2] * dt * omega_rate, theta[7], theta[8])
 
 
 @inline_kernel

@@ -28,13 +28,12 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_estimator.adaptive import AdaptationGains
+from gyro_estimator.codes import EstimatorCode
 from gyro_estimator.least_squares import LeastSquaresSettings
+from gyro_sim.core.adaptation import AdaptationGains
 from gyro_sim.core.compiled import Theta, inline_kernel, kernel
 from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX, PlantParameters, Vector, from_vector, to_vector
 
-DEMODULATOR = 3
-"""Code of the demodulator in the compiled loop (``gyro_sim.loop.compiled``)."""
 QUADRATURE_INDEX = 4
 """Entry of θ that K̂_xy (the quadrature stiffness) takes."""
 (_VV, _VX, _XX, _VU, _XU, _QVV, _QVX, _QXX, _NOISE, _WEIGHT, _LAST) = range(11)
@@ -108,7 +107,7 @@ class DemodulatorEstimator:
     """
 
     needs_control: ClassVar[bool] = True
-    code: ClassVar[int] = DEMODULATOR
+    code: ClassVar[int] = EstimatorCode.DEMODULATOR
     sampled_output: ClassVar[bool] = True  # the fit's memory is its anti-alias filter
 
     def __init__(self, initial: PlantParameters, dt: float, settings: LeastSquaresSettings) -> None:

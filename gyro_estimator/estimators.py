@@ -11,9 +11,11 @@ from typing import ClassVar, Protocol
 
 import numpy as np
 
-from gyro_estimator.adaptive import GRADIENT, AdaptationGains, gradient_step
+from gyro_estimator.adaptive import gradient_step
+from gyro_estimator.codes import EstimatorCode
 from gyro_estimator.demodulator import DemodulatorEstimator
 from gyro_estimator.least_squares import LeastSquaresEstimator, LeastSquaresSettings
+from gyro_sim.core.adaptation import AdaptationGains
 from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX, PlantParameters, Vector, from_vector, to_vector
 
 
@@ -61,7 +63,7 @@ class GradientEstimator:
     """
 
     needs_control: ClassVar[bool] = False
-    code: ClassVar[int] = GRADIENT
+    code: ClassVar[int] = EstimatorCode.GRADIENT
     sampled_output: ClassVar[bool] = False  # Ω̂_z carries the drive's ripple: 'imu' averages it
 
     def __init__(self, initial: PlantParameters, gains: AdaptationGains, dt: float) -> None:

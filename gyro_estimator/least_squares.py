@@ -28,12 +28,13 @@ both run the same kernel per member.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_estimator.adaptive import AdaptationGains
+from gyro_estimator.codes import EstimatorCode
+from gyro_sim.core.adaptation import AdaptationGains
 from gyro_sim.core.compiled import kernel
 from gyro_sim.core.model import Matrix, PlantParameters, Vector, from_vector, to_vector
 
@@ -43,8 +44,6 @@ OMEGA = 6
 RESIDUAL_PRIOR = 1e-8
 """Weight of the prior once it is dropped: it only decides directions the data leave open
 (a run that does not excite them), and biases the rest by ~1e-10 relative."""
-LEAST_SQUARES = 2
-"""Code of least squares in the compiled loop (``gyro_sim.loop.compiled``)."""
 MAX_JUMPS = 256
 """Jumps of d̄ whose periods are kept per member (all are counted)."""
 
@@ -463,45 +462,69 @@ def least_squares_output(info: NDArray[np.float64], rhs: NDArray[np.float64], th
     return rates[0], float(np.sqrt(noise + stated))
 
 
-class LeastSquaresState:
+class LeastSquaresState(NamedTuple):
     """The arrays of N least-squares estimators (a single gyro is N = 1), as ``least_squares_step`` takes them.
 
-    Args:
-        initial: θ̂_0 of each member, shape (N, 9) (``to_vector`` rows; d̄(0) usually 0).
-        nominal_diagonals: Per member, the largest |diagonal entry| of the initial D and K (the
-            prior's scales), shape (N, 2).
-        settings: Prior, forgetting, jump test.
+    Build it with ``create`` or ``of``; the compiled loop takes it as one record.
     """
 
-    def __init__(self, initial: NDArray[np.float64], nominal_diagonals: NDArray[np.float64],
-                 settings: LeastSquaresSettings) -> None:
+    scale: NDArray[np.float64]
+    """The prior's 1σ per entry, shape (N, 9): M is inverted in these units."""
+    prior_diag: NDArray[np.float64]
+    """The prior's information, scale⁻², (N, 9)."""
+    theta0: NDArray[np.float64]
+    """θ̂_0, (N, 9)."""
+    settings: NDArray[np.float64]
+    """``LeastSquaresSettings.array`` (shared by the members)."""
+    info: NDArray[np.float64]
+    """M = Σ φᵀφ, (N, 9, 9)."""
+    rhs: NDArray[np.float64]
+    """r = Σ φᵀy, (N, 9)."""
+    theta: NDArray[np.float64]
+    """θ̂, shape (N, 9)."""
+    covariance: NDArray[np.float64]
+    """(M + Λ)⁻¹: the covariance of θ̂ for unit noise (times σ̂² for the real one), (N, 9, 9)."""
+    last: NDArray[np.float64]
+    """x_{k−1}, (N, 4)."""
+    scalars: NDArray[np.float64]
+    """Σ y², the counts and the output's weights, (N, ``SCALARS``)."""
+    jump_periods: NDArray[np.int64]
+    """The periods of the first ``MAX_JUMPS`` jumps of d̄ (−1: none), (N, ``MAX_JUMPS``)."""
+    work: NDArray[np.float64]
+    """Scratch space of ``least_squares_step``, (N, 5, 9, 9)."""
+    out_sums: NDArray[np.float64]
+    """The rate output's weighted sums (``least_squares_output``), (N, ``OUTPUT_SUMS``, 9)."""
+
+    @classmethod
+    def create(cls, initial: NDArray[np.float64], nominal_diagonals: NDArray[np.float64],
+               settings: LeastSquaresSettings) -> LeastSquaresState:
+        """N estimators at rest.
+
+        Args:
+            initial: θ̂_0 of each member, shape (N, 9) (``to_vector`` rows; d̄(0) usually 0).
+            nominal_diagonals: Per member, the largest |diagonal entry| of the initial D and K (the
+                prior's scales), shape (N, 2).
+            settings: Prior, forgetting, jump test.
+        """
         members = len(initial)
         rel_d, rel_k, s_omega, s_dist = settings.prior_stddev
         scale_d, scale_k = nominal_diagonals[:, 0].copy(), nominal_diagonals[:, 1].copy()
         scale_d[scale_d == 0.0] = 1.0
         scale_k[scale_k == 0.0] = 1.0
         ones = np.ones((members, 3))
-        self.scale = np.ascontiguousarray(np.concatenate(
+        scale = np.ascontiguousarray(np.concatenate(
             [rel_d * scale_d[:, None] * ones, rel_k * scale_k[:, None] * ones,
              np.full((members, 1), s_omega), np.full((members, 2), s_dist)], axis=1))
-        """The prior's 1σ per entry, shape (N, 9): M is inverted in these units."""
-        self.prior_diag = self.scale**-2.0
-        self.theta0 = np.ascontiguousarray(initial, dtype=np.float64).copy()
-        self.settings = settings.array
-        self.info = np.zeros((members, PARAMETERS, PARAMETERS))
-        self.rhs = np.zeros((members, PARAMETERS))
-        self.theta = self.theta0.copy()
-        """θ̂, shape (N, 9)."""
-        self.covariance = self.scale[:, :, None] ** 2 * np.eye(PARAMETERS)
-        """(M + Λ)⁻¹: the covariance of θ̂ for unit noise (times σ̂² for the real one), (N, 9, 9)."""
-        self.last = np.zeros((members, 4))
-        self.scalars = np.zeros((members, SCALARS))
-        self.scalars[:, _UNKNOWNS] = PARAMETERS
-        self.jump_periods = np.full((members, MAX_JUMPS), -1, dtype=np.int64)
-        self.work = np.empty((members, 5, PARAMETERS, PARAMETERS))
-        """Scratch space of ``least_squares_step``."""
-        self.out_sums = np.zeros((members, OUTPUT_SUMS, PARAMETERS))
-        """The rate output's weighted sums (``least_squares_output``), (N, 10, 9)."""
+        theta0 = np.ascontiguousarray(initial, dtype=np.float64).copy()
+        scalars = np.zeros((members, SCALARS))
+        scalars[:, _UNKNOWNS] = PARAMETERS
+        return cls(scale=scale, prior_diag=scale**-2.0, theta0=theta0, settings=settings.array,
+                   info=np.zeros((members, PARAMETERS, PARAMETERS)), rhs=np.zeros((members, PARAMETERS)),
+                   theta=theta0.copy(), covariance=scale[:, :, None] ** 2 * np.eye(PARAMETERS),
+                   last=np.zeros((members, 4)), scalars=scalars,
+                   jump_periods=np.full((members, MAX_JUMPS), -1, dtype=np.int64),
+                   work=np.empty((members, 5, PARAMETERS, PARAMETERS)),
+                   out_sums=np.zeros((members, OUTPUT_SUMS, PARAMETERS)))
 
     @classmethod
     def of(cls, initial: list[PlantParameters], settings: LeastSquaresSettings) -> LeastSquaresState:
@@ -509,7 +532,7 @@ class LeastSquaresState:
         theta = np.array([to_vector(p) for p in initial])
         diagonals = np.array([[np.abs(np.diagonal(p.damping)).max(), np.abs(np.diagonal(p.stiffness)).max()]
                               for p in initial])
-        return cls(theta, diagonals, settings)
+        return cls.create(theta, diagonals, settings)
 
     @property
     def jumps(self) -> list[list[int]]:
@@ -536,7 +559,7 @@ class LeastSquaresEstimator:
     """
 
     needs_control: ClassVar[bool] = True
-    code: ClassVar[int] = LEAST_SQUARES
+    code: ClassVar[int] = EstimatorCode.LEAST_SQUARES
     sampled_output: ClassVar[bool] = True  # the output's memory is its anti-alias filter
 
     def __init__(self, initial: PlantParameters, dt: float, settings: LeastSquaresSettings) -> None:

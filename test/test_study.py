@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from helpers import lyapunov_along
 
-from gyro_estimator.adaptive import AdaptationGains, lyapunov, update_estimates
+from gyro_estimator.adaptive import lyapunov, update_estimates
+from gyro_sim.core.adaptation import AdaptationGains
 from gyro_sim.core.error_signals import tracking_errors
 from gyro_sim.core.model import from_vector
 from gyro_sim.graph import run_graph

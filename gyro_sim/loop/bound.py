@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gyro_controller.ftr import FTR
+from gyro_controller.laws import LawCode
 from gyro_estimator.least_squares import PARAMETERS, fisher_information, regressors
 from gyro_sim.core.model import Vector
 from gyro_sim.core.thermal import arw_limit
@@ -81,7 +81,7 @@ def thermal_arw_limit(cfg: LoopConfig) -> float | None:
     """
     if cfg.thermal is None:
         return None
-    if cfg.law.code == FTR:
+    if cfg.law.code == LawCode.FTR:
         drive = np.array([cfg.drive.amplitude, 0.0]), np.array([np.sqrt(cfg.plant.stiffness[0, 0]), 0.0])
         return arw_limit(*drive, np.zeros(2), cfg.thermal.psd, cfg.physical)
     ref = cfg.reference

@@ -1,33 +1,50 @@
-"""The closed loop compiled: a chunk of steps for N members (a single run is N = 1).
+"""The closed loop compiled: a chunk of steps for N members (a single run is N = 1), one loop per law.
 
-``advance`` runs steps k0 … k1 − 1 of every member with the kernels the nodes call per
-message, in the nodes' order: the controller reads x_k and θ_k (``control_step``), the
-estimator moves θ_k → θ_{k+1} from x_k (and u_{k−1}), the plant integrates x_k → x_{k+1}
-under u_k + d_k held plus the thermal noise L z_k (``plant_step``, its matrices recomputed when
-Ω_z(t_k) changes). The inputs that are data, not laws — the reference table, the draws and the true
-rate of the chunk — are tabulated by the caller (``gyro_sim.loop.chunks``), so a member's
-bits do not depend on the chunk length or on the other members.
+A loop's data are typed records (NamedTuples of arrays, leading axis the member): ``Grid`` (the
+chunk's steps), ``PlantArrays``, ``LawArrays``, ``EstimatorArrays`` (carried from chunk to chunk),
+``ChunkInputs`` (the chunk's tabulated data), ``Recording``, ``RunningMetrics`` and ``RateMeans``.
+``law_loop(law, estimator)`` gives the compiled ``advance(grid, plant, law, estimator, inputs,
+recording, metrics, means)`` of one law and one estimator: ``_advance`` with the law's step kernel and
+the estimator's code as constants, compiled (and cached) once per pair, so no law or estimator pays
+for another's branch. ``law_controller(law)`` is the controller node's per-message kernel of the same law.
 
-Every step also updates the running metrics of ``METRIC_FIELDS`` and, if asked, the running
-mean of Ω̂_z over a number of steps, so that a run of 10⁹ steps needs O(chunk) memory.
+A step runs the kernels the nodes call per message, in the nodes' order: the controller reads x_k and
+θ_k (the law's step), the estimator moves θ_k → θ_{k+1} from x_k (and u_{k−1}), the plant integrates
+x_k → x_{k+1} under u_k + d_k held plus the thermal noise L z_k (its matrices recomputed when Ω_z(t_k)
+or the temperature changes). The inputs that are data, not laws — the reference table, the draws and
+the true rate of the chunk — are tabulated by the caller (``gyro_sim.loop.members``), so a member's
+bits depend neither on the chunk length nor on the other members.
+
+Every step also updates the running metrics of ``METRIC_FIELDS`` and, if asked, the rate output every
+``RateMeans.every`` steps, so that a run of 10⁹ steps needs O(chunk) memory.
 """
 
 from __future__ import annotations
 
+import inspect
+import types
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numba
 import numpy as np
+from numba.np.unsafe.ndarray import to_fixed_tuple as _to_fixed_tuple
 from numpy.typing import NDArray
 
-from gyro_estimator.adaptive import GRADIENT, gradient
-from gyro_estimator.demodulator import DEMODULATOR, QUADRATURE_INDEX, demodulated, demodulator_step
-from gyro_estimator.least_squares import LEAST_SQUARES, least_squares_output, least_squares_stddev, least_squares_step
-from gyro_sim.core.compiled import inline_kernel, kernel
-from gyro_sim.core.error_signals import errors_of
+from gyro_controller.laws import ControlLaw
+from gyro_estimator.codes import EstimatorCode
+from gyro_estimator.demodulator import QUADRATURE_INDEX, demodulated, demodulator_step
+from gyro_estimator.least_squares import (
+    LeastSquaresState,
+    least_squares_output,
+    least_squares_stddev,
+    least_squares_step,
+)
+from gyro_sim.core.adaptation import gradient
+from gyro_sim.core.compiled import MATH_DIRS, inline_kernel
+from gyro_sim.core.error_signals import ERRORS, error_signals_at, errors_of
 from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX
 from gyro_sim.core.plant import plant_matrices, propagate, thermal_kick
-from gyro_sim.loop.controller import control_step
-
-NO_ESTIMATOR = 0
-"""Estimator code of a law without adaptation (the dull law)."""
 
 METRIC_FIELDS = ("sum_e1_x", "sum_e1_y", "tail_sum_e1_x", "tail_sum_e1_y", "max_e1_x", "max_e1_y",
                  "outside_x", "outside_y", "peak_u_x", "peak_u_y", "omega_outside", "diverged_at")
@@ -36,6 +53,136 @@ METRIC_FIELDS = ("sum_e1_x", "sum_e1_y", "tail_sum_e1_x", "tail_sum_e1_y", "max_
 |x| left ``max_state`` or was not finite (−1: none)."""
 _SUM, _TAIL, _MAX, _OUT, _PEAK, _OMEGA_OUT, _DIVERGED = 0, 2, 4, 6, 8, 10, 11
 
+Array = NDArray[np.float64]
+to_fixed_tuple: Any = _to_fixed_tuple
+"""A row as a tuple of a constant length (the law's state in registers)."""
+
+
+class Grid(NamedTuple):
+    """The chunk: steps k0 … k1 − 1 of ``steps``, control period ``dt``, RK4 ``substeps`` per period."""
+
+    k0: int
+    k1: int
+    steps: int
+    dt: float
+    substeps: int
+
+
+class PlantArrays(NamedTuple):
+    """The true plants, carried from chunk to chunk."""
+
+    x: Array
+    """x_k = [q, q̇], (N, 4)."""
+    phi: Array
+    """Φ of the period at the current Ω_z and temperature, (N, 4, 4)."""
+    gamma: Array
+    """Γ of the period, (N, 4, 2)."""
+    rate: Array
+    """Ω_z of Φ, Γ, (N,)."""
+    damping: Array
+    """D, (N, 2, 2)."""
+    stiffness: Array
+    """K, (N, 2, 2)."""
+    noise_factor: Array
+    """L of the thermal noise w_k = L z_k, (N, 4, 4)."""
+    offset: Array
+    """The temperature offset ΔT [K] of Φ, Γ, (N,)."""
+    drift_coefficients: Array
+    """c_k, c_q, c_d of the drift, (N, 3)."""
+
+
+class LawArrays(NamedTuple):
+    """The controllers: the error signals' gain, the law's gains and state, the last force."""
+
+    c1: Array
+    """c1 of the error signals, (N, 2, 2)."""
+    gains: Array
+    """The law's gains row (``ControlLaw.gains``), (N, G)."""
+    state: Array
+    """The law's state (``ControlLaw.state_size`` entries), (N, S)."""
+    u_prev: Array
+    """u_{k−1}, (N, 2)."""
+
+
+class EstimatorArrays(NamedTuple):
+    """The estimators (the arrays of the one in use; the others' may be empty)."""
+
+    theta: Array
+    """θ_k, (N, 9)."""
+    stddev: Array
+    """1σ of θ_k (``NO_STDDEV`` where none), (N, 9)."""
+    gamma: Array
+    """The gradient law's γ_D, γ_K, γ_Ω, (N, 3)."""
+    least_squares: LeastSquaresState
+    """Least squares' arrays (its ``out_sums`` empty: no rate output)."""
+    demodulator: Array
+    """The demodulator's sums, (N, SUMS)."""
+    demodulator_settings: Array
+    """The demodulator's settings, (N, ·); its model is ``least_squares.theta0``."""
+
+
+class ChunkInputs(NamedTuple):
+    """The chunk's data, index k − k0."""
+
+    reference: Array
+    """(q_d, q̇_d, q̈_d) at t_k, (n, 6), shared by the members."""
+    rates: Array
+    """Ω_z(t_k), (N, n), or (N, 0): constant (``RunningMetrics.omega_true``)."""
+    disturbance: Array
+    """d_k, (N, n, 2)."""
+    thermal: Array
+    """z_k, (N, n, 4), or (N, 0, 4): no thermal noise."""
+    offsets: Array
+    """ΔT_k of the drift, (N, n), or (N, 0): none."""
+
+
+class Recording(NamedTuple):
+    """Steps kept: a chunk's (index k − k0; arrays of length 0: nothing kept) or a whole run's (index k)."""
+
+    state: Array
+    """x_k, (N, n, 4)."""
+    control: Array
+    """u_k, (N, n, 2)."""
+    estimates: Array
+    """θ_k, (N, n, 9)."""
+    stddev: Array
+    """1σ of θ_k, (N, n, 9)."""
+    output: Array
+    """The rate output o_k after the data through x_k and its 1σ, (N, n, 2)."""
+
+
+class RunningMetrics(NamedTuple):
+    """The metrics accumulated step by step (``METRIC_FIELDS``) and what they are measured against."""
+
+    values: Array
+    """(N, ``len(METRIC_FIELDS)``)."""
+    tail_start: int
+    """The first step of the tail sums."""
+    band: float
+    """The settling band of |e1|."""
+    omega_band: Array
+    """The settling band of |Ω̂_z − Ω_z|, (N,)."""
+    omega_true: Array
+    """Ω_z of a constant rate, (N,)."""
+    max_state: float
+    """|x| beyond this is divergence."""
+    final_theta: Array
+    """θ of the last step, (N, 9)."""
+
+
+class RateMeans(NamedTuple):
+    """The rate output every ``every`` steps (0: none), as 'imu' publishes it."""
+
+    every: int
+    sums: Array
+    """The running sum of Ω̂_z over the interval (the gradient law's mean), (N,)."""
+    counts: NDArray[np.int64]
+    """Steps of the interval so far, (N,)."""
+    means: Array
+    """The chunk's samples: the rate and its 1σ, (N, samples, 2)."""
+    written: NDArray[np.int64]
+    """Samples written in this chunk, (N,)."""
+
 
 @inline_kernel
 def _is_larger(a: float, current: float) -> bool:
@@ -43,72 +190,56 @@ def _is_larger(a: float, current: float) -> bool:
     return a > current or a != a
 
 
-@kernel
-def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
-            x: NDArray[np.float64], theta: NDArray[np.float64], delta: NDArray[np.float64],
-            u_prev: NDArray[np.float64], sd: NDArray[np.float64], phi: NDArray[np.float64],
-            gamma: NDArray[np.float64], rate: NDArray[np.float64],
-            damping: NDArray[np.float64], stiffness: NDArray[np.float64],
-            rates: NDArray[np.float64], disturbance: NDArray[np.float64], thermal: NDArray[np.float64],
-            noise_factor: NDArray[np.float64], offsets: NDArray[np.float64], offset: NDArray[np.float64],
-            drift_coefficients: NDArray[np.float64], reference: NDArray[np.float64],
-            law: int, c1: NDArray[np.float64], c2: NDArray[np.float64], rho: NDArray[np.float64],
-            boundary_layer: NDArray[np.float64], correction_gamma: NDArray[np.float64], corrected: bool,
-            drive: NDArray[np.float64], estimator: int, adaptation_gamma: NDArray[np.float64],
-            ls_info: NDArray[np.float64], ls_rhs: NDArray[np.float64], ls_cov: NDArray[np.float64],
-            ls_last: NDArray[np.float64], ls_scalars: NDArray[np.float64], ls_jumps: NDArray[np.int64],
-            ls_theta0: NDArray[np.float64], ls_prior_diag: NDArray[np.float64], ls_scale: NDArray[np.float64],
-            ls_settings: NDArray[np.float64], ls_work: NDArray[np.float64], ls_out_sums: NDArray[np.float64],
-            demodulator: NDArray[np.float64], demodulator_settings: NDArray[np.float64],
-            record: bool, state_out: NDArray[np.float64], control_out: NDArray[np.float64],
-            estimates_out: NDArray[np.float64], stddev_out: NDArray[np.float64], output_out: NDArray[np.float64],
-            metrics: NDArray[np.float64], tail_start: int, band: float, omega_band: NDArray[np.float64],
-            omega_true: NDArray[np.float64], max_state: float, final_theta: NDArray[np.float64],
-            mean_every: int, omega_sum: NDArray[np.float64], omega_count: NDArray[np.int64],
-            omega_means: NDArray[np.float64], means_written: NDArray[np.int64]) -> None:
-    """Run steps k0 … k1 − 1 of every member i (arrays with a leading member axis).
+# The constants of one specialisation (``law_loop``): placeholders here, never called as they are.
+LAW_STEP: Any = None
+LAW_STATE = 1
+ESTIMATOR = EstimatorCode.NONE
 
-    Per member, carried from chunk to chunk: ``x`` (4), ``theta`` θ_k (9), ``delta`` the controller's state (9: δ,
-    or the force-to-rebalance loop's with its gains ``drive``), ``u_prev`` u_{k−1} (2), ``sd`` 1σ of θ_k (9), the
-    RK4 pair ``phi``/``gamma`` for Ω_z = ``rate``, the estimator's arrays (``ls_*``, see ``LeastSquaresState``;
-    ``demodulator`` with its settings, its model the initial estimate ``ls_theta0``), ``metrics``
-    (``METRIC_FIELDS``) and the running mean of Ω̂_z. Per chunk (index k − k0): ``rates`` Ω_z(t_k) (empty second
-    axis: constant), ``disturbance`` d_k, ``thermal`` z_k (empty second axis: no thermal noise; w_k = L z_k with L =
-    ``noise_factor``), ``offsets`` the temperature drift's ΔT_k (empty second axis: none; ``offset`` holds each
-    member's current one, ``drift_coefficients`` its c_k, c_q, c_d), ``reference`` (q_d, q̇_d, q̈_d) at t_k (shared
-    by all members). With ``record`` the chunk's x_k, u_k, θ_k, 1σ and the rate output o_k with its 1σ go to the
-    ``*_out`` arrays (index k − k0). Every ``mean_every`` steps the rate output o_k after the data through x_k goes
-    to ``omega_means`` with its 1σ: least squares' and the demodulator's output at the interval's last step, the
-    gradient law's Ω̂_z averaged over the interval.
+
+def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: EstimatorArrays, inputs: ChunkInputs,
+             recording: Recording, metrics: RunningMetrics, means: RateMeans) -> None:
+    """Run steps k0 … k1 − 1 of every member i (the template of ``law_loop``: LAW_STEP, ESTIMATOR constants).
+
+    With ``recording`` not empty the chunk's x_k, u_k, θ_k, 1σ and the rate output o_k with its 1σ are kept.
+    Every ``means.every`` steps the rate output o_k after the data through x_k is written to ``means``:
+    least squares' and the demodulator's output at the interval's last step, the gradient law's Ω̂_z
+    averaged over the interval.
     """
-    members = x.shape[0]
-    time_varying = rates.shape[1] > 0
-    noisy = thermal.shape[1] > 0
-    drifting = offsets.shape[1] > 0
+    k0, k1, steps, dt, substeps = grid
+    members = plant.x.shape[0]
+    time_varying = inputs.rates.shape[1] > 0
+    noisy = inputs.thermal.shape[1] > 0
+    drifting = inputs.offsets.shape[1] > 0
+    record = recording.state.shape[1] > 0
+    every = means.every
+    ls = estimator.least_squares
+    ls_settings = ls.settings
+    met_all, omega_band, omega_true = metrics.values, metrics.omega_band, metrics.omega_true
+    tail_start, band, max_state = metrics.tail_start, metrics.band, metrics.max_state
     for i in range(members):
         # The member's views, taken once: a view costs a reference count inside the step loop.
-        xi, th, de, sdi, met = x[i], theta[i], delta[i], sd[i], metrics[i]
-        c1i, c2i, rho_i, layer_i, corr_i, adapt_i = c1[i], c2[i], rho[i], boundary_layer[i], correction_gamma[i], \
-            adaptation_gamma[i]
-        phi_i, gamma_i, dist_i, thermal_i, factor_i = phi[i], gamma[i], disturbance[i], thermal[i], noise_factor[i]
-        info_i, rhs_i, cov_i, last_i, scalars_i, jumps_i = ls_info[i], ls_rhs[i], ls_cov[i], ls_last[i], \
-            ls_scalars[i], ls_jumps[i]
-        theta0_i, prior_i, scale_i, work_i, out_i = ls_theta0[i], ls_prior_diag[i], ls_scale[i], ls_work[i], \
-            ls_out_sums[i]
-        drive_i, demod_i, demod_settings_i = drive[i], demodulator[i], demodulator_settings[i]
+        xi, th, sdi, met = plant.x[i], estimator.theta[i], estimator.stddev[i], met_all[i]
+        c1i, gains_i, state_i, adapt_i = law.c1[i], law.gains[i], law.state[i], estimator.gamma[i]
+        phi_i, gamma_i, factor_i = plant.phi[i], plant.gamma[i], plant.noise_factor[i]
+        dist_i, thermal_i = inputs.disturbance[i], inputs.thermal[i]
+        info_i, rhs_i, cov_i, last_i, scalars_i, jumps_i = ls.info[i], ls.rhs[i], ls.covariance[i], ls.last[i], \
+            ls.scalars[i], ls.jump_periods[i]
+        theta0_i, prior_i, scale_i, work_i = ls.theta0[i], ls.prior_diag[i], ls.scale[i], ls.work[i]
+        out_i = ls.out_sums[i]
+        demod_i, demod_settings_i = estimator.demodulator[i], estimator.demodulator_settings[i]
         demodulated_i = np.empty(4)
-        # x_k and θ_k live in tuples (registers) through the chunk, and in the arrays between chunks.
+        # x_k, θ_k and the law's state live in tuples (registers) through the chunk, in the arrays between chunks.
         xs = (xi[0], xi[1], xi[2], xi[3])
         ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
-        des = (de[0], de[1], de[2], de[3], de[4], de[5], de[6], de[7], de[8])
-        up = (u_prev[i, 0], u_prev[i, 1])
+        des = to_fixed_tuple(state_i, LAW_STATE)
+        up = (law.u_prev[i, 0], law.u_prev[i, 1])
         for k in range(k0, k1):
             j = k - k0
-            ref = (reference[j, 0], reference[j, 1], reference[j, 2], reference[j, 3], reference[j, 4],
-                   reference[j, 5])
+            ref = (inputs.reference[j, 0], inputs.reference[j, 1], inputs.reference[j, 2], inputs.reference[j, 3],
+                   inputs.reference[j, 4], inputs.reference[j, 5])
             err = errors_of(xs, ref, c1i)
-            ux, uy, des = control_step(law, xs, err, ths, des, c2i, rho_i, layer_i, corr_i, corrected, drive_i, dt)
-            omega_now = rates[i, j] if time_varying else omega_true[i]
+            ux, uy, des = LAW_STEP(xs, err, ths, des, gains_i, dt)
+            omega_now = inputs.rates[i, j] if time_varying else omega_true[i]
             # running metrics of step k (x_k, e1_k, u_k, θ_k)
             for a, e in ((0, err[0]), (1, err[1])):
                 met[_SUM + a] += e * e
@@ -122,24 +253,24 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                 met[_PEAK] = abs(ux)
             if _is_larger(abs(uy), met[_PEAK + 1]):
                 met[_PEAK + 1] = abs(uy)
-            if estimator != NO_ESTIMATOR and abs(ths[6] - omega_now) >= omega_band[i]:
+            if ESTIMATOR != EstimatorCode.NONE and abs(ths[6] - omega_now) >= omega_band[i]:
                 met[_OMEGA_OUT] = k
             norm = np.sqrt(xs[0] * xs[0] + xs[1] * xs[1] + xs[2] * xs[2] + xs[3] * xs[3])
             if not norm <= max_state and met[_DIVERGED] < 0.0:
                 met[_DIVERGED] = k
             if record:
                 for n in range(4):
-                    state_out[i, j, n] = xs[n]
-                control_out[i, j, 0], control_out[i, j, 1] = ux, uy
+                    recording.state[i, j, n] = xs[n]
+                recording.control[i, j, 0], recording.control[i, j, 1] = ux, uy
                 for n in range(9):
-                    estimates_out[i, j, n] = ths[n]
-                stddev_out[i, j] = sdi
+                    recording.estimates[i, j, n] = ths[n]
+                recording.stddev[i, j] = sdi
             if k == steps - 1:
                 for n in range(9):
-                    final_theta[i, n] = ths[n]
-            if estimator == GRADIENT:
+                    metrics.final_theta[i, n] = ths[n]
+            if ESTIMATOR == EstimatorCode.GRADIENT:
                 ths = gradient(ths, xs, err[4], err[5], adapt_i, dt)
-            elif estimator == LEAST_SQUARES:
+            elif ESTIMATOR == EstimatorCode.LEAST_SQUARES:
                 for n in range(4):
                     xi[n] = xs[n]
                 least_squares_step(info_i, rhs_i, th, cov_i, last_i, scalars_i, jumps_i, theta0_i, prior_i, scale_i,
@@ -147,53 +278,119 @@ def advance(k0: int, k1: int, steps: int, dt: float, substeps: int,
                 ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
                 if record:
                     least_squares_stddev(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, sdi)
-            elif estimator == DEMODULATOR:
+            elif ESTIMATOR == EstimatorCode.DEMODULATOR:
                 for n in range(4):
                     xi[n] = xs[n]
                 demodulator_step(demod_i, xi, up[0], up[1], k > 0, dt, demod_settings_i, demodulated_i)
                 ths = demodulated(theta0_i, demodulated_i)  # the model: the initial estimate
                 sdi[QUADRATURE_INDEX], sdi[OMEGA_INDEX] = demodulated_i[3], demodulated_i[2]
-            if estimator != NO_ESTIMATOR and (record or mean_every > 0):
+            if ESTIMATOR != EstimatorCode.NONE and (record or every > 0):
                 # the rate output after the data through x_k, as the estimator node publishes it: least
                 # squares' output sampled at the interval's end (its memory is the anti-alias filter), the
                 # gradient law's Ω̂_z averaged over the interval (it carries the drive's ripple)
-                if mean_every > 0:
-                    omega_count[i] += 1
-                due = mean_every > 0 and omega_count[i] == mean_every
+                if every > 0:
+                    means.counts[i] += 1
+                due = every > 0 and means.counts[i] == every
                 o_rate, o_sd = ths[6], NO_STDDEV
-                if estimator == LEAST_SQUARES:
+                if ESTIMATOR == EstimatorCode.LEAST_SQUARES:
                     if record or due:
                         o_rate, o_sd = least_squares_output(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, out_i,
                                                             theta0_i, prior_i, scale_i, work_i)
                     sample = o_rate
-                elif estimator == DEMODULATOR:
+                elif ESTIMATOR == EstimatorCode.DEMODULATOR:
                     o_sd = sdi[OMEGA_INDEX]
                     sample = o_rate
                 else:
-                    if mean_every > 0:
-                        omega_sum[i] += o_rate
-                    sample = omega_sum[i] / mean_every if due else 0.0
+                    if every > 0:
+                        means.sums[i] += o_rate
+                    sample = means.sums[i] / every if due else 0.0
                 if record:
-                    output_out[i, j, 0], output_out[i, j, 1] = o_rate, o_sd
+                    recording.output[i, j, 0], recording.output[i, j, 1] = o_rate, o_sd
                 if due:
-                    omega_means[i, means_written[i], 0] = sample
-                    omega_means[i, means_written[i], 1] = o_sd
-                    means_written[i] += 1
-                    omega_sum[i], omega_count[i] = 0.0, 0
+                    means.means[i, means.written[i], 0] = sample
+                    means.means[i, means.written[i], 1] = o_sd
+                    means.written[i] += 1
+                    means.sums[i], means.counts[i] = 0.0, 0
             up = (ux, uy)
             changed = False
-            if time_varying and rates[i, j] != rate[i]:
-                rate[i], changed = rates[i, j], True
-            if drifting and offsets[i, j] != offset[i]:
-                offset[i], changed = offsets[i, j], True
+            if time_varying and inputs.rates[i, j] != plant.rate[i]:
+                plant.rate[i], changed = inputs.rates[i, j], True
+            if drifting and inputs.offsets[i, j] != plant.offset[i]:
+                plant.offset[i], changed = inputs.offsets[i, j], True
             if changed:
-                phi_i[:], gamma_i[:] = plant_matrices(damping[i], stiffness[i], drift_coefficients[i], offset[i],
-                                                      drifting, rate[i], dt, substeps)
+                phi_i[:], gamma_i[:] = plant_matrices(plant.damping[i], plant.stiffness[i],
+                                                      plant.drift_coefficients[i], plant.offset[i], drifting,
+                                                      plant.rate[i], dt, substeps)
             xs = propagate(phi_i, gamma_i, xs, ux + dist_i[j, 0], uy + dist_i[j, 1])
             if noisy:
                 xs = thermal_kick(xs, factor_i, thermal_i[j, 0], thermal_i[j, 1], thermal_i[j, 2], thermal_i[j, 3])
         for n in range(4):
             xi[n] = xs[n]
         for n in range(9):
-            th[n], de[n] = ths[n], des[n]
-        u_prev[i, 0], u_prev[i, 1] = up
+            th[n] = ths[n]
+        for n in range(LAW_STATE):
+            state_i[n] = des[n]
+        law.u_prev[i, 0], law.u_prev[i, 1] = up
+
+
+def _control_at(k: int, x: Array, amplitude: Array, frequency: Array, phase: Array, c1: Array, theta: Array,
+                state: Array, gains: Array, dt: float, out: Array) -> None:
+    """Write u_k into out for x_k at t_k = k·dt and move the law's state: the controller node's step.
+
+    The template of ``law_controller`` (LAW_STEP, LAW_STATE constants): the reference, the error signals
+    and the law's step kernel in one call.
+    """
+    err = np.empty(ERRORS)
+    error_signals_at(k, dt, x, amplitude, frequency, phase, c1, err)
+    s = to_fixed_tuple(state, LAW_STATE)
+    out[0], out[1], s = LAW_STEP(x, err, theta, s, gains, dt)
+    for n in range(LAW_STATE):
+        state[n] = s[n]
+
+
+_PACKAGE_ROOT = Path(__file__).resolve().parents[2]
+
+
+def _cacheable(fn: Any) -> bool:
+    """True if ``fn`` (a kernel) is defined in the math layers, whose digest names the cache directory.
+
+    numba checks only the file of the template; a law defined elsewhere (a test, a user's module) is
+    compiled anew in each process, so that an edit of it is never hidden by a stale cache.
+    """
+    try:
+        path = Path(inspect.getfile(getattr(fn, "py_func", fn))).resolve()
+    except TypeError:
+        return False
+    return any(path.is_relative_to(_PACKAGE_ROOT / d) for d in MATH_DIRS)
+
+
+def _specialise(template: Any, name: str, cache: bool, **constants: object) -> Any:
+    """``template`` compiled with its module's globals and ``constants`` as compile-time constants."""
+    namespace = dict(template.__globals__)
+    namespace.update(constants)
+    fn = types.FunctionType(template.__code__, namespace, name, template.__defaults__, template.__closure__)
+    fn.__qualname__ = name  # numba names a cache file by it: one per specialisation
+    fn.__doc__, fn.__module__ = template.__doc__, template.__module__
+    return numba.njit(cache=cache, fastmath=False, nogil=True)(fn)
+
+
+_LOOPS: dict[tuple[str, Any, int], Any] = {}
+
+
+def law_loop(law: ControlLaw, estimator: int) -> Any:
+    """The compiled ``advance`` of ``law`` with ``estimator`` (an ``EstimatorCode``), built once per pair."""
+    key = ("advance", law.step, int(estimator))
+    if key not in _LOOPS:
+        _LOOPS[key] = _specialise(_advance, f"advance_{law.name}_{EstimatorCode(estimator).name.lower()}",
+                                  _cacheable(law.step), LAW_STEP=law.step, LAW_STATE=law.state_size,
+                                  ESTIMATOR=EstimatorCode(estimator))
+    return _LOOPS[key]
+
+
+def law_controller(law: ControlLaw) -> Any:
+    """The compiled per-message step of ``law`` (``_control_at``), built once per law."""
+    key = ("control", law.step, 0)
+    if key not in _LOOPS:
+        _LOOPS[key] = _specialise(_control_at, f"control_at_{law.name}", _cacheable(law.step), LAW_STEP=law.step,
+                                  LAW_STATE=law.state_size)
+    return _LOOPS[key]

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from gyro_controller.ftr import FTR, FtrGains
-from gyro_controller.laws import CONTROL_LAWS, ControlGains, ControlLaw
-from gyro_estimator.adaptive import AdaptationGains
+from gyro_controller.ftr import FtrGains
+from gyro_controller.laws import CONTROL_LAWS, ControlGains, ControlLaw, LawCode
 from gyro_estimator.estimators import ESTIMATORS, Estimator
 from gyro_estimator.least_squares import LeastSquaresSettings
+from gyro_sim.core.adaptation import AdaptationGains
 from gyro_sim.core.disturbance import DisturbanceSpec
 from gyro_sim.core.drift import DRIFT_PERIODS, DriftSpec, DriftTable
 from gyro_sim.core.model import (
@@ -142,11 +142,11 @@ class LoopConfig:
         sweep = floats("rate.sweep")
         law = CONTROL_LAWS[as_str(v["law"])]
         correction = floats("correction.gamma")
-        if any(correction) and (not law.adaptive or law.code == FTR):
+        if any(correction) and (not law.adaptive or not law.corrects):
             raise ParameterError(f"parameter 'correction.gamma' = {correction} corrects the estimates, which "
                                  f"law '{law.name}' does not use; allowed: [0.0, 0.0, 0.0] with this law")
         method = as_str(v["estimator.method"])
-        if whole and law.adaptive and (law.code == FTR) != (method == "demodulator"):
+        if whole and law.adaptive and (law.code == LawCode.FTR) != (method == "demodulator"):
             raise ParameterError(f"parameters 'law' = '{law.name}' and 'estimator.method' = '{method}' do not go "
                                  "together: the demodulator reads the rate of law 'ftr', and only it does")
         return cls(

@@ -4,22 +4,22 @@ Members share the control grid, the law, the estimator method, the reference and
 thermal noise and drift are on (``batch_key``); everything else — the true plant, the rate profile, the
 disturbance, the temperature and the seed, the gains, the initial state and estimates — is each
 member's own. The data of a chunk (the reference table, each member's draws and true rate) are
-tabulated here with numpy, ``gyro_sim.loop.compiled.advance`` runs the laws.
+tabulated here with numpy; the compiled loop of the law and estimator (``gyro_sim.loop.compiled.law_loop``)
+runs the laws on the members' records.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_controller.ftr import FTR
+from gyro_estimator.codes import EstimatorCode
 from gyro_estimator.demodulator import SUMS, settings_of
 from gyro_estimator.estimators import ESTIMATORS
-from gyro_estimator.least_squares import LEAST_SQUARES, PARAMETERS, LeastSquaresState, least_squares_stddev
+from gyro_estimator.least_squares import PARAMETERS, LeastSquaresState, least_squares_stddev
 from gyro_sim.core.disturbance import DisturbanceStream
 from gyro_sim.core.drift import DriftStream
 from gyro_sim.core.model import NO_STDDEV, PlantParameters, to_vector
@@ -28,7 +28,18 @@ from gyro_sim.core.plant import rk4_matrices
 from gyro_sim.core.reference import reference_table
 from gyro_sim.core.thermal import ThermalStream
 from gyro_sim.core.trajectory import Trajectory
-from gyro_sim.loop.compiled import METRIC_FIELDS, NO_ESTIMATOR, advance
+from gyro_sim.loop.compiled import (
+    METRIC_FIELDS,
+    ChunkInputs,
+    EstimatorArrays,
+    Grid,
+    LawArrays,
+    PlantArrays,
+    RateMeans,
+    Recording,
+    RunningMetrics,
+    law_loop,
+)
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.metrics import OMEGA_SETTLING, SETTLING_BAND
 
@@ -42,17 +53,6 @@ def batch_key(cfg: LoopConfig) -> tuple[object, ...]:
     return (cfg.dt, cfg.steps, cfg.substeps, cfg.law.name, cfg.estimator_method, cfg.correction_gains is not None,
             cfg.thermal is not None, cfg.drift is not None, cfg.least_squares, tuple(ref.amplitude),
             tuple(ref.frequency), tuple(ref.phase))
-
-
-@dataclass
-class Recording:
-    """Every member's x_k, u_k, θ_k, 1σ and rate output o_k with its 1σ, shapes (N, steps, 4 | 2 | 9 | 9 | 2)."""
-
-    state: NDArray[np.float64]
-    control: NDArray[np.float64]
-    estimates: NDArray[np.float64]
-    stddev: NDArray[np.float64]
-    output: NDArray[np.float64]
 
 
 def _stack(values: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
@@ -77,62 +77,56 @@ class Members:
         first = self.cfgs[0]
         self.steps, self.dt, self.count = first.steps, first.dt, len(cfgs)
         n = self.count
-        self.adaptive = first.law.adaptive
-        self.estimator = ESTIMATORS[first.estimator_method].code if self.adaptive else NO_ESTIMATOR
-        self.x = _stack([c.initial_state for c in cfgs])
+        law = first.law
+        self.adaptive = law.adaptive
+        self.estimator = EstimatorCode(ESTIMATORS[first.estimator_method].code if self.adaptive
+                                       else EstimatorCode.NONE)
+        self.advance = law_loop(law, self.estimator)
+        """The compiled loop of this law and estimator (``law_loop``)."""
         models: list[PlantParameters] = [c.initial_estimate if self.adaptive else c.nominal for c in cfgs]
-        self.theta = _stack([np.array(to_vector(m)) for m in models])
-        self.delta = _stack([c.drive.initial_state() if c.law.code == FTR else np.zeros(PARAMETERS) for c in cfgs])
-        """Each member's controller state: δ, or the force-to-rebalance loop's."""
-        self.drive = _stack([c.drive.array for c in cfgs])
-        self.u_prev = np.zeros((n, 2))
-        self.damping = _stack([c.plant.damping for c in cfgs])
-        self.stiffness = _stack([c.plant.stiffness for c in cfgs])
-        self.rate = np.array([float(c.plant.omega_z) for c in cfgs])
         pairs = [rk4_matrices(c.plant, c.dt, c.substeps) for c in cfgs]
-        self.phi, self.gamma = _stack([p for p, _ in pairs]), _stack([g for _, g in pairs])
-        self.time_varying = any(c.rate.kind != "constant" for c in cfgs)
-        self.c1 = _stack([c.control_gains.c1 for c in cfgs])
-        self.c2 = _stack([c.control_gains.c2 for c in cfgs])
-        self.rho = np.array([float(c.control_gains.rho) for c in cfgs])
-        self.layer = np.array([float(c.control_gains.boundary_layer) for c in cfgs])
-        self.corrected = first.correction_gains is not None
-        self.correction_gamma = _stack([c.correction_gains.array if c.correction_gains is not None else np.zeros(3)
-                                        for c in cfgs])
-        self.adaptation_gamma = _stack([c.adaptation_gains.array for c in cfgs])
+        self.plant = PlantArrays(
+            x=_stack([c.initial_state for c in cfgs]), phi=_stack([p for p, _ in pairs]),
+            gamma=_stack([g for _, g in pairs]), rate=np.array([float(c.plant.omega_z) for c in cfgs]),
+            damping=_stack([c.plant.damping for c in cfgs]), stiffness=_stack([c.plant.stiffness for c in cfgs]),
+            noise_factor=_stack([c.thermal.factor if c.thermal is not None else np.zeros((4, 4)) for c in cfgs]),
+            offset=np.zeros(n),  # ΔT [K] of the matrices: 0 until the first step
+            drift_coefficients=_stack([c.drift.array if c.drift is not None else np.zeros(3) for c in cfgs]))
+        self.law = LawArrays(c1=_stack([c.control_gains.c1 for c in cfgs]), gains=_stack([law.gains(c) for c in cfgs]),
+                             state=_stack([law.initial_state(c) for c in cfgs]), u_prev=np.zeros((n, 2)))
         self.ls = LeastSquaresState.of(models, first.least_squares)
-        self.demodulator = np.zeros((n, SUMS))
-        self.demodulator_settings = _stack([settings_of(m, first.least_squares) for m in models])
-        self._no_output = np.zeros((n, 0, PARAMETERS))  # runs without a rate output skip its sums
-        self.sd = np.full((n, PARAMETERS), NO_STDDEV)
-        """1σ of θ_k per member (``NO_STDDEV`` without least squares)."""
-        if self.estimator == LEAST_SQUARES:
+        self.est = EstimatorArrays(
+            theta=_stack([np.array(to_vector(m)) for m in models]), stddev=np.full((n, PARAMETERS), NO_STDDEV),
+            gamma=_stack([c.adaptation_gains.array for c in cfgs]), least_squares=self.ls,
+            demodulator=np.zeros((n, SUMS)),
+            demodulator_settings=_stack([settings_of(m, first.least_squares) for m in models]))
+        """θ_k and its 1σ (``NO_STDDEV`` without least squares) per member, and the estimator's arrays."""
+        if self.estimator == EstimatorCode.LEAST_SQUARES:
             ls = self.ls
             for i in range(n):
                 least_squares_stddev(ls.info[i], ls.rhs[i], ls.theta[i], ls.covariance[i], ls.scalars[i],
-                                     ls.settings, self.sd[i])
+                                     ls.settings, self.est.stddev[i])
+        self.time_varying = any(c.rate.kind != "constant" for c in cfgs)
         self.streams = [DisturbanceStream(c.disturbance, c.dt) for c in cfgs]
         self.thermal = [ThermalStream(c.thermal.seed) if c.thermal is not None else None for c in cfgs]
         self.noisy = first.thermal is not None  # shared (batch_key)
-        self.noise_factor = _stack([c.thermal.factor if c.thermal is not None else np.zeros((4, 4)) for c in cfgs])
         self.drift = [DriftStream(c.drift) if c.drift is not None else None for c in cfgs]
         self.drifting = first.drift is not None  # shared (batch_key)
-        self.offset = np.zeros(n)
-        """Each member's current temperature offset ΔT [K] (the matrices are at 0 until the first step)."""
-        self.drift_coefficients = _stack([c.drift.array if c.drift is not None else np.zeros(3) for c in cfgs])
         ref = first.reference
         self.reference = (ref.amplitude, ref.frequency, ref.phase)
-        self.metrics = np.zeros((n, len(METRIC_FIELDS)))
+        values = np.zeros((n, len(METRIC_FIELDS)))
         for name in ("outside_x", "outside_y", "omega_outside", "diverged_at"):
-            self.metrics[:, METRIC_FIELDS.index(name)] = -1.0
-        self.omega_true = np.array([float(c.plant.omega_z) for c in cfgs])
+            values[:, METRIC_FIELDS.index(name)] = -1.0
         last = np.array([self.steps - 1], dtype=np.int64)
         self.final_rate = np.array([float(c.rate.at_periods(last)[0]) if c.rate.kind != "constant"
                                     else float(c.plant.omega_z) for c in cfgs])
         """Ω_z in the last period, per member."""
-        self.omega_band = OMEGA_SETTLING * np.abs(self.final_rate)
-        self.max_state = min(as_float(c.values["safety.max_state"]) for c in cfgs)
-        self.final_theta = self.theta.copy()
+        self.omega_true = np.array([float(c.plant.omega_z) for c in cfgs])
+        self.running = RunningMetrics(
+            values=values, tail_start=3 * self.steps // 4, band=SETTLING_BAND,
+            omega_band=OMEGA_SETTLING * np.abs(self.final_rate), omega_true=self.omega_true,
+            max_state=min(as_float(c.values["safety.max_state"]) for c in cfgs),
+            final_theta=self.est.theta.copy())
         self.k = 0
         """The next step to run."""
         self.recording: Recording | None = None
@@ -152,8 +146,8 @@ class Members:
                 over the interval (what 'imu' publishes).
             on_chunk: Called after each chunk with the steps done and the chunk's samples.
             recording: Where ``record`` writes (allocated if None; see ``self.recording``).
-            prefetch: Tabulate the next chunk's reference in a second thread while this one runs (its
-                sin/cos take longer than the laws and the draws together: ~1.5× on two cores).
+            prefetch: Tabulate the next chunk's inputs (the reference, the draws, the true rate) in a second
+                thread while this one runs (the reference's sin/cos alone take longer than the laws).
         """
         n, steps = self.count, self.steps
         if record and recording is None:
@@ -163,42 +157,55 @@ class Members:
         self.recording = recording
         omega_sum, omega_count = np.zeros(n), np.zeros(n, dtype=np.int64)
         means = np.empty((n, chunk // mean_every + 1 if mean_every > 0 else 0, 2))
-        ls = self.ls
         width = chunk if record else 0
-        outs = (np.empty((n, width, 4)), np.empty((n, width, 2)), np.empty((n, width, PARAMETERS)),
-                np.empty((n, width, PARAMETERS)), np.empty((n, width, 2)))
+        outs = Recording(np.empty((n, width, 4)), np.empty((n, width, 2)), np.empty((n, width, PARAMETERS)),
+                         np.empty((n, width, PARAMETERS)), np.empty((n, width, 2)))
+        substeps = self.cfgs[0].substeps
+        # runs without a rate output skip its sums
+        estimator = self.est if record or mean_every > 0 else self.est._replace(
+            least_squares=self.ls._replace(out_sums=np.zeros((n, 0, PARAMETERS))))
         pool = ThreadPoolExecutor(1) if prefetch else None
-        upcoming = pool.submit(self._reference, self.k, min(self.k + chunk, steps)) if pool is not None else None
-        while self.k < steps:
-            k0, k1 = self.k, min(self.k + chunk, steps)
-            d, thermal, offsets, rates = self._draws(k0, k1)
-            if pool is not None and upcoming is not None:
-                ref = upcoming.result()
-                upcoming = pool.submit(self._reference, k1, min(k1 + chunk, steps)) if k1 < steps else None
-            else:
-                ref = self._reference(k0, k1)
-            written = np.zeros(n, dtype=np.int64)
-            advance(k0, k1, steps, self.dt, self.cfgs[0].substeps, self.x, self.theta, self.delta, self.u_prev,
-                    self.sd, self.phi, self.gamma, self.rate, self.damping, self.stiffness, rates, d, thermal,
-                    self.noise_factor, offsets, self.offset, self.drift_coefficients, ref,
-                    self.cfgs[0].law.code, self.c1, self.c2, self.rho, self.layer, self.correction_gamma,
-                    self.corrected, self.drive, self.estimator, self.adaptation_gamma, ls.info, ls.rhs,
-                    ls.covariance, ls.last, ls.scalars, ls.jump_periods, ls.theta0, ls.prior_diag, ls.scale,
-                    ls.settings, ls.work,
-                    ls.out_sums if record or mean_every > 0 else self._no_output, self.demodulator,
-                    self.demodulator_settings,
-                    record, *outs, self.metrics, 3 * steps // 4, SETTLING_BAND, self.omega_band,
-                    self.omega_true, self.max_state, self.final_theta, mean_every, omega_sum, omega_count,
-                    means, written)
-            if record and recording is not None:
-                for full, part in zip((recording.state, recording.control, recording.estimates, recording.stddev,
-                                       recording.output), outs, strict=True):
-                    full[:, k0:k1] = part[:, :k1 - k0]
-            self.k = k1
-            if on_chunk is not None:
-                on_chunk(k1, means[:, :int(written.max())] if mean_every > 0 else means[:, :0])
-        if pool is not None:
-            pool.shutdown()
+        try:
+            upcoming = pool.submit(self._inputs, self.k, min(self.k + chunk, steps)) if pool is not None else None
+            while self.k < steps:
+                k0, k1 = self.k, min(self.k + chunk, steps)
+                if pool is not None and upcoming is not None:
+                    inputs = upcoming.result()
+                    upcoming = pool.submit(self._inputs, k1, min(k1 + chunk, steps)) if k1 < steps else None
+                else:
+                    inputs = self._inputs(k0, k1)
+                written = np.zeros(n, dtype=np.int64)
+                self.advance(Grid(k0, k1, steps, self.dt, substeps), self.plant, self.law, estimator, inputs, outs,
+                              self.running, RateMeans(mean_every, omega_sum, omega_count, means, written))
+                if record and recording is not None:
+                    for full, part in zip(recording, outs, strict=True):
+                        full[:, k0:k1] = part[:, :k1 - k0]
+                self.k = k1
+                if on_chunk is not None:
+                    on_chunk(k1, means[:, :int(written.max())] if mean_every > 0 else means[:, :0])
+        finally:
+            if pool is not None:
+                pool.shutdown(cancel_futures=True)
+
+    @property
+    def x(self) -> NDArray[np.float64]:
+        """Each member's state x_k (after a run: x_N), (N, 4)."""
+        return self.plant.x
+
+    @property
+    def theta(self) -> NDArray[np.float64]:
+        """Each member's θ_k, (N, 9)."""
+        return self.est.theta
+
+    @property
+    def final_theta(self) -> NDArray[np.float64]:
+        """Each member's θ of the last step, (N, 9)."""
+        return self.running.final_theta
+
+    def _inputs(self, k0: int, k1: int) -> ChunkInputs:
+        """The data of steps k0 … k1 − 1 (called in the order of the chunks: the draws are streams)."""
+        d, thermal, offsets, rates = self._draws(k0, k1)
+        return ChunkInputs(self._reference(k0, k1), rates, d, thermal, offsets)
 
     def _reference(self, k0: int, k1: int) -> NDArray[np.float64]:
         """(q_d, q̇_d, q̈_d) at t_k for k = k0 … k1 − 1, shape (k1 − k0, 6)."""
@@ -242,5 +249,5 @@ class Members:
 
     def metric(self, name: str) -> NDArray[np.float64]:
         """One column of the running metrics (``METRIC_FIELDS``)."""
-        return self.metrics[:, METRIC_FIELDS.index(name)]
+        return self.running.values[:, METRIC_FIELDS.index(name)]
 

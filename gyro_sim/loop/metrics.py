@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_controller.ftr import FTR
+from gyro_controller.laws import LawCode
 from gyro_sim.core.model import ESTIMATE_NAMES, OMEGA_INDEX, Matrix, Vector, to_vector
 from gyro_sim.core.signals import sine_response
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
@@ -189,7 +189,7 @@ def summarize(traj: Trajectory, cfg: LoopConfig) -> RunMetrics:
         after = e1[step_from:]
         after_step = AfterStep(cfg.disturbance.step_time, _rms(after), np.abs(after).max(axis=0).tolist())
     drive = None
-    if cfg.law.code == FTR:
+    if cfg.law.code == LawCode.FTR:
         drive = DriveMetrics(**{k: v for k, v in drive_startup(traj, cfg).items() if k != "series"})
     return RunMetrics(
         steps=len(traj.time), first_step=first, dt=cfg.dt,

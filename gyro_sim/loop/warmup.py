@@ -34,7 +34,7 @@ def plant(cfg: LoopConfig) -> None:
 
 def controller(cfg: LoopConfig) -> None:
     """The controller's per-message kernels, on a throw-away controller."""
-    law = Controller(cfg.law, cfg.reference, cfg.control_gains, cfg.correction_gains, cfg.drive, cfg.dt)
+    law = Controller(cfg)
     law.control(0, cfg.initial_state.copy(), np.zeros(9))
 
 

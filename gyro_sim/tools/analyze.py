@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from gyro_controller.ftr import FTR
+from gyro_controller.laws import LawCode
 from gyro_sim.bag.reader import BagError, load_run
 from gyro_sim.bag.recover import recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
@@ -75,7 +75,7 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
         (out / "metrics.json").write_text(json.dumps(analysis.to_dict(), indent=2))
         figs: dict[str, Figure] = {"tracking_error.png": plot_tracking(run.trajectory, run.cfg),
                 "control.png": plot_control(run.trajectory)}
-        if run.cfg.law.code == FTR:
+        if run.cfg.law.code == LawCode.FTR:
             figs["drive.png"] = plot_drive(run.trajectory, run.cfg)
         if run.trajectory.estimates is not None:
             figs["estimates.png"] = plot_estimates(run.trajectory, run.cfg)
