@@ -128,9 +128,10 @@ def test_a_foreign_publisher_on_a_loop_topic_is_ignored_named_and_set_aside(abc_
     named at once, the recorder files them under '<topic>/set_aside' and gyro_analyze says how many it
     left out; readers keep all, so the flood (~10,000 messages a second) evicts nothing.
     """
-    # Under the flood the in-process loop runs at ~125 steps/s (it reads every foreign control): 1,500
-    # steps are ~12 s of it; the other intruders send every 10 ms and need a run of a few seconds.
-    steps = 1_500 if topic == "control" else 8_000
+    # Alone, the in-process loop runs 1,500 steps in < 0.1 s on a quiet machine (~19,000 steps/s): faster than the
+    # intruder's first flood reaches it. 4,000 give it time to; under the flood the loop slows to a few hundred
+    # steps/s (it reads every foreign control). The other intruders send every 10 ms: a run of a few seconds.
+    steps = 4_000 if topic == "control" else 8_000
     intruder = _intruder(topic)
     try:
         run = run_graph([abc_yaml], overrides={"horizon": steps * 1e-3}, bag=tmp_path / "bag")

@@ -91,11 +91,12 @@ def test_gyro_run_reports_its_progress_every_second(prefix):
     import re
     import subprocess
 
-    out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_run"), str(ABC), "--horizon", "15"],
+    # 60,000 steps: > 2 s of wall time at the graph's ~19,000 steps/s on a quiet machine (~14 s at 4,400)
+    out = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_run"), str(ABC), "--horizon", "60"],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     wall = float(re.search(r"steps of dt = 0.001 in ([0-9.]+) s", out.stdout).group(1))
-    lines = re.findall(r"step +\d+/15000 \( *[0-9.]+ %\) +\d+ steps/s", out.stderr)
+    lines = re.findall(r"step +\d+/60000 \( *[0-9.]+ %\) +\d+ steps/s", out.stderr)
     assert len(lines) >= max(int(wall) - 1, 1), (wall, out.stderr)
 
 

@@ -184,6 +184,26 @@ class Schema:
         """The specs in declaration order."""
         return iter(self._specs)
 
+    def add(self, specs: Iterable[ParameterSpec]) -> None:
+        """Declare more specs (a law's own), or ValueError if a name is taken."""
+        new = list(specs)
+        taken = [s.name for s in new if s.name in self.specs]
+        if taken or len({s.name for s in new}) != len(new):
+            raise ValueError(f"parameters declared twice: {taken or [s.name for s in new]}")
+        self._specs += new
+        self.specs.update((s.name, s) for s in new)
+
+    def replace(self, spec: ParameterSpec) -> None:
+        """Put ``spec`` in the place of the spec of its name (e.g. ``law`` with another law's choice)."""
+        self._specs[self._specs.index(self.specs[spec.name])] = spec
+        self.specs[spec.name] = spec
+
+    def remove(self, names: Iterable[str]) -> None:
+        """Drop the specs of ``names``."""
+        gone = set(names)
+        self._specs = [s for s in self._specs if s.name not in gone]
+        self.specs = {s.name: s for s in self._specs}
+
     def closest(self, name: str) -> str:
         """`` (closest known: 'gains.c2')`` for a misspelt name, or ``""`` if nothing is close."""
         match = difflib.get_close_matches(name, list(self.specs), n=1)
