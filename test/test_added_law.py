@@ -27,7 +27,7 @@ from gyro_sim.tools import simulate as simulate_tool
 
 @inline_kernel
 def pid_step(x, err, theta, integral, gains, dt):
-    """u = (D̂ + 2Ω̂) q̇ + K̂ q + α̇1 − k_p e1 − k_d e2 − k_i ∫e1 dt; the state is ∫e1 dt (two entries)."""
+    """The force (D̂ + 2Ω̂) q̇ + K̂ q + α̇1 − k_p e1 − k_d e2 − k_i ∫e1 dt; the state is ∫e1 dt (two entries)."""
     w = theta[6]
     cx = fma(theta[0], x[2], (theta[1] - 2.0 * w) * x[3]) + fma(theta[3], x[0], theta[4] * x[1])
     cy = fma(theta[1] + 2.0 * w, x[2], theta[2] * x[3]) + fma(theta[4], x[0], theta[5] * x[1])
