@@ -24,6 +24,6 @@ CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("robust.boundary_layer", "controller", 0.0,
                   "boundary layer phi: sat(e2/phi) instead of sgn(e2); 0 = plain sgn",
                   minimum=0.0, read_only=False),
+    *(spec for law in CONTROL_LAWS.values() for spec in law.parameters),
 )
-CONTROLLER_PARAMETERS += tuple(spec for law in CONTROL_LAWS.values() for spec in law.parameters)
 """The parameters of every law (gains, ρ, the correction), then each law's own (``ControlLaw.parameters``)."""
