@@ -127,7 +127,9 @@ def test_run_time_changes_are_recorded_with_their_step_and_analysed(abc_yaml, pr
     """`ros2 param set … robust.rho 5.0` is in the bag as a parameter change at the step it took effect."""
     from rclpy.parameter_client import AsyncParameterClient
 
-    params, bag = long_run(tmp_path, abc_yaml, horizon=8.0)
+    # 30,000 steps: 8,000 took 2.4 s of four processes at ~3,300 steps/s, and in a full suite the parameter
+    # service was not found before the nodes had finished (twice)
+    params, bag = long_run(tmp_path, abc_yaml, horizon=30.0)
     names = ["recorder_node", "plant_node", "controller_node", "estimator_node"]
     domain = fresh_domain()
     context, probe, executor = start_probe("param_probe", domain)
@@ -153,7 +155,7 @@ def test_run_time_changes_are_recorded_with_their_step_and_analysed(abc_yaml, pr
     assert run.complete and len(run.changes) == 1
     change = run.changes[0]
     k = change["step"]
-    assert change["node"] == "/controller_node" and change["changes"] == {"robust.rho": 5.0} and 0 < k < 8000
+    assert change["node"] == "/controller_node" and change["changes"] == {"robust.rho": 5.0} and 0 < k < 30_000
     assert f"takes effect at step {k}" in results["controller_node"][1]
     unchanged = simulate(LoopConfig.from_files(*params))
     assert np.array_equal(run.trajectory.control[:k], unchanged.control[:k])
