@@ -64,14 +64,18 @@ def measure(root: Path, cache: Path, args: list[str]) -> float:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--commit", default="8930e54")
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=_rounds, default=3, help="interleaved rounds (>= 1)")
     args = parser.parse_args()
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.commit, "gyro_sim", "gyro_controller",
+                              "gyro_estimator"], capture_output=True)
+    if archive.returncode != 0:
+        print(f"against.py: error: --commit {args.commit!r} is not a commit of this clone with the packages",
+              file=sys.stderr)
+        return 2
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         old = tmp / "old"
         old.mkdir()
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.commit, "gyro_sim", "gyro_controller",
-                                  "gyro_estimator"], capture_output=True, check=True)
         subprocess.run(["tar", "-x", "-C", str(old)], input=archive.stdout, check=True)
         sides = {args.commit: (old, tmp / "cache-old"), "this tree": (ROOT, tmp / "cache-new")}
         table = cases(tmp)
@@ -89,6 +93,17 @@ def main() -> int:
         old_r, new_r = rates[(name, args.commit)], rates[(name, "this tree")]
         print(f"| {name} | {_fmt(old_r)} | {_fmt(new_r)} | {statistics.median(new_r) / statistics.median(old_r):.2f} |")
     return 0
+
+
+def _rounds(text: str) -> int:
+    """``--repeat``: a whole number >= 1 (argparse prints the usage and this message, exit 2)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
+    return value
 
 
 def _fmt(values: list[float]) -> str:

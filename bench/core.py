@@ -69,21 +69,14 @@ def measure(case: str, steps: int) -> float:
     if case.endswith("_laws_only"):
         spent = [0.0]
         timed_members = Members([cfg])
-        advance = getattr(timed_members, "advance", None)
-        if advance is None:  # before the records (8930e54 and older): one module-level advance
-            import gyro_sim.loop.members as members
-
-            advance = members.advance  # type: ignore[attr-defined]
+        advance = timed_members.advance
 
         def timed(*args: object) -> None:
             t0 = time.perf_counter()
             advance(*args)
             spent[0] += time.perf_counter() - t0
 
-        if hasattr(timed_members, "advance"):
-            timed_members.advance = timed
-        else:
-            members.advance = timed
+        timed_members.advance = timed
         timed_members.run(chunk=65_536)
         return steps / spent[0]
     m = Members([cfg])

@@ -132,9 +132,15 @@ def control_force(law: int, x: Values, err: Values, theta: Values, c2: Values, r
     return ux, uy
 
 
+def robust_term(e2: Vector, rho: float, boundary_layer: float) -> Vector:
+    """Return ρ·sgn(e2), or ρ·sat(e2/φ) with a boundary layer φ > 0."""
+    if rho == 0.0:
+        return np.zeros(2)
+    return np.array([robust(float(e), rho, boundary_layer) for e in e2])
+
+
 _C2, _RHO, _LAYER, _GAMMA, _CORRECTED = 0, 4, 5, 6, 9
-MODEL_GAINS = 10
-"""Entries of ``model_gains``: c2 (row-major), ρ, φ, the correction's γ_D, γ_K, γ_Ω, 1.0 if it is on."""
+"""Where ``model_gains`` keeps c2 (row-major), ρ, φ, the correction's γ_D, γ_K, γ_Ω, and 1.0 if it is on."""
 
 
 @inline_kernel
@@ -174,7 +180,7 @@ def rebalance_step(x: Values, err: Values, theta: Values, state: FtrState, gains
 
 
 def model_gains(cfg: LawConfig) -> Vector:
-    """The gains row of the laws on a model: c2, ρ, φ and the correction δ's γ (``MODEL_GAINS``)."""
+    """The gains row of the laws on a model: c2, ρ, φ and the correction δ's γ (``_C2`` … ``_CORRECTED``)."""
     g, correction = cfg.control_gains, cfg.correction_gains
     gamma = correction.array if correction is not None else np.zeros(3)
     return np.array([*np.asarray(g.c2, dtype=np.float64).ravel(), float(g.rho), float(g.boundary_layer), *gamma,
@@ -242,9 +248,3 @@ CONTROL_LAWS: dict[str, ControlLaw] = {
 }
 """``law`` parameter → the law."""
 
-
-def robust_term(e2: Vector, rho: float, boundary_layer: float) -> Vector:
-    """Return ρ·sgn(e2), or ρ·sat(e2/φ) with a boundary layer φ > 0."""
-    if rho == 0.0:
-        return np.zeros(2)
-    return np.array([robust(float(e), rho, boundary_layer) for e in e2])

@@ -7,6 +7,7 @@ the batch and the in-process graph.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from gyro_sim.core.reference import reference_table
 from gyro_sim.loop.batch import simulate_batch
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
-from gyro_sim.loop.schema import SCHEMA, law_added
+from gyro_sim.loop.schema import SCHEMA, add_law, law_added
 from gyro_sim.loop.simulate import simulate
 from gyro_sim.tools import simulate as simulate_tool
 
@@ -56,6 +57,32 @@ def test_the_law_exists_only_while_added(abc_yaml):
     assert "pid" not in CONTROL_LAWS and "pid" not in SCHEMA.specs["law"].choices and "pid.ki" not in SCHEMA.specs
     with pytest.raises(ParameterError, match="pid"):
         LoopConfig.from_files(abc_yaml, overrides=OVERRIDES)
+
+
+@pytest.mark.parametrize("value", [".nan", "1.0e300", "-1.0", ".inf", "2"])
+def test_an_added_laws_parameters_are_checked_as_every_other(abc_yaml, tmp_path: Path, capsys, value):
+    """A bad value of the law's own parameter: gyro_simulate says so in one line and exits 2 before any step.
+
+    NaN, inf, a negative, an int, and 1.0e300, which YAML 1.1 (rcl's and ours) reads as a string: without the
+    exponent's sign it is no double.
+    """
+    params = tmp_path / "bad.yaml"
+    params.write_text(f"/**:\n  ros__parameters:\n    law: pid\n    horizon: 0.01\n    pid:\n      ki: {value}\n")
+    with law_added(PID):
+        code = simulate_tool.main([str(abc_yaml), str(params), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("gyro_simulate: error: ") and "pid.ki" in err, err
+    assert len(err.strip().splitlines()) == 1, err
+
+
+def test_a_law_or_parameter_name_is_taken_once():
+    """add_law refuses a name in use, and a law whose parameter another spec has; nothing is left half-added."""
+    with law_added(PID), pytest.raises(ValueError, match="exists already"):
+        add_law(PID)
+    clash = dataclasses.replace(PID, name="pid2", parameters=(*PID.parameters[:1], SCHEMA.specs["robust.rho"]))
+    with pytest.raises(ValueError, match=r"declared twice: \['robust.rho'\]"):
+        add_law(clash)
+    assert "pid2" not in CONTROL_LAWS and "pid.kp" not in SCHEMA.specs
 
 
 def test_an_added_law_runs_in_the_loop_the_batch_and_gyro_simulate(abc_yaml, tmp_path: Path, capsys):

@@ -187,9 +187,10 @@ class Schema:
     def add(self, specs: Iterable[ParameterSpec]) -> None:
         """Declare more specs (a law's own), or ValueError if a name is taken."""
         new = list(specs)
-        taken = [s.name for s in new if s.name in self.specs]
-        if taken or len({s.name for s in new}) != len(new):
-            raise ValueError(f"parameters declared twice: {taken or [s.name for s in new]}")
+        names = [s.name for s in new]
+        twice = sorted({n for n in names if n in self.specs or names.count(n) > 1})
+        if twice:
+            raise ValueError(f"parameters declared twice: {twice}")
         self._specs += new
         self.specs.update((s.name, s) for s in new)
 

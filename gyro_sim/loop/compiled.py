@@ -374,12 +374,13 @@ def _specialise(template: Any, name: str, cache: bool, **constants: object) -> A
     return numba.njit(cache=cache, fastmath=False, nogil=True)(fn)
 
 
-_LOOPS: dict[tuple[str, Any, int], Any] = {}
+_LOOPS: dict[tuple[str, Any, int, int], Any] = {}
+"""The compiled specialisations: (kind, step kernel, state size, estimator code) → dispatcher."""
 
 
 def law_loop(law: ControlLaw, estimator: int) -> Any:
     """The compiled ``advance`` of ``law`` with ``estimator`` (an ``EstimatorCode``), built once per pair."""
-    key = ("advance", law.step, int(estimator))
+    key = ("advance", law.step, law.state_size, int(estimator))
     if key not in _LOOPS:
         _LOOPS[key] = _specialise(_advance, f"advance_{law.name}_{EstimatorCode(estimator).name.lower()}",
                                   _cacheable(law.step), LAW_STEP=law.step, LAW_STATE=law.state_size,
@@ -389,7 +390,7 @@ def law_loop(law: ControlLaw, estimator: int) -> Any:
 
 def law_controller(law: ControlLaw) -> Any:
     """The compiled per-message step of ``law`` (``_control_at``), built once per law."""
-    key = ("control", law.step, 0)
+    key = ("control", law.step, law.state_size, 0)
     if key not in _LOOPS:
         _LOOPS[key] = _specialise(_control_at, f"control_at_{law.name}", _cacheable(law.step), LAW_STEP=law.step,
                                   LAW_STATE=law.state_size)

@@ -94,10 +94,10 @@ class Members:
             drift_coefficients=_stack([c.drift.array if c.drift is not None else np.zeros(3) for c in cfgs]))
         self.law = LawArrays(c1=_stack([c.control_gains.c1 for c in cfgs]), gains=_stack([law.gains(c) for c in cfgs]),
                              state=_stack([law.initial_state(c) for c in cfgs]), u_prev=np.zeros((n, 2)))
-        self.ls = LeastSquaresState.of(models, first.least_squares)
         self.est = EstimatorArrays(
             theta=_stack([np.array(to_vector(m)) for m in models]), stddev=np.full((n, PARAMETERS), NO_STDDEV),
-            gamma=_stack([c.adaptation_gains.array for c in cfgs]), least_squares=self.ls,
+            gamma=_stack([c.adaptation_gains.array for c in cfgs]),
+            least_squares=LeastSquaresState.of(models, first.least_squares),
             demodulator=np.zeros((n, SUMS)),
             demodulator_settings=_stack([settings_of(m, first.least_squares) for m in models]))
         """θ_k and its 1σ (``NO_STDDEV`` without least squares) per member, and the estimator's arrays."""
@@ -121,10 +121,10 @@ class Members:
         self.final_rate = np.array([float(c.rate.at_periods(last)[0]) if c.rate.kind != "constant"
                                     else float(c.plant.omega_z) for c in cfgs])
         """Ω_z in the last period, per member."""
-        self.omega_true = np.array([float(c.plant.omega_z) for c in cfgs])
         self.running = RunningMetrics(
             values=values, tail_start=3 * self.steps // 4, band=SETTLING_BAND,
-            omega_band=OMEGA_SETTLING * np.abs(self.final_rate), omega_true=self.omega_true,
+            omega_band=OMEGA_SETTLING * np.abs(self.final_rate),
+            omega_true=np.array([float(c.plant.omega_z) for c in cfgs]),
             max_state=min(as_float(c.values["safety.max_state"]) for c in cfgs),
             final_theta=self.est.theta.copy())
         self.k = 0
@@ -188,6 +188,11 @@ class Members:
                 pool.shutdown(cancel_futures=True)
 
     @property
+    def ls(self) -> LeastSquaresState:
+        """Least squares' arrays (used when the estimator is least squares)."""
+        return self.est.least_squares
+
+    @property
     def x(self) -> NDArray[np.float64]:
         """Each member's state x_k (after a run: x_N), (N, 4)."""
         return self.plant.x
@@ -225,7 +230,7 @@ class Members:
             if thermal is not None:
                 thermal.block_into(k0, k1, rows)
         rates = (_stack([c.rate.at_periods(ks) if c.rate.kind != "constant" else np.full(len(ks), r)
-                         for c, r in zip(self.cfgs, self.omega_true, strict=True)])
+                         for c, r in zip(self.cfgs, self.running.omega_true, strict=True)])
                  if self.time_varying else np.empty((self.count, 0)))
         offsets = np.empty((self.count, k1 - k0 if self.drifting else 0))
         for drift, row in zip(self.drift, offsets, strict=True):
