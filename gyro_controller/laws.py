@@ -29,6 +29,7 @@ from gyro_sim.core.compiled import Theta, fma, inline_kernel
 from gyro_sim.core.error_signals import TrackingErrors
 from gyro_sim.core.model import ESTIMATE_NAMES, Matrix, PlantParameters, Vector, to_vector
 from gyro_sim.core.parameters import ParameterSpec, Value
+from gyro_sim.core.reference import Reference
 
 Values = NDArray[np.float64] | tuple[float, ...]
 """A law's vector argument: an array (a node's message) or a tuple (the compiled loop's registers)."""
@@ -63,7 +64,19 @@ class ControlGains:
 
 
 class LawConfig(Protocol):
-    """What a law reads of a run's configuration (``gyro_sim.loop.config.LoopConfig`` has it)."""
+    """What a law and its controller read of a run's configuration (``gyro_sim.loop.config.LoopConfig`` has it)."""
+
+    @property
+    def law(self) -> ControlLaw:
+        """The control law."""
+
+    @property
+    def reference(self) -> Reference:
+        """The reference trajectory."""
+
+    @property
+    def dt(self) -> float:
+        """Control period h."""
 
     @property
     def control_gains(self) -> ControlGains:

@@ -13,30 +13,11 @@ frozen model tracks 2× worse), and under the hold its D̂ settles where the hel
 
 from __future__ import annotations
 
-from typing import Protocol
-
 import numpy as np
 
-from gyro_controller.laws import ControlLaw, LawConfig
+from gyro_controller.laws import LawConfig
 from gyro_sim.core.model import Vector
-from gyro_sim.core.reference import Reference
 from gyro_sim.loop.compiled import law_controller
-
-
-class ControllerConfig(LawConfig, Protocol):
-    """What a controller reads of a run's configuration (``LoopConfig`` has it)."""
-
-    @property
-    def law(self) -> ControlLaw:
-        """The control law."""
-
-    @property
-    def reference(self) -> Reference:
-        """The reference trajectory."""
-
-    @property
-    def dt(self) -> float:
-        """Control period h."""
 
 
 class Controller:
@@ -46,7 +27,7 @@ class Controller:
         cfg: The run's configuration: its ``law``, reference, gains and control period.
     """
 
-    def __init__(self, cfg: ControllerConfig) -> None:
+    def __init__(self, cfg: LawConfig) -> None:
         self._law = cfg.law
         self._reference, self._dt = cfg.reference, cfg.dt
         self._step = law_controller(self._law)
@@ -56,7 +37,7 @@ class Controller:
         force-to-rebalance loop's (``gyro_controller.ftr``)."""
         self._u = np.empty(2)
 
-    def retune(self, cfg: ControllerConfig) -> None:
+    def retune(self, cfg: LawConfig) -> None:
         """Take run-time changes of the gains (from the next step on)."""
         self._c1 = np.ascontiguousarray(cfg.control_gains.c1, dtype=np.float64)
         self._gains = np.ascontiguousarray(self._law.gains(cfg), dtype=np.float64)
