@@ -71,6 +71,20 @@ def finish(procs: Sequence[subprocess.Popen], timeout: float = 30.0) -> list[tup
     return out
 
 
+def logged_at(err: str, text: str) -> float:
+    """The wall time (s, ``time.time()``'s clock) of the first ROS log line in ``err`` that holds ``text``.
+
+    A node's stop is timed by its line, not by its exit: a teardown can take up to the exit deadline
+    (``TEARDOWN_LIMIT_S``, 5 s) when Fast DDS livelocks deleting a participant (eProsima/Fast-DDS#6513).
+    """
+    import re
+
+    for line in err.splitlines():
+        if text in line and (stamp := re.match(r"\[\w+\] \[(\d+\.\d+)\]", line)):
+            return float(stamp.group(1))
+    raise AssertionError(f"no log line with {text!r} in:\n{err}")
+
+
 def write_yaml(path: Path, blocks: dict) -> Path:
     """Write {node or '/**': {dotted.param: value}} as a ROS 2 parameter file."""
     import yaml

@@ -15,6 +15,7 @@ from helpers import (
     NODES,
     finish,
     fresh_domain,
+    logged_at,
     long_run,
     start_loop,
     start_node,
@@ -162,26 +163,28 @@ def test_a_node_stopped_cleanly_stops_its_peers_within_a_second(abc_yaml, prefix
     """A clean Ctrl-C of one node stops its peers at once, not after their lockstep.timeout.
 
     The stopped node says so on 'lockstep/stop'; its peers stop at once (exit 1: the run is not
-    complete) and the recorder closes the bag, readable with every step it had.
+    complete) and the recorder closes the bag, readable with every step it had. Each peer's stop is
+    timed by its log line (~10 ms after the signal here): a process's exit can come up to the 5 s
+    exit deadline later (a Fast DDS teardown livelock, once in a CI run: every process out after 5.1 s).
     """
     params, bag = long_run(tmp_path, abc_yaml, **{"lockstep.timeout": 10.0})
     names, procs = start_loop(prefix, params)
     try:
         wait_until_recording(bag, list(procs.values()))
         time.sleep(1.0)
+        signalled = time.time()
         procs[victim].send_signal(signal.SIGINT)
-        stopped = time.monotonic()
         for p in procs.values():
-            p.wait(timeout=8)  # far below the 10 s lockstep.timeout
-        took = time.monotonic() - stopped
+            p.wait(timeout=8)  # the 5 s exit deadline at most; far below the 10 s lockstep.timeout
     finally:
         results = dict(zip(names, finish(list(procs.values())), strict=True))
-    assert took < 3.0, (took, results)
     assert results[victim][0] == 0 and "stopped by signal" in results[victim][1]
     for name in set(names) - {victim}:
         code, err = results[name]
         assert code == 1 and f"peer /{victim} stopped (stopped by signal)" in err, (name, err)
-    run = load_run(bag if victim != "recorder_node" else bag)
+        lag = logged_at(err, f"peer /{victim} stopped") - signalled
+        assert lag < 1.0, (name, lag, err)
+    run = load_run(bag)
     assert not run.complete and len(run.trajectory.time) > 100
 
 

@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from helpers import LOOP, finish, fresh_domain, start_node, write_yaml
+from helpers import LOOP, finish, fresh_domain, logged_at, start_node, write_yaml
 from rclpy.context import Context
 
 from gyro_sim.bag.reader import load_run
@@ -48,16 +48,16 @@ def test_a_stop_before_a_peer_has_the_run_id_stops_it_at_once(abc_yaml, prefix, 
         # The graph lists the endpoints before DDS matches them (0.5 s was short once, beside two suites): a
         # stop sent before the match is lost (stops are volatile), and the node waits its start-up timeout.
         time.sleep(2.0)
+        signalled = time.time()
         estimator.send_signal(signal.SIGINT)
-        stopped = time.monotonic()
         controller.wait(timeout=25)
-        took = time.monotonic() - stopped
     finally:
         (c_code, c_err), (e_code, e_err) = finish([controller, estimator])
     assert e_code == 0 and "stopped by signal" in e_err, e_err
     assert c_code == 1 and "peer /estimator_node of run 'early' stopped (stopped by signal) before this node had " \
                            "the run id" in c_err, c_err
-    assert took < 5.0, took
+    took = logged_at(c_err, "peer /estimator_node of run 'early' stopped") - signalled
+    assert took < 2.0, took  # its log line: its exit may wait up to the 5 s exit deadline (Fast-DDS#6513)
 
 
 def test_a_loop_without_estimator_records_every_step(abc_yaml, prefix, tmp_path):
