@@ -163,6 +163,29 @@ def test_divergence_stops_the_run_and_keeps_the_bag(abc_yaml, tmp_path):
         run_graph([abc_yaml], overrides={"horizon": 2.0, "safety.max_estimate": 500.0})  # K0_yy = 532.9
 
 
+@pytest.mark.parametrize("bound,node", [("safety.max_state: 1.5", "plant_node"),
+                                        ("safety.max_estimate: 500.0", "estimator_node")])
+def test_the_compiled_loop_stops_where_the_graph_stops(abc_yaml, tmp_path, capfd, bound, node):
+    """gyro_simulate on a diverging run: exit 1 with the graph's line, step and values (issue 36).
+
+    It printed NaN metrics (or, for a bound, metrics past it) and exited 0 where the graph stops with exit 1.
+    """
+    import re
+
+    from gyro_sim.tools.simulate import main as gyro_simulate
+
+    name, value = bound.split(": ")
+    with pytest.raises(GraphError, match=node) as failed:
+        run_graph([abc_yaml], overrides={"horizon": 2.0, name: float(value)})
+    graph_line = re.search(rf"{node}: (the \w+ diverged at step \d+: .*)\)$", str(failed.value)).group(1)
+    overlay = tmp_path / "bound.yaml"
+    overlay.write_text(f"/**:\n  ros__parameters:\n    horizon: 2.0\n    {bound}\n")
+    capfd.readouterr()
+    assert gyro_simulate([str(abc_yaml), str(overlay), "--quiet"]) == 1
+    out, err = capfd.readouterr()  # (capsys: the EventsExecutor needs sys.stdout's file descriptor)
+    assert err == f"gyro_simulate: error: {graph_line}\n" and "e1" not in out, (err, graph_line)
+
+
 def test_a_bound_without_a_square_in_a_double_is_a_bound(abc_yaml):
     """safety.max_state = 1e300 (allowed: > 0) ran into OverflowError in the plant (max_state ** 2)."""
     run = run_graph([abc_yaml], overrides={"horizon": 0.05, "safety.max_state": 1e300})

@@ -7,6 +7,7 @@ fixed-layout messages in batches and rebuilds the run's configuration from the
 
 from __future__ import annotations
 
+import stat
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
@@ -86,6 +87,7 @@ def open_bag(path: str | Path) -> Iterator[AnyReader]:
         raise BagError(f"{path}: no such bag")
     if not (path / "metadata.yaml").is_file():
         raise BagError(f"{path} is not a rosbag2 bag (no metadata.yaml)")
+    check_regular_files(path)
     try:
         with AnyReader([path]) as reader:
             yield reader
@@ -95,6 +97,17 @@ def open_bag(path: str | Path) -> Iterator[AnyReader]:
         raise BagError(f"{path}: cannot read the bag: {exc}") from None
     except Exception as exc:  # rosbags' storage readers raise assorted errors on corrupt files
         raise BagError(f"{path}: the bag is corrupt or truncated: {type(exc).__name__}: {exc}") from None
+
+
+def check_regular_files(path: Path) -> None:
+    """A bag's metadata.yaml and storage files must be regular files: a FIFO there would block the reader.
+
+    Raises:
+        BagError: naming the first that is not.
+    """
+    for p in sorted(path.iterdir()):
+        if (p.name == "metadata.yaml" or p.suffix in (".mcap", ".db3")) and not stat.S_ISREG(p.stat().st_mode):
+            raise BagError(f"{path}: {p.name} is not a regular file")
 
 
 def bag_namespace(topics: Iterable[str]) -> str:

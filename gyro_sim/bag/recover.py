@@ -13,7 +13,7 @@ import sqlite3
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gyro_sim.bag.reader import BagError
+from gyro_sim.bag.reader import BagError, check_regular_files
 from gyro_sim.bag.writer import BagWriter
 from gyro_sim.core.parameters import LOOP_DEPTH
 
@@ -62,6 +62,7 @@ def recover(path: str | Path, out: str | Path | None = None) -> Recovery:
     files = sorted(p for p in path.iterdir() if p.suffix in (".mcap", ".db3")) if path.is_dir() else []
     if not files:
         raise BagError(f"{path}: no .mcap or .db3 file to recover")
+    check_regular_files(path)
     source = files[0]
     if source.suffix == ".mcap":
         topics, messages, unread = _read_mcap(source)

@@ -15,6 +15,7 @@ import array
 import difflib
 import math
 import os
+import stat
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +25,7 @@ import numpy as np
 import yaml
 
 from gyro_sim.core.model import VARIATION_ENTRIES
+from gyro_sim.core.yaml_text import AliasRefused, brief, load_yaml
 
 Value = bool | int | float | str | list[float] | list[str]
 """A validated parameter value, in the Python type of its spec's default."""
@@ -112,7 +114,7 @@ def check_value(spec: ParameterSpec, value: object) -> Value:
     """
     def fail(why: str) -> ParameterError:
         shown = list(value) if isinstance(value, (array.array, np.ndarray)) else value
-        return ParameterError(f"parameter '{spec.name}' = {shown!r} {why}; allowed: {spec.allowed}")
+        return ParameterError(f"parameter '{spec.name}' = {brief(shown)} {why}; allowed: {spec.allowed}")
 
     default = spec.default
     if isinstance(default, list):
@@ -280,7 +282,6 @@ def _flatten(block: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 MAX_YAML_BYTES = 1 << 20
 """The largest parameter file or spec read (1 MiB; the shipped ones are ~2 KB): a 5 MB file took the
 pure-Python parser 220 s and 750 MB before its error."""
-_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's, ~10× faster; the same safe tags
 
 
 def read_yaml_mapping(path: str | Path, what: str, shape: str) -> Mapping[str, Any]:
@@ -291,14 +292,20 @@ def read_yaml_mapping(path: str | Path, what: str, shape: str) -> Mapping[str, A
             ``{shape}, not a list``.
     """
     try:
-        with open(path, encoding="utf-8") as f:
-            size = os.fstat(f.fileno()).st_size
+        # O_NONBLOCK: a FIFO or a terminal given as the file is refused, not waited on
+        with open(os.open(path, os.O_RDONLY | os.O_NONBLOCK), encoding="utf-8") as f:
+            status = os.fstat(f.fileno())
+            if not stat.S_ISREG(status.st_mode):
+                raise ParameterError(f"{path}: {what} is not a regular file")
+            size = status.st_size
             if size > MAX_YAML_BYTES:
                 raise ParameterError(f"{path}: {what} is {size / 1e6:.1f} MB; allowed: at most "
                                      f"{MAX_YAML_BYTES >> 20} MiB")
-            doc = yaml.load(f, Loader=_LOADER) or {}  # noqa: S506 - a safe loader
+            doc = load_yaml(f) or {}
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read {what}: {exc.strerror}") from None
+    except AliasRefused as exc:
+        raise ParameterError(f"{path}: {exc}") from None
     except yaml.YAMLError as exc:
         raise ParameterError(f"{path}: not a YAML file: {' '.join(str(exc).split())}") from None
     if not isinstance(doc, Mapping):

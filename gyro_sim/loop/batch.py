@@ -42,7 +42,8 @@ METRICS: dict[str, str] = {
                            "(NaN: never)",
     "k_error_max_rel": "largest |K^ - K|/|K| over K_xx, K_xy, K_yy at the end",
     "d_error_max_rel": "largest |D^ - D|/|D| over D_xx, D_xy, D_yy at the end",
-    "diverged": "1 if the state left safety.max_state or became non-finite",
+    "diverged": "1 if the state left safety.max_state or an estimate safety.max_estimate, or either became "
+                "non-finite (where the graph's plant or estimator node stops)",
     "diverged_at": "time of that (non-dimensional; NaN if it did not)",
 }
 """Per-member metrics, name → meaning; adaptive-only ones are NaN for the dull law."""

@@ -49,8 +49,9 @@ from gyro_sim.core.plant import plant_matrices, propagate, thermal_kick
 METRIC_FIELDS = ("sum_e1_x", "sum_e1_y", "tail_sum_e1_x", "tail_sum_e1_y", "max_e1_x", "max_e1_y",
                  "outside_x", "outside_y", "peak_u_x", "peak_u_y", "omega_outside", "diverged_at")
 """The running metrics per member: Σ e1², Σ e1² from ``tail_start`` on, max |e1|, the last step with
-|e1| ≥ band (−1: none), max |u|, the last step with |Ω̂_z − Ω_z| ≥ its band, the first step whose
-|x| left ``max_state`` or was not finite (−1: none)."""
+|e1| ≥ band (−1: none), max |u|, the last step with |Ω̂_z − Ω_z| ≥ its band, the first step k whose
+|x_k| left ``max_state`` or whose θ_k (k >= 1) has an entry beyond ``max_estimate`` or not finite (−1: none),
+as the plant and the estimator node stop the graph."""
 _SUM, _TAIL, _MAX, _OUT, _PEAK, _OMEGA_OUT, _DIVERGED = 0, 2, 4, 6, 8, 10, 11
 
 Array = NDArray[np.float64]
@@ -165,7 +166,9 @@ class RunningMetrics(NamedTuple):
     omega_true: Array
     """Ω_z of a constant rate, (N,)."""
     max_state: float
-    """|x| beyond this is divergence."""
+    """|x| beyond this is divergence (``safety.max_state``)."""
+    max_estimate: float
+    """|θ_n| beyond this is divergence (``safety.max_estimate``)."""
     final_theta: Array
     """θ of the last step, (N, 9)."""
 
@@ -188,6 +191,20 @@ class RateMeans(NamedTuple):
 def _is_larger(a: float, current: float) -> bool:
     """Should ``a`` replace ``current`` as a running maximum (NaN propagates, as np.maximum's)?"""
     return a > current or a != a
+
+
+@inline_kernel
+def _bounded(theta: tuple[float, ...], bound: float) -> bool:
+    """Is every |θ_n| <= ``bound`` (False on NaN)? One compare a step; each entry only past it."""
+    total = 0.0
+    for v in theta:
+        total += abs(v)
+    if total <= bound:
+        return True
+    for v in theta:
+        if not abs(v) <= bound:
+            return False
+    return True
 
 
 # The constants of one specialisation (``law_loop``): placeholders here, never called as they are.
@@ -215,7 +232,8 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
     ls = estimator.least_squares
     ls_settings = ls.settings
     met_all, omega_band, omega_true = metrics.values, metrics.omega_band, metrics.omega_true
-    tail_start, band, max_state = metrics.tail_start, metrics.band, metrics.max_state
+    tail_start, band, max_state, max_estimate = metrics.tail_start, metrics.band, metrics.max_state, \
+        metrics.max_estimate
     for i in range(members):
         # The member's views, taken once: a view costs a reference count inside the step loop.
         xi, th, sdi, met = plant.x[i], estimator.theta[i], estimator.stddev[i], met_all[i]
@@ -256,8 +274,11 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
             if ESTIMATOR != EstimatorCode.NONE and abs(ths[6] - omega_now) >= omega_band[i]:
                 met[_OMEGA_OUT] = k
             norm = np.sqrt(xs[0] * xs[0] + xs[1] * xs[1] + xs[2] * xs[2] + xs[3] * xs[3])
-            if not norm <= max_state and met[_DIVERGED] < 0.0:
-                met[_DIVERGED] = k
+            if met[_DIVERGED] < 0.0:
+                if not norm <= max_state:
+                    met[_DIVERGED] = k
+                elif ESTIMATOR != EstimatorCode.NONE and k > 0 and not _bounded(ths, max_estimate):  # θ_0: given
+                    met[_DIVERGED] = k
             if record:
                 for n in range(4):
                     recording.state[i, j, n] = xs[n]

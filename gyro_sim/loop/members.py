@@ -126,6 +126,7 @@ class Members:
             omega_band=OMEGA_SETTLING * np.abs(self.final_rate),
             omega_true=np.array([float(c.plant.omega_z) for c in cfgs]),
             max_state=min(as_float(c.values["safety.max_state"]) for c in cfgs),
+            max_estimate=min(as_float(c.values["safety.max_estimate"]) for c in cfgs),
             final_theta=self.est.theta.copy())
         self.k = 0
         """The next step to run."""
@@ -134,7 +135,7 @@ class Members:
 
     def run(self, record: bool = False, chunk: int = CHUNK, mean_every: int = 0,
             on_chunk: Callable[[int, NDArray[np.float64]], None] | None = None,
-            recording: Recording | None = None, prefetch: bool = False) -> None:
+            recording: Recording | None = None, prefetch: bool = False, until_diverged: bool = False) -> None:
         """Run every member to the end of the horizon.
 
         Args:
@@ -148,6 +149,8 @@ class Members:
             recording: Where ``record`` writes (allocated if None; see ``self.recording``).
             prefetch: Tabulate the next chunk's inputs (the reference, the draws, the true rate) in a second
                 thread while this one runs (the reference's sin/cos alone take longer than the laws).
+            until_diverged: Stop after the chunk in which the last member diverged (``diverged_at``), as the
+                graph stops; the steps after it are not run (nor recorded).
         """
         n, steps = self.count, self.steps
         if record and recording is None:
@@ -183,6 +186,8 @@ class Members:
                 self.k = k1
                 if on_chunk is not None:
                     on_chunk(k1, means[:, :int(written.max())] if mean_every > 0 else means[:, :0])
+                if until_diverged and bool((self.metric("diverged_at") >= 0).all()):
+                    break
         finally:
             if pool is not None:
                 pool.shutdown(cancel_futures=True)

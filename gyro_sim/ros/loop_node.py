@@ -19,6 +19,7 @@ from rclpy.subscription import Subscription
 from std_msgs.msg import String
 
 from gyro_sim.core.parameters import ParameterError, Value, as_float
+from gyro_sim.core.yaml_text import load_yaml
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import CdrError, decode_string
@@ -201,7 +202,7 @@ class LoopNode(ProcessNode):
             if name not in own:
                 continue
             try:
-                wanted = SCHEMA.resolve([(name, yaml.safe_load(text))])[name]
+                wanted = SCHEMA.resolve([(name, load_yaml(text))])[name]
             except (ParameterError, yaml.YAMLError):
                 continue  # a bad -p value fails with its own message
             if wanted != self.values[name]:

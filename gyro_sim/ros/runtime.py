@@ -24,6 +24,7 @@ from rclpy.utilities import remove_ros_args, try_shutdown
 
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError
+from gyro_sim.core.yaml_text import load_yaml
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.exit_deadline import arm_exit_deadline
 from gyro_sim.ros.shm import reclaim_stale_segments
@@ -225,7 +226,7 @@ def check_command_line_parameters(args: Sequence[str]) -> None:
         if name not in SCHEMA.specs:
             continue  # an unknown name is refused, with the closest known one, by the node
         try:
-            value = yaml.safe_load(text)
+            value = load_yaml(text)
         except yaml.YAMLError:
             value = text
         try:

@@ -17,6 +17,7 @@ import yaml
 
 from gyro_sim.core.model import ESTIMATE_NAMES
 from gyro_sim.core.parameters import LOOP_TOPIC_NAMES
+from gyro_sim.core.yaml_text import AliasRefused, load_yaml
 from gyro_sim.ros.cdr import (
     CdrError,
     ClockCodec,
@@ -152,9 +153,11 @@ def document_run(doc: Mapping[str, Any]) -> str:
 def _document(raw: bytes, topic: str, fields: dict[str, type]) -> dict[str, Any]:
     """A YAML mapping in a String message with ``fields`` of the given types, or a CdrError naming ``topic``."""
     try:
-        doc = yaml.safe_load(decode_string(raw))
+        doc = load_yaml(decode_string(raw))
+    except AliasRefused as exc:
+        raise CdrError(f"'{topic}' message refused: {exc}") from None
     except yaml.YAMLError as exc:
-        raise CdrError(f"'{topic}' message is not YAML: {exc}") from None
+        raise CdrError(f"'{topic}' message is not YAML: {' '.join(str(exc).split())}") from None
     if not (isinstance(doc, dict) and all(isinstance(doc.get(k), t) for k, t in fields.items())):
         raise CdrError(f"'{topic}' message is not a mapping with " + " and ".join(f"'{k}'" for k in fields))
     return doc

@@ -5,7 +5,7 @@ from __future__ import annotations
 import functools
 import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import FrameType
 from typing import Protocol
@@ -50,6 +50,44 @@ def output_dir(path: Path, option: str = "--out") -> Path:
     except OSError as exc:
         raise OutputError(f"{option} {path}: cannot write there ({exc.strerror or exc})") from exc
     return path
+
+
+def _in_bag(path: Path) -> Path | None:
+    """The bag directory ``path`` lies in (one holding metadata.yaml or an .mcap/.db3 file), if any."""
+    for parent in path.parents:
+        if parent.is_dir() and ((parent / "metadata.yaml").exists() or any(parent.glob("*.mcap"))
+                                or any(parent.glob("*.db3"))):
+            return parent
+        if parent == parent.parent:
+            break
+    return None
+
+
+def output_file(path: Path, option: str, inputs: Sequence[Path] = (), force: bool = False,
+                bag: Path | None = None) -> None:
+    """Check, before any work, that the tool may write the file ``path``; else ``OutputError`` in one line.
+
+    Refused: one of the ``inputs`` (a parameter file, a spec), a path in a bag directory or in ``bag``
+    (the bag the run writes), a directory, and an existing regular file unless ``force``. A FIFO or a
+    character device (``/dev/null``, ``/dev/stdout``) is a stream, not a file to keep: allowed.
+    """
+    target = path.resolve()
+    for given in inputs:
+        if given.exists() and target == given.resolve():
+            raise OutputError(f"{option} {path} is an input of the run ({given}): it would be overwritten; "
+                              "choose another path")
+    if bag is not None:
+        b = bag.resolve()
+        if target == b or b in target.parents:
+            raise OutputError(f"{option} {path} lies in the run's bag --bag {bag}; choose a path outside it")
+    inside = _in_bag(target)
+    if inside is not None:
+        raise OutputError(f"{option} {path} lies in the bag {inside}: a file there would corrupt it; choose a "
+                          "path outside it")
+    if path.is_dir():
+        raise OutputError(f"{option} {path} is a directory, not a file")
+    if path.is_file() and not force:
+        raise OutputError(f"{option} {path} exists; --force replaces it")
 
 
 class Main(Protocol):

@@ -25,6 +25,7 @@ from gyro_sim.bag.paths import remove_earlier_bag
 from gyro_sim.bag.reader import BagError, load_run, read_parameters
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import LOOP_TOPIC_NAMES, NODE_GROUPS, ParameterError, Value
+from gyro_sim.core.yaml_text import load_yaml
 from gyro_sim.graph import play, run_reestimation
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.tools.cli import error, interruptible
@@ -51,7 +52,7 @@ def parse_overrides(texts: list[str]) -> dict[str, Value]:
     pairs = []
     for name, _, value in (t.partition("=") for t in texts):
         try:
-            pairs.append((name, yaml.safe_load(value)))
+            pairs.append((name, load_yaml(value)))
         except yaml.YAMLError as exc:  # e.g. a tag: !!python/object is never constructed
             raise ParameterError(f"-p {name}={value}: not a YAML value ({' '.join(str(exc).split())})") from None
     checked = SCHEMA.resolve(pairs)

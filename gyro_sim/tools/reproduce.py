@@ -18,12 +18,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from matplotlib.figure import Figure
 
 from gyro_sim.bag.reader import BagError, RecordedRun, load_run
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError, as_float
+from gyro_sim.core.yaml_text import load_yaml
 from gyro_sim.graph import GraphError, run_graph
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.metrics import EstimateMetrics, RateMetrics, RunMetrics, format_omega, summarize
@@ -299,7 +299,7 @@ def robustness_study(configs: Path, out: Path, horizon: float | None, members: i
                      ) -> tuple[MonteCarloSpec, list[Row], Path]:
     """``config/montecarlo/<name>.yaml`` (``members`` per grid point) on the batch core; its report in out/<name>."""
     path = configs / "montecarlo" / f"{name}.yaml"
-    doc = yaml.safe_load(path.read_text())
+    doc = load_yaml(path.read_text())
     doc["members"] = members
     if horizon is not None:
         doc["fixed"]["horizon"] = horizon

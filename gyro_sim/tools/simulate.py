@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from gyro_sim.bag.paths import check_bag_path
 from gyro_sim.bag.simulated import write_bag
 from gyro_sim.core.exit_codes import ExitCode
+from gyro_sim.core.model import ESTIMATE_NAMES
 from gyro_sim.core.parameters import ParameterError, as_float
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.loop.batch import METRICS, summarize_members
@@ -30,7 +31,7 @@ from gyro_sim.loop.bound import thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.loop.metrics import format_summary, summarize
-from gyro_sim.tools.cli import default_config, error
+from gyro_sim.tools.cli import OutputError, default_config, error, output_file
 from gyro_sim.tools.figures_of_merit import WHITE_FROM_MEMORIES, allan
 
 RECORD_LIMIT = 1_000_000
@@ -49,7 +50,8 @@ class RateWriter:
 
     def __init__(self, out: TextIO, interval_s: float, omega0: float, period_s: float) -> None:
         self._out, self._interval, self._omega0, self._period = out, interval_s, omega0, period_s
-        self._written = 0
+        self.written = 0
+        """Rows written so far."""
         out.write("t_s,omega_hat_rad_s\n")
 
         self.kept: list[float] = []
@@ -59,12 +61,16 @@ class RateWriter:
         """Append the means (non-dimensional) of the next intervals."""
         self.kept.extend((means * self._omega0).tolist())
         for m in means:
-            self._out.write(f"{(self._written + 1) * self._interval - self._period:.9g},{m * self._omega0:.17g}\n")
-            self._written += 1
+            self._out.write(f"{(self.written + 1) * self._interval - self._period:.9g},{m * self._omega0:.17g}\n")
+            self.written += 1
 
 
 def mean_steps(cfg: LoopConfig, interval_s: float) -> int:
     """Control periods in ``interval_s`` seconds of physical time (a whole number >= 1, else ParameterError)."""
+    run_s = cfg.steps * cfg.dt / cfg.physical.omega0
+    if not 0.0 < interval_s <= run_s:
+        raise ParameterError(f"--rate-interval {interval_s:g} s: allowed: > 0 and at most the run's "
+                             f"{run_s:g} s of physical time")
     steps = interval_s * cfg.physical.omega0 / cfg.dt
     n = round(steps)
     if n < 1 or abs(steps - n) > 1e-6 * steps:
@@ -88,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rate-out", type=Path, help="write the rate output once per --rate-interval (CSV)")
     parser.add_argument("--rate-interval", type=float, default=1e-3,
                         help="averaging interval of --rate-out [s of physical time] (default 1e-3)")
+    parser.add_argument("--force", action="store_true", help="replace an existing --rate-out file")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     args = parser.parse_args(argv)
     files = args.config or [default_config()]
@@ -99,11 +106,14 @@ def main(argv: list[str] | None = None) -> int:
             check_bag_path(args.bag, "--bag")
             if cfg.steps > RECORD_LIMIT:
                 raise ParameterError(f"--bag keeps the whole run: at most {RECORD_LIMIT} steps, not {cfg.steps}")
+        if args.rate_out is not None:
+            output_file(args.rate_out, "--rate-out", files, args.force, args.bag)
         out = args.rate_out.open("w") if args.rate_out else None
-    except ParameterError as exc:
+    except (ParameterError, OutputError) as exc:
         return error("gyro_simulate", exc, ExitCode.BAD_INPUT)
     except OSError as exc:
-        return error("gyro_simulate", f"cannot write --rate-out: {exc}", ExitCode.BAD_INPUT)
+        return error("gyro_simulate", f"cannot write --rate-out {args.rate_out}: {exc.strerror or exc}",
+                     ExitCode.BAD_INPUT)
     members = Members([cfg])
     record = cfg.steps <= RECORD_LIMIT
     writer = (RateWriter(out, args.rate_interval, cfg.physical.omega0, cfg.dt / cfg.physical.omega0)
@@ -113,7 +123,9 @@ def main(argv: list[str] | None = None) -> int:
     def on_chunk(done: int, samples: NDArray[np.float64]) -> None:
         nonlocal last
         if writer is not None:
-            writer.write(samples[0, :, 0])
+            diverged = int(members.metric("diverged_at")[0])
+            kept = samples[0, :, 0] if diverged < 0 else samples[0, :max(diverged // every - writer.written, 0), 0]
+            writer.write(kept)  # the intervals that end before a divergence (the graph stops there)
         now = time.perf_counter()
         if not args.quiet and now - last >= PROGRESS_EVERY:
             rate = done / (now - start)
@@ -122,14 +134,22 @@ def main(argv: list[str] | None = None) -> int:
             last = now
 
     try:
-        members.run(record=record, chunk=LONG_CHUNK if not record else 4096, mean_every=every, on_chunk=on_chunk,
-                    prefetch=True)
+        try:
+            members.run(record=record, chunk=LONG_CHUNK if not record else 4096, mean_every=every, on_chunk=on_chunk,
+                        prefetch=True, until_diverged=True)
+        finally:
+            if out is not None:
+                out.close()
     except KeyboardInterrupt:
         print(f"gyro_simulate: interrupted at step {members.k} of {cfg.steps}", file=sys.stderr)
         return 130
-    finally:
-        if out is not None:
-            out.close()
+    except OSError as exc:  # a full disk, /dev/full: the rows written so far stay
+        return error("gyro_simulate", f"cannot write --rate-out {args.rate_out}: {exc.strerror or exc}",
+                     ExitCode.FAILURE)
+    diverged = divergence(members, cfg)
+    if diverged:
+        return error("gyro_simulate", diverged + ("; no bag written" if args.bag else ""),
+                     ExitCode.FAILURE)
     wall = time.perf_counter() - start
     print(f"closed loop on the compiled core ({cfg.law.name}, {cfg.estimator_method if cfg.law.adaptive else 'no'} "
           f"estimator): {cfg.steps} steps in {wall:.3f} s = {cfg.steps / wall:,.0f} steps/s "
@@ -147,6 +167,23 @@ def main(argv: list[str] | None = None) -> int:
     if args.rate_out or not record:  # a recorded run's table has the limit already
         print(format_limit(cfg, writer.kept if writer is not None else [], args.rate_interval))
     return ExitCode.OK
+
+
+def divergence(members: Members, cfg: LoopConfig) -> str:
+    """What left its bound, as the graph's plant or estimator node says it ("" if nothing did)."""
+    at = int(members.metric("diverged_at")[0])
+    if at < 0:
+        return ""
+    max_state, max_estimate = as_float(cfg.values["safety.max_state"]), as_float(cfg.values["safety.max_estimate"])
+    rec = members.recording
+    if rec is None:
+        return (f"the run diverged at step {at}: the state left safety.max_state = {max_state:g} or an estimate "
+                f"safety.max_estimate = {max_estimate:g} (or either was not finite)")
+    x = rec.state[0, at]
+    if not float(np.sqrt(x @ x)) <= max_state:
+        return f"the state diverged at step {at}: x = {x.tolist()} (norm bound safety.max_state = {max_state:g})"
+    theta = dict(zip(ESTIMATE_NAMES, rec.estimates[0, at].tolist(), strict=True))
+    return f"the estimates diverged at step {at}: {theta} (bound safety.max_estimate = {max_estimate:g})"
 
 
 def format_limit(cfg: LoopConfig, means: list[float], interval_s: float) -> str:

@@ -1,0 +1,153 @@
+"""Issue 36: inputs that made a tool hang, lie or destroy a file — each one line and an exit code now.
+
+No DDS here: the tools in-process, bags written by the compiled loop (``gyro_simulate --bag``).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import CONFIG
+
+from gyro_sim.core.parameters import ParameterError
+from gyro_sim.loop.schema import SCHEMA
+from gyro_sim.tools.analyze import main as gyro_analyze
+from gyro_sim.tools.montecarlo import main as gyro_montecarlo
+from gyro_sim.tools.simulate import main as gyro_simulate
+
+ABC = CONFIG / "abc.yaml"
+
+
+def anchors(indent: str) -> list[str]:
+    """Nine nested anchors, ``a`` … ``i``: ``*i`` expands to 9⁹ strings."""
+    lines = [indent + "a: &a [" + ", ".join(['"lol"'] * 9) + "]"]
+    for prev, name in zip("abcdefgh", "bcdefghi", strict=True):
+        lines.append(f"{indent}{name}: &{name} [" + ", ".join([f"*{prev}"] * 9) + "]")
+    return lines
+
+
+def alias_bomb(path: Path) -> Path:
+    """449 bytes: the anchors in another node's block, the alias on a known parameter (issue 36's file)."""
+    lines = ["other_node:", "  ros__parameters:", *anchors("    "), "/**:", "  ros__parameters:", "    law: *i"]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def one_line(err: str, prog: str) -> str:
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith(f"{prog}: error: "), err
+    return lines[0]
+
+
+@pytest.mark.parametrize("where", ["params file", "spec fixed", "spec base"])
+def test_a_yaml_alias_is_refused_before_anything_walks_it(tmp_path, capsys, where):
+    """Hung with 1.7 GB in 25 s (the validator repr()'d the expanded value): refused in one line within a second."""
+    bomb = alias_bomb(tmp_path / "bomb.yaml")
+    start = time.monotonic()
+    if where == "params file":
+        code, prog = gyro_simulate([str(ABC), str(bomb)]), "gyro_simulate"
+    else:
+        spec = tmp_path / "spec.yaml"
+        if where == "spec base":
+            spec.write_text(f"base: [{ABC}, {bomb}]\nmembers: 2\n")
+        else:
+            spec.write_text("\n".join(["grid:", "  law: [abc]", "draw:", *anchors("  "), f"base: [{ABC}]",
+                                       "fixed:", "  law: *i"]) + "\n")
+        code, prog = gyro_montecarlo([str(spec), "--out", str(tmp_path / "out"), "--workers", "1"]), "gyro_montecarlo"
+    err = capsys.readouterr().err
+    assert code == 2 and "a YAML alias (*" in one_line(err, prog), err
+    assert time.monotonic() - start < 1.0
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_value_in_an_error_is_shown_in_one_short_line():
+    with pytest.raises(ParameterError) as refused:
+        SCHEMA.resolve([("law", [["x" * 1000] * 1000] * 1000)])
+    message = str(refused.value)
+    assert "\n" not in message and len(message) < 300 and "…" in message, message
+
+
+def test_an_alias_in_a_bags_document_is_refused(tmp_path, capsys):
+    """The bomb in a bag's run_parameters: gyro_analyze hung with 2.3 GB in 30 s; now one line, exit 2."""
+    from rosbags.rosbag2 import Reader, Writer
+
+    from gyro_sim.bag.connections import encode_string
+
+    bag = tmp_path / "bag"
+    assert gyro_simulate([str(ABC), "--horizon", "0.05", "--bag", str(bag), "--quiet"]) == 0
+    forged = tmp_path / "forged"
+    document = "\n".join(["node: /plant_node", "group: plant", "run: r", "parameters:", *anchors("  "),
+                          "  law: *i"]) + "\n"
+    assert yaml.compose(document) is not None  # YAML, with aliases
+    with Reader(bag) as reader, Writer(forged, version=9) as writer:
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, rihs01=c.digest,
+                                             offered_qos_profiles=c.ext.offered_qos_profiles)
+                 for c in reader.connections}
+        for c, stamp, raw in reader.messages():
+            writer.write(conns[c.id], stamp, encode_string(document) if c.topic == "/run_parameters" else raw)
+    capsys.readouterr()
+    code = gyro_analyze([str(forged), "--out", str(tmp_path / "out")])
+    line = one_line(capsys.readouterr().err, "gyro_analyze")
+    assert code == 2 and "'run_parameters' message refused: line" in line and "a YAML alias (*" in line, line
+
+
+def test_a_fifo_is_refused_not_waited_on(tmp_path, capsys):
+    """A named pipe as a parameter file, or as a bag's storage file: one line at once (it blocked on open)."""
+    fifo = tmp_path / "params.yaml"
+    os.mkfifo(fifo)
+    start = time.monotonic()
+    assert gyro_simulate([str(ABC), str(fifo)]) == 2
+    assert "is not a regular file" in one_line(capsys.readouterr().err, "gyro_simulate")
+    bag = tmp_path / "bag"
+    assert gyro_simulate([str(ABC), "--horizon", "0.05", "--bag", str(bag), "--quiet"]) == 0
+    [mcap] = bag.glob("*.mcap")
+    mcap.unlink()
+    os.mkfifo(mcap)
+    capsys.readouterr()
+    assert gyro_analyze([str(bag), "--out", str(tmp_path / "out")]) == 2
+    assert f"{mcap.name} is not a regular file" in one_line(capsys.readouterr().err, "gyro_analyze")
+    assert time.monotonic() - start < 10.0
+
+
+@pytest.mark.parametrize("case", ["its params file", "the bag's mcap", "the --bag", "in the --bag", "an earlier file"])
+def test_rate_out_never_overwrites_an_input_or_a_file(tmp_path, capsys, case):
+    """``--rate-out`` over the run's own params file or a bag's mcap replaced it (exit 0); into --bag: a traceback."""
+    params = tmp_path / "short.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    horizon: 2.0\n")
+    bag, earlier = tmp_path / "bag", tmp_path / "rate.csv"
+    assert gyro_simulate([str(ABC), str(params), "--bag", str(bag), "--quiet"]) == 0
+    earlier.write_text("mine\n")
+    [mcap] = bag.glob("*.mcap")
+    target, extra = {"its params file": (params, []), "the bag's mcap": (mcap, []),
+                     "the --bag": (tmp_path / "new", ["--bag", str(tmp_path / "new")]),
+                     "in the --bag": (tmp_path / "new" / "r.csv", ["--bag", str(tmp_path / "new")]),
+                     "an earlier file": (earlier, [])}[case]
+    before = {p: p.read_bytes() for p in (params, mcap, earlier)}
+    capsys.readouterr()
+    assert gyro_simulate([str(ABC), str(params), "--rate-out", str(target), *extra, "--quiet"]) == 2
+    line = one_line(capsys.readouterr().err, "gyro_simulate")
+    assert f"--rate-out {target}" in line, line
+    assert {p: p.read_bytes() for p in before} == before and not (tmp_path / "new").exists()
+    if case == "an earlier file":
+        assert "--force replaces it" in line
+        assert gyro_simulate([str(ABC), str(params), "--rate-out", str(target), "--force", "--quiet"]) == 0
+        assert earlier.read_text().startswith("t_s,omega_hat_rad_s\n")
+
+
+def test_a_write_error_on_rate_out_is_one_line_and_exit_1(capsys):
+    """``--rate-out /dev/full``: a traceback; now one line, exit 1."""
+    assert gyro_simulate([str(ABC), "--horizon", "200", "--rate-out", "/dev/full", "--quiet"]) == 1
+    assert "cannot write --rate-out /dev/full: No space left on device" in one_line(capsys.readouterr().err,
+                                                                                   "gyro_simulate")
+
+
+@pytest.mark.parametrize("interval", ["nan", "inf", "1e300", "0", "-1e-3"])
+def test_a_rate_interval_that_is_not_a_positive_part_of_the_run_is_refused(tmp_path, capsys, interval):
+    code = gyro_simulate([str(ABC), "--rate-out", str(tmp_path / "r.csv"), f"--rate-interval={interval}"])
+    line = one_line(capsys.readouterr().err, "gyro_simulate")
+    assert code == 2 and f"--rate-interval {float(interval):g} s: allowed: > 0 and at most" in line, line
+    assert not (tmp_path / "r.csv").exists()
