@@ -151,3 +151,31 @@ def test_a_rate_interval_that_is_not_a_positive_part_of_the_run_is_refused(tmp_p
     line = one_line(capsys.readouterr().err, "gyro_simulate")
     assert code == 2 and f"--rate-interval {float(interval):g} s: allowed: > 0 and at most" in line, line
     assert not (tmp_path / "r.csv").exists()
+
+
+def test_every_json_the_project_writes_is_json(tmp_path):
+    """docs/datasheet.json held NaN (not JSON: strict parsers refuse it); non-finite numbers are null now."""
+    import json
+
+    from gyro_sim.tools.cli import json_text
+
+    def refuse(constant: str) -> None:
+        raise ValueError(f"{constant} is not JSON")
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    for path in sorted(docs.glob("*.json")):
+        json.loads(path.read_text(), parse_constant=refuse)
+    text = json_text({"a": float("nan"), "b": [float("inf"), 1.5], "c": {"d": -float("inf")}})
+    assert json.loads(text, parse_constant=refuse) == {"a": None, "b": [None, 1.5], "c": {"d": None}}
+
+
+def test_a_temperature_below_what_a_double_can_carry_is_refused_before_the_run(tmp_path, capsys):
+    """noise.temperature: 1.0e-300 ran, then failed with a LinAlgError traceback (its PSD underflowed to 0)."""
+    params = tmp_path / "cold.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    noise.temperature: 1.0e-300\n")
+    assert gyro_simulate([str(ABC), str(params)]) == 2
+    line = one_line(capsys.readouterr().err, "gyro_simulate")
+    assert "'noise.temperature' = 1e-300 is out of range; allowed: 0 (off) or >= 1e-06" in line, line
+    params.write_text("/**:\n  ros__parameters:\n    noise.temperature: 1.0e-6\n    horizon: 2.0\n")
+    assert gyro_simulate([str(ABC), str(params), "--quiet"]) == 0
+    assert "thermal limit at 1e-06 K" in capsys.readouterr().out

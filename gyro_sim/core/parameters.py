@@ -63,6 +63,8 @@ class ParameterSpec:
         matrix: ``symmetric_pd`` for a 2×2 gain or plant matrix stored row-major.
         choices: Allowed strings.
         read_only: True where a change mid-run makes no sense.
+        smallest_on: For a quantity where 0 is off: the smallest value that is on (below it the
+            physics underflows a double: a 1e-300 K temperature made a singular Fisher matrix).
     """
 
     name: str
@@ -76,6 +78,7 @@ class ParameterSpec:
     matrix: str | None = None
     choices: tuple[str, ...] = ()
     read_only: bool = True
+    smallest_on: float | None = None
 
     @property
     def allowed(self) -> str:
@@ -86,6 +89,8 @@ class ParameterSpec:
         if self.length is not None:
             parts.append(f"{self.length} finite doubles")
         lo = "" if self.minimum is None else f"{'>' if self.open_minimum else '>='} {self.minimum:g}"
+        if self.smallest_on is not None:
+            lo = f"0 (off) or >= {self.smallest_on:g}"
         hi = "" if self.maximum is None else f"<= {self.maximum:g}"
         if lo or hi:
             parts.append(" and ".join(p for p in (lo, hi) if p))
@@ -163,6 +168,8 @@ def check_value(spec: ParameterSpec, value: object) -> Value:
 
 def _check_range(spec: ParameterSpec, values: list[float], fail: Callable[[str], ParameterError]) -> None:
     for v in values:
+        if spec.smallest_on is not None and v != 0.0 and abs(v) < spec.smallest_on:
+            raise fail("is out of range")
         if spec.minimum is not None and (v < spec.minimum or (spec.open_minimum and v == spec.minimum)):
             raise fail("is out of range")
         if spec.maximum is not None and v > spec.maximum:
@@ -447,7 +454,7 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("noise.temperature", "plant", 0.0,
                   "temperature T [K] of the thermomechanical force noise (PSD 2 k_B T d of the true plant's "
                   "damping, discretised exactly over the period); 0 = off. Seeded by disturbance.seed",
-                  minimum=0.0, maximum=1e12),
+                  minimum=0.0, maximum=1e12, smallest_on=1e-6),
     ParameterSpec("drift.temperature_std", "plant", 0.0,
                   "std [K] of the device temperature's Gauss-Markov wander, which moves k_xx, k_yy, k_xy and d_xy "
                   "by drift.coefficients; 0 = off. Sampled every 1000 periods, seeded by disturbance.seed",

@@ -8,7 +8,6 @@ whose recorder did not finish (killed, disk full) is first recovered into BAG.re
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,7 @@ from gyro_sim.bag.reader import BagError, load_run
 from gyro_sim.bag.recover import recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.loop.metrics import RunMetrics, format_summary, summarize
-from gyro_sim.tools.cli import OutputError, error, interruptible, output_dir
+from gyro_sim.tools.cli import OutputError, error, interruptible, json_text, output_dir
 from gyro_sim.tools.plots import plot_control, plot_drive, plot_estimates, plot_tracking
 
 
@@ -72,7 +71,7 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(analysis.to_dict(), indent=2))
+        (out / "metrics.json").write_text(json_text(analysis.to_dict(), indent=2))
         figs: dict[str, Figure] = {"tracking_error.png": plot_tracking(run.trajectory, run.cfg),
                 "control.png": plot_control(run.trajectory)}
         if run.cfg.law.code == LawCode.FTR:

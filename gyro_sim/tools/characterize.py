@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -44,7 +43,7 @@ from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.loop.metrics import settling_time
 from gyro_sim.ros.cdr import ImuCodec
-from gyro_sim.tools.cli import OutputError, default_config, error, interruptible, output_dir
+from gyro_sim.tools.cli import OutputError, default_config, error, interruptible, json_text, output_dir
 from gyro_sim.tools.figures_of_merit import (
     WHITE_FROM_MEMORIES,
     AllanResult,
@@ -306,7 +305,7 @@ def _interval_cell(s: dict[str, Any], key: str, interval: str) -> str:
     value, bounds = a.get(key), a.get(interval)
     if value is None or not np.isfinite(value):
         return "—"
-    if not bounds or not all(np.isfinite(bounds)):
+    if not bounds or not all(b is not None and np.isfinite(b) for b in bounds):
         return f"{value:.3g}"
     return f"{value:.3g} ({bounds[0]:.3g}–{bounds[1]:.3g})"
 
@@ -319,10 +318,10 @@ def _bias_cell(s: dict[str, Any]) -> str:
 
 
 def _startup_cell(s: dict[str, Any]) -> str:
-    t = s.get("startup_time_ms")
-    if t is None:
-        return "—"
-    return f"> {s['startup_run_ms']:.3g}" if not np.isfinite(t) else f"{t:.3g}"
+    t, run = s.get("startup_time_ms"), s.get("startup_run_ms")
+    if t is None or not np.isfinite(t):  # null (NaN before JSON): not settled within the run
+        return "—" if run is None else f"> {run:.3g}"
+    return f"{t:.3g}"
 
 
 def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
@@ -465,7 +464,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         return error("gyro_characterize", f"{exc.filename or args.out}: {exc.strerror or exc}", ExitCode.FAILURE)
     table = datasheet_table(sheets)
-    (args.out / "datasheet.json").write_text(json.dumps(sheets, indent=1))
+    (args.out / "datasheet.json").write_text(json_text(sheets))
     what = "the default configuration" + "".join(f" + {p.name}" for p in args.config)
     (args.out / "datasheet.md").write_text(f"# gyro_loop — datasheet of {what}\n\n"
                                            + "\n".join(table) + "\n\n![Allan](allan.png)\n\n![Bode](bode.png)\n")

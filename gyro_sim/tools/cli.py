@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import functools
+import json
+import math
 import signal
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import FrameType
-from typing import Protocol
+from typing import Any, Protocol
 
 from gyro_sim.core.exit_codes import ExitCode
 
@@ -32,6 +34,21 @@ def error(prog: str, exc: BaseException | str, code: ExitCode) -> int:
     """Print ``prog: error: …`` on stderr, one line; return ``code`` for ``main`` to return."""
     print(f"{prog}: error: {exc}", file=sys.stderr)
     return int(code)
+
+
+def _finite_or_none(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    return value
+
+
+def json_text(value: Any, indent: int = 1) -> str:
+    """``value`` as JSON that every parser reads: NaN and ±inf (not JSON) written as ``null``."""
+    return json.dumps(_finite_or_none(value), indent=indent, allow_nan=False)
 
 
 class OutputError(ValueError):

@@ -33,7 +33,7 @@ from gyro_sim.montecarlo.run import Engine, Row, default_workers, meets, run_stu
 from gyro_sim.montecarlo.spec import MonteCarloSpec, parse_spec
 from gyro_sim.tools.characterize import datasheet_table
 from gyro_sim.tools.claims import Claim, Criterion, with_run_values
-from gyro_sim.tools.cli import default_config, error, interruptible
+from gyro_sim.tools.cli import default_config, error, interruptible, json_text
 from gyro_sim.tools.plots import plot_control, plot_estimates, plot_tracking
 from gyro_sim.tools.seed_study import ESTIMATORS, SEEDS, seed_study, seeds_table, summarize_seeds
 
@@ -532,7 +532,7 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
                 print(f"    seed runs {done}/{total}", file=sys.stderr, flush=True)
 
         rows = seed_study(configs, list(SEEDS)[:seeds], horizon, progress=progress)
-        (out / "seeds.json").write_text(json.dumps(rows, indent=1))
+        (out / "seeds.json").write_text(json_text(rows))
         summary = summarize_seeds(rows)
         claims += seed_claims(summary, step_seen(configs, horizon))
     robust = None
@@ -550,7 +550,7 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
                         f"{c.evidence}") for c in claims]
     figures = write_figures(runs, out)
     wall = time.monotonic() - t0
-    (out / "metrics.json").write_text(json.dumps({name: m.to_dict() for name, m in metrics.items()}, indent=2))
+    (out / "metrics.json").write_text(json_text({name: m.to_dict() for name, m in metrics.items()}, indent=2))
     write_report(runs, metrics, claims, out, wall, figures, summary, robust, loops)
     return metrics, claims
 

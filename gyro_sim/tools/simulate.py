@@ -180,7 +180,9 @@ def divergence(members: Members, cfg: LoopConfig) -> str:
         return (f"the run diverged at step {at}: the state left safety.max_state = {max_state:g} or an estimate "
                 f"safety.max_estimate = {max_estimate:g} (or either was not finite)")
     x = rec.state[0, at]
-    if not float(np.sqrt(x @ x)) <= max_state:
+    with np.errstate(over="ignore", invalid="ignore"):  # |x| of 1e305 is inf: diverged
+        norm = float(np.sqrt(x @ x))
+    if not norm <= max_state:
         return f"the state diverged at step {at}: x = {x.tolist()} (norm bound safety.max_state = {max_state:g})"
     theta = dict(zip(ESTIMATE_NAMES, rec.estimates[0, at].tolist(), strict=True))
     return f"the estimates diverged at step {at}: {theta} (bound safety.max_estimate = {max_estimate:g})"
