@@ -179,3 +179,57 @@ def test_a_temperature_below_what_a_double_can_carry_is_refused_before_the_run(t
     params.write_text("/**:\n  ros__parameters:\n    noise.temperature: 1.0e-6\n    horizon: 2.0\n")
     assert gyro_simulate([str(ABC), str(params), "--quiet"]) == 0
     assert "thermal limit at 1e-06 K" in capsys.readouterr().out
+
+
+def study_spec(tmp_path: Path, draw: str = "disturbance.seed: {integers: [0, 1000]}") -> Path:
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(f"base: [{ABC}]\nmembers: 2\nfixed: {{horizon: 1.0}}\ndraw:\n  {draw}\n")
+    return spec
+
+
+@pytest.mark.parametrize("bound", ["100000000000000000000000", "1e23"])
+def test_an_integer_draw_beyond_64_bits_is_bad_input(tmp_path, capsys, bound):
+    """``integers: [0, 10²³]`` failed inside the run (exit 1, "high is out of bounds for int64").
+
+    (``1e23`` is a string in YAML 1.1: "takes two numbers".)
+    """
+    spec = study_spec(tmp_path, f"disturbance.seed: {{integers: [0, {bound}]}}")
+    assert gyro_montecarlo([str(spec), "--out", str(tmp_path / "out"), "--workers", "1"]) == 2
+    line = one_line(capsys.readouterr().err, "gyro_montecarlo")
+    assert ("takes two numbers, got [0, '1e23']" if "e" in bound else "integers takes two 64-bit integers") in line
+    assert not (tmp_path / "out").exists()
+
+
+def test_workers_beyond_the_cores_are_refused(tmp_path, capsys):
+    """``--workers 1000 --processes`` started 1,000 processes: out of memory, 222 tracebacks, Ctrl-C ignored."""
+    from gyro_sim.montecarlo.run import default_workers
+
+    code = gyro_montecarlo([str(study_spec(tmp_path)), "--out", str(tmp_path / "out"), "--workers", "1000",
+                            "--processes"])
+    line = one_line(capsys.readouterr().err, "gyro_montecarlo")
+    assert code == 2 and f"--workers 1000: at most {default_workers()} here" in line, line
+
+
+def test_a_scheduler_that_is_not_dask_is_one_line_within_seconds(tmp_path, capsys):
+    """A server that accepts and never answers (an HTTP server waits for a request): it hung > 60 s."""
+    import socket
+    import threading
+
+    from gyro_sim.montecarlo.run import CONNECT_TIMEOUT_S
+
+    server = socket.create_server(("127.0.0.1", 0))
+    accepted: list[socket.socket] = []
+    thread = threading.Thread(target=lambda: accepted.append(server.accept()[0]), daemon=True)
+    thread.start()
+    start = time.monotonic()
+    try:
+        code = gyro_montecarlo([str(study_spec(tmp_path)), "--out", str(tmp_path / "out"), "--scheduler",
+                                f"tcp://127.0.0.1:{server.getsockname()[1]}"])
+    finally:
+        server.close()
+        for conn in accepted:
+            conn.close()
+    took = time.monotonic() - start
+    lines = [line for line in capsys.readouterr().err.splitlines() if "error" in line]
+    assert code == 1 and len(lines) == 1 and "sent no Dask handshake within" in lines[0], lines
+    assert CONNECT_TIMEOUT_S <= took < CONNECT_TIMEOUT_S + 10.0, took

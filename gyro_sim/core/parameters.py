@@ -150,6 +150,8 @@ def check_value(spec: ParameterSpec, value: object) -> Value:
     if isinstance(default, int):
         if not isinstance(value, int) or isinstance(value, bool):
             raise fail("is not an integer")
+        if not -(2**63) <= value < 2**63:
+            raise fail("is not a 64-bit integer (a ROS integer parameter)")
         _check_range(spec, [float(value)], fail)
         return value
     if isinstance(default, float):

@@ -10,6 +10,7 @@ and their index, so the table does not depend on the chunking or the workers.
 from __future__ import annotations
 
 import os
+import socket
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor, as_completed
@@ -102,6 +103,33 @@ class Engine:
                 f"{self.workers} threads of this process")
 
 
+CONNECT_TIMEOUT_S = 5.0
+"""How long a scheduler may take to answer as one (an HTTP server at its address hung the study > 60 s)."""
+
+
+def probe_scheduler(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """Check that a ``tcp://`` address answers as a Dask server does: it sends its handshake on accept.
+
+    An HTTP server there sends nothing, and Dask's Client waited on it past its own timeout (> 60 s).
+    Other protocols (tls://, ucx://) are left to Dask.
+
+    Raises:
+        OSError: (a ``TimeoutError`` or a refused connection) saying which.
+    """
+    if not address.startswith("tcp://"):
+        return
+    host, _, port = address.removeprefix("tcp://").rpartition(":")
+    if not host:
+        host, port = port, "8786"
+    with socket.create_connection((host, int(port)), timeout=timeout_s) as conn:
+        try:
+            if not conn.recv(8):
+                raise OSError(f"{address} closed the connection without a Dask handshake")
+        except TimeoutError:
+            raise TimeoutError(f"{address} sent no Dask handshake within {timeout_s:g} s: not a Dask "
+                               "scheduler") from None
+
+
 def default_workers() -> int:
     """One worker per core this process may use."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
@@ -160,7 +188,9 @@ def run_study(spec: MonteCarloSpec, engine: Engine = Engine(), chunk: int = DEFA
     try:
         cluster = None if engine.scheduler else LocalCluster(n_workers=engine.workers, threads_per_worker=1,
                                                              processes=True, dashboard_address=":0")
-        with Client(engine.scheduler or cluster) as client:
+        if engine.scheduler:
+            probe_scheduler(engine.scheduler)
+        with Client(engine.scheduler or cluster, timeout=CONNECT_TIMEOUT_S) as client:
             base = client.scatter(dict(spec.base_values), broadcast=True)
             futures = [client.submit(run_members, base, part, pure=False) for part in parts]
             try:

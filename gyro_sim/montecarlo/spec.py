@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from gyro_sim.core.parameters import ParameterError, Value, read_yaml_mapping
+from gyro_sim.core.yaml_text import brief
 from gyro_sim.loop.batch import METRICS
 from gyro_sim.loop.schema import SCHEMA
 
@@ -257,8 +258,8 @@ def _distribution(name: str, body: object, base: Mapping[str, Value]) -> Distrib
             raise ParameterError(f"{where}: {kind} takes [low, high] with low < high, got {list(args)}")
         if kind == "log_uniform" and lo <= 0.0:
             raise ParameterError(f"{where}: log_uniform takes 0 < low < high, got {list(args)}")
-        if kind == "integers" and not all(isinstance(a, int) for a in args):
-            raise ParameterError(f"{where}: integers takes two integers, got {list(args)}")
+        if kind == "integers" and not all(isinstance(a, int) and -(2**63) <= a < 2**63 for a in args):
+            raise ParameterError(f"{where}: integers takes two 64-bit integers, got {brief(list(args))}")
     d = Distribution(name, str(kind), tuple(args))
     for value in d.support():
         _check(name, value, base, where)

@@ -100,6 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if (args.workers is not None and args.workers < 1) or args.chunk < 1:
         return error("gyro_montecarlo", "--workers and --chunk must be >= 1", ExitCode.BAD_INPUT)
+    if args.workers is not None and args.workers > default_workers():  # 1,000 processes ran out of memory
+        return error("gyro_montecarlo", f"--workers {args.workers}: at most {default_workers()} here (one per core "
+                     "this process may use); for more, a cluster's --scheduler", ExitCode.BAD_INPUT)
     try:
         spec = load_spec(args.spec)
         if args.members is not None:
