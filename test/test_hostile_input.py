@@ -233,3 +233,20 @@ def test_a_scheduler_that_is_not_dask_is_one_line_within_seconds(tmp_path, capsy
     lines = [line for line in capsys.readouterr().err.splitlines() if "error" in line]
     assert code == 1 and len(lines) == 1 and "sent no Dask handshake within" in lines[0], lines
     assert CONNECT_TIMEOUT_S <= took < CONNECT_TIMEOUT_S + 10.0, took
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--allan-seconds", "0"], "--allan-seconds 0: allowed: > 0 and <= 1000 s of physical time"),
+    (["--quick", "--allan-seconds", "nan"], "--allan-seconds nan: allowed: > 0"),
+    (["--temperature", "-5"], "--temperature -5: parameter 'noise.temperature' = -5.0 is out of range"),
+    (["--drift-std", "inf"], "--drift-std inf: parameter 'drift.temperature_std' = inf is not finite"),
+])
+def test_characterize_checks_its_options_before_the_first_experiment(tmp_path, capsys, args, message):
+    """``--allan-seconds 0`` failed after 193 s naming ``horizon``; ``--temperature`` was checked as late; with
+    ``--quick``, ``--allan-seconds`` was ignored (now it is the quick run's length)."""
+    from gyro_sim.tools.characterize import main as gyro_characterize
+
+    start = time.monotonic()
+    assert gyro_characterize(["--out", str(tmp_path / "out"), *args]) == 2
+    assert message in one_line(capsys.readouterr().err, "gyro_characterize")
+    assert time.monotonic() - start < 5.0 and not (tmp_path / "out").exists()

@@ -35,13 +35,14 @@ from gyro_sim.bag.paths import remove_earlier_bag
 from gyro_sim.bag.simulated import ImuBag, write_bag
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.model import OMEGA_INDEX, Vector
-from gyro_sim.core.parameters import ParameterError, Value, as_float, read_parameter_file
+from gyro_sim.core.parameters import ParameterError, Value, as_float, check_value, read_parameter_file
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.bound import thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.loop.metrics import settling_time
+from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import ImuCodec
 from gyro_sim.tools.cli import OutputError, default_config, error, interruptible, json_text, output_dir
 from gyro_sim.tools.figures_of_merit import (
@@ -144,17 +145,38 @@ def divergence(cfg: LoopConfig, traj: Trajectory) -> str:
     return ""
 
 
+def allan_config(setup: Setup, seconds: float, temperature: float, drift_std: float) -> LoopConfig:
+    """The static run's configuration: ``seconds`` of physical time at rest, at ``temperature`` [K].
+
+    Raises:
+        ParameterError: naming the option behind a bad value (checked before any experiment runs).
+    """
+    base = LoopConfig.from_files(*setup.files, overrides=setup.overrides)
+    for option, name, value in (("--allan-seconds", "horizon", seconds * base.physical.omega0),
+                                ("--temperature", "noise.temperature", temperature),
+                                ("--drift-std", "drift.temperature_std", drift_std)):
+        try:
+            check_value(SCHEMA.specs[name], value)
+        except ParameterError as exc:
+            spec = SCHEMA.specs[name]
+            if option == "--allan-seconds" and spec.maximum is not None:
+                raise ParameterError(f"--allan-seconds {seconds:g}: allowed: > 0 and <= "
+                                     f"{spec.maximum / base.physical.omega0:g} s of physical time (the horizon's "
+                                     "bound)") from None
+            raise ParameterError(f"{option} {value:g}: {exc}") from None
+    return LoopConfig.from_files(*setup.files, overrides={
+        **setup.overrides, "horizon": seconds * base.physical.omega0, "physical.omega_z": 0.0,
+        "noise.temperature": temperature, "imu.rate": ALLAN_IMU_RATE, "disturbance.seed": 1,
+        "drift.temperature_std": drift_std})
+
+
 def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
               drift_std: float) -> dict[str, Any] | None:
     """The static run of the physical gyro: its 'imu' stream to a bag, the Allan deviation, a Kalibr file."""
     method = setup.method
     bag = out / "bags" / f"{method}_allan"
     remove_earlier_bag(bag)
-    base = LoopConfig.from_files(*setup.files, overrides=setup.overrides)
-    cfg = LoopConfig.from_files(*setup.files, overrides={
-        **setup.overrides, "horizon": seconds * base.physical.omega0, "physical.omega_z": 0.0,
-        "noise.temperature": temperature, "imu.rate": ALLAN_IMU_RATE, "disturbance.seed": 1,
-        "drift.temperature_std": drift_std})
+    cfg = allan_config(setup, seconds, temperature, drift_std)
     members = Members([cfg])
     samples: list[NDArray[np.float64]] = []
     writer = ImuBag(bag, cfg)
@@ -283,7 +305,7 @@ def characterize(out: Path, method: str, quick: bool = False, graph: bool = Fals
     sheet["bode"] = {"frequency_hz": list(sines), "amplitude_ratio": ratios, "phase_deg": phases}
     bw = bandwidth(np.array(sines), np.array(ratios), np.array(phases)) if np.all(np.isfinite(ratios)) else None
     sheet["bandwidth"] = None if bw is None else asdict(bw)
-    sheet["allan"] = allan_run(out, setup, QUICK_ALLAN_SECONDS if quick else allan_seconds, temperature, drift_std)
+    sheet["allan"] = allan_run(out, setup, allan_seconds, temperature, drift_std)
     sheet["wall_s"] = time.monotonic() - t0
     return sheet
 
@@ -436,8 +458,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="*", choices=list(METHODS), default=list(METHODS))
     parser.add_argument("--quick", action="store_true", help="a fifth of the run lengths, three sines (a smoke test)")
     parser.add_argument("--graph", action="store_true", help="run the short experiments through the node graph (DDS)")
-    parser.add_argument("--allan-seconds", type=float, default=ALLAN_SECONDS,
-                        help="length of the Allan run [s of physical time] (default 1000; --quick: 2)")
+    parser.add_argument("--allan-seconds", type=float,
+                        help=f"length of the Allan run [s of physical time] (default {ALLAN_SECONDS:g}; --quick: "
+                             f"{QUICK_ALLAN_SECONDS:g})")
     parser.add_argument("--config", type=Path, nargs="*", default=[],
                         help="parameter files over the default configuration, e.g. a device preset of config/gyros/ "
                              "(what they set of a method's overrides, e.g. correction.gamma, stays theirs)")
@@ -446,10 +469,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="the Allan run's temperature wander [K] (drift.temperature_std; its drift.time_constant "
                              "and drift.coefficients from the configuration); 0 = off")
     args = parser.parse_args(argv)
+    if args.allan_seconds is None:
+        args.allan_seconds = QUICK_ALLAN_SECONDS if args.quick else ALLAN_SECONDS
     try:
-        output_dir(args.out)
         for path in args.config:
             read_parameter_file(path)
+        for method in args.methods:  # every option checked before the first experiment (it was after 193 s)
+            allan_config(Setup.of(method, args.config), args.allan_seconds, args.temperature, args.drift_std)
+        output_dir(args.out)
     except (OutputError, ParameterError) as exc:
         return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
     sheets = []
