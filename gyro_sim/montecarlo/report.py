@@ -95,6 +95,9 @@ def summary_markdown(summary: Sequence[dict[str, Any]], spec: MonteCarloSpec) ->
     head += [f"{n} p{'/p'.join(str(p) for p in PERCENTILES)}" for n in SUMMARY_METRICS]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in summary:
+        if not s["members"]:  # a stopped study: nothing of this point ran
+            lines.append("| " + " | ".join([s["label"], "0", "not run", *["—"] * (len(head) - 3)]) + " |")
+            continue
         lo, hi = s["interval"]
         cells = [s["label"], str(s["members"]), f"{100 * s['success'] / max(s['members'], 1):.1f} % "
                  f"({100 * lo:.1f}–{100 * hi:.1f})", str(s["diverged"])]
@@ -231,9 +234,13 @@ def write_report(rows: Sequence[Row], spec: MonteCarloSpec, out: Path, engine: s
     summary = point_summary(rows, spec)
     plot_ecdf(rows, spec, out / "ecdf.png")
     scatter = plot_omega_vs_parameters(rows, spec, out / "omega_error_vs_parameters.png")
-    lines = [f"# {title}", "",
-             f"{len(rows)} members ({spec.members} per grid point × {len(spec.points)} points), master seed "
-             f"{spec.seed}, {engine}, {wall_time:.1f} s wall ({_rate(rows, wall_time)}).", "",
+    ran = len(rows)
+    planned = f"{spec.members} per grid point × {len(spec.points)} points"
+    what = (f"{ran} members ({planned})" if ran == spec.size else
+            f"**Stopped: {ran} of {spec.size} members ran** ({planned} planned; "
+            f"{sum(1 for s in summary if not s['members'])} points not run); every figure below is of those {ran}")
+    lines = [f"# {title}" + ("" if ran == spec.size else " (stopped)"), "",
+             f"{what}, master seed {spec.seed}, {engine}, {wall_time:.1f} s wall ({_rate(rows, wall_time)}).", "",
              f"Success: {criteria_text(spec)}.", "",
              "Drawn: " + (", ".join(f"{d.name} ~ {d.kind}{list(d.args)}" for d in spec.draw) or "nothing") + ".",
              "", summary_markdown(summary, spec), "",
