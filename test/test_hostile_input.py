@@ -242,8 +242,11 @@ def test_a_scheduler_that_is_not_dask_is_one_line_within_seconds(tmp_path, capsy
     (["--drift-std", "inf"], "--drift-std inf: parameter 'drift.temperature_std' = inf is not finite"),
 ])
 def test_characterize_checks_its_options_before_the_first_experiment(tmp_path, capsys, args, message):
-    """``--allan-seconds 0`` failed after 193 s naming ``horizon``; ``--temperature`` was checked as late; with
-    ``--quick``, ``--allan-seconds`` was ignored (now it is the quick run's length)."""
+    """Each option is checked before any experiment runs.
+
+    ``--allan-seconds 0`` failed after 193 s naming ``horizon``; ``--temperature`` was checked as late; with
+    ``--quick``, ``--allan-seconds`` was ignored (now it is the quick run's length).
+    """
     from gyro_sim.tools.characterize import main as gyro_characterize
 
     start = time.monotonic()
