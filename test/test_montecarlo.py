@@ -240,7 +240,8 @@ def test_ctrl_c_keeps_what_finished_and_exits_130(tmp_path, workers):
     assert 2 <= len(rows) < 400 and len(rows) % 2 == 0
     report = (tmp_path / "out" / "report.md").read_text()
     # it said "200 per grid point × 2" and showed a point that never ran as 0.0 % success (issue 36)
-    assert report.startswith("# Monte Carlo study (stopped)") and f"**Stopped: {len(rows)} of 400 members ran**" in report
+    assert report.startswith("# Monte Carlo study (stopped)")
+    assert f"**Stopped: {len(rows)} of 400 members ran**" in report
     for point, label in enumerate(("law=abc", "law=park")):
         ran = sum(int(r["point"]) == point for r in rows)
         assert (f"| {label} | 0 | not run |" in report) == (ran == 0), (label, ran)
