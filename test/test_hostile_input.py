@@ -253,3 +253,27 @@ def test_characterize_checks_its_options_before_the_first_experiment(tmp_path, c
     assert gyro_characterize(["--out", str(tmp_path / "out"), *args]) == 2
     assert message in one_line(capsys.readouterr().err, "gyro_characterize")
     assert time.monotonic() - start < 5.0 and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("damage", ["garbage metadata.yaml", "mcap cut to 99 %"])
+def test_a_bag_rosbags_cannot_read_is_recovered_from_its_storage_file(tmp_path, capsys, damage):
+    """Garbage metadata.yaml: an 8-line error; a 99 %-cut mcap beside its metadata.yaml: exit 2, nothing read
+    (without metadata.yaml it recovered). Both now: one line on why, the steps recovered, the analysis."""
+    bag = tmp_path / "bag"
+    assert gyro_simulate([str(ABC), "--horizon", "10", "--bag", str(bag), "--quiet"]) == 0
+    [mcap] = bag.glob("*.mcap")
+    if damage == "garbage metadata.yaml":
+        (bag / "metadata.yaml").write_text("{{{ garbage: [\n")
+    else:
+        os.truncate(mcap, mcap.stat().st_size * 99 // 100)
+    capsys.readouterr()
+    assert gyro_analyze([str(bag)]) == 0
+    out, err = capsys.readouterr()
+    [line] = [x for x in err.splitlines() if x.strip()]
+    assert line.startswith(f"{bag} cannot be read as a whole (cannot read the bag: ") and "recovered" in line, err
+    assert f"into {bag}.recovered" in line
+    steps = int(out.split(" steps, ", 1)[0].rsplit(" ", 1)[1])
+    if damage == "garbage metadata.yaml":
+        assert steps == 10_000 and "incomplete chunk" not in line, (steps, line)
+    else:
+        assert 9_000 <= steps <= 10_000, steps

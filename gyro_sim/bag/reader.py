@@ -46,6 +46,10 @@ class BagError(RuntimeError):
     """A path that is not a readable bag of a gyro_loop run; the message says why."""
 
 
+class UnreadableBag(BagError):
+    """A bag whose metadata or storage file rosbags cannot read (garbage metadata.yaml, a truncated mcap)."""
+
+
 @dataclass(frozen=True)
 class RecordedRun:
     """A run as read back from its bag.
@@ -94,9 +98,10 @@ def open_bag(path: str | Path) -> Iterator[AnyReader]:
     except (BagError, ParameterError):
         raise
     except (AnyReaderError, ReaderError, OSError, ValueError, KeyError) as exc:
-        raise BagError(f"{path}: cannot read the bag: {exc}") from None
+        raise UnreadableBag(f"{path}: cannot read the bag: {' '.join(str(exc).split())}") from None
     except Exception as exc:  # rosbags' storage readers raise assorted errors on corrupt files
-        raise BagError(f"{path}: the bag is corrupt or truncated: {type(exc).__name__}: {exc}") from None
+        raise UnreadableBag(f"{path}: the bag is corrupt or truncated: {type(exc).__name__}: "
+                            f"{' '.join(str(exc).split())}") from None
 
 
 def check_regular_files(path: Path) -> None:

@@ -34,12 +34,18 @@ class Recovery:
     messages: dict[str, int] = field(default_factory=dict)
     unread_bytes: int = 0
 
-    def describe(self) -> str:
-        """One line for the user."""
+    def describe(self, why: str = "was not finished by its recorder") -> str:
+        """One line for the user: the source, ``why`` it was recovered, and what was."""
         total = sum(self.messages.values())
         lost = f"; the last {self.unread_bytes} bytes were an incomplete chunk" if self.unread_bytes else ""
-        return (f"{self.source} was not finished by its recorder: recovered {total} messages "
+        return (f"{self.source} {why}: recovered {total} messages "
                 f"({', '.join(f'{t} {n}' for t, n in self.messages.items())}) into {self.bag}{lost}")
+
+
+def has_storage(path: str | Path) -> bool:
+    """A directory that holds an mcap or sqlite3 file."""
+    path = Path(path)
+    return path.is_dir() and any(p.suffix in (".mcap", ".db3") for p in path.iterdir())
 
 
 def unfinished(path: str | Path) -> bool:
@@ -84,6 +90,8 @@ def recover(path: str | Path, out: str | Path | None = None) -> Recovery:
     return result
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+"""The 8 bytes an mcap file starts and ends with."""
 Record = tuple[int, int, bytes]
 """(topic key, log time [ns], serialized message)."""
 
@@ -112,7 +120,10 @@ def _read_mcap(path: Path) -> tuple[dict[int, tuple[str, str]], list[Record], in
             pass
     if not topics:
         raise BagError(f"{path}: no complete chunk to recover (the recorder wrote none before it stopped)")
-    return topics, messages, size - read
+    with path.open("rb") as f:  # a whole file ends in the magic after its footer: nothing lost
+        f.seek(read)
+        rest = f.read(len(MCAP_MAGIC) + 1)
+    return topics, messages, 0 if rest == MCAP_MAGIC else size - read
 
 
 def _read_sqlite3(path: Path) -> tuple[dict[int, tuple[str, str]], list[Record]]:

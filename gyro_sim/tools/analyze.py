@@ -8,7 +8,9 @@ whose recorder did not finish (killed, disk full) is first recovered into BAG.re
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,8 +19,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from gyro_controller.laws import LawCode
-from gyro_sim.bag.reader import BagError, load_run
-from gyro_sim.bag.recover import recover, unfinished
+from gyro_sim.bag.reader import BagError, UnreadableBag, load_run
+from gyro_sim.bag.recover import has_storage, recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.loop.metrics import RunMetrics, format_summary, summarize
 from gyro_sim.tools.cli import OutputError, error, interruptible, json_text, output_dir
@@ -117,6 +119,28 @@ def compare_table(a: RunMetrics, b: RunMetrics, name_a: str, name_b: str) -> str
     return "\n".join(lines)
 
 
+def recovered(bag: Path, why: str) -> Path:
+    """The recovery of ``bag`` (BAG.recovered beside it, or an earlier one there), said on stderr.
+
+    With no room beside the bag (a full disk, a read-only medium) the recovery goes to a new
+    temporary directory, and the line says where.
+    """
+    done = bag.with_name(bag.name + ".recovered")
+    if (done / "metadata.yaml").exists():
+        print(f"{bag} {why}; analysing the earlier recovery {done}", file=sys.stderr)
+        return done
+    try:
+        print(recover(bag, done).describe(why), file=sys.stderr)
+    except OSError as exc:
+        if exc.errno not in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EACCES):
+            raise
+        elsewhere = Path(tempfile.mkdtemp(prefix="gyro_analyze-")) / done.name
+        print(recover(bag, elsewhere).describe(why) + f" (no room beside the bag: {exc.strerror}; it stays "
+              "there, remove it when done)", file=sys.stderr)
+        return elsewhere
+    return done
+
+
 @interruptible("gyro_analyze")
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``gyro_analyze``."""
@@ -130,14 +154,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.out is not None:
             output_dir(args.out)
         if unfinished(args.bag):  # the recorder died: read what it flushed, as `ros2 bag reindex` would
-            done = args.bag.with_name(args.bag.name + ".recovered")
-            if (done / "metadata.yaml").exists():
-                print(f"{args.bag} was not finished by its recorder; analysing the earlier recovery {done}",
-                      file=sys.stderr)
-            else:
-                print(recover(args.bag, done).describe(), file=sys.stderr)
-            args.bag = done
-        analysis = analyze(args.bag, args.out, args.compare)
+            args.bag = recovered(args.bag, "was not finished by its recorder")
+        try:
+            analysis = analyze(args.bag, args.out, args.compare)
+        except UnreadableBag as exc:  # garbage metadata.yaml, a truncated mcap: what its storage file holds
+            if not has_storage(args.bag) or args.bag.name.endswith(".recovered"):
+                raise
+            args.bag = recovered(args.bag, f"cannot be read as a whole ({str(exc).removeprefix(f'{args.bag}: ')})")
+            analysis = analyze(args.bag, args.out, args.compare)
     except (BagError, OutputError) as exc:
         return error("gyro_analyze", exc, ExitCode.BAD_INPUT)
     except OSError as exc:  # a full disk or a vanished directory while writing the recovery or the figures
