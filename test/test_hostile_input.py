@@ -277,3 +277,33 @@ def test_a_bag_rosbags_cannot_read_is_recovered_from_its_storage_file(tmp_path, 
         assert steps == 10_000 and "incomplete chunk" not in line, (steps, line)
     else:
         assert 9_000 <= steps <= 10_000, steps
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_flipped_bit_in_a_bag_is_found(tmp_path, capsys, storage):
+    """One mantissa bit of the final Ω̂ flipped in the storage file: exit 0, "complete", 475.67 → 350.67 rad/s.
+
+    Now the bag's CRC-32 sums (in its metadata.yaml) say which topic was altered, and gyro_analyze exits 1;
+    the untouched bag is "verified", its recovery "unverified".
+    """
+    from gyro_sim.bag.reader import read_raw
+
+    bag = tmp_path / "bag"
+    assert gyro_simulate([str(ABC), "--horizon", "5", "--bag", str(bag), "--storage", storage, "--quiet"]) == 0
+    capsys.readouterr()
+    assert gyro_analyze([str(bag)]) == 0
+    assert "integrity: verified: 20008 messages on 6 topics match their CRC-32 sums" in capsys.readouterr().out
+    last = read_raw(bag, ["estimates"])[0]["estimates"][-1]
+    [store] = [p for p in bag.iterdir() if p.suffix in (".mcap", ".db3")]
+    data = bytearray(store.read_bytes())
+    assert data.count(last) == 1
+    at = data.index(last) + len(last) - 3 * 8 + 5  # inside Ω̂_z, three doubles from the end of θ (Ω, d_x, d_y)
+    data[at] ^= 0x10
+    store.write_bytes(bytes(data))
+    assert gyro_analyze([str(bag)]) == 1
+    out, err = capsys.readouterr()
+    assert "integrity: ALTERED: topic '/estimates' holds messages that differ from those written" in out, out
+    assert "ALTERED" in one_line(err, "gyro_analyze")
+    (bag / "metadata.yaml").unlink()
+    assert gyro_analyze([str(bag)]) == 0
+    assert "integrity: unverified: the bag carries no checksums" in capsys.readouterr().out

@@ -18,6 +18,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
+from gyro_sim.bag.checksums import Checksums, integrity
 from gyro_sim.bag.trajectory import trajectory_from_raw
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.core.rate_profile import RateProfile, first_period
@@ -63,6 +64,8 @@ class RecordedRun:
         complete: True if the bag holds every step of the configured horizon.
         changes: Run-time parameter changes, ``{node, step, changes}`` in step order (empty if none).
         stops: Why the run stopped early, ``{node, run, why}`` per node that said so (empty if it did not).
+        verified: True if the messages match the checksums the bag carries, False if they do not (altered),
+            None if it carries none; ``integrity`` says which in words.
     """
 
     path: Path
@@ -73,6 +76,8 @@ class RecordedRun:
     complete: bool
     changes: list[dict[str, Any]] = field(default_factory=list)
     stops: list[dict[str, Any]] = field(default_factory=list)
+    verified: bool | None = None
+    integrity: str = "unverified"
 
     @property
     def set_aside(self) -> dict[str, int]:
@@ -138,7 +143,8 @@ def loop_name(topic: str, namespace: str) -> str:
     return "/" + name if name == clock or name.startswith(clock + "/") else name  # and /clock/set_aside
 
 
-def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> tuple[dict[str, list[bytes]], dict[str, str]]:
+def read_raw(path: str | Path, topics: Iterable[str] | None = None,
+             checksums: Checksums | None = None) -> tuple[dict[str, list[bytes]], dict[str, str]]:
     """Return ({topic: raw CDR messages in bag order}, {topic: msgtype of every topic in the bag}).
 
     Topics are named as the loop names them (``state``, ``/clock``), whatever namespace the bag
@@ -147,6 +153,7 @@ def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> tuple[dic
     Args:
         path: The bag directory.
         topics: Read only these topics (default: all).
+        checksums: Count every message read into these (``gyro_sim.bag.checksums``).
 
     Raises:
         BagError: if ``path`` is not a readable rosbag2 bag.
@@ -160,8 +167,11 @@ def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> tuple[dic
         wanted = [c for c in reader.connections if wanted_names is None or names[c.id] in wanted_names]
         lists = {c.id: raw.setdefault(names[c.id], []) for c in wanted}
         if wanted:
-            for conn, _, data in reader.messages(connections=wanted):
-                lists[conn.id].append(data if data.__class__ is bytes else bytes(data))
+            for conn, stamp, data in reader.messages(connections=wanted):
+                data = data if data.__class__ is bytes else bytes(data)
+                lists[conn.id].append(data)
+                if checksums is not None:
+                    checksums.add(conn.topic, stamp, data)
     return raw, types
 
 
@@ -228,7 +238,9 @@ def load_run(path: str | Path) -> RecordedRun:
         BagError: naming what is missing or unreadable.
     """
     path = Path(path)
-    raw, types = read_raw(path)
+    read = Checksums()
+    raw, types = read_raw(path, checksums=read)
+    verified, said = integrity(path, read)
     try:
         stops = [parse_stop(r) for r in raw.get(STOP, [])]
     except CdrError as exc:
@@ -259,6 +271,6 @@ def load_run(path: str | Path) -> RecordedRun:
         changes = sorted((parse_parameter_change(r) for r in raw.get(PARAMETER_CHANGES, [])), key=lambda c: c["step"])
     except CdrError as exc:
         raise BagError(f"{path}: {exc}") from None
-    return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps, changes, stops)
+    return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps, changes, stops, verified, said)
 
 

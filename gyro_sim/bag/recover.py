@@ -78,7 +78,7 @@ def recover(path: str | Path, out: str | Path | None = None) -> Recovery:
         unread, storage = 0, "sqlite3"
     result = Recovery(path, out, {name: 0 for name, _ in topics.values()}, unread)
     try:
-        with BagWriter(out, storage, flushing=False) as bag:
+        with BagWriter(out, storage, flushing=False, checksums=False) as bag:
             for key, (name, msgtype) in topics.items():
                 bag.add(str(key), name, msgtype, LOOP_DEPTH)  # the offered QoS is not in the records
             for key, stamp, data in messages:

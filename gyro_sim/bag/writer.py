@@ -21,6 +21,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 
+from gyro_sim.bag.checksums import KEY, Checksums
 from gyro_sim.bag.connections import TYPESTORE, offered_qos
 
 FLUSH_PERIOD = 0.25
@@ -39,12 +40,14 @@ class BagWriter:
         storage: ``mcap`` or ``sqlite3``.
         flushing: Flush every ``FLUSH_PERIOD`` while messages come (a recorder that may be killed); a
             bag written in one go from data at hand has nothing to recover and skips it.
+        checksums: Store the messages' CRC-32 sums in the metadata (``gyro_sim.bag.checksums``); a
+            recovery, which cannot vouch for what it read, leaves them out.
 
     Raises:
         OSError: if the bag cannot be created (``WriterError`` included, as its cause).
     """
 
-    def __init__(self, path: Path, storage: str, flushing: bool = True) -> None:
+    def __init__(self, path: Path, storage: str, flushing: bool = True, checksums: bool = True) -> None:
         self.path = path
         """The bag directory."""
         self._writer: Writer | None = Writer(path, version=9, storage_plugin=STORAGES[storage])
@@ -54,6 +57,8 @@ class BagWriter:
             raise OSError(str(exc)) from exc
         self._connections: dict[str, Connection] = {}
         self._flushing = flushing
+        self.checksums = Checksums() if checksums else None
+        """What is written, per topic (None: not kept)."""
         self._written = 0
         self._flush_at = time.monotonic() + FLUSH_PERIOD
 
@@ -87,7 +92,10 @@ class BagWriter:
         """
         if self._writer is None:
             return
-        self._writer.write(self._connections[topic], stamp, raw)
+        connection = self._connections[topic]
+        self._writer.write(connection, stamp, raw)
+        if self.checksums is not None:
+            self.checksums.add(connection.topic, stamp, raw)
         self._written += 1
         if self._flushing and self._written % FLUSH_CHECK_EVERY == 0 and time.monotonic() >= self._flush_at:
             self.flush()
@@ -112,6 +120,8 @@ class BagWriter:
         writer, self._writer = self._writer, None
         if writer is None:
             return
+        if self.checksums is not None:
+            writer.set_custom_data(KEY, self.checksums.text())
         writer.close()
         meta = self.path / "metadata.yaml"
         meta.write_text(meta.read_text().replace("ros_distro: rosbags", "ros_distro: jazzy"))

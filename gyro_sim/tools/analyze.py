@@ -32,6 +32,8 @@ class BagFacts:
     """What the bag says of itself: messages per topic, complete or not, the run's steps and law.
 
     ``set_aside``: per topic, messages received while it had a second publisher (not analysed).
+    ``verified``: the messages match the bag's checksums (True), do not (False: altered), or it has none
+    (None); ``integrity`` says so in words.
     """
 
     path: str
@@ -40,6 +42,8 @@ class BagFacts:
     steps: int
     law: str
     set_aside: dict[str, int]
+    verified: bool | None = None
+    integrity: str = "unverified"
 
 
 @dataclass(frozen=True)
@@ -66,7 +70,7 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
     run = load_run(path)
     analysis = Analysis(summarize(run.trajectory, run.cfg),
                         BagFacts(str(run.path), run.counts, run.complete, run.cfg.steps, run.cfg.law.name,
-                                 run.set_aside),
+                                 run.set_aside, run.verified, run.integrity),
                         [c | {"time": c["step"] * run.cfg.dt} for c in run.changes], run.stops)
     if out is not None:
         import matplotlib.pyplot as plt
@@ -172,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
               f"PARTIAL: steps {first} to {last} of 0 to {bag.steps - 1} (the recorder joined late or lost "
               "messages)" if first else "INCOMPLETE (the run was stopped)")
     print(f"{bag.path}: law '{bag.law}', {metrics.steps} steps, {status}; messages per topic {bag.counts}")
+    print(f"integrity: {bag.integrity}")
     for stop in analysis.stops:
         print(f"STOPPED before the end by {stop['node']}: {stop['why']}")
     if bag.set_aside:
@@ -195,6 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         print(compare_table(metrics, other.metrics, args.bag.name, args.compare.name))
     if args.out:
         print(f"wrote {args.out}/metrics.json and figures")
+    if bag.verified is False:  # the figures above are of messages that are not those recorded
+        return error("gyro_analyze", f"{bag.path}: {bag.integrity}", ExitCode.FAILURE)
     return 0
 
 

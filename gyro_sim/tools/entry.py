@@ -9,6 +9,7 @@ nodes in ``ros.runtime.main_for``, the tools with ``tools.cli.interruptible`` or
 from __future__ import annotations
 
 import importlib
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -49,7 +50,11 @@ def run(name: str) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    return int(main() or 0)
+    try:
+        return int(main() or 0)
+    except BrokenPipeError:  # `gyro_analyze BAG | head`: the reader left; no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit's flush goes nowhere
+        return 0
 
 
 def __getattr__(name: str) -> Callable[[], int]:
