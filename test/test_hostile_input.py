@@ -257,8 +257,11 @@ def test_characterize_checks_its_options_before_the_first_experiment(tmp_path, c
 
 @pytest.mark.parametrize("damage", ["garbage metadata.yaml", "mcap cut to 99 %"])
 def test_a_bag_rosbags_cannot_read_is_recovered_from_its_storage_file(tmp_path, capsys, damage):
-    """Garbage metadata.yaml: an 8-line error; a 99 %-cut mcap beside its metadata.yaml: exit 2, nothing read
-    (without metadata.yaml it recovered). Both now: one line on why, the steps recovered, the analysis."""
+    """Read from the storage file, with one line saying why, as an unfinished bag is.
+
+    Garbage metadata.yaml gave an 8-line error; a 99 %-cut mcap beside its metadata.yaml exit 2 and nothing
+    read (without metadata.yaml it recovered).
+    """
     bag = tmp_path / "bag"
     assert gyro_simulate([str(ABC), "--horizon", "10", "--bag", str(bag), "--quiet"]) == 0
     [mcap] = bag.glob("*.mcap")
@@ -307,3 +310,75 @@ def test_a_flipped_bit_in_a_bag_is_found(tmp_path, capsys, storage):
     (bag / "metadata.yaml").unlink()
     assert gyro_analyze([str(bag)]) == 0
     assert "integrity: unverified: the bag carries no checksums" in capsys.readouterr().out
+
+
+def rewritten(bag: Path, out: Path, extra: list[tuple[str, bytes]]) -> Path:
+    """A copy of ``bag`` (rosbags' Writer: no checksums) with ``extra`` (topic, message) appended at stamp 0."""
+    from rosbags.rosbag2 import Reader, Writer
+
+    with Reader(bag) as reader, Writer(out, version=9) as writer:
+        conns = {c.topic: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, rihs01=c.digest,
+                                                offered_qos_profiles=c.ext.offered_qos_profiles)
+                 for c in reader.connections}
+        by_id = {c.id: conns[c.topic] for c in reader.connections}
+        for c, stamp, raw in reader.messages():
+            writer.write(by_id[c.id], stamp, raw)
+        for topic, raw in extra:
+            writer.write(conns[topic], 0, raw)
+    return out
+
+
+@pytest.mark.parametrize("group", ["player", "plant"])
+def test_only_the_loops_own_nodes_give_the_runs_parameters(tmp_path, capsys, group):
+    """A stranger's document with the run's id is listed as not used, not believed.
+
+    One of group 'player' saying physical.omega_z = 99 made the analysis report a true rate of 99 rad/s (the
+    run's: 10); a second document of group 'plant' is passed over the same way.
+    """
+    from gyro_sim.bag.connections import encode_string
+    from gyro_sim.bag.reader import load_run, read_raw
+    from gyro_sim.ros.topics import document_run, parse_run_parameters, run_parameters_text
+
+    bag = tmp_path / "bag"
+    assert gyro_simulate([str(ABC), "--horizon", "2", "--bag", str(bag), "--quiet"]) == 0
+    run = document_run(parse_run_parameters(read_raw(bag, ["run_parameters"])[0]["run_parameters"][0]))
+    forged = encode_string(run_parameters_text("/intruder", {"physical.omega_z": 99.0}, group, run))
+    bad = rewritten(bag, tmp_path / "forged", [("/run_parameters", forged)])
+    assert load_run(bad).cfg.plant.omega_z == load_run(bag).cfg.plant.omega_z
+    capsys.readouterr()
+    assert gyro_analyze([str(bad)]) == 0
+    out = capsys.readouterr().out
+    why = ("group 'player': not a node of the loop" if group == "player" else
+           "a second document of group 'plant'; ")
+    assert "run_parameters not used (only the loop's nodes give the run's parameters): " in out, out
+    assert f"/intruder ({why}" in out and "true 10 rad/s" in out, out
+
+
+@pytest.mark.parametrize("case", ["-p physical.omega_z", "-p recorder.path", "--out the source",
+                                  "--params-out over a file", "--params-out in the bag"])
+def test_replay_refuses_what_would_be_ignored_or_overwritten(tmp_path, capsys, case):
+    """One line and exit 2 for each, before anything is written.
+
+    Re-estimation ``-p physical.omega_z=99.0`` (recorded as if applied) or ``-p recorder.path=SRC`` were passed
+    over without a word; ``--out SRC --force`` wrote a bag, a png and a yaml into the source bag.
+    """
+    from gyro_sim.tools.replay import main as gyro_replay
+
+    bag = tmp_path / "bag"
+    assert gyro_simulate([str(ABC), "--horizon", "2", "--bag", str(bag), "--quiet"]) == 0
+    (tmp_path / "mine.yaml").write_text("mine\n")
+    before = sorted((p.name, p.read_bytes()) for p in bag.iterdir())
+    args, said = {
+        "-p physical.omega_z": (["--reestimate", "--out", str(tmp_path / "out"), "-p", "physical.omega_z=99.0"],
+                                "-p physical.omega_z: a parameter of every node of the loop (shared)"),
+        "-p recorder.path": (["--reestimate", "--out", str(tmp_path / "out"), "-p", f"recorder.path={bag}"],
+                             "-p recorder.path: a parameter of the recorder node"),
+        "--out the source": (["--reestimate", "--out", str(bag), "--force"], f"--out {bag} is where the source bag"),
+        "--params-out over a file": (["--params-out", str(tmp_path / "mine.yaml")], "exists; --force replaces it"),
+        "--params-out in the bag": (["--params-out", str(bag / "p.yaml")], "lies in the run's bag"),
+    }[case]
+    capsys.readouterr()
+    assert gyro_replay([str(bag), *args]) == 2
+    assert said in one_line(capsys.readouterr().err, "gyro_replay")
+    assert sorted((p.name, p.read_bytes()) for p in bag.iterdir()) == before
+    assert (tmp_path / "mine.yaml").read_text() == "mine\n" and not (tmp_path / "out").exists()

@@ -8,7 +8,7 @@ fixed-layout messages in batches and rebuilds the run's configuration from the
 from __future__ import annotations
 
 import stat
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -20,7 +20,7 @@ from rosbags.rosbag2 import ReaderError
 
 from gyro_sim.bag.checksums import Checksums, integrity
 from gyro_sim.bag.trajectory import trajectory_from_raw
-from gyro_sim.core.parameters import ParameterError
+from gyro_sim.core.parameters import LOOP_GROUPS, ParameterError
 from gyro_sim.core.rate_profile import RateProfile, first_period
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
@@ -37,6 +37,7 @@ from gyro_sim.ros.topics import (
     SET_ASIDE,
     STATE,
     STOP,
+    document_group,
     parse_parameter_change,
     parse_run_parameters,
     parse_stop,
@@ -78,6 +79,8 @@ class RecordedRun:
     stops: list[dict[str, Any]] = field(default_factory=list)
     verified: bool | None = None
     integrity: str = "unverified"
+    unused_documents: list[str] = field(default_factory=list)
+    """run_parameters documents that are not the loop nodes' own, each ``node (why)`` (``vouched_parameters``)."""
 
     @property
     def set_aside(self) -> dict[str, int]:
@@ -190,26 +193,57 @@ def read_parameters(path: str | Path) -> dict[str, dict[str, Any]]:
         raise BagError(f"{path}: {exc}") from None
 
 
-def recorded_parameters(raw: list[bytes]) -> dict[str, dict[str, Any]]:
-    """{node: parameters} from the ``run_parameters`` messages of a bag.
+def run_documents(raw: list[bytes]) -> list[dict[str, Any]]:
+    """The ``run_parameters`` documents of a bag, in bag order.
 
     Raises:
         BagError: if a message is not a run_parameters document.
     """
     try:
-        docs = [parse_run_parameters(r) for r in raw]
+        return [parse_run_parameters(r) for r in raw]
     except CdrError as exc:
         raise BagError(str(exc)) from None
-    return {doc["node"]: doc["parameters"] for doc in docs}
+
+
+def recorded_parameters(raw: list[bytes]) -> dict[str, dict[str, Any]]:
+    """{node: parameters} from the ``run_parameters`` messages of a bag (every document, as recorded)."""
+    return {doc["node"]: doc["parameters"] for doc in run_documents(raw)}
+
+
+def vouched_parameters(docs: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[str, Any]], list[str]]:
+    """The (name, value) pairs the run's own nodes vouch for, and the documents not used.
+
+    A loop node's document (group plant, controller, estimator or recorder; the first of each group)
+    gives its group's parameters; the shared ones are the plant's. Any other document (a player's, a
+    stranger's with the run's id, a second one of a group) gives nothing and is listed, ``node (why)``:
+    a document of group 'player' that said physical.omega_z = 99 made the analysis report that rate.
+    """
+    used: dict[str, Mapping[str, Any]] = {}
+    unused: list[str] = []
+    for doc in docs:
+        group = document_group(doc)
+        if group not in LOOP_GROUPS:
+            unused.append(f"{doc['node']} (group '{group or 'none'}': not a node of the loop)")
+        elif group in used:
+            unused.append(f"{doc['node']} (a second document of group '{group}'; {used[group]['node']}'s is used)")
+        else:
+            used[group] = doc
+    pairs: list[tuple[str, Any]] = []
+    for group in reversed(LOOP_GROUPS):  # the plant's shared values last: its are the run's
+        own = used.get(group)
+        if own is not None:
+            pairs += [(n, v) for n, v in own["parameters"].items()
+                      if n in SCHEMA.specs and SCHEMA.specs[n].group in (group, "shared")]
+    return pairs, unused
 
 
 def config_from_parameters(params: dict[str, dict[str, Any]]) -> LoopConfig:
-    """Rebuild the run's configuration from every node's recorded parameters.
+    """Rebuild the run's configuration from every node's recorded parameters, by node name.
 
     Names that are not in the schema (another node's, a newer version's) are passed over.
     """
-    pairs = [(n, v) for node_params in params.values() for n, v in node_params.items() if n in SCHEMA.specs]
-    return LoopConfig.from_values(SCHEMA.resolve(pairs))
+    docs = [{"node": node, "parameters": p} for node, p in params.items()]
+    return LoopConfig.from_values(SCHEMA.resolve(vouched_parameters(docs)[0]))
 
 
 def recorded_rate(cfg: LoopConfig, raw: list[bytes], topic: str = RATE_APPLIED) -> RateProfile:
@@ -251,8 +285,10 @@ def load_run(path: str | Path) -> RecordedRun:
         raise BagError(f"{path}: the bag has no messages on {', '.join(repr(t) for t in missing)} "
                        f"(topics found: {sorted(types) or 'none'}){stopped}")
     try:
-        params = recorded_parameters(raw[PARAMETERS])
-        cfg = config_from_parameters(params)
+        docs = run_documents(raw[PARAMETERS])
+        pairs, unused = vouched_parameters(docs)
+        params = {doc["node"]: doc["parameters"] for doc in docs}
+        cfg = LoopConfig.from_values(SCHEMA.resolve(pairs))
     except BagError as exc:
         raise BagError(f"{path}: {exc}") from None
     except ParameterError as exc:
@@ -271,6 +307,7 @@ def load_run(path: str | Path) -> RecordedRun:
         changes = sorted((parse_parameter_change(r) for r in raw.get(PARAMETER_CHANGES, [])), key=lambda c: c["step"])
     except CdrError as exc:
         raise BagError(f"{path}: {exc}") from None
-    return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps, changes, stops, verified, said)
+    return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps, changes, stops, verified, said,
+                       unused)
 
 

@@ -44,6 +44,8 @@ class BagFacts:
     set_aside: dict[str, int]
     verified: bool | None = None
     integrity: str = "unverified"
+    unused_documents: tuple[str, ...] = ()
+    """run_parameters documents not of the loop's nodes (the analysis does not use them), ``node (why)``."""
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,7 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
     run = load_run(path)
     analysis = Analysis(summarize(run.trajectory, run.cfg),
                         BagFacts(str(run.path), run.counts, run.complete, run.cfg.steps, run.cfg.law.name,
-                                 run.set_aside, run.verified, run.integrity),
+                                 run.set_aside, run.verified, run.integrity, tuple(run.unused_documents)),
                         [c | {"time": c["step"] * run.cfg.dt} for c in run.changes], run.stops)
     if out is not None:
         import matplotlib.pyplot as plt
@@ -177,6 +179,9 @@ def main(argv: list[str] | None = None) -> int:
               "messages)" if first else "INCOMPLETE (the run was stopped)")
     print(f"{bag.path}: law '{bag.law}', {metrics.steps} steps, {status}; messages per topic {bag.counts}")
     print(f"integrity: {bag.integrity}")
+    if bag.unused_documents:
+        print(f"run_parameters not used (only the loop's nodes give the run's parameters): "
+              f"{'; '.join(bag.unused_documents)}")
     for stop in analysis.stops:
         print(f"STOPPED before the end by {stop['node']}: {stop['why']}")
     if bag.set_aside:

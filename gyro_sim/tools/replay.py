@@ -28,7 +28,7 @@ from gyro_sim.core.parameters import LOOP_TOPIC_NAMES, NODE_GROUPS, ParameterErr
 from gyro_sim.core.yaml_text import load_yaml
 from gyro_sim.graph import play, run_reestimation
 from gyro_sim.loop.schema import SCHEMA
-from gyro_sim.tools.cli import error, interruptible
+from gyro_sim.tools.cli import OutputError, error, interruptible, output_file
 from gyro_sim.tools.plots import plot_estimates
 
 
@@ -44,10 +44,13 @@ def parameter_file(recorded: dict[str, dict[str, Any]], path: Path) -> Path:
 
 
 def parse_overrides(texts: list[str]) -> dict[str, Value]:
-    """``NAME=VALUE`` strings (VALUE in YAML) → validated {name: value}.
+    """``NAME=VALUE`` strings (VALUE in YAML) → validated {name: value} of the estimator's parameters.
+
+    A re-estimation replays the recorded state into a fresh estimator: only its parameters can act
+    (``physical.omega_z`` or ``recorder.path`` were taken and passed over without a word).
 
     Raises:
-        ParameterError: on an unknown name or a bad value.
+        ParameterError: on an unknown name, a bad value, or a parameter not of the estimator.
     """
     pairs = []
     for name, _, value in (t.partition("=") for t in texts):
@@ -56,6 +59,13 @@ def parse_overrides(texts: list[str]) -> dict[str, Value]:
         except yaml.YAMLError as exc:  # e.g. a tag: !!python/object is never constructed
             raise ParameterError(f"-p {name}={value}: not a YAML value ({' '.join(str(exc).split())})") from None
     checked = SCHEMA.resolve(pairs)
+    for name, _ in pairs:
+        group = SCHEMA.specs[name].group
+        if group != "estimator":
+            nodes = "every node of the loop (shared)" if group == "shared" else f"the {group} node"
+            raise ParameterError(f"-p {name}: a parameter of {nodes}, which a re-estimation does not run anew (it "
+                                 "replays the recorded messages into a fresh estimator); allowed: the estimator's, "
+                                 "e.g. adaptation.gamma_omega, estimator.method")
     return {name: checked[name] for name, _ in pairs}
 
 
@@ -85,6 +95,10 @@ def reestimate(bag: Path, out: Path, overrides: dict[str, Value], force: bool = 
     """
     import matplotlib.pyplot as plt
 
+    a, b = out.resolve(), bag.resolve()
+    if a == b or a in b.parents or b in a.parents:
+        raise ParameterError(f"--out {out} is where the source bag {bag} lies (is, holds or lies in it): its files "
+                             "would be written into the bag; choose a directory outside it")
     recorded = load_run(bag)
     if not recorded.complete or recorded.trajectory.estimates is None:
         raise BagError(f"{bag}: the bag is incomplete or has no estimates; re-estimation needs every step")
@@ -124,13 +138,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stop", type=float, default=-1.0, help="last sim time [s]")
     parser.add_argument("--reestimate", action="store_true", help="replay into a fresh estimator")
     parser.add_argument("--out", type=Path, default=Path("out/reestimate"))
-    parser.add_argument("--force", action="store_true", help="--reestimate into a non-empty --out, replacing its bag")
+    parser.add_argument("--force", action="store_true",
+                        help="--reestimate into a non-empty --out, replacing its bag; --params-out over a file")
     parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
                         help="estimator parameter for --reestimate, e.g. adaptation.gamma_omega=10.0")
     parser.add_argument("--params-out", type=Path, help="write the recorded parameters as a ROS parameter file")
     args = parser.parse_args(argv)
     try:
         if args.params_out:
+            output_file(args.params_out, "--params-out", force=args.force, bag=args.bag)
             recorded = read_parameters(args.bag)
             try:
                 written = parameter_file(recorded, args.params_out)
@@ -147,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
             return ExitCode.OK
         return play(args.bag, mode=args.mode, rate=args.rate, topics=args.topics, start_time=args.start,
                     stop_time=args.stop)
-    except (BagError, ParameterError) as exc:
+    except (BagError, ParameterError, OutputError) as exc:
         return error("gyro_replay", exc, ExitCode.BAD_INPUT)
     except RuntimeError as exc:
         return error("gyro_replay", exc, ExitCode.FAILURE)
