@@ -382,3 +382,25 @@ def test_replay_refuses_what_would_be_ignored_or_overwritten(tmp_path, capsys, c
     assert said in one_line(capsys.readouterr().err, "gyro_replay")
     assert sorted((p.name, p.read_bytes()) for p in bag.iterdir()) == before
     assert (tmp_path / "mine.yaml").read_text() == "mine\n" and not (tmp_path / "out").exists()
+
+
+def test_a_very_long_run_says_so_at_its_start_and_ends_at_ctrl_c(tmp_path):
+    """A 10¹²-step horizon (dt 1e-6) started with no word and a first ETA of 298,117 s after 5 s."""
+    import signal
+    import subprocess
+    import sys
+
+    params = tmp_path / "long.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    dt: 1.0e-6\n    horizon: 1.0e+6\n")
+    proc = subprocess.Popen([sys.executable, "-P", "-m", "gyro_sim.tools.simulate", str(ABC), str(params)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr is not None
+        first = proc.stderr.readline()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert first.startswith("gyro_simulate: 1,000,000,000,000 steps (1000 s of physical time, dt = 1e-06): a long "
+                            "run; a progress line with its ETA every 5 s"), first
+    assert proc.returncode == 130 and "interrupted at step" in err and "Traceback" not in err, err

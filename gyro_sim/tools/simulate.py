@@ -38,6 +38,8 @@ RECORD_LIMIT = 1_000_000
 """Runs of at most this many steps are kept whole (192 bytes a step) for the full metrics table."""
 PROGRESS_EVERY = 5.0
 """Seconds between progress lines on stderr."""
+LONG_RUN_STEPS = 10**9
+"""Runs of more steps say so at their start (~1 min for the gradient law, ~15 min for least squares)."""
 LONG_CHUNK = 65_536
 """Steps per compiled call in long runs."""
 
@@ -116,6 +118,10 @@ def main(argv: list[str] | None = None) -> int:
                      ExitCode.BAD_INPUT)
     members = Members([cfg])
     record = cfg.steps <= RECORD_LIMIT
+    if not args.quiet and cfg.steps > LONG_RUN_STEPS:  # a 10^12-step run started without a word
+        print(f"gyro_simulate: {cfg.steps:,} steps ({cfg.steps * cfg.dt / cfg.physical.omega0:g} s of physical time, "
+              f"dt = {cfg.dt:g}): a long run; a progress line with its ETA every {PROGRESS_EVERY:g} s, Ctrl-C ends "
+              "it", file=sys.stderr, flush=True)
     writer = (RateWriter(out, args.rate_interval, cfg.physical.omega0, cfg.dt / cfg.physical.omega0)
               if out is not None else None)
     start = last = time.perf_counter()
