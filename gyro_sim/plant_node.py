@@ -234,6 +234,14 @@ class PlantNode(LoopNode):
         if not math.isfinite(rate) or (self._input_first and first < self._input_first[-1]):
             self.reject(RATE_INPUT, "non-finite or out of order", f"stamp {stamp} ns, {rate} rad/s")
             return
+        if not self._input_first and first > self._k:
+            # A publisher keeps only its history depth for a subscriber that joins later: a driver 40,000
+            # samples ahead with depth 10,000 lost its first 30,000, and the run went on at the offset.
+            offset = self.cfg.rate.offset * self.cfg.physical.omega0
+            self.logger.warning(f"the first sample on '{RATE_INPUT}' acts from period {first} (stamp {stamp} ns); "
+                                f"periods {self._k} to {first - 1} run at Omega_z = {offset:g} rad/s. If the driver "
+                                "published earlier samples, they were lost: a publisher keeps only its QoS depth "
+                                "for a subscriber that joins later (publish at most that many ahead)")
         self._input_first.append(first)
         self._input_rad_s.append(rate)
         if self._held_force is not None and not self.finished.done():

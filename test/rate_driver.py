@@ -1,7 +1,7 @@
 """Drive the gyroscope's true rate from another process: a profile on 'angular_rate_input'.
 
 rate_driver.py PERIOD_NS COUNT    publishes COUNT samples, one every PERIOD_NS of sim time,
-Ω_z = 10 + 5 sin(j / 3) rad/s, then stays until its
+Ω_z = 10 + 5 sin(j / 3) rad/s, says "published", then stays until its
 subscribers have them (the README shows the same code).
 rate_driver.py careless           what the plant must not take as it comes: a NaN, an inf, a
 sample out of order and a repeated stamp before the run, then
@@ -53,6 +53,7 @@ def main() -> None:
     period_ns, count = int(sys.argv[1]), int(sys.argv[2])
     for j in range(count):
         pub.publish(sample(j * period_ns, 10.0 + 5.0 * math.sin(j / 3)))
+    print("published", flush=True)
     deadline = time.monotonic() + 60.0
     while pub.get_subscription_count() < 2 and time.monotonic() < deadline:  # the plant and the recorder
         rclpy.spin_once(node, timeout_sec=0.05)

@@ -104,3 +104,25 @@ def test_the_bag_holds_the_rate_the_plant_applied_not_what_a_driver_sent(tmp_pat
     core = simulate(run.cfg)
     assert np.array_equal(core.state, run.trajectory.state) and np.array_equal(core.estimates,
                                                                               run.trajectory.estimates)
+
+
+def test_a_driver_far_ahead_of_the_run_is_told_what_it_lost(tmp_path, capfd):
+    """40,000 samples published before the run through a publisher of depth 10,000 (test/rate_driver.py's):
+
+    the plant gets the last 10,000 only (stamped from period 30,000 on); the first 30,000 were dropped by the
+    publisher's history without a word, and the run went on at the offset. Now the plant says so, once.
+    """
+    driver = subprocess.Popen([sys.executable, str(HERE / "rate_driver.py"), "1000", "40000"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert driver.stdout is not None and driver.stdout.readline() == "published\n"  # all 40,000, then the run
+        run = run_graph([CONFIG], overrides=RUN | {"horizon": 2.0}, bag=tmp_path / "bag")
+    finally:  # the run (all of it before the driver's first kept sample) can end before the driver saw it
+        driver.kill()
+        driver.communicate(timeout=60)
+    said = capfd.readouterr().err
+    warnings = [line for line in said.splitlines() if "the first sample on 'angular_rate_input'" in line]
+    assert len(warnings) == 1 and "acts from period 30000 (stamp 30000000 ns); periods 0 to 29999 run at" in \
+        warnings[0] and "they were lost" in warnings[0], said
+    rates = run.cfg.true_rates()
+    assert rates is not None and np.all(rates == run.cfg.plant.omega_z)  # the offset: what the bag says ran
