@@ -243,3 +243,26 @@ def test_analysis_rejects_bad_input(good_bag, tmp_path):
         mcap.write_bytes(bytes(data))
         line = _one_error_line(*_analyze(bad))
         assert str(bad) in line
+
+
+@pytest.mark.parametrize("program", ["plant_node", "gyro_run"])
+def test_an_alias_bomb_stops_a_node_and_gyro_run_at_once(abc_yaml, prefix, tmp_path, program):
+    """The 449-byte alias bomb as a params file: 1.7 GB in 25 s, then a KeyboardInterrupt traceback at Ctrl-C.
+
+    Now one line and exit 2 before any DDS participant (test_hostile_input.py builds the same file).
+    """
+    import time
+
+    from test_hostile_input import alias_bomb
+
+    bomb = alias_bomb(tmp_path / "bomb.yaml")
+    start = time.monotonic()
+    if program == "plant_node":
+        [(code, err)] = finish([start_node(prefix, "plant_node", [abc_yaml, bomb])], timeout=30)
+    else:
+        proc = subprocess.run([str(prefix / "lib" / "gyro_loop" / "gyro_run"), str(abc_yaml), str(bomb)],
+                              capture_output=True, text=True, timeout=30)
+        code, err = proc.returncode, proc.stderr
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1 and "a YAML alias (*a): aliases are not read" in lines[0], err
+    assert time.monotonic() - start < 15.0
