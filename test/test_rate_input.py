@@ -109,8 +109,9 @@ def test_the_bag_holds_the_rate_the_plant_applied_not_what_a_driver_sent(tmp_pat
 def test_a_driver_far_ahead_of_the_run_is_told_what_it_lost(tmp_path, capfd):
     """40,000 samples published before the run through a publisher of depth 10,000: the plant says what it lost.
 
-    (test/rate_driver.py's publisher.) The plant gets the last 10,000 only (stamped from period 30,000 on); the first 30,000 were dropped by the
-    publisher's history without a word, and the run went on at the offset. Now the plant says so, once.
+    The plant (test/rate_driver.py's publisher) gets the last 10,000 only (stamped from period 30,000 on);
+    the first 30,000 were dropped by the publisher's history without a word, and the run went on at the
+    offset. Now the plant says so, once.
     """
     driver = subprocess.Popen([sys.executable, str(HERE / "rate_driver.py"), "1000", "40000"],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
