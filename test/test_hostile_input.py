@@ -404,3 +404,23 @@ def test_a_very_long_run_says_so_at_its_start_and_ends_at_ctrl_c(tmp_path):
     assert first.startswith("gyro_simulate: 1,000,000,000,000 steps (1000 s of physical time, dt = 1e-06): a long "
                             "run; a progress line with its ETA every 5 s"), first
     assert proc.returncode == 130 and "interrupted at step" in err and "Traceback" not in err, err
+
+
+def test_a_bag_of_a_diverged_run_is_said_to_be_one(tmp_path, capsys):
+    """A bag whose state turns NaN (gyro_simulate wrote one, for ftr.amplitude 1e300): gyro_analyze exited 0."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from gyro_sim.bag.simulated import write_bag
+    from gyro_sim.loop.config import LoopConfig
+    from gyro_sim.loop.simulate import simulate
+
+    cfg = LoopConfig.from_files(ABC, overrides={"horizon": 1.0})
+    traj = simulate(cfg)
+    state = traj.state.copy()
+    state[600:] = np.nan
+    write_bag(tmp_path / "bag", cfg, replace(traj, state=state))
+    assert gyro_analyze([str(tmp_path / "bag")]) == 1
+    line = one_line(capsys.readouterr().err, "gyro_analyze")
+    assert "DIVERGED: the state or the estimates are not finite from step 600 on" in line, line

@@ -50,17 +50,21 @@ class BagFacts:
 
 @dataclass(frozen=True)
 class Analysis:
-    """A bag's metrics, its facts, its run-time parameter changes (with their ``time``) and stops."""
+    """A bag's metrics, its facts, its run-time parameter changes (with their ``time``) and stops.
+
+    ``not_finite``: the first step whose state or estimates are not finite (None: every one is).
+    """
 
     metrics: RunMetrics
     bag: BagFacts
     parameter_changes: list[dict[str, Any]]
     stops: list[dict[str, Any]]
+    not_finite: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """``metrics.json``: the metrics at the top level, then ``bag``, ``parameter_changes``, ``stops``."""
+        """``metrics.json``: the metrics, then ``bag``, ``parameter_changes``, ``stops``, ``not_finite_from_step``."""
         return self.metrics.to_dict() | {"bag": vars(self.bag), "parameter_changes": self.parameter_changes,
-                                         "stops": self.stops}
+                                         "stops": self.stops, "not_finite_from_step": self.not_finite}
 
 
 def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path | None = None) -> Analysis:
@@ -70,10 +74,16 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
     also ``estimates_compare.png`` with both estimate trajectories.
     """
     run = load_run(path)
+    traj = run.trajectory
+    finite = np.isfinite(traj.state).all(axis=1)
+    if traj.estimates is not None:
+        finite &= np.isfinite(traj.estimates).all(axis=1)
+    bad = np.flatnonzero(~finite)
+    not_finite = int(round(traj.time[bad[0]] / run.cfg.dt)) if bad.size else None
     analysis = Analysis(summarize(run.trajectory, run.cfg),
                         BagFacts(str(run.path), run.counts, run.complete, run.cfg.steps, run.cfg.law.name,
                                  run.set_aside, run.verified, run.integrity, tuple(run.unused_documents)),
-                        [c | {"time": c["step"] * run.cfg.dt} for c in run.changes], run.stops)
+                        [c | {"time": c["step"] * run.cfg.dt} for c in run.changes], run.stops, not_finite)
     if out is not None:
         import matplotlib.pyplot as plt
 
@@ -205,6 +215,9 @@ def main(argv: list[str] | None = None) -> int:
         print(compare_table(metrics, other.metrics, args.bag.name, args.compare.name))
     if args.out:
         print(f"wrote {args.out}/metrics.json and figures")
+    if analysis.not_finite is not None:  # a graph stops there; a bag that goes on holds a diverged run
+        return error("gyro_analyze", f"{bag.path}: DIVERGED: the state or the estimates are not finite from step "
+                     f"{analysis.not_finite} on; the metrics above are of a diverged run", ExitCode.FAILURE)
     if bag.verified is False:  # the figures above are of messages that are not those recorded
         return error("gyro_analyze", f"{bag.path}: {bag.integrity}", ExitCode.FAILURE)
     return 0
