@@ -424,3 +424,21 @@ def test_a_bag_of_a_diverged_run_is_said_to_be_one(tmp_path, capsys):
     assert gyro_analyze([str(tmp_path / "bag")]) == 1
     line = one_line(capsys.readouterr().err, "gyro_analyze")
     assert "DIVERGED: the state or the estimates are not finite from step 600 on" in line, line
+
+
+@pytest.mark.parametrize("overlay", [
+    [CONFIG / "ftr.yaml", "ftr.amplitude: 1.0e+300"],
+    [CONFIG / "ftr.yaml", "ftr.pll_bandwidth: 1.0e+300"],
+    ["drift.temperature_std: 1.0", "drift.coefficients: [1.0e+300, 0.0, 0.0]"],
+    ["adaptation.gamma_d: 1.0e+9", "adaptation.gamma_k: 1.0e+9", "adaptation.gamma_omega: 1.0e+9"],
+], ids=["ftr.amplitude", "ftr.pll_bandwidth", "drift.coefficients", "gamma"])
+def test_a_run_that_blows_up_ends_with_exit_1_not_nan_metrics(tmp_path, capsys, overlay):
+    """Each printed NaN states and metrics ("settling 0.002") and exited 0, where the graph stops with exit 1."""
+    files = [str(p) for p in overlay if isinstance(p, Path)]
+    params = tmp_path / "p.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    horizon: 200.0\n"
+                      + "".join(f"    {line}\n" for line in overlay if isinstance(line, str)))
+    assert gyro_simulate([str(ABC), *files, str(params), "--quiet"]) == 1
+    out, err = capsys.readouterr()
+    line = one_line(err, "gyro_simulate")
+    assert " diverged at step " in line and "nan" not in out.lower(), (line, out)
