@@ -17,6 +17,7 @@ setup(
         ("share/" + package_name + "/config", sorted(glob("config/*.yaml") + glob("config/*.xml"))),
         ("share/" + package_name + "/config/scenarios", sorted(glob("config/scenarios/*.yaml"))),
         ("share/" + package_name + "/config/montecarlo", sorted(glob("config/montecarlo/*.yaml"))),
+        ("share/" + package_name + "/config/gyros", sorted(glob("config/gyros/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -18,4 +18,8 @@ def test_ament_index_finds_package_executables_and_config():
     share = Path(get_package_share_directory("gyro_loop"))
     assert ET.parse(share / "package.xml").getroot().findtext("name") == "gyro_loop"
     assert (share / "config" / "abc.yaml").is_file()
+    tree = Path(__file__).resolve().parents[1] / "config"
+    shipped = {p.relative_to(tree) for p in tree.rglob("*") if p.is_file()}
+    installed = {p.relative_to(share / "config") for p in (share / "config").rglob("*") if p.is_file()}
+    assert shipped <= installed, sorted(shipped - installed)  # config/gyros/ was left out (issue 35)
     assert ET.parse(share / "package.xml").getroot().get("format") == "3"
