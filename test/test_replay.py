@@ -232,3 +232,32 @@ def test_reestimation_never_destroys_its_source_or_follows_a_link(bag, tmp_path,
                  "robust.rho=!!python/object/apply:os.system ['true']"]) == 2
     err = capfd.readouterr().err
     assert "not a YAML value" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_the_player_says_at_once_what_it_waits_for(tmp_path):
+    """``gyro_replay BAG --mode fast`` with nothing subscribed waited 30 s without a word, then failed."""
+    import select
+    import signal
+    import time
+
+    from ament_index_python.packages import get_package_prefix
+
+    from gyro_sim.tools.simulate import main as gyro_simulate
+
+    bag = tmp_path / "bag"
+    assert gyro_simulate([str(Path(__file__).resolve().parents[1] / "config" / "abc.yaml"), "--horizon", "1",
+                          "--bag", str(bag), "--quiet"]) == 0
+    exe = Path(get_package_prefix("gyro_loop")) / "lib" / "gyro_loop" / "gyro_replay"
+    proc = subprocess.Popen([str(exe), str(bag), "--mode", "fast"], stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    said, deadline = "", time.monotonic() + 15.0
+    try:
+        assert proc.stderr is not None
+        while "waiting for" not in said and time.monotonic() < deadline:
+            if select.select([proc.stderr], [], [], 0.5)[0]:
+                said += proc.stderr.readline()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    assert "4000 messages of state, estimates, control, /clock from" in said, said
+    assert "(fast); waiting for 1 subscriber(s) of each (start-up timeout 30 s)" in said, said

@@ -78,6 +78,11 @@ class PlayerNode(ProcessNode):
             self._reply_sub = self.create_subscription(message_class(msgtype), reply, self._on_reply, LOOP_QOS,
                                                        raw=True)
         self._timer = steady_timer(self, 0.001, self._tick)
+        # said at once: with nothing subscribed it waited its 30 s without a word (issue 35)
+        self.logger.info(f"{len(self.messages)} messages of {', '.join(topics)} from {p['player.bag']} "
+                         f"({self._mode}); waiting for {as_int(p['player.subscribers'])} subscriber(s) of each"
+                         + (f" and a publisher of '{as_str(p['player.lockstep_topic'])}'" if self._reply_sub else "")
+                         + f" (start-up timeout {STARTUP_TIMEOUT:g} s)")
         self._started = False
         self._t0 = 0.0
         self._stamp0 = 0
@@ -96,7 +101,13 @@ class PlayerNode(ProcessNode):
         if not self._started:
             if not self._ready():
                 if time.monotonic() - self._waiting_since > STARTUP_TIMEOUT:
-                    self.fail(f"no subscribers for the played topics after {STARTUP_TIMEOUT:g} s")
+                    n = as_int(self.values["player.subscribers"])
+                    short = [f"'{t}' ({pub.get_subscription_count()} of {n})" for t, (pub, _) in self._publish.items()
+                             if pub.get_subscription_count() < n]
+                    self.fail(f"start-up timeout: after {STARTUP_TIMEOUT:g} s too few subscribers of "
+                              f"{', '.join(short) or 'none'}" + ("" if self._reply_sub is None or
+                                                                 self._reply_sub.get_publisher_count() else
+                                                                 "; no publisher of the lockstep reply"))
                 return
             self._started, self._t0 = True, time.monotonic()
             self._stamp0 = self.messages[0][0] if self.messages else 0
