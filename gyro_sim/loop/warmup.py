@@ -50,32 +50,65 @@ def estimator(cfg: LoopConfig) -> None:
     est.stddev()
 
 
-def warm_up() -> None:
-    """Run each per-message law once and a few steps of each loop kind."""
-    base = SCHEMA.resolve([("horizon", 0.01), ("disturbance.noise_std", 1.0)])
+Task = tuple[str, str]
+"""(law, estimator method) of one loop kind, or ("sine", "") for the time-varying rate's kernels."""
+
+
+def tasks() -> list[Task]:
+    """Every loop kind the nodes and the tools compile, one task each (the sine rate last)."""
     pairs = [(law, method) for law in ("abc", "park", "dull") for method in ESTIMATORS if method != "demodulator"]
-    for law, method in [*pairs, ("ftr", "demodulator")]:
-        corrected = law in ("abc", "park")
-        cfg = LoopConfig.from_values(base | {"law": law, "estimator.method": method,
-                                             "correction.gamma": [100.0 if corrected else 0.0] * 3})
-        simulate(cfg)
-        simulate_batch([cfg, cfg])
-        plant(cfg)
-        controller(cfg)
-        estimator(cfg)
-    sine = LoopConfig.from_values(base | {"rate.profile": "sine", "rate.amplitude": 1.0, "rate.frequency": 10.0})
-    simulate(sine)
-    Propagator(sine.plant, sine.dt, sine.substeps, RateTable(sine.rate)).step(np.zeros(4), np.zeros(2), 3, 0.5)
+    return [("ftr", "demodulator"), *pairs, ("sine", "")]
+
+
+def warm(task: Task) -> float:
+    """Compile (or load) one task's kernels: a few steps of its loops and its per-message laws; seconds taken."""
+    start = time.perf_counter()
+    base = SCHEMA.resolve([("horizon", 0.01), ("disturbance.noise_std", 1.0)])
+    law, method = task
+    if law == "sine":
+        sine = LoopConfig.from_values(base | {"rate.profile": "sine", "rate.amplitude": 1.0, "rate.frequency": 10.0})
+        simulate(sine)
+        Propagator(sine.plant, sine.dt, sine.substeps, RateTable(sine.rate)).step(np.zeros(4), np.zeros(2), 3, 0.5)
+        return time.perf_counter() - start
+    corrected = law in ("abc", "park")
+    cfg = LoopConfig.from_values(base | {"law": law, "estimator.method": method,
+                                         "correction.gamma": [100.0 if corrected else 0.0] * 3})
+    simulate(cfg)
+    simulate_batch([cfg, cfg])
+    plant(cfg)
+    controller(cfg)
+    estimator(cfg)
+    return time.perf_counter() - start
+
+
+def warm_up(workers: int = 1) -> None:
+    """Run each per-message law once and a few steps of each loop kind, on ``workers`` processes.
+
+    Each loop kind is its own compiled loop (``law_loop``): on two cores two processes take each a task in
+    turn (the kernels both need are compiled twice, once in each, and cached once).
+    """
+    if workers <= 1:
+        for task in tasks():
+            warm(task)
+        return
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        list(pool.map(warm, tasks()))
 
 
 def main() -> int:
     """Compile (or load from the cache) and say how long it took."""
+    import os
+
     from gyro_sim.core.compiled import CACHE_DIR
 
+    workers = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     start = time.perf_counter()
-    warm_up()
-    print(f"gyro_loop: compiled core ready in {time.perf_counter() - start:.1f} s (numba cache {CACHE_DIR})",
-          file=sys.stderr)
+    warm_up(workers)
+    print(f"gyro_loop: compiled core ready in {time.perf_counter() - start:.1f} s on {workers} process"
+          f"{'es' if workers > 1 else ''} (numba cache {CACHE_DIR})", file=sys.stderr)
     return 0
 
 
