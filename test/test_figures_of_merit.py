@@ -1,5 +1,7 @@
 """The datasheet's methods on signals whose answer is known (the method, not only the code)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -128,3 +130,27 @@ def test_a_preset_keeps_what_it_sets_of_a_methods_overrides():
     assert cfg.estimator_method == "least_squares" and cfg.correction_gains is not None
     assert cfg.correction_gains.gamma_d == 4.0
     assert Setup.of("least_squares").overrides["correction.gamma"] == [100.0, 100.0, 100.0]
+
+
+@pytest.mark.parametrize(("law", "start_s", "low", "high"), [("ftr", 0.151, 0.8, 1.25), ("abc", 0.051, 0.3, 0.45)])
+def test_gyro_simulate_leaves_the_start_up_out_of_the_arw(tmp_path, capsys, law, start_s, low, high):
+    """The ARW line of ``gyro_simulate --rate-out`` at 300 K: the start-up is not in the fit (issue 34).
+
+    With it, FTR read 1.3 °/√h, "efficiency 0.07" (the rest of the run: 0.086, its limit 0.0857) and the
+    gradient law 233 °/√h (0.61). The rule (``allan_start_s``): estimator.prior_time + the law's lock time
+    + 5 output memories. 5 s at seed 0 (deterministic): FTR 0.83–1.10 over seeds 1–4, the gradient law ~0.37.
+    """
+    import re
+
+    from gyro_sim.tools.simulate import main as gyro_simulate
+
+    config = Path(__file__).resolve().parents[1] / "config"
+    hot = tmp_path / "300k.yaml"
+    hot.write_text("/**:\n  ros__parameters:\n    noise.temperature: 300.0\n")
+    files = [config / "abc.yaml", *([config / "ftr.yaml"] if law == "ftr" else []), hot]
+    assert gyro_simulate([*map(str, files), "--horizon", "5000", "--rate-out", str(tmp_path / "r.csv"),
+                          "--quiet"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert f"(Allan from t = {start_s:g} s, the start-up left out; τ >= 0.2 s)" in line, line
+    efficiency = float(re.search(r"efficiency ([0-9.]+)", line).group(1))
+    assert low <= efficiency <= high, line

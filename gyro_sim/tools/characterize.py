@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -46,10 +47,11 @@ from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import ImuCodec
 from gyro_sim.tools.cli import OutputError, default_config, error, interruptible, json_text, output_dir
 from gyro_sim.tools.figures_of_merit import (
-    WHITE_FROM_MEMORIES,
+    LOCK_TIME,
     AllanResult,
-    allan,
+    allan_start_s,
     bandwidth,
+    output_allan,
     scale_factor,
     sine_response,
 )
@@ -59,9 +61,8 @@ METHODS: dict[str, dict[str, Value]] = {
     "least_squares": {"estimator.method": "least_squares", "correction.gamma": [100.0, 100.0, 100.0]},
     "ftr": {"law": "ftr", "estimator.method": "demodulator"},
 }
-STARTUP = {"ftr": 100.0}
-"""Time [units = ms] each run of a method adds before its experiment: the PLL and AGC lock from rest (~6 ms)
-and the demodulator's memory (10 ms) forgets the start (e^−9)."""
+STARTUP = LOCK_TIME
+"""Time [units = ms] each run of a method adds before its experiment (``figures_of_merit.LOCK_TIME``)."""
 STARTUP_BAND = 0.01
 """The start-up time: until the rate output stays within this fraction of the staircase's largest rate."""
 STAIRCASE = (-100.0, -50.0, -20.0, 0.0, 20.0, 50.0, 100.0)
@@ -201,10 +202,7 @@ def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
         return None
     omega0 = cfg.physical.omega0
     rate = np.concatenate(samples)[:, 0] * omega0
-    memory_s = as_float(cfg.values["estimator.output_time"]) / omega0
-    settle = int(np.ceil(((as_float(cfg.values["estimator.prior_time"]) + STARTUP.get(method, 0.0)) / omega0
-                          + 5 * memory_s) * ALLAN_IMU_RATE))
-    result = allan(rate[settle:], ALLAN_IMU_RATE, white_from_s=WHITE_FROM_MEMORIES * memory_s)
+    result = output_allan(rate, ALLAN_IMU_RATE, cfg)
     limit = thermal_arw_limit(cfg)
     limit_deg = None if limit is None else limit * DEG_PER_ROOT_HOUR
     kalibr = out / f"imu_{method}.yaml"
@@ -223,7 +221,8 @@ def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
             "drift": None if cfg.drift is None else {"temperature_std_k": cfg.drift.temperature_std,
                                                      "time_constant_s": cfg.drift.time_constant,
                                                      "coefficients_per_k": list(cfg.drift.coefficients)},
-            "settle_s": settle / ALLAN_IMU_RATE, "wall_s": time.monotonic() - start, "kalibr": kalibr.name}
+            "settle_s": math.ceil(allan_start_s(cfg) * ALLAN_IMU_RATE - 1e-9) / ALLAN_IMU_RATE,
+            "wall_s": time.monotonic() - start, "kalibr": kalibr.name}
 
 
 def kalibr_yaml(result: AllanResult, method: str, temperature: float, seconds: float) -> str:

@@ -14,7 +14,9 @@ import allantools
 import numpy as np
 
 from gyro_sim.core.model import Vector
+from gyro_sim.core.parameters import as_float
 from gyro_sim.core.signals import sine_response
+from gyro_sim.loop.config import LoopConfig
 
 __all__ = ["AllanResult", "Bandwidth", "ScaleFactor", "allan", "bandwidth", "scale_factor", "sine_response"]
 
@@ -24,6 +26,41 @@ BIAS_INSTABILITY_FACTOR = 0.664
 WHITE_FROM_MEMORIES = 20.0
 """The ARW is fitted from τ = this many output memories on: below, the output's low-pass bends the
 −1/2 line down (at 5 memories the 1,000 s datasheet read 0.249 °/√h where the plateau is 0.26)."""
+
+
+LOCK_TIME = {"ftr": 100.0}
+"""Time (non-dimensional, 1/ω0) a law takes from rest before its rate output means anything: law ftr's
+PLL and AGC lock (~6 ms) and its demodulator's memory (10 ms) forgets the start (e^−9)."""
+START_MEMORIES = 5.0
+"""Output memories (``estimator.output_time``) left out after the start-up, for the output to forget it."""
+
+
+def allan_start_s(cfg: LoopConfig) -> float:
+    """The start-up every Allan deviation of the rate output leaves out [s of physical time].
+
+    ``estimator.prior_time`` + the law's ``LOCK_TIME`` + ``START_MEMORIES`` output memories: the
+    first samples carry the estimate's convergence from its prior (the gradient law's Ω̂ starts at
+    −3,016 rad/s for a 10 rad/s rate), and one such sample in the fit put FTR's ARW at 1.3 °/√h where
+    the rest of the run gives 0.086 (its limit: 0.0857).
+    """
+    omega0 = cfg.physical.omega0
+    return ((as_float(cfg.values["estimator.prior_time"]) + LOCK_TIME.get(cfg.law.name, 0.0)) / omega0
+            + START_MEMORIES * as_float(cfg.values["estimator.output_time"]) / omega0)
+
+
+def output_allan(rate: Vector, sample_rate_hz: float, cfg: LoopConfig) -> AllanResult:
+    """The one ARW procedure of every tool: ``allan`` of the rate output past its start-up.
+
+    The samples from ``allan_start_s`` on; the ARW fitted from ``WHITE_FROM_MEMORIES`` output memories on.
+
+    Args:
+        rate: The rate output [rad/s] from the run's start, ``sample_rate_hz`` samples a second.
+        sample_rate_hz: [Hz of physical time].
+        cfg: The run (its law, prior time and output memory).
+    """
+    start = int(math.ceil(allan_start_s(cfg) * sample_rate_hz - 1e-9))
+    memory_s = as_float(cfg.values["estimator.output_time"]) / cfg.physical.omega0
+    return allan(np.asarray(rate)[start:], sample_rate_hz, white_from_s=WHITE_FROM_MEMORIES * memory_s)
 
 
 @dataclass(frozen=True)

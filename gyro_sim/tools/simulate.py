@@ -32,7 +32,7 @@ from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.loop.metrics import format_summary, summarize
 from gyro_sim.tools.cli import OutputError, default_config, error, output_file
-from gyro_sim.tools.figures_of_merit import WHITE_FROM_MEMORIES, allan
+from gyro_sim.tools.figures_of_merit import WHITE_FROM_MEMORIES, allan_start_s, output_allan
 
 RECORD_LIMIT = 1_000_000
 """Runs of at most this many steps are kept whole (192 bytes a step) for the full metrics table."""
@@ -202,13 +202,15 @@ def format_limit(cfg: LoopConfig, means: list[float], interval_s: float) -> str:
     text = (f"thermal ARW limit at {cfg.thermal.temperature if cfg.thermal else 0:g} K: {limit:.3g} rad/√s = "
             f"{limit * DEG_PER_ROOT_HOUR:.3g} °/√h")
     memory_s = as_float(cfg.values["estimator.output_time"]) / cfg.physical.omega0
-    if len(means) * interval_s < 20.0 * WHITE_FROM_MEMORIES * memory_s:
-        return text + f" (--rate-out over >= {20 * WHITE_FROM_MEMORIES * memory_s:g} s of physical time also " \
-                      "measures the ARW)"
-    result = allan(np.array(means), 1.0 / interval_s, white_from_s=WHITE_FROM_MEMORIES * memory_s)
+    start_s = allan_start_s(cfg)
+    if (len(means) * interval_s - start_s) < 20.0 * WHITE_FROM_MEMORIES * memory_s:
+        return text + f" (--rate-out over >= {start_s + 20 * WHITE_FROM_MEMORIES * memory_s:g} s of physical time " \
+                      "also measures the ARW)"
+    result = output_allan(np.array(means), 1.0 / interval_s, cfg)
     measured = result.arw_deg_sqrt_h / DEG_PER_ROOT_HOUR
-    return text + (f"; measured {measured:.3g} rad/√s = {result.arw_deg_sqrt_h:.3g} °/√h (Allan, τ >= "
-                   f"{WHITE_FROM_MEMORIES * memory_s:g} s): efficiency {limit / measured:.2f}")
+    return text + (f"; measured {measured:.3g} rad/√s = {result.arw_deg_sqrt_h:.3g} °/√h (Allan from t = "
+                   f"{start_s:g} s, the start-up left out; τ >= {WHITE_FROM_MEMORIES * memory_s:g} s): efficiency "
+                   f"{limit / measured:.2f}")
 
 
 if __name__ == "__main__":
