@@ -18,7 +18,8 @@ ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "variance [(rad/s)^2] that 'imu' states for an estimator without a 1 sigma (the gradient law): "
                   "1.2e7 = (3,420 rad/s)^2, the gradient law's zero-rate output on the paper's noise (datasheet)",
                   minimum=0.0, open_minimum=True),
-    ParameterSpec("imu.frame_id", "estimator", "gyro_link", "header.frame_id of the 'imu' messages"),
+    ParameterSpec("imu.frame_id", "estimator", "imu_link",
+                  "header.frame_id of the 'imu' messages (REP 145's default frame of an IMU)"),
     ParameterSpec("estimator.method", "estimator", "gradient",
                   "estimator family: the paper's gradient law (eq. 16), least squares on the sampled-data "
                   "model (D, K, Omega_z and a constant disturbance, with 1 sigma), or the demodulator of law "

@@ -151,7 +151,7 @@ def test_gyro_simulate_writes_the_bag_the_graph_records(tmp_path):
             np.array([codecs.estimates.decode(r) for r in raw[ESTIMATES]], dtype=object),
             np.array([codecs.control.decode(r) for r in raw[CONTROL]], dtype=object),
             [stamp_ns(r) for r in raw[CLOCK]],
-            np.array([ImuCodec("gyro_link").decode(r) for r in raw[IMU]], dtype=object),
+            np.array([ImuCodec("imu_link").decode(r) for r in raw[IMU]], dtype=object),
         )
     for a, b in zip(frames["graph"], frames["sim"], strict=True):
         assert np.array_equal(np.asarray(a), np.asarray(b))

@@ -71,7 +71,8 @@ def test_a_plain_rclpy_subscriber_reads_the_rate_with_its_variance():
     assert last.orientation_covariance[0] == -1.0
     acc = last.linear_acceleration
     assert (acc.x, acc.y, acc.z) == (0.0, 0.0, 0.0)
-    assert last.linear_acceleration_covariance[0] == last.linear_acceleration_covariance[8] == 1e6
+    # REP 145: no estimate of the acceleration → element 0 of its covariance −1 (it was 1e6, issue 35)
+    assert last.linear_acceleration_covariance[0] == -1.0 and not any(last.linear_acceleration_covariance[1:])
     assert abs(rate - 10.0) < 10 * np.sqrt(variance)
 
 
@@ -85,7 +86,7 @@ def test_the_bag_holds_imu_and_the_mcap_ros2_decoder_reads_it(tmp_path):
     with open(path, "rb") as f:
         imu = [msg for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()])
                .iter_decoded_messages() if channel.topic == "/imu"]  # absolute, as rosbag2 records it
-    assert len(imu) == run.cfg.steps // 25 and imu[0].header.frame_id == "gyro_link"
+    assert len(imu) == run.cfg.steps // 25 and imu[0].header.frame_id == "imu_link"
     rate, variance = expected(run.cfg, run.cfg.steps - 1)
     assert imu[-1].angular_velocity.z == rate and imu[-1].angular_velocity_covariance[8] == variance
 

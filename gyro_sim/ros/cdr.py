@@ -309,16 +309,15 @@ class ImuCodec(_FixedCodec):
     """sensor_msgs/msg/Imu of a z-axis rate gyroscope, REP 145.
 
     angular_velocity = (0, 0, Ω̂_z) [rad/s] with variance ``variance`` on z (always stated, > 0)
-    and ``UNMEASURED`` on x and y (this gyroscope does not sense them); linear_acceleration = 0
-    with variance ``UNMEASURED`` [(m/s²)²] on each axis (finite, so tools that average the
-    accelerometer work, and weightless in any filter); orientation is marked unavailable
-    (covariance[0] = −1, REP 145), the identity quaternion. Decode returns the 37 doubles.
+    and ``UNMEASURED`` on x and y (this gyroscope does not sense them, but it does estimate an
+    angular velocity); orientation and linear acceleration, which it does not estimate at all, are
+    marked unavailable as REP 145 and Imu.msg ask: element 0 of their covariance −1 (the identity
+    quaternion, a zero acceleration). Decode returns the 37 doubles.
     """
 
     msgtype = "sensor_msgs/msg/Imu"
     UNMEASURED = 1e6
-    """Variance reported for what a z-axis gyroscope does not measure: the x and y rates [(rad/s)²] and
-    the linear acceleration [(m/s²)²]."""
+    """Variance [(rad/s)²] reported for the x and y rates, which a z-axis gyroscope does not measure."""
 
     def __init__(self, frame_id: str) -> None:
         layout = _Layout(frame_id)
@@ -331,7 +330,7 @@ class ImuCodec(_FixedCodec):
         u = self.UNMEASURED
         return self._encode(stamp_ns, (0.0, 0.0, 0.0, 1.0, -1.0, *_ZEROS8,
                                        0.0, 0.0, rate, u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, variance,
-                                       0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, u))
+                                       0.0, 0.0, 0.0, -1.0, *_ZEROS8))
 
 
 _ZEROS8 = (0.0,) * 8

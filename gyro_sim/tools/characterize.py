@@ -230,7 +230,8 @@ def kalibr_yaml(result: AllanResult, method: str, temperature: float, seconds: f
 
     gyroscope_noise_density is the ARW N in rad/s/√Hz (= rad/√s), gyroscope_random_walk the rate
     random walk K in rad/s²/√Hz; where the run never rises at +1/2, K's upper bound from the longest
-    τ (σ(τ)·√(3/τ)). The gyro has no accelerometer: its keys carry the stated variance of 'imu'.
+    τ (σ(τ)·√(3/τ)). The gyro has no accelerometer ('imu' marks it unavailable): its keys carry a
+    weightless variance, ``ImuCodec.UNMEASURED`` (m/s²)², as Kalibr needs numbers.
     """
     n = result.arw_deg_sqrt_h / DEG_PER_ROOT_HOUR
     rrw = result.rate_random_walk_deg_h_sqrt_h / (DEG_PER_ROOT_HOUR * 60.0)
@@ -239,8 +240,8 @@ def kalibr_yaml(result: AllanResult, method: str, temperature: float, seconds: f
         rrw = float(result.adev_rad_s[-1] * np.sqrt(3.0 / result.taus_s[-1]))
     acc = float(np.sqrt(ImuCodec.UNMEASURED / ALLAN_IMU_RATE))
     return (f"# gyro_loop {method}: {seconds:g} s of physical time at {temperature:g} K, from the Allan deviation\n"
-            f"# of the 'imu' stream (gyro_characterize). z axis only; no accelerometer (its values: the\n"
-            f"# stated variance {ImuCodec.UNMEASURED:g} (m/s^2)^2 of 'imu' at update_rate).\n"
+            f"# of the 'imu' stream (gyro_characterize). z axis only; no accelerometer ('imu' marks it\n"
+            f"# unavailable; Kalibr wants numbers: a variance of {ImuCodec.UNMEASURED:g} (m/s^2)^2 at update_rate).\n"
             f"rostopic: /imu\n"
             f"update_rate: {ALLAN_IMU_RATE:g}\n"
             f"gyroscope_noise_density: {n:.6g}      # rad/s/sqrt(Hz): the ARW\n"
