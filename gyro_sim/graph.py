@@ -186,11 +186,15 @@ def run_graph(
 
 
 def record(param_files: Sequence[str | Path], overrides: Mapping[str, Value] | None = None,
-           timeout: float = 60.0) -> RecorderNode:
+           timeout: float = 60.0, before_teardown: Callable[[], None] | None = None) -> RecorderNode:
     """Record a loop that runs elsewhere (other processes) with a recorder in this process.
 
     The recorder keeps every message in memory (``RecorderNode.raw``) and ends when
     the run is recorded, fails, or ``timeout`` seconds of wall time have passed.
+    ``before_teardown`` runs after that, before the recorder's participant is deleted: wait there for
+    the peers' processes to end. Fast DDS 2.14 can deadlock deleting a participant while a discovery
+    callback of a leaving peer is in flight (Fast-DDS#6513): seen once here, the test process spinning
+    in ``rcl_node_fini`` for 12 minutes as the three node processes ended with the recording.
 
     Returns:
         The finished recorder node (already destroyed: read its ``raw``, ``first_at``, ``last_at``).
@@ -209,6 +213,8 @@ def record(param_files: Sequence[str | Path], overrides: Mapping[str, Value] | N
                 node.fail(f"no complete recording after {timeout:g} s")
 
         spin_until_finished(executor, [node], tick)
+        if before_teardown is not None:
+            before_teardown()
         return node
 
 

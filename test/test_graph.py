@@ -1,5 +1,6 @@
 """The graph equals the pure-numpy loop bit for bit: in one process and across processes."""
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -74,8 +75,14 @@ def test_three_processes_equal_core_loop(abc_yaml, prefix, tmp_path: Path, metho
     )
     params = [abc_yaml, extra]
     procs = [start_node(prefix, exe, params) for exe in ("plant_node", "controller_node", "estimator_node")]
+
+    def peers_gone() -> None:  # their participants' removal is handled before ours is deleted (Fast-DDS#6513)
+        for p in procs:
+            p.wait(timeout=30)
+        time.sleep(0.3)
+
     try:
-        recorder = record(params)
+        recorder = record(params, before_teardown=peers_gone)
     finally:
         results = finish(procs)
     assert [code for code, _ in results] == [0, 0, 0], [err for _, err in results]
