@@ -88,6 +88,37 @@ def dds_only_where_marked(request, monkeypatch):
     yield
 
 
+TEST_LIMIT_S = 300.0
+"""The longest a test may take (the slowest takes ~25 s alone) before the run ends with every thread's traceback."""
+
+
+_REAL_STDERR: list = []
+
+
+def _real_stderr(config):
+    """The run's own stderr (pytest's capture saved it; a dump into the capture file would be lost)."""
+    if not _REAL_STDERR:
+        capture = config.pluginmanager.getplugin("capturemanager")
+        fd = getattr(getattr(getattr(capture, "_global_capturing", None), "err", None), "targetfd_save", None)
+        _REAL_STDERR.append(os.fdopen(os.dup(fd), "w") if isinstance(fd, int) else sys.__stderr__)
+    return _REAL_STDERR[0]
+
+
+@pytest.fixture(autouse=True)
+def hang_guard(request):
+    """A hung test ends the run after ``TEST_LIMIT_S`` with the tracebacks, not after CI's 90 minutes.
+
+    faulthandler's timer is a C thread: it fires while a deadlocked Fast DDS teardown holds the GIL in
+    ``rcl_node_fini`` (Fast-DDS#6513; seen once: the test process spun there for 12 minutes), where
+    no Python timeout ever runs.
+    """
+    import faulthandler
+
+    faulthandler.dump_traceback_later(TEST_LIMIT_S, exit=True, file=_real_stderr(request.config))
+    yield
+    faulthandler.cancel_dump_traceback_later()
+
+
 @pytest.fixture(scope="session", autouse=True)
 def no_shared_memory_left_behind():
     """Remove the Fast DDS segments this run's killed processes left in /dev/shm (and only those)."""
