@@ -21,6 +21,7 @@ from gyro_estimator.rate_output import RateAverager, published_variance
 from gyro_sim.core.error_signals import ERRORS, error_signals_at
 from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, OMEGA_INDEX, Vector
 from gyro_sim.core.parameters import as_float, as_str
+from gyro_sim.core.safety import estimates_diverged
 from gyro_sim.loop import warmup
 from gyro_sim.ros.cdr import ImuCodec
 from gyro_sim.ros.loop_node import LoopNode, Rejected
@@ -135,8 +136,7 @@ class EstimatorNode(LoopNode):
         theta = self._estimator.theta.tolist()
         bound = as_float(self.values["safety.max_estimate"])
         if not all(abs(v) <= bound for v in theta):  # also catches NaN and inf
-            self.fail(f"the estimates diverged at step {k + 1}: {dict(zip(ESTIMATE_NAMES, theta, strict=True))} "
-                      f"(bound safety.max_estimate = {bound:g})")
+            self.fail(estimates_diverged(k + 1, theta, bound))
             return
         sd = self._estimator.stddev()
         if self._publish_imu is not None:

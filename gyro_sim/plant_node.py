@@ -22,6 +22,7 @@ from gyro_sim.core.model import Vector
 from gyro_sim.core.parameters import RECORDER_WINDOW, ParameterError, as_bool, as_float, as_int, read_parameter_file
 from gyro_sim.core.plant import Propagator
 from gyro_sim.core.rate_profile import first_period
+from gyro_sim.core.safety import state_diverged
 from gyro_sim.core.thermal import ThermalTable
 from gyro_sim.loop import warmup
 from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped, stamp_ns
@@ -289,8 +290,7 @@ class PlantNode(LoopNode):
                                         None if self._thermal is None else self._thermal.at_step(k))
         norm = float(np.sqrt(self._x @ self._x))  # a bound of 1e300 has no square in a double
         if not norm <= self._max_state:  # also catches NaN and inf
-            self.fail(f"the state diverged at step {k + 1}: x = {self._x.tolist()} "
-                      f"(norm bound safety.max_state = {self._max_state:g})")
+            self.fail(state_diverged(k + 1, self._x, self._max_state))
             return
         self._k = k + 1
         if self._k == self.cfg.steps:

@@ -74,9 +74,13 @@ def integrity(bag: Path, read: Checksums) -> tuple[bool | None, str]:
     topics: Mapping[str, Any] = stored["topics"]
     for topic in sorted(set(topics) | set(read.topics)):
         want, got = topics.get(topic), read.topics.get(topic, [0, 0])
-        if not isinstance(want, list) or list(want) != got:
-            what = ("is not in its checksums" if want is None else
-                    f"holds {got[0]} messages, {want[0]} were written" if isinstance(want, list) and
-                    want[:1] != got[:1] else "holds messages that differ from those written")
-            return False, f"ALTERED: topic '{topic}' {what} (CRC-32 sums in metadata.yaml, {KEY})"
+        if want == got:
+            continue
+        if want is None:
+            what = "is not in its checksums"
+        elif isinstance(want, list) and want[:1] != got[:1]:
+            what = f"holds {got[0]} messages, {want[0]} were written"
+        else:
+            what = "holds messages that differ from those written"
+        return False, f"ALTERED: topic '{topic}' {what} (CRC-32 sums in metadata.yaml, {KEY})"
     return True, f"verified: {read.messages()} messages on {len(read.topics)} topics match their CRC-32 sums"

@@ -1,4 +1,4 @@
-"""Where a new bag may go: checked before the first step, in one line."""
+"""Where a bag is, and where a new bag or an output may go: checked before the first step, in one line."""
 
 from __future__ import annotations
 
@@ -31,6 +31,18 @@ def check_bag_path(path: Path, name: str = "parameter 'recorder.path'") -> None:
         raise ParameterError(f"{name} = '{path}': the directory '{ancestor}' is not writable")
 
 
+def has_storage(path: str | Path) -> bool:
+    """A directory that holds an mcap or sqlite3 file."""
+    path = Path(path)
+    return path.is_dir() and any(p.suffix in (".mcap", ".db3") for p in path.iterdir())
+
+
+def nested(a: Path, b: Path) -> bool:
+    """Is ``a`` the path ``b``, or does one lie inside the other (symbolic links resolved)?"""
+    a, b = a.resolve(), b.resolve()
+    return a == b or a in b.parents or b in a.parents
+
+
 def remove_earlier_bag(path: Path, keep: Path | None = None) -> None:
     """Remove the bag an earlier run left at ``path``; anything else there is the user's and stays.
 
@@ -46,11 +58,9 @@ def remove_earlier_bag(path: Path, keep: Path | None = None) -> None:
     if path.is_symlink():
         raise ParameterError(f"{path} is a symbolic link: it is not followed or removed; move it away or choose "
                              "another --out")
-    if keep is not None:
-        a, b = path.resolve(), keep.resolve()
-        if a == b or a in b.parents or b in a.parents:
-            raise ParameterError(f"{path} is where the source bag {keep} lies: it would be destroyed; choose "
-                                 "another --out")
+    if keep is not None and nested(path, keep):
+        raise ParameterError(f"{path} is where the source bag {keep} lies: it would be destroyed; choose "
+                             "another --out")
     own = path.is_dir() and (path / "metadata.yaml").is_file() and all(
         p.name == "metadata.yaml" or p.suffix in (".mcap", ".db3") for p in path.iterdir())
     if not own:

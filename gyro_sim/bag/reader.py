@@ -237,15 +237,6 @@ def vouched_parameters(docs: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[st
     return pairs, unused
 
 
-def config_from_parameters(params: dict[str, dict[str, Any]]) -> LoopConfig:
-    """Rebuild the run's configuration from every node's recorded parameters, by node name.
-
-    Names that are not in the schema (another node's, a newer version's) are passed over.
-    """
-    docs = [{"node": node, "parameters": p} for node, p in params.items()]
-    return LoopConfig.from_values(SCHEMA.resolve(vouched_parameters(docs)[0]))
-
-
 def recorded_rate(cfg: LoopConfig, raw: list[bytes], topic: str = RATE_APPLIED) -> RateProfile:
     """The 'topic' rate profile of a run from the samples its plant applied (``RATE_APPLIED``).
 

@@ -13,6 +13,7 @@ import sqlite3
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from gyro_sim.bag.paths import has_storage
 from gyro_sim.bag.reader import BagError, check_regular_files
 from gyro_sim.bag.writer import BagWriter
 from gyro_sim.core.parameters import LOOP_DEPTH
@@ -42,17 +43,10 @@ class Recovery:
                 f"({', '.join(f'{t} {n}' for t, n in self.messages.items())}) into {self.bag}{lost}")
 
 
-def has_storage(path: str | Path) -> bool:
-    """A directory that holds an mcap or sqlite3 file."""
-    path = Path(path)
-    return path.is_dir() and any(p.suffix in (".mcap", ".db3") for p in path.iterdir())
-
-
 def unfinished(path: str | Path) -> bool:
     """A bag directory without ``metadata.yaml`` that holds an mcap or sqlite3 file."""
     path = Path(path)
-    return path.is_dir() and not (path / "metadata.yaml").exists() and any(
-        p.suffix in (".mcap", ".db3") for p in path.iterdir())
+    return has_storage(path) and not (path / "metadata.yaml").exists()
 
 
 def recover(path: str | Path, out: str | Path | None = None) -> Recovery:

@@ -26,6 +26,7 @@ from gyro_sim.core.model import NO_STDDEV, PlantParameters, to_vector
 from gyro_sim.core.parameters import as_float
 from gyro_sim.core.plant import rk4_matrices
 from gyro_sim.core.reference import reference_table
+from gyro_sim.core.safety import estimates_diverged, state_diverged
 from gyro_sim.core.thermal import ThermalStream
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.compiled import (
@@ -256,6 +257,26 @@ class Members:
             output = rec.output[i] if self.adaptive else None
             out.append(Trajectory(times, rec.state[i], rec.control[i], est, self.x[i].copy(), sd, output))
         return out
+
+    def divergence(self, i: int = 0) -> str:
+        """Why member ``i`` left its bounds, in the line the graph's plant or estimator node stops with ("" if not).
+
+        At ``diverged_at``; after ``run(record=True)`` the line names x or θ at that step, as the node's does.
+        """
+        at = int(self.metric("diverged_at")[i])
+        if at < 0:
+            return ""
+        max_state, max_estimate = self.running.max_state, self.running.max_estimate
+        rec = self.recording
+        if rec is None:
+            return (f"the run diverged at step {at}: the state left safety.max_state = {max_state:g} or an estimate "
+                    f"safety.max_estimate = {max_estimate:g} (or either was not finite)")
+        x = rec.state[i, at]
+        with np.errstate(over="ignore", invalid="ignore"):  # |x| of 1e305 is inf: diverged
+            norm = float(np.sqrt(x @ x))
+        if not norm <= max_state:
+            return state_diverged(at, x, max_state)
+        return estimates_diverged(at, rec.estimates[i, at], max_estimate)
 
     def metric(self, name: str) -> NDArray[np.float64]:
         """One column of the running metrics (``METRIC_FIELDS``)."""

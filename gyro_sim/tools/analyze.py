@@ -19,8 +19,9 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from gyro_controller.laws import LawCode
+from gyro_sim.bag.paths import has_storage
 from gyro_sim.bag.reader import BagError, UnreadableBag, load_run
-from gyro_sim.bag.recover import has_storage, recover, unfinished
+from gyro_sim.bag.recover import recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.loop.metrics import RunMetrics, format_summary, summarize
 from gyro_sim.tools.cli import OutputError, error, interruptible, json_text, output_dir

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -36,9 +35,8 @@ from gyro_sim.bag.paths import remove_earlier_bag
 from gyro_sim.bag.simulated import ImuBag, write_bag
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.model import OMEGA_INDEX, Vector
-from gyro_sim.core.parameters import ParameterError, Value, as_float, check_value, read_parameter_file
+from gyro_sim.core.parameters import ParameterError, Value, check_value, read_parameter_file
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
-from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.bound import thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
@@ -49,7 +47,7 @@ from gyro_sim.tools.cli import OutputError, default_config, error, interruptible
 from gyro_sim.tools.figures_of_merit import (
     LOCK_TIME,
     AllanResult,
-    allan_start_s,
+    allan_start_samples,
     bandwidth,
     output_allan,
     scale_factor,
@@ -61,8 +59,6 @@ METHODS: dict[str, dict[str, Value]] = {
     "least_squares": {"estimator.method": "least_squares", "correction.gamma": [100.0, 100.0, 100.0]},
     "ftr": {"law": "ftr", "estimator.method": "demodulator"},
 }
-STARTUP = LOCK_TIME
-"""Time [units = ms] each run of a method adds before its experiment (``figures_of_merit.LOCK_TIME``)."""
 STARTUP_BAND = 0.01
 """The start-up time: until the rate output stays within this fraction of the staircase's largest rate."""
 STAIRCASE = (-100.0, -50.0, -20.0, 0.0, 20.0, 50.0, 100.0)
@@ -122,7 +118,7 @@ def run(out: Path, setup: Setup, name: str, overrides: dict[str, Value],
         members = Members([cfg])
         members.run(record=True)
         traj = members.trajectories()[0]
-        why = divergence(cfg, traj)
+        why = members.divergence()
         if why:
             print(f"    {method} {name}: failed ({why})", file=sys.stderr, flush=True)
             return None
@@ -132,18 +128,6 @@ def run(out: Path, setup: Setup, name: str, overrides: dict[str, Value],
     output = traj.rate_output[:, 0] if traj.rate_output is not None else traj.estimates[:, OMEGA_INDEX]
     peak = float(np.abs(traj.control).max()) * p.mass * p.q0 * p.omega0**2
     return traj.time / p.omega0, cfg.rate.at(traj.time) * p.omega0, output * p.omega0, peak
-
-
-def divergence(cfg: LoopConfig, traj: Trajectory) -> str:
-    """Why the nodes' safety checks would have stopped the run ('' if they would not)."""
-    bound = as_float(cfg.values["safety.max_state"])
-    norms = np.sqrt(np.sum(traj.state * traj.state, axis=1))
-    if not np.all(norms <= bound):
-        return f"the state diverged at step {int(np.argmin(norms <= bound))} (safety.max_state = {bound:g})"
-    limit = as_float(cfg.values["safety.max_estimate"])
-    if traj.estimates is not None and not np.all(np.abs(traj.estimates) <= limit):
-        return f"the estimates diverged (safety.max_estimate = {limit:g})"
-    return ""
 
 
 def allan_config(setup: Setup, seconds: float, temperature: float, drift_std: float) -> LoopConfig:
@@ -221,7 +205,7 @@ def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
             "drift": None if cfg.drift is None else {"temperature_std_k": cfg.drift.temperature_std,
                                                      "time_constant_s": cfg.drift.time_constant,
                                                      "coefficients_per_k": list(cfg.drift.coefficients)},
-            "settle_s": math.ceil(allan_start_s(cfg) * ALLAN_IMU_RATE - 1e-9) / ALLAN_IMU_RATE,
+            "settle_s": allan_start_samples(cfg, ALLAN_IMU_RATE) / ALLAN_IMU_RATE,
             "wall_s": time.monotonic() - start, "kalibr": kalibr.name}
 
 
@@ -262,7 +246,7 @@ def characterize(out: Path, method: str, quick: bool = False, graph: bool = Fals
     length = {k: v * scale if k != "sine_periods" else v for k, v in LENGTHS.items()}
     for k in ("staircase", "zero_rate"):  # past least squares' prior (estimator.prior_time = 1)
         length[k] = max(length[k], 2.0)
-    startup = STARTUP.get(method, 0.0)
+    startup = LOCK_TIME.get(method, 0.0)  # time [units = ms] each run adds before its experiment
     sines = SINE_HZ[2:5] if quick else SINE_HZ
     sheet: dict[str, Any] = {"method": method, "startup_ms": startup}
     finals, peaks = [], []

@@ -12,6 +12,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, Protocol
 
+from gyro_sim.bag.paths import has_storage
 from gyro_sim.core.exit_codes import ExitCode
 
 
@@ -71,13 +72,7 @@ def output_dir(path: Path, option: str = "--out") -> Path:
 
 def _in_bag(path: Path) -> Path | None:
     """The bag directory ``path`` lies in (one holding metadata.yaml or an .mcap/.db3 file), if any."""
-    for parent in path.parents:
-        if parent.is_dir() and ((parent / "metadata.yaml").exists() or any(parent.glob("*.mcap"))
-                                or any(parent.glob("*.db3"))):
-            return parent
-        if parent == parent.parent:
-            break
-    return None
+    return next((p for p in path.parents if (p / "metadata.yaml").exists() or has_storage(p)), None)
 
 
 def output_file(path: Path, option: str, inputs: Sequence[Path] = (), force: bool = False,

@@ -48,6 +48,11 @@ def allan_start_s(cfg: LoopConfig) -> float:
             + START_MEMORIES * as_float(cfg.values["estimator.output_time"]) / omega0)
 
 
+def allan_start_samples(cfg: LoopConfig, sample_rate_hz: float) -> int:
+    """The rate-output samples (``sample_rate_hz`` a second) that ``allan_start_s`` leaves out."""
+    return int(math.ceil(allan_start_s(cfg) * sample_rate_hz - 1e-9))
+
+
 def output_allan(rate: Vector, sample_rate_hz: float, cfg: LoopConfig) -> AllanResult:
     """The one ARW procedure of every tool: ``allan`` of the rate output past its start-up.
 
@@ -58,7 +63,7 @@ def output_allan(rate: Vector, sample_rate_hz: float, cfg: LoopConfig) -> AllanR
         sample_rate_hz: [Hz of physical time].
         cfg: The run (its law, prior time and output memory).
     """
-    start = int(math.ceil(allan_start_s(cfg) * sample_rate_hz - 1e-9))
+    start = allan_start_samples(cfg, sample_rate_hz)
     memory_s = as_float(cfg.values["estimator.output_time"]) / cfg.physical.omega0
     return allan(np.asarray(rate)[start:], sample_rate_hz, white_from_s=WHITE_FROM_MEMORIES * memory_s)
 

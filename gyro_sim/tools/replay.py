@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from gyro_sim.bag.paths import remove_earlier_bag
+from gyro_sim.bag.paths import nested, remove_earlier_bag
 from gyro_sim.bag.reader import BagError, load_run, read_parameters
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import LOOP_TOPIC_NAMES, NODE_GROUPS, ParameterError, Value
@@ -95,8 +95,7 @@ def reestimate(bag: Path, out: Path, overrides: dict[str, Value], force: bool = 
     """
     import matplotlib.pyplot as plt
 
-    a, b = out.resolve(), bag.resolve()
-    if a == b or a in b.parents or b in a.parents:
+    if nested(out, bag):
         raise ParameterError(f"--out {out} is where the source bag {bag} lies (is, holds or lies in it): its files "
                              "would be written into the bag; choose a directory outside it")
     recorded = load_run(bag)

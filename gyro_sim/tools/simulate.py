@@ -23,7 +23,6 @@ from numpy.typing import NDArray
 from gyro_sim.bag.paths import check_bag_path
 from gyro_sim.bag.simulated import write_bag
 from gyro_sim.core.exit_codes import ExitCode
-from gyro_sim.core.model import ESTIMATE_NAMES
 from gyro_sim.core.parameters import ParameterError, as_float
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.loop.batch import METRICS, summarize_members
@@ -152,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a full disk, /dev/full: the rows written so far stay
         return error("gyro_simulate", f"cannot write --rate-out {args.rate_out}: {exc.strerror or exc}",
                      ExitCode.FAILURE)
-    diverged = divergence(members, cfg)
+    diverged = members.divergence()
     if diverged:
         return error("gyro_simulate", diverged + ("; no bag written" if args.bag else ""),
                      ExitCode.FAILURE)
@@ -173,25 +172,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.rate_out or not record:  # a recorded run's table has the limit already
         print(format_limit(cfg, writer.kept if writer is not None else [], args.rate_interval))
     return ExitCode.OK
-
-
-def divergence(members: Members, cfg: LoopConfig) -> str:
-    """What left its bound, as the graph's plant or estimator node says it ("" if nothing did)."""
-    at = int(members.metric("diverged_at")[0])
-    if at < 0:
-        return ""
-    max_state, max_estimate = as_float(cfg.values["safety.max_state"]), as_float(cfg.values["safety.max_estimate"])
-    rec = members.recording
-    if rec is None:
-        return (f"the run diverged at step {at}: the state left safety.max_state = {max_state:g} or an estimate "
-                f"safety.max_estimate = {max_estimate:g} (or either was not finite)")
-    x = rec.state[0, at]
-    with np.errstate(over="ignore", invalid="ignore"):  # |x| of 1e305 is inf: diverged
-        norm = float(np.sqrt(x @ x))
-    if not norm <= max_state:
-        return f"the state diverged at step {at}: x = {x.tolist()} (norm bound safety.max_state = {max_state:g})"
-    theta = dict(zip(ESTIMATE_NAMES, rec.estimates[0, at].tolist(), strict=True))
-    return f"the estimates diverged at step {at}: {theta} (bound safety.max_estimate = {max_estimate:g})"
 
 
 def format_limit(cfg: LoopConfig, means: list[float], interval_s: float) -> str:
