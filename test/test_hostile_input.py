@@ -240,6 +240,8 @@ def test_a_scheduler_that_is_not_dask_is_one_line_within_seconds(tmp_path, capsy
     (["--quick", "--allan-seconds", "nan"], "--allan-seconds nan: allowed: > 0"),
     (["--temperature", "-5"], "--temperature -5: parameter 'noise.temperature' = -5.0 is out of range"),
     (["--drift-std", "inf"], "--drift-std inf: parameter 'drift.temperature_std' = inf is not finite"),
+    (["--temperature", "1e300"], "--temperature 1e+300: parameter 'noise.temperature' = 1e+300 is out of range"),
+    (["--allan-seconds", "1e300"], "--allan-seconds 1e+300: allowed: > 0 and <= 1000 s of physical time"),
 ])
 def test_characterize_checks_its_options_before_the_first_experiment(tmp_path, capsys, args, message):
     """Each option is checked before any experiment runs.
@@ -442,3 +444,12 @@ def test_a_run_that_blows_up_ends_with_exit_1_not_nan_metrics(tmp_path, capsys, 
     out, err = capsys.readouterr()
     line = one_line(err, "gyro_simulate")
     assert " diverged at step " in line and "nan" not in out.lower(), (line, out)
+
+
+def test_an_integer_parameter_beyond_64_bits_is_refused(tmp_path, capsys):
+    """A ROS integer parameter is an int64: ``disturbance.seed: 10²³`` ran in gyro_simulate (exit 0), no node can take it."""
+    params = tmp_path / "seed.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    disturbance.seed: 100000000000000000000000\n")
+    assert gyro_simulate([str(ABC), str(params), "--quiet"]) == 2
+    line = one_line(capsys.readouterr().err, "gyro_simulate")
+    assert "'disturbance.seed' = 100000000000000000000000 is not a 64-bit integer" in line, line
