@@ -447,7 +447,7 @@ def test_a_run_that_blows_up_ends_with_exit_1_not_nan_metrics(tmp_path, capsys, 
 
 
 def test_an_integer_parameter_beyond_64_bits_is_refused(tmp_path, capsys):
-    """A ROS integer parameter is an int64: ``disturbance.seed: 10²³`` ran in gyro_simulate (exit 0), no node can take it."""
+    """A ROS integer parameter is an int64: ``disturbance.seed: 10²³`` ran in gyro_simulate (exit 0)."""
     params = tmp_path / "seed.yaml"
     params.write_text("/**:\n  ros__parameters:\n    disturbance.seed: 100000000000000000000000\n")
     assert gyro_simulate([str(ABC), str(params), "--quiet"]) == 2
