@@ -130,6 +130,8 @@ class PlantNode(LoopNode):
         if self.cfg.drift is not None:
             drift = self.cfg.drift
             thermal += f", temperature drift {drift.temperature_std:g} K over {drift.time_constant:g} s"
+            if drift.thermal_time > 0.0:
+                thermal += f" through a die of thermal time {drift.thermal_time:g} s"
         return (f"rate profile {self.cfg.rate.kind}, Omega_z = {self.cfg.physical.omega_z:g} rad/s, noise std "
                 f"{d.noise_std:g}, step {list(d.step_amplitude)}{thermal}")
 

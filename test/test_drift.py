@@ -74,3 +74,48 @@ def test_the_drift_moves_the_rate_output():
         run = simulate(config(**base, **drift))
         spreads.append(float(np.std(run.rate_output[50_000:, 0])) * 1000.0)
     assert spreads[1] > 20 * spreads[0], spreads
+
+
+def test_a_die_with_a_thermal_time_is_smooth_and_keeps_its_std():
+    """τ_th = 50 ms on τ = 10 ms, σ = 0.5 K: the die's ΔT keeps σ, its steps are small and correlated.
+
+    40,000 samples (one a ms): σ within 5 % (~±3 % at its ~1,000 independent values); the steps'
+    std ≤ 1/10 of the Gauss–Markov process's own (measured 0.022 against 0.22 K) and consecutive steps
+    correlated > 0.9 (the Gauss–Markov's: ≈ −0.05): the white jumps are gone. Blocks of 4,096 and
+    65,536 periods give the same bits.
+    """
+    smooth = DriftSpec(0.5, 0.01, (0.0, 0.0, 0.0), 1e-3, seed=4, thermal_time=0.05)
+    a = samples(smooth, 40_000 * DRIFT_PERIODS, 65_536)
+    assert np.array_equal(a, samples(smooth, 40_000 * DRIFT_PERIODS, 4096))
+    assert a.std() == pytest.approx(0.5, rel=0.05)
+    rough = samples(DriftSpec(0.5, 0.01, (0.0, 0.0, 0.0), 1e-3, seed=4), 40_000 * DRIFT_PERIODS, 65_536)
+    steps, rough_steps = np.diff(a), np.diff(rough)
+    assert steps.std() < 0.1 * rough_steps.std(), (steps.std(), rough_steps.std())
+    assert np.corrcoef(steps[:-1], steps[1:])[0, 1] > 0.9
+    assert abs(np.corrcoef(rough_steps[:-1], rough_steps[1:])[0, 1]) < 0.1
+
+
+def test_a_smooth_die_adds_no_white_noise_to_the_rate():
+    """The gradient law at 300 K, 10 s, drift σ = 0.1 K over τ = 100 s, the same thermal draws in each run.
+
+    Held 1 ms, the drift's jumps are white noise on the rate: ARW ≥ 1.5× the drift-free one (measured
+    2.5× over 20 s, bench/drift_smoothing.py); through a die of τ_th = 5 s within 5 % of it (measured
+    1.003). Least squares, less sensitive: 1.012 and 1.000 (the bench).
+    """
+    from gyro_sim.loop.members import Members
+    from gyro_sim.tools.characterize import ALLAN_IMU_RATE, Setup, allan_config
+    from gyro_sim.tools.figures_of_merit import output_allan
+
+    setup = Setup.of("gradient")
+
+    def arw(drift_std, thermal_time):
+        base = allan_config(setup, 10.0, 300.0, drift_std)
+        cfg = LoopConfig.from_files(*setup.files, overrides={**base.values, "drift.thermal_time": thermal_time})
+        chunks = []
+        Members([cfg]).run(chunk=65_536, mean_every=cfg.imu_periods,
+                           on_chunk=lambda _, samples: chunks.append(samples[0, :, 0].copy()))
+        return output_allan(np.concatenate(chunks) * cfg.physical.omega0, ALLAN_IMU_RATE, cfg).arw_deg_sqrt_h
+
+    free, held, smooth = arw(0.0, 0.0), arw(0.1, 0.0), arw(0.1, 5.0)
+    assert held > 1.5 * free, (free, held)
+    assert smooth == pytest.approx(free, rel=0.05), (free, smooth)

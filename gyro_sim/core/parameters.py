@@ -464,6 +464,11 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("drift.time_constant", "plant", 100.0,
                   "correlation time tau [s of physical time] of the temperature wander", minimum=0.0,
                   open_minimum=True),
+    ParameterSpec("drift.thermal_time", "plant", 0.0,
+                  "the die's thermal time constant tau_th [s]: its temperature follows the Gauss-Markov environment "
+                  "through a first-order low-pass (smooth: no white jumps every 1000 periods; drift.temperature_std "
+                  "stays the die's std); 0 = off, the die is the Gauss-Markov process itself", minimum=0.0,
+                  maximum=1e9),
     ParameterSpec("drift.coefficients", "plant", [-6e-5, 1e-3, 1e-3],
                   "[c_k, c_q, c_d]: relative change per kelvin [1/K] of k_xx and k_yy (2 x the frequency's TCF; "
                   "silicon -30 ppm/K), of k_xy (quadrature) and of d_xy (damping coupling)", length=3),

@@ -20,7 +20,8 @@ import numpy as np
 from gyro_controller.laws import LawCode
 from gyro_estimator.least_squares import PARAMETERS, fisher_information, regressors
 from gyro_sim.core.model import Vector
-from gyro_sim.core.thermal import arw_limit
+from gyro_sim.core.readout import READOUT_LEVELS, arw_limit_with_readout
+from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR, arw_limit
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
 
@@ -73,16 +74,42 @@ def cramer_rao(traj: Trajectory, cfg: LoopConfig) -> Bound:
     return Bound(np.concatenate([sd[:7], sd[-2:]]), "", periods)
 
 
-def thermal_arw_limit(cfg: LoopConfig) -> float | None:
-    """The thermal ARW limit N [rad/√s] of ``cfg``'s device and drive (``arw_limit``), or None at T = 0.
+def _drive(cfg: LoopConfig) -> tuple[Vector, Vector, Vector]:
+    """(A, ω, φ) of the drive: the reference's, or law ftr's x axis alone.
 
-    The drive is the reference's, or for law ftr the x axis alone at amplitude ``ftr.amplitude`` and the
-    true plant's resonance √K_xx (where the PLL holds it).
+    Law ftr drives at amplitude ``ftr.amplitude`` and the true plant's resonance √K_xx (where the PLL holds it).
     """
+    if cfg.law.code == LawCode.FTR:
+        resonance = np.sqrt(cfg.plant.stiffness[0, 0])
+        return np.array([cfg.drive.amplitude, 0.0]), np.array([resonance, 0.0]), np.zeros(2)
+    ref = cfg.reference
+    return ref.amplitude, ref.frequency, ref.phase
+
+
+def thermal_arw_limit(cfg: LoopConfig) -> float | None:
+    """The thermal ARW limit N [rad/√s] of ``cfg``'s device and drive (``arw_limit``), or None at T = 0."""
     if cfg.thermal is None:
         return None
-    if cfg.law.code == LawCode.FTR:
-        drive = np.array([cfg.drive.amplitude, 0.0]), np.array([np.sqrt(cfg.plant.stiffness[0, 0]), 0.0])
-        return arw_limit(*drive, np.zeros(2), cfg.thermal.psd, cfg.physical)
-    ref = cfg.reference
-    return arw_limit(ref.amplitude, ref.frequency, ref.phase, cfg.thermal.psd, cfg.physical)
+    return arw_limit(*_drive(cfg), cfg.thermal.psd, cfg.physical)
+
+
+def readout_arw_limit(cfg: LoopConfig, position_noise: float) -> float | None:
+    """The ARW limit N [rad/√s] of ``cfg``'s device and drive with a pick-off of ``position_noise`` [m/√Hz].
+
+    Thermal noise (if any) and white readout noise per axis (``arw_limit_with_readout``); None with neither.
+    """
+    if cfg.thermal is None and position_noise == 0.0:
+        return None
+    psd = np.zeros((2, 2)) if cfg.thermal is None else cfg.thermal.psd
+    return arw_limit_with_readout(*_drive(cfg), psd, cfg.plant, cfg.physical, position_noise)
+
+
+def pickoff_limits(cfg: LoopConfig) -> list[tuple[float, float]]:
+    """(q_n [m/√Hz], ARW limit [°/√h]) at the pick-off levels of ``READOUT_LEVELS`` past 0, thermal noise included."""
+    return [(q, float(readout_arw_limit(cfg, q) or 0.0) * DEG_PER_ROOT_HOUR) for q in READOUT_LEVELS[1:]]
+
+
+def format_pickoff_limits(limits: list[tuple[float, float]]) -> str:
+    """One line: what the limit becomes once the loop reads the mass through a pick-off (docs/electronics.md)."""
+    levels = ", ".join(f"{q:g} m/√Hz {n:.3g}" for q, n in limits)
+    return f"the limit with a pick-off of {levels} °/√h (this loop reads the exact state: docs/electronics.md)"

@@ -166,7 +166,8 @@ class LoopConfig:
             drift=(DriftSpec(f("drift.temperature_std"), f("drift.time_constant"),
                              (floats("drift.coefficients")[0], floats("drift.coefficients")[1],
                               floats("drift.coefficients")[2]),
-                             DRIFT_PERIODS * dt / physical.omega0, as_int(v["disturbance.seed"]))
+                             DRIFT_PERIODS * dt / physical.omega0, as_int(v["disturbance.seed"]),
+                             f("drift.thermal_time"))
                    if f("drift.temperature_std") > 0.0 else None),
             law=law,
             control_gains=ControlGains(np.array(floats("gains.c1")).reshape(2, 2),

@@ -13,7 +13,7 @@ from gyro_sim.core.model import ESTIMATE_NAMES, OMEGA_INDEX, Matrix, Vector, to_
 from gyro_sim.core.signals import sine_response
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.core.trajectory import Trajectory
-from gyro_sim.loop.bound import cramer_rao, thermal_arw_limit
+from gyro_sim.loop.bound import cramer_rao, format_pickoff_limits, pickoff_limits, thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 
 SETTLING_BAND = 0.02
@@ -79,6 +79,8 @@ class ThermalMetrics:
     arw_limit_deg_sqrt_h: float
     stddev_limit_rad_s: float
     efficiency: float | None
+    pickoff_limits_deg_sqrt_h: list[tuple[float, float]]
+    """(q_n [m/√Hz], the ARW limit [°/√h] with a pick-off of q_n): what the perfect sensors hide."""
 
 
 @dataclass(frozen=True)
@@ -304,7 +306,8 @@ def _thermal_metrics(cfg: LoopConfig, horizon: float, stddev_rad_s: float | None
     after = limit / np.sqrt(horizon / cfg.physical.omega0)
     return ThermalMetrics(cfg.thermal.temperature if cfg.thermal is not None else 0.0, limit,
                           limit * DEG_PER_ROOT_HOUR, after,
-                          None if stddev_rad_s is None or stddev_rad_s <= 0.0 else after / stddev_rad_s)
+                          None if stddev_rad_s is None or stddev_rad_s <= 0.0 else after / stddev_rad_s,
+                          pickoff_limits(cfg))
 
 
 def format_omega(w: RateMetrics) -> str:
@@ -355,6 +358,7 @@ def format_summary(m: RunMetrics) -> str:
         lines.append(f"thermal limit at {th.temperature_k:g} K: ARW {th.arw_limit_deg_sqrt_h:.3g} °/√h "
                      f"({th.arw_limit_rad_sqrt_s:.3g} rad/√s), 1σ ≥ {th.stddev_limit_rad_s:.3g} rad/s "
                      f"after this run{eff}")
+        lines.append(format_pickoff_limits(th.pickoff_limits_deg_sqrt_h))
     if (d := m.drive) is not None:
         bands = d.lock_bands
         lines.append(f"drive (PLL + AGC): locked at t = {d.lock_time:.4g} (|A/A_set − 1| < {bands[0]:g}, "

@@ -37,7 +37,7 @@ from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.model import OMEGA_INDEX, Vector
 from gyro_sim.core.parameters import ParameterError, Value, check_value, read_parameter_file
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
-from gyro_sim.loop.bound import thermal_arw_limit
+from gyro_sim.loop.bound import pickoff_limits, thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.loop.metrics import settling_time
@@ -200,10 +200,12 @@ def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
             "rate_random_walk_deg_h_sqrt_h": result.rate_random_walk_deg_h_sqrt_h,
             "rate_random_walk_interval_deg_h_sqrt_h": list(result.rate_random_walk_interval_deg_h_sqrt_h),
             "thermal_limit_deg_sqrt_h": limit_deg,
+            "pickoff_limits_deg_sqrt_h": [[q, n] for q, n in pickoff_limits(cfg)],
             "efficiency": None if limit_deg is None else limit_deg / result.arw_deg_sqrt_h,
             "seconds": seconds, "temperature_k": temperature, "imu_rate_hz": ALLAN_IMU_RATE,
             "drift": None if cfg.drift is None else {"temperature_std_k": cfg.drift.temperature_std,
                                                      "time_constant_s": cfg.drift.time_constant,
+                                                     "thermal_time_s": cfg.drift.thermal_time,
                                                      "coefficients_per_k": list(cfg.drift.coefficients)},
             "settle_s": allan_start_samples(cfg, ALLAN_IMU_RATE) / ALLAN_IMU_RATE,
             "wall_s": time.monotonic() - start, "kalibr": kalibr.name}
@@ -316,6 +318,11 @@ def _interval_cell(s: dict[str, Any], key: str, interval: str) -> str:
     return f"{value:.3g} ({bounds[0]:.3g}–{bounds[1]:.3g})"
 
 
+def _pickoff_cell(s: dict[str, Any]) -> str:
+    limits = (s.get("allan") or {}).get("pickoff_limits_deg_sqrt_h")
+    return " / ".join(f"{n:.3g}" for _, n in limits) if limits else "—"
+
+
 def _bias_cell(s: dict[str, Any]) -> str:
     a = s.get("allan") or {}
     if not a.get("floor_reached", True):  # σ never turned up: an upper bound, no interval
@@ -352,6 +359,7 @@ def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
         ("thermal ARW limit [°/√h]; efficiency (limit / ARW)",
          lambda s: _cell(get(s, "allan", "thermal_limit_deg_sqrt_h"), ".3g") + "; "
          + _cell(get(s, "allan", "efficiency"), ".2f")),
+        ("ARW limit with a pick-off of 1e-15 / 1e-14 / 1e-13 m/√Hz [°/√h] (not modelled yet)", _pickoff_cell),
         ("bias instability [°/h] (min σ / 0.664; 68 % interval)", _bias_cell),
         ("Allan minimum [°/h] at τ [s]", lambda s: _cell(get(s, "allan", "minimum_deg_h"), ".3g") + " at "
          + _cell(get(s, "allan", "minimum_tau_s"), ".3g")),

@@ -1,0 +1,98 @@
+"""The pick-off: what a displacement readout's white noise costs the angular-rate estimate.
+
+A real gyro measures the proof mass's position through a capacitive pick-off and its amplifier, never
+its velocity. White readout noise of one-sided amplitude spectral density q_n [m/√Hz] per axis (x and y,
+independent) then adds to the thermal force noise: seen as a force, a position error n costs Z(ω)·n,
+with the full 2×2 dynamic stiffness Z(ω) = K − ω² + iω(D + 2Ω_z J) (force per mass, the model's units).
+For drive lines of position phasor Q at ω (q = Re Q e^{iωt}) the Fisher information rate on Ω_z is
+
+    I = ½ Σ_lines Fᴴ (S + (r/2)·Z Zᴴ)⁻¹ F,   F = 2iω·J Q,   J = [[0, −1], [1, 0]],
+
+with S the two-sided thermal force PSD (``gyro_sim.core.thermal.force_psd``) and r/2 the two-sided
+readout PSD (r = q_n² in the model's units), and the ARW limit is N = 1/√I. Both channels see the
+readout noise through the same Z: one scalar per axis would miss the coupling (up to 2.5× for FTR).
+It is the Whittle form of the Fisher information of a stationary linear-Gaussian model; a
+Kalman–Bucy filter's innovations give the same (test/test_readout.py; ../shared/physics/READOUT.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gyro_sim.core.model import Matrix, PhysicalParameters, PlantParameters
+
+READOUT_LEVELS = (0.0, 1e-15, 1e-14, 1e-13)
+"""Pick-off noise levels [m/√Hz] the tools state limits at: none, an ideal amplifier, a good charge
+amplifier (1.7e-14 is published), a transimpedance front end (1.3e-13); MEMS readout chips: 1e-13–1e-12."""
+
+_J = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+
+def readout_psd(position_noise: float, physical: PhysicalParameters) -> float:
+    """The one-sided PSD r of a pick-off of ASD ``position_noise`` [m/√Hz], in the model's units.
+
+    Length is counted in q0 and time in 1/ω0, so r = q_n²·ω0/q0².
+    """
+    return float(position_noise**2 * physical.omega0 / physical.q0**2)
+
+
+def dynamic_stiffness(plant: PlantParameters, omega: float) -> NDArray[np.complex128]:
+    """Z(ω) = K − ω² I + iω(D + 2Ω_z J), the force per mass [q0·ω0²] a position phasor [q0] at ω needs."""
+    damping = np.asarray(plant.damping, dtype=float) + 2.0 * float(plant.omega_z) * _J
+    return np.asarray(plant.stiffness, dtype=float) - omega**2 * np.eye(2) + 1j * omega * damping
+
+
+def drive_lines(amplitude: NDArray[np.float64], frequency: NDArray[np.float64],
+                phase: NDArray[np.float64]) -> list[tuple[float, NDArray[np.complex128]]]:
+    """The drive q = A cos(ωt + φ) per axis as lines (ω, Q): axes at one frequency share a line."""
+    lines: dict[float, NDArray[np.complex128]] = {}
+    for axis in range(2):
+        if amplitude[axis] == 0.0:
+            continue
+        q = lines.setdefault(float(frequency[axis]), np.zeros(2, dtype=complex))
+        q[axis] += amplitude[axis] * np.exp(1j * phase[axis])
+    return sorted(lines.items())
+
+
+def fisher_rate(lines: Sequence[tuple[float, NDArray[np.complex128]]], psd: Matrix, plant: PlantParameters,
+                readout: float) -> float:
+    """I on Ω_z per unit of time, both in the model's units (module docstring).
+
+    Args:
+        lines: (ω, Q) of the drive (``drive_lines``).
+        psd: Two-sided thermal force PSD per mass S (2×2, the model's units).
+        plant: The true plant (Z's D, K, Ω_z).
+        readout: One-sided readout PSD r per axis (``readout_psd``).
+    """
+    total = 0.0
+    for omega, q in lines:
+        z = dynamic_stiffness(plant, omega)
+        noise = np.asarray(psd, dtype=complex) + readout / 2.0 * (z @ z.conj().T)
+        force = 2j * omega * (_J @ q)
+        total += 0.5 * float(np.real(force.conj() @ np.linalg.solve(noise, force)))
+    return total
+
+
+def arw_limit_with_readout(amplitude: NDArray[np.float64], frequency: NDArray[np.float64], phase: NDArray[np.float64],
+                           psd: Matrix, plant: PlantParameters, physical: PhysicalParameters,
+                           position_noise: float) -> float:
+    """The ARW limit N [rad/√s] of a drive q = A cos(ωt + φ) under thermal and pick-off noise.
+
+    Args:
+        amplitude: [A1, A2] (units of q0).
+        frequency: [ω1, ω2] (units of ω0).
+        phase: [φ1, φ2] [rad].
+        psd: Two-sided thermal force PSD per mass (``force_psd``; 2×2, the model's units).
+        plant: The true plant.
+        physical: ω0, q0 of the units.
+        position_noise: q_n, the pick-off's one-sided ASD per axis [m/√Hz].
+
+    Returns:
+        N in rad/√s of physical time (inf if the drive carries no information).
+    """
+    rate = fisher_rate(drive_lines(amplitude, frequency, phase), psd, plant, readout_psd(position_noise, physical))
+    # σ of Ω_z·ω0 over τ·ω0 units: N = ω0/√(I·ω0)
+    return float(np.sqrt(physical.omega0 / rate)) if rate > 0.0 else float("inf")
