@@ -84,3 +84,19 @@ def test_matched_modes_pay_off_only_with_the_quadrature_trimmed():
     got = [readout_arw_limit(c, q) * DEG_PER_ROOT_HOUR for c in (matched, trimmed) for q in (1e-14, 1e-13)]
     assert got == pytest.approx([0.1118, 0.7144, 0.0857, 0.0858], rel=6e-4)
     assert readout_arw_limit(trimmed, 1e-13) == pytest.approx(kalman_bucy_limit(trimmed, 1e-13), rel=0.02)
+
+
+def test_an_adc_adds_its_quantisation_noise():
+    """16 bits over ±2 µm at 1 MS/s: 2.5e-14 m/√Hz (READOUT.md); 20 bits 1.6e-15; and from samples.
+
+    A drive of 1 µm at an irrational multiple of the sample rate, rounded to the LSB: the error's
+    variance is Δ²/12 within 2 % (10⁶ samples).
+    """
+    from gyro_sim.core.readout import quantisation_asd
+
+    assert quantisation_asd(16, 2e-6, 1e6) == pytest.approx(2.49e-14, rel=2e-3)
+    assert quantisation_asd(20, 2e-6, 1e6) == pytest.approx(1.56e-15, rel=2e-3)
+    lsb = 4e-6 / 2**16
+    q = 1e-6 * np.cos(2 * np.pi * (np.sqrt(2.0) / 1000.0) * np.arange(1_000_000))
+    error = np.round(q / lsb) * lsb - q
+    assert np.var(error) * 2.0 / 1e6 == pytest.approx(quantisation_asd(16, 2e-6, 1e6) ** 2, rel=0.02)

@@ -31,6 +31,17 @@ amplifier (1.7e-14 is published), a transimpedance front end (1.3e-13); MEMS rea
 _J = np.array([[0.0, -1.0], [1.0, 0.0]])
 
 
+def quantisation_asd(bits: int, full_scale: float, sample_rate: float) -> float:
+    """The white-noise ASD [m/√Hz] of an ADC of ``bits`` over ±``full_scale`` [m] at ``sample_rate`` [Hz].
+
+    One LSB Δ = 2·full_scale/2^bits; rounding adds Δ²/12 a sample, spread over 0 … sample_rate/2:
+    q = Δ/√(6·sample_rate) (16 bits over ±2 µm at 1 MS/s: 2.5e-14 m/√Hz; 20 bits 1.6e-15). It adds to the
+    pick-off's in quadrature while the signal spans many LSBs (no clipping).
+    """
+    lsb = 2.0 * full_scale / 2.0**bits
+    return float(lsb / np.sqrt(6.0 * sample_rate))
+
+
 def readout_psd(position_noise: float, physical: PhysicalParameters) -> float:
     """The one-sided PSD r of a pick-off of ASD ``position_noise`` [m/√Hz], in the model's units.
 
