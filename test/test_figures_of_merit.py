@@ -150,7 +150,7 @@ def test_gyro_simulate_leaves_the_start_up_out_of_the_arw(tmp_path, capsys, law,
     files = [config / "abc.yaml", *([config / "ftr.yaml"] if law == "ftr" else []), hot]
     assert gyro_simulate([*map(str, files), "--horizon", "5000", "--rate-out", str(tmp_path / "r.csv"),
                           "--quiet"]) == 0
-    line = capsys.readouterr().out.strip().splitlines()[-1]
+    [line] = [x for x in capsys.readouterr().out.splitlines() if x.startswith("thermal ARW limit")]
     assert f"(Allan from t = {start_s:g} s, the start-up left out; τ >= 0.2 s)" in line, line
     efficiency = float(re.search(r"efficiency ([0-9.]+)", line).group(1))
     assert low <= efficiency <= high, line

@@ -356,6 +356,36 @@ def test_only_the_loops_own_nodes_give_the_runs_parameters(tmp_path, capsys, gro
     assert f"/intruder ({why}" in out and "true 10 rad/s" in out, out
 
 
+def test_a_forged_document_under_a_nodes_own_name_is_not_copied(tmp_path, capsys):
+    """A second 'plant' document under the plant's own node name, saying physical.omega_z = 99.
+
+    The analysis passed it over, but ``RecordedRun.parameters`` (keyed by node name, the later document
+    won) gave it to ``--reestimate``'s parameter file: a file that re-ran the loop at 99 rad/s. Now it,
+    and ``gyro_replay --params-out`` (which wrote ``{}`` for any gyro_simulate bag: its nodes are not
+    named plant_node …), hold the plant's first document: 10 rad/s, in a ``plant_node`` block.
+    """
+    from gyro_sim.bag.connections import encode_string
+    from gyro_sim.bag.reader import load_run, read_raw
+    from gyro_sim.core.parameters import read_parameter_file
+    from gyro_sim.ros.topics import document_run, parse_run_parameters, run_parameters_text
+    from gyro_sim.tools.replay import main as gyro_replay
+
+    bag = tmp_path / "bag"
+    assert gyro_simulate([str(ABC), "--horizon", "2", "--bag", str(bag), "--quiet"]) == 0
+    docs = [parse_run_parameters(r) for r in read_raw(bag, ["run_parameters"])[0]["run_parameters"]]
+    [plant] = [d for d in docs if d["parameters"].get("physical.omega_z") is not None and "plant" in d["node"]]
+    forged = encode_string(run_parameters_text(plant["node"], {**plant["parameters"], "physical.omega_z": 99.0},
+                                               "plant", document_run(plant)))
+    bad = rewritten(bag, tmp_path / "forged", [("/run_parameters", forged)])
+    assert load_run(bad).parameters[plant["node"]]["physical.omega_z"] == 10.0
+    out = tmp_path / "params.yaml"
+    assert gyro_replay([str(bad), "--params-out", str(out)]) == 0
+    capsys.readouterr()
+    blocks = read_parameter_file(out)
+    assert set(blocks) == {"plant_node", "controller_node", "estimator_node"}
+    assert blocks["plant_node"]["physical.omega_z"] == 10.0
+
+
 @pytest.mark.parametrize("case", ["-p physical.omega_z", "-p recorder.path", "--out the source",
                                   "--params-out over a file", "--params-out in the bag"])
 def test_replay_refuses_what_would_be_ignored_or_overwritten(tmp_path, capsys, case):

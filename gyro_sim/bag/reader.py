@@ -60,7 +60,8 @@ class RecordedRun:
         path: The bag directory.
         cfg: Configuration rebuilt from the recorded parameters.
         trajectory: The recorded trajectory (the steps present on every topic).
-        parameters: {node: {parameter: value}} as each node published them.
+        parameters: {node: {parameter: value}} as the loop's nodes published them (``vouched_documents``:
+            the first document of each group; a forged second one under a node's name is not read).
         counts: Messages per topic.
         complete: True if the bag holds every step of the configured horizon.
         changes: Run-time parameter changes, ``{node, step, changes}`` in step order (empty if none).
@@ -81,6 +82,8 @@ class RecordedRun:
     integrity: str = "unverified"
     unused_documents: list[str] = field(default_factory=list)
     """run_parameters documents that are not the loop nodes' own, each ``node (why)`` (``vouched_parameters``)."""
+    group_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """{group: parameters} of the loop nodes' documents: what a parameter file to run the loop again holds."""
 
     @property
     def set_aside(self) -> dict[str, int]:
@@ -179,7 +182,7 @@ def read_raw(path: str | Path, topics: Iterable[str] | None = None,
 
 
 def read_parameters(path: str | Path) -> dict[str, dict[str, Any]]:
-    """{node: parameters} recorded in a bag, reading only ``run_parameters``.
+    """{group: parameters} the loop's nodes recorded in a bag (``recorded_parameters``), reading only ``run_parameters``.
 
     Raises:
         BagError: if the bag is unreadable or has no ``run_parameters``.
@@ -206,17 +209,16 @@ def run_documents(raw: list[bytes]) -> list[dict[str, Any]]:
 
 
 def recorded_parameters(raw: list[bytes]) -> dict[str, dict[str, Any]]:
-    """{node: parameters} from the ``run_parameters`` messages of a bag (every document, as recorded)."""
-    return {doc["node"]: doc["parameters"] for doc in run_documents(raw)}
+    """{group: parameters} of the documents the run's own nodes vouch for (``vouched_documents``)."""
+    return {document_group(doc): doc["parameters"] for doc in vouched_documents(run_documents(raw))[0]}
 
 
-def vouched_parameters(docs: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[str, Any]], list[str]]:
-    """The (name, value) pairs the run's own nodes vouch for, and the documents not used.
+def vouched_documents(docs: Iterable[Mapping[str, Any]]) -> tuple[list[Mapping[str, Any]], list[str]]:
+    """The loop nodes' documents (the first of each group of ``LOOP_GROUPS``) and the others, ``node (why)``.
 
-    A loop node's document (group plant, controller, estimator or recorder; the first of each group)
-    gives its group's parameters; the shared ones are the plant's. Any other document (a player's, a
-    stranger's with the run's id, a second one of a group) gives nothing and is listed, ``node (why)``:
-    a document of group 'player' that said physical.omega_z = 99 made the analysis report that rate.
+    Any other document (a player's, a stranger's with the run's id, a second one of a group, perhaps
+    under the same node name) is listed, never used: a document of group 'player' that said
+    physical.omega_z = 99 made the analysis report that rate.
     """
     used: dict[str, Mapping[str, Any]] = {}
     unused: list[str] = []
@@ -228,9 +230,20 @@ def vouched_parameters(docs: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[st
             unused.append(f"{doc['node']} (a second document of group '{group}'; {used[group]['node']}'s is used)")
         else:
             used[group] = doc
+    return [used[g] for g in LOOP_GROUPS if g in used], unused
+
+
+def vouched_parameters(docs: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[str, Any]], list[str]]:
+    """The (name, value) pairs the run's own nodes vouch for, and the documents not used.
+
+    A loop node's document (``vouched_documents``) gives its group's parameters; the shared ones are the
+    plant's.
+    """
+    used, unused = vouched_documents(docs)
+    by_group = {document_group(doc): doc for doc in used}
     pairs: list[tuple[str, Any]] = []
     for group in reversed(LOOP_GROUPS):  # the plant's shared values last: its are the run's
-        own = used.get(group)
+        own = by_group.get(group)
         if own is not None:
             pairs += [(n, v) for n, v in own["parameters"].items()
                       if n in SCHEMA.specs and SCHEMA.specs[n].group in (group, "shared")]
@@ -278,7 +291,7 @@ def load_run(path: str | Path) -> RecordedRun:
     try:
         docs = run_documents(raw[PARAMETERS])
         pairs, unused = vouched_parameters(docs)
-        params = {doc["node"]: doc["parameters"] for doc in docs}
+        params = {doc["node"]: doc["parameters"] for doc in vouched_documents(docs)[0]}
         cfg = LoopConfig.from_values(SCHEMA.resolve(pairs))
     except BagError as exc:
         raise BagError(f"{path}: {exc}") from None
@@ -298,7 +311,8 @@ def load_run(path: str | Path) -> RecordedRun:
         changes = sorted((parse_parameter_change(r) for r in raw.get(PARAMETER_CHANGES, [])), key=lambda c: c["step"])
     except CdrError as exc:
         raise BagError(f"{path}: {exc}") from None
+    groups = {document_group(doc): doc["parameters"] for doc in vouched_documents(docs)[0]}
     return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps, changes, stops, verified, said,
-                       unused)
+                       unused, groups)
 
 

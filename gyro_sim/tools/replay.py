@@ -33,12 +33,13 @@ from gyro_sim.tools.plots import plot_estimates
 
 
 def parameter_file(recorded: dict[str, dict[str, Any]], path: Path) -> Path:
-    """Write recorded parameters {node: parameters} as a ROS 2 parameter file, one block per loop node."""
-    blocks = {}
-    for node, params in recorded.items():
-        name = node.rsplit("/", 1)[-1]
-        if name in NODE_GROUPS:
-            blocks[name] = {"ros__parameters": params}
+    """Write recorded parameters {group: parameters} as a ROS 2 parameter file, one block per loop node.
+
+    The blocks are named as ``ros2 run`` names the nodes (``plant_node`` …), whatever the recording
+    node was called (``gyro_simulate``'s documents are ``/gyro_simulate/plant`` …: they wrote ``{}``).
+    """
+    node_of = {group: node for node, group in NODE_GROUPS.items()}
+    blocks = {node_of[group]: {"ros__parameters": params} for group, params in recorded.items() if group in node_of}
     path.write_text(yaml.safe_dump(blocks, sort_keys=False))
     return path
 
@@ -104,7 +105,7 @@ def reestimate(bag: Path, out: Path, overrides: dict[str, Value], force: bool = 
     output_directory(out, force)
     new_bag = out / "bag"
     remove_earlier_bag(new_bag, keep=bag)  # before anything is written; only with force (else --out is empty)
-    params = parameter_file(recorded.parameters, out / "recorded_parameters.yaml")
+    params = parameter_file(recorded.group_parameters, out / "recorded_parameters.yaml")
     codes = run_reestimation(bag, params, new_bag, overrides)
     if any(codes.values()):
         raise RuntimeError(f"re-estimation failed: exit codes {codes}")
