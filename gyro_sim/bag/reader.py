@@ -182,7 +182,7 @@ def read_raw(path: str | Path, topics: Iterable[str] | None = None,
 
 
 def read_parameters(path: str | Path) -> dict[str, dict[str, Any]]:
-    """{group: parameters} the loop's nodes recorded in a bag (``recorded_parameters``), reading only ``run_parameters``.
+    """{group: parameters} the loop's nodes recorded in a bag (``recorded_parameters``), from ``run_parameters``.
 
     Raises:
         BagError: if the bag is unreadable or has no ``run_parameters``.
