@@ -16,3 +16,5 @@ class EstimatorCode(IntEnum):
     """Least squares on the sampled-data model (``gyro_estimator.least_squares``)."""
     DEMODULATOR = 3
     """The rate of law ftr, demodulated (``gyro_estimator.demodulator``)."""
+    KALMAN = 4
+    """An extended Kalman filter of the state and θ on the measured position (``gyro_estimator.kalman``)."""

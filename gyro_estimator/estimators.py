@@ -14,6 +14,7 @@ import numpy as np
 from gyro_estimator.adaptive import gradient_step
 from gyro_estimator.codes import EstimatorCode
 from gyro_estimator.demodulator import DemodulatorEstimator
+from gyro_estimator.kalman import KalmanEstimator
 from gyro_estimator.least_squares import LeastSquaresEstimator, LeastSquaresSettings
 from gyro_sim.core.adaptation import AdaptationGains
 from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX, PlantParameters, Vector, from_vector, to_vector
@@ -101,5 +102,5 @@ class GradientEstimator:
 
 
 ESTIMATORS: dict[str, type[Estimator]] = {"gradient": GradientEstimator, "least_squares": LeastSquaresEstimator,
-                                          "demodulator": DemodulatorEstimator}
+                                          "demodulator": DemodulatorEstimator, "kalman": KalmanEstimator}
 """``estimator.method`` → the estimator class (``create`` builds one)."""

@@ -22,19 +22,26 @@ ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "header.frame_id of the 'imu' messages (REP 145's default frame of an IMU)"),
     ParameterSpec("estimator.method", "estimator", "gradient",
                   "estimator family: the paper's gradient law (eq. 16), least squares on the sampled-data "
-                  "model (D, K, Omega_z and a constant disturbance, with 1 sigma), or the demodulator of law "
-                  "ftr (the rebalance force against the drive, with 1 sigma)", choices=tuple(ESTIMATORS)),
+                  "model (D, K, Omega_z and a constant disturbance, with 1 sigma), the demodulator of law "
+                  "ftr (the rebalance force against the drive, with 1 sigma), or 'kalman': an extended Kalman filter "
+                  "of q, dq and all nine estimates on the measured position (readout.position_noise > 0 or "
+                  "readout.bits > 0; memory of Omega_z estimator.output_time; with 1 sigma)",
+                  choices=tuple(ESTIMATORS)),
     ParameterSpec("estimator.prior_stddev", "estimator", [1.0, 1.0, 0.1, 100.0],
                   "least squares: 1 sigma of the initial estimate [D and K relative to the largest nominal "
                   "diagonal entry, Omega_z (units of omega0), d (non-dim force)]", length=4, minimum=0.0,
                   open_minimum=True),
+    ParameterSpec("kalman.prior_stddev", "estimator", [0.5, 0.5, 0.1, 100.0],
+                  "the Kalman filter: 1 sigma of the initial estimate [each D and K entry relative to its nominal "
+                  "value, Omega_z (units of omega0), d (non-dim force)]", length=4, minimum=0.0, open_minimum=True),
     ParameterSpec("estimator.prior_time", "estimator", 1.0,
                   "least squares: time the prior holds the estimate (non-dimensional); then it is dropped and the "
                   "estimate is plain least squares", minimum=0.0, maximum=1e3),
     ParameterSpec("estimator.forgetting", "estimator", 1.0,
                   "least squares: forgetting factor lambda; 1 = constant parameters", minimum=0.9, maximum=1.0),
     ParameterSpec("estimator.output_time", "estimator", 10.0,
-                  "least squares and the demodulator: memory of the rate output on 'imu' and in --rate-out "
+                  "least squares, the demodulator and the Kalman filter: memory of the rate output on 'imu' and in "
+                  "--rate-out "
                   "(non-dimensional time; 10 = 10 ms of physical time, a first-order low-pass with -3 dB at "
                   "1/(2 pi memory) = 16 Hz): Omega_z re-estimated with weights exp(-age/memory), D, K and d "
                   "from the estimate",

@@ -69,6 +69,10 @@ class PlantNode(LoopNode):
         """Create the node; it starts step 0 once its peers are matched."""
         super().__init__(**kwargs)
         cfg = self.cfg
+        if cfg.readout is not None:
+            raise ParameterError("parameters 'readout.position_noise' and 'readout.bits': the graph's plant publishes "
+                                 "the exact state; the pick-off and its Kalman filter run in gyro_simulate, "
+                                 "gyro_characterize and the batch (issue 33)")
         self.started = False
         self._rate_input = cfg.rate.kind == "topic"
         self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps, None if self._rate_input else cfg.rate_table(),

@@ -178,7 +178,7 @@ def test_a_temperature_below_what_a_double_can_carry_is_refused_before_the_run(t
     assert "'noise.temperature' = 1e-300 is out of range; allowed: 0 (off) or >= 1e-06" in line, line
     params.write_text("/**:\n  ros__parameters:\n    noise.temperature: 1.0e-6\n    horizon: 2.0\n")
     assert gyro_simulate([str(ABC), str(params), "--quiet"]) == 0
-    assert "thermal limit at 1e-06 K" in capsys.readouterr().out
+    assert "thermal ARW limit at 1e-06 K" in capsys.readouterr().out
 
 
 def study_spec(tmp_path: Path, draw: str = "disturbance.seed: {integers: [0, 1000]}") -> Path:

@@ -10,7 +10,7 @@ from gyro_sim.core.model import PlantParameters
 from gyro_sim.core.plant import state_matrices
 from gyro_sim.core.readout import drive_lines, readout_psd
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
-from gyro_sim.loop.bound import _drive, readout_arw_limit, thermal_arw_limit
+from gyro_sim.loop.bound import drive, readout_arw_limit, thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -38,7 +38,7 @@ def kalman_bucy_limit(cfg, position_noise):
     a_omega = np.zeros((4, 4))
     a_omega[2:, 2:] = -2.0 * np.array([[0.0, -1.0], [1.0, 0.0]])  # ∂A/∂Ω_z: −2J on the velocities
     rate = 0.0
-    for omega, q in drive_lines(*_drive(cfg)):
+    for omega, q in drive_lines(*drive(cfg)):
         mean = np.concatenate([q, 1j * omega * q])
         sensitivity = np.linalg.solve(1j * omega * np.eye(4) - closed, a_omega @ mean)
         y = c @ sensitivity

@@ -195,7 +195,7 @@ def test_the_run_summary_states_the_limit_and_the_efficiency_of_its_1sigma():
     assert th.arw_limit_deg_sqrt_h == pytest.approx(0.221, abs=0.001)
     assert th.stddev_limit_rad_s == pytest.approx(th.arw_limit_rad_sqrt_s / np.sqrt(0.04), rel=1e-12)
     assert 0.9 < th.efficiency < 1.02
-    assert "thermal limit at 300 K: ARW 0.221 °/√h" in format_summary(m)
+    assert "thermal ARW limit at 300 K: 0.221 °/√h" in format_summary(m)
     assert summarize(simulate(config(**{"horizon": 1.0})), config(**{"horizon": 1.0})).estimates.thermal is None
 
 

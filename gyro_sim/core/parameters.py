@@ -457,6 +457,17 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "temperature T [K] of the thermomechanical force noise (PSD 2 k_B T d of the true plant's "
                   "damping, discretised exactly over the period); 0 = off. Seeded by disturbance.seed",
                   minimum=0.0, maximum=1e12, smallest_on=1e-6),
+    ParameterSpec("readout.position_noise", "plant", 0.0,
+                  "the pick-off's white noise [m/sqrt(Hz)], one-sided, per axis (x, y independent): the loop then "
+                  "sees the measured position only, and estimator.method must be 'kalman' (its q^, dq^ feed the "
+                  "law); 0 = off: the loop reads the exact state. Seeded by disturbance.seed. Run by gyro_simulate "
+                  "and the batch; the graph's plant node refuses it (issue 33)",
+                  minimum=0.0, maximum=1e-3),
+    ParameterSpec("readout.bits", "plant", 0,
+                  "the position ADC's resolution over +-readout.full_scale (a clipped sample is counted: "
+                  "'clipped' in the metrics); 0 = no ADC", minimum=0, maximum=32),
+    ParameterSpec("readout.full_scale", "plant", 2e-6,
+                  "the position ADC's full scale [m] (+- this)", minimum=0.0, open_minimum=True, maximum=1.0),
     ParameterSpec("drift.temperature_std", "plant", 0.0,
                   "std [K] of the device temperature's Gauss-Markov wander, which moves k_xx, k_yy, k_xy and d_xy "
                   "by drift.coefficients; 0 = off. Sampled every 1000 periods, seeded by disturbance.seed",

@@ -18,6 +18,7 @@ Kalman–Bucy filter's innovations give the same (test/test_readout.py; ../share
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +30,60 @@ READOUT_LEVELS = (0.0, 1e-15, 1e-14, 1e-13)
 amplifier (1.7e-14 is published), a transimpedance front end (1.3e-13); MEMS readout chips: 1e-13–1e-12."""
 
 _J = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class PickOff:
+    """The position readout of one run: white noise, then an ADC.
+
+    Attributes:
+        position_noise: q_n, one-sided ASD per axis [m/√Hz] (0: none).
+        bits: The ADC's resolution (0: no ADC).
+        full_scale: The ADC's range ±full_scale [m].
+        seed: Seed of the draws (the child stream 3 of ``disturbance.seed``).
+    """
+
+    position_noise: float
+    bits: int
+    full_scale: float
+    seed: int
+
+    def sigma(self, physical: PhysicalParameters, dt: float) -> float:
+        """The noise's std a sample [q0] at the control period dt (one sample a period): √(r/(2h))."""
+        return float(np.sqrt(readout_psd(self.position_noise, physical) / (2.0 * dt)))
+
+    def lsb(self, physical: PhysicalParameters) -> float:
+        """One LSB [q0] (0 without an ADC)."""
+        return 2.0 * self.full_scale / 2.0**self.bits / physical.q0 if self.bits > 0 else 0.0
+
+    def variance(self, physical: PhysicalParameters, dt: float) -> float:
+        """What a sample's error has, noise and rounding [q0²]: σ² + Δ²/12."""
+        return self.sigma(physical, dt) ** 2 + self.lsb(physical) ** 2 / 12.0
+
+    def asd(self, physical: PhysicalParameters, dt: float) -> float:
+        """The white ASD [m/√Hz] of noise and rounding together, at one sample a period dt."""
+        rate = physical.omega0 / dt
+        adc = quantisation_asd(self.bits, self.full_scale, rate) if self.bits > 0 else 0.0
+        return float(np.hypot(self.position_noise, adc))
+
+
+class ReadoutStream:
+    """The pick-off's standard normals, 2 a period, in consecutive blocks (the same bits as one sequence).
+
+    Args:
+        seed: ``PickOff.seed``.
+    """
+
+    def __init__(self, seed: int) -> None:
+        self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(3,))))
+        self._next = 0
+
+    def block_into(self, start: int, stop: int, out: NDArray[np.float64]) -> None:
+        """Write the draws of periods start … stop − 1 into ``out`` ((stop − start, 2), C-contiguous)."""
+        if start != self._next:
+            raise ValueError(f"block {start}…{stop} is not the next block (from {self._next}) of the stream")
+        self._rng.standard_normal(out=out)
+        self._next = stop
 
 
 def quantisation_asd(bits: int, full_scale: float, sample_rate: float) -> float:

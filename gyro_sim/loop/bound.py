@@ -44,6 +44,8 @@ class Bound:
 def cramer_rao(traj: Trajectory, cfg: LoopConfig) -> Bound:
     """The Cramér–Rao bound of θ for the recorded trajectory ``traj`` of ``cfg``."""
     spec = cfg.disturbance
+    if cfg.readout is not None:
+        return Bound(None, "the loop reads a pick-off: the ARW limit with it is the measured model's bound", 0)
     if cfg.rate.kind != "constant":
         return Bound(None, f"the rate is not constant (profile '{cfg.rate.kind}')", 0)
     if spec.sample_steps != 1:
@@ -74,7 +76,7 @@ def cramer_rao(traj: Trajectory, cfg: LoopConfig) -> Bound:
     return Bound(np.concatenate([sd[:7], sd[-2:]]), "", periods)
 
 
-def _drive(cfg: LoopConfig) -> tuple[Vector, Vector, Vector]:
+def drive(cfg: LoopConfig) -> tuple[Vector, Vector, Vector]:
     """(A, ω, φ) of the drive: the reference's, or law ftr's x axis alone.
 
     Law ftr drives at amplitude ``ftr.amplitude`` and the true plant's resonance √K_xx (where the PLL holds it).
@@ -90,7 +92,7 @@ def thermal_arw_limit(cfg: LoopConfig) -> float | None:
     """The thermal ARW limit N [rad/√s] of ``cfg``'s device and drive (``arw_limit``), or None at T = 0."""
     if cfg.thermal is None:
         return None
-    return arw_limit(*_drive(cfg), cfg.thermal.psd, cfg.physical)
+    return arw_limit(*drive(cfg), cfg.thermal.psd, cfg.physical)
 
 
 def readout_arw_limit(cfg: LoopConfig, position_noise: float) -> float | None:
@@ -101,7 +103,22 @@ def readout_arw_limit(cfg: LoopConfig, position_noise: float) -> float | None:
     if cfg.thermal is None and position_noise == 0.0:
         return None
     psd = np.zeros((2, 2)) if cfg.thermal is None else cfg.thermal.psd
-    return arw_limit_with_readout(*_drive(cfg), psd, cfg.plant, cfg.physical, position_noise)
+    return arw_limit_with_readout(*drive(cfg), psd, cfg.plant, cfg.physical, position_noise)
+
+
+def run_arw_limit(cfg: LoopConfig) -> float | None:
+    """The ARW limit N [rad/√s] of the run as it is: thermal, or with its pick-off (noise and ADC) if it has one."""
+    if cfg.readout is None:
+        return thermal_arw_limit(cfg)
+    return readout_arw_limit(cfg, cfg.readout.asd(cfg.physical, cfg.dt))
+
+
+def limit_name(cfg: LoopConfig) -> str:
+    """What ``run_arw_limit`` is the limit of, in words."""
+    temperature = f"{cfg.thermal.temperature:g} K" if cfg.thermal is not None else "0 K"
+    if cfg.readout is None:
+        return f"thermal ARW limit at {temperature}"
+    return f"ARW limit at {temperature} through the pick-off ({cfg.readout.asd(cfg.physical, cfg.dt):.3g} m/√Hz)"
 
 
 def pickoff_limits(cfg: LoopConfig) -> list[tuple[float, float]]:

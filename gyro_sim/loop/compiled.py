@@ -34,6 +34,20 @@ from numpy.typing import NDArray
 from gyro_controller.laws import ControlLaw
 from gyro_estimator.codes import EstimatorCode
 from gyro_estimator.demodulator import QUADRATURE_INDEX, demodulated, demodulator_step
+from gyro_estimator.kalman import (
+    HALF_CODES,
+    LSB,
+    OMEGA,
+    SIGMA,
+    THETA0,
+    VARIANCE,
+    WALK,
+    KalmanState,
+    adc,
+    kalman_predict,
+    kalman_update,
+    rate_variance_step,
+)
 from gyro_estimator.least_squares import (
     LeastSquaresState,
     least_squares_output,
@@ -47,12 +61,13 @@ from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX
 from gyro_sim.core.plant import plant_matrices, propagate, thermal_kick
 
 METRIC_FIELDS = ("sum_e1_x", "sum_e1_y", "tail_sum_e1_x", "tail_sum_e1_y", "max_e1_x", "max_e1_y",
-                 "outside_x", "outside_y", "peak_u_x", "peak_u_y", "omega_outside", "diverged_at")
+                 "outside_x", "outside_y", "peak_u_x", "peak_u_y", "omega_outside", "diverged_at", "clipped")
 """The running metrics per member: Σ e1², Σ e1² from ``tail_start`` on, max |e1|, the last step with
 |e1| ≥ band (−1: none), max |u|, the last step with |Ω̂_z − Ω_z| ≥ its band, the first step k whose
 |x_k| left ``max_state`` or whose θ_k (k >= 1) has an entry beyond ``max_estimate`` or not finite (−1: none),
-as the plant and the estimator node stop the graph."""
-_SUM, _TAIL, _MAX, _OUT, _PEAK, _OMEGA_OUT, _DIVERGED = 0, 2, 4, 6, 8, 10, 11
+as the plant and the estimator node stop the graph, and the periods whose position sample the ADC clipped
+(either axis). e1 is the truth's: behind a pick-off the law reads the Kalman filter's q̂."""
+_SUM, _TAIL, _MAX, _OUT, _PEAK, _OMEGA_OUT, _DIVERGED, _CLIPPED = 0, 2, 4, 6, 8, 10, 11, 12
 
 Array = NDArray[np.float64]
 to_fixed_tuple: Any = _to_fixed_tuple
@@ -120,6 +135,8 @@ class EstimatorArrays(NamedTuple):
     """The demodulator's sums, (N, SUMS)."""
     demodulator_settings: Array
     """The demodulator's settings, (N, ·); its model is ``least_squares.theta0``."""
+    kalman: KalmanState
+    """The Kalman filter's arrays (and the pick-off's settings)."""
 
 
 class ChunkInputs(NamedTuple):
@@ -135,6 +152,8 @@ class ChunkInputs(NamedTuple):
     """z_k, (N, n, 4), or (N, 0, 4): no thermal noise."""
     offsets: Array
     """ΔT_k of the drift, (N, n), or (N, 0): none."""
+    readout: Array
+    """The pick-off's standard normals, (N, n, 2), or (N, 0, 2): the loop reads the exact state."""
 
 
 class Recording(NamedTuple):
@@ -246,6 +265,10 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
         out_i = ls.out_sums[i]
         demod_i, demod_settings_i = estimator.demodulator[i], estimator.demodulator_settings[i]
         demodulated_i = np.empty(4)
+        kf = estimator.kalman
+        kmean_i, kcov_i, kproc_i, kset_i, kwork_i = kf.mean[i], kf.covariance[i], kf.process[i], kf.settings[i], \
+            kf.work[i]
+        readout_i = inputs.readout[i]
         # x_k, θ_k and the law's state live in tuples (registers) through the chunk, in the arrays between chunks.
         xs = (xi[0], xi[1], xi[2], xi[3])
         ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
@@ -255,8 +278,28 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
             j = k - k0
             ref = (inputs.reference[j, 0], inputs.reference[j, 1], inputs.reference[j, 2], inputs.reference[j, 3],
                    inputs.reference[j, 4], inputs.reference[j, 5])
-            err = errors_of(xs, ref, c1i)
-            ux, uy, des = LAW_STEP(xs, err, ths, des, gains_i, dt)
+            seen = xs
+            if ESTIMATOR == EstimatorCode.KALMAN:
+                # the pick-off: the loop sees y_k = q_k + noise through the ADC, the law the filter's q̂, q̇̂
+                y0, y1 = xs[0] + kset_i[SIGMA] * readout_i[j, 0], xs[1] + kset_i[SIGMA] * readout_i[j, 1]
+                if kset_i[LSB] > 0.0:
+                    y0, clip0 = adc(y0, kset_i[LSB], kset_i[HALF_CODES])
+                    y1, clip1 = adc(y1, kset_i[LSB], kset_i[HALF_CODES])
+                    if clip0 or clip1:
+                        met[_CLIPPED] += 1.0
+                before = kcov_i[OMEGA, OMEGA]
+                kalman_update(kmean_i, kcov_i, y0, y1, kset_i[VARIANCE], kwork_i)
+                kf.rate_variance[i] = rate_variance_step(kf.rate_variance[i], before, kcov_i[OMEGA, OMEGA])
+                seen = (kmean_i[0], kmean_i[1], kmean_i[2], kmean_i[3])
+                ths = (kmean_i[4], kmean_i[5], kmean_i[6], kmean_i[7], kmean_i[8], kmean_i[9], kmean_i[10],
+                       kmean_i[11], kmean_i[12])
+                for n in range(9):
+                    sdi[n] = np.sqrt(kcov_i[THETA0 + n, THETA0 + n])
+                sdi[OMEGA_INDEX] = np.sqrt(kf.rate_variance[i])
+            err = errors_of(seen, ref, c1i)
+            ux, uy, des = LAW_STEP(seen, err, ths, des, gains_i, dt)
+            if ESTIMATOR == EstimatorCode.KALMAN:
+                err = errors_of(xs, ref, c1i)  # the metrics' e1: the truth's
             omega_now = inputs.rates[i, j] if time_varying else omega_true[i]
             # running metrics of step k (x_k, e1_k, u_k, θ_k)
             for a, e in ((0, err[0]), (1, err[1])):
@@ -299,6 +342,8 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
                 if record:
                     least_squares_stddev(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, sdi)
+            elif ESTIMATOR == EstimatorCode.KALMAN:
+                kalman_predict(kmean_i, kcov_i, kproc_i, kset_i[WALK], ux, uy, dt, substeps, kwork_i)
             elif ESTIMATOR == EstimatorCode.DEMODULATOR:
                 for n in range(4):
                     xi[n] = xs[n]
@@ -318,7 +363,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                         o_rate, o_sd = least_squares_output(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, out_i,
                                                             theta0_i, prior_i, scale_i, work_i)
                     sample = o_rate
-                elif ESTIMATOR == EstimatorCode.DEMODULATOR:
+                elif ESTIMATOR == EstimatorCode.DEMODULATOR or ESTIMATOR == EstimatorCode.KALMAN:
                     o_sd = sdi[OMEGA_INDEX]
                     sample = o_rate
                 else:

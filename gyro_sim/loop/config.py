@@ -25,6 +25,7 @@ from gyro_sim.core.model import (
 )
 from gyro_sim.core.parameters import ParameterError, Value, as_float, as_floats, as_int, as_str
 from gyro_sim.core.rate_profile import RateProfile, RateTable, rate_sequence
+from gyro_sim.core.readout import PickOff
 from gyro_sim.core.reference import Reference
 from gyro_sim.core.thermal import ThermalNoise
 from gyro_sim.loop.schema import SCHEMA
@@ -71,6 +72,7 @@ class LoopConfig:
         disturbance: External disturbance.
         thermal: Thermomechanical noise of the true plant, or None (``noise.temperature`` = 0).
         drift: The temperature drift of the true plant, or None (``drift.temperature_std`` = 0).
+        readout: The pick-off the loop reads the position through, or None (the loop reads the exact state).
         law: Control law.
         control_gains: c1, c2, ρ, boundary layer.
         adaptation_gains: γ_D, γ_K, γ_Ω.
@@ -96,6 +98,7 @@ class LoopConfig:
     disturbance: DisturbanceSpec
     thermal: ThermalNoise | None
     drift: DriftSpec | None
+    readout: PickOff | None
     law: ControlLaw
     control_gains: ControlGains
     adaptation_gains: AdaptationGains
@@ -149,6 +152,18 @@ class LoopConfig:
         if whole and law.adaptive and (law.code == LawCode.FTR) != (method == "demodulator"):
             raise ParameterError(f"parameters 'law' = '{law.name}' and 'estimator.method' = '{method}' do not go "
                                  "together: the demodulator reads the rate of law 'ftr', and only it does")
+        readout = (PickOff(f("readout.position_noise"), as_int(v["readout.bits"]), f("readout.full_scale"),
+                           as_int(v["disturbance.seed"]))
+                   if f("readout.position_noise") > 0.0 or as_int(v["readout.bits"]) > 0 else None)
+        if whole and (readout is not None) != (method == "kalman"):
+            raise ParameterError(
+                f"parameters 'readout.position_noise' = {f('readout.position_noise'):g}, 'readout.bits' = "
+                f"{as_int(v['readout.bits'])} and 'estimator.method' = '{method}' do not go together: behind a "
+                "pick-off the loop sees the measured position only and estimator 'kalman' gives the law q^, dq^; "
+                "the Kalman filter needs a pick-off (readout.position_noise > 0 or readout.bits > 0)")
+        if whole and readout is not None and not law.adaptive:
+            raise ParameterError(f"parameter 'readout.position_noise': law '{law.name}' is not adaptive; behind a "
+                                 "pick-off the law reads the Kalman filter's states (an adaptive law: abc, park)")
         return cls(
             dt=dt,
             steps=steps,
@@ -169,6 +184,7 @@ class LoopConfig:
                              DRIFT_PERIODS * dt / physical.omega0, as_int(v["disturbance.seed"]),
                              f("drift.thermal_time"))
                    if f("drift.temperature_std") > 0.0 else None),
+            readout=readout,
             law=law,
             control_gains=ControlGains(np.array(floats("gains.c1")).reshape(2, 2),
                                        np.array(floats("gains.c2")).reshape(2, 2),

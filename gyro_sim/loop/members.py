@@ -25,6 +25,7 @@ from gyro_sim.core.drift import DriftStream
 from gyro_sim.core.model import NO_STDDEV, PlantParameters, to_vector
 from gyro_sim.core.parameters import as_float
 from gyro_sim.core.plant import rk4_matrices
+from gyro_sim.core.readout import ReadoutStream
 from gyro_sim.core.reference import reference_table
 from gyro_sim.core.safety import estimates_diverged, state_diverged
 from gyro_sim.core.thermal import ThermalStream
@@ -42,6 +43,7 @@ from gyro_sim.loop.compiled import (
     law_loop,
 )
 from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.kalman import kalman_state
 from gyro_sim.loop.metrics import OMEGA_SETTLING, SETTLING_BAND
 
 CHUNK = 4096
@@ -52,8 +54,8 @@ def batch_key(cfg: LoopConfig) -> tuple[object, ...]:
     """What the members of one batch must share."""
     ref = cfg.reference
     return (cfg.dt, cfg.steps, cfg.substeps, cfg.law.name, cfg.estimator_method, cfg.correction_gains is not None,
-            cfg.thermal is not None, cfg.drift is not None, cfg.least_squares, tuple(ref.amplitude),
-            tuple(ref.frequency), tuple(ref.phase))
+            cfg.thermal is not None, cfg.drift is not None, cfg.readout is not None, cfg.least_squares,
+            tuple(ref.amplitude), tuple(ref.frequency), tuple(ref.phase))
 
 
 def _stack(values: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
@@ -100,7 +102,8 @@ class Members:
             gamma=_stack([c.adaptation_gains.array for c in cfgs]),
             least_squares=LeastSquaresState.of(models, first.least_squares),
             demodulator=np.zeros((n, SUMS)),
-            demodulator_settings=_stack([settings_of(m, first.least_squares) for m in models]))
+            demodulator_settings=_stack([settings_of(m, first.least_squares) for m in models]),
+            kalman=kalman_state(cfgs))
         """θ_k and its 1σ (``NO_STDDEV`` without least squares) per member, and the estimator's arrays."""
         if self.estimator == EstimatorCode.LEAST_SQUARES:
             ls = self.ls
@@ -113,6 +116,8 @@ class Members:
         self.noisy = first.thermal is not None  # shared (batch_key)
         self.drift = [DriftStream(c.drift) if c.drift is not None else None for c in cfgs]
         self.drifting = first.drift is not None  # shared (batch_key)
+        self.readout = [ReadoutStream(c.readout.seed) if c.readout is not None else None for c in cfgs]
+        self.measured = first.readout is not None  # shared (batch_key)
         ref = first.reference
         self.reference = (ref.amplitude, ref.frequency, ref.phase)
         values = np.zeros((n, len(METRIC_FIELDS)))
@@ -216,7 +221,11 @@ class Members:
     def _inputs(self, k0: int, k1: int) -> ChunkInputs:
         """The data of steps k0 … k1 − 1 (called in the order of the chunks: the draws are streams)."""
         d, thermal, offsets, rates = self._draws(k0, k1)
-        return ChunkInputs(self._reference(k0, k1), rates, d, thermal, offsets)
+        readout = np.empty((self.count, k1 - k0 if self.measured else 0, 2))
+        for stream, rows in zip(self.readout, readout, strict=True):
+            if stream is not None:
+                stream.block_into(k0, k1, rows)
+        return ChunkInputs(self._reference(k0, k1), rates, d, thermal, offsets, readout)
 
     def _reference(self, k0: int, k1: int) -> NDArray[np.float64]:
         """(q_d, q̇_d, q̈_d) at t_k for k = k0 … k1 − 1, shape (k1 − k0, 6)."""

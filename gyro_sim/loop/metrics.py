@@ -13,7 +13,7 @@ from gyro_sim.core.model import ESTIMATE_NAMES, OMEGA_INDEX, Matrix, Vector, to_
 from gyro_sim.core.signals import sine_response
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.core.trajectory import Trajectory
-from gyro_sim.loop.bound import cramer_rao, format_pickoff_limits, pickoff_limits, thermal_arw_limit
+from gyro_sim.loop.bound import cramer_rao, format_pickoff_limits, limit_name, pickoff_limits, run_arw_limit
 from gyro_sim.loop.config import LoopConfig
 
 SETTLING_BAND = 0.02
@@ -80,7 +80,10 @@ class ThermalMetrics:
     stddev_limit_rad_s: float
     efficiency: float | None
     pickoff_limits_deg_sqrt_h: list[tuple[float, float]]
-    """(q_n [m/√Hz], the ARW limit [°/√h] with a pick-off of q_n): what the perfect sensors hide."""
+    """(q_n [m/√Hz], the ARW limit [°/√h] with a pick-off of q_n): what the perfect sensors hide (empty: the
+    run has its pick-off, in the limit)."""
+    name: str = "thermal limit"
+    """What the limit is of (``limit_name``)."""
 
 
 @dataclass(frozen=True)
@@ -300,14 +303,14 @@ def _estimate_metrics(traj: Trajectory, estimates: Matrix, cfg: LoopConfig) -> E
 
 def _thermal_metrics(cfg: LoopConfig, horizon: float, stddev_rad_s: float | None) -> ThermalMetrics | None:
     """The thermal ARW limit, its 1σ after the run (N/√T) and the efficiency of the final 1σ (limit / 1σ)."""
-    limit = thermal_arw_limit(cfg)
+    limit = run_arw_limit(cfg)
     if limit is None:
         return None
     after = limit / np.sqrt(horizon / cfg.physical.omega0)
     return ThermalMetrics(cfg.thermal.temperature if cfg.thermal is not None else 0.0, limit,
                           limit * DEG_PER_ROOT_HOUR, after,
                           None if stddev_rad_s is None or stddev_rad_s <= 0.0 else after / stddev_rad_s,
-                          pickoff_limits(cfg))
+                          [] if cfg.readout is not None else pickoff_limits(cfg), limit_name(cfg))
 
 
 def format_omega(w: RateMetrics) -> str:
@@ -355,10 +358,11 @@ def format_summary(m: RunMetrics) -> str:
     if (th := e.thermal) is not None:
         eff = "" if th.efficiency is None else f"; the final 1σ is {w.stddev_rad_s:.3g} rad/s: " \
             f"efficiency {th.efficiency:.2f}"
-        lines.append(f"thermal limit at {th.temperature_k:g} K: ARW {th.arw_limit_deg_sqrt_h:.3g} °/√h "
+        lines.append(f"{th.name}: {th.arw_limit_deg_sqrt_h:.3g} °/√h "
                      f"({th.arw_limit_rad_sqrt_s:.3g} rad/√s), 1σ ≥ {th.stddev_limit_rad_s:.3g} rad/s "
                      f"after this run{eff}")
-        lines.append(format_pickoff_limits(th.pickoff_limits_deg_sqrt_h))
+        if th.pickoff_limits_deg_sqrt_h:
+            lines.append(format_pickoff_limits(th.pickoff_limits_deg_sqrt_h))
     if (d := m.drive) is not None:
         bands = d.lock_bands
         lines.append(f"drive (PLL + AGC): locked at t = {d.lock_time:.4g} (|A/A_set − 1| < {bands[0]:g}, "

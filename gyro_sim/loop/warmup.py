@@ -56,8 +56,9 @@ Task = tuple[str, str]
 
 def tasks() -> list[Task]:
     """Every loop kind the nodes and the tools compile, one task each (the sine rate last)."""
-    pairs = [(law, method) for law in ("abc", "park", "dull") for method in ESTIMATORS if method != "demodulator"]
-    return [("ftr", "demodulator"), *pairs, ("sine", "")]
+    pairs = [(law, method) for law in ("abc", "park", "dull") for method in ESTIMATORS
+             if method not in ("demodulator", "kalman")]
+    return [("ftr", "demodulator"), ("abc", "kalman"), *pairs, ("sine", "")]
 
 
 def warm(task: Task) -> float:
@@ -69,6 +70,12 @@ def warm(task: Task) -> float:
         sine = LoopConfig.from_values(base | {"rate.profile": "sine", "rate.amplitude": 1.0, "rate.frequency": 10.0})
         simulate(sine)
         Propagator(sine.plant, sine.dt, sine.substeps, RateTable(sine.rate)).step(np.zeros(4), np.zeros(2), 3, 0.5)
+        return time.perf_counter() - start
+    if method == "kalman":  # the compiled loops only: no node runs it yet
+        measured = LoopConfig.from_values(base | {"estimator.method": method, "readout.position_noise": 1e-14,
+                                                  "readout.bits": 16})
+        simulate(measured)
+        simulate_batch([measured, measured])
         return time.perf_counter() - start
     corrected = law in ("abc", "park")
     cfg = LoopConfig.from_values(base | {"law": law, "estimator.method": method,

@@ -37,7 +37,7 @@ from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.model import OMEGA_INDEX, Vector
 from gyro_sim.core.parameters import ParameterError, Value, check_value, read_parameter_file
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
-from gyro_sim.loop.bound import pickoff_limits, thermal_arw_limit
+from gyro_sim.loop.bound import limit_name, pickoff_limits, run_arw_limit, thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.loop.metrics import settling_time
@@ -58,6 +58,7 @@ METHODS: dict[str, dict[str, Value]] = {
     "gradient": {},
     "least_squares": {"estimator.method": "least_squares", "correction.gamma": [100.0, 100.0, 100.0]},
     "ftr": {"law": "ftr", "estimator.method": "demodulator"},
+    "kalman": {"estimator.method": "kalman", "readout.position_noise": 1e-14},
 }
 STARTUP_BAND = 0.01
 """The start-up time: until the rate output stays within this fraction of the staircase's largest rate."""
@@ -187,7 +188,8 @@ def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
     omega0 = cfg.physical.omega0
     rate = np.concatenate(samples)[:, 0] * omega0
     result = output_allan(rate, ALLAN_IMU_RATE, cfg)
-    limit = thermal_arw_limit(cfg)
+    thermal = thermal_arw_limit(cfg)
+    limit = run_arw_limit(cfg)
     limit_deg = None if limit is None else limit * DEG_PER_ROOT_HOUR
     kalibr = out / f"imu_{method}.yaml"
     kalibr.write_text(kalibr_yaml(result, method, temperature, seconds))
@@ -199,7 +201,8 @@ def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
             "minimum_tau_s": result.minimum_tau_s, "floor_reached": result.floor_reached,
             "rate_random_walk_deg_h_sqrt_h": result.rate_random_walk_deg_h_sqrt_h,
             "rate_random_walk_interval_deg_h_sqrt_h": list(result.rate_random_walk_interval_deg_h_sqrt_h),
-            "thermal_limit_deg_sqrt_h": limit_deg,
+            "thermal_limit_deg_sqrt_h": None if thermal is None else thermal * DEG_PER_ROOT_HOUR,
+            "limit_deg_sqrt_h": limit_deg, "limit_name": limit_name(cfg),
             "pickoff_limits_deg_sqrt_h": [[q, n] for q, n in pickoff_limits(cfg)],
             "efficiency": None if limit_deg is None else limit_deg / result.arw_deg_sqrt_h,
             "seconds": seconds, "temperature_k": temperature, "imu_rate_hz": ALLAN_IMU_RATE,
@@ -356,9 +359,9 @@ def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
         ("bandwidth, −3 dB [Hz]", lambda s: _cell(get(s, "bandwidth", "f3db_hz"), ".4g")),
         ("group delay [µs]", lambda s: _cell(1e6 * (get(s, "bandwidth", "group_delay_s") or np.nan), ".4g")),
         ("angle random walk [°/√h] (68 % interval)", _arw_cell),
-        ("thermal ARW limit [°/√h]; efficiency (limit / ARW)",
-         lambda s: _cell(get(s, "allan", "thermal_limit_deg_sqrt_h"), ".3g") + "; "
-         + _cell(get(s, "allan", "efficiency"), ".2f")),
+        ("ARW limit [°/√h] (thermal; kalman: through its pick-off); efficiency (limit / ARW)",
+         lambda s: _cell(get(s, "allan", "limit_deg_sqrt_h") or get(s, "allan", "thermal_limit_deg_sqrt_h"), ".3g")
+         + "; " + _cell(get(s, "allan", "efficiency"), ".2f")),
         ("ARW limit with a pick-off of 1e-15 / 1e-14 / 1e-13 m/√Hz [°/√h] (not modelled yet)", _pickoff_cell),
         ("bias instability [°/h] (min σ / 0.664; 68 % interval)", _bias_cell),
         ("Allan minimum [°/h] at τ [s]", lambda s: _cell(get(s, "allan", "minimum_deg_h"), ".3g") + " at "
@@ -404,6 +407,9 @@ def plot_allan(sheets: list[dict[str, Any]], path: Path) -> None:
         if a.get("thermal_limit_deg_sqrt_h"):
             ax.loglog(taus, a["thermal_limit_deg_sqrt_h"] / 60.0 / np.sqrt(taus) * 3600, "--", color="0.3", lw=1,
                       label=f"thermal limit {a['thermal_limit_deg_sqrt_h']:.3g} °/√h" if n == 0 else None)
+        if a.get("limit_deg_sqrt_h") and a["limit_deg_sqrt_h"] != a.get("thermal_limit_deg_sqrt_h"):
+            ax.loglog(taus, a["limit_deg_sqrt_h"] / 60.0 / np.sqrt(taus) * 3600, "-.", color=f"C{n}", lw=1,
+                      label=f"{s['method']}: limit through its pick-off {a['limit_deg_sqrt_h']:.3g} °/√h")
     ax.set_xlabel("averaging time τ [s of physical time]")
     ax.set_ylabel("Allan deviation of the rate output  [°/h]")
     ax.grid(True, which="both", alpha=0.3)

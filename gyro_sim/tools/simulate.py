@@ -26,7 +26,7 @@ from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError, as_float
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.loop.batch import METRICS, summarize_members
-from gyro_sim.loop.bound import format_pickoff_limits, pickoff_limits, thermal_arw_limit
+from gyro_sim.loop.bound import format_pickoff_limits, limit_name, pickoff_limits, run_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.loop.metrics import format_summary, summarize
@@ -175,16 +175,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def format_limit(cfg: LoopConfig, means: list[float], interval_s: float) -> str:
-    """The thermal ARW limit and, from the rate means, the measured ARW and the efficiency (limit / measured).
+    """The run's ARW limit and, from the rate means, the measured ARW and the efficiency (limit / measured).
 
-    A second line states the limit with a pick-off (``pickoff_limits``): this loop reads the exact state.
+    Without a pick-off a second line states the limit with one (``pickoff_limits``): the loop reads the exact state.
     """
-    limit = thermal_arw_limit(cfg)
+    limit = run_arw_limit(cfg)
     if limit is None:
         return "thermal ARW limit: none (noise.temperature = 0)"
-    text = (f"thermal ARW limit at {cfg.thermal.temperature if cfg.thermal else 0:g} K: {limit:.3g} rad/√s = "
-            f"{limit * DEG_PER_ROOT_HOUR:.3g} °/√h")
-    pickoff = "\n" + format_pickoff_limits(pickoff_limits(cfg))
+    text = f"{limit_name(cfg)}: {limit:.3g} rad/√s = {limit * DEG_PER_ROOT_HOUR:.3g} °/√h"
+    pickoff = "" if cfg.readout is not None else "\n" + format_pickoff_limits(pickoff_limits(cfg))
     memory_s = as_float(cfg.values["estimator.output_time"]) / cfg.physical.omega0
     start_s = allan_start_s(cfg)
     if (len(means) * interval_s - start_s) < 20.0 * WHITE_FROM_MEMORIES * memory_s:

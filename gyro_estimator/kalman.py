@@ -1,0 +1,227 @@
+"""An extended Kalman filter on the measured position: the proof mass's state and θ together.
+
+Behind a pick-off the loop sees y_k = q_k + n_k (white, per-sample variance R), never q̇. The filter
+carries s = [q, q̇, θ] (4 + 9: θ = D̂_xx, D̂_xy, D̂_yy, K̂_xx, K̂_xy, K̂_yy, Ω̂_z, d̂_x, d̂_y) with the model
+q̈ = u + d − (D + 2Ω_z J) q̇ − K q, u held over the period:
+
+- update with y_k: S = P_qq + R I, L = P_{s,q} S⁻¹, s ← s + L (y_k − q̂), P ← P − L S Lᵀ;
+- predict with u_k: the mean by RK4 of the model at θ̂ (``substeps`` per period, as the plant: RK4
+  of a linear system is the plant's own Φ x + Γ w, so the prediction carries no discretisation bias);
+  the covariance by F P Fᵀ + Q with F = [[Φ̃, G], [0, I]], Φ̃ = I + hA + (hA)²/2 and G = [h²/2; h]·∂q̈/∂θ
+  at the period's mid-point (the gain's accuracy sets only how near the filter is to optimal, not its
+  bias), Q = the thermal covariance of the nominal plant on q, q̇ and a random walk of variance
+  ``omega_walk`` a period on Ω_z alone (the rate output's memory; D, K, d̄ are constants).
+
+Why not least squares on an observer's states: docs/electronics.md. The filter's θ̂ and √P_θθ are the
+estimate and its 1σ; the law reads the filter's q̂, q̇̂ after the update.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gyro_estimator.codes import EstimatorCode
+from gyro_estimator.least_squares import LeastSquaresSettings
+from gyro_sim.core.adaptation import AdaptationGains
+from gyro_sim.core.compiled import inline_kernel
+from gyro_sim.core.model import PlantParameters, Vector
+from gyro_sim.core.parameters import ParameterError
+
+STATES = 13
+"""q (2), q̇ (2), θ (9)."""
+THETA0 = 4
+"""Where θ starts in s."""
+OMEGA = THETA0 + 6
+"""Ω̂_z in s."""
+VARIANCE, WALK, SIGMA, LSB, HALF_CODES = range(5)
+"""The settings' entries: R (a sample's error variance), the random walk of Ω_z a period, the pick-off's σ a
+sample and the ADC's LSB [q0] (0: no ADC) and 2^(bits−1), its codes on each side of zero."""
+SETTINGS = 5
+
+Array = NDArray[np.float64]
+
+
+class KalmanState(NamedTuple):
+    """The filters of N members, carried from chunk to chunk."""
+
+    mean: Array
+    """s: [q̂, q̇̂] after the last update or prediction, and θ̂, (N, 13)."""
+    covariance: Array
+    """P, (N, 13, 13)."""
+    process: Array
+    """Q of q, q̇ a period (the nominal plant's thermal covariance), (N, 4, 4)."""
+    settings: Array
+    """``VARIANCE`` … ``HALF_CODES``, (N, SETTINGS)."""
+    rate_variance: Array
+    """The variance of Ω̂_z's error under a constant rate, (N,) (``rate_variance_step``)."""
+    work: Array
+    """Scratch, (N, 4, 13)."""
+
+
+@inline_kernel
+def _acceleration(s: Array, q0: float, q1: float, v0: float, v1: float, u0: float, u1: float) -> tuple[float, float]:
+    """q̈ of the model at θ̂ = s[4:]."""
+    dxx, dxy, dyy, kxx, kxy, kyy, om, fx, fy = s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12]
+    ax = u0 + fx - (dxx * v0 + (dxy - 2.0 * om) * v1) - (kxx * q0 + kxy * q1)
+    ay = u1 + fy - ((dxy + 2.0 * om) * v0 + dyy * v1) - (kxy * q0 + kyy * q1)
+    return ax, ay
+
+
+@inline_kernel
+def adc(y: float, lsb: float, half_codes: float) -> tuple[float, bool]:
+    """Y rounded to the nearest of the 2·half_codes codes of width ``lsb`` (two's complement), and clipped?"""
+    code = np.floor(y / lsb + 0.5)
+    if code > half_codes - 1.0:
+        return (half_codes - 1.0) * lsb, True
+    if code < -half_codes:
+        return -half_codes * lsb, True
+    return code * lsb, False
+
+
+@inline_kernel
+def rate_variance_step(variance: float, before: float, after: float) -> float:
+    """The error variance of Ω̂_z under a constant rate, after an update that took P_ΩΩ from before to after.
+
+    The filter's P_ΩΩ holds the random walk it assumes (its memory): for a constant rate it is ~2× the
+    error's variance in the steady state. With the update's gain κ = 1 − after/before the error obeys
+    V ← (1 − κ)² V + κ·after (the scalar filter's identity κ²/I = κ·P); without the walk V = P.
+    """
+    kappa = (before - after) / before if before > 0.0 else 0.0
+    return (1.0 - kappa) * (1.0 - kappa) * variance + kappa * after
+
+
+@inline_kernel
+def kalman_update(mean: Array, cov: Array, y0: float, y1: float, variance: float, work: Array) -> None:
+    """Take in y_k = (y0, y1), the measured position (module docstring); ``work`` (4, 13) is scratch."""
+    s00, s01, s11 = cov[0, 0] + variance, cov[0, 1], cov[1, 1] + variance
+    det = s00 * s11 - s01 * s01
+    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+    n0, n1 = y0 - mean[0], y1 - mean[1]
+    gain0, gain1, row0, row1 = work[0], work[1], work[2], work[3]
+    for a in range(STATES):
+        p0, p1 = cov[a, 0], cov[a, 1]
+        gain0[a] = p0 * i00 + p1 * i01
+        gain1[a] = p0 * i01 + p1 * i11
+        row0[a], row1[a] = cov[0, a], cov[1, a]
+        mean[a] += gain0[a] * n0 + gain1[a] * n1
+    # P ← P − L P_{q,·}: the upper triangle, mirrored (P stays symmetric to the bit)
+    for a in range(STATES):
+        for b in range(a, STATES):
+            cov[a, b] -= gain0[a] * row0[b] + gain1[a] * row1[b]
+            cov[b, a] = cov[a, b]
+
+
+@inline_kernel
+def kalman_predict(mean: Array, cov: Array, process: Array, omega_walk: float, u0: float, u1: float, dt: float,
+                   substeps: int, work: Array) -> None:
+    """Move s and P over one period with u_k = (u0, u1) held (module docstring)."""
+    q0, q1, v0, v1 = mean[0], mean[1], mean[2], mean[3]
+    h = dt / substeps
+    for _ in range(substeps):
+        a1 = _acceleration(mean, q0, q1, v0, v1, u0, u1)
+        a2 = _acceleration(mean, q0 + 0.5 * h * v0, q1 + 0.5 * h * v1, v0 + 0.5 * h * a1[0], v1 + 0.5 * h * a1[1],
+                           u0, u1)
+        a3 = _acceleration(mean, q0 + 0.5 * h * (v0 + 0.5 * h * a1[0]), q1 + 0.5 * h * (v1 + 0.5 * h * a1[1]),
+                           v0 + 0.5 * h * a2[0], v1 + 0.5 * h * a2[1], u0, u1)
+        a4 = _acceleration(mean, q0 + h * (v0 + 0.5 * h * a2[0]), q1 + h * (v1 + 0.5 * h * a2[1]),
+                           v0 + h * a3[0], v1 + h * a3[1], u0, u1)
+        # k1 … k4 of q are the velocities at the stages: v, v + h/2 a1, v + h/2 a2, v + h a3
+        nq0 = q0 + h / 6.0 * (v0 + 2.0 * (v0 + 0.5 * h * a1[0]) + 2.0 * (v0 + 0.5 * h * a2[0]) + (v0 + h * a3[0]))
+        nq1 = q1 + h / 6.0 * (v1 + 2.0 * (v1 + 0.5 * h * a1[1]) + 2.0 * (v1 + 0.5 * h * a2[1]) + (v1 + h * a3[1]))
+        nv0 = v0 + h / 6.0 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
+        nv1 = v1 + h / 6.0 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])
+        q0, q1, v0, v1 = nq0, nq1, nv0, nv1
+    # F of the period: Φ̃ = I + hA + (hA)²/2 of A = [[0, I], [−K, −C]], C = D + 2Ω_z J; G at the mid-point
+    cxx, cxy, cyx, cyy = mean[4], mean[5] - 2.0 * mean[10], mean[5] + 2.0 * mean[10], mean[6]
+    kxx, kxy, kyy = mean[7], mean[8], mean[9]
+    hh = dt * dt / 2.0
+    c2xx, c2xy = cxx * cxx + cxy * cyx, cxx * cxy + cxy * cyy
+    c2yx, c2yy = cyx * cxx + cyy * cyx, cyx * cxy + cyy * cyy
+    ckxx, ckxy = cxx * kxx + cxy * kxy, cxx * kxy + cxy * kyy
+    ckyx, ckyy = cyx * kxx + cyy * kxy, cyx * kxy + cyy * kyy
+    phi = ((1.0 - hh * kxx, -hh * kxy, dt - hh * cxx, -hh * cxy),
+           (-hh * kxy, 1.0 - hh * kyy, -hh * cyx, dt - hh * cyy),
+           (-dt * kxx + hh * ckxx, -dt * kxy + hh * ckxy,
+            1.0 - dt * cxx + hh * (c2xx - kxx), -dt * cxy + hh * (c2xy - kxy)),
+           (-dt * kxy + hh * ckyx, -dt * kyy + hh * ckyy,
+            -dt * cyx + hh * (c2yx - kxy), 1.0 - dt * cyy + hh * (c2yy - kyy)))
+    mq0, mq1 = 0.5 * (mean[0] + q0), 0.5 * (mean[1] + q1)
+    mv0, mv1 = 0.5 * (mean[2] + v0), 0.5 * (mean[3] + v1)
+    # ∂q̈/∂θ: rows x, y; columns D_xx, D_xy, D_yy, K_xx, K_xy, K_yy, Ω_z, d_x, d_y
+    gx = (-mv0, -mv1, 0.0, -mq0, -mq1, 0.0, 2.0 * mv1, 1.0, 0.0)
+    gy = (0.0, -mv0, -mv1, 0.0, -mq0, -mq1, -2.0 * mv0, 0.0, 1.0)
+    # T = [Φ̃ G] P (4 × 13): the rows of q, q̇ of F P; the rows of θ are P's own
+    for i in range(4):
+        scale = hh if i < 2 else dt
+        row = phi[i]
+        gi = gx if i % 2 == 0 else gy
+        for j in range(STATES):
+            t = row[0] * cov[0, j] + row[1] * cov[1, j] + row[2] * cov[2, j] + row[3] * cov[3, j]
+            g = 0.0
+            for b in range(9):
+                g += gi[b] * cov[THETA0 + b, j]
+            work[i, j] = t + scale * g
+    # P' = T Fᵀ: the q, q̇ block T [Φ̃ G]ᵀ + Q, the cross block T's θ columns, the θ block unchanged
+    for i in range(4):
+        for j in range(i, 4):
+            scale = hh if j < 2 else dt
+            row = phi[j]
+            gj = gx if j % 2 == 0 else gy
+            t = row[0] * work[i, 0] + row[1] * work[i, 1] + row[2] * work[i, 2] + row[3] * work[i, 3]
+            g = 0.0
+            for b in range(9):
+                g += gj[b] * work[i, THETA0 + b]
+            cov[i, j] = t + scale * g + process[i, j]
+            cov[j, i] = cov[i, j]
+        for b in range(THETA0, STATES):
+            cov[i, b] = work[i, b]
+            cov[b, i] = work[i, b]
+    cov[OMEGA, OMEGA] += omega_walk
+    mean[0], mean[1], mean[2], mean[3] = q0, q1, v0, v1
+
+
+class KalmanEstimator:
+    """The registry's entry of the Kalman filter: the compiled loop runs it; the graph's nodes do not yet.
+
+    Behind a pick-off the plant would publish the measured position and the filter feed the controller
+    q̂, q̇̂; the graph's plant publishes the exact state (issue 33), so an estimator node refuses the method.
+    """
+
+    needs_control: ClassVar[bool] = True
+    code: ClassVar[int] = EstimatorCode.KALMAN
+    sampled_output: ClassVar[bool] = True
+
+    @classmethod
+    def create(cls, initial: PlantParameters, gains: AdaptationGains, settings: LeastSquaresSettings,
+               dt: float) -> KalmanEstimator:
+        """Refused: ``ParameterError`` naming what runs it."""
+        raise ParameterError("estimator.method 'kalman' reads the position through a pick-off, which the graph "
+                             "does not run yet (issue 33): gyro_simulate, gyro_characterize and the batch run it")
+
+    @property
+    def theta(self) -> Vector:
+        """Never reached (``create`` refuses)."""
+        raise NotImplementedError
+
+    def update(self, q: Vector, dq: Vector, e2: Vector, u_prev: Vector | None) -> None:
+        """Never reached (``create`` refuses)."""
+        raise NotImplementedError
+
+    def estimate(self) -> PlantParameters:
+        """Never reached (``create`` refuses)."""
+        raise NotImplementedError
+
+    def stddev(self) -> Vector | None:
+        """Never reached (``create`` refuses)."""
+        raise NotImplementedError
+
+    def output(self) -> tuple[float, float]:
+        """Never reached (``create`` refuses)."""
+        raise NotImplementedError
+
+    def retune(self, gains: AdaptationGains) -> None:
+        """Never reached (``create`` refuses)."""
+        raise NotImplementedError

@@ -1,0 +1,63 @@
+"""The Kalman filter's arrays for N members (``gyro_estimator.kalman``): prior, noise model, memory, pick-off."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from gyro_estimator.kalman import HALF_CODES, LSB, OMEGA, SETTINGS, SIGMA, STATES, THETA0, VARIANCE, WALK, KalmanState
+from gyro_sim.core.model import to_vector
+from gyro_sim.core.parameters import as_float, as_floats
+from gyro_sim.core.plant import rk4_matrices
+from gyro_sim.core.readout import drive_lines, fisher_rate, readout_psd
+from gyro_sim.core.thermal import ThermalNoise
+from gyro_sim.loop.bound import drive
+from gyro_sim.loop.config import LoopConfig
+
+
+def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
+    """The filters of ``cfgs`` at step 0 (empty arrays for members without a pick-off).
+
+    - s_0 = [the initial state (known at power-up), θ̂_0 = ``initial_estimate``]; P_0: 0 on the state,
+      ``kalman.prior_stddev`` on θ (each D, K entry relative to its nominal value).
+    - Q: the thermal covariance of the *nominal* plant (the filter knows the temperature, not the true
+      damping) plus, for white disturbance samples, σ_d²·Γ Γᵀ.
+    - The walk of Ω_z a period, h/(I·T²), gives the filter the memory T = ``estimator.output_time``: I is
+      the Fisher information rate of Ω_z of the nominal plant's drive under its thermal and pick-off noise
+      (``fisher_rate``), so the filter's gain settles at 1/T.
+    """
+    n = len(cfgs)
+    if cfgs[0].readout is None:
+        return KalmanState(np.zeros((n, 0)), np.zeros((n, 0, 0)), np.zeros((n, 0, 0)), np.zeros((n, SETTINGS)),
+                           np.zeros(n), np.zeros((n, 0, 0)))
+    mean, cov = np.zeros((n, STATES)), np.zeros((n, STATES, STATES))
+    process, settings, variance = np.zeros((n, 4, 4)), np.zeros((n, SETTINGS)), np.zeros(n)
+    for i, c in enumerate(cfgs):
+        pick = c.readout
+        assert pick is not None  # shared (batch_key)
+        mean[i, :4], mean[i, THETA0:] = c.initial_state, to_vector(c.initial_estimate)
+        relative_d, relative_k, omega_sd, force_sd = as_floats(c.values["kalman.prior_stddev"])
+        nominal = np.array(to_vector(c.nominal))
+        prior = np.concatenate([relative_d * np.abs(nominal[:3]), relative_k * np.abs(nominal[3:6]),
+                                [omega_sd, force_sd, force_sd]])
+        cov[i, THETA0:, THETA0:] = np.diag(prior**2)
+        psd = np.zeros((2, 2))
+        if c.thermal is not None:
+            noise = ThermalNoise.of(c.nominal, c.physical, c.thermal.temperature, c.dt, c.thermal.seed)
+            process[i] = noise.factor @ noise.factor.T
+            psd = noise.psd
+        if c.disturbance.noise_std > 0.0 and c.disturbance.sample_steps == 1:
+            _, gamma = rk4_matrices(c.nominal, c.dt, c.substeps)
+            process[i] += c.disturbance.noise_std**2 * gamma @ gamma.T
+            psd = psd + c.disturbance.noise_std**2 * c.dt * np.eye(2)
+        r = readout_psd(pick.asd(c.physical, c.dt), c.physical)
+        info = fisher_rate(drive_lines(*drive(c)), psd, c.nominal, r)
+        memory = as_float(c.values["estimator.output_time"])
+        settings[i, VARIANCE] = pick.variance(c.physical, c.dt)
+        settings[i, WALK] = c.dt / (info * memory**2) if info > 0.0 else 0.0
+        settings[i, SIGMA] = pick.sigma(c.physical, c.dt)
+        settings[i, LSB] = pick.lsb(c.physical)
+        settings[i, HALF_CODES] = 2.0 ** (pick.bits - 1) if pick.bits > 0 else 0.0
+        variance[i] = cov[i, OMEGA, OMEGA]
+    return KalmanState(mean, cov, process, settings, variance, np.zeros((n, 4, STATES)))

@@ -1,0 +1,102 @@
+"""The loop behind a pick-off: measured position only, an ADC, and the Kalman filter's honest 1σ."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gyro_sim.core.parameters import ParameterError
+from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
+from gyro_sim.loop.bound import readout_arw_limit, run_arw_limit
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.members import Members
+
+ABC = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
+MEASURED = {"noise.temperature": 300.0, "estimator.method": "kalman"}
+
+
+def measured(position_noise, **overrides):
+    return LoopConfig.from_files(ABC, overrides={**MEASURED, "readout.position_noise": position_noise, **overrides})
+
+
+def rate_output(cfgs, every=1000):
+    """The members' rate output and its 1σ [rad/s] every ``every`` periods, and the members."""
+    members = Members(cfgs)
+    chunks = []
+    members.run(chunk=65_536, mean_every=every, on_chunk=lambda _, samples: chunks.append(samples.copy()))
+    out = np.concatenate(chunks, axis=1) * cfgs[0].physical.omega0
+    return out[:, :, 0], out[:, :, 1], members
+
+
+@pytest.mark.parametrize("position_noise", [1e-14, 1e-13])
+def test_the_filters_1sigma_is_calibrated_over_eight_seeds(position_noise):
+    """RMS of (Ω̂ − Ω)/1σ within 0.85–1.15 over 8 seeds × 100 ms (measured 0.99 / 1.01 over 4 × 1 s).
+
+    The rate output each 1 ms from 10 ms on (10 memories: ~800 independent samples); the 1σ is the error's
+    under a constant rate (``rate_variance_step``), not the filter's P_ΩΩ, which holds the random walk
+    that gives it its memory (≈ 2× the variance). The state never left its bounds, no sample clipped.
+    """
+    cfgs = [measured(position_noise, horizon=100.0, **{"disturbance.seed": seed}) for seed in range(8)]
+    rate, sd, members = rate_output(cfgs)
+    z = (rate[:, 10:] - 10.0) / sd[:, 10:]
+    assert 0.85 < float(np.sqrt(np.mean(z**2))) < 1.15, np.sqrt(np.mean(z**2, axis=1))
+    assert (members.metric("diverged_at") < 0).all() and (members.metric("clipped") == 0).all()
+    # and what the filter says is what the bound allows: 1σ of a 10 ms memory, N/√(2T), within 15 %
+    limit = readout_arw_limit(cfgs[0], position_noise)
+    assert float(np.median(sd[:, 10:])) == pytest.approx(limit / np.sqrt(2 * 0.01), rel=0.15)
+
+
+@pytest.mark.slow
+def test_the_arw_through_a_good_pick_off_is_at_its_limit():
+    """10 s at 1e-14 m/√Hz and 300 K: the rate output's ARW within 0.85–1.2 × the bound 1.03 °/√h.
+
+    The bound is the measured model's (thermal + readout, the 2×2 form), not the full-state 0.221;
+    the target of issue 33. Measured 1.13 × over 5 s with a 20-bit ADC (gyro_simulate).
+    """
+    from gyro_sim.tools.characterize import ALLAN_IMU_RATE
+    from gyro_sim.tools.figures_of_merit import output_allan
+
+    cfg = measured(1e-14, horizon=10_000.0, **{"imu.rate": ALLAN_IMU_RATE})
+    rate, _, _ = rate_output([cfg], cfg.imu_periods)
+    limit = run_arw_limit(cfg) * DEG_PER_ROOT_HOUR
+    assert limit == pytest.approx(1.031, rel=2e-3)
+    ratio = output_allan(rate[0], ALLAN_IMU_RATE, cfg).arw_deg_sqrt_h / limit
+    assert 0.85 <= ratio <= 1.2, ratio
+
+
+def test_an_adc_rounds_and_counts_what_it_clips():
+    """16 bits over ±2 µm round to 61 pm and add their noise to the limit; ±0.9 µm clips the 1 µm drive.
+
+    The limit of the run holds the ADC (16 bits: 2.5e-14 m/√Hz beside 1e-14: 1.03 → 2.8 °/√h); a full
+    scale below the amplitude clips every period near the drive's peaks, counted in 'clipped', never silent.
+    """
+    cfg = measured(1e-14, horizon=20.0, **{"readout.bits": 16})
+    assert cfg.readout is not None and cfg.readout.lsb(cfg.physical) == pytest.approx(4.0 / 2**16, rel=1e-12)
+    assert run_arw_limit(cfg) > 2.5 * readout_arw_limit(cfg, 1e-14)
+    _, _, members = rate_output([cfg])
+    assert members.metric("clipped")[0] == 0
+    clipping = measured(1e-14, horizon=20.0, **{"readout.bits": 16, "readout.full_scale": 0.9e-6})
+    _, _, members = rate_output([clipping])
+    assert 0 < members.metric("clipped")[0] < clipping.steps
+
+
+def test_readout_off_is_the_exact_state_and_the_filter_needs_a_pick_off():
+    """The filter without a pick-off, a pick-off without the filter, the dull law behind one: one line each."""
+    with pytest.raises(ParameterError, match="do not go together"):
+        LoopConfig.from_files(ABC, overrides={"estimator.method": "kalman"})
+    with pytest.raises(ParameterError, match="do not go together"):
+        LoopConfig.from_files(ABC, overrides={"readout.position_noise": 1e-14})
+    with pytest.raises(ParameterError, match="not adaptive"):
+        LoopConfig.from_files(ABC, overrides={**MEASURED, "readout.position_noise": 1e-14, "law": "dull"})
+    assert LoopConfig.from_files(ABC).readout is None
+
+
+@pytest.mark.ros
+def test_the_graphs_plant_refuses_a_pick_off(prefix, abc_yaml):
+    """plant_node with readout.position_noise > 0: exit 2 and one line (the graph publishes the exact state)."""
+    from helpers import finish, start_node
+
+    [(code, err)] = finish([start_node(prefix, "plant_node", [abc_yaml],
+                                       ros_args=["-p", "readout.position_noise:=1.0e-14"])])
+    assert code == 2, err
+    assert "the graph's plant publishes the exact state" in err, err
