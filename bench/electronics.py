@@ -69,7 +69,8 @@ def main() -> int:
         print(f"| {level:g} | {np.sqrt(np.mean(z**2)):.3f} ({per_seed.min():.2f}–{per_seed.max():.2f}) | {limit:.4g} "
               f"| {result.arw_deg_sqrt_h:.4g} ({low:.3g}–{high:.3g}) | {result.arw_deg_sqrt_h / limit:.3f} |",
               flush=True)
-    speeds: dict[str, list[float]] = {"kalman (1e-14)": [], "least_squares (exact state)": [], "gradient (exact state)": []}
+    names = ("kalman (1e-14)", "least_squares (exact state)", "gradient (exact state)")
+    speeds: dict[str, list[float]] = {name: [] for name in names}
     horizon = 2000.0
     for _ in range(3):
         for name in speeds:
@@ -83,7 +84,8 @@ def main() -> int:
     gradient = float(np.median(speeds["gradient (exact state)"]))
     for name, values in speeds.items():
         median = float(np.median(values))
-        print(f"| {name} | {median / 1e6:.2f} ({min(values) / 1e6:.2f}–{max(values) / 1e6:.2f}) | {median / gradient:.3f} |")
+        spread = f"{min(values) / 1e6:.2f}–{max(values) / 1e6:.2f}"
+        print(f"| {name} | {median / 1e6:.2f} ({spread}) | {median / gradient:.3f} |")
     return 0
 
 
