@@ -36,10 +36,11 @@ THETA0 = 4
 """Where θ starts in s."""
 OMEGA = THETA0 + 6
 """Ω̂_z in s."""
-VARIANCE, WALK, SIGMA, LSB, HALF_CODES = range(5)
+VARIANCE, WALK, SIGMA, LSB, HALF_CODES, DELAY_X, DELAY_Y, KNOWN_DELAY = range(8)
 """The settings' entries: R (a sample's error variance), the random walk of Ω_z a period, the pick-off's σ a
-sample and the ADC's LSB [q0] (0: no ADC) and 2^(bits−1), its codes on each side of zero."""
-SETTINGS = 5
+sample, the ADC's LSB [q0] (0: no ADC) and 2^(bits−1), its codes on each side of zero, the delays of x
+and y and the delay the filter compensates (x's) [units of 1/ω0]."""
+SETTINGS = 8
 
 Array = NDArray[np.float64]
 

@@ -100,3 +100,51 @@ def test_the_graphs_plant_refuses_a_pick_off(prefix, abc_yaml):
                                        ros_args=["-p", "readout.position_noise:=1.0e-14"])])
     assert code == 2, err
     assert "the graph's plant publishes the exact state" in err, err
+
+
+@pytest.mark.parametrize("preset", ["commercial_front_end", "good_front_end"])
+def test_each_front_end_preset_states_its_limit_and_runs(preset):
+    """config/gyros/<preset>.yaml on config/abc.yaml: the limit its header states (3 digits), and 20 ms run.
+
+    The rate output at the end within 5 of its stated 1σ of the true 10 rad/s.
+    """
+    import re
+
+    from gyro_sim.loop.simulate import simulate
+
+    path = ABC.parent / "gyros" / f"{preset}.yaml"
+    stated = float(re.findall(r"limit[^:]*?:? ([0-9.]+) deg/sqrt\(h\)", path.read_text())[-1])
+    cfg = LoopConfig.from_files(ABC, path, overrides={"horizon": 20.0})
+    assert cfg.readout is not None and cfg.estimator_method == "kalman"
+    assert run_arw_limit(cfg) * DEG_PER_ROOT_HOUR == pytest.approx(stated, rel=5e-3)
+    run = simulate(cfg)
+    rate, sd = run.rate_output[-1] * cfg.physical.omega0
+    assert abs(rate - 10.0) < 5.0 * sd and 0.0 < sd < 0.1
+
+
+def test_an_uncalibrated_delay_mismatch_biases_the_rate_and_a_known_delay_does_not():
+    """1 ns more delay on y than on x: Ω̂ off by −K_xy·Δ/4 (READOUT.md's estimate, 0.0213 rad/s, 4,400 °/h).
+
+    2 seeds × 0.2 s at 1e-14 m/√Hz, the same draws with and without: the mean error within 5 % of it
+    (measured −0.02137 against −0.02129 over 4 × 0.4 s), 11× the 1σ the filter states; the sign follows
+    the mismatch's. A common delay of 100 ns, which the filter knows and undoes, moves the mean by < 0.05
+    of the 1σ.
+    """
+    def mean_error(**extra):
+        cfgs = [measured(1e-14, horizon=300.0, **{"disturbance.seed": seed}, **extra) for seed in range(2)]
+        rate, sd, _ = rate_output(cfgs)
+        return float(np.mean(rate[:, 100:]) - 10.0), float(np.mean(sd[:, 100:]))
+
+    cfg = measured(1e-14)
+    expected = cfg.plant.stiffness[0, 1] * (1e-9 * cfg.physical.omega0) / 4.0 * cfg.physical.omega0  # [rad/s]
+    assert expected == pytest.approx(0.0213, rel=0.01)
+    base, sd = mean_error()
+    known, _ = mean_error(**{"readout.delay": 1e-7})
+    assert abs(known - base) < 0.05 * sd
+    late, _ = mean_error(**{"readout.delay_mismatch": 1e-9})
+    early, _ = mean_error(**{"readout.delay": 1e-7, "readout.delay_mismatch": -1e-9})
+    assert late - base == pytest.approx(-expected, rel=0.05) and early - base == pytest.approx(expected, rel=0.05)
+    with pytest.raises(ParameterError, match="one control period"):
+        measured(1e-14, **{"readout.delay_mismatch": -1e-9})
+    with pytest.raises(ParameterError, match="and there is none"):
+        LoopConfig.from_files(ABC, overrides={"readout.delay": 1e-9})

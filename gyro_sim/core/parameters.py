@@ -468,6 +468,14 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "'clipped' in the metrics); 0 = no ADC", minimum=0, maximum=32),
     ParameterSpec("readout.full_scale", "plant", 2e-6,
                   "the position ADC's full scale [m] (+- this)", minimum=0.0, open_minimum=True, maximum=1.0),
+    ParameterSpec("readout.delay", "plant", 0.0,
+                  "the front end's group delay [s] on x (a sample at t_k reads q(t_k - delay)); the Kalman filter "
+                  "knows it (calibrated) and compensates it. At most one control period with "
+                  "readout.delay_mismatch", minimum=0.0, maximum=1e-3),
+    ParameterSpec("readout.delay_mismatch", "plant", 0.0,
+                  "y's group delay minus x's [s], which the Kalman filter does not know (uncalibrated): a bias of "
+                  "the rate (1 ns: ~4,400 deg/h for least squares, ../shared/physics/READOUT.md)",
+                  minimum=-1e-3, maximum=1e-3),
     ParameterSpec("drift.temperature_std", "plant", 0.0,
                   "std [K] of the device temperature's Gauss-Markov wander, which moves k_xx, k_yy, k_xy and d_xy "
                   "by drift.coefficients; 0 = off. Sampled every 1000 periods, seeded by disturbance.seed",

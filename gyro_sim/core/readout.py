@@ -41,12 +41,16 @@ class PickOff:
         bits: The ADC's resolution (0: no ADC).
         full_scale: The ADC's range ±full_scale [m].
         seed: Seed of the draws (the child stream 3 of ``disturbance.seed``).
+        delay: The front end's group delay on x [s] (known to the filter).
+        delay_mismatch: y's delay minus x's [s] (not known to the filter).
     """
 
     position_noise: float
     bits: int
     full_scale: float
     seed: int
+    delay: float = 0.0
+    delay_mismatch: float = 0.0
 
     def sigma(self, physical: PhysicalParameters, dt: float) -> float:
         """The noise's std a sample [q0] at the control period dt (one sample a period): √(r/(2h))."""

@@ -35,7 +35,10 @@ from gyro_controller.laws import ControlLaw
 from gyro_estimator.codes import EstimatorCode
 from gyro_estimator.demodulator import QUADRATURE_INDEX, demodulated, demodulator_step
 from gyro_estimator.kalman import (
+    DELAY_X,
+    DELAY_Y,
     HALF_CODES,
+    KNOWN_DELAY,
     LSB,
     OMEGA,
     SIGMA,
@@ -226,6 +229,16 @@ def _bounded(theta: tuple[float, ...], bound: float) -> bool:
     return True
 
 
+@inline_kernel
+def true_acceleration(damping: Array, stiffness: Array, omega_z: float, x: tuple[float, float, float, float],
+                      force: tuple[float, float]) -> tuple[float, float]:
+    """q̈ of the true plant at x under ``force`` (its drift and d_k left out: they change q̈ by < 1e-3)."""
+    cxy, cyx = damping[0, 1] - 2.0 * omega_z, damping[1, 0] + 2.0 * omega_z
+    ax = force[0] - (damping[0, 0] * x[2] + cxy * x[3]) - (stiffness[0, 0] * x[0] + stiffness[0, 1] * x[1])
+    ay = force[1] - (cyx * x[2] + damping[1, 1] * x[3]) - (stiffness[1, 0] * x[0] + stiffness[1, 1] * x[1])
+    return ax, ay
+
+
 # The constants of one specialisation (``law_loop``): placeholders here, never called as they are.
 LAW_STEP: Any = None
 LAW_STATE = 1
@@ -282,11 +295,20 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
             if ESTIMATOR == EstimatorCode.KALMAN:
                 # the pick-off: the loop sees y_k = q_k + noise through the ADC, the law the filter's q̂, q̇̂
                 y0, y1 = xs[0] + kset_i[SIGMA] * readout_i[j, 0], xs[1] + kset_i[SIGMA] * readout_i[j, 1]
+                if kset_i[DELAY_Y] != 0.0 or kset_i[DELAY_X] != 0.0:
+                    # q(t_k − τ) = q_k − τ q̇_k + τ²/2 q̈_k⁻ (q̈ under u_{k−1}; the next term is ~(ωτ)³/6 of q)
+                    ax, ay = true_acceleration(plant.damping[i], plant.stiffness[i], plant.rate[i], xs, up)
+                    tx, ty = kset_i[DELAY_X], kset_i[DELAY_Y]
+                    y0 += -tx * xs[2] + 0.5 * tx * tx * ax
+                    y1 += -ty * xs[3] + 0.5 * ty * ty * ay
                 if kset_i[LSB] > 0.0:
                     y0, clip0 = adc(y0, kset_i[LSB], kset_i[HALF_CODES])
                     y1, clip1 = adc(y1, kset_i[LSB], kset_i[HALF_CODES])
                     if clip0 or clip1:
                         met[_CLIPPED] += 1.0
+                # the filter undoes the delay it knows with its predicted velocity
+                y0 += kset_i[KNOWN_DELAY] * kmean_i[2]
+                y1 += kset_i[KNOWN_DELAY] * kmean_i[3]
                 before = kcov_i[OMEGA, OMEGA]
                 kalman_update(kmean_i, kcov_i, y0, y1, kset_i[VARIANCE], kwork_i)
                 kf.rate_variance[i] = rate_variance_step(kf.rate_variance[i], before, kcov_i[OMEGA, OMEGA])

@@ -153,8 +153,18 @@ class LoopConfig:
             raise ParameterError(f"parameters 'law' = '{law.name}' and 'estimator.method' = '{method}' do not go "
                                  "together: the demodulator reads the rate of law 'ftr', and only it does")
         readout = (PickOff(f("readout.position_noise"), as_int(v["readout.bits"]), f("readout.full_scale"),
-                           as_int(v["disturbance.seed"]))
+                           as_int(v["disturbance.seed"]), f("readout.delay"), f("readout.delay_mismatch"))
                    if f("readout.position_noise") > 0.0 or as_int(v["readout.bits"]) > 0 else None)
+        delays = (f("readout.delay"), f("readout.delay") + f("readout.delay_mismatch"))
+        if readout is None and any(delays):
+            raise ParameterError(f"parameters 'readout.delay' = {delays[0]:g}, 'readout.delay_mismatch' = "
+                                 f"{delays[1] - delays[0]:g} delay a pick-off, and there is none; allowed: 0 with "
+                                 "readout.position_noise = 0 and readout.bits = 0")
+        period_s = dt / f("physical.omega0")
+        if min(delays) < 0.0 or max(delays) > period_s:
+            raise ParameterError(f"parameters 'readout.delay' = {delays[0]:g} s and 'readout.delay_mismatch' = "
+                                 f"{delays[1] - delays[0]:g} s give y a delay of {delays[1]:g} s; allowed: both delays "
+                                 f"within 0 … one control period ({period_s:g} s)")
         if whole and (readout is not None) != (method == "kalman"):
             raise ParameterError(
                 f"parameters 'readout.position_noise' = {f('readout.position_noise'):g}, 'readout.bits' = "

@@ -6,7 +6,21 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from gyro_estimator.kalman import HALF_CODES, LSB, OMEGA, SETTINGS, SIGMA, STATES, THETA0, VARIANCE, WALK, KalmanState
+from gyro_estimator.kalman import (
+    DELAY_X,
+    DELAY_Y,
+    HALF_CODES,
+    KNOWN_DELAY,
+    LSB,
+    OMEGA,
+    SETTINGS,
+    SIGMA,
+    STATES,
+    THETA0,
+    VARIANCE,
+    WALK,
+    KalmanState,
+)
 from gyro_sim.core.model import to_vector
 from gyro_sim.core.parameters import as_float, as_floats
 from gyro_sim.core.plant import rk4_matrices
@@ -59,5 +73,8 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
         settings[i, SIGMA] = pick.sigma(c.physical, c.dt)
         settings[i, LSB] = pick.lsb(c.physical)
         settings[i, HALF_CODES] = 2.0 ** (pick.bits - 1) if pick.bits > 0 else 0.0
+        omega0 = c.physical.omega0
+        settings[i, DELAY_X] = settings[i, KNOWN_DELAY] = pick.delay * omega0
+        settings[i, DELAY_Y] = (pick.delay + pick.delay_mismatch) * omega0
         variance[i] = cov[i, OMEGA, OMEGA]
     return KalmanState(mean, cov, process, settings, variance, np.zeros((n, 4, STATES)))

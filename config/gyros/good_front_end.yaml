@@ -1,0 +1,20 @@
+# The paper's device behind a good pick-off: 1e-14 m/sqrt(Hz) (a charge amplifier; 1.7e-14 is published)
+# and a 20-bit ADC over +-2 um (1.6e-15 m/sqrt(Hz) of rounding at 1 MS/s). The loop sees the measured
+# position only: the extended Kalman filter gives the law q^, dq^ and the estimates. Use on top of
+# config/abc.yaml:
+#   gyro_simulate config/abc.yaml config/gyros/good_front_end.yaml --horizon 10000 --rate-out rate.csv
+# Measured (5 s, one seed): 1.18 deg/sqrt(h), 0.88 of the limit. Perfect sensors: 0.221 deg/sqrt(h).
+# ARW limit through the pick-off at 300 K: 1.04 deg/sqrt(h) (docs/electronics.md).
+/**:
+  ros__parameters:
+    noise:
+      temperature: 300.0
+    estimator:
+      method: kalman
+      output_time: 10.0          # 10 ms: -3 dB at 15.9 Hz
+    readout:
+      position_noise: 1.0e-14    # [m/sqrt(Hz)]
+      bits: 20
+      full_scale: 2.0e-6         # [m]
+    disturbance:
+      noise_std: 0.0             # no held randn: the thermal force is the noise
