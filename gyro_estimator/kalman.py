@@ -199,8 +199,9 @@ class KalmanEstimator:
     def create(cls, initial: PlantParameters, gains: AdaptationGains, settings: LeastSquaresSettings,
                dt: float) -> KalmanEstimator:
         """Refused: ``ParameterError`` naming what runs it."""
-        raise ParameterError("estimator.method 'kalman' reads the position through a pick-off, which the graph "
-                             "does not run yet (issue 33): gyro_simulate, gyro_characterize and the batch run it")
+        raise ParameterError("parameter 'estimator.method' = 'kalman' reads the position through a pick-off, which "
+                             "the graph does not run yet (issue 33): gyro_simulate, gyro_characterize and the batch "
+                             "run it")
 
     @property
     def theta(self) -> Vector:

@@ -92,14 +92,16 @@ def test_readout_off_is_the_exact_state_and_the_filter_needs_a_pick_off():
 
 
 @pytest.mark.ros
-def test_the_graphs_plant_refuses_a_pick_off(prefix, abc_yaml):
-    """plant_node with readout.position_noise > 0: exit 2 and one line (the graph publishes the exact state)."""
+def test_the_graphs_nodes_refuse_a_pick_off(prefix, abc_yaml):
+    """plant_node with readout.position_noise > 0, estimator_node with method kalman: exit 2, one line each."""
     from helpers import finish, start_node
 
-    [(code, err)] = finish([start_node(prefix, "plant_node", [abc_yaml],
-                                       ros_args=["-p", "readout.position_noise:=1.0e-14"])])
-    assert code == 2, err
-    assert "the graph's plant publishes the exact state" in err, err
+    (plant, plant_err), (estimator, estimator_err) = finish([
+        start_node(prefix, "plant_node", [abc_yaml], ros_args=["-p", "readout.position_noise:=1.0e-14"]),
+        start_node(prefix, "estimator_node", [abc_yaml], ros_args=["-p", "estimator.method:=kalman"])])
+    assert plant == 2 and "the graph's plant publishes the exact state" in plant_err, plant_err
+    assert estimator == 2 and "'estimator.method' = 'kalman'" in estimator_err, estimator_err
+    assert "does not run yet (issue 33)" in estimator_err
 
 
 @pytest.mark.parametrize("preset", ["commercial_front_end", "good_front_end"])

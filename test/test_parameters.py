@@ -22,7 +22,7 @@ CASES = [
     ("plant_node", "plant_node", "variation:\n      spring: .nan", "variation.spring"),
     ("controller_node", "controller_node", "law: pid", "law"),
     ("plant_node", "/**", "horizon: 1.0005\n    dt: 0.001", "horizon"),
-    ("estimator_node", "estimator_node", "estimator:\n      method: kalman", "estimator.method"),
+    ("estimator_node", "estimator_node", "estimator:\n      method: particle_filter", "estimator.method"),
     ("estimator_node", "estimator_node", "estimator:\n      forgetting: 1.5", "estimator.forgetting"),
     ("estimator_node", "estimator_node", "estimator:\n      prior_stddev: [1.0, 1.0, 0.0, 100.0]",
      "estimator.prior_stddev"),

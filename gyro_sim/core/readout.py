@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_sim.core.draws import NormalStream
 from gyro_sim.core.model import Matrix, PhysicalParameters, PlantParameters
 
 READOUT_LEVELS = (0.0, 1e-15, 1e-14, 1e-13)
@@ -71,23 +72,15 @@ class PickOff:
         return float(np.hypot(self.position_noise, adc))
 
 
-class ReadoutStream:
-    """The pick-off's standard normals, 2 a period, in consecutive blocks (the same bits as one sequence).
+class ReadoutStream(NormalStream):
+    """The pick-off's standard normals, 2 a period (child stream 3 of the seed), in consecutive blocks.
 
     Args:
         seed: ``PickOff.seed``.
     """
 
     def __init__(self, seed: int) -> None:
-        self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(3,))))
-        self._next = 0
-
-    def block_into(self, start: int, stop: int, out: NDArray[np.float64]) -> None:
-        """Write the draws of periods start … stop − 1 into ``out`` ((stop − start, 2), C-contiguous)."""
-        if start != self._next:
-            raise ValueError(f"block {start}…{stop} is not the next block (from {self._next}) of the stream")
-        self._rng.standard_normal(out=out)
-        self._next = stop
+        super().__init__(seed, 3)
 
 
 def quantisation_asd(bits: int, full_scale: float, sample_rate: float) -> float:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_sim.core.draws import NormalStream
 from gyro_sim.core.lookahead import Lookahead
 from gyro_sim.core.model import Matrix, PhysicalParameters, PlantParameters
 from gyro_sim.core.plant import state_matrices
@@ -100,28 +101,15 @@ class ThermalNoise:
         return cls(temperature, psd, np.ascontiguousarray(factor), seed)
 
 
-def generator(seed: int) -> np.random.Generator:
-    """The generator of the thermal draws z_k for ``seed``."""
-    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(1,))))
-
-
-class ThermalStream:
-    """z_k (4 standard normals a period) in consecutive blocks: the same bits as one whole sequence.
+class ThermalStream(NormalStream):
+    """z_k (4 standard normals a period, child stream 1 of the seed) in consecutive blocks.
 
     Args:
         seed: ``ThermalNoise.seed``.
     """
 
     def __init__(self, seed: int) -> None:
-        self._rng = generator(seed)
-        self._next = 0
-
-    def block_into(self, start: int, stop: int, out: NDArray[np.float64]) -> None:
-        """Write z_k for k = start … stop − 1 into ``out`` (shape (stop − start, 4), C-contiguous)."""
-        if start != self._next:
-            raise ValueError(f"block {start}…{stop} is not the next block (from {self._next}) of the stream")
-        self._rng.standard_normal(out=out)
-        self._next = stop
+        super().__init__(seed, 1)
 
 
 class ThermalTable(Lookahead):

@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 
 from gyro_controller.laws import LawCode
 from gyro_sim.core.model import ESTIMATE_NAMES, OMEGA_INDEX, Matrix, Vector, to_vector
+from gyro_sim.core.parameters import as_float
 from gyro_sim.core.signals import sine_response
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.core.trajectory import Trajectory
@@ -302,11 +303,17 @@ def _estimate_metrics(traj: Trajectory, estimates: Matrix, cfg: LoopConfig) -> E
 
 
 def _thermal_metrics(cfg: LoopConfig, horizon: float, stddev_rad_s: float | None) -> ThermalMetrics | None:
-    """The thermal ARW limit, its 1σ after the run (N/√T) and the efficiency of the final 1σ (limit / 1σ)."""
+    """The ARW limit, its 1σ after the run and the efficiency of the final 1σ (limit / 1σ).
+
+    The 1σ after the run is N/√T; for the Kalman filter's Ω̂, of memory T_m, N/√(2·T_m).
+    """
     limit = run_arw_limit(cfg)
     if limit is None:
         return None
-    after = limit / np.sqrt(horizon / cfg.physical.omega0)
+    averaging = horizon
+    if cfg.estimator_method == "kalman":  # Ω̂ of a memory T: an exponential window averages over 2T
+        averaging = min(horizon, 2.0 * as_float(cfg.values["estimator.output_time"]))
+    after = limit / np.sqrt(averaging / cfg.physical.omega0)
     return ThermalMetrics(cfg.thermal.temperature if cfg.thermal is not None else 0.0, limit,
                           limit * DEG_PER_ROOT_HOUR, after,
                           None if stddev_rad_s is None or stddev_rad_s <= 0.0 else after / stddev_rad_s,

@@ -362,7 +362,7 @@ def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
         ("ARW limit [°/√h] (thermal; kalman: through its pick-off); efficiency (limit / ARW)",
          lambda s: _cell(get(s, "allan", "limit_deg_sqrt_h") or get(s, "allan", "thermal_limit_deg_sqrt_h"), ".3g")
          + "; " + _cell(get(s, "allan", "efficiency"), ".2f")),
-        ("ARW limit with a pick-off of 1e-15 / 1e-14 / 1e-13 m/√Hz [°/√h] (not modelled yet)", _pickoff_cell),
+        ("ARW limit with a pick-off of 1e-15 / 1e-14 / 1e-13 m/√Hz [°/√h]", _pickoff_cell),
         ("bias instability [°/h] (min σ / 0.664; 68 % interval)", _bias_cell),
         ("Allan minimum [°/h] at τ [s]", lambda s: _cell(get(s, "allan", "minimum_deg_h"), ".3g") + " at "
          + _cell(get(s, "allan", "minimum_tau_s"), ".3g")),
@@ -379,13 +379,17 @@ def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
 
 
 def preset_table(sheets: dict[str, dict[str, Any]]) -> list[str]:
-    """One row per device preset (name → its one-method datasheet): limit, ARW, efficiency, bias, bandwidth, force."""
-    lines = ["| preset | thermal ARW limit [°/√h] | ARW [°/√h] (68 %) | efficiency | bias instability [°/h] "
-             "| −3 dB [Hz] | peak force [µN] |", "|---|---|---|---|---|---|---|"]
+    """One row per device preset (name → its one-method datasheet): limit, ARW, efficiency, bias, bandwidth, force.
+
+    The limit is the run's: thermal, or through the preset's pick-off (``limit_deg_sqrt_h``).
+    """
+    lines = ["| preset | method | ARW limit [°/√h] (thermal, or through the pick-off) | ARW [°/√h] (68 %) | efficiency "
+             "| bias instability [°/h] | −3 dB [Hz] | peak force [µN] |", "|---|---|---|---|---|---|---|---|"]
     for name, s in sheets.items():
         a = s["allan"]
         low, high = a["arw_interval_deg_sqrt_h"]
-        lines.append(f"| `{name}` | {a['thermal_limit_deg_sqrt_h']:.3g} | {a['arw_deg_sqrt_h']:.3g} "
+        limit = a.get("limit_deg_sqrt_h") or a["thermal_limit_deg_sqrt_h"]
+        lines.append(f"| `{name}` | {s['method']} | {limit:.3g} | {a['arw_deg_sqrt_h']:.3g} "
                      f"({low:.3g}–{high:.3g}) | {a['efficiency']:.2f} | {_bias_cell(s)} "
                      f"| {s['bandwidth']['f3db_hz']:.3g} | {1e6 * s['peak_force_n']:.3g} |")
     return lines

@@ -1,0 +1,26 @@
+"""Seeded standard normals drawn block by block: the same bits as one whole sequence, whatever the blocks."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+class NormalStream:
+    """The standard normals of child stream ``child`` of ``seed``, in consecutive blocks of periods.
+
+    Args:
+        seed: The run's seed (``disturbance.seed``).
+        child: Which source's stream: 1 the thermal noise, 2 the drift, 3 the pick-off.
+    """
+
+    def __init__(self, seed: int, child: int) -> None:
+        self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(child,))))
+        self._next = 0
+
+    def block_into(self, start: int, stop: int, out: NDArray[np.float64]) -> None:
+        """Write the draws of periods start … stop − 1 into ``out`` ((stop − start, ·), C-contiguous)."""
+        if start != self._next:
+            raise ValueError(f"block {start}…{stop} is not the next block (from {self._next}) of the stream")
+        self._rng.standard_normal(out=out)
+        self._next = stop
