@@ -44,7 +44,9 @@ ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "--rate-out "
                   "(non-dimensional time; 10 = 10 ms of physical time, a first-order low-pass with -3 dB at "
                   "1/(2 pi memory) = 16 Hz): Omega_z re-estimated with weights exp(-age/memory), D, K and d "
-                  "from the estimate",
+                  "from the estimate. The Kalman filter's Omega_z walks so as to have this memory on the nominal "
+                  "model: on config/abc.yaml's true plant (less information through the pick-off) it is 12 ms, "
+                  "-3 dB at 12.5 Hz",
                   minimum=0.0, open_minimum=True, maximum=1e6),
     ParameterSpec("estimator.jump_threshold", "estimator", 100.0,
                   "least squares: reset the disturbance's covariance when an innovation's chi-square exceeds "

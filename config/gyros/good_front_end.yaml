@@ -3,7 +3,8 @@
 # position only: the extended Kalman filter gives the law q^, dq^ and the estimates. Use on top of
 # config/abc.yaml:
 #   gyro_simulate config/abc.yaml config/gyros/good_front_end.yaml --horizon 10000 --rate-out rate.csv
-# Measured (5 s, one seed): 1.18 deg/sqrt(h), 0.88 of the limit. Perfect sensors: 0.221 deg/sqrt(h).
+# Datasheet (100 s, drift on; docs/datasheet_presets.json): ARW 1.10 deg/sqrt(h) (efficiency 0.95), bias
+# instability < 17.6 deg/h. Perfect sensors: 0.221 deg/sqrt(h).
 # ARW limit through the pick-off at 300 K: 1.04 deg/sqrt(h) (docs/electronics.md).
 /**:
   ros__parameters:
@@ -11,7 +12,7 @@
       temperature: 300.0
     estimator:
       method: kalman
-      output_time: 10.0          # 10 ms: -3 dB at 15.9 Hz
+      output_time: 10.0          # 10 ms of memory (the filter: -3 dB at 12.5 Hz, measured)
     readout:
       position_noise: 1.0e-14    # [m/sqrt(Hz)]
       bits: 20
