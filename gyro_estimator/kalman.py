@@ -72,17 +72,6 @@ def _acceleration(s: Array, q0: float, q1: float, v0: float, v1: float, u0: floa
 
 
 @inline_kernel
-def adc(y: float, lsb: float, half_codes: float) -> tuple[float, bool]:
-    """Y rounded to the nearest of the 2·half_codes codes of width ``lsb`` (two's complement), and clipped?"""
-    code = np.floor(y / lsb + 0.5)
-    if code > half_codes - 1.0:
-        return (half_codes - 1.0) * lsb, True
-    if code < -half_codes:
-        return -half_codes * lsb, True
-    return code * lsb, False
-
-
-@inline_kernel
 def rate_variance_step(variance: float, before: float, after: float) -> float:
     """The error variance of Ω̂_z under a constant rate, after an update that took P_ΩΩ from before to after.
 
@@ -117,8 +106,12 @@ def kalman_update(mean: Array, cov: Array, y0: float, y1: float, variance: float
 
 @inline_kernel
 def kalman_predict(mean: Array, cov: Array, process: Array, omega_walk: float, u0: float, u1: float, dt: float,
-                   substeps: int, work: Array) -> None:
-    """Move s and P over one period with u_k = (u0, u1) held (module docstring)."""
+                   substeps: int, work: Array, force_variance: float) -> None:
+    """Move s and P over one period with u_k = (u0, u1) held (module docstring).
+
+    ``force_variance``: the drive noise's relative variance a period (``Actuator.sigma``²): a force noise of
+    variance force_variance·u_i² on each axis, held over the period, adds Γ diag(·) Γᵀ to Q.
+    """
     q0, q1, v0, v1 = mean[0], mean[1], mean[2], mean[3]
     h = dt / substeps
     for _ in range(substeps):
@@ -181,6 +174,13 @@ def kalman_predict(mean: Array, cov: Array, process: Array, omega_walk: float, u
             cov[i, b] = work[i, b]
             cov[b, i] = work[i, b]
     cov[OMEGA, OMEGA] += omega_walk
+    if force_variance > 0.0:
+        for axis, u in ((0, u0), (1, u1)):
+            w = force_variance * u * u
+            cov[axis, axis] += hh * hh * w
+            cov[axis, axis + 2] += hh * dt * w
+            cov[axis + 2, axis] += hh * dt * w
+            cov[axis + 2, axis + 2] += dt * dt * w
     mean[0], mean[1], mean[2], mean[3] = q0, q1, v0, v1
 
 

@@ -73,6 +73,10 @@ class PlantNode(LoopNode):
             raise ParameterError("parameters 'readout.position_noise' and 'readout.bits': the graph's plant publishes "
                                  "the exact state; the pick-off and its Kalman filter run in gyro_simulate, "
                                  "gyro_characterize and the batch (issue 33)")
+        if cfg.actuator is not None:
+            raise ParameterError("parameters 'actuator.bits' and 'actuator.noise': the graph's plant applies the exact "
+                                 "force; the DAC and the drive noise run in gyro_simulate, gyro_characterize and the "
+                                 "batch (issue 33)")
         self.started = False
         self._rate_input = cfg.rate.kind == "topic"
         self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps, None if self._rate_input else cfg.rate_table(),

@@ -93,13 +93,16 @@ def test_readout_off_is_the_exact_state_and_the_filter_needs_a_pick_off():
 
 @pytest.mark.ros
 def test_the_graphs_nodes_refuse_a_pick_off(prefix, abc_yaml):
-    """plant_node with readout.position_noise > 0, estimator_node with method kalman: exit 2, one line each."""
+    """plant_node with readout.position_noise or actuator.noise > 0, estimator_node with method kalman: exit 2,
+    one line each."""
     from helpers import finish, start_node
 
-    (plant, plant_err), (estimator, estimator_err) = finish([
+    (plant, plant_err), (estimator, estimator_err), (driven, driven_err) = finish([
         start_node(prefix, "plant_node", [abc_yaml], ros_args=["-p", "readout.position_noise:=1.0e-14"]),
-        start_node(prefix, "estimator_node", [abc_yaml], ros_args=["-p", "estimator.method:=kalman"])])
+        start_node(prefix, "estimator_node", [abc_yaml], ros_args=["-p", "estimator.method:=kalman"]),
+        start_node(prefix, "plant_node", [abc_yaml], ros_args=["-p", "actuator.noise:=1.0e-8"])])
     assert plant == 2 and "the graph's plant publishes the exact state" in plant_err, plant_err
+    assert driven == 2 and "the graph's plant applies the exact force" in driven_err, driven_err
     assert estimator == 2 and "'estimator.method' = 'kalman'" in estimator_err, estimator_err
     assert "does not run yet (issue 33)" in estimator_err
 
@@ -150,3 +153,40 @@ def test_an_uncalibrated_delay_mismatch_biases_the_rate_and_a_known_delay_does_n
         measured(1e-14, **{"readout.delay_mismatch": -1e-9})
     with pytest.raises(ParameterError, match="and there is none"):
         LoopConfig.from_files(ABC, overrides={"readout.delay": 1e-9})
+
+
+def test_the_drive_noise_sets_the_limit_the_filter_reaches():
+    """A drive voltage noise of 1e-8/√Hz: ABC's limit 0.221 → 0.786 °/√h on the exact state (its ~51/79 µN rms
+    drive force makes 7–17× the thermal force PSD; FTR's resonant drive 0.0857 → 0.0993).
+
+    Behind the good pick-off (1e-14) with it, the filter (told the noise's level, not its draws) keeps an
+    honest 1σ: RMS (Ω̂ − Ω)/1σ within 0.85–1.15 over 8 seeds × 100 ms; its limit 1.29 °/√h (gyro_simulate
+    over 5 s with a 20-bit ADC: 1.39 against 1.30; least squares on the exact state: 0.898 against 0.786).
+    """
+    exact = LoopConfig.from_files(ABC, overrides={"noise.temperature": 300.0, "actuator.noise": 1e-8})
+    assert run_arw_limit(exact) * DEG_PER_ROOT_HOUR == pytest.approx(0.786, rel=2e-3)
+    ftr = LoopConfig.from_files(ABC, ABC.parent / "ftr.yaml",
+                                overrides={"noise.temperature": 300.0, "actuator.noise": 1e-8})
+    assert run_arw_limit(ftr) * DEG_PER_ROOT_HOUR == pytest.approx(0.0993, rel=2e-3)
+    cfgs = [measured(1e-14, horizon=100.0, **{"actuator.noise": 1e-8, "disturbance.seed": s}) for s in range(8)]
+    assert run_arw_limit(cfgs[0]) * DEG_PER_ROOT_HOUR == pytest.approx(1.29, rel=5e-3)
+    rate, sd, _ = rate_output(cfgs)
+    z = (rate[:, 10:] - 10.0) / sd[:, 10:]
+    assert 0.85 < float(np.sqrt(np.mean(z**2))) < 1.15, np.sqrt(np.mean(z**2, axis=1))
+
+
+def test_a_dac_rounds_the_force_the_loop_knows_and_counts_what_it_clips():
+    """16 bits over ±5 mN: the recorded force is on the LSB's grid (the loop knows what it wrote, so the limit
+    is unchanged); ±0.5 mN clips the start-up's 1.4 mN peaks, counted in 'force_clipped'."""
+    from gyro_sim.loop.simulate import simulate
+
+    cfg = LoopConfig.from_files(ABC, overrides={"horizon": 20.0, "actuator.bits": 16})
+    assert cfg.actuator is not None and run_arw_limit(cfg) is None  # no noise: no limit
+    lsb = cfg.actuator.lsb(cfg.physical)
+    run = simulate(cfg)
+    assert np.array_equal(np.round(run.control / lsb) * lsb, run.control)
+    members = Members([LoopConfig.from_files(ABC, overrides={"horizon": 20.0, "actuator.bits": 16,
+                                                              "actuator.full_scale": 5e-4})])
+    members.run()
+    assert 0 < members.metric("force_clipped")[0] < members.steps
+    assert Members([cfg]).metric("force_clipped")[0] == 0

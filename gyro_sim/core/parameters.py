@@ -476,6 +476,16 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "y's group delay minus x's [s], which the Kalman filter does not know (uncalibrated): a bias of "
                   "the rate (1 ns: ~4,400 deg/h for least squares, ../shared/physics/READOUT.md)",
                   minimum=-1e-3, maximum=1e-3),
+    ParameterSpec("actuator.bits", "plant", 0,
+                  "the force DAC's resolution over +-actuator.full_scale (a clipped period is counted: "
+                  "'force_clipped' in the metrics); 0 = no DAC. Run by gyro_simulate and the batch; the graph's "
+                  "plant node refuses it (issue 33)", minimum=0, maximum=32),
+    ParameterSpec("actuator.full_scale", "plant", 5e-3,
+                  "the force DAC's full scale [N] (+- this)", minimum=0.0, open_minimum=True, maximum=1e3),
+    ParameterSpec("actuator.noise", "plant", 0.0,
+                  "the drive's fractional force noise [1/sqrt(Hz)], one-sided (dF/F = 2 dV/V of the drive voltage): "
+                  "the force the loop commands reaches the mass as F (1 + n); 0 = off. Seeded by disturbance.seed",
+                  minimum=0.0, maximum=1e-2),
     ParameterSpec("drift.temperature_std", "plant", 0.0,
                   "std [K] of the device temperature's Gauss-Markov wander, which moves k_xx, k_yy, k_xy and d_xy "
                   "by drift.coefficients; 0 = off. Sampled every 1000 periods, seeded by disturbance.seed",

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_sim.core.compiled import inline_kernel
 from gyro_sim.core.draws import NormalStream
 from gyro_sim.core.model import Matrix, PhysicalParameters, PlantParameters
 
@@ -81,6 +82,20 @@ class ReadoutStream(NormalStream):
 
     def __init__(self, seed: int) -> None:
         super().__init__(seed, 3)
+
+
+@inline_kernel
+def quantised(y: float, lsb: float, half_codes: float) -> tuple[float, bool]:
+    """Y rounded to the nearest of the 2·half_codes codes of width ``lsb`` (two's complement), and clipped?
+
+    The ADC of the pick-off and the DAC of the actuator alike.
+    """
+    code = np.floor(y / lsb + 0.5)
+    if code > half_codes - 1.0:
+        return (half_codes - 1.0) * lsb, True
+    if code < -half_codes:
+        return -half_codes * lsb, True
+    return code * lsb, False
 
 
 def quantisation_asd(bits: int, full_scale: float, sample_rate: float) -> float:

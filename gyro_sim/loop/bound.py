@@ -19,8 +19,8 @@ import numpy as np
 
 from gyro_controller.laws import LawCode
 from gyro_estimator.least_squares import PARAMETERS, fisher_information, regressors
-from gyro_sim.core.model import Vector
-from gyro_sim.core.readout import READOUT_LEVELS, arw_limit_with_readout
+from gyro_sim.core.model import Matrix, Vector
+from gyro_sim.core.readout import READOUT_LEVELS, arw_limit_with_readout, drive_lines, dynamic_stiffness
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR, arw_limit
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
@@ -98,27 +98,51 @@ def thermal_arw_limit(cfg: LoopConfig) -> float | None:
 def readout_arw_limit(cfg: LoopConfig, position_noise: float) -> float | None:
     """The ARW limit N [rad/√s] of ``cfg``'s device and drive with a pick-off of ``position_noise`` [m/√Hz].
 
-    Thermal noise (if any) and white readout noise per axis (``arw_limit_with_readout``); None with neither.
+    The run's force noise (thermal, and its drive noise if any: ``force_psd``) and white readout noise per
+    axis (``arw_limit_with_readout``); None with neither.
     """
-    if cfg.thermal is None and position_noise == 0.0:
+    psd = force_psd(cfg)
+    if not psd.any() and position_noise == 0.0:
         return None
-    psd = np.zeros((2, 2)) if cfg.thermal is None else cfg.thermal.psd
     return arw_limit_with_readout(*drive(cfg), psd, cfg.plant, cfg.physical, position_noise)
 
 
+def force_psd(cfg: LoopConfig) -> Matrix:
+    """The two-sided force noise PSD per mass of the run (2×2): thermal, plus the drive noise's if any."""
+    psd = np.zeros((2, 2)) if cfg.thermal is None else cfg.thermal.psd.copy()
+    if cfg.actuator is not None and cfg.actuator.noise > 0.0:
+        psd = psd + cfg.actuator.force_psd(drive_mean_square(cfg), cfg.physical)
+    return psd
+
+
+def drive_mean_square(cfg: LoopConfig) -> Vector:
+    """⟨u_i²⟩ per axis of the force that holds the drive on the true plant: Σ_lines |(Z Q)_i|²/2 (model units)."""
+    total = np.zeros(2)
+    for omega, q in drive_lines(*drive(cfg)):
+        total += np.abs(dynamic_stiffness(cfg.plant, omega) @ q) ** 2 / 2.0
+    return total
+
+
 def run_arw_limit(cfg: LoopConfig) -> float | None:
-    """The ARW limit N [rad/√s] of the run as it is: thermal, or with its pick-off (noise and ADC) if it has one."""
-    if cfg.readout is None:
-        return thermal_arw_limit(cfg)
-    return readout_arw_limit(cfg, cfg.readout.asd(cfg.physical, cfg.dt))
+    """The ARW limit N [rad/√s] of the run as it is: thermal noise, its pick-off (noise and ADC) and its drive noise.
+
+    The drive noise as white force noise of the drive force's mean square (``Actuator.force_psd``); None if
+    the run has no noise at all.
+    """
+    return readout_arw_limit(cfg, 0.0 if cfg.readout is None else cfg.readout.asd(cfg.physical, cfg.dt))
 
 
 def limit_name(cfg: LoopConfig) -> str:
     """What ``run_arw_limit`` is the limit of, in words."""
     temperature = f"{cfg.thermal.temperature:g} K" if cfg.thermal is not None else "0 K"
-    if cfg.readout is None:
+    parts = []
+    if cfg.readout is not None:
+        parts.append(f"through the pick-off ({cfg.readout.asd(cfg.physical, cfg.dt):.3g} m/√Hz)")
+    if cfg.actuator is not None and cfg.actuator.noise > 0.0:
+        parts.append(f"with the drive noise ({cfg.actuator.noise:.3g}/√Hz)")
+    if not parts:
         return f"thermal ARW limit at {temperature}"
-    return f"ARW limit at {temperature} through the pick-off ({cfg.readout.asd(cfg.physical, cfg.dt):.3g} m/√Hz)"
+    return f"ARW limit at {temperature} " + " and ".join(parts)
 
 
 def pickoff_limits(cfg: LoopConfig) -> list[tuple[float, float]]:

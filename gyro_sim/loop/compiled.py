@@ -46,7 +46,6 @@ from gyro_estimator.kalman import (
     VARIANCE,
     WALK,
     KalmanState,
-    adc,
     kalman_predict,
     kalman_update,
     rate_variance_step,
@@ -62,15 +61,18 @@ from gyro_sim.core.compiled import MATH_DIRS, inline_kernel
 from gyro_sim.core.error_signals import ERRORS, error_signals_at, errors_of
 from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX
 from gyro_sim.core.plant import plant_matrices, propagate, thermal_kick
+from gyro_sim.core.readout import quantised
 
 METRIC_FIELDS = ("sum_e1_x", "sum_e1_y", "tail_sum_e1_x", "tail_sum_e1_y", "max_e1_x", "max_e1_y",
-                 "outside_x", "outside_y", "peak_u_x", "peak_u_y", "omega_outside", "diverged_at", "clipped")
+                 "outside_x", "outside_y", "peak_u_x", "peak_u_y", "omega_outside", "diverged_at", "clipped",
+                 "force_clipped")
 """The running metrics per member: Σ e1², Σ e1² from ``tail_start`` on, max |e1|, the last step with
 |e1| ≥ band (−1: none), max |u|, the last step with |Ω̂_z − Ω_z| ≥ its band, the first step k whose
 |x_k| left ``max_state`` or whose θ_k (k >= 1) has an entry beyond ``max_estimate`` or not finite (−1: none),
 as the plant and the estimator node stop the graph, and the periods whose position sample the ADC clipped
-(either axis). e1 is the truth's: behind a pick-off the law reads the Kalman filter's q̂."""
-_SUM, _TAIL, _MAX, _OUT, _PEAK, _OMEGA_OUT, _DIVERGED, _CLIPPED = 0, 2, 4, 6, 8, 10, 11, 12
+(either axis), and those whose force the DAC clipped. e1 is the truth's: behind a pick-off the law reads the
+Kalman filter's q̂."""
+_SUM, _TAIL, _MAX, _OUT, _PEAK, _OMEGA_OUT, _DIVERGED, _CLIPPED, _FORCE_CLIPPED = 0, 2, 4, 6, 8, 10, 11, 12, 13
 
 Array = NDArray[np.float64]
 to_fixed_tuple: Any = _to_fixed_tuple
@@ -108,6 +110,8 @@ class PlantArrays(NamedTuple):
     """The temperature offset ΔT [K] of Φ, Γ, (N,)."""
     drift_coefficients: Array
     """c_k, c_q, c_d of the drift, (N, 3)."""
+    actuator: Array
+    """The DAC's LSB (0: none), its codes each side 2^(bits−1), the drive noise's σ a period, (N, 3)."""
 
 
 class LawArrays(NamedTuple):
@@ -157,6 +161,8 @@ class ChunkInputs(NamedTuple):
     """ΔT_k of the drift, (N, n), or (N, 0): none."""
     readout: Array
     """The pick-off's standard normals, (N, n, 2), or (N, 0, 2): the loop reads the exact state."""
+    actuator: Array
+    """The drive noise's standard normals, (N, n, 2), or (N, 0, 2): none."""
 
 
 class Recording(NamedTuple):
@@ -281,7 +287,9 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
         kf = estimator.kalman
         kmean_i, kcov_i, kproc_i, kset_i, kwork_i = kf.mean[i], kf.covariance[i], kf.process[i], kf.settings[i], \
             kf.work[i]
-        readout_i = inputs.readout[i]
+        readout_i, drive_i = inputs.readout[i], inputs.actuator[i]
+        dac_lsb, dac_codes, drive_sigma = plant.actuator[i, 0], plant.actuator[i, 1], plant.actuator[i, 2]
+        driven = inputs.actuator.shape[1] > 0
         # x_k, θ_k and the law's state live in tuples (registers) through the chunk, in the arrays between chunks.
         xs = (xi[0], xi[1], xi[2], xi[3])
         ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
@@ -302,8 +310,8 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                     y0 += -tx * xs[2] + 0.5 * tx * tx * ax
                     y1 += -ty * xs[3] + 0.5 * ty * ty * ay
                 if kset_i[LSB] > 0.0:
-                    y0, clip0 = adc(y0, kset_i[LSB], kset_i[HALF_CODES])
-                    y1, clip1 = adc(y1, kset_i[LSB], kset_i[HALF_CODES])
+                    y0, clip0 = quantised(y0, kset_i[LSB], kset_i[HALF_CODES])
+                    y1, clip1 = quantised(y1, kset_i[LSB], kset_i[HALF_CODES])
                     if clip0 or clip1:
                         met[_CLIPPED] += 1.0
                 # the filter undoes the delay it knows with its predicted velocity
@@ -320,6 +328,11 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 sdi[OMEGA_INDEX] = np.sqrt(kf.rate_variance[i])
             err = errors_of(seen, ref, c1i)
             ux, uy, des = LAW_STEP(seen, err, ths, des, gains_i, dt)
+            if dac_lsb > 0.0:  # the DAC: the loop knows the rounded force it wrote
+                ux, clip_x = quantised(ux, dac_lsb, dac_codes)
+                uy, clip_y = quantised(uy, dac_lsb, dac_codes)
+                if clip_x or clip_y:
+                    met[_FORCE_CLIPPED] += 1.0
             if ESTIMATOR == EstimatorCode.KALMAN:
                 err = errors_of(xs, ref, c1i)  # the metrics' e1: the truth's
             omega_now = inputs.rates[i, j] if time_varying else omega_true[i]
@@ -365,7 +378,8 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 if record:
                     least_squares_stddev(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, sdi)
             elif ESTIMATOR == EstimatorCode.KALMAN:
-                kalman_predict(kmean_i, kcov_i, kproc_i, kset_i[WALK], ux, uy, dt, substeps, kwork_i)
+                kalman_predict(kmean_i, kcov_i, kproc_i, kset_i[WALK], ux, uy, dt, substeps, kwork_i,
+                               drive_sigma * drive_sigma)
             elif ESTIMATOR == EstimatorCode.DEMODULATOR:
                 for n in range(4):
                     xi[n] = xs[n]
@@ -409,7 +423,10 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 phi_i[:], gamma_i[:] = plant_matrices(plant.damping[i], plant.stiffness[i],
                                                       plant.drift_coefficients[i], plant.offset[i], drifting,
                                                       plant.rate[i], dt, substeps)
-            xs = propagate(phi_i, gamma_i, xs, ux + dist_i[j, 0], uy + dist_i[j, 1])
+            fx, fy = ux, uy
+            if driven:  # the drive voltage's noise, which the loop does not know
+                fx, fy = ux * (1.0 + drive_sigma * drive_i[j, 0]), uy * (1.0 + drive_sigma * drive_i[j, 1])
+            xs = propagate(phi_i, gamma_i, xs, fx + dist_i[j, 0], fy + dist_i[j, 1])
             if noisy:
                 xs = thermal_kick(xs, factor_i, thermal_i[j, 0], thermal_i[j, 1], thermal_i[j, 2], thermal_i[j, 3])
         for n in range(4):

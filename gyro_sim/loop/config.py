@@ -12,6 +12,7 @@ from gyro_controller.ftr import FtrGains
 from gyro_controller.laws import CONTROL_LAWS, ControlGains, ControlLaw, LawCode
 from gyro_estimator.estimators import ESTIMATORS, Estimator
 from gyro_estimator.least_squares import LeastSquaresSettings
+from gyro_sim.core.actuator import Actuator
 from gyro_sim.core.adaptation import AdaptationGains
 from gyro_sim.core.disturbance import DisturbanceSpec
 from gyro_sim.core.drift import DRIFT_PERIODS, DriftSpec, DriftTable
@@ -73,6 +74,7 @@ class LoopConfig:
         thermal: Thermomechanical noise of the true plant, or None (``noise.temperature`` = 0).
         drift: The temperature drift of the true plant, or None (``drift.temperature_std`` = 0).
         readout: The pick-off the loop reads the position through, or None (the loop reads the exact state).
+        actuator: The DAC and drive noise the force goes through, or None (the mass gets the exact force).
         law: Control law.
         control_gains: c1, c2, ρ, boundary layer.
         adaptation_gains: γ_D, γ_K, γ_Ω.
@@ -99,6 +101,7 @@ class LoopConfig:
     thermal: ThermalNoise | None
     drift: DriftSpec | None
     readout: PickOff | None
+    actuator: Actuator | None
     law: ControlLaw
     control_gains: ControlGains
     adaptation_gains: AdaptationGains
@@ -195,6 +198,9 @@ class LoopConfig:
                              f("drift.thermal_time"))
                    if f("drift.temperature_std") > 0.0 else None),
             readout=readout,
+            actuator=(Actuator(as_int(v["actuator.bits"]), f("actuator.full_scale"), f("actuator.noise"),
+                               as_int(v["disturbance.seed"]))
+                      if as_int(v["actuator.bits"]) > 0 or f("actuator.noise") > 0.0 else None),
             law=law,
             control_gains=ControlGains(np.array(floats("gains.c1")).reshape(2, 2),
                                        np.array(floats("gains.c2")).reshape(2, 2),

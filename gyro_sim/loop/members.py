@@ -20,6 +20,7 @@ from gyro_estimator.codes import EstimatorCode
 from gyro_estimator.demodulator import SUMS, settings_of
 from gyro_estimator.estimators import ESTIMATORS
 from gyro_estimator.least_squares import PARAMETERS, LeastSquaresState, least_squares_stddev
+from gyro_sim.core.actuator import ActuatorStream
 from gyro_sim.core.disturbance import DisturbanceStream
 from gyro_sim.core.drift import DriftStream
 from gyro_sim.core.model import NO_STDDEV, PlantParameters, to_vector
@@ -58,6 +59,14 @@ def batch_key(cfg: LoopConfig) -> tuple[object, ...]:
             tuple(ref.amplitude), tuple(ref.frequency), tuple(ref.phase))
 
 
+def actuator_settings(cfg: LoopConfig) -> NDArray[np.float64]:
+    """(LSB, 2^(bits−1), σ a period) of ``cfg``'s actuator (``PlantArrays.actuator``; zeros: the exact force)."""
+    a = cfg.actuator
+    if a is None:
+        return np.zeros(3)
+    return np.array([a.lsb(cfg.physical), 2.0 ** (a.bits - 1) if a.bits > 0 else 0.0, a.sigma(cfg.physical, cfg.dt)])
+
+
 def _stack(values: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
     return np.ascontiguousarray(np.stack([np.asarray(v, dtype=np.float64) for v in values]))
 
@@ -94,7 +103,8 @@ class Members:
             damping=_stack([c.plant.damping for c in cfgs]), stiffness=_stack([c.plant.stiffness for c in cfgs]),
             noise_factor=_stack([c.thermal.factor if c.thermal is not None else np.zeros((4, 4)) for c in cfgs]),
             offset=np.zeros(n),  # ΔT [K] of the matrices: 0 until the first step
-            drift_coefficients=_stack([c.drift.array if c.drift is not None else np.zeros(3) for c in cfgs]))
+            drift_coefficients=_stack([c.drift.array if c.drift is not None else np.zeros(3) for c in cfgs]),
+            actuator=_stack([actuator_settings(c) for c in cfgs]))
         self.law = LawArrays(c1=_stack([c.control_gains.c1 for c in cfgs]), gains=_stack([law.gains(c) for c in cfgs]),
                              state=_stack([law.initial_state(c) for c in cfgs]), u_prev=np.zeros((n, 2)))
         self.est = EstimatorArrays(
@@ -118,6 +128,9 @@ class Members:
         self.drifting = first.drift is not None  # shared (batch_key)
         self.readout = [ReadoutStream(c.readout.seed) if c.readout is not None else None for c in cfgs]
         self.measured = first.readout is not None  # shared (batch_key)
+        self.drives = [ActuatorStream(c.actuator.seed) if c.actuator is not None and c.actuator.noise > 0.0 else None
+                       for c in cfgs]
+        self.driven = any(d is not None for d in self.drives)
         ref = first.reference
         self.reference = (ref.amplitude, ref.frequency, ref.phase)
         values = np.zeros((n, len(METRIC_FIELDS)))
@@ -225,7 +238,11 @@ class Members:
         for stream, rows in zip(self.readout, readout, strict=True):
             if stream is not None:
                 stream.block_into(k0, k1, rows)
-        return ChunkInputs(self._reference(k0, k1), rates, d, thermal, offsets, readout)
+        drive = np.zeros((self.count, k1 - k0 if self.driven else 0, 2))  # a member without: n = 0, F = u
+        for drives, rows in zip(self.drives, drive, strict=True):
+            if drives is not None:
+                drives.block_into(k0, k1, rows)
+        return ChunkInputs(self._reference(k0, k1), rates, d, thermal, offsets, readout, drive)
 
     def _reference(self, k0: int, k1: int) -> NDArray[np.float64]:
         """(q_d, q̇_d, q̈_d) at t_k for k = k0 … k1 − 1, shape (k1 − k0, 6)."""
