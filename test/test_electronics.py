@@ -94,7 +94,8 @@ def test_readout_off_is_the_exact_state_and_the_filter_needs_a_pick_off():
 @pytest.mark.ros
 def test_the_graphs_nodes_refuse_a_pick_off(prefix, abc_yaml):
     """plant_node with readout.position_noise or actuator.noise > 0, estimator_node with method kalman: exit 2,
-    one line each."""
+    one line each.
+    """
     from helpers import finish, start_node
 
     (plant, plant_err), (estimator, estimator_err), (driven, driven_err) = finish([
@@ -177,7 +178,8 @@ def test_the_drive_noise_sets_the_limit_the_filter_reaches():
 
 def test_a_dac_rounds_the_force_the_loop_knows_and_counts_what_it_clips():
     """16 bits over ±5 mN: the recorded force is on the LSB's grid (the loop knows what it wrote, so the limit
-    is unchanged); ±0.5 mN clips the start-up's 1.4 mN peaks, counted in 'force_clipped'."""
+    is unchanged); ±0.5 mN clips the start-up's 1.4 mN peaks, counted in 'force_clipped'.
+    """
     from gyro_sim.loop.simulate import simulate
 
     cfg = LoopConfig.from_files(ABC, overrides={"horizon": 20.0, "actuator.bits": 16})
