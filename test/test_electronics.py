@@ -93,8 +93,9 @@ def test_readout_off_is_the_exact_state_and_the_filter_needs_a_pick_off():
 
 @pytest.mark.ros
 def test_the_graphs_nodes_refuse_a_pick_off(prefix, abc_yaml):
-    """plant_node with readout.position_noise or actuator.noise > 0, estimator_node with method kalman: exit 2,
-    one line each.
+    """A pick-off, a drive noise or the Kalman filter in the graph: exit 2, one line each.
+
+    plant_node with readout.position_noise or actuator.noise > 0, estimator_node with method kalman.
     """
     from helpers import finish, start_node
 
@@ -157,8 +158,9 @@ def test_an_uncalibrated_delay_mismatch_biases_the_rate_and_a_known_delay_does_n
 
 
 def test_the_drive_noise_sets_the_limit_the_filter_reaches():
-    """A drive voltage noise of 1e-8/√Hz: ABC's limit 0.221 → 0.786 °/√h on the exact state (its ~51/79 µN rms
-    drive force makes 7–17× the thermal force PSD; FTR's resonant drive 0.0857 → 0.0993).
+    """A drive voltage noise of 1e-8/√Hz: ABC's limit 0.221 → 0.786 °/√h on the exact state.
+
+    Its ~51/79 µN rms drive force makes 7–17× the thermal force PSD; FTR's resonant drive 0.0857 → 0.0993.
 
     Behind the good pick-off (1e-14) with it, the filter (told the noise's level, not its draws) keeps an
     honest 1σ: RMS (Ω̂ − Ω)/1σ within 0.85–1.15 over 8 seeds × 100 ms; its limit 1.29 °/√h (gyro_simulate
@@ -177,8 +179,10 @@ def test_the_drive_noise_sets_the_limit_the_filter_reaches():
 
 
 def test_a_dac_rounds_the_force_the_loop_knows_and_counts_what_it_clips():
-    """16 bits over ±5 mN: the recorded force is on the LSB's grid (the loop knows what it wrote, so the limit
-    is unchanged); ±0.5 mN clips the start-up's 1.4 mN peaks, counted in 'force_clipped'.
+    """16 bits over ±5 mN: the recorded force is on the LSB's grid; ±0.5 mN clips, counted in 'force_clipped'.
+
+    The loop knows what it wrote, so the rounding adds no noise to the limit (none without noise); ±0.5 mN
+    clips the start-up's 1.4 mN peaks.
     """
     from gyro_sim.loop.simulate import simulate
 
