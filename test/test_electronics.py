@@ -40,7 +40,7 @@ def test_the_filters_1sigma_is_calibrated_over_eight_seeds(position_noise):
     rate, sd, members = rate_output(cfgs)
     z = (rate[:, 10:] - 10.0) / sd[:, 10:]
     assert 0.85 < float(np.sqrt(np.mean(z**2))) < 1.15, np.sqrt(np.mean(z**2, axis=1))
-    assert (members.metric("diverged_at") < 0).all() and (members.metric("clipped") == 0).all()
+    assert (members.metric("diverged_at") < 0).all() and (members.metric("position_clipped") == 0).all()
     # and what the filter says is what the bound allows: 1σ of a 10 ms memory, N/√(2T), within 15 %
     limit = readout_arw_limit(cfgs[0], position_noise)
     assert float(np.median(sd[:, 10:])) == pytest.approx(limit / np.sqrt(2 * 0.01), rel=0.15)
@@ -64,20 +64,28 @@ def test_the_arw_through_a_good_pick_off_is_at_its_limit():
     assert 0.85 <= ratio <= 1.2, ratio
 
 
-def test_an_adc_rounds_and_counts_what_it_clips():
+def test_an_adc_rounds_and_counts_what_it_clips(tmp_path, capsys):
     """16 bits over ±2 µm round to 61 pm and add their noise to the limit; ±0.9 µm clips the 1 µm drive.
 
     The limit of the run holds the ADC (16 bits: 2.5e-14 m/√Hz beside 1e-14: 1.03 → 2.8 °/√h); a full
-    scale below the amplitude clips every period near the drive's peaks, counted in 'clipped', never silent.
+    scale below the amplitude clips every period near the drive's peaks, counted in 'position_clipped', never silent.
     """
     cfg = measured(1e-14, horizon=20.0, **{"readout.bits": 16})
     assert cfg.readout is not None and cfg.readout.lsb(cfg.physical) == pytest.approx(4.0 / 2**16, rel=1e-12)
     assert run_arw_limit(cfg) > 2.5 * readout_arw_limit(cfg, 1e-14)
     _, _, members = rate_output([cfg])
-    assert members.metric("clipped")[0] == 0
+    assert members.metric("position_clipped")[0] == 0
     clipping = measured(1e-14, horizon=20.0, **{"readout.bits": 16, "readout.full_scale": 0.9e-6})
     _, _, members = rate_output([clipping])
-    assert 0 < members.metric("clipped")[0] < clipping.steps
+    assert 0 < members.metric("position_clipped")[0] < clipping.steps
+    from gyro_sim.tools.simulate import main as gyro_simulate
+
+    params = tmp_path / "clip.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    noise.temperature: 300.0\n    estimator.method: kalman\n"
+                      "    readout.position_noise: 1.0e-14\n    readout.bits: 16\n    readout.full_scale: 9.0e-7\n")
+    assert gyro_simulate([str(ABC), str(params), "--horizon", "20", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert f"position ADC: {int(members.metric('position_clipped')[0])} of 20000 periods clipped" in err, err
 
 
 def test_readout_off_is_the_exact_state_and_the_filter_needs_a_pick_off():

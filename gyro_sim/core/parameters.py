@@ -465,7 +465,7 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   minimum=0.0, maximum=1e-3),
     ParameterSpec("readout.bits", "plant", 0,
                   "the position ADC's resolution over +-readout.full_scale (a clipped sample is counted: "
-                  "'clipped' in the metrics); 0 = no ADC", minimum=0, maximum=32),
+                  "'position_clipped' in the metrics); 0 = no ADC", minimum=0, maximum=32),
     ParameterSpec("readout.full_scale", "plant", 2e-6,
                   "the position ADC's full scale [m] (+- this)", minimum=0.0, open_minimum=True, maximum=1.0),
     ParameterSpec("readout.delay", "plant", 0.0,

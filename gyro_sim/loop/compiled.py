@@ -64,7 +64,7 @@ from gyro_sim.core.plant import plant_matrices, propagate, thermal_kick
 from gyro_sim.core.readout import quantised
 
 METRIC_FIELDS = ("sum_e1_x", "sum_e1_y", "tail_sum_e1_x", "tail_sum_e1_y", "max_e1_x", "max_e1_y",
-                 "outside_x", "outside_y", "peak_u_x", "peak_u_y", "omega_outside", "diverged_at", "clipped",
+                 "outside_x", "outside_y", "peak_u_x", "peak_u_y", "omega_outside", "diverged_at", "position_clipped",
                  "force_clipped")
 """The running metrics per member: Σ e1², Σ e1² from ``tail_start`` on, max |e1|, the last step with
 |e1| ≥ band (−1: none), max |u|, the last step with |Ω̂_z − Ω_z| ≥ its band, the first step k whose

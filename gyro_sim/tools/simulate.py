@@ -169,6 +169,12 @@ def main(argv: list[str] | None = None) -> int:
         print(format_running(summarize_members(members)))
     if args.rate_out:
         print(f"rate: {args.rate_out} ({math.floor(cfg.steps / every)} means over {args.rate_interval:g} s)")
+    for what, name, on in (("position ADC", "position_clipped", cfg.readout is not None and cfg.readout.bits > 0),
+                           ("force DAC", "force_clipped", cfg.actuator is not None and cfg.actuator.bits > 0)):
+        if on:
+            clipped = int(members.metric(name)[0])
+            print(f"{what}: {clipped} of {cfg.steps} periods clipped" + (" (raise its full scale)" if clipped else ""),
+                  file=sys.stderr if clipped else sys.stdout)
     if args.rate_out or not record:  # a recorded run's table has the limit already
         print(format_limit(cfg, writer.kept if writer is not None else [], args.rate_interval))
     return ExitCode.OK
