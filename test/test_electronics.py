@@ -28,15 +28,17 @@ def rate_output(cfgs, every=1000):
     return out[:, :, 0], out[:, :, 1], members
 
 
-@pytest.mark.parametrize("position_noise", [1e-14, 1e-13])
-def test_the_filters_1sigma_is_calibrated_over_eight_seeds(position_noise):
+@pytest.mark.parametrize(("position_noise", "correction"), [(1e-14, 0.0), (1e-13, 100.0)])
+def test_the_filters_1sigma_is_calibrated_over_eight_seeds(position_noise, correction):
     """RMS of (Ω̂ − Ω)/1σ within 0.85–1.15 over 8 seeds × 100 ms (measured 0.99 / 1.01 over 4 × 1 s).
 
     The rate output each 1 ms from 10 ms on (10 memories: ~800 independent samples); the 1σ is the error's
     under a constant rate (``rate_variance_step``), not the filter's P_ΩΩ, which holds the random walk
-    that gives it its memory (≈ 2× the variance). The state never left its bounds, no sample clipped.
+    that gives it its memory (≈ 2× the variance). At 1e-13 with the controller's correction δ, as the
+    presets run (measured 0.91). The state never left its bounds, no sample clipped.
     """
-    cfgs = [measured(position_noise, horizon=100.0, **{"disturbance.seed": seed}) for seed in range(8)]
+    cfgs = [measured(position_noise, horizon=100.0, **{"disturbance.seed": seed, "correction.gamma": [correction] * 3})
+            for seed in range(8)]
     rate, sd, members = rate_output(cfgs)
     z = (rate[:, 10:] - 10.0) / sd[:, 10:]
     assert 0.85 < float(np.sqrt(np.mean(z**2))) < 1.15, np.sqrt(np.mean(z**2, axis=1))

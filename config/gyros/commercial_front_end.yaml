@@ -5,7 +5,7 @@
 #   gyro_simulate config/abc.yaml config/gyros/commercial_front_end.yaml --horizon 10000 --rate-out rate.csv
 # y's delay is 1 ns longer than x's, and not calibrated: -0.021 rad/s (-4,400 deg/h) of bias. Flicker is
 # not modelled yet (docs/electronics.md). Datasheet (100 s, drift on; docs/datasheet_presets.json): ARW
-# 10.7 deg/sqrt(h) (efficiency 0.97), bias instability < 60.6 deg/h. Perfect sensors: 0.221 deg/sqrt(h).
+# 10.3 deg/sqrt(h) (efficiency 1.00), bias instability < 59.8 deg/h. Perfect sensors: 0.221 deg/sqrt(h).
 # ARW limit through the pick-off at 300 K: 10.3 deg/sqrt(h) (docs/electronics.md).
 /**:
   ros__parameters:
@@ -14,6 +14,8 @@
     estimator:
       method: kalman
       output_time: 10.0          # 10 ms of memory (the filter: -3 dB at 12.5 Hz, measured)
+    correction:
+      gamma: [100.0, 100.0, 100.0]   # the controller's correction: tracking as least squares' (7e-6, not 2e-3)
     readout:
       position_noise: 1.0e-13    # [m/sqrt(Hz)]
       bits: 16

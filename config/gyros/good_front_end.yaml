@@ -4,7 +4,7 @@
 # config/abc.yaml:
 #   gyro_simulate config/abc.yaml config/gyros/good_front_end.yaml --horizon 10000 --rate-out rate.csv
 # Datasheet (100 s, drift on; docs/datasheet_presets.json): ARW 1.10 deg/sqrt(h) (efficiency 0.95), bias
-# instability < 17.6 deg/h. Perfect sensors: 0.221 deg/sqrt(h).
+# instability < 21.2 deg/h. Perfect sensors: 0.221 deg/sqrt(h).
 # ARW limit through the pick-off at 300 K: 1.04 deg/sqrt(h) (docs/electronics.md).
 /**:
   ros__parameters:
@@ -13,6 +13,8 @@
     estimator:
       method: kalman
       output_time: 10.0          # 10 ms of memory (the filter: -3 dB at 12.5 Hz, measured)
+    correction:
+      gamma: [100.0, 100.0, 100.0]   # the controller's correction: tracking as least squares' (7e-6, not 2e-3)
     readout:
       position_noise: 1.0e-14    # [m/sqrt(Hz)]
       bits: 20
