@@ -15,7 +15,7 @@ def test_white_rate_noise_gives_back_its_angle_random_walk():
     got = allan(rate, fs)
     expected = sigma / np.sqrt(fs) * (180 / np.pi) * 60  # °/√h
     assert abs(got.arw_deg_sqrt_h / expected - 1) < 0.10, (got.arw_deg_sqrt_h, expected)
-    assert not got.floor_reached  # white noise only: no flicker floor within the run
+    assert not got.flicker  # white noise only: no flicker floor within the run
 
 
 def test_a_rate_random_walk_is_read_with_its_interval():
@@ -35,9 +35,41 @@ def test_a_rate_random_walk_is_read_with_its_interval():
     value = got.rate_random_walk_deg_h_sqrt_h
     assert low < value < high and 0.02 < (high - low) / value < 0.5, (low, value, high)
     assert abs(value / expected - 1) < 0.1, (value, expected)
-    assert got.floor_reached
+    assert got.floor_reached and not got.flicker  # a significant rise, but a crossover: no flicker floor
     b_low, b_high = got.bias_instability_interval_deg_h
     assert b_low < got.bias_instability_deg_h < b_high < 2 * got.bias_instability_deg_h
+
+
+def pink(n, rng):
+    """Flicker frequency noise, PSD ∝ 1/f from 1/n to 1/2 cycles a sample, of unit std."""
+    f = np.fft.rfftfreq(n)
+    spectrum = np.fft.rfft(rng.standard_normal(n))
+    spectrum[0] = 0.0
+    spectrum[1:] /= np.sqrt(f[1:])
+    x = np.fft.irfft(spectrum, n)
+    return x / x.std()
+
+
+def test_the_bias_instability_is_a_floor_only_on_flicker():
+    """IEEE 952's ÷0.664 only on a flicker (zero-slope) region; elsewhere min σ/0.664 is an upper bound.
+
+    White noise, 50 runs of 2¹⁵ samples: the rule finds a floor in none (the old rule — any rise after
+    the minimum — in 5 of them: one low-EDF point up was "a floor"). Flicker + white, 10 runs of 2¹⁸:
+    a floor in every one, its level within 15 % of √(2 ln 2 · h₋₁) (h₋₁ = σ²/ln(n/2) of the generated
+    1/f noise; measured 0.93–1.11). White + random walk: a significant rise, no floor (the test above).
+    """
+    rng = np.random.default_rng(1)
+    white = [allan(rng.standard_normal(2**15), 100.0) for _ in range(50)]
+    assert sum(a.flicker for a in white) <= 1
+    assert sum(int(np.argmin(a.adev_rad_s)) < len(a.adev_rad_s) - 1 for a in white) >= 3
+    rng = np.random.default_rng(11)
+    n = 2**18
+    expected = 0.01 * np.sqrt(2 * np.log(2) / np.log(n / 2))  # rad/s
+    for _ in range(10):
+        got = allan(0.01 * rng.standard_normal(n) + 0.01 * pink(n, rng), 100.0)
+        assert got.flicker and got.measured
+        floor = got.bias_instability_deg_h * 0.664 / (180 / np.pi * 3600)
+        assert floor == pytest.approx(expected, rel=0.15)
 
 
 def test_a_first_order_lag_gives_back_its_corner_frequency():

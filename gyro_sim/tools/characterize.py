@@ -199,6 +199,7 @@ def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
             "bias_instability_interval_deg_h": list(result.bias_instability_interval_deg_h),
             "minimum_deg_h": result.minimum_deg_h,
             "minimum_tau_s": result.minimum_tau_s, "floor_reached": result.floor_reached,
+            "flicker": result.flicker,
             "rate_random_walk_deg_h_sqrt_h": result.rate_random_walk_deg_h_sqrt_h,
             "rate_random_walk_interval_deg_h_sqrt_h": list(result.rate_random_walk_interval_deg_h_sqrt_h),
             "thermal_limit_deg_sqrt_h": None if thermal is None else thermal * DEG_PER_ROOT_HOUR,
@@ -328,7 +329,7 @@ def _pickoff_cell(s: dict[str, Any]) -> str:
 
 def _bias_cell(s: dict[str, Any]) -> str:
     a = s.get("allan") or {}
-    if not a.get("floor_reached", True):  # σ never turned up: an upper bound, no interval
+    if not a.get("flicker", True):  # no flicker floor under the minimum: an upper bound of any
         return "< " + _cell(a.get("bias_instability_deg_h"), ".3g")
     return _interval_cell(s, "bias_instability_deg_h", "bias_instability_interval_deg_h")
 
@@ -363,7 +364,7 @@ def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
          lambda s: _cell(get(s, "allan", "limit_deg_sqrt_h") or get(s, "allan", "thermal_limit_deg_sqrt_h"), ".3g")
          + "; " + _cell(get(s, "allan", "efficiency"), ".2f")),
         ("ARW limit with a pick-off of 1e-15 / 1e-14 / 1e-13 m/√Hz [°/√h]", _pickoff_cell),
-        ("bias instability [°/h] (min σ / 0.664; 68 % interval)", _bias_cell),
+        ("bias instability [°/h] (flicker floor / 0.664, else < min σ / 0.664; 68 % interval)", _bias_cell),
         ("Allan minimum [°/h] at τ [s]", lambda s: _cell(get(s, "allan", "minimum_deg_h"), ".3g") + " at "
          + _cell(get(s, "allan", "minimum_tau_s"), ".3g")),
         ("rate random walk [°/h/√h] (68 % interval)", lambda s: _interval_cell(

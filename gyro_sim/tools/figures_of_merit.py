@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import allantools
 import numpy as np
+from numpy.typing import NDArray
 
 from gyro_sim.core.model import Vector
 from gyro_sim.core.parameters import as_float
@@ -132,13 +133,18 @@ class AllanResult:
             (σ(τ)·√τ averaged in log with the points' EDF as weights), in °/√h.
         arw_interval_deg_sqrt_h: Its 68 % interval: the χ² interval of the fit's most certain point
             (conservative: the octave points overlap, so their EDF do not add).
-        bias_instability_deg_h: min σ(τ) / 0.664 in °/h (an upper bound where the floor is not reached).
+        bias_instability_deg_h: The flicker floor's level / 0.664 in °/h where ``flicker`` (its points'
+            mean in log), else the minimum's / 0.664: an upper bound of any flicker floor.
         minimum_deg_h: The raw minimum of σ(τ) [°/h] and ``minimum_tau_s`` its τ [s].
-        floor_reached: True if σ(τ) turns up again before the longest τ (a real minimum).
+        floor_reached: True if σ(τ) rises significantly after the minimum: a later point's 68 % interval
+            lies wholly above the minimum's (``rise_is_significant``); one rising point of EDF 3 is not.
+        flicker: True if the curve has a flicker (zero-slope) region: |d log σ / d log τ| < 0.25 over at
+            least three consecutive octave points of EDF ≥ 10 (``flicker_region``; IEEE 952: the ÷0.664 is
+            flicker's; with fewer degrees of freedom a slope is noise).
         rate_random_walk_deg_h_sqrt_h: K = σ(τ)·√(3/τ) on the +1/2 slope past the minimum in °/h/√h,
             NaN where the curve never rises at +1/2.
-        bias_instability_interval_deg_h: The 68 % χ² interval of the bias instability (the minimum's
-            point, with its EDF).
+        bias_instability_interval_deg_h: The 68 % χ² interval of the bias instability (its point's, with
+            its EDF).
         rate_random_walk_interval_deg_h_sqrt_h: The 68 % interval of K, from its most certain point on
             the +1/2 slope (NaN where there is none). The EDF are Greenhall's for white rate noise at
             every τ: for the flicker and random-walk regions they are approximate.
@@ -156,6 +162,39 @@ class AllanResult:
     rate_random_walk_deg_h_sqrt_h: float
     bias_instability_interval_deg_h: tuple[float, float] = (math.nan, math.nan)
     rate_random_walk_interval_deg_h_sqrt_h: tuple[float, float] = (math.nan, math.nan)
+    flicker: bool = False
+
+    @property
+    def measured(self) -> bool:
+        """Is ``bias_instability_deg_h`` a measured flicker floor, not an upper bound?"""
+        return self.flicker
+
+
+FLAT_SLOPE, FLAT_POINTS, FLAT_EDF = 0.25, 3, 10.0
+"""A flicker region: |local slope| below FLAT_SLOPE over at least FLAT_POINTS consecutive octave points,
+each of EDF ≥ FLAT_EDF."""
+
+
+def rise_is_significant(adev: Vector, edf: Vector, i: int) -> bool:
+    """Does some point after the minimum ``i`` have its 68 % χ² interval wholly above the minimum's?"""
+    _, high = allantools.confidence_interval(float(adev[i]), float(edf[i]))
+    return any(allantools.confidence_interval(float(adev[j]), float(edf[j]))[0] > high
+               for j in range(i + 1, len(adev)))
+
+
+def flicker_region(slope: Vector, edf: Vector) -> NDArray[np.int64]:
+    """The longest run of at least ``FLAT_POINTS`` consecutive points of |slope| < ``FLAT_SLOPE`` (empty: none).
+
+    Only points of EDF ≥ ``FLAT_EDF`` count: the last octaves' few degrees of freedom make any slope.
+    """
+    flat = (np.abs(slope) < FLAT_SLOPE) & (np.asarray(edf) >= FLAT_EDF)
+    best: list[int] = []
+    run: list[int] = []
+    for j, on in enumerate(flat):
+        run = [*run, j] if on else []
+        if len(run) > len(best):
+            best = run
+    return np.array(best if len(best) >= FLAT_POINTS else [], dtype=np.int64)
 
 
 def allan(rate: Vector, sample_rate_hz: float, white_from_s: float = 0.0) -> AllanResult:
@@ -202,7 +241,14 @@ def allan_figures(taus: Vector, adev: Vector, edf: Vector, white_from_s: float =
     if rising.any():
         k = int(np.argmax(np.where(rising, edf, -1.0)))
         rrw_interval = _interval(rrw_deg, float(adev[k]), float(edf[k]))
-    bias = float(adev[i] / BIAS_INSTABILITY_FACTOR * DEG * 3600.0)
+    # the bias instability: the flicker floor's level / 0.664 (its points' mean in log, the
+    # interval of its most certain point), or the minimum's / 0.664 as an upper bound
+    region = flicker_region(slope, edf)
+    floor, b = float(adev[i]), i
+    if len(region):
+        floor = float(np.exp(np.mean(np.log(adev[region]))))
+        b = int(region[np.argmax(edf[region])])
+    bias = floor / BIAS_INSTABILITY_FACTOR * DEG * 3600.0
     return AllanResult(taus, adev, edf, arw * DEG * 60.0, (float(low * scale), float(high * scale)),
-                       bias, float(adev[i] * DEG * 3600.0), float(taus[i]), i < len(adev) - 1, rrw_deg,
-                       _interval(bias, float(adev[i]), float(edf[i])), rrw_interval)
+                       bias, float(adev[i] * DEG * 3600.0), float(taus[i]), rise_is_significant(adev, edf, i),
+                       rrw_deg, _interval(bias, float(adev[b]), float(edf[b])), rrw_interval, bool(len(region)))

@@ -379,7 +379,13 @@ def verdicts(summary: list[dict[str, Any]], sheets: list[dict[str, Any]] | None)
                 for k in key:
                     v = v.get(k) if isinstance(v, dict) else None
                 values[names.get(s["method"], s["method"])] = abs(float(v)) if v is not None else float("nan")
-            if sum(np.isfinite(v) for v in values.values()) > 1:
+            bounds = key[-1] == "bias_instability_deg_h" and not any((s.get("allan") or {}).get("flicker", True)
+                                                                     for s in sheets)
+            if bounds:  # no flicker floor anywhere: upper bounds, not a ranking
+                listed = ", ".join(f"{k} < {v:.3g}" for k, v in values.items() if np.isfinite(v))
+                out.append(f"- {what}: no loop's Allan deviation reaches a flicker floor within the run; upper "
+                           f"bounds {listed}")
+            elif sum(np.isfinite(v) for v in values.values()) > 1:
                 name, ranked = best(values, lowest)
                 out.append(f"- {what}: **{name}** ({ranked})")
     out.append("- what only ABC does: it identifies D and K (and separates d_xy from Ω_z: FTR reads "
