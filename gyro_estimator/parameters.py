@@ -10,9 +10,9 @@ ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "rate [Hz of physical time] of sensor_msgs/Imu on 'imu', stamped at the interval's last state. "
                   "What a message carries depends on the estimator: the gradient law's Omega^_z averaged over "
                   "the interval (a boxcar, first null at this rate: it carries the drive's ripple); least "
-                  "squares' and the demodulator's rate output sampled at the interval's end (their memory "
-                  "estimator.output_time is the anti-alias filter). The control rate omega0/dt must be a whole "
-                  "multiple of it; 0 = off",
+                  "squares', the demodulator's and the Kalman filter's rate output sampled at the interval's end "
+                  "(their memory estimator.output_time is the anti-alias filter). The control rate omega0/dt must "
+                  "be a whole multiple of it; 0 = off",
                   minimum=0.0, maximum=1e9),
     ParameterSpec("imu.rate_variance", "estimator", 1.2e7,
                   "variance [(rad/s)^2] that 'imu' states for an estimator without a 1 sigma (the gradient law): "
