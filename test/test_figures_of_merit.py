@@ -120,6 +120,9 @@ def test_gyro_characterize_quick_writes_the_datasheet_and_its_figures(tmp_path, 
     assert "| angle random walk [°/√h] (68 % interval) |" in (tmp_path / "datasheet.md").read_text()
     for name in ("allan.png", "bode.png"):
         assert (tmp_path / name).stat().st_size > 20_000
+    # the bags of the first staircase run and of the Allan run only: 2.5 GB for four methods before
+    assert sorted(p.name for p in (tmp_path / "bags").iterdir()) == ["least_squares_allan", "least_squares_sf_-100"]
+    assert sum(f.stat().st_size for f in (tmp_path / "bags").rglob("*") if f.is_file()) < 25_000_000
     # Kalibr's file: the noise density is the ARW in rad/s/√Hz
     import yaml
 

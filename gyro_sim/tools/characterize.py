@@ -20,7 +20,6 @@ node graph instead (the same numbers, ~1,000× slower).
 from __future__ import annotations
 
 import argparse
-import functools
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -100,8 +99,11 @@ class Setup:
 
 
 def run(out: Path, setup: Setup, name: str, overrides: dict[str, Value],
-        graph: bool = False) -> tuple[Vector, Vector, Vector, float] | None:
-    """One recorded run; (time [s], true rate, rate output, peak |u| [N]) in SI units, or None if it diverged."""
+        graph: bool = False, keep_bag: bool = True) -> tuple[Vector, Vector, Vector, float] | None:
+    """One run, recorded to a bag if ``keep_bag`` (the graph's always).
+
+    Returns (time [s], true rate, rate output, peak |u| [N]) in SI units, or None if it diverged.
+    """
     method = setup.method
     bag = out / "bags" / f"{method}_{name}"
     remove_earlier_bag(bag)
@@ -123,7 +125,8 @@ def run(out: Path, setup: Setup, name: str, overrides: dict[str, Value],
         if why:
             print(f"    {method} {name}: failed ({why})", file=sys.stderr, flush=True)
             return None
-        write_bag(bag, cfg, traj)
+        if keep_bag:
+            write_bag(bag, cfg, traj)
     assert traj.estimates is not None
     p = cfg.physical
     output = traj.rate_output[:, 0] if traj.rate_output is not None else traj.estimates[:, OMEGA_INDEX]
@@ -244,9 +247,21 @@ def kalibr_yaml(result: AllanResult, method: str, temperature: float, seconds: f
 def characterize(out: Path, method: str, quick: bool = False, graph: bool = False,
                  allan_seconds: float = ALLAN_SECONDS, temperature: float = 300.0,
                  drift_std: float = 0.1, overlays: Sequence[Path] = ()) -> dict[str, Any]:
-    """All experiments for one estimator method (``quick``: a fifth of the lengths, three sines) over ``overlays``."""
+    """All experiments for one estimator method (``quick``: a fifth of the lengths, three sines) over ``overlays``.
+
+    ``quick`` keeps the bags of the first staircase run and of the Allan run only (a smoke test: the sines'
+    bags alone were 2 GB, ~200 MB each at 8 Hz; FTR's runs, 100 ms longer, ~68 MB each).
+    """
     setup = Setup.of(method, overlays)
-    runner = functools.partial(run, graph=graph)
+    kept: set[str] = set()
+
+    def runner(out: Path, setup: Setup, name: str, overrides: dict[str, Value]) -> tuple[Vector, Vector, Vector,
+                                                                                        float] | None:
+        kind = name.split("_", 1)[0]
+        keep = not quick or (kind == "sf" and kind not in kept)
+        kept.add(kind)
+        return run(out, setup, name, overrides, graph=graph, keep_bag=keep)
+
     t0 = time.monotonic()
     scale = 0.2 if quick else 1.0
     length = {k: v * scale if k != "sine_periods" else v for k, v in LENGTHS.items()}
@@ -459,7 +474,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="gyro_characterize", description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("out/characterize"))
     parser.add_argument("--methods", nargs="*", choices=list(METHODS), default=list(METHODS))
-    parser.add_argument("--quick", action="store_true", help="a fifth of the run lengths, three sines (a smoke test)")
+    parser.add_argument("--quick", action="store_true",
+                        help="a fifth of the run lengths, three sines, the bags of one staircase level and of the "
+                             "Allan run only (a smoke test)")
     parser.add_argument("--graph", action="store_true", help="run the short experiments through the node graph (DDS)")
     parser.add_argument("--allan-seconds", type=float,
                         help=f"length of the Allan run [s of physical time] (default {ALLAN_SECONDS:g}; --quick: "
