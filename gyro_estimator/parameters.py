@@ -33,7 +33,8 @@ ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
                   open_minimum=True),
     ParameterSpec("kalman.prior_stddev", "estimator", [0.5, 0.5, 0.1, 100.0],
                   "the Kalman filter: 1 sigma of the initial estimate [each D and K entry relative to its nominal "
-                  "value, Omega_z (units of omega0), d (non-dim force)]", length=4, minimum=0.0, open_minimum=True),
+                  "value, Omega_z (units of omega0), d (non-dim force)]", length=4, minimum=0.0, open_minimum=True,
+                  maximum=1e6),
     ParameterSpec("estimator.prior_time", "estimator", 1.0,
                   "least squares: time the prior holds the estimate (non-dimensional); then it is dropped and the "
                   "estimate is plain least squares", minimum=0.0, maximum=1e3),

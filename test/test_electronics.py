@@ -206,3 +206,37 @@ def test_a_dac_rounds_the_force_the_loop_knows_and_counts_what_it_clips():
     members.run()
     assert 0 < members.metric("force_clipped")[0] < members.steps
     assert Members([cfg]).metric("force_clipped")[0] == 0
+
+
+@pytest.mark.parametrize(("name", "value", "why"), [
+    *((name, value, why) for name in ("readout.position_noise", "readout.full_scale", "readout.delay",
+                                      "readout.delay_mismatch", "actuator.full_scale", "actuator.noise",
+                                      "drift.thermal_time")
+      for value, why in ((".nan", "is not finite"), ("1.0e+300", "is out of range"), ("-1.0", "is out of range"))),
+    ("readout.full_scale", "5.0e-324", "is out of range"),  # an LSB of 0: the ADC silently off
+    ("actuator.full_scale", "5.0e-324", "is out of range"),
+    *((name, value, why) for name in ("readout.bits", "actuator.bits")
+      for value, why in (("-1", "is out of range"), ("33", "is out of range"),
+                         ("100000000000000000000000", "is not a 64-bit integer"))),
+    ("kalman.prior_stddev", "[.nan, 0.5, 0.1, 100.0]", "is not finite"),
+    ("kalman.prior_stddev", "[1.0e+300, 0.5, 0.1, 100.0]", "is out of range"),  # its square is inf: it ran
+    ("kalman.prior_stddev", "[-0.5, 0.5, 0.1, 100.0]", "is out of range"),
+])
+def test_a_bad_electronics_value_is_one_line_and_exit_2_and_writes_nothing(tmp_path, capsys, name, value, why):
+    """Each new parameter given NaN, 1e300, a negative or an out-of-range integer: one line, exit 2, nothing written.
+
+    With --force on an existing --rate-out and a --bag to write: the file as it was, no bag.
+    """
+    from gyro_sim.tools.simulate import main as gyro_simulate
+
+    params = tmp_path / "bad.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    noise.temperature: 300.0\n    estimator.method: kalman\n"
+                      f"    readout.position_noise: 1.0e-14\n    drift.temperature_std: 0.1\n    {name}: {value}\n")
+    rate = tmp_path / "rate.csv"
+    rate.write_text("t_s,omega_hat_rad_s\n")
+    code = gyro_simulate([str(ABC), str(params), "--horizon", "2", "--rate-out", str(rate), "--force",
+                          "--bag", str(tmp_path / "bag")])
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1, lines
+    assert f"parameter '{name}' = " in lines[0] and why in lines[0], lines[0]
+    assert rate.read_text() == "t_s,omega_hat_rad_s\n" and not (tmp_path / "bag").exists()

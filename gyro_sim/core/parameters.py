@@ -467,7 +467,8 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "the position ADC's resolution over +-readout.full_scale (a clipped sample is counted: "
                   "'position_clipped' in the metrics); 0 = no ADC", minimum=0, maximum=32),
     ParameterSpec("readout.full_scale", "plant", 2e-6,
-                  "the position ADC's full scale [m] (+- this)", minimum=0.0, open_minimum=True, maximum=1.0),
+                  "the position ADC's full scale [m] (+- this; from 1 pm, so that an LSB stays a number)",
+                  minimum=1e-12, maximum=1.0),
     ParameterSpec("readout.delay", "plant", 0.0,
                   "the front end's group delay [s] on x (a sample at t_k reads q(t_k - delay)); the Kalman filter "
                   "knows it (calibrated) and compensates it. At most one control period with "
@@ -481,7 +482,8 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "'force_clipped' in the metrics); 0 = no DAC. Run by gyro_simulate and the batch; the graph's "
                   "plant node refuses it (issue 33)", minimum=0, maximum=32),
     ParameterSpec("actuator.full_scale", "plant", 5e-3,
-                  "the force DAC's full scale [N] (+- this)", minimum=0.0, open_minimum=True, maximum=1e3),
+                  "the force DAC's full scale [N] (+- this; from 1 fN, so that an LSB stays a number)",
+                  minimum=1e-15, maximum=1e3),
     ParameterSpec("actuator.noise", "plant", 0.0,
                   "the drive's fractional force noise [1/sqrt(Hz)], one-sided (dF/F = 2 dV/V of the drive voltage): "
                   "the force the loop commands reaches the mass as F (1 + n); 0 = off. Seeded by disturbance.seed",
