@@ -36,11 +36,11 @@ THETA0 = 4
 """Where θ starts in s."""
 OMEGA = THETA0 + 6
 """Ω̂_z in s."""
-VARIANCE, WALK, SIGMA, LSB, HALF_CODES, DELAY_X, DELAY_Y, KNOWN_DELAY = range(8)
+VARIANCE, WALK, SIGMA, LSB, HALF_CODES, DELAY_X, DELAY_Y = range(7)
 """The settings' entries: R (a sample's error variance), the random walk of Ω_z a period, the pick-off's σ a
-sample, the ADC's LSB [q0] (0: no ADC) and 2^(bits−1), its codes on each side of zero, the delays of x
-and y and the delay the filter compensates (x's) [units of 1/ω0]."""
-SETTINGS = 8
+sample, the ADC's LSB [q0] (0: no ADC) and 2^(bits−1), its codes on each side of zero, and the delays of x
+(known to the filter, which undoes it) and of y [units of 1/ω0]."""
+SETTINGS = 7
 
 Array = NDArray[np.float64]
 
@@ -55,7 +55,7 @@ class KalmanState(NamedTuple):
     process: Array
     """Q of q, q̇ a period (the nominal plant's thermal covariance), (N, 4, 4)."""
     settings: Array
-    """``VARIANCE`` … ``HALF_CODES``, (N, SETTINGS)."""
+    """``VARIANCE`` … ``DELAY_Y``, (N, SETTINGS)."""
     rate_variance: Array
     """The variance of Ω̂_z's error under a constant rate, (N,) (``rate_variance_step``)."""
     work: Array

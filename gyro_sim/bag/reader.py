@@ -81,7 +81,7 @@ class RecordedRun:
     verified: bool | None = None
     integrity: str = "unverified"
     unused_documents: list[str] = field(default_factory=list)
-    """run_parameters documents that are not the loop nodes' own, each ``node (why)`` (``vouched_parameters``)."""
+    """run_parameters documents that are not the loop nodes' own, each ``node (why)`` (``vouched_documents``)."""
     group_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
     """{group: parameters} of the loop nodes' documents: what a parameter file to run the loop again holds."""
 
@@ -233,13 +233,11 @@ def vouched_documents(docs: Iterable[Mapping[str, Any]]) -> tuple[list[Mapping[s
     return [used[g] for g in LOOP_GROUPS if g in used], unused
 
 
-def vouched_parameters(docs: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[str, Any]], list[str]]:
-    """The (name, value) pairs the run's own nodes vouch for, and the documents not used.
+def vouched_pairs(used: Iterable[Mapping[str, Any]]) -> list[tuple[str, Any]]:
+    """The (name, value) pairs of the loop nodes' documents ``used`` (``vouched_documents``).
 
-    A loop node's document (``vouched_documents``) gives its group's parameters; the shared ones are the
-    plant's.
+    A loop node's document gives its group's parameters; the shared ones are the plant's.
     """
-    used, unused = vouched_documents(docs)
     by_group = {document_group(doc): doc for doc in used}
     pairs: list[tuple[str, Any]] = []
     for group in reversed(LOOP_GROUPS):  # the plant's shared values last: its are the run's
@@ -247,7 +245,7 @@ def vouched_parameters(docs: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[st
         if own is not None:
             pairs += [(n, v) for n, v in own["parameters"].items()
                       if n in SCHEMA.specs and SCHEMA.specs[n].group in (group, "shared")]
-    return pairs, unused
+    return pairs
 
 
 def recorded_rate(cfg: LoopConfig, raw: list[bytes], topic: str = RATE_APPLIED) -> RateProfile:
@@ -289,10 +287,8 @@ def load_run(path: str | Path) -> RecordedRun:
         raise BagError(f"{path}: the bag has no messages on {', '.join(repr(t) for t in missing)} "
                        f"(topics found: {sorted(types) or 'none'}){stopped}")
     try:
-        docs = run_documents(raw[PARAMETERS])
-        pairs, unused = vouched_parameters(docs)
-        params = {doc["node"]: doc["parameters"] for doc in vouched_documents(docs)[0]}
-        cfg = LoopConfig.from_values(SCHEMA.resolve(pairs))
+        used, unused = vouched_documents(run_documents(raw[PARAMETERS]))
+        cfg = LoopConfig.from_values(SCHEMA.resolve(vouched_pairs(used)))
     except BagError as exc:
         raise BagError(f"{path}: {exc}") from None
     except ParameterError as exc:
@@ -311,8 +307,8 @@ def load_run(path: str | Path) -> RecordedRun:
         changes = sorted((parse_parameter_change(r) for r in raw.get(PARAMETER_CHANGES, [])), key=lambda c: c["step"])
     except CdrError as exc:
         raise BagError(f"{path}: {exc}") from None
-    groups = {document_group(doc): doc["parameters"] for doc in vouched_documents(docs)[0]}
-    return RecordedRun(path, cfg, traj, params, counts, len(traj.time) == cfg.steps, changes, stops, verified, said,
-                       unused, groups)
+    return RecordedRun(path, cfg, traj, {doc["node"]: doc["parameters"] for doc in used}, counts,
+                       len(traj.time) == cfg.steps, changes, stops, verified, said, unused,
+                       {document_group(doc): doc["parameters"] for doc in used})
 
 

@@ -13,6 +13,7 @@ import numpy as np
 
 from gyro_sim.core.draws import NormalStream
 from gyro_sim.core.model import PhysicalParameters
+from gyro_sim.core.readout import quantiser
 
 
 @dataclass(frozen=True)
@@ -33,8 +34,7 @@ class Actuator:
 
     def lsb(self, physical: PhysicalParameters) -> float:
         """One LSB in the model's force units (per mass, q0·ω0²); 0 without a DAC."""
-        unit = physical.mass * physical.q0 * physical.omega0**2
-        return 2.0 * self.full_scale / 2.0**self.bits / unit if self.bits > 0 else 0.0
+        return quantiser(self.bits, self.full_scale)[0] / (physical.mass * physical.q0 * physical.omega0**2)
 
     def sigma(self, physical: PhysicalParameters, dt: float) -> float:
         """The fractional noise's std a period: noise·√(f_s/2), f_s = ω0/dt the control rate [Hz]."""

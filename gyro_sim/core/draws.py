@@ -6,16 +6,25 @@ import numpy as np
 from numpy.typing import NDArray
 
 
+def generator(seed: int, child: int) -> np.random.Generator:
+    """The generator of child stream ``child`` of ``seed``.
+
+    1 the thermal noise, 2 the drift, 3 the pick-off, 4 the drive voltage; the disturbance draws from
+    ``seed`` itself (``np.random.default_rng``).
+    """
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(child,))))
+
+
 class NormalStream:
-    """The standard normals of child stream ``child`` of ``seed``, in consecutive blocks of periods.
+    """The standard normals of child stream ``child`` of ``seed`` (``generator``), in consecutive blocks of periods.
 
     Args:
         seed: The run's seed (``disturbance.seed``).
-        child: Which source's stream: 1 the thermal noise, 2 the drift, 3 the pick-off.
+        child: Which source's stream (``generator``).
     """
 
     def __init__(self, seed: int, child: int) -> None:
-        self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(child,))))
+        self._rng = generator(seed, child)
         self._next = 0
 
     def block_into(self, start: int, stop: int, out: NDArray[np.float64]) -> None:

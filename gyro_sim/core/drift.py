@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gyro_sim.core.compiled import inline_kernel
+from gyro_sim.core.draws import generator
 from gyro_sim.core.lookahead import Lookahead
 from gyro_sim.core.model import Matrix
 
@@ -98,7 +99,7 @@ class DriftStream:
 
     def __init__(self, spec: DriftSpec) -> None:
         self._spec = spec
-        self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(spec.seed, spawn_key=(2,))))
+        self._rng = generator(spec.seed, 2)
         self._smooth = smooth_drift(spec) if spec.thermal_time > 0.0 else None
         if self._smooth is None:
             self._value = spec.temperature_std * float(self._rng.standard_normal())  # stationary start

@@ -60,7 +60,7 @@ class PickOff:
 
     def lsb(self, physical: PhysicalParameters) -> float:
         """One LSB [q0] (0 without an ADC)."""
-        return 2.0 * self.full_scale / 2.0**self.bits / physical.q0 if self.bits > 0 else 0.0
+        return quantiser(self.bits, self.full_scale)[0] / physical.q0
 
     def variance(self, physical: PhysicalParameters, dt: float) -> float:
         """What a sample's error has, noise and rounding [q0²]: σ² + Δ²/12."""
@@ -84,6 +84,16 @@ class ReadoutStream(NormalStream):
         super().__init__(seed, 3)
 
 
+def quantiser(bits: int, full_scale: float) -> tuple[float, float]:
+    """(LSB, 2^(bits−1)) of a two's-complement converter of ``bits`` over ±``full_scale`` ((0, 0): none).
+
+    The LSB in the units of ``full_scale``; 2^(bits−1) codes on each side of zero (``quantised``).
+    """
+    if bits <= 0:
+        return 0.0, 0.0
+    return 2.0 * full_scale / 2.0**bits, 2.0 ** (bits - 1)
+
+
 @inline_kernel
 def quantised(y: float, lsb: float, half_codes: float) -> tuple[float, bool]:
     """Y rounded to the nearest of the 2·half_codes codes of width ``lsb`` (two's complement), and clipped?
@@ -105,7 +115,7 @@ def quantisation_asd(bits: int, full_scale: float, sample_rate: float) -> float:
     q = Δ/√(6·sample_rate) (16 bits over ±2 µm at 1 MS/s: 2.5e-14 m/√Hz; 20 bits 1.6e-15). It adds to the
     pick-off's in quadrature while the signal spans many LSBs (no clipping).
     """
-    lsb = 2.0 * full_scale / 2.0**bits
+    lsb, _ = quantiser(bits, full_scale)
     return float(lsb / np.sqrt(6.0 * sample_rate))
 
 

@@ -38,7 +38,6 @@ from gyro_estimator.kalman import (
     DELAY_X,
     DELAY_Y,
     HALF_CODES,
-    KNOWN_DELAY,
     LSB,
     OMEGA,
     SIGMA,
@@ -314,9 +313,9 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                     y1, clip1 = quantised(y1, kset_i[LSB], kset_i[HALF_CODES])
                     if clip0 or clip1:
                         met[_CLIPPED] += 1.0
-                # the filter undoes the delay it knows with its predicted velocity
-                y0 += kset_i[KNOWN_DELAY] * kmean_i[2]
-                y1 += kset_i[KNOWN_DELAY] * kmean_i[3]
+                # the filter undoes the delay it knows, x's, with its predicted velocity
+                y0 += kset_i[DELAY_X] * kmean_i[2]
+                y1 += kset_i[DELAY_X] * kmean_i[3]
                 before = kcov_i[OMEGA, OMEGA]
                 kalman_update(kmean_i, kcov_i, y0, y1, kset_i[VARIANCE], kwork_i)
                 kf.rate_variance[i] = rate_variance_step(kf.rate_variance[i], before, kcov_i[OMEGA, OMEGA])

@@ -10,7 +10,6 @@ from gyro_estimator.kalman import (
     DELAY_X,
     DELAY_Y,
     HALF_CODES,
-    KNOWN_DELAY,
     LSB,
     OMEGA,
     SETTINGS,
@@ -24,7 +23,7 @@ from gyro_estimator.kalman import (
 from gyro_sim.core.model import to_vector
 from gyro_sim.core.parameters import as_float, as_floats
 from gyro_sim.core.plant import rk4_matrices
-from gyro_sim.core.readout import drive_lines, fisher_rate, readout_psd
+from gyro_sim.core.readout import drive_lines, fisher_rate, quantiser, readout_psd
 from gyro_sim.core.thermal import ThermalNoise
 from gyro_sim.loop.bound import drive
 from gyro_sim.loop.config import LoopConfig
@@ -72,9 +71,9 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
         settings[i, WALK] = c.dt / (info * memory**2) if info > 0.0 else 0.0
         settings[i, SIGMA] = pick.sigma(c.physical, c.dt)
         settings[i, LSB] = pick.lsb(c.physical)
-        settings[i, HALF_CODES] = 2.0 ** (pick.bits - 1) if pick.bits > 0 else 0.0
+        settings[i, HALF_CODES] = quantiser(pick.bits, pick.full_scale)[1]
         omega0 = c.physical.omega0
-        settings[i, DELAY_X] = settings[i, KNOWN_DELAY] = pick.delay * omega0
+        settings[i, DELAY_X] = pick.delay * omega0
         settings[i, DELAY_Y] = (pick.delay + pick.delay_mismatch) * omega0
         variance[i] = cov[i, OMEGA, OMEGA]
     return KalmanState(mean, cov, process, settings, variance, np.zeros((n, 4, STATES)))

@@ -26,7 +26,7 @@ from gyro_sim.core.drift import DriftStream
 from gyro_sim.core.model import NO_STDDEV, PlantParameters, to_vector
 from gyro_sim.core.parameters import as_float
 from gyro_sim.core.plant import rk4_matrices
-from gyro_sim.core.readout import ReadoutStream
+from gyro_sim.core.readout import ReadoutStream, quantiser
 from gyro_sim.core.reference import reference_table
 from gyro_sim.core.safety import estimates_diverged, state_diverged
 from gyro_sim.core.thermal import ThermalStream
@@ -64,7 +64,7 @@ def actuator_settings(cfg: LoopConfig) -> NDArray[np.float64]:
     a = cfg.actuator
     if a is None:
         return np.zeros(3)
-    return np.array([a.lsb(cfg.physical), 2.0 ** (a.bits - 1) if a.bits > 0 else 0.0, a.sigma(cfg.physical, cfg.dt)])
+    return np.array([a.lsb(cfg.physical), quantiser(a.bits, a.full_scale)[1], a.sigma(cfg.physical, cfg.dt)])
 
 
 def _stack(values: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
