@@ -51,9 +51,7 @@ def main() -> int:
         print(f"| {method} | none | {free:.4g} | 1 | {wall:.0f} |", flush=True)
         for thermal_time in (0.0, *args.thermal_time):
             cfg = LoopConfig.from_files(*setup.files, overrides={
-                **{k: v for k, v in base.values.items() if k in setup.overrides or k in (
-                    "horizon", "physical.omega_z", "noise.temperature", "imu.rate", "disturbance.seed")},
-                "drift.temperature_std": args.drift_std, "drift.thermal_time": thermal_time})
+                **base.values, "drift.temperature_std": args.drift_std, "drift.thermal_time": thermal_time})
             value, wall = arw(cfg)
             label = "held 1 ms (τ_th 0)" if thermal_time == 0.0 else f"smooth, τ_th {thermal_time:g} s"
             print(f"| {method} | {label} | {value:.4g} | {value / free:.3f} | {wall:.0f} |", flush=True)

@@ -253,14 +253,11 @@ def characterize(out: Path, method: str, quick: bool = False, graph: bool = Fals
     bags alone were 2 GB, ~200 MB each at 8 Hz; FTR's runs, 100 ms longer, ~68 MB each).
     """
     setup = Setup.of(method, overlays)
-    kept: set[str] = set()
+    kept = f"sf_{STAIRCASE[0]:+.0f}"  # --quick's one bag of the experiments
 
     def runner(out: Path, setup: Setup, name: str, overrides: dict[str, Value]) -> tuple[Vector, Vector, Vector,
                                                                                         float] | None:
-        kind = name.split("_", 1)[0]
-        keep = not quick or (kind == "sf" and kind not in kept)
-        kept.add(kind)
-        return run(out, setup, name, overrides, graph=graph, keep_bag=keep)
+        return run(out, setup, name, overrides, graph=graph, keep_bag=not quick or name == kept)
 
     t0 = time.monotonic()
     scale = 0.2 if quick else 1.0
