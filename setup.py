@@ -39,6 +39,7 @@ setup(
             "gyro_montecarlo = gyro_sim.tools.entry:gyro_montecarlo",
             "gyro_characterize = gyro_sim.tools.entry:gyro_characterize",
             "gyro_simulate = gyro_sim.tools.entry:gyro_simulate",
+            "gyro_node = gyro_sim.tools.entry:gyro_node",
         ],
     },
 )

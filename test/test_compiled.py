@@ -10,6 +10,7 @@ import pytest
 from conftest import CONFIG
 
 from gyro_sim.bag.reader import read_raw
+from gyro_sim.core.parameters import as_float
 from gyro_sim.graph import run_graph
 from gyro_sim.loop.batch import summarize_members
 from gyro_sim.loop.config import LoopConfig
@@ -105,21 +106,24 @@ def test_running_metrics_of_a_long_run_equal_the_recorded_runs(monkeypatch, caps
 
 
 def test_rate_out_holds_the_interval_means_of_the_estimate(tmp_path, capsys):
-    """--rate-interval 0.5 ms = 500 periods of 1 µs: rows t_s (the interval's last state), the rate output.
+    """--rate-interval 0.5 ms = 500 periods of 1 µs: rows t_s (the interval's last state), the rate output, the
+    variance 'imu' states.
 
-    For the gradient law the output is the interval's mean of Ω̂_z after each x_k [rad/s].
+    For the gradient law the output is the interval's mean of Ω̂_z after each x_k [rad/s], its variance
+    imu.rate_variance.
     """
     out = tmp_path / "rate.csv"
     assert simulate_tool.main([str(ABC), "--horizon", "2.2", "--rate-out", str(out), "--rate-interval", "5e-4",
                                "--quiet"]) == 0
     rows = np.loadtxt(out, delimiter=",", skiprows=1)
-    assert out.read_text().splitlines()[0] == "t_s,omega_hat_rad_s"
+    assert out.read_text().splitlines()[0] == "t_s,omega_hat_rad_s,variance_rad2_s2"
     cfg = LoopConfig.from_files(ABC, overrides={"horizon": 2.2})
     omega = simulate(cfg).rate_output[:, 0] * cfg.physical.omega0  # the gradient law's Ω̂_z after x_k
     want = omega[:2000].reshape(4, 500).mean(axis=1)  # the last 200 steps make no whole interval
-    assert rows.shape == (4, 2)
+    assert rows.shape == (4, 3)
     np.testing.assert_allclose(rows[:, 0], [4.99e-4, 9.99e-4, 1.499e-3, 1.999e-3], rtol=1e-12)
     np.testing.assert_allclose(rows[:, 1], want, rtol=1e-12)
+    assert list(rows[:, 2]) == [as_float(cfg.values["imu.rate_variance"])] * 4
     assert simulate_tool.main([str(ABC), "--rate-out", str(out), "--rate-interval", "3.3e-7"]) == 2
     assert "not a whole number of control periods" in capsys.readouterr().err
 

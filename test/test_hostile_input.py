@@ -135,7 +135,7 @@ def test_rate_out_never_overwrites_an_input_or_a_file(tmp_path, capsys, case):
     if case == "an earlier file":
         assert "--force replaces it" in line
         assert gyro_simulate([str(ABC), str(params), "--rate-out", str(target), "--force", "--quiet"]) == 0
-        assert earlier.read_text().startswith("t_s,omega_hat_rad_s\n")
+        assert earlier.read_text().startswith("t_s,omega_hat_rad_s,variance_rad2_s2\n")
 
 
 def test_a_write_error_on_rate_out_is_one_line_and_exit_1(capsys):

@@ -22,7 +22,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
               "gyro_estimator", "gyro_estimator.adaptive", "gyro_estimator.parameters")),
     ("loop", ("gyro_sim.loop",)),
     ("ros", ("gyro_sim.ros",)),
-    ("nodes", ("gyro_sim.plant_node", "gyro_controller.controller_node", "gyro_estimator.estimator_node")),
+    ("nodes", ("gyro_sim.plant_node", "gyro_controller.controller_node", "gyro_estimator.estimator_node",
+               "gyro_sim.gyro_node")),
     ("bag", ("gyro_sim.bag",)),
     ("graph", ("gyro_sim.graph",)),
     ("montecarlo", ("gyro_sim.montecarlo",)),
@@ -30,7 +31,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
 ]
 MATH_LAYERS = {"core", "laws", "loop"}
 NODE_MODULES = {"gyro_sim.plant_node", "gyro_controller.controller_node", "gyro_estimator.estimator_node",
-                "gyro_sim.bag.recorder_node", "gyro_sim.bag.player_node"}
+                "gyro_sim.bag.recorder_node", "gyro_sim.bag.player_node", "gyro_sim.gyro_node"}
 OFFLINE_MODULES = ("gyro_sim.bag.reader", "gyro_sim.bag.recover", "gyro_sim.bag.simulated", "gyro_sim.tools.analyze",
                    "gyro_sim.tools.plots", "gyro_sim.tools.simulate", "gyro_sim.montecarlo.run",
                    "gyro_sim.montecarlo.report", "gyro_sim.tools.montecarlo")

@@ -36,11 +36,14 @@ NODE_GROUPS: dict[str, str] = {
     "estimator_node": "estimator",
     "recorder_node": "recorder",
     "player_node": "player",
+    "gyro_node": "gyro",
 }
 """Parameter group of each node (``shared`` is every loop node's, from ``/**``)."""
 
 LOOP_GROUPS = ("plant", "controller", "estimator", "recorder")
 """Groups whose nodes take part in the lockstep and declare the ``shared`` parameters."""
+GYRO_GROUPS = ("shared", "plant", "controller", "estimator", "gyro")
+"""What ``gyro_node`` declares: the whole loop's parameters and its own (``gyro``)."""
 
 
 class ParameterError(ValueError):
@@ -223,6 +226,8 @@ class Schema:
 
     def for_group(self, group: str) -> list[ParameterSpec]:
         """The specs a node of ``group`` declares: its own, and the shared ones for a loop node."""
+        if group == "gyro":
+            return [s for s in self._specs if s.group in GYRO_GROUPS]
         shared = ("shared",) if group in LOOP_GROUPS else ()
         return [s for s in self._specs if s.group == group or s.group in shared]
 
@@ -558,3 +563,28 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "nodes whose recorded run_parameters are not replayed (they run anew)"),
 )
 """The parameters of the plant, the recorder, the player and those every loop node shares."""
+
+GYRO_AXES = ("x", "y", "z")
+TRUTH_TYPES = ("imu", "odometry", "vector3")
+"""``gyro.truth_type``: sensor_msgs/Imu (angular_velocity), nav_msgs/Odometry (twist.twist.angular),
+geometry_msgs/Vector3Stamped (vector)."""
+
+GYRO_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("gyro.axes", "gyro", ["z"],
+                  "the axes the gyro senses: ['z'] (one device) or a subset of ['x', 'y', 'z'] (a triad: independent "
+                  "devices, each its own seed, tolerance draw and noise); 'imu' carries each axis's rate and variance"),
+    ParameterSpec("gyro.tolerance", "gyro", 0.0,
+                  "relative tolerance of each axis's device: k_xx, k_yy, k_xy, d_xx, d_yy, d_xy of its true plant "
+                  "drawn uniformly within +- this (on top of variation.*), seeded by the axis's seed; 0 = every axis "
+                  "the same device", minimum=0.0, maximum=0.5),
+    ParameterSpec("gyro.truth_topic", "gyro", "",
+                  "topic of the robot's true angular velocity (a simulator's ground truth), applied by stamp from the "
+                  "first control period at or after it (zero-order hold; a late sample from the next period); each "
+                  "axis takes its component. '' = the rate profile (physical.omega_z + rate.*) on every axis"),
+    ParameterSpec("gyro.truth_type", "gyro", "imu", "message type of gyro.truth_topic: 'imu' sensor_msgs/Imu "
+                  "(angular_velocity), 'odometry' nav_msgs/Odometry (twist.twist.angular), 'vector3' "
+                  "geometry_msgs/Vector3Stamped (vector) [rad/s]", choices=TRUTH_TYPES),
+    ParameterSpec("gyro.duration", "gyro", 0.0,
+                  "seconds of the node's clock the gyro runs, then exits 0; 0 = until stopped", minimum=0.0),
+)
+"""``gyro_node``'s own parameters (it declares the loop's too: ``GYRO_GROUPS``)."""

@@ -182,27 +182,25 @@ class Members:
         width = chunk if record else 0
         outs = Recording(np.empty((n, width, 4)), np.empty((n, width, 2)), np.empty((n, width, PARAMETERS)),
                          np.empty((n, width, PARAMETERS)), np.empty((n, width, 2)))
-        substeps = self.cfgs[0].substeps
         # runs without a rate output skip its sums
         estimator = self.est if record or mean_every > 0 else self.est._replace(
             least_squares=self.ls._replace(out_sums=np.zeros((n, 0, PARAMETERS))))
         pool = ThreadPoolExecutor(1) if prefetch else None
         try:
-            upcoming = pool.submit(self._inputs, self.k, min(self.k + chunk, steps)) if pool is not None else None
+            upcoming = pool.submit(self.chunk_inputs, self.k, min(self.k + chunk, steps)) if pool is not None else None
             while self.k < steps:
                 k0, k1 = self.k, min(self.k + chunk, steps)
                 if pool is not None and upcoming is not None:
                     inputs = upcoming.result()
-                    upcoming = pool.submit(self._inputs, k1, min(k1 + chunk, steps)) if k1 < steps else None
+                    upcoming = pool.submit(self.chunk_inputs, k1, min(k1 + chunk, steps)) if k1 < steps else None
                 else:
-                    inputs = self._inputs(k0, k1)
+                    inputs = self.chunk_inputs(k0, k1)
                 written = np.zeros(n, dtype=np.int64)
-                self.advance(Grid(k0, k1, steps, self.dt, substeps), self.plant, self.law, estimator, inputs, outs,
-                              self.running, RateMeans(mean_every, omega_sum, omega_count, means, written))
+                self.run_chunk(inputs, k1, outs, RateMeans(mean_every, omega_sum, omega_count, means, written),
+                               estimator)
                 if record and recording is not None:
                     for full, part in zip(recording, outs, strict=True):
                         full[:, k0:k1] = part[:, :k1 - k0]
-                self.k = k1
                 if on_chunk is not None:
                     on_chunk(k1, means[:, :int(written.max())] if mean_every > 0 else means[:, :0])
                 if until_diverged and bool((self.metric("diverged_at") >= 0).all()):
@@ -210,6 +208,17 @@ class Members:
         finally:
             if pool is not None:
                 pool.shutdown(cancel_futures=True)
+
+    def run_chunk(self, inputs: ChunkInputs, k1: int, outs: Recording, means: RateMeans,
+                  estimator: EstimatorArrays | None = None) -> None:
+        """Run steps ``k`` … k1 − 1 on ``inputs`` (``chunk_inputs(k, k1)``): one call of the compiled loop.
+
+        ``outs`` keeps the chunk's steps (arrays of length 0: none); ``means`` takes the rate output's samples
+        and carries its interval's sums to the next chunk; ``estimator`` defaults to ``self.est``.
+        """
+        self.advance(Grid(self.k, k1, self.steps, self.dt, self.cfgs[0].substeps), self.plant, self.law,
+                     self.est if estimator is None else estimator, inputs, outs, self.running, means)
+        self.k = k1
 
     @property
     def ls(self) -> LeastSquaresState:
@@ -231,7 +240,7 @@ class Members:
         """Each member's θ of the last step, (N, 9)."""
         return self.running.final_theta
 
-    def _inputs(self, k0: int, k1: int) -> ChunkInputs:
+    def chunk_inputs(self, k0: int, k1: int) -> ChunkInputs:
         """The data of steps k0 … k1 − 1 (called in the order of the chunks: the draws are streams)."""
         d, thermal, offsets, rates = self._draws(k0, k1)
         readout = np.empty((self.count, k1 - k0 if self.measured else 0, 2))

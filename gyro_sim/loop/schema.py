@@ -8,9 +8,9 @@ from contextlib import contextmanager
 from gyro_controller.laws import CONTROL_LAWS, ControlLaw
 from gyro_controller.parameters import CONTROLLER_PARAMETERS, law_spec
 from gyro_estimator.parameters import ESTIMATOR_PARAMETERS
-from gyro_sim.core.parameters import CORE_PARAMETERS, Schema
+from gyro_sim.core.parameters import CORE_PARAMETERS, GYRO_PARAMETERS, Schema
 
-SCHEMA = Schema(CORE_PARAMETERS, CONTROLLER_PARAMETERS, ESTIMATOR_PARAMETERS)
+SCHEMA = Schema(CORE_PARAMETERS, CONTROLLER_PARAMETERS, ESTIMATOR_PARAMETERS, GYRO_PARAMETERS)
 """Every parameter of every gyro_loop node, in the order the README lists them."""
 
 

@@ -328,9 +328,17 @@ class ImuCodec(_FixedCodec):
     def encode(self, stamp_ns: int, rate: float, variance: float) -> bytes:
         """Serialize Ω̂_z [rad/s] and its variance [(rad/s)²]."""
         u = self.UNMEASURED
+        return self.encode_vector(stamp_ns, (0.0, 0.0, rate), (u, u, variance))
+
+    def encode_vector(self, stamp_ns: int, rates: Floats, variances: Floats) -> bytes:
+        """Serialize the angular velocity (x, y, z) [rad/s] and each axis's variance [(rad/s)²].
+
+        The covariance is diagonal (independent axes); an axis the gyro does not sense has rate 0 and
+        variance ``UNMEASURED``.
+        """
         return self._encode(stamp_ns, (0.0, 0.0, 0.0, 1.0, -1.0, *_ZEROS8,
-                                       0.0, 0.0, rate, u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, variance,
-                                       0.0, 0.0, 0.0, -1.0, *_ZEROS8))
+                                       rates[0], rates[1], rates[2], variances[0], 0.0, 0.0, 0.0, variances[1], 0.0,
+                                       0.0, 0.0, variances[2], 0.0, 0.0, 0.0, -1.0, *_ZEROS8))
 
 
 _ZEROS8 = (0.0,) * 8

@@ -12,8 +12,9 @@ from gyro_sim.core.parameters import ParameterSpec
 from gyro_sim.loop.schema import SCHEMA
 
 NODES = {"shared": "`/**` (every node)", "plant": "`plant_node`", "controller": "`controller_node`",
-         "estimator": "`estimator_node`", "recorder": "`recorder_node`", "player": "`player_node`"}
-"""The node (or block) that declares each group's parameters."""
+         "estimator": "`estimator_node`", "recorder": "`recorder_node`", "player": "`player_node`",
+         "gyro": "`gyro_node`"}
+"""The node (or block) that declares each group's parameters (gyro_node declares every loop group's too)."""
 
 HEADER = """# Parameter reference
 

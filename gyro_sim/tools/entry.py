@@ -24,6 +24,7 @@ PROGRAMS = {
     "estimator_node": "gyro_estimator.estimator_node",
     "recorder_node": "gyro_sim.bag.recorder_node",
     "player_node": "gyro_sim.bag.player_node",
+    "gyro_node": "gyro_sim.gyro_node",
     "gyro_run": "gyro_sim.tools.run",
     "gyro_analyze": "gyro_sim.tools.analyze",
     "gyro_reproduce": "gyro_sim.tools.reproduce",

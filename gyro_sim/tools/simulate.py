@@ -11,7 +11,10 @@ the input of an Allan deviation.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
+import os
+import stat
 import sys
 import time
 from pathlib import Path
@@ -20,10 +23,12 @@ from typing import TextIO
 import numpy as np
 from numpy.typing import NDArray
 
+from gyro_estimator.rate_output import published_variance
 from gyro_sim.bag.paths import check_bag_path
 from gyro_sim.bag.simulated import write_bag
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.core.parameters import ParameterError, as_float
+from gyro_sim.core.rate_profile import RateProfile, first_period
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.loop.batch import METRICS, summarize_members
 from gyro_sim.loop.bound import format_pickoff_limits, limit_name, pickoff_limits, run_arw_limit
@@ -44,25 +49,29 @@ LONG_CHUNK = 65_536
 
 
 class RateWriter:
-    """Writes the rate output per interval as CSV rows ``t_s,omega_hat_rad_s``.
+    """Writes the rate output per interval as CSV rows ``t_s,omega_hat_rad_s,variance_rad2_s2``: what 'imu' carries.
 
-    t_s is the time of the interval's last state, as the stamp of the 'imu' message.
+    t_s is the time of the interval's last state, as the stamp of the 'imu' message; the variance is
+    ``published_variance``'s (the output's 1σ², or ``imu.rate_variance`` for an estimator without one).
     """
 
-    def __init__(self, out: TextIO, interval_s: float, omega0: float, period_s: float) -> None:
+    def __init__(self, out: TextIO, interval_s: float, omega0: float, period_s: float, stated: float) -> None:
         self._out, self._interval, self._omega0, self._period = out, interval_s, omega0, period_s
+        self._stated = stated
         self.written = 0
         """Rows written so far."""
-        out.write("t_s,omega_hat_rad_s\n")
+        out.write("t_s,omega_hat_rad_s,variance_rad2_s2\n")
 
         self.kept: list[float] = []
         """Every mean [rad/s] (8 bytes each: 8 MB for 10⁹ steps at 1 kHz), for the Allan deviation."""
 
-    def write(self, means: NDArray[np.float64]) -> None:
-        """Append the means (non-dimensional) of the next intervals."""
-        self.kept.extend((means * self._omega0).tolist())
-        for m in means:
-            self._out.write(f"{(self.written + 1) * self._interval - self._period:.9g},{m * self._omega0:.17g}\n")
+    def write(self, samples: NDArray[np.float64]) -> None:
+        """Append the next intervals' samples (rate and 1σ, non-dimensional; shape (n, 2))."""
+        self.kept.extend((samples[:, 0] * self._omega0).tolist())
+        for m, sd in samples:
+            variance = published_variance(float(sd), self._omega0, self._stated)
+            self._out.write(f"{(self.written + 1) * self._interval - self._period:.9g},{m * self._omega0:.17g},"
+                            f"{variance:.17g}\n")
             self.written += 1
 
 
@@ -80,6 +89,57 @@ def mean_steps(cfg: LoopConfig, interval_s: float) -> int:
     return n
 
 
+MAX_RATE_IN_BYTES = 256 << 20
+"""The largest --rate-in file (256 MiB: ~6 million samples)."""
+
+
+def rate_samples(path: Path, cfg: LoopConfig) -> RateProfile:
+    """The true rate of ``cfg`` from the samples of a CSV file ``t_s,omega_z_rad_s`` (a header line allowed).
+
+    Each sample acts from the first control period at or after t_s (0 before the run) until the next, as
+    gyro_node applies a robot's samples and the plant ``rate.profile: topic``'s; ``physical.omega_z`` before
+    the first. The times must not decrease.
+
+    Raises:
+        ParameterError: one line naming the file (and the line) and what is wrong.
+    """
+    try:
+        # O_NONBLOCK: a FIFO is refused, not waited on
+        with open(os.open(path, os.O_RDONLY | os.O_NONBLOCK), encoding="utf-8") as f:
+            status = os.fstat(f.fileno())
+            if not stat.S_ISREG(status.st_mode):
+                raise ParameterError(f"--rate-in {path}: not a regular file")
+            if status.st_size > MAX_RATE_IN_BYTES:
+                raise ParameterError(f"--rate-in {path}: {status.st_size / 1e6:.0f} MB; allowed: at most "
+                                     f"{MAX_RATE_IN_BYTES >> 20} MiB")
+            lines = f.read().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"--rate-in {path}: cannot read it ({getattr(exc, 'strerror', None) or exc})") from None
+    omega0 = cfg.physical.omega0
+    first = 1 if lines and lines[0][:1] not in "+-.0123456789" else 0  # a header line
+    stamps: list[int] = []
+    rates: list[float] = []
+    for number, line in enumerate(lines[first:], start=first + 1):
+        if not line.strip():
+            continue
+        try:
+            t_text, rate_text = line.split(",")[:2]
+            t_s, rate = float(t_text), float(rate_text)
+        except ValueError:
+            raise ParameterError(f"--rate-in {path}: line {number} is not 't_s,omega_z_rad_s': {line[:80]!r}") from None
+        if not (math.isfinite(t_s) and math.isfinite(rate)) or abs(t_s) > 1e9:
+            raise ParameterError(f"--rate-in {path}: line {number}: {line[:80]!r}; allowed: finite numbers, "
+                                 "|t_s| <= 1e9")
+        stamp = round(t_s * 1e9)
+        if stamps and stamp < stamps[-1]:
+            raise ParameterError(f"--rate-in {path}: line {number}: t_s = {t_s:g} is before the line above; "
+                                 "allowed: times that do not decrease")
+        stamps.append(stamp)
+        rates.append(rate / omega0)
+    firsts = np.array([first_period(t, cfg.dt_ns) for t in stamps], dtype=np.int64)
+    return RateProfile("topic", offset=cfg.physical.omega_z / omega0, samples=(firsts, np.array(rates)), dt=cfg.dt)
+
+
 def format_running(metrics: dict[str, NDArray[np.float64]]) -> str:
     """The running metrics of a long run, one line each."""
     return "\n".join(f"{name:24s} {float(metrics[name][0]):14.6g}   {METRICS[name]}" for name in METRICS)
@@ -95,6 +155,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rate-out", type=Path, help="write the rate output once per --rate-interval (CSV)")
     parser.add_argument("--rate-interval", type=float, default=1e-3,
                         help="averaging interval of --rate-out [s of physical time] (default 1e-3)")
+    parser.add_argument("--rate-in", type=Path,
+                        help="the true rate from samples: CSV t_s,omega_z_rad_s, each held from the first period at "
+                             "or after t_s (as gyro_node applies a robot's)")
     parser.add_argument("--force", action="store_true", help="replace an existing --rate-out file")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     args = parser.parse_args(argv)
@@ -102,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     overrides = {} if args.horizon is None else {"horizon": args.horizon}
     try:
         cfg = LoopConfig.from_files(*files, overrides=overrides)
+        if args.rate_in is not None:
+            cfg = dataclasses.replace(cfg, rate=rate_samples(args.rate_in, cfg))
         every = mean_steps(cfg, args.rate_interval) if args.rate_out else 0
         if args.bag is not None:
             check_bag_path(args.bag, "--bag")
@@ -121,15 +186,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gyro_simulate: {cfg.steps:,} steps ({cfg.steps * cfg.dt / cfg.physical.omega0:g} s of physical time, "
               f"dt = {cfg.dt:g}): a long run; a progress line with its ETA every {PROGRESS_EVERY:g} s, Ctrl-C ends "
               "it", file=sys.stderr, flush=True)
-    writer = (RateWriter(out, args.rate_interval, cfg.physical.omega0, cfg.dt / cfg.physical.omega0)
-              if out is not None else None)
+    writer = (RateWriter(out, args.rate_interval, cfg.physical.omega0, cfg.dt / cfg.physical.omega0,
+                         as_float(cfg.values["imu.rate_variance"])) if out is not None else None)
     start = last = time.perf_counter()
 
     def on_chunk(done: int, samples: NDArray[np.float64]) -> None:
         nonlocal last
         if writer is not None:
             diverged = int(members.metric("diverged_at")[0])
-            kept = samples[0, :, 0] if diverged < 0 else samples[0, :max(diverged // every - writer.written, 0), 0]
+            kept = samples[0] if diverged < 0 else samples[0, :max(diverged // every - writer.written, 0)]
             writer.write(kept)  # the intervals that end before a divergence (the graph stops there)
         now = time.perf_counter()
         if not args.quiet and now - last >= PROGRESS_EVERY:

@@ -1,0 +1,231 @@
+"""gyro_node: a virtual gyro a robot can use live — the whole loop in one node, paced to the node's clock.
+
+Plant, law and estimator of every axis (``gyro.axes``: one device or a triad) run on the compiled core
+(``gyro_sim.loop.live``) with the same parameter files as the graph, advanced in blocks of whole 'imu'
+intervals to the step the clock has reached: wall time, or ``/clock`` with ``use_sim_time`` (as a
+simulator's sensor follows it). It never skips a control period: when it cannot keep up it says so once
+and counts how far behind it is (``/diagnostics``). The true rate is the robot's (``gyro.truth_topic``:
+sensor_msgs/Imu, nav_msgs/Odometry or geometry_msgs/Vector3Stamped, applied by stamp) or the rate
+profile. Output: sensor_msgs/Imu on ``imu`` as REP 145 asks, stamped with the clock time of the sample.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
+
+from gyro_sim.core.parameters import GYRO_AXES, Value, as_float, as_str
+from gyro_sim.loop.live import LiveGyro
+from gyro_sim.loop.schema import SCHEMA
+from gyro_sim.ros.cdr import ClockCodec, ImuCodec
+from gyro_sim.ros.diagnostics import DIAGNOSTICS, PERIOD
+from gyro_sim.ros.parameters import declare_parameters
+from gyro_sim.ros.qos import STOP_QOS
+from gyro_sim.ros.runtime import ProcessNode, main_for, raw_publisher
+from gyro_sim.ros.timers import steady_timer
+from gyro_sim.ros.topics import CLOCK, IMU
+
+IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+"""'imu': reliable (a best-effort reader, as robot stacks' sensor-data QoS, matches it too), volatile."""
+TRUTH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+"""The truth topic's reader; ``qos_overrides.<topic>.subscription.reliability: best_effort`` for a best-effort
+publisher (set in a params file)."""
+TRUTH_MESSAGES: dict[str, tuple[type[Any], Callable[[Any], tuple[Any, Any]]]] = {
+    "imu": (Imu, lambda m: (m.header.stamp, m.angular_velocity)),
+    "odometry": (Odometry, lambda m: (m.header.stamp, m.twist.twist.angular)),
+    "vector3": (Vector3Stamped, lambda m: (m.header.stamp, m.vector)),
+}
+"""``gyro.truth_type`` → the message class and (stamp, angular velocity) of a message."""
+MAX_CALL_S = 0.05
+"""Clock time [s] one callback advances at most, so the executor keeps serving the robot's samples."""
+BEHIND_WARN_S = 0.1
+"""The gyro is late (WARN, said once) when it is this far behind its clock [s]."""
+
+
+class GyroNode(ProcessNode):
+    """The live gyro; ``finished`` holds its exit code (0 at ``gyro.duration``, 1 on a divergence)."""
+
+    node_name = "gyro_node"
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare the parameters and build the loops; raises ParameterError before any step on a bad value."""
+        super().__init__(**kwargs)
+        self.values: dict[str, Value] = declare_parameters(self, SCHEMA, "gyro")
+        self.gyro = LiveGyro(self.values)
+        gyro = self.gyro
+        self._axis_index = [GYRO_AXES.index(a) for a in gyro.axes]
+        self._codec = ImuCodec(as_str(self.values["imu.frame_id"]))
+        self._publish_imu = raw_publisher(self.create_publisher(Imu, IMU, IMU_QOS))
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.start_ns: int | None = None
+        """The clock time [ns] of period 0 (wall: at start; sim: the first ``/clock``)."""
+        self._clock_ns = 0  # sim: the newest /clock
+        self._clock_codec = ClockCodec()
+        self._pending: list[tuple[int, tuple[float, float, float]]] = []  # truth samples before the start
+        duration = as_float(self.values["gyro.duration"])
+        self._end = round(duration * 1e9) // gyro.dt_ns if duration > 0.0 else None
+        self.published = 0
+        """'imu' messages sent."""
+        self.behind_s = 0.0
+        """How far the loop is behind its clock [s of clock time] after the last advance."""
+        self.max_behind_s = 0.0
+        self._warned = False
+        self._report_at, self._report_k = time.monotonic(), 0
+        self.real_time_factor = 0.0
+        """Clock time the loop advanced per second of wall time, over the last report period (1: it keeps up)."""
+        self.capacity = 0.0
+        """Clock time the loop advances per second of its own compute (the most real-time factor it could give)."""
+        self._busy_s, self._report_busy = 0.0, 0.0
+        self.last: tuple[Any, Any] | None = None  # the newest sample's rates and variances, per axis
+        if gyro.truth is not None:
+            cls, self._read_truth = TRUTH_MESSAGES[as_str(self.values["gyro.truth_type"])]
+            self.create_subscription(cls, gyro.truth_topic, self._on_truth, TRUTH_QOS,
+                                     qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        if self.sim_time:
+            self.create_subscription(Clock, CLOCK, self._on_clock, TRUTH_QOS, raw=True)
+        else:
+            self.start_ns = self.get_clock().now().nanoseconds
+        tick = min(max(gyro.block * gyro.dt_ns * 1e-9, 1e-3), 1e-2)
+        self._timer = steady_timer(self, tick, self._advance)
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, STOP_QOS)
+        self._report_timer = steady_timer(self, PERIOD, self.report)
+
+    @property
+    def truth_received(self) -> int:
+        """The robot's samples taken so far (those before the start included)."""
+        truth = self.gyro.truth
+        return len(self._pending) + (truth.received + truth.superseded if truth is not None else 0)
+
+    def startup_line(self) -> str:
+        """What the gyro is and what it follows."""
+        cfg, gyro = self.gyro.cfgs[0], self.gyro
+        rate = (f"the true rate from '{self.resolve_topic_name(gyro.truth_topic)}' "
+                f"({as_str(self.values['gyro.truth_type'])})" if gyro.truth is not None else
+                f"the rate profile '{cfg.rate.kind}' ({cfg.physical.omega_z:g} rad/s at t = 0)")
+        return (f"gyro axes {gyro.axes}: law {cfg.law.name} + {cfg.estimator_method}, 'imu' at "
+                f"{1e9 / (gyro.every * gyro.dt_ns):g} Hz on '{self.resolve_topic_name(IMU)}' (frame "
+                f"'{self._codec.frame_id}'), {rate}, paced to "
+                + ("/clock (use_sim_time)" if self.sim_time else "wall time"))
+
+    def summary_line(self) -> str:
+        """What the gyro did."""
+        return (f"{self.published} 'imu' messages, {self.gyro.k} control periods; at most "
+                f"{self.max_behind_s:.3f} s behind the clock")
+
+    def close_outputs(self) -> None:
+        """End the loop's tabulating thread."""
+        self.gyro.close()
+
+    def _on_clock(self, raw: bytes) -> None:
+        now = self._clock_codec.decode(raw)
+        if self.start_ns is None:
+            self.start_ns = now
+            for stamp, vector in self._pending:
+                self.gyro.add_truth(stamp - now, vector)
+            self._pending.clear()
+        self._clock_ns = max(self._clock_ns, now)  # a clock that goes back waits until it passes again
+        self._advance()
+
+    def _on_truth(self, msg: Any) -> None:
+        stamp, w = self._read_truth(msg)
+        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        vector = (float(w.x), float(w.y), float(w.z))
+        if self.start_ns is None:
+            self._pending.append((stamp_ns, vector))
+        else:
+            self.gyro.add_truth(stamp_ns - self.start_ns, vector)
+
+    def _target(self) -> int | None:
+        """The periods the clock asks for: those whose state's time has come (t_k <= now), or None before start."""
+        if self.start_ns is None:
+            return None
+        now = self._clock_ns if self.sim_time else self.get_clock().now().nanoseconds
+        target = max(now - self.start_ns, -1) // self.gyro.dt_ns + 1
+        return target if self._end is None else min(target, self._end)
+
+    def _advance(self) -> None:
+        if self.finished.done():
+            return
+        target = self._target()
+        if target is None:
+            return
+        gyro = self.gyro
+        started = time.perf_counter()
+        periods, rates, variances = gyro.advance_to(target, limit=round(MAX_CALL_S * 1e9) // gyro.dt_ns)
+        self._busy_s += time.perf_counter() - started
+        for j, k in enumerate(periods.tolist()):
+            r, v = [0.0, 0.0, 0.0], [ImuCodec.UNMEASURED] * 3
+            for i, axis in enumerate(self._axis_index):
+                r[axis], v[axis] = float(rates[i, j]), float(variances[i, j])
+            self._publish_imu(self._codec.encode_vector(self.start_ns + k * gyro.dt_ns, r, v))
+            self.published += 1
+        if len(periods):
+            self.last = (rates[:, -1], variances[:, -1])
+        if why := gyro.divergence():
+            self.fail(f"the gyro diverged: {why}")
+            return
+        late = target - gyro.k  # periods the clock asks for that were not run (fewer than a block wait for it)
+        self.behind_s = (late if late >= gyro.block else 0) * gyro.dt_ns * 1e-9
+        self.max_behind_s = max(self.max_behind_s, self.behind_s)
+        if self.behind_s > BEHIND_WARN_S and not self._warned:
+            self._warned = True
+            self.logger.warning(f"cannot keep up with the clock: {self.behind_s:.2f} s behind (no period is "
+                                "skipped; the stamps stay the clock's, the messages come late). Fewer axes, a "
+                                "faster estimator or a slower clock keep it in real time; /diagnostics shows the lag")
+        if self._end is not None and gyro.k + gyro.block > self._end:
+            self.finish()
+
+    def report(self) -> DiagnosticArray:
+        """Publish (and return) the gyro's status on ``/diagnostics``."""
+        now, k = time.monotonic(), self.gyro.k
+        advanced = (k - self._report_k) * self.gyro.dt_ns * 1e-9
+        self.real_time_factor = advanced / max(now - self._report_at, 1e-9)
+        if self._busy_s > self._report_busy:
+            self.capacity = advanced / (self._busy_s - self._report_busy)
+        self._report_at, self._report_k, self._report_busy = now, k, self._busy_s
+        truth = self.gyro.truth
+        level, message = DiagnosticStatus.OK, "running"
+        if self.finished.done():
+            failed = self.exit_code() != 0
+            level = DiagnosticStatus.ERROR if failed else DiagnosticStatus.OK
+            message = self.failure or ("failed" if failed else "done")
+        elif self.start_ns is None:
+            message = "waiting for /clock"
+        elif self.behind_s > BEHIND_WARN_S:
+            level, message = DiagnosticStatus.WARN, f"{self.behind_s:.2f} s behind the clock"
+        values = {"periods": str(k), "behind_s": f"{self.behind_s:.6f}", "max_behind_s": f"{self.max_behind_s:.6f}",
+                  "real_time_factor": f"{self.real_time_factor:.3f}", "capacity": f"{self.capacity:.3f}",
+                  "imu_published": str(self.published)}
+        if truth is not None:
+            values |= {"truth_received": str(truth.received), "truth_late": str(truth.late),
+                       "truth_superseded": str(truth.superseded)}
+        if self.last is not None:
+            for i, axis in enumerate(self.gyro.axes):
+                values[f"omega_{axis}_rad_s"] = f"{float(self.last[0][i]):.9g}"
+                values[f"stddev_{axis}_rad_s"] = f"{float(self.last[1][i]) ** 0.5:.6g}"
+        status = DiagnosticStatus(level=level, name=f"gyro_loop: {self.get_name()}", message=message,
+                                  hardware_id="gyro_loop", values=[KeyValue(key=a, value=b) for a, b in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(msg)
+        return msg
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the gyro in its own process (``ros2 run gyro_loop gyro_node``)."""
+    return main_for(GyroNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
