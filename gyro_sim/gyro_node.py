@@ -47,6 +47,9 @@ TRUTH_MESSAGES: dict[str, tuple[type[Any], Callable[[Any], tuple[Any, Any]]]] = 
     "vector3": (Vector3Stamped, lambda m: (m.header.stamp, m.vector)),
 }
 """``gyro.truth_type`` → the message class and (stamp, angular velocity) of a message."""
+TICK_S = 1e-3
+"""Wall time between two looks at the clock [s]: a sample waits at most this long for its block to be run (then
+the block's compute: ~1.7 ms for a triad of FTR at 300 K at 400 Hz)."""
 MAX_CALL_S = 0.05
 """Clock time [s] one callback advances at most, so the executor keeps serving the robot's samples."""
 BEHIND_WARN_S = 0.1
@@ -96,8 +99,7 @@ class GyroNode(ProcessNode):
             self.create_subscription(Clock, CLOCK, self._on_clock, TRUTH_QOS, raw=True)
         else:
             self.start_ns = self.get_clock().now().nanoseconds
-        tick = min(max(gyro.block * gyro.dt_ns * 1e-9, 1e-3), 1e-2)
-        self._timer = steady_timer(self, tick, self._advance)
+        self._timer = steady_timer(self, TICK_S, self._advance)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, STOP_QOS)
         self._report_timer = steady_timer(self, PERIOD, self.report)
 

@@ -29,8 +29,8 @@ from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 
 MIN_BLOCK = 500
-"""The fewest control periods a compiled call runs (0.5 ms for the paper's 1 µs period): fewer cost more in
-Python than in the loop."""
+"""About the control periods a compiled call runs (0.5 ms for the paper's 1 µs period): fewer cost more in Python
+than in the loop, more delay a sample by their compute (a sample waits for the block of its last period)."""
 BLOCKS_AHEAD = 4
 """Blocks whose data are tabulated ahead."""
 LIVE_STEPS = 2**62
@@ -97,6 +97,18 @@ def axis_configs(values: Mapping[str, Value], truth: bool) -> list[LoopConfig]:
     return cfgs
 
 
+def block_periods(every: int) -> int:
+    """Control periods per compiled call for an output every ``every`` periods.
+
+    About ``MIN_BLOCK``, and where it can be a divisor of ``every`` (an interval's last period ends a
+    block, so its sample goes out as soon as the clock has passed it); whole intervals when they are shorter.
+    """
+    if every <= MIN_BLOCK:
+        return every * -(-MIN_BLOCK // every)
+    divisor = max(d for d in range(1, MIN_BLOCK + 1) if every % d == 0)
+    return divisor if 2 * divisor >= MIN_BLOCK else MIN_BLOCK
+
+
 class TruthSamples:
     """The robot's true rate per axis, held from each sample's first period on.
 
@@ -154,7 +166,7 @@ class TruthSamples:
 
 
 class LiveGyro:
-    """The gyro's loops (one per axis), advanced on demand in blocks of whole output intervals; no ROS.
+    """The gyro's loops (one per axis, a batch), advanced on demand in blocks of ``block_periods``; no ROS.
 
     The data of the blocks ahead (the reference, the noise draws) are tabulated in a second thread while
     the compiled loop runs (the compiled loop releases the GIL); the true rate of a block is taken when it
@@ -176,8 +188,8 @@ class LiveGyro:
         """Control period [ns]."""
         self.every = cfg.imu_periods
         """Control periods per output sample."""
-        self.block = self.every * -(-MIN_BLOCK // self.every)
-        """Control periods per compiled call: whole output intervals, at least ``MIN_BLOCK``."""
+        self.block = block_periods(self.every)
+        """Control periods per compiled call (``block_periods``)."""
         self.omega0 = cfg.physical.omega0
         self.stated_variance = as_float(values["imu.rate_variance"])
         """The variance [(rad/s)²] stated for an estimator without a 1σ (the gradient law)."""
@@ -234,14 +246,14 @@ class LiveGyro:
         if self.truth is not None:
             inputs = inputs._replace(rates=self.truth.rates(k0, k1))
         n = self.members.count
-        means = np.empty((n, self.block // self.every, 2))
+        means = np.empty((n, self.block // self.every + 1, 2))
         written = np.zeros(n, dtype=np.int64)
         self.members.run_chunk(inputs, k1, self._none, RateMeans(self.every, self._sums, self._counts, means, written))
-        last = k0 + self.every - 1 + self.every * np.arange(int(written[0]), dtype=np.int64)
-        sd = means[:, :, 1]
+        m = int(written[0])
+        last = k0 + (-(k0 + 1)) % self.every + self.every * np.arange(m, dtype=np.int64)  # (k + 1) % every == 0
         variance = np.array([[published_variance(float(v), self.omega0, self.stated_variance) for v in row]
-                             for row in sd])
-        return last, means[:, :, 0] * self.omega0, variance
+                             for row in means[:, :m, 1]]).reshape(n, m)
+        return last, means[:, :m, 0] * self.omega0, variance
 
     def divergence(self) -> str:
         """Why an axis left its bounds ("" if none did), naming the axis."""

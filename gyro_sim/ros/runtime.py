@@ -12,6 +12,7 @@ from typing import Any, ClassVar
 
 import rclpy
 import yaml
+from rclpy._rclpy_pybind11 import RCLInvalidROSArgsError
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -259,7 +260,14 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
     except ParameterError as exc:
         print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
-    opts = parser.parse_args(remove_ros_args(args)[1:])
+    try:
+        own_args = remove_ros_args(args)
+    except RCLInvalidROSArgsError as exc:  # rcl's traceback, e.g. for -p gyro.axes:=[x, y, z]: its y is a bool
+        why = str(exc).split(", at ")[0]
+        print(f"[{node_class.node_name}] error: {why} (rcl reads YAML 1.1: y, n, yes, no, on, off are bools; "
+              "quote a string: ['x', 'y', 'z'])", file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    opts = parser.parse_args(own_args[1:])
     # Our own handlers: rclpy's would shut the context down at once, and a stopped node could not
     # tell its peers (who would then wait for their whole lockstep.timeout). Installed before rclpy.init,
     # which takes seconds on a loaded machine: a signal during it stops the node at its first spin.
