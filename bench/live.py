@@ -65,7 +65,8 @@ def probe(seconds: float, settle: float, rate: float) -> dict[str, float]:
     span_s = (received[-1] - received[0]) / 1e9
     late = [d for d in diag[-int(seconds - settle):]] or [{}]
     return {
-        "messages": float(len(kept)), "rate_hz": (len(kept) - 1) / span_s, "rate_error": (len(kept) - 1) / span_s / rate - 1,
+        "messages": float(len(kept)), "rate_hz": (len(kept) - 1) / span_s,
+        "rate_error": (len(kept) - 1) / span_s / rate - 1,
         "latency_p50_ms": float(np.percentile(latency_ms, 50)), "latency_p99_ms": float(np.percentile(latency_ms, 99)),
         "latency_max_ms": float(latency_ms.max()), "stamp_gaps": float(len(set(np.diff(stamps).tolist()))),
         "behind_s": max(float(d.get("behind_s", "nan")) for d in late),
