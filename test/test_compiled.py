@@ -108,8 +108,8 @@ def test_running_metrics_of_a_long_run_equal_the_recorded_runs(monkeypatch, caps
 def test_rate_out_holds_the_interval_means_of_the_estimate(tmp_path, capsys):
     """--rate-interval 0.5 ms = 500 periods of 1 µs: rows t_s, the rate output, the variance 'imu' states.
 
-    t_s is the time of the interval's last state. For the gradient law the output is the interval's mean of Ω̂_z after each x_k [rad/s], its variance
-    imu.rate_variance.
+    t_s is the time of the interval's last state. For the gradient law the output is the interval's mean of Ω̂_z
+    after each x_k [rad/s], its variance imu.rate_variance.
     """
     out = tmp_path / "rate.csv"
     assert simulate_tool.main([str(ABC), "--horizon", "2.2", "--rate-out", str(out), "--rate-interval", "5e-4",
