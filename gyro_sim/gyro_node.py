@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -23,6 +24,8 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
+from gyro_sim.bag.imu import ImuStreamBag
+from gyro_sim.bag.paths import check_bag_path
 from gyro_sim.core.parameters import GYRO_AXES, Value, as_float, as_str
 from gyro_sim.loop.live import LiveGyro
 from gyro_sim.loop.schema import SCHEMA
@@ -34,9 +37,10 @@ from gyro_sim.ros.runtime import ProcessNode, main_for, raw_publisher
 from gyro_sim.ros.timers import steady_timer
 from gyro_sim.ros.topics import CLOCK, IMU
 
-IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+IMU_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
-"""'imu': reliable (a best-effort reader, as robot stacks' sensor-data QoS, matches it too), volatile."""
+"""'imu': reliable (a best-effort reader, as robot stacks' sensor-data QoS, matches it too), volatile; 1,000 kept
+for a reader that lags (1 s at 1 kHz; the bursts of a gyro catching up on its clock)."""
 TRUTH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 """The truth topic's reader; ``qos_overrides.<topic>.subscription.reliability: best_effort`` for a best-effort
@@ -70,6 +74,11 @@ class GyroNode(ProcessNode):
         self._axis_index = [GYRO_AXES.index(a) for a in gyro.axes]
         self._codec = ImuCodec(as_str(self.values["imu.frame_id"]))
         self._publish_imu = raw_publisher(self.create_publisher(Imu, IMU, IMU_QOS))
+        self.bag: ImuStreamBag | None = None
+        """Where the 'imu' messages are also written (``gyro.bag``), if anywhere."""
+        if path := as_str(self.values["gyro.bag"]):
+            check_bag_path(Path(path), "parameter 'gyro.bag'")
+            self.bag = ImuStreamBag(Path(path), self.values, self.get_fully_qualified_name())
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         self.start_ns: int | None = None
         """The clock time [ns] of period 0 (wall: at start; sim: the first ``/clock``)."""
@@ -126,8 +135,12 @@ class GyroNode(ProcessNode):
                 f"{self.max_behind_s:.3f} s behind the clock")
 
     def close_outputs(self) -> None:
-        """End the loop's tabulating thread."""
+        """End the loop's tabulating thread; finish the bag."""
         self.gyro.close()
+        if self.bag is not None:
+            self.bag.close()
+            self.logger.info(f"bag {as_str(self.values['gyro.bag'])}: {self.bag.written} 'imu' messages")
+            self.bag = None
 
     def _on_clock(self, raw: bytes) -> None:
         now = self._clock_codec.decode(raw)
@@ -170,7 +183,11 @@ class GyroNode(ProcessNode):
             r, v = [0.0, 0.0, 0.0], [ImuCodec.UNMEASURED] * 3
             for i, axis in enumerate(self._axis_index):
                 r[axis], v[axis] = float(rates[i, j]), float(variances[i, j])
-            self._publish_imu(self._codec.encode_vector(self.start_ns + k * gyro.dt_ns, r, v))
+            stamp = self.start_ns + k * gyro.dt_ns
+            raw = self._codec.encode_vector(stamp, r, v)
+            self._publish_imu(raw)
+            if self.bag is not None:
+                self.bag.write(stamp, raw)
             self.published += 1
         if len(periods):
             self.last = (rates[:, -1], variances[:, -1])

@@ -40,6 +40,33 @@ def test_a_rate_random_walk_is_read_with_its_interval():
     assert b_low < got.bias_instability_deg_h < b_high < 2 * got.bias_instability_deg_h
 
 
+@pytest.mark.slow
+def test_the_68_percent_intervals_cover_the_truth_in_60_to_76_percent_of_runs():
+    """A Monte Carlo of the procedure on its model: 100 runs of white noise N plus a random walk K.
+
+    Measured: the ARW's interval covers N in 77 of 100 runs (its fit is 0.16 % accurate, the interval of
+    its best point conservative), K's in 62 of 92 (8 runs have no +1/2 slope: K not given). With white
+    noise's EDF for K's points its interval covered 43 %.
+    """
+    fs, n, k = 100.0, 1e-4, 1e-5
+    truth_n, truth_k = n * (180 / np.pi) * 60, k * (180 / np.pi) * 3600 * 60
+    covered_n = covered_k = given_k = 0
+    for seed in range(100):
+        rng = np.random.default_rng(100 + seed)
+        white, walk = rng.standard_normal(200_000), rng.standard_normal(200_000)
+        rate = n * np.sqrt(fs) * white + np.cumsum(k / np.sqrt(fs) * walk)
+        got = allan(rate, fs)
+        low, high = got.arw_interval_deg_sqrt_h
+        covered_n += low <= truth_n <= high
+        low, high = got.rate_random_walk_interval_deg_h_sqrt_h
+        if np.isfinite(got.rate_random_walk_deg_h_sqrt_h):
+            given_k += 1
+            covered_k += low <= truth_k <= high
+    assert given_k >= 80
+    assert 0.60 <= covered_k / given_k <= 0.76, (covered_k, given_k)
+    assert 0.60 <= covered_n / 100 <= 0.80, covered_n  # conservative by design (the octave points overlap)
+
+
 def pink(n, rng):
     """Flicker frequency noise, PSD ∝ 1/f from 1/n to 1/2 cycles a sample, of unit std."""
     f = np.fft.rfftfreq(n)

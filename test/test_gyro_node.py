@@ -1,5 +1,6 @@
 """gyro_node, the live gyro: paced to /clock or wall time, the robot's true rate, one axis or three, REP 145."""
 
+import json
 import math
 import time
 from pathlib import Path
@@ -282,3 +283,53 @@ def test_gyro_simulate_refuses_bad_rate_samples_in_one_line(tmp_path, capfd, tex
     assert simulate_tool.main([str(CONFIG), "--rate-in", str(path), "--horizon", "1.0", "--quiet"]) == 2
     err = capfd.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.ros
+def test_its_bag_of_imu_analyses_with_gyro_analyze(gyro, tmp_path, capfd, mplcleanup):
+    """gyro.bag holds every 'imu' message it sent; gyro_analyze gives each sensed axis's Allan deviation."""
+    from gyro_sim.tools import analyze as analyze_tool
+
+    bag = tmp_path / "imu_bag"
+    g = gyro({"use_sim_time": True, "gyro.axes": ["x", "z"], "gyro.bag": str(bag), "noise.temperature": 300.0,
+              "disturbance.noise_std": 0.0, "law": "ftr", "estimator.method": "demodulator",
+              "estimator.output_time": 1.0})
+    clock = g.probe.create_publisher(Clock, "/clock", TRUTH_QOS)
+    try:
+        assert g.spin(10.0, lambda: clock.get_subscription_count() >= 1)
+        for t_ms in range(0, 701, 10):  # 0.7 s of clock: past the lock (0.1 s) and 20 x 20 output memories
+            tick = Clock()
+            tick.clock.sec, tick.clock.nanosec = divmod(t_ms * 1_000_000, 1_000_000_000)
+            clock.publish(tick)
+        assert g.spin(60.0, lambda: len(g.imu) >= 700), f"{len(g.imu)} imu messages"
+    finally:
+        g.close()
+    assert (bag / "metadata.yaml").is_file()
+    capfd.readouterr()
+    assert analyze_tool.main([str(bag), "--out", str(tmp_path / "report")]) == 0
+    out = capfd.readouterr().out
+    assert "the 'imu' stream alone" in out and "axes ['x', 'z']" in out and "700 messages" in out
+    metrics = json.loads((tmp_path / "report" / "metrics.json").read_text())
+    assert set(metrics["axes"]) == {"x", "z"} and metrics["rate_hz"] == pytest.approx(1000.0, rel=1e-9)
+    for axis in ("x", "z"):  # FTR at 300 K: an ARW at its limit (efficiency 0.94 over 1,000 s; here 0.6 s of data)
+        arw = metrics["axes"][axis]["arw_deg_sqrt_h"]
+        assert 0.7 * metrics["arw_limit_deg_sqrt_h"] < arw < 2.0 * metrics["arw_limit_deg_sqrt_h"], (axis, arw)
+    assert metrics["axes"]["x"]["arw_deg_sqrt_h"] != metrics["axes"]["z"]["arw_deg_sqrt_h"]  # two devices
+    assert (tmp_path / "report" / "allan.png").stat().st_size > 10_000
+
+
+def test_a_bag_that_exists_is_refused_before_the_gyro_starts(tmp_path):
+    (tmp_path / "taken").mkdir()
+    with pytest.raises(ParameterError, match="gyro.bag"):
+        from gyro_sim.bag.paths import check_bag_path
+
+        check_bag_path(tmp_path / "taken", "parameter 'gyro.bag'")
+
+
+def test_a_ros_argument_rcl_cannot_parse_is_one_line_and_exit_2(capfd):
+    from gyro_sim.gyro_node import main
+
+    assert main(["gyro_node", "--ros-args", "-p", "gyro.axes:=[x, y, z]"]) == 2
+    err = capfd.readouterr().err
+    assert err.startswith("[gyro_node] error: ") and len(err.strip().splitlines()) == 1
+    assert "quote a string: ['x', 'y', 'z']" in err

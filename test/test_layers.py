@@ -1,4 +1,4 @@
-"""The import graph flows one way: core ← laws ← loop ← ros ← nodes ← bag/graph ← montecarlo ← tools.
+"""The import graph flows one way: core ← laws ← loop ← ros ← nodes ← bag ← gyro_node ← graph ← montecarlo ← tools.
 
 Parsed with ``ast`` from the source tree, so an upward import fails here before it can
 hide behind a lazy import at run time.
@@ -22,9 +22,9 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
               "gyro_estimator", "gyro_estimator.adaptive", "gyro_estimator.parameters")),
     ("loop", ("gyro_sim.loop",)),
     ("ros", ("gyro_sim.ros",)),
-    ("nodes", ("gyro_sim.plant_node", "gyro_controller.controller_node", "gyro_estimator.estimator_node",
-               "gyro_sim.gyro_node")),
+    ("nodes", ("gyro_sim.plant_node", "gyro_controller.controller_node", "gyro_estimator.estimator_node")),
     ("bag", ("gyro_sim.bag",)),
+    ("live", ("gyro_sim.gyro_node",)),
     ("graph", ("gyro_sim.graph",)),
     ("montecarlo", ("gyro_sim.montecarlo",)),
     ("tools", ("gyro_sim.tools",)),

@@ -132,11 +132,13 @@ def bag_namespace(topics: Iterable[str]) -> str:
     The recorder writes absolute, resolved names as rosbag2 does (``/state``, ``/ns/state``); bags
     recorded before kept the relative ones (``state``).
     """
-    for topic in topics:
-        if topic == STATE:
-            return ""
-        if topic.endswith("/" + STATE):
-            return topic[: -len(STATE)]
+    names = list(topics)
+    for anchor in (STATE, PARAMETERS):  # a bag of the 'imu' stream alone has run_parameters beside it
+        for topic in names:
+            if topic == anchor:
+                return ""
+            if topic.endswith("/" + anchor):
+                return topic[: -len(anchor)]
     return ""  # not a bag of the loop: names as they are
 
 

@@ -41,24 +41,32 @@ def stamp_ns(raw: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
+def decode_header_doubles(raw: bytes, count: int, msgtype: str) -> tuple[int, tuple[float, ...]]:
+    """(stamp [ns], the ``count`` doubles after the header) of a message of ``msgtype`` with any frame id.
+
+    For the messages that are a std_msgs/Header and doubles only (Vector3Stamped, Imu).
+
+    Raises:
+        CdrError: if the bytes are not one.
+    """
+    if len(raw) < 16 or raw[:4] != ENCAPSULATION:
+        raise CdrError(f"not a {msgtype}")
+    n = int.from_bytes(raw[12:16], "little")
+    pos = 16 + n
+    pos += -(pos - 4) % 8  # doubles are aligned to 8 after the encapsulation header
+    if n < 1 or len(raw) < pos + 8 * count:
+        raise CdrError(f"not a {msgtype} (too short)")
+    return stamp_ns(raw), struct.unpack_from(f"<{count}d", raw, pos)
+
+
 def decode_vector3_stamped(raw: bytes) -> tuple[int, tuple[float, float, float]]:
     """(stamp [ns], (x, y, z)) of a geometry_msgs/msg/Vector3Stamped with any frame id.
 
     Raises:
         CdrError: if the bytes are not one.
     """
-    if len(raw) < 16 or raw[:4] != ENCAPSULATION:
-        raise CdrError("not a geometry_msgs/msg/Vector3Stamped")
-    n = int.from_bytes(raw[12:16], "little")
-    pos = 16 + n
-    pos += -(pos - 4) % 8  # doubles are aligned to 8 after the encapsulation header
-    if n < 1 or len(raw) < pos + 24:
-        raise CdrError("not a geometry_msgs/msg/Vector3Stamped (too short)")
-    x: float
-    y: float
-    z: float
-    x, y, z = struct.unpack_from("<3d", raw, pos)
-    return stamp_ns(raw), (x, y, z)
+    stamp, (x, y, z) = decode_header_doubles(raw, 3, "geometry_msgs/msg/Vector3Stamped")
+    return stamp, (x, y, z)
 
 
 def frame_prefix(frame_id: str) -> bytes:

@@ -19,12 +19,14 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from gyro_controller.laws import LawCode
+from gyro_sim.bag.imu import imu_only, read_imu
 from gyro_sim.bag.paths import has_storage
 from gyro_sim.bag.reader import BagError, UnreadableBag, load_run
 from gyro_sim.bag.recover import recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.loop.metrics import RunMetrics, format_summary, summarize
 from gyro_sim.tools.cli import OutputError, error, interruptible, json_text, output_dir
+from gyro_sim.tools.imu_report import imu_report
 from gyro_sim.tools.plots import plot_control, plot_drive, plot_estimates, plot_tracking
 
 
@@ -115,6 +117,18 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
     return analysis
 
 
+def analyze_imu(bag: Path, out: Path | None) -> int:
+    """Print the report of a bag of the 'imu' stream alone; with ``out``, metrics.json and allan.png."""
+    record = read_imu(bag)
+    text, metrics = imu_report(record, None if out is None else out / "allan.png")
+    print(f"{bag}: the 'imu' stream alone (no loop state)")
+    print(text)
+    if out is not None:
+        (out / "metrics.json").write_text(json_text(metrics, indent=2))
+        print(f"wrote {out}/metrics.json" + (" and allan.png" if (out / "allan.png").exists() else ""))
+    return 0
+
+
 def compare_table(a: RunMetrics, b: RunMetrics, name_a: str, name_b: str) -> str:
     """The two runs' main metrics side by side, with their ratio (a / b)."""
     rows: list[tuple[str, float, float]] = []
@@ -173,11 +187,15 @@ def main(argv: list[str] | None = None) -> int:
         if unfinished(args.bag):  # the recorder died: read what it flushed, as `ros2 bag reindex` would
             args.bag = recovered(args.bag, "was not finished by its recorder")
         try:
+            if imu_only(args.bag):  # gyro_node's gyro.bag, gyro_characterize's Allan run
+                return analyze_imu(args.bag, args.out)
             analysis = analyze(args.bag, args.out, args.compare)
         except UnreadableBag as exc:  # garbage metadata.yaml, a truncated mcap: what its storage file holds
             if not has_storage(args.bag) or args.bag.name.endswith(".recovered"):
                 raise
             args.bag = recovered(args.bag, f"cannot be read as a whole ({str(exc).removeprefix(f'{args.bag}: ')})")
+            if imu_only(args.bag):
+                return analyze_imu(args.bag, args.out)
             analysis = analyze(args.bag, args.out, args.compare)
     except (BagError, OutputError) as exc:
         return error("gyro_analyze", exc, ExitCode.BAD_INPUT)

@@ -210,9 +210,23 @@ def allan(rate: Vector, sample_rate_hz: float, white_from_s: float = 0.0) -> All
     taus, adev, _, _ = allantools.oadev(samples, rate=sample_rate_hz, data_type="freq", taus="octave")
     taus, adev = np.asarray(taus, dtype=float), np.asarray(adev, dtype=float)
     m = np.rint(taus * sample_rate_hz).astype(int)
-    edf = np.array([allantools.edf_greenhall(alpha=0, d=2, m=int(mi), N=len(samples), overlapping=True)
-                    for mi in m], dtype=float)
-    return allan_figures(taus, adev, edf, white_from_s)
+    return allan_figures(taus, adev, greenhall_edf(m, len(samples), WHITE_RATE), white_from_s,
+                         greenhall_edf(m, len(samples), RANDOM_WALK_RATE))
+
+
+WHITE_RATE, RANDOM_WALK_RATE = 0, -2
+"""The α of white rate noise (the −1/2 slope) and of a rate random walk (the +1/2 slope), for the EDF."""
+
+
+def greenhall_edf(m: NDArray[np.int64], samples: int, alpha: int) -> Vector:
+    """Greenhall's EDF of the overlapping Allan variance at averaging factors ``m`` for noise of ``alpha``.
+
+    A rate random walk's points have fewer degrees of freedom than white noise's at the same τ
+    (0.6× at τ = 1/8 of the run): with white noise's EDF the rate random walk's 68 % interval covered
+    the truth in 43 % of 60 runs, with its own in 62 % of 92 (``test_figures_of_merit``).
+    """
+    return np.array([allantools.edf_greenhall(alpha=alpha, d=2, m=int(mi), N=samples, overlapping=True)
+                     for mi in m], dtype=float)
 
 
 def _interval(value: float, sigma: float, edf: float) -> tuple[float, float]:
@@ -221,8 +235,14 @@ def _interval(value: float, sigma: float, edf: float) -> tuple[float, float]:
     return float(low / sigma * value), float(high / sigma * value)
 
 
-def allan_figures(taus: Vector, adev: Vector, edf: Vector, white_from_s: float = 0.0) -> AllanResult:
-    """What a datasheet reads off an Allan deviation σ(τ) [rad/s] with its points' EDF (see ``allan``)."""
+def allan_figures(taus: Vector, adev: Vector, edf: Vector, white_from_s: float = 0.0,
+                  edf_walk: Vector | None = None) -> AllanResult:
+    """What a datasheet reads off an Allan deviation σ(τ) [rad/s] with its points' EDF (see ``allan``).
+
+    ``edf`` is white rate noise's (the ARW's and the minimum's intervals), ``edf_walk`` a rate random
+    walk's (the interval of K; ``edf`` if not given).
+    """
+    walk_edf = edf if edf_walk is None else edf_walk
     use = taus >= white_from_s
     slope = np.gradient(np.log(adev), np.log(taus))
     white = use & (np.abs(slope + 0.5) < 0.1)
@@ -239,8 +259,8 @@ def allan_figures(taus: Vector, adev: Vector, edf: Vector, white_from_s: float =
     rrw_deg = rrw * DEG * 3600.0 * 60.0
     rrw_interval = (math.nan, math.nan)
     if rising.any():
-        k = int(np.argmax(np.where(rising, edf, -1.0)))
-        rrw_interval = _interval(rrw_deg, float(adev[k]), float(edf[k]))
+        k = int(np.argmax(np.where(rising, walk_edf, -1.0)))
+        rrw_interval = _interval(rrw_deg, float(adev[k]), float(walk_edf[k]))
     # the bias instability: the flicker floor's level / 0.664 (its points' mean in log, the
     # interval of its most certain point), or the minimum's / 0.664 as an upper bound
     region = flicker_region(slope, edf)

@@ -182,10 +182,6 @@ def main(argv: list[str] | None = None) -> int:
                      ExitCode.BAD_INPUT)
     members = Members([cfg])
     record = cfg.steps <= RECORD_LIMIT
-    if not args.quiet and cfg.steps > LONG_RUN_STEPS:  # a 10^12-step run started without a word
-        print(f"gyro_simulate: {cfg.steps:,} steps ({cfg.steps * cfg.dt / cfg.physical.omega0:g} s of physical time, "
-              f"dt = {cfg.dt:g}): a long run; a progress line with its ETA every {PROGRESS_EVERY:g} s, Ctrl-C ends "
-              "it", file=sys.stderr, flush=True)
     writer = (RateWriter(out, args.rate_interval, cfg.physical.omega0, cfg.dt / cfg.physical.omega0,
                          as_float(cfg.values["imu.rate_variance"])) if out is not None else None)
     start = last = time.perf_counter()
@@ -205,6 +201,10 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         try:
+            if not args.quiet and cfg.steps > LONG_RUN_STEPS:  # a 10^12-step run started without a word
+                print(f"gyro_simulate: {cfg.steps:,} steps ({cfg.steps * cfg.dt / cfg.physical.omega0:g} s of physical "
+                      f"time, dt = {cfg.dt:g}): a long run; a progress line with its ETA every {PROGRESS_EVERY:g} s, "
+                      "Ctrl-C ends it", file=sys.stderr, flush=True)  # in the try: a Ctrl-C right after it is caught
             members.run(record=record, chunk=LONG_CHUNK if not record else 4096, mean_every=every, on_chunk=on_chunk,
                         prefetch=True, until_diverged=True)
         finally:
