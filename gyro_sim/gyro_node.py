@@ -19,6 +19,8 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rosgraph_msgs.msg import Clock
@@ -69,16 +71,20 @@ class GyroNode(ProcessNode):
         """Declare the parameters and build the loops; raises ParameterError before any step on a bad value."""
         super().__init__(**kwargs)
         self.values: dict[str, Value] = declare_parameters(self, SCHEMA, "gyro")
+        bag = as_str(self.values["gyro.bag"])
+        if bag:
+            check_bag_path(Path(bag), "parameter 'gyro.bag'")
         self.gyro = LiveGyro(self.values)
         gyro = self.gyro
+        self.warm_s = gyro.warm()  # before the clock starts: else the first block is a second behind
+        """Seconds the compiled loop took to load."""
         self._axis_index = [GYRO_AXES.index(a) for a in gyro.axes]
         self._codec = ImuCodec(as_str(self.values["imu.frame_id"]))
         self._publish_imu = raw_publisher(self.create_publisher(Imu, IMU, IMU_QOS))
         self.bag: ImuStreamBag | None = None
         """Where the 'imu' messages are also written (``gyro.bag``), if anywhere."""
-        if path := as_str(self.values["gyro.bag"]):
-            check_bag_path(Path(path), "parameter 'gyro.bag'")
-            self.bag = ImuStreamBag(Path(path), self.values, self.get_fully_qualified_name())
+        if bag:
+            self.bag = ImuStreamBag(Path(bag), self.values, self.get_fully_qualified_name())
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         self.start_ns: int | None = None
         """The clock time [ns] of period 0 (wall: at start; sim: the first ``/clock``)."""
@@ -111,6 +117,11 @@ class GyroNode(ProcessNode):
         self._timer = steady_timer(self, TICK_S, self._advance)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, STOP_QOS)
         self._report_timer = steady_timer(self, PERIOD, self.report)
+        self.add_on_set_parameters_callback(self._refuse_changes)  # last: the QoS overrides are declared above
+
+    def _refuse_changes(self, params: list[Parameter]) -> SetParametersResult:
+        return SetParametersResult(successful=False, reason="gyro_node takes its parameters at start: restart it "
+                                   "with the new values")
 
     @property
     def truth_received(self) -> int:

@@ -54,8 +54,12 @@ class Gyro:
         self.context = Context()
         rclpy.init(context=self.context)
         self.executor = make_executor("events", self.context)
-        self.node = GyroNode(context=self.context, cli_args=["--ros-args", "--params-file", str(CONFIG)],
-                             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        try:
+            self.node = GyroNode(context=self.context, cli_args=["--ros-args", "--params-file", str(CONFIG)],
+                                 parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        except Exception:
+            close_all(self.executor, [], self.context)
+            raise
         self.probe = rclpy.create_node("probe", context=self.context)
         self.imu: list[Imu] = []
         self.probe.create_subscription(Imu, "imu", self.imu.append, IMU_QOS)
@@ -318,12 +322,17 @@ def test_its_bag_of_imu_analyses_with_gyro_analyze(gyro, tmp_path, capfd, mplcle
     assert (tmp_path / "report" / "allan.png").stat().st_size > 10_000
 
 
-def test_a_bag_that_exists_is_refused_before_the_gyro_starts(tmp_path):
+@pytest.mark.ros
+def test_a_bag_that_exists_is_refused_and_parameters_do_not_change_under_way(gyro, tmp_path):
     (tmp_path / "taken").mkdir()
-    with pytest.raises(ParameterError, match="gyro.bag"):
-        from gyro_sim.bag.paths import check_bag_path
-
-        check_bag_path(tmp_path / "taken", "parameter 'gyro.bag'")
+    (tmp_path / "taken" / "keep.txt").write_text("mine")
+    with pytest.raises(ParameterError, match="parameter 'gyro.bag'"):
+        gyro({"gyro.bag": str(tmp_path / "taken")})
+    assert (tmp_path / "taken" / "keep.txt").read_text() == "mine"
+    g = gyro({"use_sim_time": True})
+    result = g.node.set_parameters([Parameter("adaptation.gamma_d", value=5.0)])[0]
+    assert not result.successful and "takes its parameters at start" in result.reason
+    assert g.node.get_parameter("adaptation.gamma_d").value == 100.0
 
 
 def test_a_ros_argument_rcl_cannot_parse_is_one_line_and_exit_2(capfd):

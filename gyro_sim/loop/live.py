@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import time
 from collections import deque
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -210,6 +211,19 @@ class LiveGyro:
     def k(self) -> int:
         """The next control period to run (k periods have been run: x_k is the state)."""
         return self.members.k
+
+    def warm(self) -> float:
+        """Load the compiled loop (numba loads a cached kernel at its first call: ~1 s) by a call of no period.
+
+        Returns:
+            The seconds it took.
+        """
+        start = time.perf_counter()
+        n = self.members.count
+        self.members.run_chunk(self.members.chunk_inputs(self.k, self.k), self.k, self._none,
+                               RateMeans(self.every, self._sums, self._counts, np.empty((n, 1, 2)),
+                                         np.zeros(n, dtype=np.int64)))
+        return time.perf_counter() - start
 
     def add_truth(self, stamp_ns: int, vector: Sequence[float]) -> None:
         """Take the robot's angular velocity (x, y, z) [rad/s] stamped ``stamp_ns`` after the gyro's start."""
