@@ -54,9 +54,9 @@ def test_the_readme_examples_run_as_written(tmp_path):
     """Every README shell example that runs our executables, in a scratch directory, on a short horizon.
 
     The scratch directory has the repository's .venv and config; out/bags/ holds the two bags the
-    examples read (recorded by gyro_run, 2 time units instead of the study's 40). The one change to
-    the text: `-p horizon:=2.0` appended to the four nodes' arguments, and the Monte Carlo example runs
-    with `--members 2`.
+    examples read (recorded by gyro_run, 2 time units instead of the study's 40). The changes to
+    the text: `-p horizon:=2.0` appended to the four nodes' arguments, the Monte Carlo example runs
+    with `--members 2`, gyro_node for 1 s instead of 5.
     """
     import os
     import subprocess
@@ -74,6 +74,7 @@ def test_the_readme_examples_run_as_written(tmp_path):
     for block in blocks:
         script = block.replace('abc.yaml"', 'abc.yaml -p horizon:=2.0"')
         script = script.replace("--out out/mc", "--out out/mc --members 2")
+        script = script.replace("gyro.duration:=5.0", "gyro.duration:=1.0")  # the live gyro: 1 s of wall time
         script = script.replace("ROS_DOMAIN_ID=42", f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}")
         out = subprocess.run(["bash", "-e", "-c", script + "\nwait"], cwd=tmp_path, capture_output=True, text=True,
                              env=env, timeout=300)

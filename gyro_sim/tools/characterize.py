@@ -20,6 +20,7 @@ node graph instead (the same numbers, ~1,000× slower).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -465,6 +466,35 @@ def plot_bode(sheets: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+def _characterize_one(method: str, options: tuple[Any, ...]) -> dict[str, Any]:
+    out, quick, graph, allan_seconds, temperature, drift_std, overlays = options
+    print(f"[{method}] staircase, zero-rate output, sines, Allan run ...", file=sys.stderr, flush=True)
+    sheet = characterize(out, method, quick, graph, allan_seconds, temperature, drift_std, overlays)
+    print(f"    {method}: {sheet['wall_s']:.0f} s", file=sys.stderr, flush=True)
+    return sheet
+
+
+def run_methods(methods: Sequence[str], options: tuple[Any, ...], workers: int) -> list[dict[str, Any]]:
+    """Each method's datasheet, in the order of ``methods``; on ``workers`` processes side by side if > 1.
+
+    The methods are independent runs (their own bags, seeds and files), so the sheets are those of a serial
+    run; the longest first (gradient, then least squares) keeps the two processes busy alike.
+    """
+    if workers <= 1:
+        return [_characterize_one(m, options) for m in methods]
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        futures = {m: pool.submit(_characterize_one, m, options) for m in sorted(methods, key=_cost, reverse=True)}
+        return [futures[m].result() for m in methods]
+
+
+def _cost(method: str) -> int:
+    """The order of the methods' wall times in --quick (gradient 26 s, least squares 19, ftr 19, kalman 12)."""
+    return {"gradient": 4, "least_squares": 3, "ftr": 2, "kalman": 1}.get(method, 0)
+
+
 @interruptible("gyro_characterize")
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``gyro_characterize``."""
@@ -481,6 +511,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", type=Path, nargs="*", default=[],
                         help="parameter files over the default configuration, e.g. a device preset of config/gyros/ "
                              "(what they set of a method's overrides, e.g. correction.gamma, stays theirs)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="methods run side by side in this many processes (default: one a core, at most 2; "
+                             "--graph: 1)")
     parser.add_argument("--temperature", type=float, default=300.0, help="the Allan run's temperature [K]")
     parser.add_argument("--drift-std", type=float, default=0.1,
                         help="the Allan run's temperature wander [K] (drift.temperature_std; its drift.time_constant "
@@ -496,13 +529,14 @@ def main(argv: list[str] | None = None) -> int:
         output_dir(args.out)
     except (OutputError, ParameterError) as exc:
         return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
-    sheets = []
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    workers = 1 if args.graph else min(args.workers or min(2, cores), len(args.methods))
+    if workers < 1:
+        return error("gyro_characterize", f"--workers {args.workers}: allowed: >= 1", ExitCode.BAD_INPUT)
+    options = (args.out, args.quick, args.graph, args.allan_seconds, args.temperature, args.drift_std,
+               tuple(args.config))
     try:
-        for method in args.methods:
-            print(f"[{method}] staircase, zero-rate output, sines, Allan run ...", file=sys.stderr, flush=True)
-            sheets.append(characterize(args.out, method, args.quick, args.graph, args.allan_seconds,
-                                       args.temperature, args.drift_std, args.config))
-            print(f"    {method}: {sheets[-1]['wall_s']:.0f} s", file=sys.stderr, flush=True)
+        sheets = run_methods(args.methods, options, workers)
     except (ParameterError, OutputError) as exc:
         return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
     except OSError as exc:
