@@ -42,16 +42,17 @@ def test_a_rate_random_walk_is_read_with_its_interval():
 
 @pytest.mark.slow
 def test_the_68_percent_intervals_cover_the_truth_in_60_to_76_percent_of_runs():
-    """A Monte Carlo of the procedure on its model: 100 runs of white noise N plus a random walk K.
+    """A Monte Carlo of the procedure on its model: 300 runs of white noise N plus a random walk K.
 
-    Measured: the ARW's interval covers N in 77 of 100 runs (its fit is 0.16 % accurate, the interval of
-    its best point conservative), K's in 62 of 92 (8 runs have no +1/2 slope: K not given). With white
-    noise's EDF for K's points its interval covered 43 %.
+    Measured (fixed seeds): the ARW's interval covers N in 72 % of 400 runs (its fit is 0.16 % accurate); K's
+    (the random walk's EDF at the rising points' median) in 71 % of the 342 of 400 that have a +1/2 slope
+    (the others give no K). Before: K's interval, with white noise's EDF, covered 54 %.
     """
     fs, n, k = 100.0, 1e-4, 1e-5
     truth_n, truth_k = n * (180 / np.pi) * 60, k * (180 / np.pi) * 3600 * 60
     covered_n = covered_k = given_k = 0
-    for seed in range(100):
+    runs = 300
+    for seed in range(runs):
         rng = np.random.default_rng(100 + seed)
         white, walk = rng.standard_normal(200_000), rng.standard_normal(200_000)
         rate = n * np.sqrt(fs) * white + np.cumsum(k / np.sqrt(fs) * walk)
@@ -62,9 +63,9 @@ def test_the_68_percent_intervals_cover_the_truth_in_60_to_76_percent_of_runs():
         if np.isfinite(got.rate_random_walk_deg_h_sqrt_h):
             given_k += 1
             covered_k += low <= truth_k <= high
-    assert given_k >= 80
+    assert given_k >= 0.8 * runs
     assert 0.60 <= covered_k / given_k <= 0.76, (covered_k, given_k)
-    assert 0.60 <= covered_n / 100 <= 0.80, covered_n  # conservative by design (the octave points overlap)
+    assert 0.60 <= covered_n / runs <= 0.76, covered_n
 
 
 def pink(n, rng):

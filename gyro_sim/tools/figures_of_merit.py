@@ -222,8 +222,9 @@ def greenhall_edf(m: NDArray[np.int64], samples: int, alpha: int) -> Vector:
     """Greenhall's EDF of the overlapping Allan variance at averaging factors ``m`` for noise of ``alpha``.
 
     A rate random walk's points have fewer degrees of freedom than white noise's at the same τ
-    (0.6× at τ = 1/8 of the run): with white noise's EDF the rate random walk's 68 % interval covered
-    the truth in 43 % of 60 runs, with its own in 62 % of 92 (``test_figures_of_merit``).
+    (0.6× at τ = 1/8 of the run). K's 68 % interval covered the truth, over 342 runs of white noise and a
+    random walk (``test_figures_of_merit``): 54 % with white noise's EDF of its most certain point, 63 % with a
+    random walk's, 71 % with the random walk's EDF of the rising points' median (the rule), 79 % of their least.
     """
     return np.array([allantools.edf_greenhall(alpha=alpha, d=2, m=int(mi), N=samples, overlapping=True)
                      for mi in m], dtype=float)
@@ -259,8 +260,8 @@ def allan_figures(taus: Vector, adev: Vector, edf: Vector, white_from_s: float =
     rrw_deg = rrw * DEG * 3600.0 * 60.0
     rrw_interval = (math.nan, math.nan)
     if rising.any():
-        k = int(np.argmax(np.where(rising, walk_edf, -1.0)))
-        rrw_interval = _interval(rrw_deg, float(adev[k]), float(walk_edf[k]))
+        # the rising points' median EDF: K is their mean, and they overlap (their EDF do not add)
+        rrw_interval = _interval(rrw_deg, 1.0, float(np.median(walk_edf[rising])))
     # the bias instability: the flicker floor's level / 0.664 (its points' mean in log, the
     # interval of its most certain point), or the minimum's / 0.664 as an upper bound
     region = flicker_region(slope, edf)
