@@ -12,6 +12,7 @@ profile. Output: sensor_msgs/Imu on ``imu`` as REP 145 asks, stamped with the cl
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import InvalidParameterValueException, InvalidTopicNameException
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
@@ -28,8 +30,8 @@ from sensor_msgs.msg import Imu
 
 from gyro_sim.bag.imu import ImuStreamBag
 from gyro_sim.bag.paths import check_bag_path
-from gyro_sim.core.parameters import GYRO_AXES, Value, as_float, as_str
-from gyro_sim.loop.live import LiveGyro
+from gyro_sim.core.parameters import GYRO_AXES, ParameterError, Value, as_float, as_str
+from gyro_sim.loop.live import TRUTH_AHEAD_S, LiveGyro
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import ClockCodec, ImuCodec
 from gyro_sim.ros.diagnostics import DIAGNOSTICS, PERIOD
@@ -58,6 +60,8 @@ TICK_S = 1e-3
 the block's compute: ~1.7 ms for a triad of FTR at 300 K at 400 Hz)."""
 MAX_CALL_S = 0.05
 """Clock time [s] one callback advances at most, so the executor keeps serving the robot's samples."""
+PENDING_MAX = 100_000
+"""True-rate samples kept before the clock starts (100 s of a 1 kHz ground truth)."""
 BEHIND_WARN_S = 0.1
 """The gyro is late (WARN, said once) when it is this far behind its clock [s]."""
 
@@ -90,11 +94,14 @@ class GyroNode(ProcessNode):
         """The clock time [ns] of period 0 (wall: at start; sim: the first ``/clock``)."""
         self._clock_ns = 0  # sim: the newest /clock
         self._clock_codec = ClockCodec()
-        self._pending: list[tuple[int, tuple[float, float, float]]] = []  # truth samples before the start
+        # truth samples before the start (sim time: before the first /clock), the newest PENDING_MAX
+        self._pending: deque[tuple[int, tuple[float, float, float]]] = deque(maxlen=PENDING_MAX)
         duration = as_float(self.values["gyro.duration"])
         self._end = round(duration * 1e9) // gyro.dt_ns if duration > 0.0 else None
         self.published = 0
         """'imu' messages sent."""
+        self.pending_dropped = 0
+        """True-rate samples dropped before the start (more than ``PENDING_MAX`` came before the first /clock)."""
         self.behind_s = 0.0
         """How far the loop is behind its clock [s of clock time] after the last advance."""
         self.max_behind_s = 0.0
@@ -108,8 +115,12 @@ class GyroNode(ProcessNode):
         self.last: tuple[Any, Any] | None = None  # the newest sample's rates and variances, per axis
         if gyro.truth is not None:
             cls, self._read_truth = TRUTH_MESSAGES[as_str(self.values["gyro.truth_type"])]
-            self.create_subscription(cls, gyro.truth_topic, self._on_truth, TRUTH_QOS,
-                                     qos_overriding_options=QoSOverridingOptions.with_default_policies())
+            try:
+                self.create_subscription(cls, gyro.truth_topic, self._on_truth, TRUTH_QOS,
+                                         qos_overriding_options=QoSOverridingOptions.with_default_policies())
+            except (InvalidTopicNameException, InvalidParameterValueException) as exc:
+                raise ParameterError(f"parameter 'gyro.truth_topic' = {gyro.truth_topic!r}: "
+                                     f"{str(exc).splitlines()[0]}; allowed: a ROS topic name") from None
         if self.sim_time:
             self.create_subscription(Clock, CLOCK, self._on_clock, TRUTH_QOS, raw=True)
         else:
@@ -127,7 +138,8 @@ class GyroNode(ProcessNode):
     def truth_received(self) -> int:
         """The robot's samples taken so far (those before the start included)."""
         truth = self.gyro.truth
-        return len(self._pending) + (truth.received + truth.superseded if truth is not None else 0)
+        taken = truth.received + truth.superseded + truth.rejected if truth is not None else 0
+        return len(self._pending) + self.pending_dropped + taken
 
     def startup_line(self) -> str:
         """What the gyro is and what it follows."""
@@ -158,7 +170,7 @@ class GyroNode(ProcessNode):
         if self.start_ns is None:
             self.start_ns = now
             for stamp, vector in self._pending:
-                self.gyro.add_truth(stamp - now, vector)
+                self._take_truth(stamp, vector)
             self._pending.clear()
         self._clock_ns = max(self._clock_ns, now)  # a clock that goes back waits until it passes again
         self._advance()
@@ -168,9 +180,20 @@ class GyroNode(ProcessNode):
         stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         vector = (float(w.x), float(w.y), float(w.z))
         if self.start_ns is None:
+            self.pending_dropped += len(self._pending) == PENDING_MAX  # the oldest goes
             self._pending.append((stamp_ns, vector))
         else:
-            self.gyro.add_truth(stamp_ns - self.start_ns, vector)
+            self._take_truth(stamp_ns, vector)
+
+    def _take_truth(self, stamp_ns: int, vector: tuple[float, float, float]) -> None:
+        truth = self.gyro.truth
+        assert truth is not None and self.start_ns is not None
+        before = truth.rejected
+        self.gyro.add_truth(stamp_ns - self.start_ns, vector)
+        if truth.rejected > before and before == 0:
+            self.logger.warning(f"rejected a true-rate sample on '{self.gyro.truth_topic}' (stamp {stamp_ns} ns, "
+                                f"{vector} rad/s): a rate that is not finite or a stamp more than "
+                                f"{TRUTH_AHEAD_S:g} s after the clock; further ones are only counted (truth_rejected)")
 
     def _target(self) -> int | None:
         """The periods the clock asks for: those whose state's time has come (t_k <= now), or None before start."""
@@ -239,7 +262,8 @@ class GyroNode(ProcessNode):
                   "imu_published": str(self.published)}
         if truth is not None:
             values |= {"truth_received": str(truth.received), "truth_late": str(truth.late),
-                       "truth_superseded": str(truth.superseded)}
+                       "truth_superseded": str(truth.superseded + self.pending_dropped),
+                       "truth_rejected": str(truth.rejected)}
         if self.last is not None:
             for i, axis in enumerate(self.gyro.axes):
                 values[f"omega_{axis}_rad_s"] = f"{float(self.last[0][i]):.9g}"

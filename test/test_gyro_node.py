@@ -264,15 +264,37 @@ def test_a_late_sample_acts_from_the_next_period_and_an_older_one_is_dropped():
         g.close()
 
 
+def test_a_sample_that_is_not_finite_or_far_ahead_is_refused_not_run():
+    g = LiveGyro(values(**{"gyro.truth_topic": "t"}))
+    try:
+        g.add_truth(0, (0.0, 0.0, 20.0))
+        g.add_truth(1_000, (0.0, 0.0, math.nan))   # would diverge the plant
+        g.add_truth(10**15, (0.0, 0.0, 30.0))      # 11.6 days ahead: would supersede every later sample
+        g.add_truth(2_000, (0.0, 0.0, 25.0))
+        assert g.truth is not None and (g.truth.received, g.truth.rejected) == (2, 2)
+        _, rates, _ = g.advance_to(3_000)
+        assert np.isfinite(rates).all() and g.divergence() == ""
+    finally:
+        g.close()
+
+
+@pytest.mark.ros
+def test_a_truth_topic_that_is_no_topic_name_is_one_parameter_error(gyro):
+    with pytest.raises(ParameterError, match=r"parameter 'gyro.truth_topic' = 'bad topic!'"):
+        gyro({"gyro.truth_topic": "bad topic!"})
+
+
 @pytest.mark.parametrize(("overrides", "message"), [
     ({"gyro.axes": ["z", "z"]}, "parameter 'gyro.axes' = ['z', 'z']; allowed: a non-empty subset"),
     ({"gyro.axes": ["w"]}, "parameter 'gyro.axes' = ['w']"),
     ({"law": "dull"}, "has no estimator, so no rate output"),
     ({"imu.rate": 0.0}, "turns the gyro's output off"),
+    ({"gyro.duration": 1e300}, "parameter 'gyro.duration' = 1e+300 is out of range"),  # was a traceback
+    ({"gyro.tolerance": math.nan}, "parameter 'gyro.tolerance' = nan is not finite"),
 ])
 def test_a_gyro_that_cannot_give_a_rate_is_refused_in_one_line(overrides, message):
     with pytest.raises(ParameterError, match=None) as exc:
-        LiveGyro(values(**overrides))
+        LiveGyro(values(**overrides))  # SCHEMA.resolve refuses the bad numbers before
     assert message in str(exc.value)
 
 

@@ -585,7 +585,8 @@ GYRO_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "(angular_velocity), 'odometry' nav_msgs/Odometry (twist.twist.angular), 'vector3' "
                   "geometry_msgs/Vector3Stamped (vector) [rad/s]", choices=TRUTH_TYPES),
     ParameterSpec("gyro.duration", "gyro", 0.0,
-                  "seconds of the node's clock the gyro runs, then exits 0; 0 = until stopped", minimum=0.0),
+                  "seconds of the node's clock the gyro runs, then exits 0; 0 = until stopped", minimum=0.0,
+                  maximum=1e9),
     ParameterSpec("gyro.bag", "gyro", "",
                   "bag directory (must not exist) the gyro writes its 'imu' messages to, with the loop's parameters "
                   "(gyro_analyze reads it: Allan deviation per axis, ARW limit); '' = none"),

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import math
 import time
 from collections import deque
 from collections.abc import Mapping, Sequence
@@ -34,6 +35,8 @@ MIN_BLOCK = 500
 than in the loop, more delay a sample by their compute (a sample waits for the block of its last period)."""
 BLOCKS_AHEAD = 4
 """Blocks whose data are tabulated ahead."""
+TRUTH_AHEAD_S = 60.0
+"""A true-rate sample stamped more than this [s] after the gyro's clock is refused (``TruthSamples.add``)."""
 LIVE_STEPS = 2**62
 """The horizon of a live run (steps): never reached (1.5e5 years of 1 µs periods)."""
 AXIS_CHILD = {"x": 11, "y": 12}
@@ -135,9 +138,19 @@ class TruthSamples:
         """Samples that arrived after their period had been run."""
         self.superseded = 0
         """Samples older than one received before them (dropped)."""
+        self.rejected = 0
+        """Samples with a rate that is not finite or a stamp too far ahead (dropped)."""
 
-    def add(self, first: int, vector: Sequence[float], next_period: int) -> None:
-        """Take a sample (x, y, z) [rad/s] whose stamp is in period ``first``; ``next_period`` is the next to run."""
+    def add(self, first: int, vector: Sequence[float], next_period: int, ahead: int) -> None:
+        """Take a sample (x, y, z) [rad/s] whose stamp is in period ``first``; ``next_period`` is the next to run.
+
+        A sample with a rate that is not finite, or stamped more than ``ahead`` periods after ``next_period``
+        (a clock or stamp gone wrong: it would supersede every sample after it), is rejected and counted.
+        """
+        components = [vector[c] for c in self._components]
+        if not all(math.isfinite(v) for v in components) or first > next_period + ahead:
+            self.rejected += 1
+            return
         if first < self._newest:
             self.superseded += 1
             return
@@ -146,7 +159,7 @@ class TruthSamples:
         if first < next_period:
             self.late += 1
             first = next_period
-        values = np.array([vector[c] for c in self._components], dtype=np.float64) / self._omega0
+        values = np.array(components, dtype=np.float64) / self._omega0
         at = bisect.bisect_right(self._firsts, first)
         self._firsts.insert(at, first)
         self._values.insert(at, values)
@@ -229,7 +242,7 @@ class LiveGyro:
         """Take the robot's angular velocity (x, y, z) [rad/s] stamped ``stamp_ns`` after the gyro's start."""
         if self.truth is None:
             raise ValueError("this gyro follows its rate profile (gyro.truth_topic is '')")
-        self.truth.add(first_period(stamp_ns, self.dt_ns), vector, self.k)
+        self.truth.add(first_period(stamp_ns, self.dt_ns), vector, self.k, round(TRUTH_AHEAD_S * 1e9) // self.dt_ns)
 
     def advance_to(self, target: int, limit: int | None = None) -> tuple[NDArray[np.int64], NDArray[np.float64],
                                                                           NDArray[np.float64]]:
