@@ -340,6 +340,8 @@ def test_its_bag_of_imu_analyses_with_gyro_analyze(gyro, tmp_path, capfd, mplcle
     for axis in ("x", "z"):  # FTR at 300 K: an ARW at its limit (efficiency 0.94 over 1,000 s; here 0.6 s of data)
         arw = metrics["axes"][axis]["arw_deg_sqrt_h"]
         assert 0.7 * metrics["arw_limit_deg_sqrt_h"] < arw < 2.0 * metrics["arw_limit_deg_sqrt_h"], (axis, arw)
+        a = metrics["axes"][axis]  # past the start-up its scatter is the 1σ it states (FTR's is calibrated)
+        assert 0.7 < a["scatter_rad_s"] / a["stated_stddev_rad_s"] < 1.3, a
     assert metrics["axes"]["x"]["arw_deg_sqrt_h"] != metrics["axes"]["z"]["arw_deg_sqrt_h"]  # two devices
     assert (tmp_path / "report" / "allan.png").stat().st_size > 10_000
 

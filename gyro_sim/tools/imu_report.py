@@ -15,7 +15,13 @@ from gyro_sim.bag.imu import AXES, ImuRecord
 from gyro_sim.core.parameters import as_float
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.loop.bound import run_arw_limit
-from gyro_sim.tools.figures_of_merit import WHITE_FROM_MEMORIES, AllanResult, allan_start_s, output_allan
+from gyro_sim.tools.figures_of_merit import (
+    WHITE_FROM_MEMORIES,
+    AllanResult,
+    allan_start_s,
+    allan_start_samples,
+    output_allan,
+)
 
 
 def imu_report(record: ImuRecord, figure: Path | None = None) -> tuple[str, dict[str, Any]]:
@@ -30,13 +36,17 @@ def imu_report(record: ImuRecord, figure: Path | None = None) -> tuple[str, dict
     start_s = allan_start_s(cfg)
     memory_s = as_float(cfg.values["estimator.output_time"]) / cfg.physical.omega0
     enough = seconds - start_s >= 20.0 * WHITE_FROM_MEMORIES * memory_s
+    first = min(allan_start_samples(cfg, rate_hz), len(record.stamps_ns) - 1)  # the start-up left out of all
+    lines.append(f"from t = {first / rate_hz:.3g} s on (the start-up left out: {start_s:g} s)")
+    out["from_s"] = first / rate_hz
     lines.append(f"{'axis':4s} {'mean [rad/s]':>14s} {'scatter 1σ':>11s} {'stated 1σ':>10s} {'ARW [°/√h]':>22s} "
                  f"{'bias inst. [°/h]':>17s}")
     allans: dict[str, AllanResult] = {}
     for axis in record.axes:
         i = AXES.index(axis)
-        rate, stated = record.rates[i], float(np.sqrt(np.median(record.variances[i])))
-        allan: AllanResult | None = output_allan(rate, rate_hz, cfg) if enough else None
+        stated = float(np.sqrt(np.median(record.variances[i, first:])))
+        rate = record.rates[i, first:]
+        allan: AllanResult | None = output_allan(record.rates[i], rate_hz, cfg) if enough else None
         if allan is not None:
             allans[axis] = allan
         arw = (f"{allan.arw_deg_sqrt_h:.3g} ({allan.arw_interval_deg_sqrt_h[0]:.3g}–"
