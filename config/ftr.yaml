@@ -15,3 +15,6 @@
       quadrature_bandwidth: 2.0
       sense_stiffness: 1000.0
       sense_damping: 10.0
+    correction:
+      gamma: [0.0, 0.0, 0.0]     # this law uses none: so that a device preset given before it (its loop's
+                                 # correction) combines, e.g. config/gyros/paper_300k.yaml config/ftr.yaml

@@ -218,6 +218,26 @@ def test_each_gyro_preset_states_its_thermal_limit(preset):
     assert abs(run.rate_output[-1, 0] * cfg.physical.omega0 - 10.0) < 0.01
 
 
+@pytest.mark.parametrize("preset", ["paper_300k", "vacuum_q1e4", "large_drive"])
+def test_a_gyro_preset_combines_with_law_ftr_given_after_it(preset):
+    """config/gyros/<preset>.yaml then config/ftr.yaml: FTR on that device (it resets the preset's correction).
+
+    The other order is one error that says which order works (issue 35: it said only that ftr does not correct).
+    """
+    from pathlib import Path
+
+    from gyro_sim.core.parameters import ParameterError
+
+    config_dir = Path(__file__).resolve().parents[1] / "config"
+    path = config_dir / "gyros" / f"{preset}.yaml"
+    cfg = LoopConfig.from_files(config_dir / "abc.yaml", path, config_dir / "ftr.yaml")
+    alone = LoopConfig.from_files(config_dir / "abc.yaml", path)
+    assert (cfg.law.name, cfg.estimator_method, cfg.correction_gains) == ("ftr", "demodulator", None)
+    assert cfg.thermal is not None and np.array_equal(cfg.plant.damping, alone.plant.damping)
+    with pytest.raises(ParameterError, match="give the law's overlay after it"):
+        LoopConfig.from_files(config_dir / "abc.yaml", config_dir / "ftr.yaml", path)
+
+
 CHANGING = {
     "static": ({}, 300.0),
     "ramp": ({"rate.profile": "ramp", "rate.slope": 200.0, "rate.start": 5.0}, 300.0),

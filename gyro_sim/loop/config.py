@@ -150,7 +150,9 @@ class LoopConfig:
         correction = floats("correction.gamma")
         if any(correction) and (not law.adaptive or not law.corrects):
             raise ParameterError(f"parameter 'correction.gamma' = {correction} corrects the estimates, which "
-                                 f"law '{law.name}' does not use; allowed: [0.0, 0.0, 0.0] with this law")
+                                 f"law '{law.name}' does not use; allowed: [0.0, 0.0, 0.0] with this law (a device "
+                                 "preset of config/gyros/ sets its loop's: give the law's overlay after it, e.g. "
+                                 "config/gyros/paper_300k.yaml config/ftr.yaml)")
         method = as_str(v["estimator.method"])
         if whole and law.adaptive and (law.code == LawCode.FTR) != (method == "demodulator"):
             raise ParameterError(f"parameters 'law' = '{law.name}' and 'estimator.method' = '{method}' do not go "
