@@ -17,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
@@ -34,7 +34,7 @@ from gyro_sim.core.parameters import GYRO_AXES, ParameterError, Value, as_float,
 from gyro_sim.loop.live import TRUTH_AHEAD_S, LiveGyro
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.cdr import ClockCodec, ImuCodec
-from gyro_sim.ros.diagnostics import DIAGNOSTICS, PERIOD
+from gyro_sim.ros.diagnostics import DIAGNOSTICS, PERIOD, publish_status
 from gyro_sim.ros.parameters import declare_parameters
 from gyro_sim.ros.qos import STOP_QOS
 from gyro_sim.ros.runtime import ProcessNode, main_for, raw_publisher
@@ -268,12 +268,7 @@ class GyroNode(ProcessNode):
             for i, axis in enumerate(self.gyro.axes):
                 values[f"omega_{axis}_rad_s"] = f"{float(self.last[0][i]):.9g}"
                 values[f"stddev_{axis}_rad_s"] = f"{float(self.last[1][i]) ** 0.5:.6g}"
-        status = DiagnosticStatus(level=level, name=f"gyro_loop: {self.get_name()}", message=message,
-                                  hardware_id="gyro_loop", values=[KeyValue(key=a, value=b) for a, b in values.items()])
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics.publish(msg)
-        return msg
+        return publish_status(self, self._diagnostics, level, message, values)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -43,6 +43,14 @@ def overlay(path: Path, values: dict) -> Path:
     return path
 
 
+def publish_clock(publisher, times_ms) -> None:
+    """/clock at each of ``times_ms`` [ms], in order."""
+    for t_ms in times_ms:
+        tick = Clock()
+        tick.clock.sec, tick.clock.nanosec = divmod(t_ms * 1_000_000, 1_000_000_000)
+        publisher.publish(tick)
+
+
 def stamp_of(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
@@ -113,10 +121,7 @@ def test_on_sim_time_the_imu_equals_gyro_simulate_for_the_same_rate_samples_bit_
             msg.vector.x, msg.vector.y, msg.vector.z = x, y, z
             truth.publish(msg)
         assert g.spin(10.0, lambda: g.node.truth_received == len(samples))  # all in before the clock starts
-        for t_ms in range(51):  # /clock 0 … 50 ms, 1 ms apart: the gyro starts at the first
-            tick = Clock()
-            tick.clock.sec, tick.clock.nanosec = divmod(t_ms * 1_000_000, 1_000_000_000)
-            clock.publish(tick)
+        publish_clock(clock, range(51))  # /clock 0 … 50 ms, 1 ms apart: the gyro starts at the first
         assert g.spin(30.0, lambda: len(g.imu) >= 50), f"{len(g.imu)} imu messages"
     finally:
         g.close()
@@ -158,10 +163,7 @@ def test_the_triad_takes_each_component_of_a_robots_ground_truth(gyro, kind):
         w.x, w.y, w.z = rates
         truth.publish(msg)  # stamped 0: from the first period on
         assert g.spin(10.0, lambda: g.node.truth_received == 1)
-        for t_ms in range(0, 101, 5):
-            tick = Clock()
-            tick.clock.sec, tick.clock.nanosec = divmod(t_ms * 1_000_000, 1_000_000_000)
-            clock.publish(tick)
+        publish_clock(clock, range(0, 101, 5))
         assert g.spin(60.0, lambda: len(g.imu) >= 50), f"{len(g.imu)} imu messages"
         report = g.node.report().status[0]
     finally:
@@ -203,10 +205,7 @@ def test_it_ends_by_itself_after_gyro_duration_of_its_clock(gyro):
     clock = g.probe.create_publisher(Clock, "/clock", TRUTH_QOS)
     try:
         assert g.spin(10.0, lambda: clock.get_subscription_count() >= 1)
-        for t_ms in (0, 40):
-            tick = Clock()
-            tick.clock.nanosec = t_ms * 1_000_000
-            clock.publish(tick)
+        publish_clock(clock, (0, 40))
         assert g.spin(20.0, lambda: g.node.finished.done())
         assert g.spin(5.0, lambda: len(g.imu) >= 10)
     finally:
@@ -311,6 +310,23 @@ def test_gyro_simulate_refuses_bad_rate_samples_in_one_line(tmp_path, capfd, tex
     assert message in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.parametrize("kind", ["fifo", "huge", "directory"])
+def test_gyro_simulate_rate_in_never_waits_on_or_swallows_what_is_no_rate_file(tmp_path, capfd, kind):
+    import os
+
+    path = tmp_path / "rate.csv"
+    if kind == "fifo":
+        os.mkfifo(path)  # opened for reading it would wait for a writer forever
+    elif kind == "huge":
+        with open(path, "wb") as f:
+            f.truncate(300 << 20)  # sparse: 300 MiB of size, no disk
+    else:
+        path.mkdir()
+    assert simulate_tool.main([str(CONFIG), "--rate-in", str(path), "--horizon", "1.0", "--quiet"]) == 2
+    err = capfd.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and f"--rate-in {path}" in err, err
+
+
 @pytest.mark.ros
 def test_its_bag_of_imu_analyses_with_gyro_analyze(gyro, tmp_path, capfd, mplcleanup):
     """gyro.bag holds every 'imu' message it sent; gyro_analyze gives each sensed axis's Allan deviation."""
@@ -323,10 +339,7 @@ def test_its_bag_of_imu_analyses_with_gyro_analyze(gyro, tmp_path, capfd, mplcle
     clock = g.probe.create_publisher(Clock, "/clock", TRUTH_QOS)
     try:
         assert g.spin(10.0, lambda: clock.get_subscription_count() >= 1)
-        for t_ms in range(0, 701, 10):  # 0.7 s of clock: past the lock (0.1 s) and 20 x 20 output memories
-            tick = Clock()
-            tick.clock.sec, tick.clock.nanosec = divmod(t_ms * 1_000_000, 1_000_000_000)
-            clock.publish(tick)
+        publish_clock(clock, range(0, 701, 10))  # 0.7 s: past the lock (0.1 s) and 20 x 20 output memories
         assert g.spin(60.0, lambda: len(g.imu) >= 700), f"{len(g.imu)} imu messages"
     finally:
         g.close()

@@ -33,9 +33,14 @@ def test_gyro_characterize_refuses_a_file_as_out_and_keeps_the_users_files(tmp_p
     mine = tmp_path / "out" / "bags" / "gradient_sf_-100" / "notes.txt"
     mine.parent.mkdir(parents=True)
     mine.write_text("mine")
-    assert characterize.main(["--out", str(tmp_path / "out"), "--quick"]) == 2
+    assert characterize.main(["--out", str(tmp_path / "out"), "--quick", "--workers", "1"]) == 2
     err = capsys.readouterr().err
     assert "is not a bag of an earlier run" in err and len(err.strip().splitlines()) == 2, err  # the [method] line
+    assert mine.read_text() == "mine"
+    # side by side: the same one error line (the methods' own lines come from the worker processes)
+    assert characterize.main(["--out", str(tmp_path / "out"), "--quick", "--workers", "2"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip().endswith("move it away or choose another --out") and "Traceback" not in err, err
     assert mine.read_text() == "mine"
 
 

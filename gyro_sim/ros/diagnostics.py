@@ -15,6 +15,8 @@ from collections.abc import Callable
 from typing import Protocol
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rclpy.publisher import Publisher
 
 from gyro_sim.core.parameters import RECORDER_WINDOW
 from gyro_sim.ros.qos import STOP_QOS
@@ -105,9 +107,15 @@ class Diagnostics:
               "run": guard.run_id or "",
               **{f"ignored (other runs) '{t}'": str(n) for t, n in guard.foreign.items()},
               "peers": ", ".join(guard.peers())}
-        status = DiagnosticStatus(level=level, name=f"gyro_loop: {node.get_name()}", message=message,
-                                  hardware_id="gyro_loop", values=[KeyValue(key=k, value=v) for k, v in kv.items()])
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = node.get_clock().now().to_msg()
-        self._pub.publish(msg)
-        return msg
+        return publish_status(node, self._pub, level, message, kv)
+
+
+def publish_status(node: Node, publisher: Publisher, level: bytes, message: str,
+                   values: dict[str, str]) -> DiagnosticArray:
+    """Publish (and return) one node's ``DiagnosticStatus`` named ``gyro_loop: <node>``, stamped now."""
+    status = DiagnosticStatus(level=level, name=f"gyro_loop: {node.get_name()}", message=message,
+                              hardware_id="gyro_loop", values=[KeyValue(key=k, value=v) for k, v in values.items()])
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = node.get_clock().now().to_msg()
+    publisher.publish(msg)
+    return msg

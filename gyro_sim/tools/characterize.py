@@ -482,12 +482,21 @@ def run_methods(methods: Sequence[str], options: tuple[Any, ...], workers: int) 
     """
     if workers <= 1:
         return [_characterize_one(m, options) for m in methods]
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
+    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+    from multiprocessing import active_children, get_context
 
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+    try:
         futures = {m: pool.submit(_characterize_one, m, options) for m in sorted(methods, key=_cost, reverse=True)}
+        done, _ = wait(futures.values(), return_when=FIRST_EXCEPTION)
+        failure = next((e for f in done if (e := f.exception()) is not None), None)
+        if failure is not None:  # as a serial run: the first error ends it, the others are not waited for
+            raise failure
         return [futures[m].result() for m in methods]
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for child in active_children():  # a method still running after another's error (or a Ctrl-C)
+            child.terminate()
 
 
 def _cost(method: str) -> int:
