@@ -200,6 +200,25 @@ def test_on_wall_time_it_publishes_at_its_rate_stamped_with_the_clock(gyro):
 
 
 @pytest.mark.ros
+def test_a_gyro_that_cannot_keep_up_says_so_once_and_skips_nothing(gyro, capfd):
+    """A triad of least squares at 300 K (~4 µs of compute a 1 µs period) on wall time: it falls behind."""
+    g = gyro({**LEAST_SQUARES, "gyro.axes": ["x", "y", "z"]})
+    try:
+        assert g.spin(30.0, lambda: g.node.behind_s > 0.2), g.node.behind_s
+        report = g.node.report().status[0]
+        g.spin(1.0)
+    finally:
+        g.close()
+    err = capfd.readouterr().err
+    assert err.count("cannot keep up with the clock") == 1, err  # said once
+    assert report.level == DiagnosticStatus.WARN and "behind the clock" in report.message
+    values = {kv.key: kv.value for kv in report.values}
+    assert float(values["behind_s"]) > 0.2 and float(values["capacity"]) < 1.0
+    stamps = np.array([stamp_of(m) for m in g.imu])
+    assert len(stamps) > 10 and set(np.diff(stamps)) == {1_000_000}  # late, but every sample, 1 ms apart
+
+
+@pytest.mark.ros
 def test_it_ends_by_itself_after_gyro_duration_of_its_clock(gyro):
     g = gyro({"use_sim_time": True, "gyro.duration": 0.01})
     clock = g.probe.create_publisher(Clock, "/clock", TRUTH_QOS)
