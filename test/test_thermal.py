@@ -220,7 +220,8 @@ def test_each_gyro_preset_states_its_thermal_limit(preset):
 
 @pytest.mark.parametrize("preset", ["paper_300k", "vacuum_q1e4", "large_drive"])
 def test_a_gyro_preset_combines_with_law_ftr_given_after_it(preset):
-    """config/gyros/<preset>.yaml then config/ftr.yaml: FTR on that device (it resets the preset's correction).
+    """config/gyros/<preset>.yaml then config/ftr.yaml: FTR on that device (it resets the preset's correction);
+    then config/gradient.yaml: the paper's gradient law on it.
 
     The other order is one error that says which order works (issue 35: it said only that ftr does not correct).
     """
@@ -236,6 +237,9 @@ def test_a_gyro_preset_combines_with_law_ftr_given_after_it(preset):
     assert cfg.thermal is not None and np.array_equal(cfg.plant.damping, alone.plant.damping)
     with pytest.raises(ParameterError, match="give the law's overlay after it"):
         LoopConfig.from_files(config_dir / "abc.yaml", config_dir / "ftr.yaml", path)
+    gradient = LoopConfig.from_files(config_dir / "abc.yaml", path, config_dir / "gradient.yaml")
+    assert (gradient.law.name, gradient.estimator_method, gradient.correction_gains) == ("abc", "gradient", None)
+    assert gradient.thermal is not None and np.array_equal(gradient.plant.damping, alone.plant.damping)
 
 
 CHANGING = {
