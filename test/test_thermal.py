@@ -222,7 +222,8 @@ def test_each_gyro_preset_states_its_thermal_limit(preset):
 def test_a_gyro_preset_combines_with_law_ftr_given_after_it(preset):
     """config/gyros/<preset>.yaml then config/ftr.yaml, or config/gradient.yaml: that loop on that device.
 
-    config/ftr.yaml resets the preset's correction, which law ftr does not use. The other order is one error that says which order works (issue 35: it said only that ftr does not correct).
+    config/ftr.yaml resets the preset's correction, which law ftr does not use. The other order is one error
+    that says which order works (issue 35: it said only that ftr does not correct).
     """
     from pathlib import Path
 
