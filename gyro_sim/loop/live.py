@@ -20,15 +20,14 @@ from concurrent.futures import Future, ThreadPoolExecutor
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_estimator.least_squares import PARAMETERS
 from gyro_estimator.rate_output import published_variance
 from gyro_sim.core.draws import generator
 from gyro_sim.core.model import VARIATION_ENTRIES
 from gyro_sim.core.parameters import GYRO_AXES, ParameterError, Value, as_float, as_int, as_strs
 from gyro_sim.core.rate_profile import RateProfile, first_period
-from gyro_sim.loop.compiled import ChunkInputs, RateMeans, Recording
+from gyro_sim.loop.compiled import ChunkInputs, RateMeans
 from gyro_sim.loop.config import LoopConfig
-from gyro_sim.loop.members import Members
+from gyro_sim.loop.members import Members, recording_of
 
 MIN_BLOCK = 500
 """About the control periods a compiled call runs (0.5 ms for the paper's 1 µs period): fewer cost more in Python
@@ -214,8 +213,7 @@ class LiveGyro:
         if self.truth_topic:
             self.truth = TruthSamples(self.axes, self.omega0, np.array([c.rate.offset for c in self.cfgs]))
         self._sums, self._counts = np.zeros(n), np.zeros(n, dtype=np.int64)
-        self._none = Recording(np.empty((n, 0, 4)), np.empty((n, 0, 2)), np.empty((n, 0, PARAMETERS)),
-                               np.empty((n, 0, PARAMETERS)), np.empty((n, 0, 2)))
+        self._none = recording_of(n, 0)
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="gyro_inputs")
         self._ahead: deque[Future[ChunkInputs]] = deque()
         self._tabulated = 0  # the first period of the blocks not yet submitted

@@ -67,6 +67,13 @@ def actuator_settings(cfg: LoopConfig) -> NDArray[np.float64]:
     return np.array([a.lsb(cfg.physical), quantiser(a.bits, a.full_scale)[1], a.sigma(cfg.physical, cfg.dt)])
 
 
+def recording_of(members: int, steps: int) -> Recording:
+    """A ``Recording`` of ``steps`` steps for ``members`` (0 steps: a chunk that keeps nothing)."""
+    return Recording(np.empty((members, steps, 4)), np.empty((members, steps, 2)),
+                     np.empty((members, steps, PARAMETERS)), np.empty((members, steps, PARAMETERS)),
+                     np.empty((members, steps, 2)))
+
+
 def _stack(values: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
     return np.ascontiguousarray(np.stack([np.asarray(v, dtype=np.float64) for v in values]))
 
@@ -173,15 +180,12 @@ class Members:
         """
         n, steps = self.count, self.steps
         if record and recording is None:
-            recording = Recording(np.empty((n, steps, 4)), np.empty((n, steps, 2)),
-                                  np.empty((n, steps, PARAMETERS)), np.empty((n, steps, PARAMETERS)),
-                                  np.empty((n, steps, 2)))
+            recording = recording_of(n, steps)
         self.recording = recording
         omega_sum, omega_count = np.zeros(n), np.zeros(n, dtype=np.int64)
         means = np.empty((n, chunk // mean_every + 1 if mean_every > 0 else 0, 2))
         width = chunk if record else 0
-        outs = Recording(np.empty((n, width, 4)), np.empty((n, width, 2)), np.empty((n, width, PARAMETERS)),
-                         np.empty((n, width, PARAMETERS)), np.empty((n, width, 2)))
+        outs = recording_of(n, width)
         # runs without a rate output skip its sums
         estimator = self.est if record or mean_every > 0 else self.est._replace(
             least_squares=self.ls._replace(out_sums=np.zeros((n, 0, PARAMETERS))))
