@@ -95,6 +95,17 @@ def test_an_alias_in_a_bags_document_is_refused(tmp_path, capsys):
     assert code == 2 and "'run_parameters' message refused: line" in line and "a YAML alias (*" in line, line
 
 
+def test_a_file_that_is_not_text_is_one_line(tmp_path, capsys):
+    """Bytes that are not UTF-8 as a parameter file or as --rate-in: one line, exit 2 (was a UnicodeDecodeError)."""
+    binary = tmp_path / "params.yaml"
+    binary.write_bytes(bytes(range(128, 256)) * 8)
+    assert gyro_simulate([str(ABC), str(binary)]) == 2
+    assert "cannot read the parameter file: not UTF-8 text" in one_line(capsys.readouterr().err, "gyro_simulate")
+    assert gyro_simulate([str(ABC), "--rate-in", str(binary), "--horizon", "1.0", "--quiet"]) == 2
+    assert f"--rate-in {binary}: cannot read the rate file: not UTF-8 text" in one_line(capsys.readouterr().err,
+                                                                                        "gyro_simulate")
+
+
 def test_a_fifo_is_refused_not_waited_on(tmp_path, capsys):
     """A named pipe as a parameter file, or as a bag's storage file: one line at once (it blocked on open)."""
     fifo = tmp_path / "params.yaml"

@@ -298,6 +298,30 @@ MAX_YAML_BYTES = 1 << 20
 pure-Python parser 220 s and 750 MB before its error."""
 
 
+def read_regular_text(path: str | Path, label: str, what: str, limit: int) -> str:
+    """The UTF-8 text of the regular file ``path``, at most ``limit`` bytes.
+
+    Opened with O_NONBLOCK: a FIFO or a terminal given as the file is refused, never waited on.
+
+    Raises:
+        ParameterError: one line: ``{label}: {what} is not a regular file``, ``… is N MB; allowed: …``,
+            or ``{label}: cannot read {what}: …`` (missing, unreadable, not UTF-8).
+    """
+    try:
+        with open(os.open(path, os.O_RDONLY | os.O_NONBLOCK), encoding="utf-8") as f:
+            status = os.fstat(f.fileno())
+            if not stat.S_ISREG(status.st_mode):
+                raise ParameterError(f"{label}: {what} is not a regular file")
+            if status.st_size > limit:
+                raise ParameterError(f"{label}: {what} is {status.st_size / 1e6:.1f} MB; allowed: at most "
+                                     f"{limit >> 20} MiB")
+            return f.read()
+    except OSError as exc:
+        raise ParameterError(f"{label}: cannot read {what}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"{label}: cannot read {what}: not UTF-8 text") from None
+
+
 def read_yaml_mapping(path: str | Path, what: str, shape: str) -> Mapping[str, Any]:
     """A YAML file that must hold a mapping (empty file: an empty one), at most ``MAX_YAML_BYTES``.
 
@@ -305,19 +329,9 @@ def read_yaml_mapping(path: str | Path, what: str, shape: str) -> Mapping[str, A
         ParameterError: one line: ``{path}: cannot read {what}: …``, too large, not YAML, or
             ``{shape}, not a list``.
     """
+    text = read_regular_text(path, str(path), what, MAX_YAML_BYTES)
     try:
-        # O_NONBLOCK: a FIFO or a terminal given as the file is refused, not waited on
-        with open(os.open(path, os.O_RDONLY | os.O_NONBLOCK), encoding="utf-8") as f:
-            status = os.fstat(f.fileno())
-            if not stat.S_ISREG(status.st_mode):
-                raise ParameterError(f"{path}: {what} is not a regular file")
-            size = status.st_size
-            if size > MAX_YAML_BYTES:
-                raise ParameterError(f"{path}: {what} is {size / 1e6:.1f} MB; allowed: at most "
-                                     f"{MAX_YAML_BYTES >> 20} MiB")
-            doc = load_yaml(f) or {}
-    except OSError as exc:
-        raise ParameterError(f"{path}: cannot read {what}: {exc.strerror}") from None
+        doc = load_yaml(text) or {}
     except AliasRefused as exc:
         raise ParameterError(f"{path}: {exc}") from None
     except yaml.YAMLError as exc:

@@ -13,8 +13,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import os
-import stat
 import sys
 import time
 from pathlib import Path
@@ -27,7 +25,7 @@ from gyro_estimator.rate_output import published_variance
 from gyro_sim.bag.paths import check_bag_path
 from gyro_sim.bag.simulated import write_bag
 from gyro_sim.core.exit_codes import ExitCode
-from gyro_sim.core.parameters import ParameterError, as_float
+from gyro_sim.core.parameters import ParameterError, as_float, read_regular_text
 from gyro_sim.core.rate_profile import RateProfile, first_period
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.loop.batch import METRICS, summarize_members
@@ -103,18 +101,7 @@ def rate_samples(path: Path, cfg: LoopConfig) -> RateProfile:
     Raises:
         ParameterError: one line naming the file (and the line) and what is wrong.
     """
-    try:
-        # O_NONBLOCK: a FIFO is refused, not waited on
-        with open(os.open(path, os.O_RDONLY | os.O_NONBLOCK), encoding="utf-8") as f:
-            status = os.fstat(f.fileno())
-            if not stat.S_ISREG(status.st_mode):
-                raise ParameterError(f"--rate-in {path}: not a regular file")
-            if status.st_size > MAX_RATE_IN_BYTES:
-                raise ParameterError(f"--rate-in {path}: {status.st_size / 1e6:.0f} MB; allowed: at most "
-                                     f"{MAX_RATE_IN_BYTES >> 20} MiB")
-            lines = f.read().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"--rate-in {path}: cannot read it ({getattr(exc, 'strerror', None) or exc})") from None
+    lines = read_regular_text(path, f"--rate-in {path}", "the rate file", MAX_RATE_IN_BYTES).splitlines()
     omega0 = cfg.physical.omega0
     first = 1 if lines and lines[0][:1] not in "+-.0123456789" else 0  # a header line
     stamps: list[int] = []
