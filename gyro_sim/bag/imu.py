@@ -24,6 +24,7 @@ from gyro_sim.ros.cdr import CdrError, ImuCodec, decode_header_doubles
 from gyro_sim.ros.topics import IMU, IMU_TYPE, PARAMETERS, PARAMETERS_TYPE, STATE, run_parameters_text
 
 GROUPS = ("plant", "controller", "estimator")
+"""The loop's groups whose documents a bag written without the recorder holds."""
 AXES = ("x", "y", "z")
 RATE_FIELDS = slice(13, 16)
 """angular_velocity among an Imu's 37 doubles (orientation 4, its covariance 9, then these)."""
@@ -37,10 +38,12 @@ class ImuStreamBag:
         values: The loop's parameter values (each group's go into its document).
         writer: The name the documents give as their node (``/gyro_node``).
         storage: ``mcap`` or ``sqlite3``.
+        flushing: Flush as it goes (``BagWriter``), so that a killed writer leaves what it wrote.
     """
 
-    def __init__(self, path: Path, values: Mapping[str, Value], writer: str, storage: str = "mcap") -> None:
-        self._bag = BagWriter(path, storage)
+    def __init__(self, path: Path, values: Mapping[str, Value], writer: str, storage: str = "mcap",
+                 flushing: bool = True) -> None:
+        self._bag = BagWriter(path, storage, flushing=flushing)
         self._bag.add(IMU, f"/{IMU}", IMU_TYPE, LOOP_DEPTH)
         self._bag.add(PARAMETERS, f"/{PARAMETERS}", PARAMETERS_TYPE, LOOP_DEPTH)
         run = secrets.token_hex(8)

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from gyro_estimator.estimators import ESTIMATORS
 from gyro_estimator.rate_output import RateAverager, published_variance
 from gyro_sim.bag.connections import encode_string
+from gyro_sim.bag.imu import GROUPS, ImuStreamBag
 from gyro_sim.bag.writer import BagWriter
 from gyro_sim.core.parameters import LOOP_DEPTH, as_float, as_str
 from gyro_sim.core.trajectory import Trajectory
@@ -40,7 +41,6 @@ from gyro_sim.ros.topics import (
     run_parameters_text,
 )
 
-GROUPS = ("plant", "controller", "estimator")
 WRITER = "/gyro_simulate"
 
 
@@ -104,23 +104,15 @@ class ImuBag:
         self._cfg = cfg
         self._stated = as_float(cfg.values["imu.rate_variance"])
         self._codec = ImuCodec(as_str(cfg.values["imu.frame_id"]))
-        self._written = 0
-        self._bag = BagWriter(path, storage, flushing=False)
-        self._bag.add(IMU, f"/{IMU}", IMU_TYPE, LOOP_DEPTH)
-        self._bag.add(PARAMETERS, f"/{PARAMETERS}", PARAMETERS_TYPE, LOOP_DEPTH)
-        run = secrets.token_hex(8)
-        for group in GROUPS:
-            own = {s.name: cfg.values[s.name] for s in SCHEMA.for_group(group)}
-            self._bag.write(PARAMETERS, 0, encode_string(run_parameters_text(f"{WRITER}/{group}", own, group, run)))
+        self._bag = ImuStreamBag(path, cfg.values, WRITER, storage, flushing=False)
 
     def write(self, samples: NDArray[np.float64]) -> None:
         """Append the next rate samples (shape (n, 2): rate and 1σ, non-dimensional) as Imu messages."""
         cfg, omega0 = self._cfg, self._cfg.physical.omega0
         for rate, sd in samples:
-            self._written += 1
-            stamp = (self._written * cfg.imu_periods - 1) * cfg.dt_ns  # the interval's last state
+            stamp = ((self._bag.written + 1) * cfg.imu_periods - 1) * cfg.dt_ns  # the interval's last state
             variance = published_variance(float(sd), omega0, self._stated)
-            self._bag.write(IMU, stamp, self._codec.encode(stamp, float(rate) * omega0, variance))
+            self._bag.write(stamp, self._codec.encode(stamp, float(rate) * omega0, variance))
 
     def close(self) -> None:
         """Finish the bag (its metadata)."""
