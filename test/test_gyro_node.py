@@ -309,6 +309,11 @@ def test_a_truth_topic_that_is_no_topic_name_is_one_parameter_error(gyro):
     ({"imu.rate": 0.0}, "turns the gyro's output off"),
     ({"gyro.duration": 1e300}, "parameter 'gyro.duration' = 1e+300 is out of range"),  # was a traceback
     ({"gyro.tolerance": math.nan}, "parameter 'gyro.tolerance' = nan is not finite"),
+    ({"gyro.tolerance": -0.1}, "parameter 'gyro.tolerance' = -0.1 is out of range"),
+    ({"gyro.tolerance": 1e300}, "parameter 'gyro.tolerance' = 1e+300 is out of range"),
+    ({"gyro.duration": -1.0}, "parameter 'gyro.duration' = -1.0 is out of range"),
+    ({"gyro.duration": math.nan}, "parameter 'gyro.duration' = nan is not finite"),
+    ({"gyro.truth_type": "twist"}, "parameter 'gyro.truth_type' = 'twist' is not allowed"),
 ])
 def test_a_gyro_that_cannot_give_a_rate_is_refused_in_one_line(overrides, message):
     with pytest.raises(ParameterError, match=None) as exc:

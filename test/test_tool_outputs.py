@@ -26,6 +26,14 @@ def test_gyro_analyze_refuses_an_out_it_cannot_write(bag, tmp_path, capsys, wher
     assert (tmp_path / "f").read_text() == "mine"
 
 
+@pytest.mark.parametrize("workers", ["0", "-3"])
+def test_gyro_characterize_refuses_workers_below_one_before_any_work(tmp_path, capsys, workers):
+    assert characterize.main(["--out", str(tmp_path / "out"), "--quick", "--workers", workers]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == f"gyro_characterize: error: --workers {workers}: allowed: >= 1"
+    assert not (tmp_path / "out" / "bags").exists()
+
+
 def test_gyro_characterize_refuses_a_file_as_out_and_keeps_the_users_files(tmp_path, capsys):
     (tmp_path / "f").write_text("mine")
     assert characterize.main(["--out", str(tmp_path / "f"), "--quick"]) == 2

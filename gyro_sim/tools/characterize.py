@@ -530,6 +530,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.allan_seconds is None:
         args.allan_seconds = QUICK_ALLAN_SECONDS if args.quick else ALLAN_SECONDS
+    if args.workers is not None and args.workers < 1:  # before --out is made (0 was taken as the default)
+        return error("gyro_characterize", f"--workers {args.workers}: allowed: >= 1", ExitCode.BAD_INPUT)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    workers = 1 if args.graph else min(args.workers if args.workers is not None else min(2, cores), len(args.methods))
     try:
         for path in args.config:
             read_parameter_file(path)
@@ -538,10 +542,6 @@ def main(argv: list[str] | None = None) -> int:
         output_dir(args.out)
     except (OutputError, ParameterError) as exc:
         return error("gyro_characterize", exc, ExitCode.BAD_INPUT)
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    workers = 1 if args.graph else min(args.workers or min(2, cores), len(args.methods))
-    if workers < 1:
-        return error("gyro_characterize", f"--workers {args.workers}: allowed: >= 1", ExitCode.BAD_INPUT)
     options = (args.out, args.quick, args.graph, args.allan_seconds, args.temperature, args.drift_std,
                tuple(args.config))
     try:
