@@ -390,6 +390,11 @@ def test_a_bag_that_exists_is_refused_and_parameters_do_not_change_under_way(gyr
     with pytest.raises(ParameterError, match="parameter 'gyro.bag'"):
         gyro({"gyro.bag": str(tmp_path / "taken")})
     assert (tmp_path / "taken" / "keep.txt").read_text() == "mine"
+    (tmp_path / "recorded").mkdir()  # a bag (its metadata.yaml): a new bag inside it is refused
+    (tmp_path / "recorded" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    with pytest.raises(ParameterError, match="lies inside the bag"):
+        gyro({"gyro.bag": str(tmp_path / "recorded" / "imu")})
+    assert sorted(p.name for p in (tmp_path / "recorded").iterdir()) == ["metadata.yaml"]
     g = gyro({"use_sim_time": True})
     result = g.node.set_parameters([Parameter("adaptation.gamma_d", value=5.0)])[0]
     assert not result.successful and "takes its parameters at start" in result.reason

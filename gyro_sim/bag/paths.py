@@ -22,6 +22,9 @@ def check_bag_path(path: Path, name: str = "parameter 'recorder.path'") -> None:
     if path.exists():
         raise ParameterError(f"{name} = '{path}' exists; allowed: a path that does not exist "
                              "yet (rosbag2 does not overwrite a bag either)")
+    inside = bag_around(path)
+    if inside is not None:
+        raise ParameterError(f"{name} = '{path}' lies inside the bag {inside}; allowed: a path outside any bag")
     ancestor = path.parent
     while not ancestor.exists() and ancestor != ancestor.parent:  # missing directories are created, as rosbag2 does
         ancestor = ancestor.parent
@@ -29,6 +32,11 @@ def check_bag_path(path: Path, name: str = "parameter 'recorder.path'") -> None:
         raise ParameterError(f"{name} = '{path}': '{ancestor}' is not a directory")
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise ParameterError(f"{name} = '{path}': the directory '{ancestor}' is not writable")
+
+
+def bag_around(path: Path) -> Path | None:
+    """The bag directory ``path`` lies in (one holding metadata.yaml or an .mcap/.db3 file), if any."""
+    return next((p for p in path.parents if (p / "metadata.yaml").exists() or has_storage(p)), None)
 
 
 def has_storage(path: str | Path) -> bool:

@@ -12,7 +12,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, Protocol
 
-from gyro_sim.bag.paths import has_storage
+from gyro_sim.bag.paths import bag_around
 from gyro_sim.core.exit_codes import ExitCode
 
 
@@ -70,11 +70,6 @@ def output_dir(path: Path, option: str = "--out") -> Path:
     return path
 
 
-def _in_bag(path: Path) -> Path | None:
-    """The bag directory ``path`` lies in (one holding metadata.yaml or an .mcap/.db3 file), if any."""
-    return next((p for p in path.parents if (p / "metadata.yaml").exists() or has_storage(p)), None)
-
-
 def output_file(path: Path, option: str, inputs: Sequence[Path] = (), force: bool = False,
                 bag: Path | None = None) -> None:
     """Check, before any work, that the tool may write the file ``path``; else ``OutputError`` in one line.
@@ -92,7 +87,7 @@ def output_file(path: Path, option: str, inputs: Sequence[Path] = (), force: boo
         b = bag.resolve()
         if target == b or b in target.parents:
             raise OutputError(f"{option} {path} lies in the run's bag --bag {bag}; choose a path outside it")
-    inside = _in_bag(target)
+    inside = bag_around(target)
     if inside is not None:
         raise OutputError(f"{option} {path} lies in the bag {inside}: a file there would corrupt it; choose a "
                           "path outside it")
