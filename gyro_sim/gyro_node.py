@@ -150,7 +150,8 @@ class GyroNode(ProcessNode):
         return (f"gyro axes {gyro.axes}: law {cfg.law.name} + {cfg.estimator_method}, 'imu' at "
                 f"{1e9 / (gyro.every * gyro.dt_ns):g} Hz on '{self.resolve_topic_name(IMU)}' (frame "
                 f"'{self._codec.frame_id}'), {rate}, paced to "
-                + ("/clock (use_sim_time)" if self.sim_time else "wall time"))
+                + ("/clock (use_sim_time)" if self.sim_time else "wall time")
+                + f"; compiled loop loaded in {self.warm_s:.2f} s")
 
     def summary_line(self) -> str:
         """What the gyro did."""
