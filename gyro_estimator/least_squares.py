@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from gyro_estimator.codes import EstimatorCode
 from gyro_sim.core.adaptation import AdaptationGains
-from gyro_sim.core.compiled import kernel
+from gyro_sim.core.compiled import inline_kernel, kernel
 from gyro_sim.core.model import Matrix, PlantParameters, Vector, from_vector, to_vector
 
 PARAMETERS = 9
@@ -44,6 +44,9 @@ OMEGA = 6
 RESIDUAL_PRIOR = 1e-8
 """Weight of the prior once it is dropped: it only decides directions the data leave open
 (a run that does not excite them), and biases the rest by ~1e-10 relative."""
+RESOLVE_PERIODS = 1000.0
+"""P and θ̂ are recomputed from the sums every this many periods (``least_squares_step``): ~1.3 µs once, against
+the rank-2 update's ~0.2 µs a period; it bounds the updates' rounding to what 1,000 of them accumulate."""
 MAX_JUMPS = 256
 """Jumps of d̄ whose periods are kept per member (all are counted)."""
 
@@ -56,8 +59,9 @@ MEMORIES = (1.0, 0.5, 0.25, 2.0, 4.0)
 """The output's memories, in units of ``output_periods``: o_τ is the output, the others measure its lag."""
 SHORTEST = 2
 """Index of the shortest of ``MEMORIES``: the output's σ̂ comes from its residuals."""
-OUTPUT_SUMS = len(MEMORIES) * (PARAMETERS + 1)
-"""Rows of a member's output sums: Σw φᵀφ and Σw φᵀy for each of ``MEMORIES``."""
+OUTPUT_SUMS = (PARAMETERS + 1, PARAMETERS, len(MEMORIES))
+"""Shape of a member's output sums: [i, j, n] = Σw φᵀφ (i ≤ j < 9, the upper triangle) and [9, j, n] = Σw φᵀy, of
+memory n of ``MEMORIES`` (the memories innermost: one period adds the same product to all five, in SIMD)."""
 
 
 def _noise(*combinations: tuple[float, ...]) -> float:
@@ -176,43 +180,82 @@ def fisher_information(phi: NDArray[np.float64], noise_std: float) -> Matrix:
     return info
 
 
-@kernel
-def spd_inverse(a: NDArray[np.float64], out: NDArray[np.float64], low: NDArray[np.float64],
-                inv_low: NDArray[np.float64]) -> bool:
-    """Write a⁻¹ into out for a symmetric positive definite a, by Cholesky (False, out NaN, if a is not SPD).
+@inline_kernel
+def factor_into(a: NDArray[np.float64], scale: NDArray[np.float64], prior_diag: NDArray[np.float64], weight: float,
+                low: NDArray[np.float64]) -> bool:
+    """Write into low the lower Cholesky factor L of S (A + weight·Λ) S, S = diag(scale), Λ = diag(prior_diag).
 
-    ``low`` and ``inv_low`` are n×n scratch space (L and L⁻¹).
+    Only the upper triangle of the symmetric ``a`` is read. False (low NaN) if the matrix is not positive
+    definite.
     """
-    n = a.shape[0]
-    low[:] = 0.0
+    n = PARAMETERS
     for j in range(n):
-        s = a[j, j]
+        s = scale[j] * a[j, j] * scale[j] + scale[j] * (weight * prior_diag[j]) * scale[j]
         for k in range(j):
             s -= low[j, k] * low[j, k]
         if not s > 0.0:
-            out[:] = np.nan
+            low[:] = np.nan
             return False
         d = np.sqrt(s)
         low[j, j] = d
         for i in range(j + 1, n):
-            s = a[i, j]
+            s = scale[i] * a[j, i] * scale[j]
             for k in range(j):
                 s -= low[i, k] * low[j, k]
             low[i, j] = s / d
-    inv_low[:] = 0.0  # L⁻¹, lower triangular
-    for j in range(n):
+            low[j, i] = 0.0
+    return True
+
+
+@inline_kernel
+def solve_lower(low: NDArray[np.float64], b: NDArray[np.float64], out: NDArray[np.float64], first: int) -> None:
+    """Write L⁻¹ b into out, for a b whose entries before ``first`` are zero (those of out are then zero too)."""
+    n = PARAMETERS
+    for i in range(first):
+        out[i] = 0.0
+    for i in range(first, n):
+        s = b[i]
+        for k in range(first, i):
+            s -= low[i, k] * out[k]
+        out[i] = s / low[i, i]
+
+
+@inline_kernel
+def solve_upper(low: NDArray[np.float64], v: NDArray[np.float64], out: NDArray[np.float64], last: int) -> None:
+    """Write the entries from ``last`` on of L⁻ᵀ v into out[last:] (they need no earlier one)."""
+    n = PARAMETERS
+    for i in range(n - 1, last - 1, -1):
+        s = v[i]
+        for k in range(i + 1, n):
+            s -= low[k, i] * out[k]
+        out[i] = s / low[i, i]
+
+
+@inline_kernel
+def scaled_inverse(a: NDArray[np.float64], scale: NDArray[np.float64], prior_diag: NDArray[np.float64],
+                   weight: float, work: NDArray[np.float64], out: NDArray[np.float64]) -> bool:
+    """Write S (S (A + weight·Λ) S)⁻¹ S into out, by Cholesky in the prior's units (False, out NaN, if not SPD).
+
+    ``work`` is (≥ 2, 9, 9) scratch space: L and L⁻¹.
+    """
+    n = PARAMETERS
+    low, inv_low = work[0], work[1]
+    if not factor_into(a, scale, prior_diag, weight, low):
+        out[:] = np.nan
+        return False
+    for j in range(n):  # L⁻¹, lower triangular
         inv_low[j, j] = 1.0 / low[j, j]
         for i in range(j + 1, n):
             s = 0.0
             for k in range(j, i):
                 s -= low[i, k] * inv_low[k, j]
             inv_low[i, j] = s / low[i, i]
-    for i in range(n):  # a⁻¹ = L⁻ᵀ L⁻¹, symmetric by construction
+    for i in range(n):  # (L Lᵀ)⁻¹ = L⁻ᵀ L⁻¹, symmetric by construction
         for j in range(i + 1):
             s = 0.0
             for k in range(i, n):
                 s += inv_low[k, i] * inv_low[k, j]
-            out[i, j] = out[j, i] = s
+            out[i, j] = out[j, i] = scale[i] * s * scale[j]
     return True
 
 
@@ -281,26 +324,15 @@ def _eliminate_disturbance(info: NDArray[np.float64], rhs: NDArray[np.float64], 
         for j in range(7):
             info[i, j] -= coupling[i, 0] * info[7, j] + coupling[i, 1] * info[8, j]
         rhs[i] -= coupling[i, 0] * r0 + coupling[i, 1] * r1
+    for i in range(7):  # the two sides' rounding differs: keep M exactly symmetric
+        for j in range(i):
+            info[i, j] = info[j, i]
     info[7:, :] = 0.0
     info[:, 7:] = 0.0
     for i in range(7, PARAMETERS):  # keeps M invertible until the new d̄'s first equations are in
         info[i, i] = prior_diag[i]
         rhs[i] = prior_diag[i] * theta0[i]
     return float(explained)
-
-
-@kernel
-def _scaled_inverse(info: NDArray[np.float64], scale: NDArray[np.float64], prior_diag: NDArray[np.float64],
-                    weight: float, work: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(M + weight·Λ)⁻¹ in the prior's units, S (M + weight·Λ) S with S = diag(scale), into ``work[3]``."""
-    scaled = work[2]
-    inverse: NDArray[np.float64] = work[3]
-    for i in range(PARAMETERS):
-        for j in range(PARAMETERS):
-            scaled[i, j] = scale[i] * info[i, j] * scale[j]
-        scaled[i, i] += scale[i] * (weight * prior_diag[i]) * scale[i]
-    spd_inverse(scaled, inverse, work[0], work[1])
-    return inverse
 
 
 @kernel
@@ -313,24 +345,31 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     """Take in x_k; with x_{k−1} and u_{k−1} (``has_u``) it adds the equations of period k − 1 and re-solves.
 
     θ̂ solves (M + Λ) θ̂ = r + Λ θ̂_0, where the prior information Λ = diag(prior 1σ)⁻² acts in full
-    for ``prior_periods`` and at ``RESIDUAL_PRIOR`` after; (M + Λ) is inverted in the prior's units.
-    ``work`` is scratch space of shape (5, 9, 9). ``out_sums`` (``OUTPUT_SUMS``×9, or empty: no rate output) take
+    for ``prior_periods`` and at ``RESIDUAL_PRIOR`` after. A period's two equations Φ (2×9) move θ̂ and
+    P = (M + Λ)⁻¹ by the rank-2 update of recursive least squares, K = P Φᵀ S⁻¹ with S = Φ P Φᵀ + I,
+    θ̂ += K (y − Φ θ̂), P −= K Φ P (~400 multiply-adds, no division but S's); the jump test reads the same
+    S. Every ``RESOLVE_PERIODS`` periods, and wherever M changes otherwise (forgetting: every period; a
+    jump of d̄; the prior dropped), P is recomputed from M by Cholesky in the prior's units and θ̂ = P (r +
+    Λ θ̂_0), so the rounding of the updates never accumulates over more than ``RESOLVE_PERIODS`` periods.
+    ``work`` is scratch space of shape (5, 9, 9). ``out_sums`` (shape ``OUTPUT_SUMS``, or 0 rows: no rate output) take
     the same equations with the rate output's weights (``least_squares_output``; the upper triangles of
-    Σw φᵀφ only, which the output mirrors: 16 % of a step for five memories). They do not follow
+    Σw φᵀφ only: 16 % of a step for five memories). They do not follow
     the jumps of d̄: the jump test also fires on a change of the rate (its innovation is Φ_Ω ΔΩ_z; 98
     jumps in the 7 ms after a noise-free step of 5 rad/s, measured), which would wipe the output's
     information; a true step of d̄ is then a transient of the output that fades with its memory.
     """
     had_last = scalars[_HAS_LAST] != 0.0
     prev = (last[0], last[1], last[2], last[3])
-    last[:] = x
+    for i in range(4):  # a loop: numba's slice copy checks for overlap and costs ~70 ns
+        last[i] = x[i]
     scalars[_HAS_LAST] = 1.0
     if not had_last or not has_u:
         return
-    phi, y, z = work[4, :2], work[4, 2, :2], work[4, 3]
+    phi, y, gain = work[4, :2], work[4, 2, :2], work[4, 3:5]
     regression(prev[0], prev[1], prev[2], prev[3], x[0], x[1], x[2], x[3], u0, u1, dt, phi, y)
     forgetting = settings[_FORGETTING]
-    if forgetting != 1.0:
+    resolve = forgetting != 1.0
+    if resolve:
         # The degrees of freedom are discounted with the sums: σ̂² stays the residual variance per equation.
         info *= forgetting
         rhs *= forgetting
@@ -338,24 +377,29 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
         scalars[_EQUATIONS] *= forgetting
         scalars[_SQUARED] *= forgetting * forgetting
         scalars[_UNKNOWNS] = PARAMETERS + (scalars[_UNKNOWNS] - PARAMETERS) * forgetting
+    # the innovation n = y − Φ θ̂, G = P Φᵀ and S = Φ P Φᵀ + I, of the estimate before this period
+    n0, n1 = y[0], y[1]
+    s00, s01, s11 = 1.0, 0.0, 1.0
+    for i in range(PARAMETERS):
+        n0 -= phi[0, i] * theta[i]
+        n1 -= phi[1, i] * theta[i]
+        p0, p1 = 0.0, 0.0
+        for j in range(PARAMETERS):
+            p0 += cov[i, j] * phi[0, j]
+            p1 += cov[i, j] * phi[1, j]
+        gain[0, i], gain[1, i] = p0, p1
+        s00 += phi[0, i] * p0
+        s01 += phi[0, i] * p1
+        s11 += phi[1, i] * p1
+    det = s00 * s11 - s01 * s01
     if settings[_JUMP_THRESHOLD] > 0.0 and scalars[_PERIODS] >= settings[_PRIOR_PERIODS]:
-        n0, n1 = y[0], y[1]  # the innovation y − Φ θ̂ and its covariance S = Φ P Φᵀ + I
-        s00, s01, s11 = 1.0, 0.0, 1.0
-        for i in range(PARAMETERS):
-            n0 -= phi[0, i] * theta[i]
-            n1 -= phi[1, i] * theta[i]
-            p0, p1 = 0.0, 0.0
-            for j in range(PARAMETERS):
-                p0 += cov[i, j] * phi[0, j]
-                p1 += cov[i, j] * phi[1, j]
-            s00 += phi[0, i] * p0
-            s01 += phi[0, i] * p1
-            s11 += phi[1, i] * p1
-        det = s00 * s11 - s01 * s01
         chi2 = (n0 * (s11 * n0 - s01 * n1) + n1 * (s00 * n1 - s01 * n0)) / det
-        variance = max(residual_variance(info, rhs, theta, scalars, settings), settings[_NOISE_FLOOR] ** 2)
-        if chi2 > settings[_JUMP_THRESHOLD] * variance:
+        floor = settings[_NOISE_FLOOR] ** 2
+        # σ̂² ≥ the floor: below the floor's threshold no σ̂² can call it a jump (it need not be computed)
+        if chi2 > settings[_JUMP_THRESHOLD] * floor and chi2 > settings[_JUMP_THRESHOLD] * max(
+                residual_variance(info, rhs, theta, scalars, settings), floor):
             scalars[_YY] -= _eliminate_disturbance(info, rhs, theta0, prior_diag)
+            resolve = True
             scalars[_UNKNOWNS] += 2.0
             count = int(scalars[_JUMPS])
             if count < len(jumps):
@@ -369,16 +413,14 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     if out_sums.shape[0] > 0:
         decay = settings[_OUTPUT_DECAY]
         decays = settings[_OUTPUT_DECAY:_OUTPUT_DECAY + len(MEMORIES)]
-        for i in range(PARAMETERS):  # the upper triangle only (least_squares_output mirrors it)
+        for i in range(PARAMETERS):  # the upper triangle only (least_squares_output reads it)
             for j in range(i, PARAMETERS):
                 p = phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j]
                 for n in range(len(MEMORIES)):
-                    row = n * (PARAMETERS + 1) + i
-                    out_sums[row, j] = decays[n] * out_sums[row, j] + p
+                    out_sums[i, j, n] = decays[n] * out_sums[i, j, n] + p
             p = phi[0, i] * y[0] + phi[1, i] * y[1]
             for n in range(len(MEMORIES)):
-                row = n * (PARAMETERS + 1) + PARAMETERS
-                out_sums[row, i] = decays[n] * out_sums[row, i] + p
+                out_sums[PARAMETERS, i, n] = decays[n] * out_sums[PARAMETERS, i, n] + p
         scalars[_OUT_W] = decay * scalars[_OUT_W] + 1.0
         scalars[_OUT_W2] = decay * decay * scalars[_OUT_W2] + 1.0
         short = settings[_OUTPUT_DECAY + SHORTEST]
@@ -387,16 +429,25 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     scalars[_EQUATIONS] += 2.0
     scalars[_SQUARED] += 2.0
     scalars[_PERIODS] += 1.0
-    weight = 1.0 if scalars[_PERIODS] <= settings[_PRIOR_PERIODS] else RESIDUAL_PRIOR
-    inverse = _scaled_inverse(info, scale, prior_diag, weight, work)
+    periods = scalars[_PERIODS]
+    weight = 1.0 if periods <= settings[_PRIOR_PERIODS] else RESIDUAL_PRIOR
+    if resolve or periods == settings[_PRIOR_PERIODS] + 1.0 or periods % RESOLVE_PERIODS == 0.0:
+        scaled_inverse(info, scale, prior_diag, weight, work, cov)
+        for i in range(PARAMETERS):
+            t = 0.0
+            for j in range(PARAMETERS):
+                t += cov[i, j] * (rhs[j] + weight * prior_diag[j] * theta0[j])
+            theta[i] = t
+        return
+    # K = G S⁻¹; θ̂ += K n; P −= K Gᵀ (the upper triangle, mirrored: P stays exactly symmetric)
+    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
     for i in range(PARAMETERS):
-        z[i] = scale[i] * (rhs[i] + weight * prior_diag[i] * theta0[i])
-    for i in range(PARAMETERS):
-        t = 0.0
-        for j in range(PARAMETERS):
-            cov[i, j] = scale[i] * inverse[i, j] * scale[j]
-            t += inverse[i, j] * z[j]
-        theta[i] = scale[i] * t
+        k0 = gain[0, i] * i00 + gain[1, i] * i01
+        k1 = gain[0, i] * i01 + gain[1, i] * i11
+        theta[i] += k0 * n0 + k1 * n1
+        for j in range(i, PARAMETERS):
+            cov[i, j] -= k0 * gain[0, j] + k1 * gain[1, j]
+            cov[j, i] = cov[i, j]
 
 
 @kernel
@@ -406,38 +457,40 @@ def least_squares_output(info: NDArray[np.float64], rhs: NDArray[np.float64], th
                          scale: NDArray[np.float64], work: NDArray[np.float64]) -> tuple[float, float]:
     """The gyro's rate output: Ω_z of least squares over the last ``output_periods``, and its 1σ.
 
-    ``out_sums`` (``OUTPUT_SUMS``×9: Σw φᵀφ, then Σw φᵀy, for each of ``MEMORIES``) weigh each period
-    by e^(−age/memory), whatever λ, so the output o_τ is a stationary sensor signal: all nine
+    ``out_sums`` (``OUTPUT_SUMS``: Σw φᵀφ, upper triangle, and Σw φᵀy for each of ``MEMORIES``) weigh
+    each period by e^(−age/memory), whatever λ, so the output o_τ is a stationary sensor signal: all nine
     parameters re-estimated over the memory, a low-pass of the periods' information (−3 dB near
     1/(2π·memory)), unbiased by what the rate did before it. Its 1σ has two parts: the noise,
     σ̂ √(P_ΩΩ · Σw²/Σw) (σ̂ from the residuals over the shortest memory, Σw²/Σw the exponential
     weights' factor), and the lag of a changing rate: b² + m² (``LAG``, ``MARGIN``) where it exceeds
     ``LAG_GATE`` times its noise, else the quiet b_q² (``QUIET_LAG``) where that does, less that
-    gate: 1σ² = noise² + lag². Until the prior is dropped the output is θ̂_Ω with its 1σ.
+    gate: 1σ² = noise² + lag². Until the prior is dropped the output is θ̂_Ω with its 1σ. Each memory's
+    fit is a Cholesky factor and triangular solves (Ω_z alone needs the back substitution's last three
+    entries), no inverse.
     """
     if scalars[_PERIODS] <= settings[_PRIOR_PERIODS] or scalars[_OUT_W] <= 0.0:
         sd = np.empty(PARAMETERS)
         least_squares_stddev(info, rhs, theta, cov, scalars, settings, sd)
         return theta[OMEGA], sd[OMEGA]
     rates = np.empty(len(MEMORIES))
-    fit = work[4, 3]
+    low, z, v, fit = work[0], work[4, 3], work[4, 4], work[4, 5]
     inverse_omega = 0.0
     var = settings[_NOISE_FLOOR] ** 2
     for n in range(len(MEMORIES)):
-        half = n * (PARAMETERS + 1)
-        sums = out_sums[half:half + PARAMETERS + 1]
-        for i in range(1, PARAMETERS):
-            for j in range(i):
-                sums[i, j] = sums[j, i]
-        inverse = _scaled_inverse(sums, scale, prior_diag, RESIDUAL_PRIOR, work)
-        for i in range(PARAMETERS) if n == SHORTEST else range(OMEGA, OMEGA + 1):  # all nine for σ̂², else Ω_z
-            t = 0.0
-            for j in range(PARAMETERS):
-                t += inverse[i, j] * (scale[j] * (sums[PARAMETERS, j] + RESIDUAL_PRIOR * prior_diag[j] * theta0[j]))
-            fit[i] = scale[i] * t
+        sums = out_sums[:, :, n]
+        factor_into(sums, scale, prior_diag, RESIDUAL_PRIOR, low)
+        for j in range(PARAMETERS):
+            z[j] = scale[j] * (sums[PARAMETERS, j] + RESIDUAL_PRIOR * prior_diag[j] * theta0[j])
+        solve_lower(low, z, v, 0)
+        solve_upper(low, v, fit, 0 if n == SHORTEST else OMEGA)  # all nine for σ̂², else Ω_z
+        for i in range(0 if n == SHORTEST else OMEGA, PARAMETERS):
+            fit[i] = scale[i] * fit[i]
         rates[n] = fit[OMEGA]
-        if n == 0:
-            inverse_omega = max(inverse[OMEGA, OMEGA], 0.0) * scale[OMEGA] ** 2
+        if n == 0:  # P_ΩΩ = |L⁻¹ e_Ω|² scale_Ω²
+            z[:] = 0.0
+            z[OMEGA] = 1.0
+            solve_lower(low, z, v, OMEGA)
+            inverse_omega = (v[6] * v[6] + v[7] * v[7] + v[8] * v[8]) * scale[OMEGA] ** 2
         if n == SHORTEST:
             # σ̂² from the shortest memory's own residuals: the misfit of a changing rate (that the all-data
             # fit keeps for ever after a step) leaves it 4 times faster than the output's memory.
@@ -445,7 +498,7 @@ def least_squares_output(info: NDArray[np.float64], rhs: NDArray[np.float64], th
             for i in range(PARAMETERS):
                 row = 0.0
                 for j in range(PARAMETERS):
-                    row += sums[i, j] * fit[j]
+                    row += (sums[j, i] if j < i else sums[i, j]) * fit[j]
                 ssr += fit[i] * (row - 2.0 * sums[PARAMETERS, i])
             dof = 2.0 * scalars[_SHORT_W] - PARAMETERS
             if dof > 0.0:
@@ -483,7 +536,7 @@ class LeastSquaresState(NamedTuple):
     theta: NDArray[np.float64]
     """θ̂, shape (N, 9)."""
     covariance: NDArray[np.float64]
-    """(M + Λ)⁻¹: the covariance of θ̂ for unit noise (times σ̂² for the real one), (N, 9, 9)."""
+    """P = (M + Λ)⁻¹: the covariance of θ̂ for unit noise (times σ̂² for the real one), (N, 9, 9)."""
     last: NDArray[np.float64]
     """x_{k−1}, (N, 4)."""
     scalars: NDArray[np.float64]
@@ -493,7 +546,7 @@ class LeastSquaresState(NamedTuple):
     work: NDArray[np.float64]
     """Scratch space of ``least_squares_step``, (N, 5, 9, 9)."""
     out_sums: NDArray[np.float64]
-    """The rate output's weighted sums (``least_squares_output``), (N, ``OUTPUT_SUMS``, 9)."""
+    """The rate output's weighted sums (``least_squares_output``), (N, *``OUTPUT_SUMS``)."""
 
     @classmethod
     def create(cls, initial: NDArray[np.float64], nominal_diagonals: NDArray[np.float64],
@@ -524,7 +577,7 @@ class LeastSquaresState(NamedTuple):
                    last=np.zeros((members, 4)), scalars=scalars,
                    jump_periods=np.full((members, MAX_JUMPS), -1, dtype=np.int64),
                    work=np.empty((members, 5, PARAMETERS, PARAMETERS)),
-                   out_sums=np.zeros((members, OUTPUT_SUMS, PARAMETERS)))
+                   out_sums=np.zeros((members, *OUTPUT_SUMS)))
 
     @classmethod
     def of(cls, initial: list[PlantParameters], settings: LeastSquaresSettings) -> LeastSquaresState:

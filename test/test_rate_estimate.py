@@ -222,3 +222,49 @@ def test_the_readme_preset_datasheets_are_gyro_characterize_output():
     readme = (root / "README.md").read_text().splitlines()
     start = readme.index(table[0])
     assert readme[start:start + len(table)] == table
+
+
+@pytest.mark.parametrize("horizon", [0.999, 5.5, 20.999])
+def test_the_rank_2_updates_equal_the_exact_solution_of_the_sums(horizon):
+    """θ̂ and P of the recursive updates equal (M + wΛ)⁻¹ (r + wΛθ̂_0) solved anew by numpy (LU).
+
+    At 998 and 499 updates since the last re-solve (every ``RESOLVE_PERIODS``) and before the prior is dropped
+    (paper_300k: 300 K, correction on): θ̂ within 1e-8 of its unit-noise 1σ √P_ii (measured ≤ 5e-11), P within
+    1e-10 of √(P_ii P_jj) (measured ≤ 3e-12).
+    """
+    from gyro_estimator.least_squares import RESIDUAL_PRIOR
+    from gyro_sim.loop.members import Members
+
+    cfg = LoopConfig.from_files(CONFIG / "abc.yaml", CONFIG / "gyros" / "paper_300k.yaml",
+                                overrides={"horizon": horizon})
+    members = Members([cfg])
+    members.run()
+    ls = members.ls
+    weight = 1.0 if ls.periods <= cfg.least_squares.prior_periods else RESIDUAL_PRIOR
+    info = ls.info[0] + np.diag(weight * ls.prior_diag[0])
+    exact = np.linalg.solve(info, ls.rhs[0] + weight * ls.prior_diag[0] * ls.theta0[0])
+    covariance = np.linalg.inv(info)
+    unit = np.sqrt(np.diag(covariance))
+    assert np.max(np.abs(members.theta[0] - exact) / unit) < 1e-8
+    assert np.max(np.abs(ls.covariance[0] - covariance) / np.outer(unit, unit)) < 1e-10
+    assert np.array_equal(ls.covariance[0], ls.covariance[0].T)  # kept exactly symmetric
+
+
+def test_a_recording_computes_the_rate_output_only_where_asked():
+    """``output_every``: least squares' rate output at the steps (k + 1) % N == 0 only, NaN between.
+
+    There the same bits as computed every step; every other recorded array the same.
+    """
+    from gyro_sim.loop.members import Members
+
+    cfg = LoopConfig.from_files(CONFIG / "abc.yaml", CONFIG / "gyros" / "paper_300k.yaml", overrides={"horizon": 3.0})
+    every, sampled = Members([cfg]), Members([cfg])
+    every.run(record=True)
+    sampled.run(record=True, output_every=cfg.imu_periods)
+    assert every.recording is not None and sampled.recording is not None
+    due = (np.arange(cfg.steps) + 1) % cfg.imu_periods == 0
+    assert due.sum() == 3
+    assert np.array_equal(sampled.recording.output[0, due], every.recording.output[0, due])
+    assert np.isnan(sampled.recording.output[0, ~due]).all()
+    for kept, full in zip(sampled.recording.arrays[:4], every.recording.arrays[:4], strict=True):
+        assert np.array_equal(kept, full)

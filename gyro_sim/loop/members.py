@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from gyro_estimator.codes import EstimatorCode
 from gyro_estimator.demodulator import SUMS, settings_of
 from gyro_estimator.estimators import ESTIMATORS
-from gyro_estimator.least_squares import PARAMETERS, LeastSquaresState, least_squares_stddev
+from gyro_estimator.least_squares import OUTPUT_SUMS, PARAMETERS, LeastSquaresState, least_squares_stddev
 from gyro_sim.core.actuator import ActuatorStream
 from gyro_sim.core.disturbance import DisturbanceStream
 from gyro_sim.core.drift import DriftStream
@@ -67,11 +67,17 @@ def actuator_settings(cfg: LoopConfig) -> NDArray[np.float64]:
     return np.array([a.lsb(cfg.physical), quantiser(a.bits, a.full_scale)[1], a.sigma(cfg.physical, cfg.dt)])
 
 
-def recording_of(members: int, steps: int) -> Recording:
-    """A ``Recording`` of ``steps`` steps for ``members`` (0 steps: a chunk that keeps nothing)."""
+def recording_of(members: int, steps: int, output_every: int = 1) -> Recording:
+    """A ``Recording`` of ``steps`` steps for ``members`` (0 steps: a chunk that keeps nothing).
+
+    ``output_every``: least squares' rate output is kept at the steps k with (k + 1) % output_every == 0 (NaN
+    at the others).
+    """
+    if output_every < 1:
+        raise ValueError(f"output_every must be at least 1, not {output_every}")
     return Recording(np.empty((members, steps, 4)), np.empty((members, steps, 2)),
                      np.empty((members, steps, PARAMETERS)), np.empty((members, steps, PARAMETERS)),
-                     np.empty((members, steps, 2)))
+                     np.empty((members, steps, 2)), output_every)
 
 
 def _stack(values: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
@@ -161,7 +167,8 @@ class Members:
 
     def run(self, record: bool = False, chunk: int = CHUNK, mean_every: int = 0,
             on_chunk: Callable[[int, NDArray[np.float64]], None] | None = None,
-            recording: Recording | None = None, prefetch: bool = False, until_diverged: bool = False) -> None:
+            recording: Recording | None = None, prefetch: bool = False, until_diverged: bool = False,
+            output_every: int = 1) -> None:
         """Run every member to the end of the horizon.
 
         Args:
@@ -177,18 +184,22 @@ class Members:
                 thread while this one runs (the reference's sin/cos alone take longer than the laws).
             until_diverged: Stop after the chunk in which the last member diverged (``diverged_at``), as the
                 graph stops; the steps after it are not run (nor recorded).
+            output_every: With ``record``, least squares' rate output (five fits a step, ~4× its update) is
+                computed and kept at the steps k with (k + 1) % output_every == 0 only, NaN at the others: a
+                bag keeps one an ``imu`` interval (``cfg.imu_periods``). Ignored if ``recording`` is given
+                (its own ``output_every``).
         """
         n, steps = self.count, self.steps
         if record and recording is None:
-            recording = recording_of(n, steps)
+            recording = recording_of(n, steps, output_every)
         self.recording = recording
         omega_sum, omega_count = np.zeros(n), np.zeros(n, dtype=np.int64)
         means = np.empty((n, chunk // mean_every + 1 if mean_every > 0 else 0, 2))
         width = chunk if record else 0
-        outs = recording_of(n, width)
+        outs = recording_of(n, width, recording.output_every if recording is not None else 1)
         # runs without a rate output skip its sums
         estimator = self.est if record or mean_every > 0 else self.est._replace(
-            least_squares=self.ls._replace(out_sums=np.zeros((n, 0, PARAMETERS))))
+            least_squares=self.ls._replace(out_sums=np.zeros((n, 0, *OUTPUT_SUMS[1:]))))
         pool = ThreadPoolExecutor(1) if prefetch else None
         try:
             upcoming = pool.submit(self.chunk_inputs, self.k, min(self.k + chunk, steps)) if pool is not None else None
@@ -203,7 +214,7 @@ class Members:
                 self.run_chunk(inputs, k1, outs, RateMeans(mean_every, omega_sum, omega_count, means, written),
                                estimator)
                 if record and recording is not None:
-                    for full, part in zip(recording, outs, strict=True):
+                    for full, part in zip(recording.arrays, outs.arrays, strict=True):
                         full[:, k0:k1] = part[:, :k1 - k0]
                 if on_chunk is not None:
                     on_chunk(k1, means[:, :int(written.max())] if mean_every > 0 else means[:, :0])
