@@ -31,6 +31,8 @@ RUNS = {
     "ftr 300 K xyz": ([CONFIG / "abc.yaml", CONFIG / "ftr.yaml"], ["-p", "noise.temperature:=300.0",
                                                                    "-p", "gyro.axes:=['x', 'y', 'z']"]),
     "least squares 300 K z": ([CONFIG / "abc.yaml", CONFIG / "gyros" / "paper_300k.yaml"], []),
+    "least squares 300 K xyz": ([CONFIG / "abc.yaml", CONFIG / "gyros" / "paper_300k.yaml"],
+                                ["-p", "gyro.axes:=['x', 'y', 'z']"]),
 }
 
 

@@ -40,6 +40,11 @@ from gyro_sim.core.model import Matrix, PlantParameters, Vector, from_vector, to
 
 PARAMETERS = 9
 """θ = (D_xx, D_xy, D_yy, K_xx, K_xy, K_yy, Ω_z, d̄_x, d̄_y)."""
+ROW_COLUMNS = ((0, 1, 3, 4, 6, 7), (1, 2, 4, 5, 6, 8))
+"""The entries of θ each of a period's two equations involves (``regression``: the others are 0 in Φ)."""
+PAIRS = tuple((i, j) for i in range(PARAMETERS) for j in range(i, PARAMETERS)
+              if any(i in row and j in row for row in ROW_COLUMNS))
+"""The (i, j), i ≤ j, where Φᵀ Φ can be non-zero (36 of the upper triangle's 45)."""
 OMEGA = 6
 RESIDUAL_PRIOR = 1e-8
 """Weight of the prior once it is dropped: it only decides directions the data leave open
@@ -384,8 +389,9 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
         n0 -= phi[0, i] * theta[i]
         n1 -= phi[1, i] * theta[i]
         p0, p1 = 0.0, 0.0
-        for j in range(PARAMETERS):
+        for j in ROW_COLUMNS[0]:
             p0 += cov[i, j] * phi[0, j]
+        for j in ROW_COLUMNS[1]:
             p1 += cov[i, j] * phi[1, j]
         gain[0, i], gain[1, i] = p0, p1
         s00 += phi[0, i] * p0
@@ -405,22 +411,30 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
             if count < len(jumps):
                 jumps[count] = int(scalars[_PERIODS])
             scalars[_JUMPS] += 1.0
-    for i in range(PARAMETERS):
-        for j in range(PARAMETERS):
-            info[i, j] += phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j]
-        rhs[i] += phi[0, i] * y[0] + phi[1, i] * y[1]
+    for r in range(2):
+        for i in ROW_COLUMNS[r]:
+            for j in ROW_COLUMNS[r]:
+                info[i, j] += phi[r, i] * phi[r, j]
+            rhs[i] += phi[r, i] * y[r]
     scalars[_YY] += y[0] * y[0] + y[1] * y[1]
     if out_sums.shape[0] > 0:
         decay = settings[_OUTPUT_DECAY]
-        decays = settings[_OUTPUT_DECAY:_OUTPUT_DECAY + len(MEMORIES)]
-        for i in range(PARAMETERS):  # the upper triangle only (least_squares_output reads it)
-            for j in range(i, PARAMETERS):
-                p = phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j]
-                for n in range(len(MEMORIES)):
-                    out_sums[i, j, n] = decays[n] * out_sums[i, j, n] + p
+        # the five memories' decays spelt out (a loop over them costs a third more)
+        d0, d1, d2, d3, d4 = settings[_OUTPUT_DECAY:_OUTPUT_DECAY + len(MEMORIES)]
+        for i, j in PAIRS:  # the upper triangle only (least_squares_output reads it); the others stay 0
+            p = phi[0, i] * phi[0, j] + phi[1, i] * phi[1, j]
+            out_sums[i, j, 0] = d0 * out_sums[i, j, 0] + p
+            out_sums[i, j, 1] = d1 * out_sums[i, j, 1] + p
+            out_sums[i, j, 2] = d2 * out_sums[i, j, 2] + p
+            out_sums[i, j, 3] = d3 * out_sums[i, j, 3] + p
+            out_sums[i, j, 4] = d4 * out_sums[i, j, 4] + p
+        for i in range(PARAMETERS):
             p = phi[0, i] * y[0] + phi[1, i] * y[1]
-            for n in range(len(MEMORIES)):
-                out_sums[PARAMETERS, i, n] = decays[n] * out_sums[PARAMETERS, i, n] + p
+            out_sums[PARAMETERS, i, 0] = d0 * out_sums[PARAMETERS, i, 0] + p
+            out_sums[PARAMETERS, i, 1] = d1 * out_sums[PARAMETERS, i, 1] + p
+            out_sums[PARAMETERS, i, 2] = d2 * out_sums[PARAMETERS, i, 2] + p
+            out_sums[PARAMETERS, i, 3] = d3 * out_sums[PARAMETERS, i, 3] + p
+            out_sums[PARAMETERS, i, 4] = d4 * out_sums[PARAMETERS, i, 4] + p
         scalars[_OUT_W] = decay * scalars[_OUT_W] + 1.0
         scalars[_OUT_W2] = decay * decay * scalars[_OUT_W2] + 1.0
         short = settings[_OUTPUT_DECAY + SHORTEST]
