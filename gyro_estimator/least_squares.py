@@ -264,7 +264,7 @@ def scaled_inverse(a: NDArray[np.float64], scale: NDArray[np.float64], prior_dia
     return True
 
 
-@kernel
+@inline_kernel
 def residual_variance(info: NDArray[np.float64], rhs: NDArray[np.float64], theta: NDArray[np.float64],
                       scalars: NDArray[np.float64], settings: NDArray[np.float64]) -> float:
     """σ̂²: the residual sum of squares of θ̂ per degree of freedom (0 while the prior holds or none).
@@ -288,7 +288,7 @@ def residual_variance(info: NDArray[np.float64], rhs: NDArray[np.float64], theta
     return float(max(ssr, 0.0) / dof)
 
 
-@kernel
+@inline_kernel
 def least_squares_stddev(info: NDArray[np.float64], rhs: NDArray[np.float64], theta: NDArray[np.float64],
                          cov: NDArray[np.float64], scalars: NDArray[np.float64], settings: NDArray[np.float64],
                          out: NDArray[np.float64]) -> None:
