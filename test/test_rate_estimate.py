@@ -251,7 +251,7 @@ def test_the_rank_2_updates_equal_the_exact_solution_of_the_sums(horizon):
 
 
 def test_a_recording_computes_the_rate_output_only_where_asked():
-    """``output_every``: least squares' rate output at the steps (k + 1) % N == 0 only, NaN between.
+    """``output_every``: least squares' rate output at the steps (k + 1) % N == 0 only, NaN between (0: none).
 
     There the same bits as computed every step; every other recorded array the same.
     """
@@ -267,4 +267,9 @@ def test_a_recording_computes_the_rate_output_only_where_asked():
     assert np.array_equal(sampled.recording.output[0, due], every.recording.output[0, due])
     assert np.isnan(sampled.recording.output[0, ~due]).all()
     for kept, full in zip(sampled.recording.arrays[:4], every.recording.arrays[:4], strict=True):
+        assert np.array_equal(kept, full)
+    none = Members([cfg])  # 0: no output (nor its sums)
+    none.run(record=True, output_every=0)
+    assert none.recording is not None and np.isnan(none.recording.output).all()
+    for kept, full in zip(none.recording.arrays[:4], every.recording.arrays[:4], strict=True):
         assert np.array_equal(kept, full)

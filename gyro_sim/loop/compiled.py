@@ -179,8 +179,8 @@ class Recording(NamedTuple):
     """The rate output o_k after the data through x_k and its 1σ, (N, n, 2)."""
     output_every: int
     """Least squares' output (its five fits) is computed at the steps k with (k + 1) % output_every == 0 only,
-    NaN at the others (1: every step; the bag keeps one an ``imu`` interval). The other estimators' is
-    free and kept at every step."""
+    NaN at the others (1: every step; the bag keeps one an ``imu`` interval; 0: none). The other estimators'
+    is free and kept at every step."""
 
     @property
     def arrays(self) -> tuple[Array, Array, Array, Array, Array]:
@@ -403,7 +403,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 due = every > 0 and means.counts[i] == every
                 o_rate, o_sd = ths[6], NO_STDDEV
                 if ESTIMATOR == EstimatorCode.LEAST_SQUARES:
-                    if due or (record and (k + 1) % recording.output_every == 0):
+                    if due or (record and recording.output_every > 0 and (k + 1) % recording.output_every == 0):
                         o_rate, o_sd = least_squares_output(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, out_i,
                                                             theta0_i, prior_i, scale_i, work_i)
                     else:

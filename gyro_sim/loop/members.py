@@ -71,10 +71,10 @@ def recording_of(members: int, steps: int, output_every: int = 1) -> Recording:
     """A ``Recording`` of ``steps`` steps for ``members`` (0 steps: a chunk that keeps nothing).
 
     ``output_every``: least squares' rate output is kept at the steps k with (k + 1) % output_every == 0 (NaN
-    at the others).
+    at the others; 0: at none).
     """
-    if output_every < 1:
-        raise ValueError(f"output_every must be at least 1, not {output_every}")
+    if output_every < 0:
+        raise ValueError(f"output_every must be 0 (none) or more, not {output_every}")
     return Recording(np.empty((members, steps, 4)), np.empty((members, steps, 2)),
                      np.empty((members, steps, PARAMETERS)), np.empty((members, steps, PARAMETERS)),
                      np.empty((members, steps, 2)), output_every)
@@ -186,8 +186,9 @@ class Members:
                 graph stops; the steps after it are not run (nor recorded).
             output_every: With ``record``, least squares' rate output (five fits a step, ~4× its update) is
                 computed and kept at the steps k with (k + 1) % output_every == 0 only, NaN at the others: a
-                bag keeps one an ``imu`` interval (``cfg.imu_periods``). Ignored if ``recording`` is given
-                (its own ``output_every``).
+                bag keeps one an ``imu`` interval (``cfg.imu_periods``); 0: at none, and its sums are not
+                kept either (unless ``mean_every``). Ignored if ``recording`` is given (its own
+                ``output_every``).
         """
         n, steps = self.count, self.steps
         if record and recording is None:
@@ -198,7 +199,7 @@ class Members:
         width = chunk if record else 0
         outs = recording_of(n, width, recording.output_every if recording is not None else 1)
         # runs without a rate output skip its sums
-        estimator = self.est if record or mean_every > 0 else self.est._replace(
+        estimator = self.est if (record and outs.output_every > 0) or mean_every > 0 else self.est._replace(
             least_squares=self.ls._replace(out_sums=np.zeros((n, 0, *OUTPUT_SUMS[1:]))))
         pool = ThreadPoolExecutor(1) if prefetch else None
         try:

@@ -193,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
                       f"time, dt = {cfg.dt:g}): a long run; a progress line with its ETA every {PROGRESS_EVERY:g} s, "
                       "Ctrl-C ends it", file=sys.stderr, flush=True)  # in the try: a Ctrl-C right after it is caught
             members.run(record=record, chunk=LONG_CHUNK if not record else 4096, mean_every=every, on_chunk=on_chunk,
-                        prefetch=True, until_diverged=True, output_every=cfg.imu_periods)  # the bag's imu samples
+                        prefetch=True, until_diverged=True,
+                        output_every=cfg.imu_periods if args.bag else 0)  # what the bag's imu keeps
         finally:
             if out is not None:
                 out.close()
