@@ -21,7 +21,8 @@ learnt. ``regression`` gives the equations of one period and ``regressors`` thos
 whole run (for the bound).
 
 The estimator is a set of arrays (``LeastSquaresState``) and one kernel that advances it
-(``least_squares_step``): a single gyro holds a batch of one, the batch core holds N, and
+(``least_squares_step``: recursive least squares' rank-2 update of θ̂ and P, re-solved from the sums
+every ``RESOLVE_PERIODS``): a single gyro holds a batch of one, the batch core holds N, and
 both run the same kernel per member.
 """
 
@@ -356,9 +357,9 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     S. Every ``RESOLVE_PERIODS`` periods, and wherever M changes otherwise (forgetting: every period; a
     jump of d̄; the prior dropped), P is recomputed from M by Cholesky in the prior's units and θ̂ = P (r +
     Λ θ̂_0), so the rounding of the updates never accumulates over more than ``RESOLVE_PERIODS`` periods.
-    ``work`` is scratch space of shape (5, 9, 9). ``out_sums`` (shape ``OUTPUT_SUMS``, or 0 rows: no rate output) take
-    the same equations with the rate output's weights (``least_squares_output``; the upper triangles of
-    Σw φᵀφ only: 16 % of a step for five memories). They do not follow
+    ``work`` is scratch space of shape (5, 9, 9). ``out_sums`` (shape ``OUTPUT_SUMS``, or 0 rows: no rate
+    output) take the same equations with the rate output's weights (``least_squares_output``; the upper
+    triangles of Σw φᵀφ only: ~0.1 µs a step for five memories, a fifth of the step). They do not follow
     the jumps of d̄: the jump test also fires on a change of the rate (its innovation is Φ_Ω ΔΩ_z; 98
     jumps in the 7 ms after a noise-free step of 5 rad/s, measured), which would wipe the output's
     information; a true step of d̄ is then a transient of the output that fades with its memory.
