@@ -273,3 +273,5 @@ def test_a_recording_computes_the_rate_output_only_where_asked():
     assert none.recording is not None and np.isnan(none.recording.output).all()
     for kept, full in zip(none.recording.arrays[:4], every.recording.arrays[:4], strict=True):
         assert np.array_equal(kept, full)
+    with pytest.raises(ValueError, match="output_every"):
+        Members([cfg]).run(record=True, output_every=-1)
