@@ -21,7 +21,8 @@ class Trajectory:
         estimate_stddev: 1σ of each estimate, shape (N, 9), ``NO_STDDEV`` where the estimator
             gives none; None for a law without adaptation.
         rate_output: The gyro's rate output o_k after the data through x_k and its 1σ (shape (N, 2),
-            non-dimensional; ``NO_STDDEV`` where none): what 'imu' averages. None if not recorded.
+            non-dimensional; ``NO_STDDEV`` where none): what 'imu' averages or samples. Least squares'
+            is NaN at the steps a run did not ask for (``Members.run(output_every=…)``). None if not recorded.
     """
 
     time: Vector
