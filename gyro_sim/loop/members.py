@@ -184,7 +184,7 @@ class Members:
                 thread while this one runs (the reference's sin/cos alone take longer than the laws).
             until_diverged: Stop after the chunk in which the last member diverged (``diverged_at``), as the
                 graph stops; the steps after it are not run (nor recorded).
-            output_every: With ``record``, least squares' rate output (five fits a step, ~4× its update) is
+            output_every: With ``record``, least squares' rate output (five fits, ~5× its update a step) is
                 computed and kept at the steps k with (k + 1) % output_every == 0 only, NaN at the others: a
                 bag keeps one an ``imu`` interval (``cfg.imu_periods``); 0: at none, and its sums are not
                 kept either (unless ``mean_every``). Ignored if ``recording`` is given (its own
