@@ -448,10 +448,13 @@ def least_squares_step(info: NDArray[np.float64], rhs: NDArray[np.float64], thet
     weight = 1.0 if periods <= settings[_PRIOR_PERIODS] else RESIDUAL_PRIOR
     if resolve or periods == settings[_PRIOR_PERIODS] + 1.0 or periods % RESOLVE_PERIODS == 0.0:
         scaled_inverse(info, scale, prior_diag, weight, work, cov)
+        b = gain[0]  # r + wΛθ̂_0, once
+        for j in range(PARAMETERS):
+            b[j] = rhs[j] + weight * prior_diag[j] * theta0[j]
         for i in range(PARAMETERS):
             t = 0.0
             for j in range(PARAMETERS):
-                t += cov[i, j] * (rhs[j] + weight * prior_diag[j] * theta0[j])
+                t += cov[i, j] * b[j]
             theta[i] = t
         return
     # K = G S⁻¹; θ̂ += K n; P −= K Gᵀ (the upper triangle, mirrored: P stays exactly symmetric)
@@ -505,7 +508,10 @@ def least_squares_output(info: NDArray[np.float64], rhs: NDArray[np.float64], th
             z[:] = 0.0
             z[OMEGA] = 1.0
             solve_lower(low, z, v, OMEGA)
-            inverse_omega = (v[6] * v[6] + v[7] * v[7] + v[8] * v[8]) * scale[OMEGA] ** 2
+            inverse_omega = 0.0
+            for i in range(OMEGA, PARAMETERS):
+                inverse_omega += v[i] * v[i]
+            inverse_omega *= scale[OMEGA] ** 2
         if n == SHORTEST:
             # σ̂² from the shortest memory's own residuals: the misfit of a changing rate (that the all-data
             # fit keeps for ever after a step) leaves it 4 times faster than the output's memory.
