@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from gyro_estimator.least_squares import RESIDUAL_PRIOR
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 
@@ -33,10 +32,7 @@ def accuracy(steps: int, forgetting: float) -> tuple[float, float]:
     members = Members([cfg])
     members.run(prefetch=True)
     ls = members.ls
-    weight = 1.0 if ls.periods <= cfg.least_squares.prior_periods else RESIDUAL_PRIOR
-    info = ls.info[0] + np.diag(weight * ls.prior_diag[0])
-    exact = np.linalg.solve(info, ls.rhs[0] + weight * ls.prior_diag[0] * ls.theta0[0])
-    covariance = np.linalg.inv(info)
+    exact, covariance = ls.solved(0)
     unit = np.sqrt(np.diag(covariance))
     return (float(np.max(np.abs(members.theta[0] - exact) / unit)),
             float(np.max(np.abs(ls.covariance[0] - covariance) / np.outer(unit, unit))))

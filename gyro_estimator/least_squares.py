@@ -622,6 +622,18 @@ class LeastSquaresState(NamedTuple):
         """σ̂² of member i."""
         return float(residual_variance(self.info[i], self.rhs[i], self.theta[i], self.scalars[i], self.settings))
 
+    def solved(self, i: int = 0) -> tuple[Vector, Matrix]:
+        """θ̂ and P of member i solved anew from its sums by numpy (LU), (M + wΛ)⁻¹ (r + wΛθ̂_0).
+
+        The reference the recursive updates are checked against (``least_squares_step``); w is the prior's
+        weight at the member's period count.
+        """
+        weight = 1.0 if self.scalars[i, _PERIODS] <= self.settings[_PRIOR_PERIODS] else RESIDUAL_PRIOR
+        info = self.info[i] + np.diag(weight * self.prior_diag[i])
+        theta: Vector = np.linalg.solve(info, self.rhs[i] + weight * self.prior_diag[i] * self.theta0[i])
+        covariance: Matrix = np.linalg.inv(info)
+        return theta, covariance
+
 
 class LeastSquaresEstimator:
     """Least squares on every period so far, in information form, with jumps of d̄, for one gyro.

@@ -232,7 +232,6 @@ def test_the_rank_2_updates_equal_the_exact_solution_of_the_sums(horizon):
     (paper_300k: 300 K, correction on): θ̂ within 1e-8 of its unit-noise 1σ √P_ii (measured ≤ 5e-11), P within
     1e-10 of √(P_ii P_jj) (measured ≤ 3e-12).
     """
-    from gyro_estimator.least_squares import RESIDUAL_PRIOR
     from gyro_sim.loop.members import Members
 
     cfg = LoopConfig.from_files(CONFIG / "abc.yaml", CONFIG / "gyros" / "paper_300k.yaml",
@@ -240,10 +239,7 @@ def test_the_rank_2_updates_equal_the_exact_solution_of_the_sums(horizon):
     members = Members([cfg])
     members.run()
     ls = members.ls
-    weight = 1.0 if ls.periods <= cfg.least_squares.prior_periods else RESIDUAL_PRIOR
-    info = ls.info[0] + np.diag(weight * ls.prior_diag[0])
-    exact = np.linalg.solve(info, ls.rhs[0] + weight * ls.prior_diag[0] * ls.theta0[0])
-    covariance = np.linalg.inv(info)
+    exact, covariance = ls.solved(0)
     unit = np.sqrt(np.diag(covariance))
     assert np.max(np.abs(members.theta[0] - exact) / unit) < 1e-8
     assert np.max(np.abs(ls.covariance[0] - covariance) / np.outer(unit, unit)) < 1e-10
