@@ -107,11 +107,10 @@ def warm_up(workers: int = 1) -> None:
 
 def main() -> int:
     """Compile (or load from the cache) and say how long it took."""
-    import os
-
     from gyro_sim.core.compiled import CACHE_DIR
+    from gyro_sim.core.machine import usable_cores
 
-    workers = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    workers = min(2, usable_cores())
     start = time.perf_counter()
     warm_up(workers)
     print(f"gyro_loop: compiled core ready in {time.perf_counter() - start:.1f} s on {workers} process"

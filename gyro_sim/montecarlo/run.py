@@ -9,7 +9,6 @@ and their index, so the table does not depend on the chunking or the workers.
 
 from __future__ import annotations
 
-import os
 import socket
 import threading
 from collections.abc import Callable, Mapping, Sequence
@@ -19,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from gyro_sim.core.machine import usable_cores
 from gyro_sim.core.parameters import Value
 from gyro_sim.loop.batch import METRICS, batch_key, simulate_batch
 from gyro_sim.loop.config import LoopConfig
@@ -132,7 +132,7 @@ def probe_scheduler(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
 
 def default_workers() -> int:
     """One worker per core this process may use."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return usable_cores()
 
 
 def auto_workers(spec: MonteCarloSpec, chunk: int = DEFAULT_CHUNK) -> int:

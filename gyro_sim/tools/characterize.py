@@ -20,7 +20,6 @@ node graph instead (the same numbers, ~1,000× slower).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -34,6 +33,7 @@ from numpy.typing import NDArray
 from gyro_sim.bag.paths import remove_earlier_bag
 from gyro_sim.bag.simulated import ImuBag, write_bag
 from gyro_sim.core.exit_codes import ExitCode
+from gyro_sim.core.machine import usable_cores
 from gyro_sim.core.model import OMEGA_INDEX, Vector
 from gyro_sim.core.parameters import ParameterError, Value, check_value, read_parameter_file
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
@@ -532,8 +532,8 @@ def main(argv: list[str] | None = None) -> int:
         args.allan_seconds = QUICK_ALLAN_SECONDS if args.quick else ALLAN_SECONDS
     if args.workers is not None and args.workers < 1:  # before --out is made (0 was taken as the default)
         return error("gyro_characterize", f"--workers {args.workers}: allowed: >= 1", ExitCode.BAD_INPUT)
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    workers = 1 if args.graph else min(args.workers if args.workers is not None else min(2, cores), len(args.methods))
+    default = min(2, usable_cores())
+    workers = 1 if args.graph else min(args.workers if args.workers is not None else default, len(args.methods))
     try:
         for path in args.config:
             read_parameter_file(path)
