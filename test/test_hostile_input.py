@@ -299,10 +299,15 @@ def test_a_bag_rosbags_cannot_read_is_recovered_from_its_storage_file(tmp_path, 
 def test_a_flipped_bit_in_a_bag_is_found(tmp_path, capsys, storage):
     """One mantissa bit of the final Ω̂ flipped in the storage file: exit 0, "complete", 475.67 → 350.67 rad/s.
 
-    Now the bag's CRC-32 sums (in its metadata.yaml) say which topic was altered, and gyro_analyze exits 1;
-    the untouched bag is "verified", its recovery "unverified".
+    Now an mcap chunk's CRC-32 finds it (rosbags' reader and the recovery check it), and where that CRC is
+    zeroed too, or in sqlite3, the bag's per-topic CRC-32 sums (metadata.yaml) say which topic was altered;
+    gyro_analyze exits 1. The untouched bag is "verified"; a recovery of sqlite3 is "unverified".
     """
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
     from gyro_sim.bag.reader import read_raw
+    from gyro_sim.bag.writer import CHUNK_CRC_OFFSET
 
     bag = tmp_path / "bag"
     assert gyro_simulate([str(ABC), "--horizon", "5", "--bag", str(bag), "--storage", storage, "--quiet"]) == 0
@@ -316,6 +321,18 @@ def test_a_flipped_bit_in_a_bag_is_found(tmp_path, capsys, storage):
     at = data.index(last) + len(last) - 3 * 8 + 5  # inside Ω̂_z, three doubles from the end of θ (Ω, d_x, d_y)
     data[at] ^= 0x10
     store.write_bytes(bytes(data))
+    if storage == "mcap":
+        assert gyro_analyze([str(bag)]) == 1
+        assert one_line(capsys.readouterr().err, "gyro_analyze").endswith(
+            f"{bag}: ALTERED: an mcap chunk's bytes fail the CRC-32 its recorder wrote")
+        with store.open("rb") as f:
+            chunks = [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
+        assert all(c.uncompressed_crc != 0 for c in chunks) and len(chunks) >= 3, len(chunks)
+        [(start, crc)] = [(i - len(c.compression) - 4 - 8 - 4 - CHUNK_CRC_OFFSET, c.uncompressed_crc) for c in chunks
+                          if (i := data.index(c.data)) <= at < i + len(c.data)]
+        assert data[start] == 0x06 and data[start + CHUNK_CRC_OFFSET: start + CHUNK_CRC_OFFSET + 4] == crc.to_bytes(4, "little")
+        data[start + CHUNK_CRC_OFFSET: start + CHUNK_CRC_OFFSET + 4] = bytes(4)  # "not computed": the sums are left
+        store.write_bytes(bytes(data))
     assert gyro_analyze([str(bag)]) == 1
     out, err = capsys.readouterr()
     assert "integrity: ALTERED: topic '/estimates' holds messages that differ from those written" in out, out
@@ -323,6 +340,21 @@ def test_a_flipped_bit_in_a_bag_is_found(tmp_path, capsys, storage):
     (bag / "metadata.yaml").unlink()
     assert gyro_analyze([str(bag)]) == 0
     assert "integrity: unverified: the bag carries no checksums" in capsys.readouterr().out
+
+
+def test_the_recovery_of_an_altered_mcap_says_so(tmp_path, capsys):
+    """A recorder killed, then a bit of a flushed chunk flipped: the recovery refuses it (exit 1), writes nothing."""
+    bag = tmp_path / "bag"
+    assert gyro_simulate([str(ABC), "--horizon", "5", "--bag", str(bag), "--quiet"]) == 0
+    (bag / "metadata.yaml").unlink()  # as a SIGKILL leaves it: the chunks on disk, no metadata
+    [store] = bag.glob("*.mcap")
+    data = bytearray(store.read_bytes())
+    data[len(data) // 3] ^= 0x01
+    store.write_bytes(bytes(data))
+    assert gyro_analyze([str(bag)]) == 1
+    line = one_line(capsys.readouterr().err, "gyro_analyze")
+    assert "ALTERED: an mcap chunk's bytes fail the CRC-32 its recorder wrote (the chunk after byte" in line, line
+    assert not (tmp_path / "bag.recovered").exists()
 
 
 def rewritten(bag: Path, out: Path, extra: list[tuple[str, bytes]]) -> Path:
@@ -494,3 +526,45 @@ def test_an_integer_parameter_beyond_64_bits_is_refused(tmp_path, capsys):
     assert gyro_simulate([str(ABC), str(params), "--quiet"]) == 2
     line = one_line(capsys.readouterr().err, "gyro_simulate")
     assert "'disturbance.seed' = 100000000000000000000000 is not a 64-bit integer" in line, line
+
+
+FULL_DISK = """
+import sys
+from gyro_sim.tools.analyze import main as gyro_analyze
+from gyro_sim.tools.simulate import main as gyro_simulate
+bag = sys.argv[1] + "/bag"
+print("simulate", gyro_simulate([sys.argv[2], "--horizon", "20", "--bag", bag, "--quiet"]), flush=True)
+print("analyze", gyro_analyze([bag]), flush=True)
+"""
+
+
+def test_a_full_disk_stops_the_bag_in_one_line_and_its_analysis_recovers_elsewhere(tmp_path):
+    """Disk full: gyro_analyze in place exited 1 with ENOSPC; gyro_simulate's bag gave a traceback.
+
+    A real full filesystem: a 3 MiB tmpfs mounted in a private mount namespace (``unshare -rm``, no root
+    needed where user namespaces are allowed), the bag written there (~6 MB wanted).
+    """
+    import shutil
+    import subprocess
+    import sys
+
+    assert shutil.which("unshare"), "this test needs util-linux's unshare (a private tmpfs to fill)"
+    disk, elsewhere = tmp_path / "disk", tmp_path / "tmp"
+    disk.mkdir()
+    elsewhere.mkdir()
+    script = f'mount -t tmpfs -o size=3m tmpfs "$1" && exec "$2" -P -c "$3" "$1" "$4"'
+    proc = subprocess.run(["unshare", "-rm", "sh", "-c", script, "sh", str(disk), sys.executable, FULL_DISK, str(ABC)],
+                          capture_output=True, text=True, timeout=300, env={**os.environ, "TMPDIR": str(elsewhere)})
+    assert "mount:" not in proc.stderr and "unshare:" not in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert "simulate 1" in proc.stdout and "analyze 0" in proc.stdout, (proc.stdout[-2000:], proc.stderr)
+    lines = [x for x in proc.stderr.splitlines() if x.strip()]
+    assert lines[0] == (f"gyro_simulate: error: cannot write --bag {disk}/bag: No space left on device (what was "
+                        f"written is unfinished: `gyro_analyze {disk}/bag` recovers it)"), lines
+    [recovery] = elsewhere.glob("gyro_analyze-*/bag.recovered")
+    assert lines[1].startswith(f"{disk}/bag was not finished by its recorder: recovered ")
+    assert lines[1].endswith(f"into {recovery}; the last {lines[1].split('the last ')[1].split()[0]} bytes were an "
+                             "incomplete chunk (no room beside the bag: No space left on device; it stays there, "
+                             "remove it when done)"), lines[1]
+    steps = int(proc.stdout.split("law 'abc', ", 1)[1].split(" steps", 1)[0])
+    assert 1_000 < steps < 20_000 and "INCOMPLETE (the run was stopped)" in proc.stdout, steps

@@ -138,3 +138,34 @@ def test_four_nodes_with_only_the_params_file_record_every_step(abc_yaml, prefix
     run = load_run(bag)
     assert run.complete and all(run.counts[t] == 3000 for t in LOOP), run.counts
     assert np.array_equal(run.trajectory.state, simulate(LoopConfig.from_files(*params)).state)
+
+
+@pytest.mark.parametrize("refused", ["recorder_node", "estimator_node"])
+def test_a_peer_refused_at_start_stops_the_run(abc_yaml, prefix, tmp_path, refused):
+    """A recorder whose bag path exists exited 2, and the plant ran on without a bag after its grace.
+
+    Now the refused node sends the plant's run a stop before it exits 2: the plant, here told to wait 60 s
+    for a recorder, and its peers stop within seconds (exit 1), naming the refusal.
+    """
+    old = tmp_path / "old"
+    old.mkdir()
+    params = [abc_yaml, write_yaml(tmp_path / "p.yaml", {"plant_node": {"lockstep.recorder_grace": 60.0}})]
+    domain = fresh_domain()
+    others = [n for n in ("plant_node", "controller_node", "estimator_node") if n != refused]
+    loop = [start_node(prefix, n, params, domain=domain) for n in others]
+    try:
+        _wait_for_graph(domain, "/run_parameters", publishers=len(loop), subscribers=len(loop))
+        bad = ["-p", f"recorder.path:={old}"] if refused == "recorder_node" else ["-p", "adaptation.gamma_d:=-1.0"]
+        start = time.monotonic()
+        node = start_node(prefix, refused, params, domain=domain, ros_args=bad)
+        (code, err), *rest = finish([node, *loop], timeout=60)
+        took = time.monotonic() - start
+    finally:
+        for p in loop:
+            p.kill()
+    assert code == 2 and len(err.strip().splitlines()) == 1 and err.startswith(f"[{refused}] error: "), err
+    why = err.strip().split("error: ", 1)[1]
+    assert [c for c, _ in rest] == [1] * len(rest), [e[-600:] for _, e in rest]
+    plant = rest[0][1]
+    assert f"peer /{refused} stopped (refused at start: {why}) before" in plant, plant[-1500:]
+    assert took < 30.0, took  # not the plant's 60 s grace

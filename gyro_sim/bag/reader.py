@@ -52,6 +52,15 @@ class UnreadableBag(BagError):
     """A bag whose metadata or storage file rosbags cannot read (garbage metadata.yaml, a truncated mcap)."""
 
 
+class AlteredBag(BagError):
+    """A bag whose bytes are not those written: an mcap chunk that fails its CRC-32."""
+
+
+CHUNK_CRC_MISMATCH = "Chunk checksum mismatch."
+"""rosbags' ReaderError for an mcap chunk whose CRC-32 is not that of its bytes."""
+ALTERED_CHUNK = "ALTERED: an mcap chunk's bytes fail the CRC-32 its recorder wrote"
+
+
 @dataclass(frozen=True)
 class RecordedRun:
     """A run as read back from its bag.
@@ -108,7 +117,11 @@ def open_bag(path: str | Path) -> Iterator[AnyReader]:
             yield reader
     except (BagError, ParameterError):
         raise
-    except (AnyReaderError, ReaderError, OSError, ValueError, KeyError) as exc:
+    except ReaderError as exc:
+        if str(exc) == CHUNK_CRC_MISMATCH:
+            raise AlteredBag(f"{path}: {ALTERED_CHUNK}") from None
+        raise UnreadableBag(f"{path}: cannot read the bag: {' '.join(str(exc).split())}") from None
+    except (AnyReaderError, OSError, ValueError, KeyError) as exc:
         raise UnreadableBag(f"{path}: cannot read the bag: {' '.join(str(exc).split())}") from None
     except Exception as exc:  # rosbags' storage readers raise assorted errors on corrupt files
         raise UnreadableBag(f"{path}: the bag is corrupt or truncated: {type(exc).__name__}: "

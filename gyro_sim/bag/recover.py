@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gyro_sim.bag.paths import has_storage
-from gyro_sim.bag.reader import BagError, check_regular_files
+from gyro_sim.bag.reader import ALTERED_CHUNK, AlteredBag, BagError, check_regular_files
 from gyro_sim.bag.writer import BagWriter
 from gyro_sim.core.parameters import LOOP_DEPTH
 
@@ -93,7 +93,7 @@ Record = tuple[int, int, bytes]
 def _read_mcap(path: Path) -> tuple[dict[int, tuple[str, str]], list[Record], int]:
     """Channels and messages of every complete record; bytes left over at the truncated end."""
     from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
+    from mcap.stream_reader import CRCValidationError, StreamReader
 
     schemas: dict[int, str] = {}
     topics: dict[int, tuple[str, str]] = {}
@@ -102,7 +102,7 @@ def _read_mcap(path: Path) -> tuple[dict[int, tuple[str, str]], list[Record], in
     read = 0
     with path.open("rb") as f:
         try:
-            for record in StreamReader(f, record_size_limit=size + 1).records:
+            for record in StreamReader(f, record_size_limit=size + 1, validate_crcs=True).records:
                 if isinstance(record, Schema):
                     schemas[record.id] = record.name
                 elif isinstance(record, Channel):
@@ -110,6 +110,8 @@ def _read_mcap(path: Path) -> tuple[dict[int, tuple[str, str]], list[Record], in
                 elif isinstance(record, Message):
                     messages.append((record.channel_id, record.log_time, record.data))
                 read = f.tell()
+        except CRCValidationError:
+            raise AlteredBag(f"{path}: {ALTERED_CHUNK} (the chunk after byte {read})") from None
         except Exception:  # noqa: BLE001 - the truncated end: any parse error stops the reading there
             pass
     if not topics:

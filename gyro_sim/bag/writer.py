@@ -8,12 +8,17 @@ fails first if a rosbags upgrade moves them):
   killed with SIGKILL would lose everything since; ``flush`` closes the open chunk and flushes the file
   (``McapWriter.chunk``, ``close_chunk``, ``bio``) or commits the transaction (``Sqlite3Writer.conn``);
 - the distribution: rosbags writes ``ros_distro: rosbags`` where rosbag2 writes the distro; ``close``
-  puts ``jazzy`` there, as ``ros2 bag info`` shows for a bag rosbag2 wrote.
+  puts ``jazzy`` there, as ``ros2 bag info`` shows for a bag rosbag2 wrote;
+- the chunk CRCs: rosbags writes 0 ("not computed") in every mcap chunk's ``uncompressed_crc``; each
+  chunk gets its CRC-32, which rosbags' reader, mcap's and ``mcap doctor`` check
+  (``with_chunk_crcs``).
 """
 
 from __future__ import annotations
 
 import time
+import zlib
+from collections.abc import Callable
 from pathlib import Path
 
 from rosbags.interfaces import Connection
@@ -30,6 +35,25 @@ FLUSH_PERIOD = 0.25
 FLUSH_CHECK_EVERY = 256
 """Writes between two looks at the clock."""
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+CHUNK_CRC_OFFSET = 1 + 8 + 3 * 8
+"""Bytes from an mcap chunk record's start to its ``uncompressed_crc``: opcode, length, start and end
+time, uncompressed size (the mcap specification; rosbags' reader reads it there too)."""
+
+
+def with_chunk_crcs(storage: McapWriter) -> Callable[[], None]:
+    """``storage.close_chunk`` that also writes the chunk's CRC-32 into the record it wrote."""
+    close_chunk = storage.close_chunk
+
+    def close_chunk_with_crc() -> None:
+        crc = zlib.crc32(storage.chunk.bio.getbuffer())
+        start = storage.bio.tell()
+        close_chunk()
+        end = storage.bio.tell()
+        storage.bio.seek(start + CHUNK_CRC_OFFSET)
+        storage.bio.write(crc.to_bytes(4, "little"))
+        storage.bio.seek(end)
+
+    return close_chunk_with_crc
 
 
 class BagWriter:
@@ -55,6 +79,8 @@ class BagWriter:
             self._writer.open()
         except WriterError as exc:
             raise OSError(str(exc)) from exc
+        if isinstance(self._writer.storage, McapWriter):  # rosbags closes chunks itself too (1 MiB, close)
+            self._writer.storage.close_chunk = with_chunk_crcs(self._writer.storage)  # type: ignore[method-assign]
         self._connections: dict[str, Connection] = {}
         self._flushing = flushing
         self.checksums = Checksums() if checksums else None
@@ -66,9 +92,13 @@ class BagWriter:
         """The bag, closed at the end of the ``with`` block."""
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        """Close the bag (also after an exception, as rosbags' ``Writer`` does)."""
-        self.close()
+    def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
+        """Close the bag (also after an exception, as rosbags' ``Writer`` does); after a failed write
+        (a full disk) ``abandon`` it: closing would fail the same way, and its flushed chunks stay readable."""
+        if kind is not None and issubclass(kind, OSError):
+            self.abandon()
+        else:
+            self.close()
 
     def __contains__(self, topic: str) -> bool:
         """Has ``topic`` a connection in the bag?"""

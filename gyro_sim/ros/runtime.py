@@ -28,6 +28,7 @@ from gyro_sim.core.parameters import ParameterError
 from gyro_sim.core.yaml_text import load_yaml
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.exit_deadline import arm_exit_deadline
+from gyro_sim.ros.refusal import PEER_GROUPS, announce_refusal
 from gyro_sim.ros.shm import reclaim_stale_segments
 from gyro_sim.ros.topics import LOOP_TOPICS
 
@@ -242,6 +243,39 @@ def params_files(args: Sequence[str]) -> list[str]:
     return [ros[i + 1] for i, a in enumerate(ros[:-1]) if a == "--params-file"]
 
 
+def without_parameters(args: Sequence[str]) -> list[str]:
+    """``args`` without the ``--params-file`` and ``-p`` pairs (what rcl would refuse; the remaps stay)."""
+    kept: list[str] = []
+    skip = False
+    for arg in args:
+        if skip:
+            skip = False
+        elif arg in ("--params-file", "-p", "--param"):
+            skip = True
+        else:
+            kept.append(arg)
+    return kept
+
+
+def refused(node_class: type[ProcessNode], exc: ParameterError, init_args: Sequence[str] | None = None) -> int:
+    """Say why the node is refused (one line), stop the run it would have joined (``announce_refusal``): exit 2.
+
+    ``init_args``: the command line to initialise rclpy with, if it is not yet (a refusal before ``rclpy.init``).
+    """
+    print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
+    if getattr(node_class, "group", "") in PEER_GROUPS:  # the plant would run on without it
+        if init_args is None:
+            announce_refusal(node_class.node_name, str(exc), stopped=STOP_REQUESTED)
+        else:
+            context = Context()
+            rclpy.init(args=list(init_args), context=context, signal_handler_options=SignalHandlerOptions.NO)
+            try:
+                announce_refusal(node_class.node_name, str(exc), context, STOP_REQUESTED)
+            finally:
+                try_shutdown(context=context)
+    return ExitCode.BAD_INPUT
+
+
 def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -> int:
     """The Jazzy ``main()`` of one node in its own process; returns the exit code.
 
@@ -254,12 +288,16 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
     parser = argparse.ArgumentParser(prog=node_class.node_name)
     parser.add_argument("--executor", choices=EXECUTORS, default="events",
                         help="executor (default: events, the fast one)")
+    # Our own handlers: rclpy's would shut the context down at once, and a stopped node could not
+    # tell its peers (who would then wait for their whole lockstep.timeout). Installed before rclpy.init,
+    # which takes seconds on a loaded machine: a signal during it stops the node at its first spin.
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, request_stop)
     try:  # rcl would fail on a bad file with a traceback; the schema says what is wrong in one line
         SCHEMA.load_files(*params_files(args))
         check_command_line_parameters(args)
     except ParameterError as exc:
-        print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
-        return ExitCode.BAD_INPUT
+        return refused(node_class, exc, without_parameters(args))
     try:
         own_args = remove_ros_args(args)
     except RCLInvalidROSArgsError as exc:  # rcl's traceback, e.g. for -p gyro.axes:=[x, y, z]: its y is a bool
@@ -268,11 +306,6 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
               "quote a string: ['x', 'y', 'z'])", file=sys.stderr)
         return ExitCode.BAD_INPUT
     opts = parser.parse_args(own_args[1:])
-    # Our own handlers: rclpy's would shut the context down at once, and a stopped node could not
-    # tell its peers (who would then wait for their whole lockstep.timeout). Installed before rclpy.init,
-    # which takes seconds on a loaded machine: a signal during it stops the node at its first spin.
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, request_stop)
     freed = reclaim_stale_segments()  # of nodes SIGKILLed earlier: Fast DDS leaves them in /dev/shm
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: ProcessNode | None = None
@@ -282,8 +315,7 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         try:
             node = node_class(process_args=args)
         except ParameterError as exc:
-            print(f"[{node_class.node_name}] error: {exc}", file=sys.stderr)
-            return ExitCode.BAD_INPUT
+            return refused(node_class, exc)
         if freed:
             node.logger.info(f"removed {freed / 2**20:.1f} MiB of shared memory that dead Fast DDS participants "
                              "left in /dev/shm")

@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from gyro_controller.laws import LawCode
 from gyro_sim.bag.imu import imu_only, read_imu
 from gyro_sim.bag.paths import has_storage
-from gyro_sim.bag.reader import BagError, UnreadableBag, load_run
+from gyro_sim.bag.reader import AlteredBag, BagError, UnreadableBag, load_run
 from gyro_sim.bag.recover import recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.loop.metrics import RunMetrics, format_summary, summarize
@@ -197,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
             if imu_only(args.bag):
                 return analyze_imu(args.bag, args.out)
             analysis = analyze(args.bag, args.out, args.compare)
+    except AlteredBag as exc:  # as a bag whose checksums fail: the bytes are not the run's
+        return error("gyro_analyze", exc, ExitCode.FAILURE)
     except (BagError, OutputError) as exc:
         return error("gyro_analyze", exc, ExitCode.BAD_INPUT)
     except OSError as exc:  # a full disk or a vanished directory while writing the recovery or the figures

@@ -216,7 +216,11 @@ def main(argv: list[str] | None = None) -> int:
         traj = members.trajectories()[0]
         print(format_summary(summarize(traj, cfg)))
         if args.bag is not None:
-            run = write_bag(args.bag, cfg, traj, args.storage)
+            try:
+                run = write_bag(args.bag, cfg, traj, args.storage)
+            except OSError as exc:  # a full disk: its complete chunks stay, as a killed recorder's do
+                return error("gyro_simulate", f"cannot write --bag {args.bag}: {exc.strerror or exc} (what was "
+                             f"written is unfinished: `gyro_analyze {args.bag}` recovers it)", ExitCode.FAILURE)
             print(f"bag: {args.bag} (run '{run}')")
     else:
         print(format_running(summarize_members(members)))
