@@ -192,6 +192,23 @@ def test_a_temperature_below_what_a_double_can_carry_is_refused_before_the_run(t
     assert "thermal ARW limit at 1e-06 K" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize(("name", "tiny", "smallest"), [
+    ("readout.position_noise", "1.0e-300", "1e-18"),  # was a ZeroDivisionError traceback after 13 s
+    ("drift.thermal_time", "1.0e-300", "1e-06"),
+])
+def test_an_electronics_value_below_what_it_can_mean_is_refused(tmp_path, capsys, name, tiny, smallest):
+    """The electronics' parameters attacked (issue 36's last point): a value too small to be a number of the model."""
+    params = tmp_path / "tiny.yaml"
+    lines = ["/**:", "  ros__parameters:", "    estimator.method: kalman", "    readout.position_noise: 1.0e-14",
+             "    drift.temperature_std: 1.0", f"    {name}: {tiny}", "    horizon: 2.0"]
+    params.write_text("\n".join(lines) + "\n")
+    assert gyro_simulate([str(ABC), str(params), "--quiet"]) == 2
+    line = one_line(capsys.readouterr().err, "gyro_simulate")
+    assert f"'{name}' = 1e-300 is out of range; allowed: 0 (off) or >= {smallest}" in line, line
+    params.write_text(params.read_text().replace(tiny, smallest.replace("e-", ".0e-").replace("1e-06", "1.0e-6")))
+    assert gyro_simulate([str(ABC), str(params), "--quiet"]) == 0, capsys.readouterr().err
+
+
 def study_spec(tmp_path: Path, draw: str = "disturbance.seed: {integers: [0, 1000]}") -> Path:
     spec = tmp_path / "spec.yaml"
     spec.write_text(f"base: [{ABC}]\nmembers: 2\nfixed: {{horizon: 1.0}}\ndraw:\n  {draw}\n")

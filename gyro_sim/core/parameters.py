@@ -480,8 +480,9 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "the pick-off's white noise [m/sqrt(Hz)], one-sided, per axis (x, y independent): the loop then "
                   "sees the measured position only, and estimator.method must be 'kalman' (its q^, dq^ feed the "
                   "law); 0 = off: the loop reads the exact state. Seeded by disturbance.seed. Run by gyro_simulate "
-                  "and the batch; the graph's plant node refuses it (issue 33)",
-                  minimum=0.0, maximum=1e-3),
+                  "and the batch; the graph's plant node refuses it (issue 33). From 1e-18 (a thousandth of "
+                  "the Brownian motion's equivalent: below it the Kalman filter's noise covariance underflows)",
+                  minimum=0.0, maximum=1e-3, smallest_on=1e-18),
     ParameterSpec("readout.bits", "plant", 0,
                   "the position ADC's resolution over +-readout.full_scale (a clipped sample is counted: "
                   "'position_clipped' in the metrics); 0 = no ADC", minimum=0, maximum=32),
@@ -512,13 +513,13 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "by drift.coefficients; 0 = off. Sampled every 1000 periods, seeded by disturbance.seed",
                   minimum=0.0, maximum=1e3),
     ParameterSpec("drift.time_constant", "plant", 100.0,
-                  "correlation time tau [s of physical time] of the temperature wander", minimum=0.0,
-                  open_minimum=True),
+                  "correlation time tau [s of physical time] of the temperature wander (from 1 us, a control "
+                  "period's order)", minimum=1e-6, maximum=1e12),
     ParameterSpec("drift.thermal_time", "plant", 0.0,
                   "the die's thermal time constant tau_th [s]: its temperature follows the Gauss-Markov environment "
                   "through a first-order low-pass (smooth: no white jumps every 1000 periods; drift.temperature_std "
-                  "stays the die's std); 0 = off, the die is the Gauss-Markov process itself", minimum=0.0,
-                  maximum=1e9),
+                  "stays the die's std); 0 = off, the die is the Gauss-Markov process itself (on: from 1 us)",
+                  minimum=0.0, maximum=1e9, smallest_on=1e-6),
     ParameterSpec("drift.coefficients", "plant", [-6e-5, 1e-3, 1e-3],
                   "[c_k, c_q, c_d]: relative change per kelvin [1/K] of k_xx and k_yy (2 x the frequency's TCF; "
                   "silicon -30 ppm/K), of k_xy (quadrature) and of d_xy (damping coupling)", length=3),
