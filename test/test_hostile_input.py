@@ -347,8 +347,9 @@ def test_a_flipped_bit_in_a_bag_is_found(tmp_path, capsys, storage):
         assert all(c.uncompressed_crc != 0 for c in chunks) and len(chunks) >= 3, len(chunks)
         [(start, crc)] = [(i - len(c.compression) - 4 - 8 - 4 - CHUNK_CRC_OFFSET, c.uncompressed_crc) for c in chunks
                           if (i := data.index(c.data)) <= at < i + len(c.data)]
-        assert data[start] == 0x06 and data[start + CHUNK_CRC_OFFSET: start + CHUNK_CRC_OFFSET + 4] == crc.to_bytes(4, "little")
-        data[start + CHUNK_CRC_OFFSET: start + CHUNK_CRC_OFFSET + 4] = bytes(4)  # "not computed": the sums are left
+        field = slice(start + CHUNK_CRC_OFFSET, start + CHUNK_CRC_OFFSET + 4)
+        assert data[start] == 0x06 and data[field] == crc.to_bytes(4, "little")
+        data[field] = bytes(4)  # "not computed": the sums are left
         store.write_bytes(bytes(data))
     assert gyro_analyze([str(bag)]) == 1
     out, err = capsys.readouterr()
@@ -569,7 +570,7 @@ def test_a_full_disk_stops_the_bag_in_one_line_and_its_analysis_recovers_elsewhe
     disk, elsewhere = tmp_path / "disk", tmp_path / "tmp"
     disk.mkdir()
     elsewhere.mkdir()
-    script = f'mount -t tmpfs -o size=3m tmpfs "$1" && exec "$2" -P -c "$3" "$1" "$4"'
+    script = 'mount -t tmpfs -o size=3m tmpfs "$1" && exec "$2" -P -c "$3" "$1" "$4"'
     proc = subprocess.run(["unshare", "-rm", "sh", "-c", script, "sh", str(disk), sys.executable, FULL_DISK, str(ABC)],
                           capture_output=True, text=True, timeout=300, env={**os.environ, "TMPDIR": str(elsewhere)})
     assert "mount:" not in proc.stderr and "unshare:" not in proc.stderr, proc.stderr

@@ -93,8 +93,11 @@ class BagWriter:
         return self
 
     def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
-        """Close the bag (also after an exception, as rosbags' ``Writer`` does); after a failed write
-        (a full disk) ``abandon`` it: closing would fail the same way, and its flushed chunks stay readable."""
+        """Close the bag, also after an exception (as rosbags' ``Writer`` does).
+
+        After a failed write (a full disk) ``abandon`` it: closing would fail the same way, and its flushed
+        chunks stay readable.
+        """
         if kind is not None and issubclass(kind, OSError):
             self.abandon()
         else:
