@@ -241,7 +241,12 @@ def test_analysis_rejects_bad_input(good_bag, tmp_path):
         else:
             data[len(data) // 3 : len(data) // 3 + 4096] = b"\xff" * 4096
         mcap.write_bytes(bytes(data))
-        line = _one_error_line(*_analyze(bad))
+        code, err = _analyze(bad)
+        if damage == "corrupt":  # the chunk's CRC-32 finds it: the bytes are not those written (exit 1)
+            assert code == 1 and err.strip() == f"gyro_analyze: error: {bad}: ALTERED: an mcap chunk's bytes fail " \
+                "the CRC-32 its recorder wrote", err
+            continue
+        line = _one_error_line(code, err)
         assert str(bad) in line
 
 

@@ -100,6 +100,35 @@ def test_the_bias_instability_is_a_floor_only_on_flicker():
         assert floor == pytest.approx(expected, rel=0.15)
 
 
+def test_the_bias_instability_interval_covers_a_flicker_floor():
+    """The 68 % interval of a flicker floor's bias instability covers the exact floor in 60–76 % of 100 runs.
+
+    White + the model's 1/f (``gyro_sim.core.flicker``, floor 1, white 1 a sample at 100 Hz, 2¹⁵ samples);
+    the truth is the exact σ(τ) (white and ``flicker_adev``) averaged in log over the points the rule picked.
+    Before: the most certain point's white-noise EDF, which covered 6 % (issue 34).
+    """
+    from gyro_sim.core.flicker import FlickerStream, flicker_adev
+    from gyro_sim.tools.figures_of_merit import BIAS_INSTABILITY_FACTOR, DEG, flicker_region
+
+    n, fs = 2**15, 100.0
+    rng = np.random.default_rng(2)
+    covered = given = 0
+    for run in range(100):
+        flicker = FlickerStream(1.0, 1e-3, 500 + run).samples(10 * n - 1).reshape(n, 10).mean(axis=1)
+        got = allan(rng.standard_normal(n) + flicker, fs)
+        if not got.flicker:
+            continue
+        given += 1
+        region = flicker_region(np.gradient(np.log(got.adev_rad_s), np.log(got.taus_s)), got.edf)
+        taus = got.taus_s[region]
+        exact = np.sqrt(1.0 / (taus * fs) + flicker_adev(1.0, taus) ** 2)
+        truth = float(np.exp(np.mean(np.log(exact)))) / BIAS_INSTABILITY_FACTOR * DEG * 3600.0
+        low, high = got.bias_instability_interval_deg_h
+        covered += low <= truth <= high
+    assert given >= 95, given
+    assert 0.60 <= covered / given <= 0.76, (covered, given)
+
+
 def test_a_first_order_lag_gives_back_its_corner_frequency():
     """Sines through y' = (x − y)/T: the −3 dB frequency 1/(2πT) within 5 %, delay T at low f."""
     tc, fs = 1e-3, 1e6  # time constant [s], sample rate [Hz]

@@ -497,6 +497,11 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "y's group delay minus x's [s], which the Kalman filter does not know (uncalibrated): a bias of "
                   "the rate (1 ns: ~4,400 deg/h for least squares, ../shared/physics/READOUT.md)",
                   minimum=-1e-3, maximum=1e-3),
+    ParameterSpec("readout.delay_flicker", "plant", 0.0,
+                  "the front end's 1/f phase: y's delay mismatch wanders as flicker noise of this Allan deviation "
+                  "[s] on its floor (0.3 s ... 1,000 s; gyro_sim/core/flicker.py), which the Kalman filter does not "
+                  "know: the rate's bias instability (S x it, S the rate's sensitivity to readout.delay_mismatch); "
+                  "0 = off. Seeded by disturbance.seed", minimum=0.0, maximum=1e-9, smallest_on=1e-18),
     ParameterSpec("actuator.bits", "plant", 0,
                   "the force DAC's resolution over +-actuator.full_scale (a clipped period is counted: "
                   "'force_clipped' in the metrics); 0 = no DAC. Run by gyro_simulate and the batch; the graph's "

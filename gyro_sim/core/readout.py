@@ -45,6 +45,7 @@ class PickOff:
         seed: Seed of the draws (the child stream 3 of ``disturbance.seed``).
         delay: The front end's group delay on x [s] (known to the filter).
         delay_mismatch: y's delay minus x's [s] (not known to the filter).
+        delay_flicker: The Allan floor [s] of the mismatch's 1/f wander (``gyro_sim.core.flicker``; 0: none).
     """
 
     position_noise: float
@@ -53,6 +54,7 @@ class PickOff:
     seed: int
     delay: float = 0.0
     delay_mismatch: float = 0.0
+    delay_flicker: float = 0.0
 
     def sigma(self, physical: PhysicalParameters, dt: float) -> float:
         """The noise's std a sample [q0] at the control period dt (one sample a period): √(r/(2h))."""

@@ -159,7 +159,8 @@ class ChunkInputs(NamedTuple):
     offsets: Array
     """ΔT_k of the drift, (N, n), or (N, 0): none."""
     readout: Array
-    """The pick-off's standard normals, (N, n, 2), or (N, 0, 2): the loop reads the exact state."""
+    """The pick-off's standard normals, (N, n, 2), or (N, 0, 2): the loop reads the exact state; (N, n, 3) with a
+    flicker of the delay mismatch (``gyro_sim.core.flicker``): ω0·δτ_k, y's extra delay [non-dimensional time]."""
     actuator: Array
     """The drive noise's standard normals, (N, n, 2), or (N, 0, 2): none."""
 
@@ -296,6 +297,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
         kmean_i, kcov_i, kproc_i, kset_i, kwork_i = kf.mean[i], kf.covariance[i], kf.process[i], kf.settings[i], \
             kf.work[i]
         readout_i, drive_i = inputs.readout[i], inputs.actuator[i]
+        flickering = readout_i.shape[1] > 2
         dac_lsb, dac_codes, drive_sigma = plant.actuator[i, 0], plant.actuator[i, 1], plant.actuator[i, 2]
         driven = inputs.actuator.shape[1] > 0
         # x_k, θ_k and the law's state live in tuples (registers) through the chunk, in the arrays between chunks.
@@ -311,10 +313,12 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
             if ESTIMATOR == EstimatorCode.KALMAN:
                 # the pick-off: the loop sees y_k = q_k + noise through the ADC, the law the filter's q̂, q̇̂
                 y0, y1 = xs[0] + kset_i[SIGMA] * readout_i[j, 0], xs[1] + kset_i[SIGMA] * readout_i[j, 1]
-                if kset_i[DELAY_Y] != 0.0 or kset_i[DELAY_X] != 0.0:
+                tx, ty = kset_i[DELAY_X], kset_i[DELAY_Y]
+                if flickering:  # the front end's 1/f phase: y's delay wanders (ω0·δτ_k)
+                    ty += readout_i[j, 2]
+                if ty != 0.0 or tx != 0.0:
                     # q(t_k − τ) = q_k − τ q̇_k + τ²/2 q̈_k⁻ (q̈ under u_{k−1}; the next term is ~(ωτ)³/6 of q)
                     ax, ay = true_acceleration(plant.damping[i], plant.stiffness[i], plant.rate[i], xs, up)
-                    tx, ty = kset_i[DELAY_X], kset_i[DELAY_Y]
                     y0 += -tx * xs[2] + 0.5 * tx * tx * ax
                     y1 += -ty * xs[3] + 0.5 * ty * ty * ay
                 if kset_i[LSB] > 0.0:

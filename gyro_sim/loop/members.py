@@ -22,7 +22,8 @@ from gyro_estimator.estimators import ESTIMATORS
 from gyro_estimator.least_squares import OUTPUT_SUMS, PARAMETERS, LeastSquaresState, least_squares_stddev
 from gyro_sim.core.actuator import ActuatorStream
 from gyro_sim.core.disturbance import DisturbanceStream
-from gyro_sim.core.drift import DriftStream
+from gyro_sim.core.drift import DRIFT_PERIODS, DriftStream
+from gyro_sim.core.flicker import FlickerStream
 from gyro_sim.core.model import NO_STDDEV, PlantParameters, to_vector
 from gyro_sim.core.parameters import as_float
 from gyro_sim.core.plant import rk4_matrices
@@ -141,6 +142,10 @@ class Members:
         self.drifting = first.drift is not None  # shared (batch_key)
         self.readout = [ReadoutStream(c.readout.seed) if c.readout is not None else None for c in cfgs]
         self.measured = first.readout is not None  # shared (batch_key)
+        self.flicker = [FlickerStream(c.readout.delay_flicker, DRIFT_PERIODS * c.dt / c.physical.omega0, c.readout.seed)
+                        if c.readout is not None and c.readout.delay_flicker > 0.0 else None for c in cfgs]
+        self.flickering = any(f is not None for f in self.flicker)
+        """A member's front end has a 1/f delay mismatch: the chunk's readout gets a third column, ω0·δτ_k."""
         self.drives = [ActuatorStream(c.actuator.seed) if c.actuator is not None and c.actuator.noise > 0.0 else None
                        for c in cfgs]
         self.driven = any(d is not None for d in self.drives)
@@ -263,6 +268,13 @@ class Members:
         for stream, rows in zip(self.readout, readout, strict=True):
             if stream is not None:
                 stream.block_into(k0, k1, rows)
+        if self.flickering:
+            readout = np.concatenate([readout, np.zeros((self.count, k1 - k0, 1))], axis=2)
+            for flicker, rows, c in zip(self.flicker, readout, self.cfgs, strict=True):
+                if flicker is not None:
+                    delay = np.empty(k1 - k0)
+                    flicker.block_into(k0, k1, delay)
+                    rows[:, 2] = c.physical.omega0 * delay
         drive = np.zeros((self.count, k1 - k0 if self.driven else 0, 2))  # a member without: n = 0, F = u
         for drives, rows in zip(self.drives, drive, strict=True):
             if drives is not None:

@@ -18,6 +18,7 @@ import numpy as np
 
 from gyro_estimator.estimators import ESTIMATORS
 from gyro_sim.core.error_signals import ERRORS, error_signals_at
+from gyro_sim.core.flicker import FlickerStream
 from gyro_sim.core.plant import Propagator
 from gyro_sim.core.rate_profile import RateTable
 from gyro_sim.loop.batch import simulate_batch
@@ -76,6 +77,7 @@ def warm(task: Task) -> float:
                                                   "readout.bits": 16})
         simulate(measured)
         simulate_batch([measured, measured])
+        FlickerStream(1e-11, 1e-3, 0).samples(1)  # the front end's flicker (readout.delay_flicker)
         return time.perf_counter() - start
     corrected = law in ("abc", "park")
     cfg = LoopConfig.from_values(base | {"law": law, "estimator.method": method,

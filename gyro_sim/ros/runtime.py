@@ -266,13 +266,16 @@ def refused(node_class: type[ProcessNode], exc: ParameterError, init_args: Seque
     if getattr(node_class, "group", "") in PEER_GROUPS:  # the plant would run on without it
         if init_args is None:
             announce_refusal(node_class.node_name, str(exc), stopped=STOP_REQUESTED)
-        else:
+        else:  # before main_for's own signal handlers: installed for the wait only
+            previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
             context = Context()
-            rclpy.init(args=list(init_args), context=context, signal_handler_options=SignalHandlerOptions.NO)
             try:
+                rclpy.init(args=list(init_args), context=context, signal_handler_options=SignalHandlerOptions.NO)
                 announce_refusal(node_class.node_name, str(exc), context, STOP_REQUESTED)
             finally:
                 try_shutdown(context=context)
+                for sig, handler in previous.items():
+                    signal.signal(sig, handler)
     return ExitCode.BAD_INPUT
 
 
@@ -288,11 +291,6 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
     parser = argparse.ArgumentParser(prog=node_class.node_name)
     parser.add_argument("--executor", choices=EXECUTORS, default="events",
                         help="executor (default: events, the fast one)")
-    # Our own handlers: rclpy's would shut the context down at once, and a stopped node could not
-    # tell its peers (who would then wait for their whole lockstep.timeout). Installed before rclpy.init,
-    # which takes seconds on a loaded machine: a signal during it stops the node at its first spin.
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, request_stop)
     try:  # rcl would fail on a bad file with a traceback; the schema says what is wrong in one line
         SCHEMA.load_files(*params_files(args))
         check_command_line_parameters(args)
@@ -306,6 +304,11 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
               "quote a string: ['x', 'y', 'z'])", file=sys.stderr)
         return ExitCode.BAD_INPUT
     opts = parser.parse_args(own_args[1:])
+    # Our own handlers: rclpy's would shut the context down at once, and a stopped node could not
+    # tell its peers (who would then wait for their whole lockstep.timeout). Installed before rclpy.init,
+    # which takes seconds on a loaded machine: a signal during it stops the node at its first spin.
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, request_stop)
     freed = reclaim_stale_segments()  # of nodes SIGKILLed earlier: Fast DDS leaves them in /dev/shm
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: ProcessNode | None = None

@@ -143,8 +143,8 @@ class AllanResult:
             flicker's; with fewer degrees of freedom a slope is noise).
         rate_random_walk_deg_h_sqrt_h: K = σ(τ)·√(3/τ) on the +1/2 slope past the minimum in °/h/√h,
             NaN where the curve never rises at +1/2.
-        bias_instability_interval_deg_h: The 68 % χ² interval of the bias instability (its point's, with
-            its EDF).
+        bias_instability_interval_deg_h: The 68 % interval of the bias instability: on a flicker floor
+            ``floor_spread`` of its region (flicker EDF), else the minimum point's χ² interval.
         rate_random_walk_interval_deg_h_sqrt_h: The 68 % interval of K, from its most certain point on
             the +1/2 slope (NaN where there is none). The EDF are Greenhall's for white rate noise at
             every τ: for the flicker and random-walk regions they are approximate.
@@ -211,11 +211,27 @@ def allan(rate: Vector, sample_rate_hz: float, white_from_s: float = 0.0) -> All
     taus, adev = np.asarray(taus, dtype=float), np.asarray(adev, dtype=float)
     m = np.rint(taus * sample_rate_hz).astype(int)
     return allan_figures(taus, adev, greenhall_edf(m, len(samples), WHITE_RATE), white_from_s,
-                         greenhall_edf(m, len(samples), RANDOM_WALK_RATE))
+                         greenhall_edf(m, len(samples), RANDOM_WALK_RATE), greenhall_edf(m, len(samples), FLICKER_RATE))
 
 
-WHITE_RATE, RANDOM_WALK_RATE = 0, -2
-"""The α of white rate noise (the −1/2 slope) and of a rate random walk (the +1/2 slope), for the EDF."""
+WHITE_RATE, FLICKER_RATE, RANDOM_WALK_RATE = 0, -1, -2
+"""The α of white rate noise (the −1/2 slope), of flicker (the floor) and of a rate random walk (the +1/2 slope),
+for the EDF."""
+
+
+def floor_spread(edf_flicker: Vector) -> float:
+    """The relative 1σ of a flicker floor read as the mean of log σ over its region's points (their flicker EDF).
+
+    The points overlap: neighbours an octave apart share most of their data, points two octaves apart
+    little. So the floor's spread is taken as that of the mean of every other point, from the least
+    certain one down, as if those were independent: √(Σ 1/(2·EDF_i))/n over them. Over white + 1/f runs
+    of the model's generator (``gyro_sim.core.flicker``; 2¹⁵–2¹⁸ samples, white at 0.1–3× the floor) the
+    interval floor·e^{±spread} covered the exact floor in 65–70 % of 280 runs (test_figures_of_merit);
+    the most certain point's EDF gave 3–20 %, the region's median point's 41–63 %, all points as
+    independent 50–53 %, every third point 80–88 %.
+    """
+    picked = np.asarray(edf_flicker, dtype=float)[::-1][::2]
+    return float(np.sqrt(np.sum(1.0 / (2.0 * picked))) / len(picked))
 
 
 def greenhall_edf(m: NDArray[np.int64], samples: int, alpha: int) -> Vector:
@@ -237,13 +253,15 @@ def _interval(value: float, sigma: float, edf: float) -> tuple[float, float]:
 
 
 def allan_figures(taus: Vector, adev: Vector, edf: Vector, white_from_s: float = 0.0,
-                  edf_walk: Vector | None = None) -> AllanResult:
+                  edf_walk: Vector | None = None, edf_flicker: Vector | None = None) -> AllanResult:
     """What a datasheet reads off an Allan deviation σ(τ) [rad/s] with its points' EDF (see ``allan``).
 
     ``edf`` is white rate noise's (the ARW's and the minimum's intervals), ``edf_walk`` a rate random
-    walk's (the interval of K; ``edf`` if not given).
+    walk's (the interval of K), ``edf_flicker`` flicker's (the interval of a flicker floor,
+    ``floor_spread``); each ``edf`` if not given.
     """
     walk_edf = edf if edf_walk is None else edf_walk
+    flicker_edf = edf if edf_flicker is None else edf_flicker
     use = taus >= white_from_s
     slope = np.gradient(np.log(adev), np.log(taus))
     white = use & (np.abs(slope + 0.5) < 0.1)
@@ -262,14 +280,16 @@ def allan_figures(taus: Vector, adev: Vector, edf: Vector, white_from_s: float =
     if rising.any():
         # the rising points' median EDF: K is their mean, and they overlap (their EDF do not add)
         rrw_interval = _interval(rrw_deg, 1.0, float(np.median(walk_edf[rising])))
-    # the bias instability: the flicker floor's level / 0.664 (its points' mean in log, the
-    # interval of its most certain point), or the minimum's / 0.664 as an upper bound
+    # the bias instability: the flicker floor's level / 0.664 (its points' mean in log, ``floor_spread``), or
+    # the minimum's / 0.664 as an upper bound (the minimum point's interval)
     region = flicker_region(slope, edf)
-    floor, b = float(adev[i]), i
     if len(region):
-        floor = float(np.exp(np.mean(np.log(adev[region]))))
-        b = int(region[np.argmax(edf[region])])
-    bias = floor / BIAS_INSTABILITY_FACTOR * DEG * 3600.0
+        bias = float(np.exp(np.mean(np.log(adev[region])))) / BIAS_INSTABILITY_FACTOR * DEG * 3600.0
+        spread = floor_spread(flicker_edf[region])
+        bias_interval = (bias * math.exp(-spread), bias * math.exp(spread))
+    else:
+        bias = float(adev[i]) / BIAS_INSTABILITY_FACTOR * DEG * 3600.0
+        bias_interval = _interval(bias, float(adev[i]), float(edf[i]))
     return AllanResult(taus, adev, edf, arw * DEG * 60.0, (float(low * scale), float(high * scale)),
                        bias, float(adev[i] * DEG * 3600.0), float(taus[i]), rise_is_significant(adev, edf, i),
-                       rrw_deg, _interval(bias, float(adev[b]), float(edf[b])), rrw_interval, bool(len(region)))
+                       rrw_deg, bias_interval, rrw_interval, bool(len(region)))
