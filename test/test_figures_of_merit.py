@@ -174,7 +174,11 @@ def test_gyro_characterize_quick_writes_the_datasheet_and_its_figures(tmp_path, 
     allan_sheet = sheet["allan"]
     assert allan_sheet["temperature_k"] == 300.0 and allan_sheet["seconds"] == 2.0
     assert 0.7 < allan_sheet["efficiency"] <= 1.3  # 2 s only: the interval is ±10–15 %
-    assert "| angle random walk [°/√h] (68 % interval) |" in (tmp_path / "datasheet.md").read_text()
+    table = (tmp_path / "datasheet.md").read_text()
+    assert "| angle random walk [°/√h] (68 % interval) |" in table
+    limit = allan_sheet["limit_deg_sqrt_h"] or allan_sheet["thermal_limit_deg_sqrt_h"]
+    low, high = allan_sheet["arw_interval_deg_sqrt_h"]  # the efficiency's interval is the ARW's, turned over
+    assert f"; {allan_sheet['efficiency']:.2f} ({limit / high:.2f}–{limit / low:.2f}) |" in table
     for name in ("allan.png", "bode.png"):
         assert (tmp_path / name).stat().st_size > 20_000
     # the bags of the first staircase run and of the Allan run only: 2.5 GB for four methods before
@@ -244,5 +248,7 @@ def test_gyro_simulate_leaves_the_start_up_out_of_the_arw(tmp_path, capsys, law,
                           "--quiet"]) == 0
     [line] = [x for x in capsys.readouterr().out.splitlines() if x.startswith("thermal ARW limit")]
     assert f"(Allan from t = {start_s:g} s, the start-up left out; τ >= 0.2 s)" in line, line
-    efficiency = float(re.search(r"efficiency ([0-9.]+)", line).group(1))
-    assert low <= efficiency <= high, line
+    found = re.search(r"efficiency ([0-9.]+) \(68 %: ([0-9.]+)–([0-9.]+)\)", line)
+    assert found, line  # never bare: a short run's efficiency is read with its interval (issue 34)
+    efficiency, below, above = map(float, found.groups())
+    assert low <= efficiency <= high and below < efficiency < above, line

@@ -271,3 +271,27 @@ def test_a_recording_computes_the_rate_output_only_where_asked():
         assert np.array_equal(kept, full)
     with pytest.raises(ValueError, match="output_every"):
         Members([cfg]).run(record=True, output_every=-1)
+
+
+def test_the_estimators_bandwidth_is_what_docs_estimator_md_says():
+    """λ = 0.999, T = 10 ms: 'imu' −3 dB at 15.8 Hz, Ω̂ on 'estimates' at 94.3 Hz (docs/estimator.md's table).
+
+    Issue 34: the −3 dB of λ = 0.999 (then 103.9 Hz) was in the CHANGELOG only, and λ = 0.9999 was called
+    "~20,000 periods" where its time constant is 1/(1 − λ) = 10,000. Measured by bench/estimator_bandwidth.py's
+    own ``responses`` (the pure loop, a 5 rad/s sine): the ratio at 16 Hz is 1/√2 within 5 %, Ω̂'s is above
+    1/√2 at 64 Hz and below at 128 Hz.
+    """
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("estimator_bandwidth", root / "bench" / "estimator_bandwidth.py")
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    (imu_ratio, _), _ = bench.responses(0.999, 10.0, 16.0)
+    assert imu_ratio == pytest.approx(1 / np.sqrt(2), rel=0.05)
+    _, (low, _) = bench.responses(0.999, 10.0, 64.0)
+    _, (high, _) = bench.responses(0.999, 10.0, 128.0)
+    assert low > 1 / np.sqrt(2) > high, (low, high)
+    text = (root / "docs" / "estimator.md").read_text()
+    assert "| 0.999 | 10 | 15.8 | 9.74 | 94.3 | 1.51 |" in text and "its time constant is 1/(1 − λ)\n  periods" in text

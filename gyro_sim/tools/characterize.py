@@ -335,6 +335,16 @@ def _interval_cell(s: dict[str, Any], key: str, interval: str) -> str:
     return f"{value:.3g} ({bounds[0]:.3g}–{bounds[1]:.3g})"
 
 
+def _efficiency_cell(s: dict[str, Any]) -> str:
+    """limit / ARW with the interval the ARW's gives it: a short run's efficiency above 1 is read as the noise it is."""
+    a = s.get("allan") or {}
+    efficiency, limit = a.get("efficiency"), a.get("limit_deg_sqrt_h") or a.get("thermal_limit_deg_sqrt_h")
+    if efficiency is None or limit is None or not np.isfinite(efficiency):
+        return "—"
+    low, high = a["arw_interval_deg_sqrt_h"]
+    return f"{efficiency:.2f} ({limit / high:.2f}–{limit / low:.2f})"
+
+
 def _pickoff_cell(s: dict[str, Any]) -> str:
     limits = (s.get("allan") or {}).get("pickoff_limits_deg_sqrt_h")
     return " / ".join(f"{n:.3g}" for _, n in limits) if limits else "—"
@@ -373,9 +383,9 @@ def datasheet_table(sheets: list[dict[str, Any]]) -> list[str]:
         ("bandwidth, −3 dB [Hz]", lambda s: _cell(get(s, "bandwidth", "f3db_hz"), ".4g")),
         ("group delay [µs]", lambda s: _cell(1e6 * (get(s, "bandwidth", "group_delay_s") or np.nan), ".4g")),
         ("angle random walk [°/√h] (68 % interval)", _arw_cell),
-        ("ARW limit [°/√h] (thermal; kalman: through its pick-off); efficiency (limit / ARW)",
+        ("ARW limit [°/√h] (thermal; kalman: through its pick-off); efficiency (limit / ARW; 68 %)",
          lambda s: _cell(get(s, "allan", "limit_deg_sqrt_h") or get(s, "allan", "thermal_limit_deg_sqrt_h"), ".3g")
-         + "; " + _cell(get(s, "allan", "efficiency"), ".2f")),
+         + "; " + _efficiency_cell(s)),
         ("ARW limit with a pick-off of 1e-15 / 1e-14 / 1e-13 m/√Hz [°/√h]", _pickoff_cell),
         ("bias instability [°/h] (flicker floor / 0.664, else < min σ / 0.664; 68 % interval)", _bias_cell),
         ("Allan minimum [°/h] at τ [s]", lambda s: _cell(get(s, "allan", "minimum_deg_h"), ".3g") + " at "
@@ -397,14 +407,14 @@ def preset_table(sheets: dict[str, dict[str, Any]]) -> list[str]:
 
     The limit is the run's: thermal, or through the preset's pick-off (``limit_deg_sqrt_h``).
     """
-    lines = ["| preset | method | ARW limit [°/√h] (thermal, or through the pick-off) | ARW [°/√h] (68 %) | efficiency "
+    lines = ["| preset | method | ARW limit [°/√h] (thermal, or through the pick-off) | ARW [°/√h] (68 %) | efficiency (68 %) "
              "| bias instability [°/h] | −3 dB [Hz] | peak force [µN] |", "|---|---|---|---|---|---|---|---|"]
     for name, s in sheets.items():
         a = s["allan"]
         low, high = a["arw_interval_deg_sqrt_h"]
         limit = a.get("limit_deg_sqrt_h") or a["thermal_limit_deg_sqrt_h"]
         lines.append(f"| `{name}` | {s['method']} | {limit:.3g} | {a['arw_deg_sqrt_h']:.3g} "
-                     f"({low:.3g}–{high:.3g}) | {a['efficiency']:.2f} | {_bias_cell(s)} "
+                     f"({low:.3g}–{high:.3g}) | {_efficiency_cell(s)} | {_bias_cell(s)} "
                      f"| {s['bandwidth']['f3db_hz']:.3g} | {1e6 * s['peak_force_n']:.3g} |")
     return lines
 

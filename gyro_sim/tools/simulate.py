@@ -254,9 +254,10 @@ def format_limit(cfg: LoopConfig, means: list[float], interval_s: float) -> str:
                       "also measures the ARW)" + pickoff
     result = output_allan(np.array(means), 1.0 / interval_s, cfg)
     measured = result.arw_deg_sqrt_h / DEG_PER_ROOT_HOUR
+    low, high = (x / DEG_PER_ROOT_HOUR for x in result.arw_interval_deg_sqrt_h)
     return text + (f"; measured {measured:.3g} rad/√s = {result.arw_deg_sqrt_h:.3g} °/√h (Allan from t = "
                    f"{start_s:g} s, the start-up left out; τ >= {WHITE_FROM_MEMORIES * memory_s:g} s): efficiency "
-                   f"{limit / measured:.2f}") + pickoff
+                   f"{limit / measured:.2f} (68 %: {limit / high:.2f}–{limit / low:.2f})") + pickoff
 
 if __name__ == "__main__":
     raise SystemExit(main())
