@@ -336,7 +336,7 @@ def _interval_cell(s: dict[str, Any], key: str, interval: str) -> str:
 
 
 def _efficiency_cell(s: dict[str, Any]) -> str:
-    """limit / ARW with the interval the ARW's gives it: a short run's efficiency above 1 is read as the noise it is."""
+    """The efficiency, limit / ARW, with the interval the ARW's gives it (a short run's 1.1 reads as noise)."""
     a = s.get("allan") or {}
     efficiency, limit = a.get("efficiency"), a.get("limit_deg_sqrt_h") or a.get("thermal_limit_deg_sqrt_h")
     if efficiency is None or limit is None or not np.isfinite(efficiency):
@@ -407,8 +407,8 @@ def preset_table(sheets: dict[str, dict[str, Any]]) -> list[str]:
 
     The limit is the run's: thermal, or through the preset's pick-off (``limit_deg_sqrt_h``).
     """
-    lines = ["| preset | method | ARW limit [°/√h] (thermal, or through the pick-off) | ARW [°/√h] (68 %) | efficiency (68 %) "
-             "| bias instability [°/h] | −3 dB [Hz] | peak force [µN] |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["| preset | method | ARW limit [°/√h] (thermal, or through the pick-off) | ARW [°/√h] (68 %) "
+             "| efficiency (68 %) | bias instability [°/h] | −3 dB [Hz] | peak force [µN] |", "|---|---|---|---|---|---|---|---|"]
     for name, s in sheets.items():
         a = s["allan"]
         low, high = a["arw_interval_deg_sqrt_h"]
