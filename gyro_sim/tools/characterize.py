@@ -408,7 +408,8 @@ def preset_table(sheets: dict[str, dict[str, Any]]) -> list[str]:
     The limit is the run's: thermal, or through the preset's pick-off (``limit_deg_sqrt_h``).
     """
     lines = ["| preset | method | ARW limit [°/√h] (thermal, or through the pick-off) | ARW [°/√h] (68 %) "
-             "| efficiency (68 %) | bias instability [°/h] | −3 dB [Hz] | peak force [µN] |", "|---|---|---|---|---|---|---|---|"]
+             "| efficiency (68 %) | bias instability [°/h] | −3 dB [Hz] | peak force [µN] |",
+             "|---|---|---|---|---|---|---|---|"]
     for name, s in sheets.items():
         a = s["allan"]
         low, high = a["arw_interval_deg_sqrt_h"]
