@@ -127,6 +127,34 @@ def test_rate_out_holds_the_interval_means_of_the_estimate(tmp_path, capsys):
     assert "not a whole number of control periods" in capsys.readouterr().err
 
 
+def test_imu_of_least_squares_is_its_output_sampled_at_each_intervals_end(tmp_path):
+    """What docs/parameters.md says of ``imu.rate`` (issue 34): for least squares a sample, not a mean.
+
+    The bag's 'imu' holds the rate output after the interval's last state, exactly (the gradient law's is the
+    interval's mean: test_rate_out_holds_the_interval_means_of_the_estimate, test_imu).
+    """
+    from gyro_sim.bag.connections import TYPESTORE
+    from gyro_sim.loop.schema import SCHEMA
+
+    yaml = tmp_path / "ls.yaml"
+    yaml.write_text("/**:\n  ros__parameters:\n    estimator:\n      method: least_squares\n"
+                    "      prior_time: 0.2\n      output_time: 0.1\n    imu:\n      rate: 125000.0\n")
+    bag = tmp_path / "bag"
+    assert simulate_tool.main([str(ABC), str(SCENARIOS / "ls_noise.yaml"), str(yaml), "--horizon", "0.8", "--bag",
+                               str(bag), "--quiet"]) == 0
+    raw, _ = read_raw(bag, [IMU])
+    cfg = LoopConfig.from_files(ABC, SCENARIOS / "ls_noise.yaml", yaml, overrides={"horizon": 0.8})
+    every = cfg.imu_periods
+    output = simulate(cfg).rate_output[:, 0] * cfg.physical.omega0
+    sampled = output[every - 1 :: every]
+    got = [TYPESTORE.deserialize_cdr(m, "sensor_msgs/msg/Imu").angular_velocity.z for m in raw[IMU]]
+    assert every == 8 and len(got) == len(sampled) == 100 and np.array_equal(got, sampled)
+    assert not np.array_equal(sampled, output[: 100 * every].reshape(100, every).mean(axis=1))
+    text = SCHEMA.specs["imu.rate"].description
+    assert "gradient law's Omega^_z averaged over the interval" in text
+    assert "squares', the demodulator's and the Kalman filter's rate output sampled at the interval's end" in text
+
+
 @pytest.mark.ros
 def test_gyro_simulate_writes_the_bag_the_graph_records(tmp_path):
     """Same topics, same messages (the run id in the frame id aside), least squares with imu messages."""
