@@ -210,6 +210,8 @@ def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
             "limit_deg_sqrt_h": limit_deg, "limit_name": limit_name(cfg),
             "pickoff_limits_deg_sqrt_h": [[q, n] for q, n in pickoff_limits(cfg)],
             "efficiency": None if limit_deg is None else limit_deg / result.arw_deg_sqrt_h,
+            "efficiency_interval": None if limit_deg is None else [limit_deg / result.arw_interval_deg_sqrt_h[1],
+                                                                   limit_deg / result.arw_interval_deg_sqrt_h[0]],
             "seconds": seconds, "temperature_k": temperature, "imu_rate_hz": ALLAN_IMU_RATE,
             "drift": None if cfg.drift is None else {"temperature_std_k": cfg.drift.temperature_std,
                                                      "time_constant_s": cfg.drift.time_constant,
@@ -341,8 +343,9 @@ def _efficiency_cell(s: dict[str, Any]) -> str:
     efficiency, limit = a.get("efficiency"), a.get("limit_deg_sqrt_h") or a.get("thermal_limit_deg_sqrt_h")
     if efficiency is None or limit is None or not np.isfinite(efficiency):
         return "—"
-    low, high = a["arw_interval_deg_sqrt_h"]
-    return f"{efficiency:.2f} ({limit / high:.2f}–{limit / low:.2f})"
+    low, high = a.get("efficiency_interval") or (limit / a["arw_interval_deg_sqrt_h"][1],
+                                                 limit / a["arw_interval_deg_sqrt_h"][0])
+    return f"{efficiency:.2f} ({low:.2f}–{high:.2f})"
 
 
 def _pickoff_cell(s: dict[str, Any]) -> str:
