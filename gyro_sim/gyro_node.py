@@ -17,9 +17,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
+from numpy.typing import NDArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterValueException, InvalidTopicNameException
 from rclpy.parameter import Parameter
@@ -211,24 +213,15 @@ class GyroNode(ProcessNode):
         if target is None:
             return
         gyro = self.gyro
-        started = time.perf_counter()
-        periods, rates, variances = gyro.advance_to(target, limit=round(MAX_CALL_S * 1e9) // gyro.dt_ns)
-        self._busy_s += time.perf_counter() - started
-        for j, k in enumerate(periods.tolist()):
-            r, v = [0.0, 0.0, 0.0], [ImuCodec.UNMEASURED] * 3
-            for i, axis in enumerate(self._axis_index):
-                r[axis], v[axis] = float(rates[i, j]), float(variances[i, j])
-            stamp = self.start_ns + k * gyro.dt_ns
-            raw = self._codec.encode_vector(stamp, r, v)
-            self._publish_imu(raw)
-            if self.bag is not None:
-                self.bag.write(stamp, raw)
-            self.published += 1
-        if len(periods):
-            self.last = (rates[:, -1], variances[:, -1])
-        if why := gyro.divergence():
-            self.fail(f"the gyro diverged: {why}")
-            return
+        end = min(target, gyro.k + round(MAX_CALL_S * 1e9) // gyro.dt_ns)
+        while gyro.k + gyro.block <= end:  # block by block: a catch-up publishes each sample as soon as it is run
+            started = time.perf_counter()
+            periods, rates, variances = gyro.advance_to(end, limit=gyro.block)
+            self._busy_s += time.perf_counter() - started
+            self._publish(periods, rates, variances)
+            if why := gyro.divergence():
+                self.fail(f"the gyro diverged: {why}")
+                return
         late = target - gyro.k  # periods the clock asks for that were not run (fewer than a block wait for it)
         self.behind_s = (late if late >= gyro.block else 0) * gyro.dt_ns * 1e-9
         self.max_behind_s = max(self.max_behind_s, self.behind_s)
@@ -239,6 +232,21 @@ class GyroNode(ProcessNode):
                                 "faster estimator or a slower clock keep it in real time; /diagnostics shows the lag")
         if self._end is not None and gyro.k + gyro.block > self._end:
             self.finish()
+
+    def _publish(self, periods: NDArray[np.int64], rates: NDArray[np.float64], variances: NDArray[np.float64]) -> None:
+        """The 'imu' messages of one block's samples (the bag's too)."""
+        for j, k in enumerate(periods.tolist()):
+            r, v = [0.0, 0.0, 0.0], [ImuCodec.UNMEASURED] * 3
+            for i, axis in enumerate(self._axis_index):
+                r[axis], v[axis] = float(rates[i, j]), float(variances[i, j])
+            stamp = self.start_ns + k * self.gyro.dt_ns
+            raw = self._codec.encode_vector(stamp, r, v)
+            self._publish_imu(raw)
+            if self.bag is not None:
+                self.bag.write(stamp, raw)
+            self.published += 1
+        if len(periods):
+            self.last = (rates[:, -1], variances[:, -1])
 
     def report(self) -> DiagnosticArray:
         """Publish (and return) the gyro's status on ``/diagnostics``."""
