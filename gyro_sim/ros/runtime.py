@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import threading
@@ -328,6 +329,9 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
             node.logger.info(line)
         executor = make_executor(opts.executor)
         executor.add_node(node)
+        # The heap built so far (numba, numpy, rclpy, the node: ~1.5e5 objects) is left out of the collector's
+        # full passes: one took 88 ms in gyro_node (rare: a full pass waits for a quarter of the heap to be new).
+        gc.freeze()
         spin_until_finished(executor, [node])
         if STOP_REQUESTED.is_set() and node.exit_code() != ExitCode.OK:
             raise KeyboardInterrupt  # signalled while a peer's stop also arrived: a requested stop
