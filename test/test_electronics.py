@@ -99,6 +99,10 @@ def test_readout_off_is_the_exact_state_and_the_filter_needs_a_pick_off():
     with pytest.raises(ParameterError, match="not adaptive"):
         LoopConfig.from_files(ABC, overrides={**MEASURED, "readout.position_noise": 1e-14, "law": "dull"})
     assert LoopConfig.from_files(ABC).readout is None
+    # a pick-off preset with law ftr: said as such (it was the estimator's "kalman needs a pick-off" line)
+    preset = ABC.parent / "gyros" / "good_front_end.yaml"
+    with pytest.raises(ParameterError, match="law ftr reads the exact state .behind a pick-off it is not modelled"):
+        LoopConfig.from_files(ABC, preset, ABC.parent / "ftr.yaml")
 
 
 @pytest.mark.ros

@@ -172,6 +172,12 @@ class LoopConfig:
             raise ParameterError(f"parameters 'readout.delay' = {delays[0]:g} s and 'readout.delay_mismatch' = "
                                  f"{delays[1] - delays[0]:g} s give y a delay of {delays[1]:g} s; allowed: both delays "
                                  f"within 0 … one control period ({period_s:g} s)")
+        if whole and readout is not None and law.code == LawCode.FTR:
+            raise ParameterError(
+                f"parameters 'readout.position_noise' = {f('readout.position_noise'):g}, 'readout.bits' = "
+                f"{as_int(v['readout.bits'])} and 'law' = 'ftr' do not go together: law ftr reads the exact state "
+                "(behind a pick-off it is not modelled yet); a pick-off preset (config/gyros/*_front_end.yaml) runs "
+                "law abc or park with estimator 'kalman'")
         if whole and (readout is not None) != (method == "kalman"):
             raise ParameterError(
                 f"parameters 'readout.position_noise' = {f('readout.position_noise'):g}, 'readout.bits' = "
