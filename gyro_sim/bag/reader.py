@@ -117,11 +117,9 @@ def open_bag(path: str | Path) -> Iterator[AnyReader]:
             yield reader
     except (BagError, ParameterError):
         raise
-    except ReaderError as exc:
-        if str(exc) == CHUNK_CRC_MISMATCH:
+    except (AnyReaderError, ReaderError, OSError, ValueError, KeyError) as exc:
+        if isinstance(exc, ReaderError) and str(exc) == CHUNK_CRC_MISMATCH:
             raise AlteredBag(f"{path}: {ALTERED_CHUNK}") from None
-        raise UnreadableBag(f"{path}: cannot read the bag: {' '.join(str(exc).split())}") from None
-    except (AnyReaderError, OSError, ValueError, KeyError) as exc:
         raise UnreadableBag(f"{path}: cannot read the bag: {' '.join(str(exc).split())}") from None
     except Exception as exc:  # rosbags' storage readers raise assorted errors on corrupt files
         raise UnreadableBag(f"{path}: the bag is corrupt or truncated: {type(exc).__name__}: "
