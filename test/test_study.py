@@ -1,5 +1,6 @@
 """The study's scenarios on the graph's output, at short horizons, and gyro_reproduce end to end."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -136,5 +137,7 @@ def test_gyro_reproduce_writes_figures_and_report(tmp_path, mplcleanup):
     assert "## The paper's loop against the industry's" in report and "| FTR |" in report
     assert "- rate error over the ±20 % devices (p95 of the relative error): **" in report
     assert "| angle random walk [°/√h] (68 % interval) |" in report
+    efficiency = re.search(r"- efficiency \(thermal limit / ARW\): \*\*FTR\*\* \((.*)\)\n", report)
+    assert efficiency and len(re.findall(r" [0-9.]+ \([0-9.]+–[0-9.]+\)", efficiency[1])) == 3  # never bare
     assert len((tmp_path / "loops" / "members.csv").read_text().splitlines()) == 1 + 3 * 2
     assert "fig09_park" in report and (tmp_path / "bags" / "fig09_park" / "metadata.yaml").is_file()

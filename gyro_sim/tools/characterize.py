@@ -49,6 +49,7 @@ from gyro_sim.tools.figures_of_merit import (
     AllanResult,
     allan_start_samples,
     bandwidth,
+    efficiency_interval,
     output_allan,
     scale_factor,
     sine_response,
@@ -210,8 +211,8 @@ def allan_run(out: Path, setup: Setup, seconds: float, temperature: float,
             "limit_deg_sqrt_h": limit_deg, "limit_name": limit_name(cfg),
             "pickoff_limits_deg_sqrt_h": [[q, n] for q, n in pickoff_limits(cfg)],
             "efficiency": None if limit_deg is None else limit_deg / result.arw_deg_sqrt_h,
-            "efficiency_interval": None if limit_deg is None else [limit_deg / result.arw_interval_deg_sqrt_h[1],
-                                                                   limit_deg / result.arw_interval_deg_sqrt_h[0]],
+            "efficiency_interval": None if limit_deg is None else list(efficiency_interval(
+                limit_deg, result.arw_interval_deg_sqrt_h)),
             "seconds": seconds, "temperature_k": temperature, "imu_rate_hz": ALLAN_IMU_RATE,
             "drift": None if cfg.drift is None else {"temperature_std_k": cfg.drift.temperature_std,
                                                      "time_constant_s": cfg.drift.time_constant,
@@ -340,12 +341,10 @@ def _interval_cell(s: dict[str, Any], key: str, interval: str) -> str:
 def _efficiency_cell(s: dict[str, Any]) -> str:
     """The efficiency, limit / ARW, with the interval the ARW's gives it (a short run's 1.1 reads as noise)."""
     a = s.get("allan") or {}
-    efficiency, limit = a.get("efficiency"), a.get("limit_deg_sqrt_h") or a.get("thermal_limit_deg_sqrt_h")
-    if efficiency is None or limit is None or not np.isfinite(efficiency):
+    efficiency, interval = a.get("efficiency"), a.get("efficiency_interval")
+    if efficiency is None or interval is None or not np.isfinite(efficiency):
         return "—"
-    low, high = a.get("efficiency_interval") or (limit / a["arw_interval_deg_sqrt_h"][1],
-                                                 limit / a["arw_interval_deg_sqrt_h"][0])
-    return f"{efficiency:.2f} ({low:.2f}–{high:.2f})"
+    return f"{efficiency:.2f} ({interval[0]:.2f}–{interval[1]:.2f})"
 
 
 def _pickoff_cell(s: dict[str, Any]) -> str:

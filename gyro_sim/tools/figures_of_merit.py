@@ -36,6 +36,11 @@ START_MEMORIES = 5.0
 """Output memories (``estimator.output_time``) left out after the start-up, for the output to forget it."""
 
 
+def efficiency_interval(limit: float, arw_interval: tuple[float, float]) -> tuple[float, float]:
+    """The 68 % interval of an efficiency limit / ARW from the ARW's (the same units): its ends turned over."""
+    return limit / arw_interval[1], limit / arw_interval[0]
+
+
 def allan_start_s(cfg: LoopConfig) -> float:
     """The start-up every Allan deviation of the rate output leaves out [s of physical time].
 
@@ -145,9 +150,8 @@ class AllanResult:
             NaN where the curve never rises at +1/2.
         bias_instability_interval_deg_h: The 68 % interval of the bias instability: on a flicker floor
             ``floor_spread`` of its region (flicker EDF), else the minimum point's χ² interval.
-        rate_random_walk_interval_deg_h_sqrt_h: The 68 % interval of K, from its most certain point on
-            the +1/2 slope (NaN where there is none). The EDF are Greenhall's for white rate noise at
-            every τ: for the flicker and random-walk regions they are approximate.
+        rate_random_walk_interval_deg_h_sqrt_h: The 68 % interval of K from the rising points' median
+            EDF for a rate random walk (Greenhall's, α = −2; NaN where the curve never rises at +1/2).
     """
 
     taus_s: Vector

@@ -353,9 +353,10 @@ def loops_section(spec: MonteCarloSpec, rows: list[Row], report: Path,
 
 def verdicts(summary: list[dict[str, Any]], sheets: list[dict[str, Any]] | None) -> list[str]:
     """One sentence per figure of merit: the best loop, and by how much."""
-    def best(values: dict[str, float], lowest: bool = True) -> tuple[str, str]:
+    def best(values: dict[str, float], lowest: bool = True,
+             intervals: dict[str, str] | None = None) -> tuple[str, str]:
         ranked = sorted(((v, k) for k, v in values.items() if np.isfinite(v)), reverse=not lowest)
-        return ranked[0][1], ", ".join(f"{k} {v:.3g}" for v, k in ranked)
+        return ranked[0][1], ", ".join(f"{k} {v:.3g}{(intervals or {}).get(k, '')}" for v, k in ranked)
 
     out = []
     error = {s["label"].split("=", 1)[-1]: s["percentiles"]["omega_error_rel"][2] for s in summary}
@@ -386,7 +387,12 @@ def verdicts(summary: list[dict[str, Any]], sheets: list[dict[str, Any]] | None)
                 out.append(f"- {what}: no loop's Allan deviation reaches a flicker floor within the run; upper "
                            f"bounds {listed}")
             elif sum(np.isfinite(v) for v in values.values()) > 1:
-                name, ranked = best(values, lowest)
+                intervals = {}  # an efficiency is read with its 68 % interval: a short run's 1.1 is noise
+                for s in sheets if key[-1] == "efficiency" else []:
+                    interval = (s.get("allan") or {}).get("efficiency_interval")
+                    if interval:
+                        intervals[names.get(s["method"], s["method"])] = f" ({interval[0]:.2f}–{interval[1]:.2f})"
+                name, ranked = best(values, lowest, intervals)
                 out.append(f"- {what}: **{name}** ({ranked})")
     out.append("- what only ABC does: it identifies D and K (and separates d_xy from Ω_z: FTR reads "
                "Ω_z + (d_xy − d0_xy)/(2m), its zero-rate output); what only FTR does: it needs no model of the "

@@ -34,7 +34,7 @@ from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 from gyro_sim.loop.metrics import format_summary, summarize
 from gyro_sim.tools.cli import OutputError, default_config, error, output_file
-from gyro_sim.tools.figures_of_merit import WHITE_FROM_MEMORIES, allan_start_s, output_allan
+from gyro_sim.tools.figures_of_merit import WHITE_FROM_MEMORIES, allan_start_s, efficiency_interval, output_allan
 
 RECORD_LIMIT = 1_000_000
 """Runs of at most this many steps are kept whole (192 bytes a step) for the full metrics table."""
@@ -254,10 +254,10 @@ def format_limit(cfg: LoopConfig, means: list[float], interval_s: float) -> str:
                       "also measures the ARW)" + pickoff
     result = output_allan(np.array(means), 1.0 / interval_s, cfg)
     measured = result.arw_deg_sqrt_h / DEG_PER_ROOT_HOUR
-    low, high = (x / DEG_PER_ROOT_HOUR for x in result.arw_interval_deg_sqrt_h)
+    low, high = efficiency_interval(limit * DEG_PER_ROOT_HOUR, result.arw_interval_deg_sqrt_h)
     return text + (f"; measured {measured:.3g} rad/√s = {result.arw_deg_sqrt_h:.3g} °/√h (Allan from t = "
                    f"{start_s:g} s, the start-up left out; τ >= {WHITE_FROM_MEMORIES * memory_s:g} s): efficiency "
-                   f"{limit / measured:.2f} (68 %: {limit / high:.2f}–{limit / low:.2f})") + pickoff
+                   f"{limit / measured:.2f} (68 %: {low:.2f}–{high:.2f})") + pickoff
 
 if __name__ == "__main__":
     raise SystemExit(main())
