@@ -7,12 +7,14 @@ import pytest
 
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
-from gyro_sim.loop.bound import readout_arw_limit, run_arw_limit
+from gyro_sim.core.readout import drive_lines, fisher_rate, readout_psd
+from gyro_sim.loop.bound import drive, readout_arw_limit, run_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 
 ABC = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
 MEASURED = {"noise.temperature": 300.0, "estimator.method": "kalman"}
+FTR_PICKOFF = ABC.parent / "ftr_pickoff.yaml"
 
 
 def measured(position_noise, **overrides):
@@ -99,10 +101,61 @@ def test_readout_off_is_the_exact_state_and_the_filter_needs_a_pick_off():
     with pytest.raises(ParameterError, match="not adaptive"):
         LoopConfig.from_files(ABC, overrides={**MEASURED, "readout.position_noise": 1e-14, "law": "dull"})
     assert LoopConfig.from_files(ABC).readout is None
-    # a pick-off preset with law ftr: said as such (it was the estimator's "kalman needs a pick-off" line)
+    # a pick-off preset with ftr.yaml, either way round: each line names the overlay that runs it
     preset = ABC.parent / "gyros" / "good_front_end.yaml"
-    with pytest.raises(ParameterError, match="law ftr reads the exact state .behind a pick-off it is not modelled"):
+    with pytest.raises(ParameterError, match="the demodulator reads the exact state.*config/ftr_pickoff.yaml"):
         LoopConfig.from_files(ABC, preset, ABC.parent / "ftr.yaml")
+    with pytest.raises(ParameterError, match="corrects the estimates.*good_front_end.yaml config/ftr_pickoff.yaml"):
+        LoopConfig.from_files(ABC, ABC.parent / "ftr.yaml", preset)
+    assert LoopConfig.from_files(ABC, preset, FTR_PICKOFF).law.name == "ftr"
+
+
+def ftr_measured(position_noise, **overrides):
+    return LoopConfig.from_files(ABC, FTR_PICKOFF, overrides={"noise.temperature": 300.0,
+                                                              "readout.position_noise": position_noise, **overrides})
+
+
+@pytest.mark.parametrize("position_noise", [1e-14, 1e-13])
+def test_ftr_behind_a_pick_off_reads_the_filters_rate_with_a_calibrated_1sigma(position_noise):
+    """Law ftr on the filter's q̂, q̇̂: RMS of (Ω̂ − Ω − ZRO)/1σ within 0.85–1.15 over 8 seeds, 0.4 … 1 s.
+
+    The zero-rate output ZRO = (D_xy − D0_xy)/2 is the demodulator's: the filter holds the nominal D̂_xy (with
+    the drive on x alone D_xy and Ω_z are one coefficient). The filter's other entries settle first: the mean
+    error was −8e-4 rad/s (1.8σ) over 10–25 ms at 1e-14, −3e-5 (0.1σ) over 0.4–1 s; measured RMS z 1.01 and
+    0.94 there. The 1σ is that of the bound N through the pick-off with the filter's memory: set on the nominal
+    plant's information I_0, it is T·√(I_0/I), so 1σ = N/√(2T)·(I/I_0)^¼ (0.90 at 1e-14, 1.19 at 1e-13: there
+    the drive at the true resonance meets the nominal sense axis' readout noise), within 10 %.
+    """
+    cfgs = [ftr_measured(position_noise, horizon=1000.0, **{"disturbance.seed": seed}) for seed in range(8)]
+    rate, sd, members = rate_output(cfgs)
+    cfg = cfgs[0]
+    zero_rate_output = (cfg.plant.damping[0, 1] - cfg.nominal.damping[0, 1]) / 2.0 * cfg.physical.omega0
+    z = (rate[:, 400:] - 10.0 - zero_rate_output) / sd[:, 400:]
+    assert 0.85 < float(np.sqrt(np.mean(z**2))) < 1.15, np.sqrt(np.mean(z**2, axis=1))
+    assert (members.metric("diverged_at") < 0).all() and (members.metric("position_clipped") == 0).all()
+    assert (members.final_theta[:, 1] == cfg.nominal.damping[0, 1]).all()  # D̂_xy: the nominal, exactly
+    lines, r = drive_lines(*drive(cfg)), readout_psd(cfg.readout.asd(cfg.physical, cfg.dt), cfg.physical)
+    memory = (fisher_rate(lines, cfg.thermal.psd, cfg.plant, r) / fisher_rate(lines, cfg.thermal.psd, cfg.nominal, r))
+    expected = readout_arw_limit(cfg, position_noise) / np.sqrt(2 * 0.01) * memory**0.25
+    assert float(np.median(sd[:, 400:])) == pytest.approx(expected, rel=0.1)
+
+
+@pytest.mark.slow
+def test_the_arw_of_ftr_through_a_good_pick_off_is_at_its_limit():
+    """10 s at 1e-14 m/√Hz, 20 bits (good_front_end + ftr_pickoff), 300 K: ARW within 0.85–1.2 × 0.170 °/√h.
+
+    The limit of the FTR loop through the pick-off (perfect sensors: 0.0857); measured 0.171 (0.99 ×).
+    """
+    from gyro_sim.tools.characterize import ALLAN_IMU_RATE
+    from gyro_sim.tools.figures_of_merit import output_allan
+
+    cfg = LoopConfig.from_files(ABC, ABC.parent / "gyros" / "good_front_end.yaml", FTR_PICKOFF,
+                                overrides={"horizon": 10_000.0, "imu.rate": ALLAN_IMU_RATE})
+    rate, _, _ = rate_output([cfg], cfg.imu_periods)
+    limit = run_arw_limit(cfg) * DEG_PER_ROOT_HOUR
+    assert limit == pytest.approx(0.170, rel=5e-3)
+    ratio = output_allan(rate[0], ALLAN_IMU_RATE, cfg).arw_deg_sqrt_h / limit
+    assert 0.85 <= ratio <= 1.2, ratio
 
 
 @pytest.mark.ros

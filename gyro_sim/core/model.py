@@ -134,6 +134,8 @@ ESTIMATE_NAMES: tuple[str, ...] = ("D_xx", "D_xy", "D_yy", "K_xx", "K_xy", "K_yy
 """Names of the independent entries of (D, K, Ω_z, d̄), in message order."""
 OMEGA_INDEX = 6
 """Index of Ω_z in ``ESTIMATE_NAMES``."""
+DAMPING_COUPLING_INDEX = 1
+"""Index of D_xy in ``ESTIMATE_NAMES``."""
 NO_STDDEV = -1.0
 """The 1σ an estimator without uncertainty (the gradient law) reports: "not available" (as REP 145's −1)."""
 

@@ -152,9 +152,10 @@ class LoopConfig:
             raise ParameterError(f"parameter 'correction.gamma' = {correction} corrects the estimates, which "
                                  f"law '{law.name}' does not use; allowed: [0.0, 0.0, 0.0] with this law (a device "
                                  "preset of config/gyros/ sets its loop's: give the law's overlay after it, e.g. "
-                                 "config/gyros/paper_300k.yaml config/ftr.yaml)")
+                                 "config/gyros/paper_300k.yaml config/ftr.yaml; behind a pick-off "
+                                 "config/gyros/good_front_end.yaml config/ftr_pickoff.yaml)")
         method = as_str(v["estimator.method"])
-        if whole and law.adaptive and (law.code == LawCode.FTR) != (method == "demodulator"):
+        if whole and law.adaptive and method != "kalman" and (law.code == LawCode.FTR) != (method == "demodulator"):
             raise ParameterError(f"parameters 'law' = '{law.name}' and 'estimator.method' = '{method}' do not go "
                                  "together: the demodulator reads the rate of law 'ftr', and only it does")
         readout = (PickOff(f("readout.position_noise"), as_int(v["readout.bits"]), f("readout.full_scale"),
@@ -172,12 +173,13 @@ class LoopConfig:
             raise ParameterError(f"parameters 'readout.delay' = {delays[0]:g} s and 'readout.delay_mismatch' = "
                                  f"{delays[1] - delays[0]:g} s give y a delay of {delays[1]:g} s; allowed: both delays "
                                  f"within 0 … one control period ({period_s:g} s)")
-        if whole and readout is not None and law.code == LawCode.FTR:
+        if whole and readout is not None and law.code == LawCode.FTR and method == "demodulator":
             raise ParameterError(
                 f"parameters 'readout.position_noise' = {f('readout.position_noise'):g}, 'readout.bits' = "
-                f"{as_int(v['readout.bits'])} and 'law' = 'ftr' do not go together: law ftr reads the exact state "
-                "(behind a pick-off it is not modelled yet); a pick-off preset (config/gyros/*_front_end.yaml) runs "
-                "law abc or park with estimator 'kalman'")
+                f"{as_int(v['readout.bits'])} and 'estimator.method' = 'demodulator' do not go together: the "
+                "demodulator reads the exact state; behind a pick-off law ftr reads the Kalman filter's q^, dq^ and "
+                "rate: give config/ftr_pickoff.yaml after the preset (config/abc.yaml "
+                "config/gyros/good_front_end.yaml config/ftr_pickoff.yaml)")
         if whole and (readout is not None) != (method == "kalman"):
             raise ParameterError(
                 f"parameters 'readout.position_noise' = {f('readout.position_noise'):g}, 'readout.bits' = "
@@ -186,7 +188,8 @@ class LoopConfig:
                 "the Kalman filter needs a pick-off (readout.position_noise > 0 or readout.bits > 0)")
         if whole and readout is not None and not law.adaptive:
             raise ParameterError(f"parameter 'readout.position_noise': law '{law.name}' is not adaptive; behind a "
-                                 "pick-off the law reads the Kalman filter's states (an adaptive law: abc, park)")
+                                 "pick-off the law reads the Kalman filter's states (an adaptive law: abc, park, "
+                                 "or ftr)")
         return cls(
             dt=dt,
             steps=steps,

@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from gyro_controller.laws import LawCode
 from gyro_estimator.kalman import (
     DELAY_X,
     DELAY_Y,
@@ -20,7 +21,7 @@ from gyro_estimator.kalman import (
     WALK,
     KalmanState,
 )
-from gyro_sim.core.model import to_vector
+from gyro_sim.core.model import DAMPING_COUPLING_INDEX, to_vector
 from gyro_sim.core.parameters import as_float, as_floats
 from gyro_sim.core.plant import rk4_matrices
 from gyro_sim.core.readout import drive_lines, fisher_rate, quantiser, readout_psd
@@ -34,6 +35,10 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
 
     - s_0 = [the initial state (known at power-up), θ̂_0 = ``initial_estimate``]; P_0: 0 on the state,
       ``kalman.prior_stddev`` on θ (each D, K entry relative to its nominal value).
+    - Law ftr drives x alone and holds y at zero: D_xy and Ω_z act as the one coefficient D_xy + 2Ω_z of ẋ
+      on y, so the filter keeps the nominal D̂_xy (its prior 0), as the demodulator does, and reads
+      Ω_z + (D_xy − D0_xy)/2, the loop's zero-rate output. (With D_xy free it took the rate's slow part
+      into D̂_xy: ARW 1.4 × the limit at 1e-14 m/√Hz.)
     - Q: the thermal covariance of the *nominal* plant (the filter knows the temperature, not the true
       damping) plus, for white disturbance samples, σ_d²·Γ Γᵀ.
     - The walk of Ω_z a period, h/(I·T²), gives the filter the memory T = ``estimator.output_time``: I is
@@ -54,6 +59,8 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
         nominal = np.array(to_vector(c.nominal))
         prior = np.concatenate([relative_d * np.abs(nominal[:3]), relative_k * np.abs(nominal[3:6]),
                                 [omega_sd, force_sd, force_sd]])
+        if c.law.code == LawCode.FTR:
+            prior[DAMPING_COUPLING_INDEX] = 0.0
         cov[i, THETA0:, THETA0:] = np.diag(prior**2)
         psd = np.zeros((2, 2))
         if c.thermal is not None:

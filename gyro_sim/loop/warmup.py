@@ -59,7 +59,7 @@ def tasks() -> list[Task]:
     """Every loop kind the nodes and the tools compile, one task each (the sine rate last)."""
     pairs = [(law, method) for law in ("abc", "park", "dull") for method in ESTIMATORS
              if method not in ("demodulator", "kalman")]
-    return [("ftr", "demodulator"), ("abc", "kalman"), *pairs, ("sine", "")]
+    return [("ftr", "demodulator"), ("abc", "kalman"), ("ftr", "kalman"), *pairs, ("sine", "")]
 
 
 def warm(task: Task) -> float:
@@ -72,12 +72,13 @@ def warm(task: Task) -> float:
         simulate(sine)
         Propagator(sine.plant, sine.dt, sine.substeps, RateTable(sine.rate)).step(np.zeros(4), np.zeros(2), 3, 0.5)
         return time.perf_counter() - start
-    if method == "kalman":  # the compiled loops only: no node runs it yet
-        measured = LoopConfig.from_values(base | {"estimator.method": method, "readout.position_noise": 1e-14,
-                                                  "readout.bits": 16})
+    if method == "kalman":  # the compiled loops only (and gyro_node over them): the graph refuses a pick-off
+        measured = LoopConfig.from_values(base | {"law": law, "estimator.method": method,
+                                                  "readout.position_noise": 1e-14, "readout.bits": 16})
         simulate(measured)
         simulate_batch([measured, measured])
-        FlickerStream(1e-11, 1e-3, 0).samples(1)  # the front end's flicker (readout.delay_flicker)
+        if law == "abc":
+            FlickerStream(1e-11, 1e-3, 0).samples(1)  # the front end's flicker (readout.delay_flicker)
         return time.perf_counter() - start
     corrected = law in ("abc", "park")
     cfg = LoopConfig.from_values(base | {"law": law, "estimator.method": method,
