@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from gyro_sim.core.parameters import ParameterError
-from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
 from gyro_sim.core.readout import drive_lines, fisher_rate, readout_psd
-from gyro_sim.loop.bound import drive, readout_arw_limit, run_arw_limit
+from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
+from gyro_sim.loop.bound import drive, readout_arw_limit, run_arw_limit, thermal_arw_limit
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
 
@@ -134,28 +134,35 @@ def test_ftr_behind_a_pick_off_reads_the_filters_rate_with_a_calibrated_1sigma(p
     assert 0.85 < float(np.sqrt(np.mean(z**2))) < 1.15, np.sqrt(np.mean(z**2, axis=1))
     assert (members.metric("diverged_at") < 0).all() and (members.metric("position_clipped") == 0).all()
     assert (members.final_theta[:, 1] == cfg.nominal.damping[0, 1]).all()  # D̂_xy: the nominal, exactly
-    lines, r = drive_lines(*drive(cfg)), readout_psd(cfg.readout.asd(cfg.physical, cfg.dt), cfg.physical)
-    memory = (fisher_rate(lines, cfg.thermal.psd, cfg.plant, r) / fisher_rate(lines, cfg.thermal.psd, cfg.nominal, r))
+    r = readout_psd(cfg.readout.asd(cfg.physical, cfg.dt), cfg.physical)
+    memory = (fisher_rate(drive_lines(*drive(cfg)), cfg.thermal.psd, cfg.plant, r)
+              / fisher_rate(drive_lines(*drive(cfg, cfg.nominal)), cfg.thermal.psd, cfg.nominal, r))
     expected = readout_arw_limit(cfg, position_noise) / np.sqrt(2 * 0.01) * memory**0.25
     assert float(np.median(sd[:, 400:])) == pytest.approx(expected, rel=0.1)
 
 
 @pytest.mark.slow
-def test_the_arw_of_ftr_through_a_good_pick_off_is_at_its_limit():
-    """10 s at 1e-14 m/√Hz, 20 bits (good_front_end + ftr_pickoff), 300 K: ARW within 0.85–1.2 × 0.170 °/√h.
+@pytest.mark.parametrize(("files", "limit", "matched"), [
+    (("gyros/good_front_end.yaml", "ftr_pickoff.yaml"), 0.170, False), (("gyros/mode_matched.yaml",), 0.0858, True)])
+def test_the_arw_of_ftr_through_a_pick_off_is_at_its_limit(files, limit, matched):
+    """10 s at 300 K: law ftr's ARW within 0.85–1.2 × its limit through the pick-off (targets of issue 33).
 
-    The limit of the FTR loop through the pick-off (perfect sensors: 0.0857); measured 0.171 (0.99 ×).
+    good_front_end (1e-14 m/√Hz, 20 bits): 0.170 °/√h (perfect sensors 0.0857), measured 0.171 (0.99 ×). The
+    mode-matched device with its quadrature trimmed behind 1e-13 m/√Hz: 0.0858, within 1.2 × its thermal
+    limit 0.0857 as well; measured 0.086 (1.00 ×).
     """
     from gyro_sim.tools.characterize import ALLAN_IMU_RATE
     from gyro_sim.tools.figures_of_merit import output_allan
 
-    cfg = LoopConfig.from_files(ABC, ABC.parent / "gyros" / "good_front_end.yaml", FTR_PICKOFF,
+    cfg = LoopConfig.from_files(ABC, *(ABC.parent / f for f in files),
                                 overrides={"horizon": 10_000.0, "imu.rate": ALLAN_IMU_RATE})
-    rate, _, _ = rate_output([cfg], cfg.imu_periods)
-    limit = run_arw_limit(cfg) * DEG_PER_ROOT_HOUR
-    assert limit == pytest.approx(0.170, rel=5e-3)
-    ratio = output_allan(rate[0], ALLAN_IMU_RATE, cfg).arw_deg_sqrt_h / limit
-    assert 0.85 <= ratio <= 1.2, ratio
+    rate, _, members = rate_output([cfg], cfg.imu_periods)
+    assert run_arw_limit(cfg) * DEG_PER_ROOT_HOUR == pytest.approx(limit, rel=5e-3)
+    arw = output_allan(rate[0], ALLAN_IMU_RATE, cfg).arw_deg_sqrt_h
+    assert 0.85 <= arw / limit <= 1.2, arw
+    if matched:
+        assert arw <= 1.2 * thermal_arw_limit(cfg) * DEG_PER_ROOT_HOUR, arw
+    assert members.metric("position_clipped")[0] == 0
 
 
 @pytest.mark.ros
@@ -176,11 +183,12 @@ def test_the_graphs_nodes_refuse_a_pick_off(prefix, abc_yaml):
     assert "does not run yet (issue 33)" in estimator_err
 
 
-@pytest.mark.parametrize("preset", ["commercial_front_end", "good_front_end"])
+@pytest.mark.parametrize("preset", ["commercial_front_end", "good_front_end", "mode_matched"])
 def test_each_front_end_preset_states_its_limit_and_runs(preset):
     """config/gyros/<preset>.yaml on config/abc.yaml: the limit its header states (3 digits), and 20 ms run.
 
-    The rate output at the end within 5 of its stated 1σ of the true 10 rad/s.
+    The rate output at the end within 5 of its stated 1σ of the true 10 rad/s (law ftr's: plus its zero-rate
+    output (D_xy − D0_xy)/2).
     """
     import re
 
@@ -193,7 +201,14 @@ def test_each_front_end_preset_states_its_limit_and_runs(preset):
     assert run_arw_limit(cfg) * DEG_PER_ROOT_HOUR == pytest.approx(stated, rel=5e-3)
     run = simulate(cfg)
     rate, sd = run.rate_output[-1] * cfg.physical.omega0
-    assert abs(rate - 10.0) < 5.0 * sd and 0.0 < sd < 0.1
+    zero_rate_output = (cfg.plant.damping[0, 1] - cfg.nominal.damping[0, 1]) / 2.0 * cfg.physical.omega0
+    expected = 10.0 + (zero_rate_output if cfg.law.name == "ftr" else 0.0)
+    assert abs(rate - expected) < 5.0 * sd and 0.0 < sd < 0.1, (rate, sd)
+    if preset == "mode_matched":  # K_xy = 0 has no relative error: the largest is over K_xx, K_yy (was NaN)
+        from gyro_sim.loop.batch import simulate_batch
+
+        k_error = simulate_batch([cfg]).metrics["k_error_max_rel"][0]
+        assert 0.0 < k_error < 0.5, k_error
 
 
 def test_an_uncalibrated_delay_mismatch_biases_the_rate_and_a_known_delay_does_not():

@@ -40,7 +40,7 @@ METRICS: dict[str, str] = {
     "omega_error_rel": "final (Omega^_z - Omega_z)/|Omega_z|",
     "omega_settling_time": f"first time after which |Omega^_z - Omega_z(t)| < {OMEGA_SETTLING:g} |Omega_z| "
                            "(NaN: never)",
-    "k_error_max_rel": "largest |K^ - K|/|K| over K_xx, K_xy, K_yy at the end",
+    "k_error_max_rel": "largest |K^ - K|/|K| over K_xx, K_xy, K_yy at the end (those not 0)",
     "d_error_max_rel": "largest |D^ - D|/|D| over D_xx, D_xy, D_yy at the end",
     "diverged": "1 if the state left safety.max_state or an estimate safety.max_estimate, or either became "
                 "non-finite (where the graph's plant or estimator node stops)",
@@ -123,13 +123,14 @@ def _estimate_errors(theta: NDArray[np.float64], true: NDArray[np.float64], omeg
         nan = np.full(members, np.nan)
         return {name: nan.copy() for name in ("omega_estimate_rad_s", "omega_error_rad_s", "omega_error_rel",
                                               "k_error_max_rel", "d_error_max_rel")}
-    rel = np.abs(theta[:, :6] - true[:, :6]) / np.abs(true[:, :6])
+    with np.errstate(divide="ignore", invalid="ignore"):  # an entry that is 0 (a trimmed K_xy) has no relative error
+        rel = np.where(true[:, :6] != 0.0, np.abs(theta[:, :6] - true[:, :6]) / np.abs(true[:, :6]), np.nan)
     omega_hat = theta[:, 6].copy()
     with np.errstate(divide="ignore", invalid="ignore"):
         omega_rel = np.where(omega != 0.0, (omega_hat - omega) / np.abs(omega), np.nan)
     out = {"omega_estimate_rad_s": omega_hat * omega0, "omega_error_rad_s": (omega_hat - omega) * omega0,
-           "omega_error_rel": omega_rel, "k_error_max_rel": rel[:, 3:].max(axis=1),
-           "d_error_max_rel": rel[:, :3].max(axis=1)}
+           "omega_error_rel": omega_rel, "k_error_max_rel": np.fmax.reduce(rel[:, 3:], axis=1),
+           "d_error_max_rel": np.fmax.reduce(rel[:, :3], axis=1)}
     for value in out.values():
         value[diverged] = np.nan
     return out

@@ -19,7 +19,7 @@ import numpy as np
 
 from gyro_controller.laws import LawCode
 from gyro_estimator.least_squares import PARAMETERS, fisher_information, regressors
-from gyro_sim.core.model import Matrix, Vector
+from gyro_sim.core.model import Matrix, PlantParameters, Vector
 from gyro_sim.core.readout import READOUT_LEVELS, arw_limit_with_readout, drive_lines, dynamic_stiffness
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR, arw_limit
 from gyro_sim.core.trajectory import Trajectory
@@ -76,13 +76,14 @@ def cramer_rao(traj: Trajectory, cfg: LoopConfig) -> Bound:
     return Bound(np.concatenate([sd[:7], sd[-2:]]), "", periods)
 
 
-def drive(cfg: LoopConfig) -> tuple[Vector, Vector, Vector]:
+def drive(cfg: LoopConfig, plant: PlantParameters | None = None) -> tuple[Vector, Vector, Vector]:
     """(A, ω, φ) of the drive: the reference's, or law ftr's x axis alone.
 
-    Law ftr drives at amplitude ``ftr.amplitude`` and the true plant's resonance √K_xx (where the PLL holds it).
+    Law ftr drives at amplitude ``ftr.amplitude`` and the resonance √K_xx of ``plant`` (default the true
+    plant, where the PLL holds it; the nominal one for what a model of the nominal plant expects).
     """
     if cfg.law.code == LawCode.FTR:
-        resonance = np.sqrt(cfg.plant.stiffness[0, 0])
+        resonance = np.sqrt((cfg.plant if plant is None else plant).stiffness[0, 0])
         return np.array([cfg.drive.amplitude, 0.0]), np.array([resonance, 0.0]), np.zeros(2)
     ref = cfg.reference
     return ref.amplitude, ref.frequency, ref.phase

@@ -43,7 +43,8 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
       damping) plus, for white disturbance samples, σ_d²·Γ Γᵀ.
     - The walk of Ω_z a period, h/(I·T²), gives the filter the memory T = ``estimator.output_time``: I is
       the Fisher information rate of Ω_z of the nominal plant's drive under its thermal and pick-off noise
-      (``fisher_rate``), so the filter's gain settles at 1/T.
+      (``fisher_rate``; law ftr's at the nominal resonance, which its model expects), so the filter's gain
+      settles at 1/T.
     """
     n = len(cfgs)
     if cfgs[0].readout is None:
@@ -72,7 +73,7 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
             process[i] += c.disturbance.noise_std**2 * gamma @ gamma.T
             psd = psd + c.disturbance.noise_std**2 * c.dt * np.eye(2)
         r = readout_psd(pick.asd(c.physical, c.dt), c.physical)
-        info = fisher_rate(drive_lines(*drive(c)), psd, c.nominal, r)
+        info = fisher_rate(drive_lines(*drive(c, c.nominal)), psd, c.nominal, r)
         memory = as_float(c.values["estimator.output_time"])
         settings[i, VARIANCE] = pick.variance(c.physical, c.dt)
         settings[i, WALK] = c.dt / (info * memory**2) if info > 0.0 else 0.0

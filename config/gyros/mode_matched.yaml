@@ -1,0 +1,24 @@
+# The paper's device with its modes matched (k_yy = k_xx) and its quadrature trimmed (k_xy = 0), behind a
+# commercial-grade pick-off: 1e-13 m/sqrt(Hz) and a 20-bit ADC over +-2 um, run by law ftr on the Kalman
+# filter (its rate: D_xy held at the nominal, so the zero-rate output (d_xy - d0_xy)/2 = 0.2 rad/s stays).
+# Matching puts the Coriolis response on the sense resonance, Q times above the pick-off noise: the
+# readout that costs the mode-split device 0.74 deg/sqrt(h) costs this one almost nothing. Use on its own:
+#   gyro_simulate config/abc.yaml config/gyros/mode_matched.yaml --horizon 10000 --rate-out rate.csv
+# Measured (10 s, 300 K, docs/electronics.md): ARW 0.086 deg/sqrt(h). Perfect sensors: 0.0857 deg/sqrt(h).
+# ARW limit through the pick-off at 300 K: 0.0858 deg/sqrt(h).
+/**:
+  ros__parameters:
+    physical:
+      k_yy: 63.955               # = k_xx [N/m]: the modes matched
+      k_xy: 0.0                  # the quadrature trimmed
+    noise:
+      temperature: 300.0
+    law: ftr
+    estimator:
+      method: kalman
+    readout:
+      position_noise: 1.0e-13    # [m/sqrt(Hz)]
+      bits: 20
+      full_scale: 2.0e-6         # [m]
+    disturbance:
+      noise_std: 0.0             # no held randn: the thermal force is the noise
