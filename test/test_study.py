@@ -140,4 +140,7 @@ def test_gyro_reproduce_writes_figures_and_report(tmp_path, mplcleanup):
     efficiency = re.search(r"- efficiency \(thermal limit / ARW\): \*\*FTR\*\* \((.*)\)\n", report)
     assert efficiency and len(re.findall(r" [0-9.]+ \([0-9.]+–[0-9.]+\)", efficiency[1])) == 3  # never bare
     assert len((tmp_path / "loops" / "members.csv").read_text().splitlines()) == 1 + 3 * 2
+    # and behind a pick-off: the exact state, 1e-14 and 1e-13 m/√Hz, for ABC and FTR (issue 33)
+    assert len((tmp_path / "pickoff" / "members.csv").read_text().splitlines()) == 1 + 6 * 2
+    assert "| FTR Kalman 1e-13 |" in report and "| ABC Kalman 1e-14 |" in report
     assert "fig09_park" in report and (tmp_path / "bags" / "fig09_park" / "metadata.yaml").is_file()

@@ -4,7 +4,11 @@
 # Matching puts the Coriolis response on the sense resonance, Q times above the pick-off noise: the
 # readout that costs the mode-split device 0.74 deg/sqrt(h) costs this one almost nothing. Use on its own:
 #   gyro_simulate config/abc.yaml config/gyros/mode_matched.yaml --horizon 10000 --rate-out rate.csv
-# Measured (10 s, 300 K, docs/electronics.md): ARW 0.086 deg/sqrt(h). Perfect sensors: 0.0857 deg/sqrt(h).
+# Measured at 10 rad/s (10 s, 300 K, docs/electronics.md): ARW 0.0795 deg/sqrt(h) at 1 kHz, 0.0891 at 100 Hz.
+# Not yet usable at rest: there the filter reads 0.157 (10 s, efficiency 0.55) without drift, its datasheet
+# (100 s at rest, drift 0.1 K on; docs/datasheet_presets.json) ARW 20.4 deg/sqrt(h), 0.251 with the drift off.
+# The cause is not found yet (docs/electronics.md); the mode-split presets do not show it.
+# Perfect sensors: 0.0857 deg/sqrt(h).
 # ARW limit through the pick-off at 300 K: 0.0858 deg/sqrt(h).
 /**:
   ros__parameters:

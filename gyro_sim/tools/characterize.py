@@ -344,7 +344,10 @@ def _efficiency_cell(s: dict[str, Any]) -> str:
     efficiency, interval = a.get("efficiency"), a.get("efficiency_interval")
     if efficiency is None or interval is None or not np.isfinite(efficiency):
         return "—"
-    return f"{efficiency:.2f} ({interval[0]:.2f}–{interval[1]:.2f})"
+    def digits(x: float) -> str:  # two decimals, or two significant digits below 0.1 (not a bare 0.00)
+        return f"{x:.2f}" if x >= 0.095 else f"{x:.2g}"
+
+    return f"{digits(efficiency)} ({digits(interval[0])}–{digits(interval[1])})"
 
 
 def _pickoff_cell(s: dict[str, Any]) -> str:

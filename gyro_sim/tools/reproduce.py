@@ -321,11 +321,31 @@ def robustness_study(configs: Path, out: Path, horizon: float | None, members: i
 
 
 LOOPS_TITLE = "The paper's loop against the industry's: ±20 % on every plant coefficient, 300 K"
+PICKOFF_TITLE = "The loops behind a pick-off: ±20 % on every plant coefficient, 300 K"
 
 
-def loops_section(spec: MonteCarloSpec, rows: list[Row], report: Path,
-                  sheets: list[dict[str, Any]] | None) -> list[str]:
-    """The report's comparison of ABC + gradient, ABC + least squares and FTR: datasheet, Monte Carlo, verdicts."""
+def _monte_carlo_lines(spec: MonteCarloSpec, summary: list[dict[str, Any]], report: Path, what: str) -> list[str]:
+    """A loops study's table: the rate error at the end, the share within 1 %, the force."""
+    lines = ["", f"Monte Carlo ({spec.members} devices per loop{what}; every coefficient drawn within ±20 %, thermal "
+             f"noise at 300 K, 10 rad/s, {spec.fixed.get('horizon', 0):g} ms from rest; "
+             f"[{report.parent.name}/{report.name}]({report.parent.name}/{report.name})):", "",
+             "| loop | abs(Ω̂/Ω_z − 1) at the end, p50 / p95 | within 1 % (95 % CI) | peak abs u_x, u_y (p50) |",
+             "|---|---|---|---|"]
+    for s in summary:
+        p, (lo, hi) = s["percentiles"], s["interval"]
+        error = p["omega_error_rel"]
+        lines.append(f"| {s['label'].split('=', 1)[-1]} | {error[1]:.2g} / {error[2]:.2g} "
+                     f"| {100 * s['success'] / s['members']:.1f} % ({100 * lo:.1f}–{100 * hi:.1f}) "
+                     f"| {p['peak_u_x'][1]:.3g}, {p['peak_u_y'][1]:.3g} |")
+    return lines
+
+
+def loops_section(spec: MonteCarloSpec, rows: list[Row], report: Path, sheets: list[dict[str, Any]] | None,
+                  pickoff: tuple[MonteCarloSpec, list[Row], Path] | None = None) -> list[str]:
+    """The report's comparison of ABC + gradient, ABC + least squares and FTR: datasheet, Monte Carlo, verdicts.
+
+    With ``pickoff`` (config/montecarlo/pickoff.yaml's study), the loops behind a pick-off as well.
+    """
     summary = point_summary(rows, spec)
     lines = ["", "## The paper's loop against the industry's", "",
              "ABC + the gradient law, ABC + least squares and the conventional loop (law `ftr`: drive PLL + AGC, "
@@ -336,17 +356,11 @@ def loops_section(spec: MonteCarloSpec, rows: list[Row], report: Path,
         lines += ["", f"Datasheet (`gyro_characterize`, share/gyro_loop/datasheet.json: not re-run by `make run`; "
                   f"the Allan run {first.get('seconds', 0):g} s at {first.get('temperature_k', 0):g} K; the other "
                   "experiments on the paper's noise):", ""] + datasheet_table(sheets)
-    lines += ["", f"Monte Carlo ({spec.members} devices per loop; every coefficient drawn within ±20 %, thermal noise "
-              f"at 300 K, 10 rad/s, {spec.fixed.get('horizon', 0):g} ms from rest; "
-              f"[{report.parent.name}/{report.name}]({report.parent.name}/{report.name})):", "",
-              "| loop | abs(Ω̂/Ω_z − 1) at the end, p50 / p95 | within 1 % (95 % CI) | peak abs u_x, u_y (p50) |",
-              "|---|---|---|---|"]
-    for s in summary:
-        p, (lo, hi) = s["percentiles"], s["interval"]
-        error = p["omega_error_rel"]
-        lines.append(f"| {s['label'].split('=', 1)[-1]} | {error[1]:.2g} / {error[2]:.2g} "
-                     f"| {100 * s['success'] / s['members']:.1f} % ({100 * lo:.1f}–{100 * hi:.1f}) "
-                     f"| {p['peak_u_x'][1]:.3g}, {p['peak_u_y'][1]:.3g} |")
+    lines += _monte_carlo_lines(spec, summary, report, "")
+    if pickoff is not None:
+        lines += _monte_carlo_lines(pickoff[0], point_summary(pickoff[1], pickoff[0]), pickoff[2],
+                                    ", the exact state against a pick-off of 1e-14 and 1e-13 m/√Hz and the Kalman "
+                                    "filter (docs/electronics.md)")
     lines += ["", "Which wins what (decided from the numbers above):", ""] + verdicts(summary, sheets)
     return lines
 
@@ -526,7 +540,8 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
 
     With ``seeds`` > 0, also the seed study (``seed_study``) of that many seeds; with ``members`` > 0,
     the robustness study (``robustness_study``) with that many members per grid point; with
-    ``loop_members`` > 0, the comparison of the loops (config/montecarlo/loops.yaml) with that many.
+    ``loop_members`` > 0, the comparison of the loops (config/montecarlo/loops.yaml, and behind a pick-off
+    config/montecarlo/pickoff.yaml) with that many.
     """
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
@@ -555,7 +570,8 @@ def reproduce(out: Path, configs: Path | None = None, horizon: float | None = No
     loops = None
     if loop_members > 0:  # its horizon is its own: FTR needs ~100 ms from rest, whatever the study's
         spec, rows, loops_report = robustness_study(configs, out, None, loop_members, workers, "loops", LOOPS_TITLE)
-        loops = loops_section(spec, rows, loops_report, load_datasheet(configs))
+        pickoff = robustness_study(configs, out, None, loop_members, workers, "pickoff", PICKOFF_TITLE)
+        loops = loops_section(spec, rows, loops_report, load_datasheet(configs), pickoff)
     if horizon is not None and horizon < PAPER_HORIZON:  # a failed claim may hold by t = 40: not decided
         claims = [c if c.holds is not False else
                   Claim(c.text, None, f"not decided (horizon T = {horizon:g} < {PAPER_HORIZON:g}, the paper's): "
