@@ -9,8 +9,10 @@ q̈ = u + d − (D + 2Ω_z J) q̇ − K q, u held over the period:
   of a linear system is the plant's own Φ x + Γ w, so the prediction carries no discretisation bias);
   the covariance by F P Fᵀ + Q with F = [[Φ̃, G], [0, I]], Φ̃ = I + hA + (hA)²/2 and G = [h²/2; h]·∂q̈/∂θ
   at the period's mid-point (the gain's accuracy sets only how near the filter is to optimal, not its
-  bias), Q = the thermal covariance of the nominal plant on q, q̇ and a random walk of variance
-  ``omega_walk`` a period on Ω_z alone (the rate output's memory; D, K, d̄ are constants).
+  bias), Q = the thermal covariance of the nominal plant on q, q̇, a random walk of variance
+  ``settings[WALK]`` a period on Ω_z (the rate output's memory) and, with the temperature drift on, the
+  walks ``settings[THETA_WALK + n]`` of the entries the drift moves (K_xx, K_yy, K_xy, D_xy); the others,
+  and every entry without drift, are constants.
 
 Why not least squares on an observer's states: docs/electronics.md. The filter's θ̂ and √P_θθ are the
 estimate and its 1σ; the law reads the filter's q̂, q̇̂ after the update.
@@ -40,7 +42,9 @@ VARIANCE, WALK, SIGMA, LSB, HALF_CODES, DELAY_X, DELAY_Y = range(7)
 """The settings' entries: R (a sample's error variance), the random walk of Ω_z a period, the pick-off's σ a
 sample, the ADC's LSB [q0] (0: no ADC) and 2^(bits−1), its codes on each side of zero, and the delays of x
 (known to the filter, which undoes it) and of y [units of 1/ω0]."""
-SETTINGS = 7
+THETA_WALK = 7
+"""Where the settings' random walks of θ's nine entries a period start (the drift the filter knows; 0: constant)."""
+SETTINGS = THETA_WALK + 9
 
 Array = NDArray[np.float64]
 
@@ -105,9 +109,9 @@ def kalman_update(mean: Array, cov: Array, y0: float, y1: float, variance: float
 
 
 @inline_kernel
-def kalman_predict(mean: Array, cov: Array, process: Array, omega_walk: float, u0: float, u1: float, dt: float,
+def kalman_predict(mean: Array, cov: Array, process: Array, settings: Array, u0: float, u1: float, dt: float,
                    substeps: int, work: Array, force_variance: float) -> None:
-    """Move s and P over one period with u_k = (u0, u1) held (module docstring).
+    """Move s and P over one period with u_k = (u0, u1) held (module docstring; ``settings``: its walks).
 
     ``force_variance``: the drive noise's relative variance a period (``Actuator.sigma``²): a force noise of
     variance force_variance·u_i² on each axis, held over the period, adds Γ diag(·) Γᵀ to Q.
@@ -173,7 +177,9 @@ def kalman_predict(mean: Array, cov: Array, process: Array, omega_walk: float, u
         for b in range(THETA0, STATES):
             cov[i, b] = work[i, b]
             cov[b, i] = work[i, b]
-    cov[OMEGA, OMEGA] += omega_walk
+    cov[OMEGA, OMEGA] += settings[WALK]
+    for n in range(9):
+        cov[THETA0 + n, THETA0 + n] += settings[THETA_WALK + n]
     if force_variance > 0.0:
         for axis, u in ((0, u0), (1, u1)):
             w = force_variance * u * u

@@ -183,6 +183,29 @@ def test_the_graphs_nodes_refuse_a_pick_off(prefix, abc_yaml):
     assert "does not run yet (issue 33)" in estimator_err
 
 
+@pytest.mark.slow
+def test_the_filter_follows_the_drift_it_knows():
+    """FTR behind the good pick-off at rest, 30 s with 0.1 K of drift: ARW within 0.85–1.2 × its limit.
+
+    The drift moves K_xx, K_yy and K_xy; the filter's walks on them (``drift_walks``) follow it. Without
+    them its constant K̂ read 0.259 °/√h (0.66 × efficient; 1.04 with, 0.163) on these draws.
+    """
+    from gyro_sim.loop.kalman import drift_walks
+    from gyro_sim.tools.characterize import ALLAN_IMU_RATE
+    from gyro_sim.tools.figures_of_merit import output_allan
+
+    cfg = LoopConfig.from_files(ABC, ABC.parent / "gyros" / "good_front_end.yaml", FTR_PICKOFF, overrides={
+        "horizon": 30_000.0, "imu.rate": ALLAN_IMU_RATE, "physical.omega_z": 0.0, "drift.temperature_std": 0.1,
+        "disturbance.seed": 1})
+    walks = drift_walks(cfg)
+    assert walks[3] > 0.0 and walks[4] > 0.0 and walks[5] > 0.0 and walks[1] == 0.0  # D_xy: ftr holds it
+    rate, _, _ = rate_output([cfg], cfg.imu_periods)
+    arw = output_allan(rate[0], ALLAN_IMU_RATE, cfg).arw_deg_sqrt_h
+    limit = run_arw_limit(cfg) * DEG_PER_ROOT_HOUR
+    assert 0.85 <= arw / limit <= 1.2, (arw, limit)
+    assert not drift_walks(LoopConfig.from_files(ABC)).any()  # no drift: constants, today's filter bit for bit
+
+
 @pytest.mark.parametrize("preset", ["commercial_front_end", "good_front_end", "mode_matched"])
 def test_each_front_end_preset_states_its_limit_and_runs(preset):
     """config/gyros/<preset>.yaml on config/abc.yaml: the limit its header states (3 digits), and 20 ms run.

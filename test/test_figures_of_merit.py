@@ -100,6 +100,21 @@ def test_the_bias_instability_is_a_floor_only_on_flicker():
         assert floor == pytest.approx(expected, rel=0.15)
 
 
+def test_a_flat_stretch_inside_the_outputs_memory_is_not_a_flicker_floor():
+    """A curve flat at τ = 10–80 ms (a 10 ms output's own plateau), then −1/2: no floor past white_from_s.
+
+    The good front end's datasheet read this plateau as a "bias instability 423 °/h" flicker floor.
+    """
+    from gyro_sim.tools.figures_of_merit import allan_figures
+
+    taus = 0.01 * 2.0 ** np.arange(13)
+    adev = np.where(taus < 0.1, 1e-3, 1e-3 * np.sqrt(0.08 / taus))
+    edf = np.full(taus.shape, 1000.0)
+    assert allan_figures(taus, adev, edf, white_from_s=0.0).flicker  # the rule sees the plateau …
+    past = allan_figures(taus, adev, edf, white_from_s=0.2)  # … but not past the memory
+    assert not past.flicker and past.bias_instability_deg_h == pytest.approx(adev[-1] / 0.664 * 180 / np.pi * 3600)
+
+
 def test_the_bias_instability_interval_covers_a_flicker_floor():
     """The 68 % interval of a flicker floor's bias instability covers the exact floor in 60–76 % of 100 runs.
 

@@ -4,8 +4,9 @@
 # Kalman filter gives the law q^, dq^ and the estimates. Use on top of config/abc.yaml:
 #   gyro_simulate config/abc.yaml config/gyros/commercial_front_end.yaml --horizon 10000 --rate-out rate.csv
 # y's delay is 1 ns longer than x's, and not calibrated: -0.021 rad/s (-4,400 deg/h) of bias (law ftr,
-# config/ftr_pickoff.yaml after this file: -11 deg/h). No flicker (readout.delay_flicker: 0). Datasheet (100 s, drift on; docs/datasheet_presets.json): ARW
-# 10.3 deg/sqrt(h) (efficiency 1.00), bias instability < 59.8 deg/h. Perfect sensors: 0.221 deg/sqrt(h).
+# config/ftr_pickoff.yaml after this file: -11 deg/h). No flicker (readout.delay_flicker: 0). Datasheet
+# (100 s, drift on; docs/datasheet_presets.json): ARW 10.3 deg/sqrt(h) (efficiency 1.00), bias instability
+# < 74.4 deg/h. Perfect sensors: 0.221 deg/sqrt(h).
 # ARW limit through the pick-off at 300 K: 10.3 deg/sqrt(h) (docs/electronics.md).
 /**:
   ros__parameters:

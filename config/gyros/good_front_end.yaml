@@ -4,8 +4,8 @@
 # config/abc.yaml:
 #   gyro_simulate config/abc.yaml config/gyros/good_front_end.yaml --horizon 10000 --rate-out rate.csv
 # Law ftr behind it: config/ftr_pickoff.yaml after this file (ARW limit 0.170 deg/sqrt(h), measured 0.173).
-# Datasheet (100 s, drift on; docs/datasheet_presets.json): ARW 1.10 deg/sqrt(h) (efficiency 0.95), bias
-# instability < 21.2 deg/h. Perfect sensors: 0.221 deg/sqrt(h).
+# Datasheet (100 s, drift on; docs/datasheet_presets.json): ARW 1.07 deg/sqrt(h) (efficiency 0.97), bias
+# instability < 7.36 deg/h. Perfect sensors: 0.221 deg/sqrt(h).
 # ARW limit through the pick-off at 300 K: 1.04 deg/sqrt(h) (docs/electronics.md).
 /**:
   ros__parameters:

@@ -5,9 +5,10 @@
 # readout that costs the mode-split device 0.74 deg/sqrt(h) costs this one almost nothing. Use on its own:
 #   gyro_simulate config/abc.yaml config/gyros/mode_matched.yaml --horizon 10000 --rate-out rate.csv
 # Measured at 10 rad/s (10 s, 300 K, docs/electronics.md): ARW 0.0795 deg/sqrt(h) at 1 kHz, 0.0891 at 100 Hz.
-# Not yet usable at rest: there the filter reads 0.157 (10 s, efficiency 0.55) without drift, its datasheet
-# (100 s at rest, drift 0.1 K on; docs/datasheet_presets.json) ARW 20.4 deg/sqrt(h), 0.251 with the drift off.
-# The cause is not found yet (docs/electronics.md); the mode-split presets do not show it.
+# Not at rest: its datasheet (100 s at rest, drift 0.1 K on; docs/datasheet_presets.json) reads ARW 0.246
+# deg/sqrt(h) (efficiency 0.35); six 10 s runs at rest 0.088-0.172. FTR holds y at zero, so at rest nothing
+# identifies K_yy (the filter's is 1-5 % off), and a matched device reads the rate through its sense
+# resonance (docs/electronics.md). The mode-split presets do not show it.
 # Perfect sensors: 0.0857 deg/sqrt(h).
 # ARW limit through the pick-off at 300 K: 0.0858 deg/sqrt(h).
 /**:

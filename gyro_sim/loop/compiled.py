@@ -43,7 +43,6 @@ from gyro_estimator.kalman import (
     SIGMA,
     THETA0,
     VARIANCE,
-    WALK,
     KalmanState,
     kalman_predict,
     kalman_update,
@@ -390,7 +389,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 if record:
                     least_squares_stddev(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, sdi)
             elif ESTIMATOR == EstimatorCode.KALMAN:
-                kalman_predict(kmean_i, kcov_i, kproc_i, kset_i[WALK], ux, uy, dt, substeps, kwork_i,
+                kalman_predict(kmean_i, kcov_i, kproc_i, kset_i, ux, uy, dt, substeps, kwork_i,
                                drive_sigma * drive_sigma)
             elif ESTIMATOR == EstimatorCode.DEMODULATOR:
                 for n in range(4):

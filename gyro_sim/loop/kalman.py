@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gyro_controller.laws import LawCode
 from gyro_estimator.kalman import (
@@ -17,6 +18,7 @@ from gyro_estimator.kalman import (
     SIGMA,
     STATES,
     THETA0,
+    THETA_WALK,
     VARIANCE,
     WALK,
     KalmanState,
@@ -45,6 +47,9 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
       the Fisher information rate of Ω_z of the nominal plant's drive under its thermal and pick-off noise
       (``fisher_rate``; law ftr's at the nominal resonance, which its model expects), so the filter's gain
       settles at 1/T.
+    - With the temperature drift on, the entries it moves walk as the Gauss–Markov ΔT's increments move
+      them, 2σ²h/τ a period (``drift_walks``; an upper bound where the die low-passes ΔT): without them the
+      filter's constant K̂ left FTR at rest with 0.1 K of drift at 0.66 of its limit over 30 s (1.04 with).
     """
     n = len(cfgs)
     if cfgs[0].readout is None:
@@ -84,4 +89,25 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
         settings[i, DELAY_X] = pick.delay * omega0
         settings[i, DELAY_Y] = (pick.delay + pick.delay_mismatch) * omega0
         variance[i] = cov[i, OMEGA, OMEGA]
+        settings[i, THETA_WALK:] = drift_walks(c)
     return KalmanState(mean, cov, process, settings, variance, np.zeros((n, 4, STATES)))
+
+
+def drift_walks(cfg: LoopConfig) -> NDArray[np.float64]:
+    """The random walk a period of each entry of θ that the temperature drift moves (zeros without drift).
+
+    ΔT's increments over a period h [s] have the variance 2σ²h/τ (σ = ``drift.temperature_std``, τ =
+    ``drift.time_constant``); K_xx, K_yy move by c_k·K0 per kelvin, K_xy by c_q·K0_xy, D_xy by c_d·D0_xy
+    (``gyro_sim.core.drift``; the nominal's entries scale them), D_xy not for law ftr, whose filter holds it.
+    """
+    walks = np.zeros(9)
+    drift = cfg.drift
+    if drift is None:
+        return walks
+    per_period = 2.0 * drift.temperature_std**2 * (cfg.dt / cfg.physical.omega0) / drift.time_constant
+    c_k, c_q, c_d = drift.coefficients
+    k, d = cfg.nominal.stiffness, cfg.nominal.damping
+    walks[3], walks[4], walks[5] = ((c_k * k[0, 0]) ** 2, (c_q * k[0, 1]) ** 2, (c_k * k[1, 1]) ** 2)
+    if cfg.law.code != LawCode.FTR:
+        walks[DAMPING_COUPLING_INDEX] = (c_d * d[0, 1]) ** 2
+    return walks * per_period

@@ -186,12 +186,16 @@ def rise_is_significant(adev: Vector, edf: Vector, i: int) -> bool:
                for j in range(i + 1, len(adev)))
 
 
-def flicker_region(slope: Vector, edf: Vector) -> NDArray[np.int64]:
+def flicker_region(slope: Vector, edf: Vector, usable: NDArray[np.bool_] | None = None) -> NDArray[np.int64]:
     """The longest run of at least ``FLAT_POINTS`` consecutive points of |slope| < ``FLAT_SLOPE`` (empty: none).
 
-    Only points of EDF ≥ ``FLAT_EDF`` count: the last octaves' few degrees of freedom make any slope.
+    Only points of EDF ≥ ``FLAT_EDF`` count: the last octaves' few degrees of freedom make any slope; and only
+    ``usable`` ones (τ past the output's own memory, which flattens the curve below it: a "floor" of 423 °/h
+    at τ = 10–40 ms of a 10 ms output was read as flicker).
     """
     flat = (np.abs(slope) < FLAT_SLOPE) & (np.asarray(edf) >= FLAT_EDF)
+    if usable is not None:
+        flat &= usable
     best: list[int] = []
     run: list[int] = []
     for j, on in enumerate(flat):
@@ -286,7 +290,7 @@ def allan_figures(taus: Vector, adev: Vector, edf: Vector, white_from_s: float =
         rrw_interval = _interval(rrw_deg, 1.0, float(np.median(walk_edf[rising])))
     # the bias instability: the flicker floor's level / 0.664 (its points' mean in log, ``floor_spread``), or
     # the minimum's / 0.664 as an upper bound (the minimum point's interval)
-    region = flicker_region(slope, edf)
+    region = flicker_region(slope, edf, use)
     if len(region):
         bias = float(np.exp(np.mean(np.log(adev[region])))) / BIAS_INSTABILITY_FACTOR * DEG * 3600.0
         spread = floor_spread(flicker_edf[region])
