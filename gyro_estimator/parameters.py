@@ -35,6 +35,10 @@ ESTIMATOR_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "the Kalman filter: 1 sigma of the initial estimate [each D and K entry relative to its nominal "
                   "value, Omega_z (units of omega0), d (non-dim force)]", length=4, minimum=0.0, open_minimum=True,
                   maximum=1e6),
+    ParameterSpec("kalman.matched_modes", "estimator", False,
+                  "the Kalman filter: the device's modes are matched (k_yy = k_xx, trimmed so): the prior errors of "
+                  "K_xx and K_yy are one (correlation 1), so the drive, which identifies K_xx, identifies K_yy; law "
+                  "ftr at rest could not otherwise (it holds y at zero)"),
     ParameterSpec("estimator.prior_time", "estimator", 1.0,
                   "least squares: time the prior holds the estimate (non-dimensional); then it is dropped and the "
                   "estimate is plain least squares", minimum=0.0, maximum=1e3),

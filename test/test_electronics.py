@@ -108,6 +108,8 @@ def test_readout_off_is_the_exact_state_and_the_filter_needs_a_pick_off():
     with pytest.raises(ParameterError, match="corrects the estimates.*good_front_end.yaml config/ftr_pickoff.yaml"):
         LoopConfig.from_files(ABC, ABC.parent / "ftr.yaml", preset)
     assert LoopConfig.from_files(ABC, preset, FTR_PICKOFF).law.name == "ftr"
+    with pytest.raises(ParameterError, match="'kalman.matched_modes' = true sets the Kalman filter's prior"):
+        LoopConfig.from_files(ABC, overrides={"kalman.matched_modes": True})  # least squares: it cannot act
 
 
 def ftr_measured(position_noise, **overrides):
@@ -204,6 +206,27 @@ def test_the_filter_follows_the_drift_it_knows():
     limit = run_arw_limit(cfg) * DEG_PER_ROOT_HOUR
     assert 0.85 <= arw / limit <= 1.2, (arw, limit)
     assert not drift_walks(LoopConfig.from_files(ABC)).any()  # no drift: constants, today's filter bit for bit
+
+
+@pytest.mark.slow
+def test_a_matched_device_at_rest_reaches_its_limit_when_the_filter_knows_it_is_matched():
+    """mode_matched at Ω_z = 0, seeds 0 and 1, 10 s: with kalman.matched_modes ARW ≤ 1.2 × the limit 0.0857.
+
+    Without it FTR, which holds y at zero, leaves K_yy unidentified at rest (its K̂_yy 5.3 and 4.5 % off on these
+    seeds) and the matched device reads 0.157 and 0.172 °/√h: > 1.5 × the limit, asserted too. Measured with it:
+    0.081, 0.087 (six seeds 0.074–0.091).
+    """
+    from gyro_sim.tools.figures_of_merit import output_allan
+
+    preset = ABC.parent / "gyros" / "mode_matched.yaml"
+    for matched in (True, False):
+        cfgs = [LoopConfig.from_files(ABC, preset, overrides={"horizon": 10_000.0, "physical.omega_z": 0.0,
+                                                              "disturbance.seed": seed,
+                                                              "kalman.matched_modes": matched}) for seed in (0, 1)]
+        rate, _, _ = rate_output(cfgs)
+        limit = run_arw_limit(cfgs[0]) * DEG_PER_ROOT_HOUR
+        ratios = [output_allan(r, 1000.0, c).arw_deg_sqrt_h / limit for r, c in zip(rate, cfgs, strict=True)]
+        assert all(0.85 <= x <= 1.2 for x in ratios) if matched else all(x > 1.5 for x in ratios), (matched, ratios)
 
 
 @pytest.mark.parametrize("preset", ["commercial_front_end", "good_front_end", "mode_matched"])

@@ -5,10 +5,10 @@
 # readout that costs the mode-split device 0.74 deg/sqrt(h) costs this one almost nothing. Use on its own:
 #   gyro_simulate config/abc.yaml config/gyros/mode_matched.yaml --horizon 10000 --rate-out rate.csv
 # Measured at 10 rad/s (10 s, 300 K, docs/electronics.md): ARW 0.0795 deg/sqrt(h) at 1 kHz, 0.0891 at 100 Hz.
-# Not at rest: its datasheet (100 s at rest, drift 0.1 K on; docs/datasheet_presets.json) reads ARW 0.246
-# deg/sqrt(h) (efficiency 0.35); six 10 s runs at rest 0.088-0.172. FTR holds y at zero, so at rest nothing
-# identifies K_yy (the filter's is 1-5 % off), and a matched device reads the rate through its sense
-# resonance (docs/electronics.md). The mode-split presets do not show it.
+# At rest FTR holds y at zero and nothing identifies K_yy, which a matched device reads the rate through:
+# kalman.matched_modes ties K_yy's prior error to K_xx's (six 10 s runs at rest 0.074-0.091; without it
+# 0.088-0.172). Datasheet (100 s at rest, drift 0.1 K on; docs/datasheet_presets.json): ARW 0.0856
+# deg/sqrt(h) (efficiency 1.00), bias instability 8.9 deg/h (the zero-rate output's drift).
 # Perfect sensors: 0.0857 deg/sqrt(h).
 # ARW limit through the pick-off at 300 K: 0.0858 deg/sqrt(h).
 /**:
@@ -21,6 +21,8 @@
     law: ftr
     estimator:
       method: kalman
+    kalman:
+      matched_modes: true        # K_yy's prior error is K_xx's: the drive identifies both (at rest FTR cannot)
     readout:
       position_noise: 1.0e-13    # [m/sqrt(Hz)]
       bits: 20

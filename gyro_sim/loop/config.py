@@ -24,7 +24,7 @@ from gyro_sim.core.model import (
     nondimensionalize,
     with_variation,
 )
-from gyro_sim.core.parameters import ParameterError, Value, as_float, as_floats, as_int, as_str
+from gyro_sim.core.parameters import ParameterError, Value, as_bool, as_float, as_floats, as_int, as_str
 from gyro_sim.core.rate_profile import RateProfile, RateTable, rate_sequence
 from gyro_sim.core.readout import PickOff
 from gyro_sim.core.reference import Reference
@@ -186,6 +186,9 @@ class LoopConfig:
                 f"{as_int(v['readout.bits'])} and 'estimator.method' = '{method}' do not go together: behind a "
                 "pick-off the loop sees the measured position only and estimator 'kalman' gives the law q^, dq^; "
                 "the Kalman filter needs a pick-off (readout.position_noise > 0 or readout.bits > 0)")
+        if whole and as_bool(v["kalman.matched_modes"]) and method != "kalman":
+            raise ParameterError(f"parameter 'kalman.matched_modes' = true sets the Kalman filter's prior, and "
+                                 f"'estimator.method' = '{method}' is not the filter; allowed: false with it")
         if whole and readout is not None and not law.adaptive:
             raise ParameterError(f"parameter 'readout.position_noise': law '{law.name}' is not adaptive; behind a "
                                  "pick-off the law reads the Kalman filter's states (an adaptive law: abc, park, "

@@ -24,7 +24,7 @@ from gyro_estimator.kalman import (
     KalmanState,
 )
 from gyro_sim.core.model import DAMPING_COUPLING_INDEX, to_vector
-from gyro_sim.core.parameters import as_float, as_floats
+from gyro_sim.core.parameters import as_bool, as_float, as_floats
 from gyro_sim.core.plant import rk4_matrices
 from gyro_sim.core.readout import drive_lines, fisher_rate, quantiser, readout_psd
 from gyro_sim.core.thermal import ThermalNoise
@@ -41,6 +41,10 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
       on y, so the filter keeps the nominal D̂_xy (its prior 0), as the demodulator does, and reads
       Ω_z + (D_xy − D0_xy)/2, the loop's zero-rate output. (With D_xy free it took the rate's slow part
       into D̂_xy: ARW 1.4 × the limit at 1e-14 m/√Hz.)
+    - ``kalman.matched_modes``: the prior errors of K_xx and K_yy fully correlated (a matched device: its K_yy
+      is identified with K_xx from the drive; law ftr at rest holds y at zero and identified it to 1–5 % only,
+      which cost a matched device up to half its efficiency). The drift's walks on them stay independent: their
+      difference's 1σ over 100 s of 0.1 K is ~1e-5 of K.
     - Q: the thermal covariance of the *nominal* plant (the filter knows the temperature, not the true
       damping) plus, for white disturbance samples, σ_d²·Γ Γᵀ.
     - The walk of Ω_z a period, h/(I·T²), gives the filter the memory T = ``estimator.output_time``: I is
@@ -68,6 +72,9 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
         if c.law.code == LawCode.FTR:
             prior[DAMPING_COUPLING_INDEX] = 0.0
         cov[i, THETA0:, THETA0:] = np.diag(prior**2)
+        if as_bool(c.values["kalman.matched_modes"]):  # K_yy's error is K_xx's: the drive identifies both
+            kxx, kyy = THETA0 + 3, THETA0 + 5
+            cov[i, kxx, kyy] = cov[i, kyy, kxx] = prior[3] * prior[5]
         psd = np.zeros((2, 2))
         if c.thermal is not None:
             noise = ThermalNoise.of(c.nominal, c.physical, c.thermal.temperature, c.dt, c.thermal.seed)
