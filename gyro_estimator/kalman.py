@@ -9,10 +9,10 @@ q̈ = u + d − (D + 2Ω_z J) q̇ − K q, u held over the period:
   of a linear system is the plant's own Φ x + Γ w, so the prediction carries no discretisation bias);
   the covariance by F P Fᵀ + Q with F = [[Φ̃, G], [0, I]], Φ̃ = I + hA + (hA)²/2 and G = [h²/2; h]·∂q̈/∂θ
   at the period's mid-point (the gain's accuracy sets only how near the filter is to optimal, not its
-  bias), Q = the thermal covariance of the nominal plant on q, q̇, a random walk of variance
-  ``settings[WALK]`` a period on Ω_z (the rate output's memory) and, with the temperature drift on, the
-  walks ``settings[THETA_WALK + n]`` of the entries the drift moves (K_xx, K_yy, K_xy, D_xy); the others,
-  and every entry without drift, are constants.
+  bias), Q = the thermal covariance of the nominal plant on q, q̇ and the random walks a period of θ's
+  entries, ``settings[THETA_WALK + n]``: Ω_z's (the rate output's memory) and, with the temperature drift
+  on, those the drift moves (K_xx, K_yy, K_xy, D_xy); the others, and every entry without drift, are
+  constants.
 
 Why not least squares on an observer's states: docs/electronics.md. The filter's θ̂ and √P_θθ are the
 estimate and its 1σ; the law reads the filter's q̂, q̇̂ after the update.
@@ -38,12 +38,13 @@ THETA0 = 4
 """Where θ starts in s."""
 OMEGA = THETA0 + 6
 """Ω̂_z in s."""
-VARIANCE, WALK, SIGMA, LSB, HALF_CODES, DELAY_X, DELAY_Y = range(7)
-"""The settings' entries: R (a sample's error variance), the random walk of Ω_z a period, the pick-off's σ a
-sample, the ADC's LSB [q0] (0: no ADC) and 2^(bits−1), its codes on each side of zero, and the delays of x
-(known to the filter, which undoes it) and of y [units of 1/ω0]."""
-THETA_WALK = 7
-"""Where the settings' random walks of θ's nine entries a period start (the drift the filter knows; 0: constant)."""
+VARIANCE, SIGMA, LSB, HALF_CODES, DELAY_X, DELAY_Y = range(6)
+"""The settings' entries: R (a sample's error variance), the pick-off's σ a sample, the ADC's LSB [q0] (0: no
+ADC) and 2^(bits−1), its codes on each side of zero, and the delays of x (known to the filter, which undoes
+it) and of y [units of 1/ω0]."""
+THETA_WALK = 6
+"""Where the settings' random walks of θ's nine entries a period start (Ω_z's: the memory; the others: the drift
+the filter knows; 0: constant)."""
 SETTINGS = THETA_WALK + 9
 
 Array = NDArray[np.float64]
@@ -177,7 +178,6 @@ def kalman_predict(mean: Array, cov: Array, process: Array, settings: Array, u0:
         for b in range(THETA0, STATES):
             cov[i, b] = work[i, b]
             cov[b, i] = work[i, b]
-    cov[OMEGA, OMEGA] += settings[WALK]
     for n in range(9):
         cov[THETA0 + n, THETA0 + n] += settings[THETA_WALK + n]
     if force_variance > 0.0:

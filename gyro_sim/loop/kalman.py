@@ -20,10 +20,9 @@ from gyro_estimator.kalman import (
     THETA0,
     THETA_WALK,
     VARIANCE,
-    WALK,
     KalmanState,
 )
-from gyro_sim.core.model import DAMPING_COUPLING_INDEX, to_vector
+from gyro_sim.core.model import DAMPING_COUPLING_INDEX, OMEGA_INDEX, to_vector
 from gyro_sim.core.parameters import as_bool, as_float, as_floats
 from gyro_sim.core.plant import rk4_matrices
 from gyro_sim.core.readout import drive_lines, fisher_rate, quantiser, readout_psd
@@ -88,7 +87,6 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
         info = fisher_rate(drive_lines(*drive(c, c.nominal)), psd, c.nominal, r)
         memory = as_float(c.values["estimator.output_time"])
         settings[i, VARIANCE] = pick.variance(c.physical, c.dt)
-        settings[i, WALK] = c.dt / (info * memory**2) if info > 0.0 else 0.0
         settings[i, SIGMA] = pick.sigma(c.physical, c.dt)
         settings[i, LSB] = pick.lsb(c.physical)
         settings[i, HALF_CODES] = quantiser(pick.bits, pick.full_scale)[1]
@@ -97,6 +95,7 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
         settings[i, DELAY_Y] = (pick.delay + pick.delay_mismatch) * omega0
         variance[i] = cov[i, OMEGA, OMEGA]
         settings[i, THETA_WALK:] = drift_walks(c)
+        settings[i, THETA_WALK + OMEGA_INDEX] = c.dt / (info * memory**2) if info > 0.0 else 0.0
     return KalmanState(mean, cov, process, settings, variance, np.zeros((n, 4, STATES)))
 
 
