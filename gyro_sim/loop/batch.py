@@ -123,10 +123,9 @@ def _estimate_errors(theta: NDArray[np.float64], true: NDArray[np.float64], omeg
         nan = np.full(members, np.nan)
         return {name: nan.copy() for name in ("omega_estimate_rad_s", "omega_error_rad_s", "omega_error_rel",
                                               "k_error_max_rel", "d_error_max_rel")}
-    with np.errstate(divide="ignore", invalid="ignore"):  # an entry that is 0 (a trimmed K_xy) has no relative error
-        rel = np.where(true[:, :6] != 0.0, np.abs(theta[:, :6] - true[:, :6]) / np.abs(true[:, :6]), np.nan)
     omega_hat = theta[:, 6].copy()
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):  # a true 0 (a trimmed K_xy, a zero rate) has no relative error
+        rel = np.where(true[:, :6] != 0.0, np.abs(theta[:, :6] - true[:, :6]) / np.abs(true[:, :6]), np.nan)
         omega_rel = np.where(omega != 0.0, (omega_hat - omega) / np.abs(omega), np.nan)
     out = {"omega_estimate_rad_s": omega_hat * omega0, "omega_error_rad_s": (omega_hat - omega) * omega0,
            "omega_error_rel": omega_rel, "k_error_max_rel": np.fmax.reduce(rel[:, 3:], axis=1),
