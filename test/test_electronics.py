@@ -101,6 +101,8 @@ def test_readout_off_is_the_exact_state_and_the_filter_needs_a_pick_off():
     with pytest.raises(ParameterError, match="not adaptive"):
         LoopConfig.from_files(ABC, overrides={**MEASURED, "readout.position_noise": 1e-14, "law": "dull"})
     assert LoopConfig.from_files(ABC).readout is None
+    with pytest.raises(ParameterError, match="'readout.delay_flicker' = 1e-11 delay a pick-off, and there is none"):
+        LoopConfig.from_files(ABC, overrides={"readout.delay_flicker": 1e-11})
     # a pick-off preset with ftr.yaml, either way round: each line names the overlay that runs it
     preset = ABC.parent / "gyros" / "good_front_end.yaml"
     with pytest.raises(ParameterError, match="the demodulator reads the exact state.*config/ftr_pickoff.yaml"):
@@ -328,9 +330,11 @@ def test_a_dac_rounds_the_force_the_loop_knows_and_counts_what_it_clips():
 
 @pytest.mark.parametrize(("name", "value", "why"), [
     *((name, value, why) for name in ("readout.position_noise", "readout.full_scale", "readout.delay",
-                                      "readout.delay_mismatch", "actuator.full_scale", "actuator.noise",
-                                      "drift.thermal_time")
+                                      "readout.delay_mismatch", "readout.delay_flicker", "actuator.full_scale",
+                                      "actuator.noise", "drift.thermal_time")
       for value, why in ((".nan", "is not finite"), ("1.0e+300", "is out of range"), ("-1.0", "is out of range"))),
+    ("readout.delay_flicker", "1.0e-300", "allowed: 0 (off) or >= 1e-18"),
+    *(("kalman.matched_modes", value, "is not a bool") for value in ("'yes'", "1", "[true]", "null")),
     ("readout.full_scale", "5.0e-324", "is out of range"),  # an LSB of 0: the ADC silently off
     ("actuator.full_scale", "5.0e-324", "is out of range"),
     *((name, value, why) for name in ("readout.bits", "actuator.bits")
