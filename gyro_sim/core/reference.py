@@ -28,8 +28,9 @@ def reference_table(amplitude: Vector, frequency: Vector, phase: Vector,
                     times: NDArray[np.float64]) -> NDArray[np.float64]:
     """``reference_at`` at each of n times: shape (n, 6)."""
     out = np.empty((len(times), 6))
-    for i in range(len(times)):
-        out[i] = reference_at(amplitude, frequency, phase, times[i])
+    for i in range(len(times)):  # entry by entry: a row's assignment compiles numba's shape-mismatch error (~2 s)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = reference_at(amplitude, frequency, phase,
+                                                                                        times[i])
     return out
 
 

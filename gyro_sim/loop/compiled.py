@@ -257,6 +257,11 @@ def true_acceleration(damping: Array, stiffness: Array, omega_z: float, x: tuple
 LAW_STEP: Any = None
 LAW_STATE = 1
 ESTIMATOR = EstimatorCode.NONE
+# The codes as globals of their own: numba prunes a branch on a comparison of two globals before it types and
+# inlines it; on ``EstimatorCode.KALMAN`` (an attribute) every loop typed and lowered every estimator's kernels.
+_NONE, _GRADIENT, _LEAST_SQUARES, _DEMODULATOR, _KALMAN = (
+    EstimatorCode.NONE, EstimatorCode.GRADIENT, EstimatorCode.LEAST_SQUARES, EstimatorCode.DEMODULATOR,
+    EstimatorCode.KALMAN)
 
 
 def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: EstimatorArrays, inputs: ChunkInputs,
@@ -309,7 +314,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
             ref = (inputs.reference[j, 0], inputs.reference[j, 1], inputs.reference[j, 2], inputs.reference[j, 3],
                    inputs.reference[j, 4], inputs.reference[j, 5])
             seen = xs
-            if ESTIMATOR == EstimatorCode.KALMAN:
+            if ESTIMATOR == _KALMAN:
                 # the pick-off: the loop sees y_k = q_k + noise through the ADC, the law the filter's q̂, q̇̂
                 y0, y1 = xs[0] + kset_i[SIGMA] * readout_i[j, 0], xs[1] + kset_i[SIGMA] * readout_i[j, 1]
                 tx, ty = kset_i[DELAY_X], kset_i[DELAY_Y]
@@ -344,7 +349,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 uy, clip_y = quantised(uy, dac_lsb, dac_codes)
                 if clip_x or clip_y:
                     met[_FORCE_CLIPPED] += 1.0
-            if ESTIMATOR == EstimatorCode.KALMAN:
+            if ESTIMATOR == _KALMAN:
                 err = errors_of(xs, ref, c1i)  # the metrics' e1: the truth's
             omega_now = inputs.rates[i, j] if time_varying else omega_true[i]
             # running metrics of step k (x_k, e1_k, u_k, θ_k)
@@ -360,13 +365,13 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 met[_PEAK] = abs(ux)
             if _is_larger(abs(uy), met[_PEAK + 1]):
                 met[_PEAK + 1] = abs(uy)
-            if ESTIMATOR != EstimatorCode.NONE and abs(ths[6] - omega_now) >= omega_band[i]:
+            if ESTIMATOR != _NONE and abs(ths[6] - omega_now) >= omega_band[i]:
                 met[_OMEGA_OUT] = k
             norm = np.sqrt(xs[0] * xs[0] + xs[1] * xs[1] + xs[2] * xs[2] + xs[3] * xs[3])
             if met[_DIVERGED] < 0.0:
                 if not norm <= max_state:
                     met[_DIVERGED] = k
-                elif ESTIMATOR != EstimatorCode.NONE and k > 0 and not _bounded(ths, max_estimate):  # θ_0: given
+                elif ESTIMATOR != _NONE and k > 0 and not _bounded(ths, max_estimate):  # θ_0: given
                     met[_DIVERGED] = k
             if record:
                 for n in range(4):
@@ -374,13 +379,14 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 recording.control[i, j, 0], recording.control[i, j, 1] = ux, uy
                 for n in range(9):
                     recording.estimates[i, j, n] = ths[n]
-                recording.stddev[i, j] = sdi
+                for n in range(9):
+                    recording.stddev[i, j, n] = sdi[n]
             if k == steps - 1:
                 for n in range(9):
                     metrics.final_theta[i, n] = ths[n]
-            if ESTIMATOR == EstimatorCode.GRADIENT:
+            if ESTIMATOR == _GRADIENT:
                 ths = gradient(ths, xs, err[4], err[5], adapt_i, dt)
-            elif ESTIMATOR == EstimatorCode.LEAST_SQUARES:
+            elif ESTIMATOR == _LEAST_SQUARES:
                 for n in range(4):
                     xi[n] = xs[n]
                 least_squares_step(info_i, rhs_i, th, cov_i, last_i, scalars_i, jumps_i, theta0_i, prior_i, scale_i,
@@ -388,16 +394,16 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
                 if record:
                     least_squares_stddev(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, sdi)
-            elif ESTIMATOR == EstimatorCode.KALMAN:
+            elif ESTIMATOR == _KALMAN:
                 kalman_predict(kmean_i, kcov_i, kproc_i, kset_i, ux, uy, dt, substeps, kwork_i,
                                drive_sigma * drive_sigma)
-            elif ESTIMATOR == EstimatorCode.DEMODULATOR:
+            elif ESTIMATOR == _DEMODULATOR:
                 for n in range(4):
                     xi[n] = xs[n]
                 demodulator_step(demod_i, xi, up[0], up[1], k > 0, dt, demod_settings_i, demodulated_i)
                 ths = demodulated(theta0_i, demodulated_i)  # the model: the initial estimate
                 sdi[QUADRATURE_INDEX], sdi[OMEGA_INDEX] = demodulated_i[3], demodulated_i[2]
-            if ESTIMATOR != EstimatorCode.NONE and (record or every > 0):
+            if ESTIMATOR != _NONE and (record or every > 0):
                 # the rate output after the data through x_k, as the estimator node publishes it: least
                 # squares' output sampled at the interval's end (its memory is the anti-alias filter), the
                 # gradient law's Ω̂_z averaged over the interval (it carries the drive's ripple)
@@ -405,14 +411,14 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                     means.counts[i] += 1
                 due = every > 0 and means.counts[i] == every
                 o_rate, o_sd = ths[6], NO_STDDEV
-                if ESTIMATOR == EstimatorCode.LEAST_SQUARES:
+                if ESTIMATOR == _LEAST_SQUARES:
                     if due or (record and recording.output_every > 0 and (k + 1) % recording.output_every == 0):
                         o_rate, o_sd = least_squares_output(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, out_i,
                                                             theta0_i, prior_i, scale_i, work_i)
                     else:
                         o_rate, o_sd = np.nan, np.nan
                     sample = o_rate
-                elif ESTIMATOR == EstimatorCode.DEMODULATOR or ESTIMATOR == EstimatorCode.KALMAN:
+                elif ESTIMATOR == _DEMODULATOR or ESTIMATOR == _KALMAN:
                     o_sd = sdi[OMEGA_INDEX]
                     sample = o_rate
                 else:
@@ -433,9 +439,13 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
             if drifting and inputs.offsets[i, j] != plant.offset[i]:
                 plant.offset[i], changed = inputs.offsets[i, j], True
             if changed:
-                phi_i[:], gamma_i[:] = plant_matrices(plant.damping[i], plant.stiffness[i],
-                                                      plant.drift_coefficients[i], plant.offset[i], drifting,
-                                                      plant.rate[i], dt, substeps)
+                phi_new, gamma_new = plant_matrices(plant.damping[i], plant.stiffness[i], plant.drift_coefficients[i],
+                                                    plant.offset[i], drifting, plant.rate[i], dt, substeps)
+                # element by element: an array's slice assignment compiles numba's shape-mismatch error (~2 s)
+                for a in range(4):
+                    for b in range(4):
+                        phi_i[a, b] = phi_new[a, b]
+                    gamma_i[a, 0], gamma_i[a, 1] = gamma_new[a, 0], gamma_new[a, 1]
             fx, fy = ux, uy
             if driven:  # the drive voltage's noise, which the loop does not know
                 fx, fy = ux * (1.0 + drive_sigma * drive_i[j, 0]), uy * (1.0 + drive_sigma * drive_i[j, 1])
