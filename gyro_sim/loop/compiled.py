@@ -165,7 +165,7 @@ class ChunkInputs(NamedTuple):
 
 
 class Recording(NamedTuple):
-    """Steps kept: a chunk's (index k − k0; arrays of length 0: nothing kept) or a whole run's (index k)."""
+    """Steps kept, step k at index k − ``first`` (arrays of length 0: nothing kept)."""
 
     state: Array
     """x_k, (N, n, 4)."""
@@ -181,6 +181,8 @@ class Recording(NamedTuple):
     """Least squares' output (its five fits) is computed at the steps k with (k + 1) % output_every == 0 only,
     NaN at the others (1: every step; the bag keeps one an ``imu`` interval; 0: none). The other estimators'
     is free and kept at every step."""
+    first: int = 0
+    """The step at index 0: 0 for a whole run's arrays, which the loop then writes in place, chunk by chunk."""
 
     @property
     def arrays(self) -> tuple[Array, Array, Array, Array, Array]:
@@ -310,7 +312,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
         des = to_fixed_tuple(state_i, LAW_STATE)
         up = (law.u_prev[i, 0], law.u_prev[i, 1])
         for k in range(k0, k1):
-            j = k - k0
+            j, kept = k - k0, k - recording.first
             ref = (inputs.reference[j, 0], inputs.reference[j, 1], inputs.reference[j, 2], inputs.reference[j, 3],
                    inputs.reference[j, 4], inputs.reference[j, 5])
             seen = xs
@@ -375,12 +377,12 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                     met[_DIVERGED] = k
             if record:
                 for n in range(4):
-                    recording.state[i, j, n] = xs[n]
-                recording.control[i, j, 0], recording.control[i, j, 1] = ux, uy
+                    recording.state[i, kept, n] = xs[n]
+                recording.control[i, kept, 0], recording.control[i, kept, 1] = ux, uy
                 for n in range(9):
-                    recording.estimates[i, j, n] = ths[n]
+                    recording.estimates[i, kept, n] = ths[n]
                 for n in range(9):
-                    recording.stddev[i, j, n] = sdi[n]
+                    recording.stddev[i, kept, n] = sdi[n]
             if k == steps - 1:
                 for n in range(9):
                     metrics.final_theta[i, n] = ths[n]
@@ -426,7 +428,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                         means.sums[i] += o_rate
                     sample = means.sums[i] / every if due else 0.0
                 if record:
-                    recording.output[i, j, 0], recording.output[i, j, 1] = o_rate, o_sd
+                    recording.output[i, kept, 0], recording.output[i, kept, 1] = o_rate, o_sd
                 if due:
                     means.means[i, means.written[i], 0] = sample
                     means.means[i, means.written[i], 1] = o_sd

@@ -201,27 +201,32 @@ class Members:
         self.recording = recording
         omega_sum, omega_count = np.zeros(n), np.zeros(n, dtype=np.int64)
         means = np.empty((n, chunk // mean_every + 1 if mean_every > 0 else 0, 2))
-        width = chunk if record else 0
-        outs = recording_of(n, width, recording.output_every if recording is not None else 1)
+        # the loop writes a whole run's arrays in place (first = 0): no chunk buffer, no copies
+        outs = recording if record and recording is not None else recording_of(n, 0)
         # runs without a rate output skip its sums
         estimator = self.est if (record and outs.output_every > 0) or mean_every > 0 else self.est._replace(
             least_squares=self.ls._replace(out_sums=np.zeros((n, 0, *OUTPUT_SUMS[1:]))))
+        def prepared(k0: int, k1: int) -> ChunkInputs:
+            # The recording's pages of the chunk are touched here, on the prefetch thread: a fresh process's
+            # first touch of its memory costs ~3 µs a page on this VM (numpy asks for huge pages, which the
+            # kernel compacts for), more than the loop's own stores.
+            for part in outs.arrays if outs.state.shape[1] > 0 else ():
+                part[:, k0:k1] = 0.0
+            return self.chunk_inputs(k0, k1)
+
         pool = ThreadPoolExecutor(1) if prefetch else None
         try:
-            upcoming = pool.submit(self.chunk_inputs, self.k, min(self.k + chunk, steps)) if pool is not None else None
+            upcoming = pool.submit(prepared, self.k, min(self.k + chunk, steps)) if pool is not None else None
             while self.k < steps:
                 k0, k1 = self.k, min(self.k + chunk, steps)
                 if pool is not None and upcoming is not None:
                     inputs = upcoming.result()
-                    upcoming = pool.submit(self.chunk_inputs, k1, min(k1 + chunk, steps)) if k1 < steps else None
+                    upcoming = pool.submit(prepared, k1, min(k1 + chunk, steps)) if k1 < steps else None
                 else:
                     inputs = self.chunk_inputs(k0, k1)
                 written = np.zeros(n, dtype=np.int64)
                 self.run_chunk(inputs, k1, outs, RateMeans(mean_every, omega_sum, omega_count, means, written),
                                estimator)
-                if record and recording is not None:
-                    for full, part in zip(recording.arrays, outs.arrays, strict=True):
-                        full[:, k0:k1] = part[:, :k1 - k0]
                 if on_chunk is not None:
                     on_chunk(k1, means[:, :int(written.max())] if mean_every > 0 else means[:, :0])
                 if until_diverged and bool((self.metric("diverged_at") >= 0).all()):

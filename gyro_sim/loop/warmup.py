@@ -56,8 +56,10 @@ Task = tuple[str, str]
 
 
 def tasks() -> list[Task]:
-    """Every loop kind the nodes and the tools compile, one task each, the longest first (two processes then
-    finish together; the sine rate's kernels, compiled by then, last)."""
+    """Every loop kind the nodes and the tools compile, one task each, the longest first.
+
+    Two processes then finish together; the sine rate's kernels, compiled by then, come last.
+    """
     pairs = [(law, method) for law in ("abc", "park", "dull") for method in ESTIMATORS
              if method not in ("demodulator", "kalman")]
     return [pairs[1], ("ftr", "demodulator"), ("abc", "kalman"), ("ftr", "kalman"), pairs[0], *pairs[2:],

@@ -43,7 +43,8 @@ PROGRESS_EVERY = 5.0
 LONG_RUN_STEPS = 10**9
 """Runs of more steps say so at their start (~1 min for the gradient law, ~15 min for least squares)."""
 LONG_CHUNK = 65_536
-"""Steps per compiled call in long runs."""
+"""Steps per compiled call (a recorded run copies each chunk into its whole-run arrays; 4,096 had cost a
+least-squares run at horizon 800 up to 0.3 s of per-chunk overhead)."""
 
 
 class RateWriter:
@@ -192,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"gyro_simulate: {cfg.steps:,} steps ({cfg.steps * cfg.dt / cfg.physical.omega0:g} s of physical "
                       f"time, dt = {cfg.dt:g}): a long run; a progress line with its ETA every {PROGRESS_EVERY:g} s, "
                       "Ctrl-C ends it", file=sys.stderr, flush=True)  # in the try: a Ctrl-C right after it is caught
-            members.run(record=record, chunk=LONG_CHUNK if not record else 4096, mean_every=every, on_chunk=on_chunk,
+            members.run(record=record, chunk=LONG_CHUNK, mean_every=every, on_chunk=on_chunk,
                         prefetch=True, until_diverged=True,
                         output_every=cfg.imu_periods if args.bag else 0)  # what the bag's imu keeps
         finally:
