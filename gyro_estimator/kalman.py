@@ -77,6 +77,25 @@ def _acceleration(s: Array, q0: float, q1: float, v0: float, v1: float, u0: floa
 
 
 @inline_kernel
+def _coupling(x_axis: bool, gx: tuple[float, float, float, float, float, float, float, float, float],
+              gy: tuple[float, float, float, float, float, float, float, float, float], p: Array, j: int,
+              column: bool) -> float:
+    """Σ_b g_b p_{4+b}: the row x or y of ∂q̈/∂θ (``gx``, ``gy``) times P's θ entries of column (or row) j.
+
+    Its structural zeros are skipped and its 1 not multiplied: the same sum, in the same order, to the bit.
+    """
+    if column:
+        c4, c5, c6, c7, c8, c9, c10, c11, c12 = (p[4, j], p[5, j], p[6, j], p[7, j], p[8, j], p[9, j], p[10, j],
+                                                 p[11, j], p[12, j])
+    else:
+        c4, c5, c6, c7, c8, c9, c10, c11, c12 = (p[j, 4], p[j, 5], p[j, 6], p[j, 7], p[j, 8], p[j, 9], p[j, 10],
+                                                 p[j, 11], p[j, 12])
+    if x_axis:  # D_xx, D_xy, K_xx, K_xy, Ω_z, d_x
+        return (((((0.0 + gx[0] * c4) + gx[1] * c5) + gx[3] * c7) + gx[4] * c8) + gx[6] * c10) + c11
+    return (((((0.0 + gy[1] * c5) + gy[2] * c6) + gy[4] * c8) + gy[5] * c9) + gy[6] * c10) + c12
+
+
+@inline_kernel
 def rate_variance_step(variance: float, before: float, after: float) -> float:
     """The error variance of Ω̂_z under a constant rate, after an update that took P_ΩΩ from before to after.
 
@@ -156,24 +175,16 @@ def kalman_predict(mean: Array, cov: Array, process: Array, settings: Array, u0:
     for i in range(4):
         scale = hh if i < 2 else dt
         row = phi[i]
-        gi = gx if i % 2 == 0 else gy
         for j in range(STATES):
             t = row[0] * cov[0, j] + row[1] * cov[1, j] + row[2] * cov[2, j] + row[3] * cov[3, j]
-            g = 0.0
-            for b in range(9):
-                g += gi[b] * cov[THETA0 + b, j]
-            work[i, j] = t + scale * g
+            work[i, j] = t + scale * _coupling(i % 2 == 0, gx, gy, cov, j, True)
     # P' = T Fᵀ: the q, q̇ block T [Φ̃ G]ᵀ + Q, the cross block T's θ columns, the θ block unchanged
     for i in range(4):
         for j in range(i, 4):
             scale = hh if j < 2 else dt
             row = phi[j]
-            gj = gx if j % 2 == 0 else gy
             t = row[0] * work[i, 0] + row[1] * work[i, 1] + row[2] * work[i, 2] + row[3] * work[i, 3]
-            g = 0.0
-            for b in range(9):
-                g += gj[b] * work[i, THETA0 + b]
-            cov[i, j] = t + scale * g + process[i, j]
+            cov[i, j] = t + scale * _coupling(j % 2 == 0, gx, gy, work, i, False) + process[i, j]
             cov[j, i] = cov[i, j]
         for b in range(THETA0, STATES):
             cov[i, b] = work[i, b]

@@ -341,9 +341,10 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 seen = (kmean_i[0], kmean_i[1], kmean_i[2], kmean_i[3])
                 ths = (kmean_i[4], kmean_i[5], kmean_i[6], kmean_i[7], kmean_i[8], kmean_i[9], kmean_i[10],
                        kmean_i[11], kmean_i[12])
-                for n in range(9):
-                    sdi[n] = np.sqrt(kcov_i[THETA0 + n, THETA0 + n])
-                sdi[OMEGA_INDEX] = np.sqrt(kf.rate_variance[i])
+                if record or k == k1 - 1 or (every > 0 and means.counts[i] + 1 == every):  # where it is read
+                    for n in range(9):
+                        sdi[n] = np.sqrt(kcov_i[THETA0 + n, THETA0 + n])
+                    sdi[OMEGA_INDEX] = np.sqrt(kf.rate_variance[i])
             err = errors_of(seen, ref, c1i)
             ux, uy, des = LAW_STEP(seen, err, ths, des, gains_i, dt)
             if dac_lsb > 0.0:  # the DAC: the loop knows the rounded force it wrote
