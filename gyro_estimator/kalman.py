@@ -90,9 +90,12 @@ def _coupling(x_axis: bool, gx: tuple[float, float, float, float, float, float, 
     else:
         c4, c5, c6, c7, c8, c9, c10, c11, c12 = (p[j, 4], p[j, 5], p[j, 6], p[j, 7], p[j, 8], p[j, 9], p[j, 10],
                                                  p[j, 11], p[j, 12])
+    total: float
     if x_axis:  # D_xx, D_xy, K_xx, K_xy, Ω_z, d_x
-        return (((((0.0 + gx[0] * c4) + gx[1] * c5) + gx[3] * c7) + gx[4] * c8) + gx[6] * c10) + c11
-    return (((((0.0 + gy[1] * c5) + gy[2] * c6) + gy[4] * c8) + gy[5] * c9) + gy[6] * c10) + c12
+        total = (((((0.0 + gx[0] * c4) + gx[1] * c5) + gx[3] * c7) + gx[4] * c8) + gx[6] * c10) + c11
+    else:  # D_xy, D_yy, K_xy, K_yy, Ω_z, d_y
+        total = (((((0.0 + gy[1] * c5) + gy[2] * c6) + gy[4] * c8) + gy[5] * c9) + gy[6] * c10) + c12
+    return total
 
 
 @inline_kernel
