@@ -15,7 +15,7 @@ from gyro_sim.graph import run_graph
 from gyro_sim.loop.batch import summarize_members
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.members import Members
-from gyro_sim.loop.metrics import summarize
+from gyro_sim.loop.metrics import format_summary, summarize
 from gyro_sim.loop.simulate import simulate
 from gyro_sim.ros.cdr import ImuCodec, frame_id, stamp_ns
 from gyro_sim.ros.topics import CLOCK, CONTROL, ESTIMATES, IMU, STATE, run_codecs
@@ -85,6 +85,26 @@ def test_a_run_does_not_depend_on_its_chunks_or_the_prefetch(files, extra):
         for part in ("state", "control", "estimates", "estimate_stddev", "final_state"):
             a, b = getattr(runs[0], part), getattr(other, part)
             assert (a is None and b is None) or np.array_equal(a, b), part
+
+
+@pytest.mark.parametrize("files", [(ABC, SCENARIOS / "ls_noise.yaml"), (ABC, CONFIG / "gyros" / "good_front_end.yaml"),
+                                   (ABC, CONFIG / "ftr.yaml")], ids=["least_squares", "kalman", "demodulator"])
+def test_a_recording_without_its_uncertainty_keeps_the_same_run_and_its_last_1_sigma(files):
+    """gyro_simulate without --bag keeps x, u and θ only (``uncertainty=False``): the same bits, the summary's 1σ."""
+    cfg = LoopConfig.from_files(*files, overrides={"horizon": 0.7, "estimator.prior_time": 0.2})
+    runs = []
+    for uncertainty, chunk in ((True, 4096), (False, 333)):  # the last step's 1σ across a chunk boundary
+        m = Members([cfg])
+        m.run(record=True, chunk=chunk, output_every=0, uncertainty=uncertainty)
+        runs.append(m.trajectories()[0])
+    full, lean = runs
+    assert lean.estimate_stddev is None and lean.rate_output is None and full.final_stddev is None
+    for part in ("state", "control", "estimates", "final_state"):
+        assert np.array_equal(getattr(full, part), getattr(lean, part)), part
+    assert np.array_equal(full.estimate_stddev[-1], lean.final_stddev)
+    assert (full.estimate_stddev[-1] != full.estimate_stddev[-2]).any()  # the last step's, not the one before
+    assert repr(summarize(full, cfg)) == repr(summarize(lean, cfg))  # NaN fields: == would differ
+    assert format_summary(summarize(full, cfg)) == format_summary(summarize(lean, cfg))
 
 
 def test_running_metrics_of_a_long_run_equal_the_recorded_runs(monkeypatch, capsys):

@@ -23,6 +23,7 @@ class Trajectory:
         rate_output: The gyro's rate output o_k after the data through x_k and its 1σ (shape (N, 2),
             non-dimensional; ``NO_STDDEV`` where none): what 'imu' averages or samples. Least squares'
             is NaN at the steps a run did not ask for (``Members.run(output_every=…)``). None if not recorded.
+        final_stddev: 1σ of θ at the last step, shape (9,), where ``estimate_stddev`` was not kept.
     """
 
     time: Vector
@@ -32,3 +33,4 @@ class Trajectory:
     final_state: Vector
     estimate_stddev: Matrix | None = None
     rate_output: Matrix | None = None
+    final_stddev: Vector | None = None

@@ -209,6 +209,8 @@ class RunningMetrics(NamedTuple):
     """|θ_n| beyond this is divergence (``safety.max_estimate``)."""
     final_theta: Array
     """θ of the last step, (N, 9)."""
+    final_stddev: Array
+    """1σ of θ at the last step, (N, 9), of a recorded run (a recording that keeps no 1σ still has it here)."""
 
 
 class RateMeans(NamedTuple):
@@ -281,6 +283,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
     noisy = inputs.thermal.shape[1] > 0
     drifting = inputs.offsets.shape[1] > 0
     record = recording.state.shape[1] > 0
+    keep_sd, keep_out = recording.stddev.shape[1] > 0, recording.output.shape[1] > 0  # (N, 0, ·): not kept
     every = means.every
     ls = estimator.least_squares
     ls_settings = ls.settings
@@ -341,7 +344,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 seen = (kmean_i[0], kmean_i[1], kmean_i[2], kmean_i[3])
                 ths = (kmean_i[4], kmean_i[5], kmean_i[6], kmean_i[7], kmean_i[8], kmean_i[9], kmean_i[10],
                        kmean_i[11], kmean_i[12])
-                if record or k == k1 - 1 or (every > 0 and means.counts[i] + 1 == every):  # where it is read
+                if (record and (keep_sd or keep_out)) or k == k1 - 1 or (every > 0 and means.counts[i] + 1 == every):
                     for n in range(9):
                         sdi[n] = np.sqrt(kcov_i[THETA0 + n, THETA0 + n])
                     sdi[OMEGA_INDEX] = np.sqrt(kf.rate_variance[i])
@@ -382,11 +385,13 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 recording.control[i, kept, 0], recording.control[i, kept, 1] = ux, uy
                 for n in range(9):
                     recording.estimates[i, kept, n] = ths[n]
-                for n in range(9):
-                    recording.stddev[i, kept, n] = sdi[n]
+                if keep_sd:
+                    for n in range(9):
+                        recording.stddev[i, kept, n] = sdi[n]
             if k == steps - 1:
                 for n in range(9):
                     metrics.final_theta[i, n] = ths[n]
+                    metrics.final_stddev[i, n] = sdi[n]
             if ESTIMATOR == _GRADIENT:
                 ths = gradient(ths, xs, err[4], err[5], adapt_i, dt)
             elif ESTIMATOR == _LEAST_SQUARES:
@@ -395,7 +400,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 least_squares_step(info_i, rhs_i, th, cov_i, last_i, scalars_i, jumps_i, theta0_i, prior_i, scale_i,
                                    ls_settings, xi, up[0], up[1], k > 0, dt, work_i, out_i)
                 ths = (th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7], th[8])
-                if record:
+                if record and (keep_sd or k == steps - 2):  # the 1σ of θ_{k+1}
                     least_squares_stddev(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, sdi)
             elif ESTIMATOR == _KALMAN:
                 kalman_predict(kmean_i, kcov_i, kproc_i, kset_i, ux, uy, dt, substeps, kwork_i,
@@ -415,7 +420,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 due = every > 0 and means.counts[i] == every
                 o_rate, o_sd = ths[6], NO_STDDEV
                 if ESTIMATOR == _LEAST_SQUARES:
-                    if due or (record and recording.output_every > 0 and (k + 1) % recording.output_every == 0):
+                    if due or (keep_out and recording.output_every > 0 and (k + 1) % recording.output_every == 0):
                         o_rate, o_sd = least_squares_output(info_i, rhs_i, th, cov_i, scalars_i, ls_settings, out_i,
                                                             theta0_i, prior_i, scale_i, work_i)
                     else:
@@ -428,7 +433,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                     if every > 0:
                         means.sums[i] += o_rate
                     sample = means.sums[i] / every if due else 0.0
-                if record:
+                if keep_out:
                     recording.output[i, kept, 0], recording.output[i, kept, 1] = o_rate, o_sd
                 if due:
                     means.means[i, means.written[i], 0] = sample

@@ -68,17 +68,19 @@ def actuator_settings(cfg: LoopConfig) -> NDArray[np.float64]:
     return np.array([a.lsb(cfg.physical), quantiser(a.bits, a.full_scale)[1], a.sigma(cfg.physical, cfg.dt)])
 
 
-def recording_of(members: int, steps: int, output_every: int = 1) -> Recording:
+def recording_of(members: int, steps: int, output_every: int = 1, uncertainty: bool = True) -> Recording:
     """A ``Recording`` of ``steps`` steps for ``members`` (0 steps: a chunk that keeps nothing).
 
     ``output_every``: least squares' rate output is kept at the steps k with (k + 1) % output_every == 0 (NaN
-    at the others; 0: at none).
+    at the others; 0: at none). ``uncertainty``: keep the 1σ and the rate output of every step (a bag's);
+    without, x, u and θ only (15 of 26 numbers a step: a run's memory is most of its recording's cost).
     """
     if output_every < 0:
         raise ValueError(f"output_every must be 0 (none) or more, not {output_every}")
+    kept = steps if uncertainty else 0
     return Recording(np.empty((members, steps, 4)), np.empty((members, steps, 2)),
-                     np.empty((members, steps, PARAMETERS)), np.empty((members, steps, PARAMETERS)),
-                     np.empty((members, steps, 2)), output_every)
+                     np.empty((members, steps, PARAMETERS)), np.empty((members, kept, PARAMETERS)),
+                     np.empty((members, kept, 2)), output_every)
 
 
 def _stack(values: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
@@ -164,7 +166,7 @@ class Members:
             omega_true=np.array([float(c.plant.omega_z) for c in cfgs]),
             max_state=min(as_float(c.values["safety.max_state"]) for c in cfgs),
             max_estimate=min(as_float(c.values["safety.max_estimate"]) for c in cfgs),
-            final_theta=self.est.theta.copy())
+            final_theta=self.est.theta.copy(), final_stddev=self.est.stddev.copy())
         self.k = 0
         """The next step to run."""
         self.recording: Recording | None = None
@@ -173,7 +175,7 @@ class Members:
     def run(self, record: bool = False, chunk: int = CHUNK, mean_every: int = 0,
             on_chunk: Callable[[int, NDArray[np.float64]], None] | None = None,
             recording: Recording | None = None, prefetch: bool = False, until_diverged: bool = False,
-            output_every: int = 1) -> None:
+            output_every: int = 1, uncertainty: bool = True) -> None:
         """Run every member to the end of the horizon.
 
         Args:
@@ -194,10 +196,12 @@ class Members:
                 bag keeps one an ``imu`` interval (``cfg.imu_periods``); 0: at none, and its sums are not
                 kept either (unless ``mean_every``). Ignored if ``recording`` is given (its own
                 ``output_every``).
+            uncertainty: With ``record``, keep the 1σ and the rate output of every step (what a bag holds);
+                False: x, u and θ only, the last step's 1σ in the trajectory's ``final_stddev``.
         """
         n, steps = self.count, self.steps
         if record and recording is None:
-            recording = recording_of(n, steps, output_every)
+            recording = recording_of(n, steps, output_every, uncertainty)
         self.recording = recording
         omega_sum, omega_count = np.zeros(n), np.zeros(n, dtype=np.int64)
         means = np.empty((n, chunk // mean_every + 1 if mean_every > 0 else 0, 2))
@@ -321,9 +325,10 @@ class Members:
         out = []
         for i in range(self.count):
             est = rec.estimates[i] if self.adaptive else None
-            sd = rec.stddev[i] if self.adaptive else None
-            output = rec.output[i] if self.adaptive else None
-            out.append(Trajectory(times, rec.state[i], rec.control[i], est, self.x[i].copy(), sd, output))
+            sd = rec.stddev[i] if self.adaptive and rec.stddev.shape[1] else None
+            output = rec.output[i] if self.adaptive and rec.output.shape[1] else None
+            final_sd = self.running.final_stddev[i].copy() if self.adaptive and sd is None else None
+            out.append(Trajectory(times, rec.state[i], rec.control[i], est, self.x[i].copy(), sd, output, final_sd))
         return out
 
     def divergence(self, i: int = 0) -> str:

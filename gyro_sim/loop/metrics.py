@@ -267,7 +267,7 @@ def _estimate_metrics(traj: Trajectory, estimates: Matrix, cfg: LoopConfig) -> E
     omega0 = cfg.physical.omega0
     w = OMEGA_INDEX
     bound = cramer_rao(traj, cfg)
-    sd = None if traj.estimate_stddev is None else traj.estimate_stddev[-1]
+    sd = traj.final_stddev if traj.estimate_stddev is None else traj.estimate_stddev[-1]
     has_sd = sd is not None and sd[w] >= 0.0
     bound_w = None if bound.stddev is None else float(bound.stddev[w])
     band = max(OMEGA_SETTLING * abs(true[w]), 2.0 * (bound_w or 0.0))

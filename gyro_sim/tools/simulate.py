@@ -195,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
                       "Ctrl-C ends it", file=sys.stderr, flush=True)  # in the try: a Ctrl-C right after it is caught
             members.run(record=record, chunk=LONG_CHUNK, mean_every=every, on_chunk=on_chunk,
                         prefetch=True, until_diverged=True,
-                        output_every=cfg.imu_periods if args.bag else 0)  # what the bag's imu keeps
+                        output_every=cfg.imu_periods if args.bag else 0,  # what the bag's imu keeps
+                        uncertainty=args.bag is not None)
         finally:
             if out is not None:
                 out.close()
