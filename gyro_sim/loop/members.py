@@ -210,10 +210,11 @@ class Members:
         # runs without a rate output skip its sums
         estimator = self.est if (record and outs.output_every > 0) or mean_every > 0 else self.est._replace(
             least_squares=self.ls._replace(out_sums=np.zeros((n, 0, *OUTPUT_SUMS[1:]))))
+
         def prepared(k0: int, k1: int) -> ChunkInputs:
             # The recording's pages of the chunk are touched here, on the prefetch thread: a fresh process's
-            # first touch of its memory costs ~3 µs a page on this VM (numpy asks for huge pages, which the
-            # kernel compacts for), more than the loop's own stores.
+            # first touch of 166 MB took 11–490 ms on this VM (numpy asks for huge pages, which the kernel may
+            # compact memory for), more than the loop's own stores.
             for part in outs.arrays if outs.state.shape[1] > 0 else ():
                 part[:, k0:k1] = 0.0
             return self.chunk_inputs(k0, k1)
