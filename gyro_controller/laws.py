@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from gyro_controller.ftr import FTR_PARAMETERS, STATE, FtrGains, FtrState, ftr_step
 from gyro_sim.core.adaptation import AdaptationGains, gradient
-from gyro_sim.core.compiled import Theta, fma, inline_kernel
+from gyro_sim.core.compiled import Theta, fma, inline_kernel, kernel
 from gyro_sim.core.error_signals import TrackingErrors
 from gyro_sim.core.model import ESTIMATE_NAMES, Matrix, PlantParameters, Vector, to_vector
 from gyro_sim.core.parameters import ParameterSpec, Value
@@ -99,7 +99,7 @@ class LawConfig(Protocol):
         """Every validated parameter of the run (a law's own ones included)."""
 
 
-@inline_kernel
+@kernel
 def robust(e2: float, rho: float, boundary_layer: float) -> float:
     """ρ·sgn(e2), or ρ·sat(e2/φ) with a boundary layer φ > 0, for one axis."""
     if boundary_layer > 0.0:

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from gyro_estimator.codes import EstimatorCode
 from gyro_estimator.least_squares import LeastSquaresSettings
 from gyro_sim.core.adaptation import AdaptationGains
-from gyro_sim.core.compiled import inline_kernel
+from gyro_sim.core.compiled import inline_kernel, kernel
 from gyro_sim.core.model import PlantParameters, Vector
 from gyro_sim.core.parameters import ParameterError
 
@@ -98,7 +98,7 @@ def _coupling(x_axis: bool, gx: tuple[float, float, float, float, float, float, 
     return total
 
 
-@inline_kernel
+@kernel
 def rate_variance_step(variance: float, before: float, after: float) -> float:
     """The error variance of Ω̂_z under a constant rate, after an update that took P_ΩΩ from before to after.
 

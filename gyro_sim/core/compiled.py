@@ -69,7 +69,11 @@ def kernel(fn: F) -> F:
 
 
 def inline_kernel(fn: F) -> F:
-    """``kernel``, and inlined into the kernels that call it (a call passing arrays costs their reference counts)."""
+    """``kernel``, and inlined into the kernels that call it (a call passing arrays costs their reference counts).
+
+    A kernel of scalars and tuples only is a plain ``kernel``: LLVM inlines its calls all the same, while numba's
+    inlining copies and retypes its body at every call site (six such helpers cost ~15 % of the compile).
+    """
     return cast(F, numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(fn))
 
 
@@ -85,7 +89,7 @@ def _fma_typing(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
 _fma: Any = intrinsic(_fma_typing)
 
 
-@inline_kernel
+@kernel
 def fma(a: float, b: float, c: float) -> float:
     """a·b + c with one rounding (the CPU's fused multiply-add)."""
     result: float = _fma(a, b, c)

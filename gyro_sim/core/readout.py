@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import inline_kernel
+from gyro_sim.core.compiled import kernel
 from gyro_sim.core.draws import NormalStream
 from gyro_sim.core.model import Matrix, PhysicalParameters, PlantParameters
 
@@ -96,7 +96,7 @@ def quantiser(bits: int, full_scale: float) -> tuple[float, float]:
     return 2.0 * full_scale / 2.0**bits, 2.0 ** (bits - 1)
 
 
-@inline_kernel
+@kernel
 def quantised(y: float, lsb: float, half_codes: float) -> tuple[float, bool]:
     """Y rounded to the nearest of the 2·half_codes codes of width ``lsb`` (two's complement), and clipped?
 

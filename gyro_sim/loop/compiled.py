@@ -55,7 +55,7 @@ from gyro_estimator.least_squares import (
     least_squares_step,
 )
 from gyro_sim.core.adaptation import gradient
-from gyro_sim.core.compiled import MATH_DIRS, inline_kernel
+from gyro_sim.core.compiled import MATH_DIRS, inline_kernel, kernel
 from gyro_sim.core.error_signals import ERRORS, error_signals_at, errors_of
 from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX
 from gyro_sim.core.plant import plant_matrices, propagate, thermal_kick
@@ -227,13 +227,13 @@ class RateMeans(NamedTuple):
     """Samples written in this chunk, (N,)."""
 
 
-@inline_kernel
+@kernel
 def _is_larger(a: float, current: float) -> bool:
     """Should ``a`` replace ``current`` as a running maximum (NaN propagates, as np.maximum's)?"""
     return a > current or a != a
 
 
-@inline_kernel
+@kernel
 def _bounded(theta: tuple[float, ...], bound: float) -> bool:
     """Is every |θ_n| <= ``bound`` (False on NaN)? One compare a step; each entry only past it."""
     total = 0.0

@@ -37,14 +37,14 @@ from gyro_sim.tools.cli import OutputError, default_config, error, output_file
 from gyro_sim.tools.figures_of_merit import WHITE_FROM_MEMORIES, allan_start_s, efficiency_interval, output_allan
 
 RECORD_LIMIT = 1_000_000
-"""Runs of at most this many steps are kept whole (192 bytes a step) for the full metrics table."""
+"""Runs of at most this many steps are kept whole for the full metrics table (x, u, θ: 120 bytes a step; with
+``--bag`` also the 1σ and the rate output: 208)."""
 PROGRESS_EVERY = 5.0
 """Seconds between progress lines on stderr."""
 LONG_RUN_STEPS = 10**9
 """Runs of more steps say so at their start (~1 min for the gradient law, ~15 min for least squares)."""
 LONG_CHUNK = 65_536
-"""Steps per compiled call (a recorded run copies each chunk into its whole-run arrays; 4,096 had cost a
-least-squares run at horizon 800 up to 0.3 s of per-chunk overhead)."""
+"""Steps per compiled call, recorded or streamed."""
 
 
 class RateWriter:
