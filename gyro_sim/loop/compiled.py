@@ -165,7 +165,7 @@ class ChunkInputs(NamedTuple):
 
 
 class Recording(NamedTuple):
-    """Steps kept, step k at index k − ``first`` (arrays of length 0: nothing kept)."""
+    """A whole run's steps, step k at index k, written in place chunk by chunk (arrays of length 0: not kept)."""
 
     state: Array
     """x_k, (N, n, 4)."""
@@ -181,8 +181,6 @@ class Recording(NamedTuple):
     """Least squares' output (its five fits) is computed at the steps k with (k + 1) % output_every == 0 only,
     NaN at the others (1: every step; the bag keeps one an ``imu`` interval; 0: none). The other estimators'
     is free and kept at every step."""
-    first: int = 0
-    """The step at index 0: 0 for a whole run's arrays, which the loop then writes in place, chunk by chunk."""
 
     @property
     def arrays(self) -> tuple[Array, Array, Array, Array, Array]:
@@ -315,7 +313,8 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
         des = to_fixed_tuple(state_i, LAW_STATE)
         up = (law.u_prev[i, 0], law.u_prev[i, 1])
         for k in range(k0, k1):
-            j, kept = k - k0, k - recording.first
+            j = k - k0
+            due = every > 0 and means.counts[i] + 1 == every  # the rate output's interval ends at this step
             ref = (inputs.reference[j, 0], inputs.reference[j, 1], inputs.reference[j, 2], inputs.reference[j, 3],
                    inputs.reference[j, 4], inputs.reference[j, 5])
             seen = xs
@@ -344,7 +343,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 seen = (kmean_i[0], kmean_i[1], kmean_i[2], kmean_i[3])
                 ths = (kmean_i[4], kmean_i[5], kmean_i[6], kmean_i[7], kmean_i[8], kmean_i[9], kmean_i[10],
                        kmean_i[11], kmean_i[12])
-                if (record and (keep_sd or keep_out)) or k == k1 - 1 or (every > 0 and means.counts[i] + 1 == every):
+                if (record and (keep_sd or keep_out)) or k == k1 - 1 or due:
                     for n in range(9):
                         sdi[n] = np.sqrt(kcov_i[THETA0 + n, THETA0 + n])
                     sdi[OMEGA_INDEX] = np.sqrt(kf.rate_variance[i])
@@ -381,13 +380,13 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                     met[_DIVERGED] = k
             if record:
                 for n in range(4):
-                    recording.state[i, kept, n] = xs[n]
-                recording.control[i, kept, 0], recording.control[i, kept, 1] = ux, uy
+                    recording.state[i, k, n] = xs[n]
+                recording.control[i, k, 0], recording.control[i, k, 1] = ux, uy
                 for n in range(9):
-                    recording.estimates[i, kept, n] = ths[n]
+                    recording.estimates[i, k, n] = ths[n]
                 if keep_sd:
                     for n in range(9):
-                        recording.stddev[i, kept, n] = sdi[n]
+                        recording.stddev[i, k, n] = sdi[n]
             if k == steps - 1:
                 for n in range(9):
                     metrics.final_theta[i, n] = ths[n]
@@ -417,7 +416,6 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 # gradient law's Ω̂_z averaged over the interval (it carries the drive's ripple)
                 if every > 0:
                     means.counts[i] += 1
-                due = every > 0 and means.counts[i] == every
                 o_rate, o_sd = ths[6], NO_STDDEV
                 if ESTIMATOR == _LEAST_SQUARES:
                     if due or (keep_out and recording.output_every > 0 and (k + 1) % recording.output_every == 0):
@@ -434,7 +432,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                         means.sums[i] += o_rate
                     sample = means.sums[i] / every if due else 0.0
                 if keep_out:
-                    recording.output[i, kept, 0], recording.output[i, kept, 1] = o_rate, o_sd
+                    recording.output[i, k, 0], recording.output[i, k, 1] = o_rate, o_sd
                 if due:
                     means.means[i, means.written[i], 0] = sample
                     means.means[i, means.written[i], 1] = o_sd

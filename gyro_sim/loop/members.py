@@ -205,7 +205,7 @@ class Members:
         self.recording = recording
         omega_sum, omega_count = np.zeros(n), np.zeros(n, dtype=np.int64)
         means = np.empty((n, chunk // mean_every + 1 if mean_every > 0 else 0, 2))
-        # the loop writes a whole run's arrays in place (first = 0): no chunk buffer, no copies
+        # the loop writes a whole run's arrays in place: no chunk buffer, no copies
         outs = recording if record and recording is not None else recording_of(n, 0)
         # runs without a rate output skip its sums
         estimator = self.est if (record and outs.output_every > 0) or mean_every > 0 else self.est._replace(

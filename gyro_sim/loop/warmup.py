@@ -62,8 +62,8 @@ def tasks() -> list[Task]:
     """
     pairs = [(law, method) for law in ("abc", "park", "dull") for method in ESTIMATORS
              if method not in ("demodulator", "kalman")]
-    return [pairs[1], ("ftr", "demodulator"), ("abc", "kalman"), ("ftr", "kalman"), pairs[0], *pairs[2:],
-            ("sine", "")]
+    longest = [("abc", "least_squares"), ("ftr", "demodulator"), ("abc", "kalman"), ("ftr", "kalman")]
+    return [*longest, *(pair for pair in pairs if pair not in longest), ("sine", "")]
 
 
 def warm(task: Task) -> float:
