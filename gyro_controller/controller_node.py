@@ -1,6 +1,7 @@
 """controller_node: computes u_k from the state and, for adaptive laws, the estimates of step k.
 
-Subscribes to ``state`` and ``estimates``; publishes ``control``.
+Subscribes to ``state`` (behind a pick-off ``observed_state``, the Kalman filter's q̂, q̇̂) and ``estimates``;
+publishes ``control`` (with ``actuator.bits`` the DAC's codes).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from gyro_sim.loop.controller import Controller
 from gyro_sim.ros.loop_node import LoopNode, Rejected
 from gyro_sim.ros.qos import LOOP_QOS
 from gyro_sim.ros.runtime import main_for, raw_publisher
-from gyro_sim.ros.topics import CONTROL, ESTIMATES, STATE
+from gyro_sim.ros.topics import CONTROL, ESTIMATES, OBSERVED, STATE
 from gyro_sim.ros.watchdog import WatchedTopic
 
 
@@ -39,10 +40,14 @@ class ControllerNode(LoopNode):
         warmup.controller(cfg)  # load the compiled law before the first step
         self._control_pub = self.create_publisher(WrenchStamped, CONTROL, LOOP_QOS)
         self._publish_control = raw_publisher(self._control_pub)
-        self.loop_subscription(JointState, STATE, self._on_state)
+        # Behind a pick-off the law reads the Kalman filter's q̂, q̇̂; 'state' is the truth.
+        self._state_topic, self._state_source = (OBSERVED, "the estimator") if cfg.readout is not None else (
+            STATE, "the plant")
+        self._waiting_state = "'{}' of step {} from " + self._state_source
+        self.loop_subscription(JointState, self._state_topic, self._on_state)
         if self.cfg.law.adaptive:
             self.loop_subscription(JointState, ESTIMATES, self._on_estimates)
-        self.watchdog.progressed(f"'{STATE}' from the plant")
+        self.watchdog.progressed(f"'{self._state_topic}' from {self._state_source}")
 
     @property
     def started(self) -> bool:  # type: ignore[override]
@@ -59,9 +64,16 @@ class ControllerNode(LoopNode):
         g = self.cfg.control_gains
         return f"law {self.cfg.law.name}, c2 = {g.c2.ravel().tolist()}, rho = {g.rho:g}"
 
+    def diagnostic_values(self) -> dict[str, str]:
+        """Step, and the periods whose force the DAC clipped (with ``actuator.bits``)."""
+        values = super().diagnostic_values()
+        if self.cfg.actuator is not None and self.cfg.actuator.bits > 0:
+            values["force_clipped"] = str(self._controller.force_clipped)
+        return values
+
     def watched(self) -> tuple[WatchedTopic, ...]:
-        """The plant's ``state`` and, for an adaptive law, the estimator's ``estimates``."""
-        state = WatchedTopic(STATE, JointState, "the plant", True)
+        """The plant's ``state`` (behind a pick-off the filter's ``observed_state``) and the ``estimates``."""
+        state = WatchedTopic(self._state_topic, JointState, self._state_source, True)
         if not self.cfg.law.adaptive:  # no estimator in the loop
             return (state,)
         return (state, WatchedTopic(ESTIMATES, JointState, "the estimator", True))
@@ -92,7 +104,11 @@ class ControllerNode(LoopNode):
             if k in self._states:
                 self.watchdog.progressed("'{}' of step {} from the estimator", ESTIMATES, k)
             else:
-                self.watchdog.progressed("'{}' of step {} from the plant", STATE, k)
+                self.watchdog.progressed(self._waiting_state, self._state_topic, k)
+            return
+        if k == 0 and self._state_topic == STATE and self.count_publishers(OBSERVED):
+            self.fail(f"'{OBSERVED}' has a publisher (a Kalman filter behind a pick-off), and this controller reads "
+                      f"'{STATE}', the truth: give the readout.* parameters to every node (the /** block)")
             return
         if self.apply_pending(k):
             cfg = self.cfg
@@ -102,7 +118,7 @@ class ControllerNode(LoopNode):
         u = self._controller.control(k, x, theta)
         self._publish_control(self.codecs.control.encode(k * cfg.dt_ns, u))
         self._next = k + 1
-        self.watchdog.progressed("'{}' of step {} from the plant", STATE, k + 1)
+        self.watchdog.progressed(self._waiting_state, self._state_topic, k + 1)
         if k == cfg.steps - 1:
             self.finish()
 

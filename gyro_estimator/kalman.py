@@ -29,7 +29,7 @@ from gyro_estimator.codes import EstimatorCode
 from gyro_estimator.least_squares import LeastSquaresSettings
 from gyro_sim.core.adaptation import AdaptationGains
 from gyro_sim.core.compiled import inline_kernel, kernel
-from gyro_sim.core.model import PlantParameters, Vector
+from gyro_sim.core.model import OMEGA_INDEX, PlantParameters, Vector, from_vector
 from gyro_sim.core.parameters import ParameterError
 
 STATES = 13
@@ -132,6 +132,29 @@ def kalman_update(mean: Array, cov: Array, y0: float, y1: float, variance: float
 
 
 @inline_kernel
+def kalman_sample(mean: Array, cov: Array, settings: Array, y0: float, y1: float, work: Array,
+                  rate_variance: float) -> float:
+    """Take in the pick-off's sample y_k = (y0, y1) [q0]; return ``rate_variance`` after it (``rate_variance_step``).
+
+    The filter knows x's delay (``settings[DELAY_X]``) and undoes it on both axes with its predicted velocity
+    before ``kalman_update``; y's mismatch it does not know. The estimator node and the compiled loop call it alike.
+    """
+    y0 += settings[DELAY_X] * mean[2]
+    y1 += settings[DELAY_X] * mean[3]
+    before = cov[OMEGA, OMEGA]
+    kalman_update(mean, cov, y0, y1, settings[VARIANCE], work)
+    return rate_variance_step(rate_variance, before, cov[OMEGA, OMEGA])
+
+
+@inline_kernel
+def kalman_stddev(cov: Array, rate_variance: float, out: Array) -> None:
+    """Write the 1σ of θ̂ into ``out`` (9,): √P_θθ's diagonal, Ω̂_z's from the error variance under a constant rate."""
+    for n in range(9):
+        out[n] = np.sqrt(cov[THETA0 + n, THETA0 + n])
+    out[OMEGA_INDEX] = np.sqrt(rate_variance)
+
+
+@inline_kernel
 def kalman_predict(mean: Array, cov: Array, process: Array, settings: Array, u0: float, u1: float, dt: float,
                    substeps: int, work: Array, force_variance: float) -> None:
     """Move s and P over one period with u_k = (u0, u1) held (module docstring; ``settings``: its walks).
@@ -205,45 +228,71 @@ def kalman_predict(mean: Array, cov: Array, process: Array, settings: Array, u0:
 
 
 class KalmanEstimator:
-    """The registry's entry of the Kalman filter: the compiled loop runs it; the graph's nodes do not yet.
+    """One gyro's filter as the estimator node runs it: the compiled loop's kernels on one member's arrays.
 
-    Behind a pick-off the plant would publish the measured position and the filter feed the controller
-    q̂, q̇̂; the graph's plant publishes the exact state (issue 33), so an estimator node refuses the method.
+    The pick-off's sample y_k goes in as ``update``'s q (q̇ and e2 are not read): the filter first moves over
+    period k − 1 with u_{k−1} (``kalman_predict``), then takes in y_k (``kalman_sample``), as the compiled loop
+    does at the end of step k − 1 and the start of step k. The law then reads ``observed`` (q̂, q̇̂) and θ̂.
+
+    Args:
+        state: The filter of one member (``gyro_sim.loop.kalman.kalman_state`` of one configuration, N = 1).
+        dt: Control period h.
+        substeps: RK4 steps a period (the plant's).
+        force_variance: The drive noise's relative variance a period (``Actuator.sigma``²; 0: none).
     """
 
     needs_control: ClassVar[bool] = True
     code: ClassVar[int] = EstimatorCode.KALMAN
     sampled_output: ClassVar[bool] = True
 
+    def __init__(self, state: KalmanState, dt: float, substeps: int, force_variance: float) -> None:
+        self._mean, self._cov, self._process = state.mean[0].copy(), state.covariance[0].copy(), state.process[0].copy()
+        self._settings, self._work = state.settings[0].copy(), state.work[0].copy()
+        self._rate_variance = float(state.rate_variance[0])
+        self._dt, self._substeps, self._force_variance = dt, substeps, force_variance
+        self._stddev = np.empty(9)
+
     @classmethod
     def create(cls, initial: PlantParameters, gains: AdaptationGains, settings: LeastSquaresSettings,
                dt: float) -> KalmanEstimator:
-        """Refused: ``ParameterError`` naming what runs it."""
-        raise ParameterError("parameter 'estimator.method' = 'kalman' reads the position through a pick-off, which "
-                             "the graph does not run yet (issue 33): gyro_simulate, gyro_characterize and the batch "
-                             "run it")
+        """Refused: the filter needs the pick-off and the noise model (``gyro_sim.loop.kalman.kalman_filter``)."""
+        raise ParameterError("parameter 'estimator.method' = 'kalman' needs the pick-off's parameters (readout.*) "
+                             "and the device's noise: gyro_sim.loop.kalman.kalman_filter builds it")
 
     @property
     def theta(self) -> Vector:
-        """Never reached (``create`` refuses)."""
-        raise NotImplementedError
+        """θ̂ after the last sample (9,)."""
+        theta: Vector = self._mean[THETA0:]
+        return theta
+
+    @property
+    def observed(self) -> Vector:
+        """[q̂, q̇̂] after the last sample: what the law reads (4,)."""
+        observed: Vector = self._mean[:THETA0]
+        return observed
 
     def update(self, q: Vector, dq: Vector, e2: Vector, u_prev: Vector | None) -> None:
-        """Never reached (``create`` refuses)."""
-        raise NotImplementedError
+        """Move over the last period with u_{k−1} (None at k = 0: no period yet), then take in y_k = ``q``."""
+        if u_prev is not None:
+            kalman_predict(self._mean, self._cov, self._process, self._settings, float(u_prev[0]), float(u_prev[1]),
+                           self._dt, self._substeps, self._work, self._force_variance)
+        self._rate_variance = kalman_sample(self._mean, self._cov, self._settings, float(q[0]), float(q[1]),
+                                            self._work, self._rate_variance)
 
     def estimate(self) -> PlantParameters:
-        """Never reached (``create`` refuses)."""
-        raise NotImplementedError
+        """θ̂ after the last sample."""
+        return from_vector(self.theta)
 
     def stddev(self) -> Vector | None:
-        """Never reached (``create`` refuses)."""
-        raise NotImplementedError
+        """1σ of θ̂ (``kalman_stddev``)."""
+        kalman_stddev(self._cov, self._rate_variance, self._stddev)
+        return self._stddev.copy()
 
     def output(self) -> tuple[float, float]:
-        """Never reached (``create`` refuses)."""
-        raise NotImplementedError
+        """Ω̂_z and its 1σ (the filter's memory is its anti-alias filter: 'imu' samples it)."""
+        sd = self.stddev()
+        assert sd is not None
+        return float(self._mean[OMEGA]), float(sd[OMEGA_INDEX])
 
     def retune(self, gains: AdaptationGains) -> None:
-        """Never reached (``create`` refuses)."""
-        raise NotImplementedError
+        """Nothing: the filter has no run-time gains (its memory is ``estimator.output_time`` at the start)."""

@@ -1,6 +1,9 @@
 """plant_node: integrates the gyroscope over each control period once u_k arrived.
 
-Publishes ``state`` (q, q̇ at t_k) and ``/clock`` (t_k); subscribes to ``control``.
+Publishes ``state`` (q, q̇ at t_k) and ``/clock`` (t_k); subscribes to ``control``. Behind a pick-off
+(``readout.*``) it also publishes ``measured_position`` (y_k), which the Kalman filter reads; ``state`` is then
+the truth, which no node of the loop reads. With ``actuator.*`` the force is the DAC's code times the drive
+voltage's noise.
 """
 
 from __future__ import annotations
@@ -17,14 +20,22 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
+from gyro_estimator.kalman import DELAY_X, DELAY_Y, HALF_CODES, LSB, SIGMA
+from gyro_sim.core.actuator import ActuatorStream
 from gyro_sim.core.disturbance import DisturbanceTable
+from gyro_sim.core.drift import DRIFT_PERIODS
+from gyro_sim.core.flicker import FlickerStream
+from gyro_sim.core.lookahead import StreamRows
 from gyro_sim.core.model import Vector
 from gyro_sim.core.parameters import RECORDER_WINDOW, ParameterError, as_bool, as_float, as_int, read_parameter_file
 from gyro_sim.core.plant import Propagator
 from gyro_sim.core.rate_profile import first_period
+from gyro_sim.core.readout import ReadoutStream, measured_position, quantised, quantiser
 from gyro_sim.core.safety import state_diverged
 from gyro_sim.core.thermal import ThermalTable
 from gyro_sim.loop import warmup
+from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.kalman import pick_off_settings
 from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped, stamp_ns
 from gyro_sim.ros.graph_names import subscriber_nodes
 from gyro_sim.ros.loop_node import LoopNode, Rejected
@@ -36,6 +47,7 @@ from gyro_sim.ros.topics import (
     CLOCK_CODEC,
     CONTROL,
     ESTIMATES,
+    MEASURED,
     PROGRESS,
     PROGRESS_EVERY,
     RATE_APPLIED,
@@ -58,6 +70,74 @@ def recorder_in(files: list[str]) -> bool:
     return False
 
 
+class PickOffSide:
+    """The plant's side of the pick-off: y_k of x_k (``measured_position``, the compiled loop's kernel and draws).
+
+    Args:
+        cfg: The run's configuration (its ``readout``).
+    """
+
+    def __init__(self, cfg: LoopConfig) -> None:
+        pick = cfg.readout
+        assert pick is not None
+        settings = pick_off_settings(cfg)
+        self._sigma, self._lsb, self._half_codes = settings[SIGMA], settings[LSB], settings[HALF_CODES]
+        self._delay_x, self._delay_y = settings[DELAY_X], settings[DELAY_Y]
+        self._omega0 = cfg.physical.omega0
+        self._noise = StreamRows(ReadoutStream(pick.seed).block_into, 2)
+        self._flicker = (StreamRows(FlickerStream(pick.delay_flicker, DRIFT_PERIODS * cfg.dt / cfg.physical.omega0,
+                                                  pick.seed).block_into)
+                         if pick.delay_flicker > 0.0 else None)
+        self.u_prev = (0.0, 0.0)
+        """u_{k−1} as the controller sent it (the delay's q̈ is under it)."""
+        self.clipped = 0
+        """Samples the ADC clipped (either axis)."""
+
+    def sample(self, k: int, x: Vector, propagator: Propagator) -> tuple[float, float]:
+        """y_k of x_k, with the true plant's Ω_z of the last period."""
+        z = self._noise.at_step(k)
+        delay_y = self._delay_y
+        if self._flicker is not None:  # y's delay wanders: ω0·δτ_k
+            delay_y = delay_y + self._omega0 * float(self._flicker.at_step(k))
+        y0, y1, clipped = measured_position((float(x[0]), float(x[1]), float(x[2]), float(x[3])), float(z[0]),
+                                            float(z[1]), self._sigma, self._delay_x, delay_y, self._lsb,
+                                            self._half_codes, propagator.damping, propagator.stiffness,
+                                            propagator.rate, self.u_prev)
+        self.clipped += bool(clipped)
+        return y0, y1
+
+
+class ActuatorSide:
+    """The force that reaches the proof mass: the DAC's codes (checked) times 1 + the drive voltage's noise.
+
+    Args:
+        cfg: The run's configuration (its ``actuator``).
+    """
+
+    def __init__(self, cfg: LoopConfig) -> None:
+        a = cfg.actuator
+        assert a is not None
+        self._lsb, self._half_codes = a.lsb(cfg.physical), quantiser(a.bits, a.full_scale)[1]
+        self._sigma = a.sigma(cfg.physical, cfg.dt)
+        self._noise = StreamRows(ActuatorStream(a.seed).block_into, 2) if a.noise > 0.0 else None
+
+    def force(self, k: int, u: Vector) -> Vector:
+        """F_k of the controller's u_k (the DAC's output).
+
+        Raises:
+            ValueError: if u_k is not on the DAC's grid (a controller without ``actuator.bits``).
+        """
+        if self._lsb > 0.0:
+            for axis in range(2):
+                if quantised(float(u[axis]), self._lsb, self._half_codes)[0] != u[axis]:
+                    raise ValueError(f"u = {u[axis]!r} on axis {'xy'[axis]} is not a code of the {self._lsb:g} DAC "
+                                     "(actuator.bits): give the actuator's parameters to every node (the /** block)")
+        if self._noise is None:
+            return u
+        z = self._noise.at_step(k)
+        return np.array([u[0] * (1.0 + self._sigma * z[0]), u[1] * (1.0 + self._sigma * z[1])])
+
+
 class PlantNode(LoopNode):
     """The plant of eq. (6) with the true D, K, Ω and the disturbance d."""
 
@@ -69,14 +149,6 @@ class PlantNode(LoopNode):
         """Create the node; it starts step 0 once its peers are matched."""
         super().__init__(**kwargs)
         cfg = self.cfg
-        if cfg.readout is not None:
-            raise ParameterError("parameters 'readout.position_noise' and 'readout.bits': the graph's plant publishes "
-                                 "the exact state; the pick-off and its Kalman filter run in gyro_simulate, "
-                                 "gyro_characterize and the batch (issue 33)")
-        if cfg.actuator is not None:
-            raise ParameterError("parameters 'actuator.bits' and 'actuator.noise': the graph's plant applies the exact "
-                                 "force; the DAC and the drive noise run in gyro_simulate, gyro_characterize and the "
-                                 "batch (issue 33)")
         self.started = False
         self._rate_input = cfg.rate.kind == "topic"
         self._propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps, None if self._rate_input else cfg.rate_table(),
@@ -90,6 +162,8 @@ class PlantNode(LoopNode):
         self._held_force: Vector | None = None  # u_k + d_k waiting for the rate of period k
         self._disturbance = DisturbanceTable(cfg.disturbance, cfg.dt)  # O(1) in the horizon
         self._x = cfg.initial_state.copy()
+        self._pick_off = PickOffSide(cfg) if cfg.readout is not None else None
+        self._actuator = ActuatorSide(cfg) if cfg.actuator is not None else None
         warmup.plant(cfg)  # load the compiled step before the first one
         self._k = 0
         self._recorded = -1
@@ -110,13 +184,22 @@ class PlantNode(LoopNode):
         self._state_pub = self.create_publisher(JointState, STATE, LOOP_QOS)
         self._clock_pub = self.create_publisher(Clock, CLOCK, LOOP_QOS)
         self._publish_state, self._publish_clock = raw_publisher(self._state_pub), raw_publisher(self._clock_pub)
+        # Behind a pick-off the loop reads 'measured_position'; 'state' is the truth, for the analysis.
+        self._loop_pub = self._state_pub
+        if self._pick_off is not None:
+            self._loop_pub = self.create_publisher(JointState, MEASURED, LOOP_QOS)
+            self._publish_measured = raw_publisher(self._loop_pub)
+        self._loop_topic = self._loop_pub.topic_name.rsplit("/", 1)[-1]
+        if self._pick_off is not None:  # the controller reads the filter's 'observed_state', not y_k
+            self._subscribers -= 1
         self._control_sub = self.loop_subscription(WrenchStamped, CONTROL, self._on_control)
         self._progress_sub = (self.loop_subscription(Header, PROGRESS, self._on_progress)
                               if self._window else None)  # -1 (find out) subscribes too
         if self._rate_input:  # a driver's frame id is its own: not attributed
             self.loop_subscription(Vector3Stamped, RATE_INPUT, self._on_rate_input, INPUT_QOS, attributed=False)
             self._publish_applied = raw_publisher(self.create_publisher(Vector3Stamped, RATE_APPLIED, INPUT_QOS))
-        self.watchdog.progressed(f"{self._subscribers} subscribers of '{STATE}' and a publisher of '{CONTROL}'")
+        self.watchdog.progressed(f"{self._subscribers} subscribers of '{self._loop_topic}' and a publisher of "
+                                 f"'{CONTROL}'")
         self._start_timer = steady_timer(self, 0.01, self._try_start)
 
     @property
@@ -127,6 +210,8 @@ class PlantNode(LoopNode):
     def diagnostic_values(self) -> dict[str, str]:
         """Step, and how far the recorder's confirmation lags (with a recorder window)."""
         values = super().diagnostic_values()
+        if self._pick_off is not None:
+            values["position_clipped"] = str(self._pick_off.clipped)
         if self._window > 0:
             values["recorder_backlog"] = str(max(self._k - 1 - self._recorded, 0))
         return values
@@ -160,12 +245,12 @@ class PlantNode(LoopNode):
         """Before step 0: which subscribers of 'state' are there."""
         if self.started:
             return ""
-        subs = subscriber_nodes(self, STATE)
-        return (f"; subscribers of '{STATE}': {', '.join(subs) or 'none'} "
+        subs = subscriber_nodes(self, self._loop_topic)
+        return (f"; subscribers of '{self._loop_topic}': {', '.join(subs) or 'none'} "
                 f"({len(subs)} of {self._subscribers})")
 
     def _try_start(self) -> None:
-        subscribers = self._state_pub.get_subscription_count()
+        subscribers = self._loop_pub.get_subscription_count()
         if subscribers < self._subscribers or self._control_sub.get_publisher_count() < 1:
             return
         recorder = self._progress_sub is not None and self._progress_sub.get_publisher_count() >= 1
@@ -208,6 +293,9 @@ class PlantNode(LoopNode):
         stamp = k * self.cfg.dt_ns
         self._publish_clock(CLOCK_CODEC.encode(stamp))
         self._publish_state(self.codecs.state.encode(stamp, self._x))
+        if self._pick_off is not None:
+            y = self._pick_off.sample(k, self._x, self._propagator)
+            self._publish_measured(self.codecs.measured.encode(stamp, y))
         self.watchdog.progressed("'{}' (u at step {}) from the controller", CONTROL, k)
 
     def _refuse(self, k: int, kind: str, detail: str) -> None:
@@ -283,7 +371,16 @@ class PlantNode(LoopNode):
         except Rejected as r:
             self._refuse(k, r.kind, r.detail)
             return
-        self._integrate(np.array(force[:2]) + self._disturbance.at_step(k))
+        u = np.array(force[:2])
+        if self._pick_off is not None:
+            self._pick_off.u_prev = (float(u[0]), float(u[1]))
+        if self._actuator is not None:
+            try:
+                u = self._actuator.force(k, u)
+            except ValueError as exc:
+                self._refuse(k, "off the DAC's grid", str(exc))
+                return
+        self._integrate(u + self._disturbance.at_step(k))
 
     def _integrate(self, force: Vector) -> None:
         """x_k → x_{k+1} under the held force (and, for 'topic', once the rate of period k is known)."""

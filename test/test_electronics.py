@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gyro_sim.core.model import to_vector
 from gyro_sim.core.parameters import ParameterError
 from gyro_sim.core.readout import drive_lines, fisher_rate, readout_psd
 from gyro_sim.core.thermal import DEG_PER_ROOT_HOUR
@@ -170,21 +171,15 @@ def test_the_arw_of_ftr_through_a_pick_off_is_at_its_limit(files, limit, matched
 
 
 @pytest.mark.ros
-def test_the_graphs_nodes_refuse_a_pick_off(prefix, abc_yaml):
-    """A pick-off, a drive noise or the Kalman filter in the graph: exit 2, one line each.
-
-    plant_node with readout.position_noise or actuator.noise > 0, estimator_node with method kalman.
-    """
+def test_an_estimator_node_that_does_not_match_the_pick_off_refuses_to_start(prefix, abc_yaml):
+    """Behind a pick-off the estimator is the Kalman filter, and the filter needs one: exit 2, one line each."""
     from helpers import finish, start_node
 
-    (plant, plant_err), (estimator, estimator_err), (driven, driven_err) = finish([
-        start_node(prefix, "plant_node", [abc_yaml], ros_args=["-p", "readout.position_noise:=1.0e-14"]),
+    (filter_only, filter_err), (state_only, state_err) = finish([
         start_node(prefix, "estimator_node", [abc_yaml], ros_args=["-p", "estimator.method:=kalman"]),
-        start_node(prefix, "plant_node", [abc_yaml], ros_args=["-p", "actuator.noise:=1.0e-8"])])
-    assert plant == 2 and "the graph's plant publishes the exact state" in plant_err, plant_err
-    assert driven == 2 and "the graph's plant applies the exact force" in driven_err, driven_err
-    assert estimator == 2 and "'estimator.method' = 'kalman'" in estimator_err, estimator_err
-    assert "does not run yet (issue 33)" in estimator_err
+        start_node(prefix, "estimator_node", [abc_yaml], ros_args=["-p", "readout.position_noise:=1.0e-14"])])
+    assert filter_only == 2 and "'estimator.method' = 'kalman' with no pick-off" in filter_err, filter_err
+    assert state_only == 2 and "'estimator.method' = 'gradient' with pick-off" in state_err, state_err
 
 
 @pytest.mark.slow
@@ -326,6 +321,23 @@ def test_a_dac_rounds_the_force_the_loop_knows_and_counts_what_it_clips():
     members.run()
     assert 0 < members.metric("force_clipped")[0] < members.steps
     assert Members([cfg]).metric("force_clipped")[0] == 0
+
+
+@pytest.mark.ros
+def test_the_graphs_plant_takes_the_dacs_codes_only_and_multiplies_them_by_the_drive_noise():
+    """The controller writes the DAC's codes (as the compiled loop does); the plant refuses a force off its grid."""
+    from gyro_sim.loop.controller import Controller
+    from gyro_sim.plant_node import ActuatorSide
+
+    cfg = LoopConfig.from_files(ABC, overrides={"actuator.bits": 16, "actuator.noise": 1e-8})
+    assert cfg.actuator is not None
+    lsb, sigma = cfg.actuator.lsb(cfg.physical), cfg.actuator.sigma(cfg.physical, cfg.dt)
+    u = Controller(cfg).control(0, cfg.initial_state.copy(), np.array(to_vector(cfg.initial_estimate)))
+    assert np.array_equal(np.round(u / lsb) * lsb, u) and np.abs(u).max() > 100 * lsb
+    force = ActuatorSide(cfg).force(0, u)
+    assert 0 < np.abs(force / u - 1.0).max() < 6 * sigma  # F = u (1 + n): n of σ a period
+    with pytest.raises(ValueError, match="not a code of the"):
+        ActuatorSide(cfg).force(0, u + 0.3 * lsb)
 
 
 @pytest.mark.parametrize(("name", "value", "why"), [

@@ -7,11 +7,16 @@ import numpy as np
 import pytest
 from helpers import finish, start_node
 
+from gyro_estimator.kalman import DELAY_X, DELAY_Y, HALF_CODES, LSB, VARIANCE
+from gyro_sim.bag.reader import read_raw
 from gyro_sim.bag.trajectory import trajectory_from_raw
 from gyro_sim.graph import record, run_graph
 from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.kalman import pick_off_settings
 from gyro_sim.loop.metrics import summarize
 from gyro_sim.loop.simulate import simulate
+from gyro_sim.ros.cdr import frame_id
+from gyro_sim.ros.topics import MEASURED, OBSERVED, STATE, run_codecs
 
 pytestmark = pytest.mark.ros  # every test here starts DDS participants
 
@@ -52,6 +57,42 @@ def test_one_process_graph_equals_core_loop(abc_yaml, executor, estimator):
         assert true_rate == pytest.approx(10.0 + 5.0 * np.sin(2 * np.pi * 200.0 * 1.499e-3), rel=1e-12)
 
 
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+ELECTRONICS = {"readout.delay_flicker": 1e-11, "actuator.bits": 18, "actuator.noise": 1e-8,
+               "drift.temperature_std": 0.1, "drift.time_constant": 1e-3}
+"""Every part of the electronics on at once, beside the commercial front end's noise, ADC and 1 ns mismatch."""
+
+
+@pytest.mark.parametrize("loop", ["abc", "ftr"])
+def test_one_process_graph_behind_a_pick_off_equals_core_loop(abc_yaml, tmp_path: Path, loop):
+    """The plant samples y_k, the filter feeds the controller q̂, q̇̂: the compiled loop's bits, and the bag has both."""
+    files = [abc_yaml, CONFIG / "gyros" / "commercial_front_end.yaml",
+             *([CONFIG / "ftr_pickoff.yaml"] if loop == "ftr" else [])]
+    overrides = dict(SHORT, **ELECTRONICS)
+    cfg = LoopConfig.from_files(*files, overrides=overrides)
+    core = simulate(cfg)
+    run = run_graph(files, overrides=overrides, bag=tmp_path / "bag")
+    assert set(run.exit_codes.values()) == {0}
+    assert_same(core, run.trajectory)
+    assert np.array_equal(core.final_state, run.trajectory.final_state)
+    assert np.array_equal(core.estimate_stddev, run.trajectory.estimate_stddev)
+    assert core.estimate_stddev[-1, 6] > 0  # Ω̂_z's 1σ: the filter's, not NO_STDDEV
+    # what the loop saw: y_k on the ADC's grid, the pick-off's noise from the truth; q̂ between them
+    raw, _ = read_raw(tmp_path / "bag", [STATE, MEASURED, OBSERVED])
+    codecs = run_codecs(frame_id(raw[STATE][0]) or "")
+    stamps, measured = codecs.measured.decode_many(raw[MEASURED])
+    _, observed = codecs.state.decode_many(raw[OBSERVED])
+    assert np.array_equal(stamps, np.arange(cfg.steps) * cfg.dt_ns) and len(observed) == cfg.steps
+    settings = pick_off_settings(cfg)
+    codes = measured / settings[LSB]
+    assert np.array_equal(codes, np.round(codes)) and np.abs(codes).max() < settings[HALF_CODES]
+    x = run.trajectory.state
+    delayed = x[:, :2] - settings[[DELAY_X, DELAY_Y]] * x[:, 2:]  # q(t_k − τ) to first order: (ωτ)² ~ 1e-7
+    noise = np.std(measured - delayed, axis=0)
+    assert noise == pytest.approx(np.sqrt(settings[VARIANCE]), rel=0.1)  # its noise and rounding
+    assert np.std(observed[:, :2] - x[:, :2], axis=0).max() < 0.5 * noise.min()
+
+
 def test_dull_controller_runs_without_estimator(abc_yaml):
     overrides = dict(SHORT, law="dull")
     run = run_graph([abc_yaml], overrides=overrides)
@@ -59,21 +100,29 @@ def test_dull_controller_runs_without_estimator(abc_yaml):
     assert_same(simulate(LoopConfig.from_files(abc_yaml, overrides=overrides)), run.trajectory)
 
 
-@pytest.mark.parametrize("method", ["gradient", "least_squares", "demodulator"])
+@pytest.mark.parametrize("method", ["gradient", "least_squares", "demodulator", "kalman"])
 def test_three_processes_equal_core_loop(abc_yaml, prefix, tmp_path: Path, method):
-    """Each node reads its own block; the demodulator runs with the controller's law ftr."""
+    """Each node reads its own block; the demodulator runs with the controller's law ftr.
+
+    The Kalman filter runs behind the commercial front end and a DAC (in ``/**``), built of the plant's and the
+    controller's run_parameters.
+    """
+    behind = method == "kalman"
     extra = tmp_path / "multi.yaml"
     extra.write_text(
         "/**:\n  ros__parameters:\n    horizon: 1.5\n"
-        "plant_node:\n  ros__parameters:\n    lockstep:\n      subscribers: 3\n      recorder_window: 48\n"
-        "    disturbance:\n      noise_std: 1.0\n    noise:\n      temperature: 300.0\n"
+        + ("    actuator:\n      bits: 18\n      noise: 1.0e-8\n" if behind else "")
+        # behind a pick-off the plant's y_k has one reader, the filter (the recorder here records 'state')
+        + f"plant_node:\n  ros__parameters:\n    lockstep:\n      subscribers: {2 if behind else 3}\n"
+        "      recorder_window: 48\n"
+        f"    disturbance:\n      noise_std: {0.0 if behind else 1.0}\n    noise:\n      temperature: 300.0\n"
         "    drift:\n      temperature_std: 1.0\n      time_constant: 0.001\n"
         f"estimator_node:\n  ros__parameters:\n    estimator:\n      method: {method}\n"
         "controller_node:\n  ros__parameters:\n    correction:\n      gamma: "
-        f"{[100.0] * 3 if method == 'least_squares' else [0.0] * 3}\n"
+        f"{[100.0] * 3 if method in ('least_squares', 'kalman') else [0.0] * 3}\n"
         f"    law: {'ftr' if method == 'demodulator' else 'abc'}\n"
     )
-    params = [abc_yaml, extra]
+    params = [abc_yaml, *([CONFIG / "gyros" / "commercial_front_end.yaml"] if behind else []), extra]
     procs = [start_node(prefix, exe, params) for exe in ("plant_node", "controller_node", "estimator_node")]
 
     def peers_gone() -> None:  # their participants' removal is handled before ours is deleted (Fast-DDS#6513)

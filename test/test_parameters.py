@@ -42,11 +42,35 @@ def _bad_file(tmp_path: Path, block: str, body: str) -> Path:
     return path
 
 
+ABC = Path(__file__).resolve().parents[1] / "config" / "abc.yaml"
+
+
+def _installed_prefix() -> Path:
+    from ament_index_python.packages import get_package_prefix
+
+    return Path(get_package_prefix("gyro_loop"))
+
+
+@pytest.fixture(scope="module")
+def refusals(tmp_path_factory) -> dict[int, tuple[int, str]]:
+    """Every case of ``CASES`` started at once: (exit code, stderr) by index.
+
+    A refused peer listens 5 s for a plant to tell (``REFUSAL_WAIT``) before it exits; in turn the cases took
+    ~6 s each, together they take about one.
+    """
+    tmp = tmp_path_factory.mktemp("refusals")
+    procs = []
+    for i, (node, block, body, _) in enumerate(CASES):
+        (tmp / str(i)).mkdir()
+        procs.append(start_node(_installed_prefix(), node, [ABC, _bad_file(tmp / str(i), block, body)]))
+    return dict(enumerate(finish(procs, timeout=60)))
+
+
 @pytest.mark.ros
-@pytest.mark.parametrize("node,block,body,name", CASES, ids=[c[3] + ":" + c[2].split()[-1] for c in CASES])
-def test_node_rejects_bad_parameter(abc_yaml, prefix, tmp_path, node, block, body, name):
-    proc = start_node(prefix, node, [abc_yaml, _bad_file(tmp_path, block, body)])
-    [(code, err)] = finish([proc], timeout=20)
+@pytest.mark.parametrize("index", range(len(CASES)), ids=[c[3] + ":" + c[2].split()[-1] for c in CASES])
+def test_node_rejects_bad_parameter(refusals, index):
+    name = CASES[index][3]
+    code, err = refusals[index]
     assert code == 2, err
     assert f"'{name}'" in err and "allowed:" in err, err
     assert "Traceback" not in err
@@ -75,17 +99,28 @@ UNKNOWN = [
 ]
 
 
+@pytest.fixture(scope="module")
+def unknowns(tmp_path_factory) -> dict[int, tuple[int, str]]:
+    """Every case of ``UNKNOWN`` started at once (as ``refusals``): (exit code, stderr) by index."""
+    tmp = tmp_path_factory.mktemp("unknowns")
+    procs = []
+    for i, (node, text, ros_args, _) in enumerate(UNKNOWN):
+        params = [ABC]
+        if text is not None:
+            path = tmp / f"extra{i}.yaml"
+            if text != "missing":
+                path.write_text(text)
+            params.append(path)
+        procs.append(start_node(_installed_prefix(), node, params, ros_args=ros_args))
+    return dict(enumerate(finish(procs, timeout=60)))
+
+
 @pytest.mark.ros
-@pytest.mark.parametrize("node,text,ros_args,message", UNKNOWN, ids=[u[3].split(" (")[0] for u in UNKNOWN])
-def test_unknown_names_and_bad_files_exit_2_in_one_line(abc_yaml, prefix, tmp_path, node, text, ros_args, message):
+@pytest.mark.parametrize("index", range(len(UNKNOWN)), ids=[u[3].split(" (")[0] for u in UNKNOWN])
+def test_unknown_names_and_bad_files_exit_2_in_one_line(unknowns, index):
     """An undeclared name or a bad params file is one error line naming it, exit 2 (not silence, not a traceback)."""
-    params = [abc_yaml]
-    if text is not None:
-        path = tmp_path / "extra.yaml"
-        if text != "missing":
-            path.write_text(text)
-        params.append(path)
-    [(code, err)] = finish([start_node(prefix, node, params, ros_args=ros_args)], timeout=20)
+    message = UNKNOWN[index][3]
+    code, err = unknowns[index]
     assert code == 2 and message in err, err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
 

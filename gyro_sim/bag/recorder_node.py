@@ -50,6 +50,7 @@ from gyro_sim.ros.topics import (
     PARAMETER_CHANGES,
     PARAMETERS,
     PARAMETERS_TYPE,
+    PICKOFF_TOPICS,
     PROGRESS,
     PROGRESS_EVERY,
     RATE_APPLIED,
@@ -88,7 +89,8 @@ class RecorderNode(LoopNode):
         self.raw: dict[str, list[bytes]] = {}
         self.parameters: list[bytes] = []
         self._parameter_nodes: set[str] = set()
-        self._expected = [t for t in LOOP_TOPICS if t.name in as_strs(self.values["recorder.topics"])]
+        wanted = as_strs(self.values["recorder.topics"])
+        self._expected = [t for t in (*LOOP_TOPICS, *PICKOFF_TOPICS) if t.name in wanted]
         self._complete = 0
         self.first_at = self.last_at = 0.0
         self._bag: BagWriter | None = None

@@ -37,3 +37,16 @@ class Lookahead:
             self._fill(k, k + self.BLOCK, self._rows)
         row: NDArray[np.float64] = self._rows[i]
         return row
+
+
+class StreamRows(Lookahead):
+    """The rows of a stream of draws (``width`` values a period), one period at a time.
+
+    Args:
+        fill: The stream's ``block_into``.
+        width: Values per period (0: one scalar).
+    """
+
+    def at_step(self, k: int) -> NDArray[np.float64]:
+        """The row of period k (k consecutive from 0, or within the current block)."""
+        return self._row(k)

@@ -476,40 +476,41 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "temperature T [K] of the thermomechanical force noise (PSD 2 k_B T d of the true plant's "
                   "damping, discretised exactly over the period); 0 = off. Seeded by disturbance.seed",
                   minimum=0.0, maximum=1e12, smallest_on=1e-6),
-    ParameterSpec("readout.position_noise", "plant", 0.0,
+    ParameterSpec("readout.position_noise", "shared", 0.0,
                   "the pick-off's white noise [m/sqrt(Hz)], one-sided, per axis (x, y independent): the loop then "
                   "sees the measured position only, and estimator.method must be 'kalman' (its q^, dq^ feed the "
-                  "law); 0 = off: the loop reads the exact state. Seeded by disturbance.seed. Run by gyro_simulate "
-                  "and the batch; the graph's plant node refuses it (issue 33). From 1e-18 (a thousandth of "
+                  "law); 0 = off: the loop reads the exact state. Seeded by disturbance.seed. Every node reads it (the "
+                  "controller then reads the filter's 'observed_state', the plant publishes 'measured_position'). "
+                  "From 1e-18 (a thousandth of "
                   "the Brownian motion's equivalent: below it the Kalman filter's noise covariance underflows)",
                   minimum=0.0, maximum=1e-3, smallest_on=1e-18),
-    ParameterSpec("readout.bits", "plant", 0,
+    ParameterSpec("readout.bits", "shared", 0,
                   "the position ADC's resolution over +-readout.full_scale (a clipped sample is counted: "
-                  "'position_clipped' in the metrics); 0 = no ADC", minimum=0, maximum=32),
-    ParameterSpec("readout.full_scale", "plant", 2e-6,
+                  "'position_clipped' in the metrics and the plant's /diagnostics); 0 = no ADC", minimum=0, maximum=32),
+    ParameterSpec("readout.full_scale", "shared", 2e-6,
                   "the position ADC's full scale [m] (+- this; from 1 pm, so that an LSB stays a number)",
                   minimum=1e-12, maximum=1.0),
-    ParameterSpec("readout.delay", "plant", 0.0,
+    ParameterSpec("readout.delay", "shared", 0.0,
                   "the front end's group delay [s] on x (a sample at t_k reads q(t_k - delay)); the Kalman filter "
                   "knows it (calibrated) and compensates it. At most one control period with "
                   "readout.delay_mismatch", minimum=0.0, maximum=1e-3),
-    ParameterSpec("readout.delay_mismatch", "plant", 0.0,
+    ParameterSpec("readout.delay_mismatch", "shared", 0.0,
                   "y's group delay minus x's [s], which the Kalman filter does not know (uncalibrated): a bias of "
                   "the rate (1 ns: ~4,400 deg/h for least squares, ../shared/physics/READOUT.md)",
                   minimum=-1e-3, maximum=1e-3),
-    ParameterSpec("readout.delay_flicker", "plant", 0.0,
+    ParameterSpec("readout.delay_flicker", "shared", 0.0,
                   "the front end's 1/f phase: y's delay mismatch wanders as flicker noise of this Allan deviation "
                   "[s] on its floor (0.3 s ... 1,000 s; gyro_sim/core/flicker.py), which the Kalman filter does not "
                   "know: the rate's bias instability (S x it, S the rate's sensitivity to readout.delay_mismatch); "
                   "0 = off. Seeded by disturbance.seed", minimum=0.0, maximum=1e-9, smallest_on=1e-18),
-    ParameterSpec("actuator.bits", "plant", 0,
+    ParameterSpec("actuator.bits", "shared", 0,
                   "the force DAC's resolution over +-actuator.full_scale (a clipped period is counted: "
-                  "'force_clipped' in the metrics); 0 = no DAC. Run by gyro_simulate and the batch; the graph's "
-                  "plant node refuses it (issue 33)", minimum=0, maximum=32),
-    ParameterSpec("actuator.full_scale", "plant", 5e-3,
+                  "'force_clipped' in the metrics and the controller's /diagnostics); 0 = no DAC. The "
+                  "controller writes its codes, the plant checks them", minimum=0, maximum=32),
+    ParameterSpec("actuator.full_scale", "shared", 5e-3,
                   "the force DAC's full scale [N] (+- this; from 1 fN, so that an LSB stays a number)",
                   minimum=1e-15, maximum=1e3),
-    ParameterSpec("actuator.noise", "plant", 0.0,
+    ParameterSpec("actuator.noise", "shared", 0.0,
                   "the drive's fractional force noise [1/sqrt(Hz)], one-sided (dF/F = 2 dV/V of the drive voltage): "
                   "the force the loop commands reaches the mass as F (1 + n); 0 = off. Seeded by disturbance.seed",
                   minimum=0.0, maximum=1e-2),
@@ -530,7 +531,8 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "silicon -30 ppm/K), of k_xy (quadrature) and of d_xy (damping coupling)", length=3),
     ParameterSpec("lockstep.subscribers", "plant", 2,
                   "subscribers of 'state' to wait for before step 0 (controller, estimator; a recorder found "
-                  "with lockstep.recorder_window = -1 adds itself)",
+                  "with lockstep.recorder_window = -1 adds itself); behind a pick-off one less, of "
+                  "'measured_position' (the controller reads the filter's 'observed_state')",
                   minimum=1, maximum=64),
     ParameterSpec("lockstep.recorder_window", "plant", -1,
                   "if > 0, state k waits for the recorder to confirm step k - window; 0 = no recorder; -1 = "

@@ -73,6 +73,16 @@ def propagate(phi: NDArray[np.float64], gamma: NDArray[np.float64], x: State, w0
             + fma(gamma[3, 0], w0, gamma[3, 1] * w1))
 
 
+@inline_kernel
+def true_acceleration(damping: NDArray[np.float64], stiffness: NDArray[np.float64], omega_z: float, x: State,
+                      force: tuple[float, float]) -> tuple[float, float]:
+    """q̈ of the true plant at x under ``force`` (its drift and d_k left out: they change q̈ by < 1e-3)."""
+    cxy, cyx = damping[0, 1] - 2.0 * omega_z, damping[1, 0] + 2.0 * omega_z
+    ax = force[0] - (damping[0, 0] * x[2] + cxy * x[3]) - (stiffness[0, 0] * x[0] + stiffness[0, 1] * x[1])
+    ay = force[1] - (cyx * x[2] + damping[1, 1] * x[3]) - (stiffness[1, 0] * x[0] + stiffness[1, 1] * x[1])
+    return ax, ay
+
+
 @kernel
 def plant_matrices(damping: NDArray[np.float64], stiffness: NDArray[np.float64], coefficients: NDArray[np.float64],
                    offset: float, drifting: bool, omega_z: float, dt: float,
@@ -151,6 +161,21 @@ class Propagator:
         self._drift = drift
         self._coefficients = np.zeros(3) if drift_coefficients is None else np.asarray(drift_coefficients, dtype=float)
         self._offset = 0.0
+
+    @property
+    def rate(self) -> float:
+        """Ω_z of the matrices in use: the last period's (the plant's own before the first step)."""
+        return self._rate
+
+    @property
+    def damping(self) -> NDArray[np.float64]:
+        """The true plant's D (without the drift)."""
+        return self._damping
+
+    @property
+    def stiffness(self) -> NDArray[np.float64]:
+        """The true plant's K (without the drift)."""
+        return self._stiffness
 
     def step(self, x: Vector, force: Vector, k: int = 0, rate: float | None = None,
              thermal: Vector | None = None) -> Vector:

@@ -23,9 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import kernel
+from gyro_sim.core.compiled import State, inline_kernel, kernel
 from gyro_sim.core.draws import NormalStream
 from gyro_sim.core.model import Matrix, PhysicalParameters, PlantParameters
+from gyro_sim.core.plant import true_acceleration
 
 READOUT_LEVELS = (0.0, 1e-15, 1e-14, 1e-13)
 """Pick-off noise levels [m/√Hz] the tools state limits at: none, an ideal amplifier, a good charge
@@ -108,6 +109,30 @@ def quantised(y: float, lsb: float, half_codes: float) -> tuple[float, bool]:
     if code < -half_codes:
         return -half_codes * lsb, True
     return code * lsb, False
+
+
+@inline_kernel
+def measured_position(x: State, noise_x: float, noise_y: float, sigma: float, delay_x: float, delay_y: float,
+                      lsb: float, half_codes: float, damping: NDArray[np.float64], stiffness: NDArray[np.float64],
+                      omega_z: float, u_prev: tuple[float, float]) -> tuple[float, float, bool]:
+    """The pick-off's sample y_k of x_k: (y_x, y_y) [q0] and whether the ADC clipped either axis.
+
+    White noise of std ``sigma`` a sample (``noise_x``, ``noise_y``: its standard normals), each axis read
+    ``delay_x``, ``delay_y`` [1/ω0] late: q(t_k − τ) = q_k − τ q̇_k + τ²/2 q̈_k⁻, q̈ of the true plant
+    (``damping``, ``stiffness``, Ω_z of the last period) under u_{k−1}; the next term is ~(ωτ)³/6 of q. Then
+    the ADC (``lsb`` > 0: ``quantised``). The plant node and the compiled loop call it alike.
+    """
+    y0, y1 = x[0] + sigma * noise_x, x[1] + sigma * noise_y
+    if delay_y != 0.0 or delay_x != 0.0:
+        ax, ay = true_acceleration(damping, stiffness, omega_z, x, u_prev)
+        y0 += -delay_x * x[2] + 0.5 * delay_x * delay_x * ax
+        y1 += -delay_y * x[3] + 0.5 * delay_y * delay_y * ay
+    clipped = False
+    if lsb > 0.0:
+        y0, clip0 = quantised(y0, lsb, half_codes)
+        y1, clip1 = quantised(y1, lsb, half_codes)
+        clipped = clip0 or clip1
+    return y0, y1, clipped
 
 
 def quantisation_asd(bits: int, full_scale: float, sample_rate: float) -> float:

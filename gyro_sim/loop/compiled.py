@@ -39,14 +39,11 @@ from gyro_estimator.kalman import (
     DELAY_Y,
     HALF_CODES,
     LSB,
-    OMEGA,
     SIGMA,
-    THETA0,
-    VARIANCE,
     KalmanState,
     kalman_predict,
-    kalman_update,
-    rate_variance_step,
+    kalman_sample,
+    kalman_stddev,
 )
 from gyro_estimator.least_squares import (
     LeastSquaresState,
@@ -55,11 +52,11 @@ from gyro_estimator.least_squares import (
     least_squares_step,
 )
 from gyro_sim.core.adaptation import gradient
-from gyro_sim.core.compiled import MATH_DIRS, inline_kernel, kernel
+from gyro_sim.core.compiled import MATH_DIRS, kernel
 from gyro_sim.core.error_signals import ERRORS, error_signals_at, errors_of
 from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX
 from gyro_sim.core.plant import plant_matrices, propagate, thermal_kick
-from gyro_sim.core.readout import quantised
+from gyro_sim.core.readout import measured_position, quantised
 
 METRIC_FIELDS = ("sum_e1_x", "sum_e1_y", "tail_sum_e1_x", "tail_sum_e1_y", "max_e1_x", "max_e1_y",
                  "outside_x", "outside_y", "peak_u_x", "peak_u_y", "omega_outside", "diverged_at", "position_clipped",
@@ -245,16 +242,6 @@ def _bounded(theta: tuple[float, ...], bound: float) -> bool:
     return True
 
 
-@inline_kernel
-def true_acceleration(damping: Array, stiffness: Array, omega_z: float, x: tuple[float, float, float, float],
-                      force: tuple[float, float]) -> tuple[float, float]:
-    """q̈ of the true plant at x under ``force`` (its drift and d_k left out: they change q̈ by < 1e-3)."""
-    cxy, cyx = damping[0, 1] - 2.0 * omega_z, damping[1, 0] + 2.0 * omega_z
-    ax = force[0] - (damping[0, 0] * x[2] + cxy * x[3]) - (stiffness[0, 0] * x[0] + stiffness[0, 1] * x[1])
-    ay = force[1] - (cyx * x[2] + damping[1, 1] * x[3]) - (stiffness[1, 0] * x[0] + stiffness[1, 1] * x[1])
-    return ax, ay
-
-
 # The constants of one specialisation (``law_loop``): placeholders here, never called as they are.
 LAW_STEP: Any = None
 LAW_STATE = 1
@@ -320,33 +307,18 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
             seen = xs
             if ESTIMATOR == _KALMAN:
                 # the pick-off: the loop sees y_k = q_k + noise through the ADC, the law the filter's q̂, q̇̂
-                y0, y1 = xs[0] + kset_i[SIGMA] * readout_i[j, 0], xs[1] + kset_i[SIGMA] * readout_i[j, 1]
-                tx, ty = kset_i[DELAY_X], kset_i[DELAY_Y]
-                if flickering:  # the front end's 1/f phase: y's delay wanders (ω0·δτ_k)
-                    ty += readout_i[j, 2]
-                if ty != 0.0 or tx != 0.0:
-                    # q(t_k − τ) = q_k − τ q̇_k + τ²/2 q̈_k⁻ (q̈ under u_{k−1}; the next term is ~(ωτ)³/6 of q)
-                    ax, ay = true_acceleration(plant.damping[i], plant.stiffness[i], plant.rate[i], xs, up)
-                    y0 += -tx * xs[2] + 0.5 * tx * tx * ax
-                    y1 += -ty * xs[3] + 0.5 * ty * ty * ay
-                if kset_i[LSB] > 0.0:
-                    y0, clip0 = quantised(y0, kset_i[LSB], kset_i[HALF_CODES])
-                    y1, clip1 = quantised(y1, kset_i[LSB], kset_i[HALF_CODES])
-                    if clip0 or clip1:
-                        met[_CLIPPED] += 1.0
-                # the filter undoes the delay it knows, x's, with its predicted velocity
-                y0 += kset_i[DELAY_X] * kmean_i[2]
-                y1 += kset_i[DELAY_X] * kmean_i[3]
-                before = kcov_i[OMEGA, OMEGA]
-                kalman_update(kmean_i, kcov_i, y0, y1, kset_i[VARIANCE], kwork_i)
-                kf.rate_variance[i] = rate_variance_step(kf.rate_variance[i], before, kcov_i[OMEGA, OMEGA])
+                ty = kset_i[DELAY_Y] + readout_i[j, 2] if flickering else kset_i[DELAY_Y]  # 1/f: y's delay wanders
+                y0, y1, clipped = measured_position(xs, readout_i[j, 0], readout_i[j, 1], kset_i[SIGMA],
+                                                    kset_i[DELAY_X], ty, kset_i[LSB], kset_i[HALF_CODES],
+                                                    plant.damping[i], plant.stiffness[i], plant.rate[i], up)
+                if clipped:
+                    met[_CLIPPED] += 1.0
+                kf.rate_variance[i] = kalman_sample(kmean_i, kcov_i, kset_i, y0, y1, kwork_i, kf.rate_variance[i])
                 seen = (kmean_i[0], kmean_i[1], kmean_i[2], kmean_i[3])
                 ths = (kmean_i[4], kmean_i[5], kmean_i[6], kmean_i[7], kmean_i[8], kmean_i[9], kmean_i[10],
                        kmean_i[11], kmean_i[12])
                 if (record and (keep_sd or keep_out)) or k == k1 - 1 or due:
-                    for n in range(9):
-                        sdi[n] = np.sqrt(kcov_i[THETA0 + n, THETA0 + n])
-                    sdi[OMEGA_INDEX] = np.sqrt(kf.rate_variance[i])
+                    kalman_stddev(kcov_i, kf.rate_variance[i], sdi)
             err = errors_of(seen, ref, c1i)
             ux, uy, des = LAW_STEP(seen, err, ths, des, gains_i, dt)
             if dac_lsb > 0.0:  # the DAC: the loop knows the rounded force it wrote

@@ -257,7 +257,7 @@ class LoopConfig:
         return None if self.rate.kind == "constant" else RateTable(self.rate)
 
     def make_estimator(self) -> Estimator:
-        """A fresh estimator of ``estimator_method`` at θ̂_0 = ``initial_estimate``."""
+        """A fresh estimator of ``estimator_method`` at θ̂_0 = ``initial_estimate`` (the filter: ``kalman_filter``)."""
         return ESTIMATORS[self.estimator_method].create(self.initial_estimate, self.adaptation_gains,
                                                         self.least_squares, self.dt)
 

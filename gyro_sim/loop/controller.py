@@ -17,17 +17,21 @@ import numpy as np
 
 from gyro_controller.laws import LawConfig
 from gyro_sim.core.model import Vector
+from gyro_sim.core.readout import quantised, quantiser
 from gyro_sim.loop.compiled import law_controller
+from gyro_sim.loop.config import LoopConfig
 
 
 class Controller:
     """u_k of one gyro from x_k and the received model (estimates or nominal), one law's step per message.
 
+    With ``actuator.bits`` the force is the DAC's code (``quantised``), as the compiled loop writes it.
+
     Args:
         cfg: The run's configuration: its ``law``, reference, gains and control period.
     """
 
-    def __init__(self, cfg: LawConfig) -> None:
+    def __init__(self, cfg: LoopConfig) -> None:
         self._law = cfg.law
         self._reference, self._dt = cfg.reference, cfg.dt
         self._step = law_controller(self._law)
@@ -36,6 +40,10 @@ class Controller:
         """The law's state: δ, what it adds to the received D̂, K̂, Ω̂_z (zero while off), or the
         force-to-rebalance loop's (``gyro_controller.ftr``)."""
         self._u = np.empty(2)
+        a = cfg.actuator
+        self._dac = (a.lsb(cfg.physical), quantiser(a.bits, a.full_scale)[1]) if a is not None and a.bits > 0 else None
+        self.force_clipped = 0
+        """Periods whose force the DAC clipped (either axis)."""
 
     def retune(self, cfg: LawConfig) -> None:
         """Take run-time changes of the gains (from the next step on)."""
@@ -47,4 +55,9 @@ class Controller:
         ref = self._reference
         self._step(k, x, ref.amplitude, ref.frequency, ref.phase, self._c1, theta, self.state, self._gains,
                    self._dt, self._u)
+        if self._dac is not None:  # the DAC: the loop knows the rounded force it wrote
+            ux, clip_x = quantised(float(self._u[0]), *self._dac)
+            uy, clip_y = quantised(float(self._u[1]), *self._dac)
+            self._u[0], self._u[1] = ux, uy
+            self.force_clipped += bool(clip_x or clip_y)
         return self._u.copy()

@@ -20,6 +20,7 @@ from gyro_estimator.kalman import (
     THETA0,
     THETA_WALK,
     VARIANCE,
+    KalmanEstimator,
     KalmanState,
 )
 from gyro_sim.core.model import DAMPING_COUPLING_INDEX, OMEGA_INDEX, to_vector
@@ -86,17 +87,34 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
         r = readout_psd(pick.asd(c.physical, c.dt), c.physical)
         info = fisher_rate(drive_lines(*drive(c, c.nominal)), psd, c.nominal, r)
         memory = as_float(c.values["estimator.output_time"])
-        settings[i, VARIANCE] = pick.variance(c.physical, c.dt)
-        settings[i, SIGMA] = pick.sigma(c.physical, c.dt)
-        settings[i, LSB] = pick.lsb(c.physical)
-        settings[i, HALF_CODES] = quantiser(pick.bits, pick.full_scale)[1]
-        omega0 = c.physical.omega0
-        settings[i, DELAY_X] = pick.delay * omega0
-        settings[i, DELAY_Y] = (pick.delay + pick.delay_mismatch) * omega0
+        settings[i] = pick_off_settings(c)
         variance[i] = cov[i, OMEGA, OMEGA]
         settings[i, THETA_WALK:] = drift_walks(c)
         settings[i, THETA_WALK + OMEGA_INDEX] = c.dt / (info * memory**2) if info > 0.0 else 0.0
     return KalmanState(mean, cov, process, settings, variance, np.zeros((n, 4, STATES)))
+
+
+def pick_off_settings(cfg: LoopConfig) -> NDArray[np.float64]:
+    """The settings of ``cfg``'s pick-off as the filter holds them (``VARIANCE`` … ``DELAY_Y``; its walks 0).
+
+    The plant node reads its σ, ADC and delays from them too, so both sides of the pick-off use the same numbers.
+    """
+    pick, out = cfg.readout, np.zeros(SETTINGS)
+    if pick is None:
+        return out
+    out[VARIANCE] = pick.variance(cfg.physical, cfg.dt)
+    out[SIGMA] = pick.sigma(cfg.physical, cfg.dt)
+    out[LSB] = pick.lsb(cfg.physical)
+    out[HALF_CODES] = quantiser(pick.bits, pick.full_scale)[1]
+    out[DELAY_X] = pick.delay * cfg.physical.omega0
+    out[DELAY_Y] = (pick.delay + pick.delay_mismatch) * cfg.physical.omega0
+    return out
+
+
+def kalman_filter(cfg: LoopConfig) -> KalmanEstimator:
+    """The filter of ``cfg`` as the estimator node runs it (``kalman_state`` of one member)."""
+    drive_sigma = cfg.actuator.sigma(cfg.physical, cfg.dt) if cfg.actuator is not None else 0.0
+    return KalmanEstimator(kalman_state([cfg]), cfg.dt, cfg.substeps, drive_sigma * drive_sigma)
 
 
 def drift_walks(cfg: LoopConfig) -> NDArray[np.float64]:

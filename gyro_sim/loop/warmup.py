@@ -21,16 +21,23 @@ from gyro_sim.core.error_signals import ERRORS, error_signals_at
 from gyro_sim.core.flicker import FlickerStream
 from gyro_sim.core.plant import Propagator
 from gyro_sim.core.rate_profile import RateTable
+from gyro_sim.core.readout import measured_position, quantised
 from gyro_sim.loop.batch import simulate_batch
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.controller import Controller
+from gyro_sim.loop.kalman import kalman_filter
 from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.loop.simulate import simulate
 
 
 def plant(cfg: LoopConfig) -> None:
-    """The plant's per-message kernels, on throw-away objects."""
-    Propagator(cfg.plant, cfg.dt, cfg.substeps).step(cfg.initial_state.copy(), np.zeros(2), 0, 0.5)
+    """The plant's per-message kernels, on throw-away objects (with a pick-off or a DAC, theirs too)."""
+    propagator = Propagator(cfg.plant, cfg.dt, cfg.substeps)
+    propagator.step(cfg.initial_state.copy(), np.zeros(2), 0, 0.5)
+    if cfg.readout is not None or cfg.actuator is not None:
+        measured_position((0.0, 0.0, 0.0, 0.0), 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 2.0, propagator.damping,
+                          propagator.stiffness, 0.0, (0.0, 0.0))
+        quantised(0.0, 1.0, 2.0)
 
 
 def controller(cfg: LoopConfig) -> None:
@@ -42,7 +49,7 @@ def controller(cfg: LoopConfig) -> None:
 def estimator(cfg: LoopConfig) -> None:
     """The estimator's per-message kernels, on a throw-away estimator."""
     x = cfg.initial_state.copy()
-    est = cfg.make_estimator()
+    est = kalman_filter(cfg) if cfg.estimator_method == "kalman" else cfg.make_estimator()
     errors = np.empty(ERRORS)
     ref = cfg.reference
     error_signals_at(0, cfg.dt, x, ref.amplitude, ref.frequency, ref.phase, cfg.control_gains.c1, errors)
@@ -76,11 +83,15 @@ def warm(task: Task) -> float:
         simulate(sine)
         Propagator(sine.plant, sine.dt, sine.substeps, RateTable(sine.rate)).step(np.zeros(4), np.zeros(2), 3, 0.5)
         return time.perf_counter() - start
-    if method == "kalman":  # the compiled loops only (and gyro_node over them): the graph refuses a pick-off
+    if method == "kalman":  # behind a pick-off, with a DAC
         measured = LoopConfig.from_values(base | {"law": law, "estimator.method": method,
-                                                  "readout.position_noise": 1e-14, "readout.bits": 16})
+                                                  "readout.position_noise": 1e-14, "readout.bits": 16,
+                                                  "actuator.bits": 16})
         simulate(measured)
         simulate_batch([measured, measured])
+        plant(measured)
+        controller(measured)
+        estimator(measured)
         if law == "abc":
             FlickerStream(1e-11, 1e-3, 0).samples(1)  # the front end's flicker (readout.delay_flicker)
         return time.perf_counter() - start

@@ -161,6 +161,7 @@ class LoopNode(ProcessNode):
             return  # the recorder counts and reports these; the others only look for the plant's
         if self._not_sent_by_me(PARAMETERS, raw, doc):
             return
+        self.peer_parameters(document_group(doc), document_run(doc), doc["parameters"])
         if document_group(doc) != "plant":
             return
         run, plant = document_run(doc), str(doc["node"])
@@ -172,6 +173,9 @@ class LoopNode(ProcessNode):
         elif run != self.run_id:
             self.logger.warning(f"another run in this domain: plant {plant} (run '{run}'); this node takes part "
                                 f"in run '{self.run_id}' only and ignores the other's messages")
+
+    def peer_parameters(self, group: str, run: str, parameters: dict[str, Any]) -> None:
+        """A ``run_parameters`` document of a node of ``group`` in run ``run`` (any run): unused here."""
 
     def adopt_run(self, run: str, plant: str) -> None:
         """Take part in run ``run`` (of ``plant``): publish the parameters, then handle the messages held."""

@@ -31,7 +31,7 @@ from gyro_sim.loop.schema import SCHEMA
 from gyro_sim.ros.exit_deadline import arm_exit_deadline
 from gyro_sim.ros.refusal import PEER_GROUPS, announce_refusal
 from gyro_sim.ros.shm import reclaim_stale_segments
-from gyro_sim.ros.topics import LOOP_TOPICS
+from gyro_sim.ros.topics import LOOP_TOPICS, PICKOFF_TOPICS
 
 EXECUTORS = ("events", "single")
 TEARDOWN_LIMIT_S = 5.0
@@ -179,7 +179,7 @@ def wait_for_acks(nodes: Sequence[Node], timeout_s: float = 2.0) -> None:
     """
     deadline = time.monotonic() + timeout_s
     for node in nodes:
-        loop = {node.resolve_topic_name(t.name) for t in LOOP_TOPICS}
+        loop = {node.resolve_topic_name(t.name) for t in (*LOOP_TOPICS, *PICKOFF_TOPICS)}
         for pub in node.publishers:
             if pub.topic_name in loop:
                 left = max(deadline - time.monotonic(), 0.0)

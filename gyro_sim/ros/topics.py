@@ -29,6 +29,12 @@ from gyro_sim.ros.cdr import (
 )
 
 STATE, ESTIMATES, CONTROL, CLOCK = LOOP_TOPIC_NAMES  # the names are the recorder's default topics
+MEASURED = "measured_position"
+"""sensor_msgs/msg/JointState from the plant behind a pick-off (``readout.*``): position = y_k, the pick-off's
+sample of q at t_k [q0] (noise, delays, ADC), no velocity; the Kalman filter's input."""
+OBSERVED = "observed_state"
+"""sensor_msgs/msg/JointState from the Kalman filter: position = q̂, velocity = q̇̂ after the sample y_k, stamped
+t_k: what the law reads behind a pick-off (``state`` is then the truth, for the analysis)."""
 PARAMETERS = "run_parameters"
 IMU = "imu"
 """sensor_msgs/msg/Imu: Ω̂_z as a ROS rate sensor (every ``imu.decimation`` steps); not part of the lockstep."""
@@ -70,6 +76,7 @@ class RunCodecs:
         legacy_estimates: The layout of bags recorded before d̂ and 1σ were added: the first seven.
         control: force.x = u_x, force.y = u_y; the other fields are zero.
         rate_applied: vector.z = the true rate [rad/s] the plant integrates from the stamp on.
+        measured: position = y_k = [x, y], the pick-off's sample (``MEASURED``).
         prefix: The bytes every message of the run has at ``cdr.FRAME_OFFSET``.
     """
 
@@ -79,6 +86,7 @@ class RunCodecs:
     legacy_estimates: JointStateCodec
     control: WrenchStampedCodec
     rate_applied: Vector3StampedCodec
+    measured: JointStateCodec
     prefix: bytes
 
 
@@ -88,7 +96,8 @@ def run_codecs(run: str) -> RunCodecs:
     return RunCodecs(run, JointStateCodec(STATE_NAMES, velocity=True, frame_id=run),
                      JointStateCodec(ESTIMATE_NAMES, velocity=True, frame_id=run),
                      JointStateCodec(ESTIMATE_NAMES[:7], velocity=False, frame_id=run),
-                     WrenchStampedCodec(frame_id=run), Vector3StampedCodec(frame_id=run), frame_prefix(run))
+                     WrenchStampedCodec(frame_id=run), Vector3StampedCodec(frame_id=run),
+                     JointStateCodec(STATE_NAMES, velocity=False, frame_id=run), frame_prefix(run))
 
 
 STATE_CODEC = run_codecs("").state
@@ -115,6 +124,9 @@ LOOP_TOPICS: tuple[TopicInfo, ...] = (
     TopicInfo(CLOCK, CLOCK_CODEC.msgtype),
 )
 """The topics of one step, in the order of ``LOOP_TOPIC_NAMES``."""
+PICKOFF_TOPICS: tuple[TopicInfo, ...] = (TopicInfo(MEASURED, STATE_CODEC.msgtype),
+                                         TopicInfo(OBSERVED, STATE_CODEC.msgtype))
+"""The topics of one step behind a pick-off, besides ``LOOP_TOPICS`` (what the loop saw: y_k, then q̂, q̇̂)."""
 LOOP_TYPES: dict[str, str] = {t.name: t.msgtype for t in LOOP_TOPICS}
 
 
