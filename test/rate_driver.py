@@ -47,9 +47,7 @@ def main() -> None:
     pub = node.create_publisher(Vector3Stamped, "angular_rate_input", qos)
     if sys.argv[1] == "careless":
         careless(node, pub)
-        node.destroy_node()
-        rclpy.try_shutdown()
-        return
+        teardown(node)
     period_ns, count = int(sys.argv[1]), int(sys.argv[2])
     for j in range(count):
         pub.publish(sample(j * period_ns, 10.0 + 5.0 * math.sin(j / 3)))
@@ -59,8 +57,28 @@ def main() -> None:
         rclpy.spin_once(node, timeout_sec=0.05)
     pub.wait_for_all_acked()
     time.sleep(float(sys.argv[3]) if len(sys.argv) > 3 else 1.0)
-    node.destroy_node()
-    rclpy.try_shutdown()
+    teardown(node)
+
+
+def teardown(node) -> None:
+    """Destroy the node and shut down within 5 s, then exit 0.
+
+    Deleting a participant can livelock in Fast DDS (eProsima/Fast-DDS#6513; the loop's nodes bound theirs the
+    same way). Once, on a loaded host, the careless driver had not exited 60 s after the run, both its loops
+    bounded by their deadline: its teardown is the one step that was not.
+    """
+    import os
+    import threading
+
+    def close() -> None:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+    closing = threading.Thread(target=close, daemon=True)
+    closing.start()
+    closing.join(5.0)
+    sys.stdout.flush()
+    os._exit(0)
 
 
 if __name__ == "__main__":
