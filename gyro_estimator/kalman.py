@@ -38,11 +38,11 @@ THETA0 = 4
 """Where θ starts in s."""
 OMEGA = THETA0 + 6
 """Ω̂_z in s."""
-VARIANCE, SIGMA, LSB, HALF_CODES, DELAY_X, DELAY_Y = range(6)
+VARIANCE, SIGMA, LSB, HALF_CODES, DELAY_X, DELAY_Y, CALIBRATED_DELAY = range(7)
 """The settings' entries: R (a sample's error variance), the pick-off's σ a sample, the ADC's LSB [q0] (0: no
-ADC) and 2^(bits−1), its codes on each side of zero, and the delays of x (known to the filter, which undoes
-it) and of y [units of 1/ω0]."""
-THETA_WALK = 6
+ADC) and 2^(bits−1), its codes on each side of zero, the delays of x and of y, and the delay the filter undoes
+on both (x's, calibrated, plus ``readout.delay_error``) [units of 1/ω0]."""
+THETA_WALK = 7
 """Where the settings' random walks of θ's nine entries a period start (Ω_z's: the memory; the others: the drift
 the filter knows; 0: constant)."""
 SETTINGS = THETA_WALK + 9
@@ -60,7 +60,7 @@ class KalmanState(NamedTuple):
     process: Array
     """Q of q, q̇ a period (the nominal plant's thermal covariance), (N, 4, 4)."""
     settings: Array
-    """``VARIANCE`` … ``DELAY_Y``, (N, SETTINGS)."""
+    """``VARIANCE`` … ``CALIBRATED_DELAY`` and the walks, (N, SETTINGS)."""
     rate_variance: Array
     """The variance of Ω̂_z's error under a constant rate, (N,) (``rate_variance_step``)."""
     work: Array
@@ -136,11 +136,12 @@ def kalman_sample(mean: Array, cov: Array, settings: Array, y0: float, y1: float
                   rate_variance: float) -> float:
     """Take in the pick-off's sample y_k = (y0, y1) [q0]; return ``rate_variance`` after it (``rate_variance_step``).
 
-    The filter knows x's delay (``settings[DELAY_X]``) and undoes it on both axes with its predicted velocity
-    before ``kalman_update``; y's mismatch it does not know. The estimator node and the compiled loop call it alike.
+    The filter undoes the delay it was calibrated for (``settings[CALIBRATED_DELAY]``: x's) on both axes with its
+    predicted velocity before ``kalman_update``; y's mismatch it does not know. The estimator node and the compiled
+    loop call it alike.
     """
-    y0 += settings[DELAY_X] * mean[2]
-    y1 += settings[DELAY_X] * mean[3]
+    y0 += settings[CALIBRATED_DELAY] * mean[2]
+    y1 += settings[CALIBRATED_DELAY] * mean[3]
     before = cov[OMEGA, OMEGA]
     kalman_update(mean, cov, y0, y1, settings[VARIANCE], work)
     return rate_variance_step(rate_variance, before, cov[OMEGA, OMEGA])
@@ -197,20 +198,24 @@ def kalman_predict(mean: Array, cov: Array, process: Array, settings: Array, u0:
     # ∂q̈/∂θ: rows x, y; columns D_xx, D_xy, D_yy, K_xx, K_xy, K_yy, Ω_z, d_x, d_y
     gx = (-mv0, -mv1, 0.0, -mq0, -mq1, 0.0, 2.0 * mv1, 1.0, 0.0)
     gy = (0.0, -mv0, -mv1, 0.0, -mq0, -mq1, -2.0 * mv0, 0.0, 1.0)
-    # T = [Φ̃ G] P (4 × 13): the rows of q, q̇ of F P; the rows of θ are P's own
-    for i in range(4):
-        scale = hh if i < 2 else dt
-        row = phi[i]
-        for j in range(STATES):
-            t = row[0] * cov[0, j] + row[1] * cov[1, j] + row[2] * cov[2, j] + row[3] * cov[3, j]
-            work[i, j] = t + scale * _coupling(i % 2 == 0, gx, gy, cov, j, True)
+    # T = [Φ̃ G] P (4 × 13): the rows of q, q̇ of F P; the rows of θ are P's own. G's rows of q and q̇ are one
+    # row of ∂q̈/∂θ per axis scaled by h²/2 and h: its product with P's column j is taken once per axis.
+    p0, p1, p2, p3 = phi
+    for j in range(STATES):
+        c0, c1, c2, c3 = cov[0, j], cov[1, j], cov[2, j], cov[3, j]
+        cx, cy = _coupling(True, gx, gy, cov, j, True), _coupling(False, gx, gy, cov, j, True)
+        work[0, j] = (p0[0] * c0 + p0[1] * c1 + p0[2] * c2 + p0[3] * c3) + hh * cx
+        work[1, j] = (p1[0] * c0 + p1[1] * c1 + p1[2] * c2 + p1[3] * c3) + hh * cy
+        work[2, j] = (p2[0] * c0 + p2[1] * c1 + p2[2] * c2 + p2[3] * c3) + dt * cx
+        work[3, j] = (p3[0] * c0 + p3[1] * c1 + p3[2] * c2 + p3[3] * c3) + dt * cy
     # P' = T Fᵀ: the q, q̇ block T [Φ̃ G]ᵀ + Q, the cross block T's θ columns, the θ block unchanged
     for i in range(4):
+        cx, cy = _coupling(True, gx, gy, work, i, False), _coupling(False, gx, gy, work, i, False)
         for j in range(i, 4):
-            scale = hh if j < 2 else dt
             row = phi[j]
             t = row[0] * work[i, 0] + row[1] * work[i, 1] + row[2] * work[i, 2] + row[3] * work[i, 3]
-            cov[i, j] = t + scale * _coupling(j % 2 == 0, gx, gy, work, i, False) + process[i, j]
+            coupled = (hh if j < 2 else dt) * (cx if j % 2 == 0 else cy)
+            cov[i, j] = t + coupled + process[i, j]
             cov[j, i] = cov[i, j]
         for b in range(THETA0, STATES):
             cov[i, b] = work[i, b]

@@ -102,7 +102,8 @@ def test_readout_off_is_the_exact_state_and_the_filter_needs_a_pick_off():
     with pytest.raises(ParameterError, match="not adaptive"):
         LoopConfig.from_files(ABC, overrides={**MEASURED, "readout.position_noise": 1e-14, "law": "dull"})
     assert LoopConfig.from_files(ABC).readout is None
-    with pytest.raises(ParameterError, match="'readout.delay_flicker' = 1e-11 delay a pick-off, and there is none"):
+    with pytest.raises(ParameterError, match="'readout.delay_flicker' = 1e-11, 'readout.delay_error' = 0 delay a "
+                                             "pick-off, and there is none"):
         LoopConfig.from_files(ABC, overrides={"readout.delay_flicker": 1e-11})
     # a pick-off preset with ftr.yaml, either way round: each line names the overlay that runs it
     preset = ABC.parent / "gyros" / "good_front_end.yaml"
@@ -280,6 +281,36 @@ def test_an_uncalibrated_delay_mismatch_biases_the_rate_and_a_known_delay_does_n
         measured(1e-14, **{"readout.delay_mismatch": -1e-9})
     with pytest.raises(ParameterError, match="and there is none"):
         LoopConfig.from_files(ABC, overrides={"readout.delay": 1e-9})
+
+
+def test_an_uncalibrated_common_delay_leaks_ftrs_quadrature_into_its_rate_and_barely_moves_abc():
+    """The filter undoes 1 ns less (more) of the common delay than there is: FTR's rate off by ∓K_xy·δτ/2.
+
+    Both axes are then read 1 ns late against the drive, whose phase turns the quadrature (K_xy x, held by law
+    ftr: 2,062 rad/s of rate-equivalent, READOUT.md) into the rate by ω·δτ: K_xy·δτ/2 = 0.0426 rad/s = 8,784 °/h
+    (READOUT.md: ~8,800). Measured −0.04258 / +0.04259 rad/s over 2 seeds × 0.4 s, 1e-14 m/√Hz, the same draws
+    with and without. ABC's filter identifies K_xy from both axes' drive: +1.9e-4 / −4.1e-5 rad/s, < 0.1 of its 1σ.
+    """
+    def mean_error(files, **extra):
+        cfgs = [LoopConfig.from_files(*files, overrides={"horizon": 400.0, "disturbance.seed": seed, **extra})
+                for seed in range(2)]
+        rate, sd, _ = rate_output(cfgs)
+        return float(np.mean(rate[:, 100:])), float(np.mean(sd[:, 100:]))
+
+    good = ABC.parent / "gyros" / "good_front_end.yaml"
+    ftr = [ABC, good, FTR_PICKOFF]
+    cfg = LoopConfig.from_files(*ftr)
+    leak = cfg.plant.stiffness[0, 1] * (1e-9 * cfg.physical.omega0) / 2.0 * cfg.physical.omega0  # [rad/s]
+    assert leak == pytest.approx(0.0426, rel=0.01)
+    base, _ = mean_error(ftr)
+    late, _ = mean_error(ftr, **{"readout.delay_error": 1e-9})
+    early, _ = mean_error(ftr, **{"readout.delay_error": -1e-9})
+    assert late - base == pytest.approx(-leak, rel=0.02) and early - base == pytest.approx(leak, rel=0.02)
+    abc_base, abc_sd = mean_error([ABC, good])
+    abc_late, _ = mean_error([ABC, good], **{"readout.delay_error": 1e-9})
+    assert abs(abc_late - abc_base) < 0.2 * abc_sd < 0.01 * leak
+    with pytest.raises(ParameterError, match="and there is none"):
+        LoopConfig.from_files(ABC, overrides={"readout.delay_error": 1e-9})
 
 
 def test_the_drive_noise_sets_the_limit_the_filter_reaches():

@@ -494,6 +494,11 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "the front end's group delay [s] on x (a sample at t_k reads q(t_k - delay)); the Kalman filter "
                   "knows it (calibrated) and compensates it. At most one control period with "
                   "readout.delay_mismatch", minimum=0.0, maximum=1e-3),
+    ParameterSpec("readout.delay_error", "shared", 0.0,
+                  "the error [s] of the filter's calibration of readout.delay: it undoes readout.delay + this on "
+                  "both axes, so both are read this much early or late against the drive (law ftr's quadrature "
+                  "then leaks into the rate: ../shared/physics/READOUT.md); 0 = calibrated",
+                  minimum=-1e-3, maximum=1e-3),
     ParameterSpec("readout.delay_mismatch", "shared", 0.0,
                   "y's group delay minus x's [s], which the Kalman filter does not know (uncalibrated): a bias of "
                   "the rate (1 ns: ~4,400 deg/h for least squares, ../shared/physics/READOUT.md)",

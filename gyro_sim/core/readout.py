@@ -47,6 +47,7 @@ class PickOff:
         delay: The front end's group delay on x [s] (known to the filter).
         delay_mismatch: y's delay minus x's [s] (not known to the filter).
         delay_flicker: The Allan floor [s] of the mismatch's 1/f wander (``gyro_sim.core.flicker``; 0: none).
+        delay_error: The filter's error in ``delay`` [s]: it undoes delay + delay_error (0: calibrated).
     """
 
     position_noise: float
@@ -56,6 +57,7 @@ class PickOff:
     delay: float = 0.0
     delay_mismatch: float = 0.0
     delay_flicker: float = 0.0
+    delay_error: float = 0.0
 
     def sigma(self, physical: PhysicalParameters, dt: float) -> float:
         """The noise's std a sample [q0] at the control period dt (one sample a period): √(r/(2h))."""

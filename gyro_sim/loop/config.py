@@ -160,14 +160,15 @@ class LoopConfig:
                                  "together: the demodulator reads the rate of law 'ftr', and only it does")
         readout = (PickOff(f("readout.position_noise"), as_int(v["readout.bits"]), f("readout.full_scale"),
                            as_int(v["disturbance.seed"]), f("readout.delay"), f("readout.delay_mismatch"),
-                           f("readout.delay_flicker"))
+                           f("readout.delay_flicker"), f("readout.delay_error"))
                    if f("readout.position_noise") > 0.0 or as_int(v["readout.bits"]) > 0 else None)
         delays = (f("readout.delay"), f("readout.delay") + f("readout.delay_mismatch"))
-        if readout is None and (any(delays) or f("readout.delay_flicker")):
+        if readout is None and (any(delays) or f("readout.delay_flicker") or f("readout.delay_error")):
             raise ParameterError(f"parameters 'readout.delay' = {delays[0]:g}, 'readout.delay_mismatch' = "
-                                 f"{delays[1] - delays[0]:g}, 'readout.delay_flicker' = {f('readout.delay_flicker'):g} "
-                                 "delay a pick-off, and there is none; allowed: 0 with readout.position_noise = 0 "
-                                 "and readout.bits = 0")
+                                 f"{delays[1] - delays[0]:g}, 'readout.delay_flicker' = "
+                                 f"{f('readout.delay_flicker'):g}, 'readout.delay_error' = "
+                                 f"{f('readout.delay_error'):g} delay a pick-off, and there is none; allowed: 0 with "
+                                 "readout.position_noise = 0 and readout.bits = 0")
         period_s = dt / f("physical.omega0")
         if min(delays) < 0.0 or max(delays) > period_s:
             raise ParameterError(f"parameters 'readout.delay' = {delays[0]:g} s and 'readout.delay_mismatch' = "

@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from gyro_controller.laws import LawCode
 from gyro_estimator.kalman import (
+    CALIBRATED_DELAY,
     DELAY_X,
     DELAY_Y,
     HALF_CODES,
@@ -95,7 +96,7 @@ def kalman_state(cfgs: Sequence[LoopConfig]) -> KalmanState:
 
 
 def pick_off_settings(cfg: LoopConfig) -> NDArray[np.float64]:
-    """The settings of ``cfg``'s pick-off as the filter holds them (``VARIANCE`` … ``DELAY_Y``; its walks 0).
+    """The settings of ``cfg``'s pick-off as the filter holds them (``VARIANCE`` … ``CALIBRATED_DELAY``; walks 0).
 
     The plant node reads its σ, ADC and delays from them too, so both sides of the pick-off use the same numbers.
     """
@@ -108,6 +109,7 @@ def pick_off_settings(cfg: LoopConfig) -> NDArray[np.float64]:
     out[HALF_CODES] = quantiser(pick.bits, pick.full_scale)[1]
     out[DELAY_X] = pick.delay * cfg.physical.omega0
     out[DELAY_Y] = (pick.delay + pick.delay_mismatch) * cfg.physical.omega0
+    out[CALIBRATED_DELAY] = (pick.delay + pick.delay_error) * cfg.physical.omega0
     return out
 
 

@@ -89,10 +89,10 @@ def warm(task: Task) -> float:
                                                   "actuator.bits": 16})
         simulate(measured)
         simulate_batch([measured, measured])
-        plant(measured)
-        controller(measured)
-        estimator(measured)
-        if law == "abc":
+        if law == "abc":  # the nodes' pick-off, DAC and filter kernels are the law's own once: one task has them
+            plant(measured)
+            controller(measured)
+            estimator(measured)
             FlickerStream(1e-11, 1e-3, 0).samples(1)  # the front end's flicker (readout.delay_flicker)
         return time.perf_counter() - start
     corrected = law in ("abc", "park")
