@@ -17,6 +17,7 @@ from gyro_sim.loop.metrics import summarize
 from gyro_sim.loop.simulate import simulate
 from gyro_sim.ros.cdr import frame_id
 from gyro_sim.ros.topics import MEASURED, OBSERVED, STATE, run_codecs
+from gyro_sim.tools.analyze import analyze
 
 pytestmark = pytest.mark.ros  # every test here starts DDS participants
 
@@ -91,6 +92,12 @@ def test_one_process_graph_behind_a_pick_off_equals_core_loop(abc_yaml, tmp_path
     noise = np.std(measured - delayed, axis=0)
     assert noise == pytest.approx(np.sqrt(settings[VARIANCE]), rel=0.1)  # its noise and rounding
     assert np.std(observed[:, :2] - x[:, :2], axis=0).max() < 0.5 * noise.min()
+    # gyro_analyze says the metrics are the truth's and how far what the loop saw was from it
+    view = analyze(tmp_path / "bag").pick_off
+    assert view is not None
+    assert view.measured_error == pytest.approx(tuple(np.sqrt(np.mean((measured - x[:, :2]) ** 2, axis=0))), rel=1e-12)
+    assert view.position_error == pytest.approx(tuple(np.sqrt(np.mean((observed[:, :2] - x[:, :2]) ** 2, axis=0))),
+                                                rel=1e-12)
 
 
 def test_dull_controller_runs_without_estimator(abc_yaml):

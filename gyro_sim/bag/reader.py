@@ -19,7 +19,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
 from gyro_sim.bag.checksums import Checksums, integrity
-from gyro_sim.bag.trajectory import trajectory_from_raw
+from gyro_sim.bag.trajectory import SeenByTheLoop, seen_from_raw, trajectory_from_raw
 from gyro_sim.core.parameters import LOOP_GROUPS, ParameterError
 from gyro_sim.core.rate_profile import RateProfile, first_period
 from gyro_sim.core.trajectory import Trajectory
@@ -93,6 +93,8 @@ class RecordedRun:
     """run_parameters documents that are not the loop nodes' own, each ``node (why)`` (``vouched_documents``)."""
     group_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
     """{group: parameters} of the loop nodes' documents: what a parameter file to run the loop again holds."""
+    seen: SeenByTheLoop | None = None
+    """Behind a pick-off, what the loop saw (``measured_position``, ``observed_state``); the trajectory is the truth."""
 
     @property
     def set_aside(self) -> dict[str, int]:
@@ -313,6 +315,7 @@ def load_run(path: str | Path) -> RecordedRun:
         raise BagError(f"{path}: law '{cfg.law.name}' is adaptive but the bag has no '{ESTIMATES}'")
     try:
         traj = trajectory_from_raw(raw, cfg, complete=False)
+        seen = seen_from_raw(raw, traj, cfg)
     except ValueError as exc:
         raise BagError(f"{path}: {exc}") from None
     counts = {t: len(v) for t, v in raw.items()}
@@ -322,6 +325,6 @@ def load_run(path: str | Path) -> RecordedRun:
         raise BagError(f"{path}: {exc}") from None
     return RecordedRun(path, cfg, traj, {doc["node"]: doc["parameters"] for doc in used}, counts,
                        len(traj.time) == cfg.steps, changes, stops, verified, said, unused,
-                       {document_group(doc): doc["parameters"] for doc in used})
+                       {document_group(doc): doc["parameters"] for doc in used}, seen)
 
 

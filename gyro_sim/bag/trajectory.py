@@ -1,8 +1,9 @@
-"""Decoding recorded loop messages back into a ``Trajectory``."""
+"""Decoding recorded loop messages back into a ``Trajectory`` (and, behind a pick-off, what the loop saw)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,7 +12,7 @@ from gyro_sim.core.model import ESTIMATE_NAMES, NO_STDDEV, Matrix, Vector
 from gyro_sim.core.trajectory import Trajectory
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.ros.cdr import CdrError, frame_id
-from gyro_sim.ros.topics import CONTROL, ESTIMATES, STATE, run_codecs
+from gyro_sim.ros.topics import CONTROL, ESTIMATES, MEASURED, OBSERVED, STATE, run_codecs
 
 
 def trajectory_from_raw(raw: Mapping[str, Sequence[bytes]], cfg: LoopConfig,
@@ -86,3 +87,37 @@ def _longest_common_run(decoded: Mapping[str, tuple[NDArray[np.int64], Matrix]],
     rows = {topic: values[np.searchsorted(stamps, first * dt_ns) + np.arange(steps)]
             for topic, (stamps, values) in decoded.items()}
     return first, steps, rows
+
+
+@dataclass(frozen=True)
+class SeenByTheLoop:
+    """Behind a pick-off, what the loop saw at the trajectory's steps (the trajectory's state is the truth).
+
+    Attributes:
+        measured: y_k, the pick-off's samples (``measured_position``), (n, 2) [q0].
+        observed: [q̂, q̇̂], the Kalman filter's after y_k (``observed_state``), which the law read, (n, 4).
+    """
+
+    measured: Matrix
+    observed: Matrix
+
+
+def seen_from_raw(raw: Mapping[str, Sequence[bytes]], trajectory: Trajectory, cfg: LoopConfig) -> SeenByTheLoop | None:
+    """The ``measured_position`` and ``observed_state`` of the trajectory's steps, or None if the bag has not both.
+
+    Raises:
+        ValueError: if they do not hold a message of every step of the trajectory.
+        CdrError: if their messages do not have the loop's layout.
+    """
+    if not raw.get(MEASURED) or not raw.get(OBSERVED) or not raw.get(STATE):
+        return None
+    run = run_codecs(frame_id(raw[STATE][0]) or "")
+    steps = np.rint(trajectory.time / cfg.dt).astype(np.int64) * cfg.dt_ns
+    rows = []
+    for topic, codec in ((MEASURED, run.measured), (OBSERVED, run.state)):
+        stamps, values = codec.decode_many(raw[topic])
+        at = np.searchsorted(stamps, steps)
+        if np.any(at >= len(stamps)) or not np.array_equal(stamps[np.minimum(at, len(stamps) - 1)], steps):
+            raise ValueError(f"'{topic}' does not hold a message of every step of the trajectory")
+        rows.append(values[at])
+    return SeenByTheLoop(rows[0], rows[1])

@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from gyro_controller.laws import LawCode
 from gyro_sim.bag.imu import imu_only, read_imu
 from gyro_sim.bag.paths import has_storage
-from gyro_sim.bag.reader import AlteredBag, BagError, UnreadableBag, load_run
+from gyro_sim.bag.reader import AlteredBag, BagError, RecordedRun, UnreadableBag, load_run
 from gyro_sim.bag.recover import recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
 from gyro_sim.loop.metrics import RunMetrics, format_summary, summarize
@@ -52,6 +52,46 @@ class BagFacts:
 
 
 @dataclass(frozen=True)
+class PickOffView:
+    """Behind a pick-off, how far what the loop saw was from the truth: RMS over the run, x and y [q0, q0·ω0].
+
+    The metrics are of the true state (``state``); the loop saw the pick-off's y (``measured_position``: its noise,
+    delays and ADC) and the law read the Kalman filter's q̂, q̇̂ (``observed_state``).
+    """
+
+    measured_error: tuple[float, float]
+    """RMS of y − q."""
+    position_error: tuple[float, float]
+    """RMS of q̂ − q."""
+    velocity_error: tuple[float, float]
+    """RMS of q̇̂ − q̇."""
+
+    def describe(self) -> str:
+        """Two lines: what the metrics are of, and the three RMS errors (q0 = 1 µm: × 1000 for nm)."""
+        def pair(v: tuple[float, float]) -> str:
+            return f"{v[0]:.3g} / {v[1]:.3g}"
+
+        return ("behind a pick-off: the metrics above are of the true state ('state'); the loop saw 'measured_position'"
+                " and the law the Kalman filter's 'observed_state'\n"
+                f"  RMS x / y: y − q {pair(self.measured_error)}, q^ − q {pair(self.position_error)} (q0), "
+                f"dq^ − dq {pair(self.velocity_error)} (q0·ω0)")
+
+
+def pick_off_view(run: RecordedRun) -> PickOffView | None:
+    """``PickOffView`` of a recorded run (None: the loop read the exact state, or the bag has not what it saw)."""
+    if run.seen is None:
+        return None
+    x = run.trajectory.state
+
+    def rms(a: np.ndarray) -> tuple[float, float]:
+        r = np.sqrt(np.mean(a * a, axis=0))
+        return float(r[0]), float(r[1])
+
+    return PickOffView(rms(run.seen.measured - x[:, :2]), rms(run.seen.observed[:, :2] - x[:, :2]),
+                       rms(run.seen.observed[:, 2:] - x[:, 2:]))
+
+
+@dataclass(frozen=True)
 class Analysis:
     """A bag's metrics, its facts, its run-time parameter changes (with their ``time``) and stops.
 
@@ -63,11 +103,13 @@ class Analysis:
     parameter_changes: list[dict[str, Any]]
     stops: list[dict[str, Any]]
     not_finite: int | None = None
+    pick_off: PickOffView | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """``metrics.json``: the metrics, then ``bag``, ``parameter_changes``, ``stops``, ``not_finite_from_step``."""
+        """``metrics.json``: the metrics, then the bag's facts, its changes, stops, and ``pick_off`` (or null)."""
         return self.metrics.to_dict() | {"bag": vars(self.bag), "parameter_changes": self.parameter_changes,
-                                         "stops": self.stops, "not_finite_from_step": self.not_finite}
+                                         "stops": self.stops, "not_finite_from_step": self.not_finite,
+                                         "pick_off": None if self.pick_off is None else vars(self.pick_off)}
 
 
 def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path | None = None) -> Analysis:
@@ -86,7 +128,8 @@ def analyze(path: str | Path, out: str | Path | None = None, compare: str | Path
     analysis = Analysis(summarize(run.trajectory, run.cfg),
                         BagFacts(str(run.path), run.counts, run.complete, run.cfg.steps, run.cfg.law.name,
                                  run.set_aside, run.verified, run.integrity, tuple(run.unused_documents)),
-                        [c | {"time": c["step"] * run.cfg.dt} for c in run.changes], run.stops, not_finite)
+                        [c | {"time": c["step"] * run.cfg.dt} for c in run.changes], run.stops, not_finite,
+                        pick_off_view(run))
     if out is not None:
         import matplotlib.pyplot as plt
 
@@ -220,6 +263,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"set aside, not analysed: {aside} (received while the topic had a second publisher; "
               "see the README, 'Foreign nodes')")
     print(format_summary(metrics))
+    if analysis.pick_off is not None:
+        print(analysis.pick_off.describe())
     if analysis.parameter_changes:
         print("\nrun-time parameter changes (the recorded parameters are those at the start):")
         if analysis.stops:
