@@ -29,10 +29,22 @@ def driven_run(bag: Path):
     try:
         run = run_graph([CONFIG], overrides=RUN, bag=bag)
     finally:
-        _, err = driver.communicate(timeout=60)
+        _, err = ended(driver)
     assert driver.returncode == 0, err
     return run
 
+
+
+def ended(driver: subprocess.Popen) -> tuple[str, str]:
+    """The driver's output once it exits (at most 60 s), killed if it has not: a stuck one must not outlive the test.
+
+    Once a driver stuck in its teardown spun at 83 % of a core for 40 minutes after its test had failed.
+    """
+    try:
+        return driver.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        driver.kill()
+        return driver.communicate()
 
 def test_a_driven_rate_is_recorded_replayable_and_repeatable(tmp_path):
     first = driven_run(tmp_path / "a")
@@ -86,7 +98,7 @@ def test_the_bag_holds_the_rate_the_plant_applied_not_what_a_driver_sent(tmp_pat
         assert driver.stdout is not None and driver.stdout.readline() == "ready\n"
         run_graph([CONFIG], overrides=RUN | {"horizon": 8.0, "rate.input_required": False}, bag=tmp_path / "bag")
     finally:
-        _, err = driver.communicate(timeout=60)
+        _, err = ended(driver)
     assert driver.returncode == 0, err
     raw, _ = read_raw(tmp_path / "bag", ["angular_rate_input", "angular_rate_applied"])
     sent = [(s, v[2]) for s, v in map(decode_vector3_stamped, raw["angular_rate_input"])]
@@ -120,7 +132,7 @@ def test_a_driver_far_ahead_of_the_run_is_told_what_it_lost(tmp_path, capfd):
         run = run_graph([CONFIG], overrides=RUN | {"horizon": 2.0}, bag=tmp_path / "bag")
     finally:  # the run (all of it before the driver's first kept sample) can end before the driver saw it
         driver.kill()
-        driver.communicate(timeout=60)
+        ended(driver)
     said = capfd.readouterr().err
     warnings = [line for line in said.splitlines() if "the first sample on 'angular_rate_input'" in line]
     assert len(warnings) == 1 and "acts from period 30000 (stamp 30000000 ns); periods 0 to 29999 run at" in \
