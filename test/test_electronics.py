@@ -311,6 +311,8 @@ def test_an_uncalibrated_common_delay_leaks_ftrs_quadrature_into_its_rate_and_ba
     assert abs(abc_late - abc_base) < 0.2 * abc_sd < 0.01 * leak
     with pytest.raises(ParameterError, match="and there is none"):
         LoopConfig.from_files(ABC, overrides={"readout.delay_error": 1e-9})
+    with pytest.raises(ParameterError, match=r"make the filter undo 2e-06 s; allowed: within ± one control period"):
+        LoopConfig.from_files(*ftr, overrides={"readout.delay_error": 2e-6})
 
 
 def test_the_drive_noise_sets_the_limit_the_filter_reaches():

@@ -497,7 +497,8 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("readout.delay_error", "shared", 0.0,
                   "the error [s] of the filter's calibration of readout.delay: it undoes readout.delay + this on "
                   "both axes, so both are read this much early or late against the drive (law ftr's quadrature "
-                  "then leaks into the rate: ../shared/physics/READOUT.md); 0 = calibrated",
+                  "then leaks into the rate: ../shared/physics/READOUT.md; 1 ns: -8,800 deg/h for law ftr); 0 = "
+                  "calibrated. readout.delay + this within +- one control period",
                   minimum=-1e-3, maximum=1e-3),
     ParameterSpec("readout.delay_mismatch", "shared", 0.0,
                   "y's group delay minus x's [s], which the Kalman filter does not know (uncalibrated): a bias of "

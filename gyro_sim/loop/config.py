@@ -174,6 +174,11 @@ class LoopConfig:
             raise ParameterError(f"parameters 'readout.delay' = {delays[0]:g} s and 'readout.delay_mismatch' = "
                                  f"{delays[1] - delays[0]:g} s give y a delay of {delays[1]:g} s; allowed: both delays "
                                  f"within 0 … one control period ({period_s:g} s)")
+        undone = f("readout.delay") + f("readout.delay_error")
+        if not abs(undone) <= period_s:  # a calibration may err below zero
+            raise ParameterError(f"parameters 'readout.delay' = {delays[0]:g} s and 'readout.delay_error' = "
+                                 f"{f('readout.delay_error'):g} s make the filter undo {undone:g} s; allowed: within "
+                                 f"± one control period ({period_s:g} s)")
         if whole and readout is not None and law.code == LawCode.FTR and method == "demodulator":
             raise ParameterError(
                 f"parameters 'readout.position_noise' = {f('readout.position_noise'):g}, 'readout.bits' = "
