@@ -59,9 +59,9 @@ def test_one_process_graph_equals_core_loop(abc_yaml, executor, estimator):
 
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
-ELECTRONICS = {"readout.delay_flicker": 1e-11, "actuator.bits": 18, "actuator.noise": 1e-8,
-               "drift.temperature_std": 0.1, "drift.time_constant": 1e-3}
-"""Every part of the electronics on at once, beside the commercial front end's noise, ADC and 1 ns mismatch."""
+ELECTRONICS = {"readout.delay_flicker": 1e-11, "readout.delay_error": 2e-9, "actuator.bits": 18,
+               "actuator.noise": 1e-8, "drift.temperature_std": 0.1, "drift.time_constant": 1e-3}
+"""Every part of the electronics on at once, beside the commercial front end's noise, ADC, delay and 1 ns mismatch."""
 
 
 @pytest.mark.parametrize("loop", ["abc", "ftr"])
