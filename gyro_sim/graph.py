@@ -40,7 +40,7 @@ from gyro_sim.ros.runtime import (
     wait_for_acks,
 )
 from gyro_sim.ros.timers import steady_timer
-from gyro_sim.ros.topics import CLOCK, CONTROL, ESTIMATES, MEASURED, OBSERVED, STATE
+from gyro_sim.ros.topics import CLOCK, CONTROL, ESTIMATES, STATE
 
 NodeT = TypeVar("NodeT", bound=ProcessNode)
 
@@ -135,10 +135,7 @@ def run_graph(
     adaptive = cfg.law.adaptive
     # In memory, /clock adds nothing to the trajectory; a bag records it (it is the sim clock).
     topics = [STATE, CONTROL] + ([ESTIMATES] if adaptive else []) + ([CLOCK] if bag else [])
-    # Behind a pick-off the estimator and the recorder read the plant's y_k; the bag keeps what the loop saw.
-    picked_off = cfg.readout is not None
-    if picked_off:
-        topics += [MEASURED, OBSERVED]
+    # behind a pick-off the recorder adds what the loop saw ('measured_position', 'observed_state') by itself
     common = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
     per_node: dict[type[LoopNode], list[Parameter]] = {
         PlantNode: [Parameter("lockstep.subscribers", value=3 if adaptive else 2),

@@ -119,7 +119,7 @@ def test_three_processes_equal_core_loop(abc_yaml, prefix, tmp_path: Path, metho
     extra.write_text(
         "/**:\n  ros__parameters:\n    horizon: 1.5\n"
         + ("    actuator:\n      bits: 18\n      noise: 1.0e-8\n" if behind else "")
-        # behind a pick-off the plant's y_k has one reader, the filter (the recorder here records 'state')
+        # behind a pick-off the plant waits for one reader of its y_k, the filter (the recorder records it too)
         + f"plant_node:\n  ros__parameters:\n    lockstep:\n      subscribers: {2 if behind else 3}\n"
         "      recorder_window: 48\n"
         f"    disturbance:\n      noise_std: {0.0 if behind else 1.0}\n    noise:\n      temperature: 300.0\n"
@@ -145,3 +145,5 @@ def test_three_processes_equal_core_loop(abc_yaml, prefix, tmp_path: Path, metho
     cfg = LoopConfig.from_files(*params)
     assert cfg.steps == 1500
     assert_same(simulate(cfg), trajectory_from_raw(recorder.raw, cfg))
+    # behind a pick-off a recorder keeps what the loop saw beside the truth, without being told
+    assert [len(recorder.raw.get(t, [])) for t in (MEASURED, OBSERVED)] == ([1500, 1500] if behind else [0, 0])

@@ -90,7 +90,9 @@ class RecorderNode(LoopNode):
         self.parameters: list[bytes] = []
         self._parameter_nodes: set[str] = set()
         wanted = as_strs(self.values["recorder.topics"])
-        self._expected = [t for t in (*LOOP_TOPICS, *PICKOFF_TOPICS) if t.name in wanted]
+        # behind a pick-off what the loop saw is recorded beside the truth, whatever recorder.topics lists
+        self._expected = [t for t in (*LOOP_TOPICS, *PICKOFF_TOPICS)
+                          if t.name in wanted or (self.cfg.readout is not None and t in PICKOFF_TOPICS)]
         self._complete = 0
         self.first_at = self.last_at = 0.0
         self._bag: BagWriter | None = None

@@ -568,7 +568,8 @@ CORE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("recorder.path", "recorder", "", "bag directory to write (must not exist); '' = none"),
     ParameterSpec("recorder.storage", "recorder", "mcap", "bag storage plugin", choices=("mcap", "sqlite3")),
     ParameterSpec("recorder.topics", "recorder", LOOP_TOPIC_NAMES,
-                  "loop topics a step must have on all of them to count as recorded"),
+                  "loop topics a step must have on all of them to count as recorded; behind a pick-off "
+                  "(readout.*) also 'measured_position' and 'observed_state', what the loop saw"),
     # Player (not a lockstep node: no shared parameters).
     ParameterSpec("player.bag", "player", "", "bag directory to play"),
     ParameterSpec("player.mode", "player", "lockstep", "how to pace the messages",
