@@ -124,10 +124,14 @@ def kalman_update(mean: Array, cov: Array, y0: float, y1: float, variance: float
         gain1[a] = p0 * i01 + p1 * i11
         row0[a], row1[a] = cov[0, a], cov[1, a]
         mean[a] += gain0[a] * n0 + gain1[a] * n1
-    # P ← P − L P_{q,·}: the upper triangle, mirrored (P stays symmetric to the bit)
+    # P ← P − L P_{q,·}: the upper triangle row by row (contiguous), then mirrored (P stays symmetric to the bit)
     for a in range(STATES):
+        g0, g1 = gain0[a], gain1[a]
+        upper = cov[a]
         for b in range(a, STATES):
-            cov[a, b] -= gain0[a] * row0[b] + gain1[a] * row1[b]
+            upper[b] -= g0 * row0[b] + g1 * row1[b]
+    for a in range(STATES):
+        for b in range(a + 1, STATES):
             cov[b, a] = cov[a, b]
 
 
