@@ -56,8 +56,8 @@ class EstimatorNode(LoopNode):
                                  f"{'no ' if self.cfg.readout is None else ''}pick-off (readout.position_noise, "
                                  "readout.bits): behind a pick-off the estimator is the Kalman filter 'kalman', which "
                                  "needs one")
-        # The filter's noise model is the device's (its temperature, drift, disturbance): built from the plant's
-        # run_parameters, which come before its first sample.
+        # The filter models the device (its temperature, drift, disturbance) and the loop (its law): built from the
+        # plant's and the controller's run_parameters, which come before its first sample.
         self._estimator: Estimator | None = None if self._observed else self.cfg.make_estimator()
         self._peers: dict[str, dict[str, dict[str, Any]]] = {}  # run → group → its run_parameters
         self._k = 0

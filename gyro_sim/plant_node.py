@@ -191,7 +191,7 @@ class PlantNode(LoopNode):
             self._publish_measured = raw_publisher(self._loop_pub)
         self._loop_topic = self._loop_pub.topic_name.rsplit("/", 1)[-1]
         if self._pick_off is not None:  # the controller reads the filter's 'observed_state', not y_k
-            self._subscribers -= 1
+            self._subscribers = max(self._subscribers - 1, 1)  # the filter, at least
         self._control_sub = self.loop_subscription(WrenchStamped, CONTROL, self._on_control)
         self._progress_sub = (self.loop_subscription(Header, PROGRESS, self._on_progress)
                               if self._window else None)  # -1 (find out) subscribes too
