@@ -2,6 +2,7 @@
 
 
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -131,18 +132,25 @@ def test_a_foreign_publisher_on_a_loop_topic_is_ignored_named_and_set_aside(abc_
     # Alone, the in-process loop runs 1,500 steps in < 0.1 s on a quiet machine (~19,000 steps/s): faster than the
     # intruder's first flood reaches it. 4,000 give it time to; under the flood the loop slows to a few hundred
     # steps/s (it reads every foreign control). The other intruders send every 10 ms: a run of a few seconds.
+    # On a fast host (the suite in 558 s) 4,000 steps once ended before the flood reached the plant: the run is then
+    # repeated once, as the check below needs the intruder there; each run must equal the undisturbed one.
     steps = 4_000 if topic == "control" else 8_000
+    consumer = {"state": "controller_node", "recorder/progress": "plant_node", "control": "plant_node"}[topic]
+    core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": steps * 1e-3}))
     intruder = _intruder(topic)
     try:
-        run = run_graph([abc_yaml], overrides={"horizon": steps * 1e-3}, bag=tmp_path / "bag")
+        for runs in (1, 2):  # noqa: B007 (the assertion below names how many it took)
+            shutil.rmtree(tmp_path / "bag", ignore_errors=True)
+            run = run_graph([abc_yaml], overrides={"horizon": steps * 1e-3}, bag=tmp_path / "bag")
+            assert np.array_equal(run.trajectory.state, core.state)
+            assert np.array_equal(run.trajectory.control, core.control)
+            assert np.array_equal(run.trajectory.estimates, core.estimates)
+            if run.ignored.get(consumer, {}).get(topic, 0) >= 1:
+                break
     finally:
         intruder.kill()
         intruder.communicate()
-    core = simulate(LoopConfig.from_files(abc_yaml, overrides={"horizon": steps * 1e-3}))
-    assert np.array_equal(run.trajectory.state, core.state) and np.array_equal(run.trajectory.control, core.control)
-    assert np.array_equal(run.trajectory.estimates, core.estimates)
-    consumer = {"state": "controller_node", "recorder/progress": "plant_node", "control": "plant_node"}[topic]
-    assert run.ignored[consumer][topic] >= 1, run.ignored  # the intruder was there during the run
+    assert run.ignored[consumer][topic] >= 1, (runs, run.ignored)  # the intruder was there during the run
     err = capfd.readouterr().err
     assert f"a second publisher on '/{topic}': " in err and "/intruder" in err, err[-3000:]
     bag = load_run(tmp_path / "bag")
