@@ -23,19 +23,18 @@ from std_msgs.msg import Header
 from gyro_estimator.kalman import DELAY_X, DELAY_Y, HALF_CODES, LSB, SIGMA
 from gyro_sim.core.actuator import ActuatorStream
 from gyro_sim.core.disturbance import DisturbanceTable
-from gyro_sim.core.drift import DRIFT_PERIODS
-from gyro_sim.core.flicker import FlickerStream
 from gyro_sim.core.lookahead import StreamRows
 from gyro_sim.core.model import Vector
 from gyro_sim.core.parameters import RECORDER_WINDOW, ParameterError, as_bool, as_float, as_int, read_parameter_file
 from gyro_sim.core.plant import Propagator
 from gyro_sim.core.rate_profile import first_period
-from gyro_sim.core.readout import ReadoutStream, measured_position, quantised, quantiser
+from gyro_sim.core.readout import ReadoutStream, measured_position, quantised
 from gyro_sim.core.safety import state_diverged
 from gyro_sim.core.thermal import ThermalTable
 from gyro_sim.loop import warmup
 from gyro_sim.loop.config import LoopConfig
 from gyro_sim.loop.kalman import pick_off_settings
+from gyro_sim.loop.members import actuator_settings, delay_flicker
 from gyro_sim.ros.cdr import CdrError, decode_vector3_stamped, stamp_ns
 from gyro_sim.ros.graph_names import subscriber_nodes
 from gyro_sim.ros.loop_node import LoopNode, Rejected
@@ -85,9 +84,8 @@ class PickOffSide:
         self._delay_x, self._delay_y = settings[DELAY_X], settings[DELAY_Y]
         self._omega0 = cfg.physical.omega0
         self._noise = StreamRows(ReadoutStream(pick.seed).block_into, 2)
-        self._flicker = (StreamRows(FlickerStream(pick.delay_flicker, DRIFT_PERIODS * cfg.dt / cfg.physical.omega0,
-                                                  pick.seed).block_into)
-                         if pick.delay_flicker > 0.0 else None)
+        flicker = delay_flicker(cfg)
+        self._flicker = StreamRows(flicker.block_into) if flicker is not None else None
         self.u_prev = (0.0, 0.0)
         """u_{k−1} as the controller sent it (the delay's q̈ is under it)."""
         self.clipped = 0
@@ -117,8 +115,7 @@ class ActuatorSide:
     def __init__(self, cfg: LoopConfig) -> None:
         a = cfg.actuator
         assert a is not None
-        self._lsb, self._half_codes = a.lsb(cfg.physical), quantiser(a.bits, a.full_scale)[1]
-        self._sigma = a.sigma(cfg.physical, cfg.dt)
+        self._lsb, self._half_codes, self._sigma = (float(v) for v in actuator_settings(cfg))
         self._noise = StreamRows(ActuatorStream(a.seed).block_into, 2) if a.noise > 0.0 else None
 
     def force(self, k: int, u: Vector) -> Vector:

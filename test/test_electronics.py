@@ -375,7 +375,8 @@ def test_the_graphs_plant_takes_the_dacs_codes_only_and_multiplies_them_by_the_d
 
 @pytest.mark.parametrize(("name", "value", "why"), [
     *((name, value, why) for name in ("readout.position_noise", "readout.full_scale", "readout.delay",
-                                      "readout.delay_mismatch", "readout.delay_flicker", "actuator.full_scale",
+                                      "readout.delay_mismatch", "readout.delay_flicker", "readout.delay_error",
+                                      "actuator.full_scale",
                                       "actuator.noise", "drift.thermal_time")
       for value, why in ((".nan", "is not finite"), ("1.0e+300", "is out of range"), ("-1.0", "is out of range"))),
     ("readout.delay_flicker", "1.0e-300", "allowed: 0 (off) or >= 1e-18"),

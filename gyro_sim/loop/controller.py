@@ -17,9 +17,10 @@ import numpy as np
 
 from gyro_controller.laws import LawConfig
 from gyro_sim.core.model import Vector
-from gyro_sim.core.readout import quantised, quantiser
+from gyro_sim.core.readout import quantised
 from gyro_sim.loop.compiled import law_controller
 from gyro_sim.loop.config import LoopConfig
+from gyro_sim.loop.members import actuator_settings
 
 
 class Controller:
@@ -40,8 +41,8 @@ class Controller:
         """The law's state: δ, what it adds to the received D̂, K̂, Ω̂_z (zero while off), or the
         force-to-rebalance loop's (``gyro_controller.ftr``)."""
         self._u = np.empty(2)
-        a = cfg.actuator
-        self._dac = (a.lsb(cfg.physical), quantiser(a.bits, a.full_scale)[1]) if a is not None and a.bits > 0 else None
+        lsb, half_codes, _ = (float(v) for v in actuator_settings(cfg))
+        self._dac = (lsb, half_codes) if lsb > 0.0 else None
         self.force_clipped = 0
         """Periods whose force the DAC clipped (either axis)."""
 

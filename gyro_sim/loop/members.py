@@ -68,6 +68,14 @@ def actuator_settings(cfg: LoopConfig) -> NDArray[np.float64]:
     return np.array([a.lsb(cfg.physical), quantiser(a.bits, a.full_scale)[1], a.sigma(cfg.physical, cfg.dt)])
 
 
+def delay_flicker(cfg: LoopConfig) -> FlickerStream | None:
+    """The stream of δτ [s] of ``cfg``'s front end (``readout.delay_flicker``; None: none); the plant node's too."""
+    pick = cfg.readout
+    if pick is None or pick.delay_flicker <= 0.0:
+        return None
+    return FlickerStream(pick.delay_flicker, DRIFT_PERIODS * cfg.dt / cfg.physical.omega0, pick.seed)
+
+
 def recording_of(members: int, steps: int, output_every: int = 1, uncertainty: bool = True) -> Recording:
     """A ``Recording`` of ``steps`` steps for ``members`` (0 steps: a chunk that keeps nothing).
 
@@ -144,8 +152,7 @@ class Members:
         self.drifting = first.drift is not None  # shared (batch_key)
         self.readout = [ReadoutStream(c.readout.seed) if c.readout is not None else None for c in cfgs]
         self.measured = first.readout is not None  # shared (batch_key)
-        self.flicker = [FlickerStream(c.readout.delay_flicker, DRIFT_PERIODS * c.dt / c.physical.omega0, c.readout.seed)
-                        if c.readout is not None and c.readout.delay_flicker > 0.0 else None for c in cfgs]
+        self.flicker = [delay_flicker(c) for c in cfgs]
         self.flickering = any(f is not None for f in self.flicker)
         """A member's front end has a 1/f delay mismatch: the chunk's readout gets a third column, ω0·δτ_k."""
         self.drives = [ActuatorStream(c.actuator.seed) if c.actuator is not None and c.actuator.noise > 0.0 else None
