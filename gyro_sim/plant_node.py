@@ -141,6 +141,7 @@ class PlantNode(LoopNode):
     group = "plant"
     node_name = "plant_node"
     draws_run_id = True
+    passes_stops_on = True
 
     def __init__(self, **kwargs: Any) -> None:
         """Create the node; it starts step 0 once its peers are matched."""

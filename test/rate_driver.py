@@ -2,11 +2,14 @@
 
 rate_driver.py PERIOD_NS COUNT    publishes COUNT samples, one every PERIOD_NS of sim time,
 Ω_z = 10 + 5 sin(j / 3) rad/s, says "published", then stays until its
-subscribers have them (the README shows the same code).
+subscribers have them (docs/ros.md shows the same code).
 rate_driver.py careless           what the plant must not take as it comes: a NaN, an inf, a
 sample out of order and a repeated stamp before the run, then
 during it a sample every 10 ms stamped 1 µs after the last,
 so far behind the run that each is late (until the plant goes).
+
+Either way it then leaves only when its stdin closes (at most 60 s later): the test closes it after its own
+participants are deleted, so that no participant of the test's process is deleted while this one leaves.
 """
 
 import math
@@ -56,19 +59,23 @@ def main() -> None:
     while pub.get_subscription_count() < 2 and time.monotonic() < deadline:  # the plant and the recorder
         rclpy.spin_once(node, timeout_sec=0.05)
     pub.wait_for_all_acked()
-    time.sleep(float(sys.argv[3]) if len(sys.argv) > 3 else 1.0)
     teardown(node)
 
 
 def teardown(node) -> None:
-    """Destroy the node and shut down within 5 s, then exit 0.
+    """Wait for stdin to close (60 s at most), destroy the node and shut down within 5 s, then exit 0.
 
     Deleting a participant can livelock in Fast DDS (eProsima/Fast-DDS#6513; the loop's nodes bound theirs the
-    same way). Once, on a loaded host, the careless driver had not exited 60 s after the run, both its loops
-    bounded by their deadline: its teardown is the one step that was not.
+    same way), in this process or in one whose participants are deleted as this one leaves: once the test's
+    process spun 5 minutes after the careless driver had left mid-teardown, once the careless driver had not
+    exited 60 s after the run. Hence the wait for the test's word and the bound on this teardown.
     """
     import os
     import threading
+
+    released = threading.Thread(target=sys.stdin.read, daemon=True)
+    released.start()
+    released.join(60.0)
 
     def close() -> None:
         node.destroy_node()

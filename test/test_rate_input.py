@@ -25,7 +25,7 @@ PERIOD_NS, SAMPLES = 50_000, 31  # a sample every 50 periods (50 µs), t = 0 …
 
 def driven_run(bag: Path):
     driver = subprocess.Popen([sys.executable, str(HERE / "rate_driver.py"), str(PERIOD_NS), str(SAMPLES)],
-                              stderr=subprocess.PIPE, text=True)
+                              stdin=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         run = run_graph([CONFIG], overrides=RUN, bag=bag)
     finally:
@@ -34,11 +34,12 @@ def driven_run(bag: Path):
     return run
 
 
-
 def ended(driver: subprocess.Popen) -> tuple[str, str]:
-    """The driver's output once it exits (at most 60 s), killed if it has not: a stuck one must not outlive the test.
+    """Let the driver go (its stdin closed), then its output once it exits (at most 60 s), killed if it has not.
 
-    Once a driver stuck in its teardown spun at 83 % of a core for 40 minutes after its test had failed.
+    Called after the graph's participants are deleted: the driver never leaves while they are (Fast-DDS#6513,
+    test/rate_driver.py). Once a driver stuck in its teardown spun at 83 % of a core for 40 minutes after its
+    test had failed: a stuck one must not outlive the test.
     """
     try:
         return driver.communicate(timeout=60)
@@ -93,7 +94,7 @@ def test_the_bag_holds_the_rate_the_plant_applied_not_what_a_driver_sent(tmp_pat
     1,000s of periods too early).
     """
     driver = subprocess.Popen([sys.executable, str(HERE / "rate_driver.py"), "careless"],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert driver.stdout is not None and driver.stdout.readline() == "ready\n"
         run_graph([CONFIG], overrides=RUN | {"horizon": 8.0, "rate.input_required": False}, bag=tmp_path / "bag")
@@ -126,7 +127,7 @@ def test_a_driver_far_ahead_of_the_run_is_told_what_it_lost(tmp_path, capfd):
     offset. Now the plant says so, once.
     """
     driver = subprocess.Popen([sys.executable, str(HERE / "rate_driver.py"), "1000", "40000"],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert driver.stdout is not None and driver.stdout.readline() == "published\n"  # all 40,000, then the run
         run = run_graph([CONFIG], overrides=RUN | {"horizon": 2.0}, bag=tmp_path / "bag")

@@ -145,7 +145,8 @@ def test_a_peer_refused_at_start_stops_the_run(abc_yaml, prefix, tmp_path, refus
     """A recorder whose bag path exists exited 2, and the plant ran on without a bag after its grace.
 
     Now the refused node sends the plant's run a stop before it exits 2: the plant, here told to wait 60 s
-    for a recorder, and its peers stop within seconds (exit 1), naming the refusal.
+    for a recorder, and its peers stop within seconds (exit 1), naming the refusal; the plant passes the stop on
+    to a peer the refused node had not yet discovered.
     """
     old = tmp_path / "old"
     old.mkdir()
@@ -168,4 +169,7 @@ def test_a_peer_refused_at_start_stops_the_run(abc_yaml, prefix, tmp_path, refus
     assert [c for c, _ in rest] == [1] * len(rest), [e[-600:] for _, e in rest]
     plant = rest[0][1]
     assert f"peer /{refused} stopped (refused at start: {why}) before" in plant, plant[-1500:]
-    assert took < 30.0, took  # not the plant's 60 s grace
+    for _, peer in rest[1:]:  # told by the refused node, or by the plant if discovered too late for that
+        assert f"/{refused} stopped (refused at start: {why})" in peer, peer[-1500:]
+    # Not the plant's 60 s grace, nor the peers' 30 s start-up timeout (once 28 s: only the plant had heard it)
+    assert took < 15.0, took

@@ -76,6 +76,11 @@ class LoopNode(ProcessNode):
     """False while a node waits for its peers before step 0 (the startup timeout applies)."""
     draws_run_id = False
     """True for the plant: with an empty ``lockstep.run_id`` it draws the run's id; the others take it."""
+    passes_stops_on = False
+    """True for the plant, which every peer has matched: a peer's stop, heard here, goes on to the rest of the run.
+
+    A stop is volatile: a peer discovered after the stopping node sent it never hears it (once the plant heard a
+    refused recorder's stop and the controller and estimator waited out their 30 s start-up timeout)."""
 
     def __init__(self, **kwargs: Any) -> None:
         """Create the node; raises ParameterError before any step on a bad value."""
@@ -240,6 +245,8 @@ class LoopNode(ProcessNode):
             self.guard.count_foreign(STOP, f"a stop of run '{run}' from {sender}")
             return
         self.fail(f"peer {sender} stopped ({why}) before the end of the run; stopping too", cause=False)
+        if self.passes_stops_on:
+            self.passed_on = f"peer {sender} stopped ({why})"
 
     @property
     def progress_step(self) -> int:

@@ -90,6 +90,8 @@ class ProcessNode(Node):
     """Why the node failed, if it did."""
     failure_is_cause = False
     """True if the node failed of itself (a full disk, a divergence, an intruder), not because of a peer."""
+    passed_on: str | None = None
+    """A peer's stop this node tells the rest of its run after it stopped for it (the plant's), if any."""
 
     def close_outputs(self) -> None:
         """Finish what the node writes (the recorder's bag) before the teardown, which can hang."""
@@ -336,9 +338,9 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         if STOP_REQUESTED.is_set() and node.exit_code() != ExitCode.OK:
             raise KeyboardInterrupt  # signalled while a peer's stop also arrived: a requested stop
         code = node.exit_code()
-        if code != ExitCode.OK and node.failure_is_cause and node.context.ok():
+        if code != ExitCode.OK and node.context.ok() and (node.failure_is_cause or node.passed_on):
             # Its peers stop within a second instead of waiting for their lockstep timeout.
-            node.announce_stop(f"failed: {node.failure}")
+            node.announce_stop(f"failed: {node.failure}" if node.failure_is_cause else str(node.passed_on))
         wait_for_acks([node])
         if code == ExitCode.OK and (line := node.summary_line()):
             node.logger.info(line)
