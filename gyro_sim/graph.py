@@ -40,7 +40,7 @@ from gyro_sim.ros.runtime import (
     wait_for_acks,
 )
 from gyro_sim.ros.timers import steady_timer
-from gyro_sim.ros.topics import CLOCK, CONTROL, ESTIMATES, STATE
+from gyro_sim.ros.topics import CLOCK, CONTROL, ESTIMATES, MEASURED, STATE
 
 NodeT = TypeVar("NodeT", bound=ProcessNode)
 
@@ -229,16 +229,19 @@ def play(bag: Path, **player: Value) -> int:
 
 
 def run_reestimation(bag: Path, params_file: Path, new_bag: Path, overrides: Mapping[str, Value],
-                     timeout: float = 600.0) -> dict[str, int]:
+                     timeout: float = 600.0, pick_off: bool = False) -> dict[str, int]:
     """Replay ``bag``'s state, control and clock in lockstep into a fresh estimator.
 
     The estimator gets ``params_file`` (the recorded parameters) and ``overrides``;
     a recorder writes state, the new estimates, control and clock to ``new_bag``.
+    ``pick_off``: the run's loop read a pick-off; the measured position is played too and the Kalman filter
+    answers step k's sample with θ̂_k (the other estimators answer state k with θ̂_{k+1}).
 
     Returns:
         The nodes' exit codes.
     """
     cli = ["--ros-args", "--params-file", str(params_file)]
+    played = [STATE, MEASURED, CONTROL, CLOCK] if pick_off else [STATE, CONTROL, CLOCK]
     factories: list[Callable[[Context], ProcessNode]] = [
         lambda c: RecorderNode(context=c, cli_args=cli, parameter_overrides=[
             Parameter("recorder.path", value=str(new_bag)),
@@ -247,8 +250,8 @@ def run_reestimation(bag: Path, params_file: Path, new_bag: Path, overrides: Map
                                 parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]),
         lambda c: PlayerNode(context=c, parameter_overrides=[
             Parameter("player.bag", value=str(bag)), Parameter("player.mode", value="lockstep"),
-            Parameter("player.topics", value=[STATE, CONTROL, CLOCK]),
-            Parameter("player.lockstep_topic", value=ESTIMATES)]),
+            Parameter("player.topics", value=played),
+            Parameter("player.lockstep_topic", value=ESTIMATES), Parameter("player.reply_ahead", value=not pick_off)]),
     ]
     deadline = time.monotonic() + timeout
 

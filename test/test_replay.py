@@ -64,6 +64,26 @@ def test_reestimation_refuses_a_non_empty_directory_unless_forced(bag, tmp_path,
     assert "--params-out" in capfd.readouterr().err
 
 
+def test_a_run_behind_a_pick_off_is_re_estimated_from_what_its_loop_measured(tmp_path):
+    """Behind a pick-off the estimator is the Kalman filter on 'measured_position': that is what is replayed.
+
+    (It replayed 'state' alone: the filter waited for samples that never came and the player stopped at its
+    10 s lockstep timeout, "no reply on 'estimates'", exit codes -1.) With no overrides the estimates are the
+    recorded ones bit for bit; with a shorter memory they differ, on the same samples.
+    """
+    config = Path(__file__).resolve().parents[1] / "config"
+    bag = tmp_path / "bag"
+    run_graph([config / "abc.yaml", config / "gyros" / "good_front_end.yaml"], overrides={"horizon": 1.0}, bag=bag)
+    recorded = load_run(bag)
+    assert recorded.cfg.readout is not None and recorded.cfg.estimator_method == "kalman"
+    same, summary = reestimate(bag, tmp_path / "same", {})
+    assert summary["identical"] and np.array_equal(load_run(same).trajectory.estimates, recorded.trajectory.estimates)
+    shorter, summary = reestimate(bag, tmp_path / "shorter", {"estimator.output_time": 2.0})
+    assert not summary["identical"] and load_run(shorter).cfg.values["estimator.output_time"] == 2.0
+    (measured, _), (replayed, _) = read_raw(bag, ["measured_position"]), read_raw(shorter, ["measured_position"])
+    assert len(measured["measured_position"]) == 1000 and replayed == measured
+
+
 def test_reestimation_with_other_gains_gives_a_new_trajectory_and_a_figure(bag, tmp_path, capfd, mplcleanup):
     out = tmp_path / "gamma10"
     new_bag, summary = reestimate(bag, out, {"adaptation.gamma_omega": 10.0})

@@ -106,7 +106,7 @@ def reestimate(bag: Path, out: Path, overrides: dict[str, Value], force: bool = 
     new_bag = out / "bag"
     remove_earlier_bag(new_bag, keep=bag)  # before anything is written; only with force (else --out is empty)
     params = parameter_file(recorded.group_parameters, out / "recorded_parameters.yaml")
-    codes = run_reestimation(bag, params, new_bag, overrides)
+    codes = run_reestimation(bag, params, new_bag, overrides, pick_off=recorded.cfg.readout is not None)
     if any(codes.values()):
         raise RuntimeError(f"re-estimation failed: exit codes {codes}")
     new = load_run(new_bag)
