@@ -72,7 +72,7 @@ class PickOffView:
             return f"{v[0]:.3g} / {v[1]:.3g}"
 
         return ("behind a pick-off: the metrics above are of the true state ('state'); the loop saw 'measured_position'"
-                " and the law the Kalman filter's 'observed_state'\n"
+                ", the Kalman filter made 'observed_state' of it (what the law reads; a re-estimation's, no law's)\n"
                 f"  RMS x / y: y − q {pair(self.measured_error)}, q^ − q {pair(self.position_error)} (q0), "
                 f"dq^ − dq {pair(self.velocity_error)} (q0·ω0)")
 
