@@ -26,6 +26,27 @@ def test_gyro_analyze_refuses_an_out_it_cannot_write(bag, tmp_path, capsys, wher
     assert (tmp_path / "f").read_text() == "mine"
 
 
+@pytest.mark.parametrize("where", ["the bag", "in the bag", "the compared bag"])
+def test_gyro_analyze_writes_nothing_into_a_bag(bag, tmp_path, capsys, where):
+    """``--out`` at (or in) the bag analysed or compared: one line, exit 2, the bag's files as they were.
+
+    It wrote metrics.json and the figures into the bag's directory. A directory that holds the bag is fine.
+    """
+    before = sorted(p.name for p in bag.iterdir())
+    if where == "the compared bag":
+        other = tmp_path / "other"
+        assert simulate.main([str(ABC), "--horizon", "0.2", "--bag", str(other), "--quiet"]) == 0
+        out, args = bag, [str(other), "--compare", str(bag)]
+    else:
+        out, args = (bag if where == "the bag" else bag / "analysis"), [str(bag)]
+    assert analyze.main([*args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"gyro_analyze: error: --out {out} is the bag ") and len(err.strip().splitlines()) == 1, err
+    assert sorted(p.name for p in bag.iterdir()) == before
+    assert analyze.main([*args, "--out", str(bag.parent / f"beside {where}")]) == 0  # in the bag's parent: fine
+    assert sorted(p.name for p in bag.iterdir()) == before
+
+
 @pytest.mark.parametrize("workers", ["0", "-3"])
 def test_gyro_characterize_refuses_workers_below_one_before_any_work(tmp_path, capsys, workers):
     assert characterize.main(["--out", str(tmp_path / "out"), "--quick", "--workers", workers]) == 2

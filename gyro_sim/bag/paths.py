@@ -45,6 +45,12 @@ def has_storage(path: str | Path) -> bool:
     return path.is_dir() and any(p.suffix in (".mcap", ".db3") for p in path.iterdir())
 
 
+def within(a: Path, b: Path) -> bool:
+    """Is ``a`` the path ``b``, or does it lie inside it (symbolic links resolved)?"""
+    a, b = a.resolve(), b.resolve()
+    return a == b or b in a.parents
+
+
 def nested(a: Path, b: Path) -> bool:
     """Is ``a`` the path ``b``, or does one lie inside the other (symbolic links resolved)?"""
     a, b = a.resolve(), b.resolve()

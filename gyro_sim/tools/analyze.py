@@ -20,7 +20,7 @@ from matplotlib.figure import Figure
 
 from gyro_controller.laws import LawCode
 from gyro_sim.bag.imu import imu_only, read_imu
-from gyro_sim.bag.paths import has_storage
+from gyro_sim.bag.paths import has_storage, within
 from gyro_sim.bag.reader import AlteredBag, BagError, RecordedRun, UnreadableBag, load_run
 from gyro_sim.bag.recover import recover, unfinished
 from gyro_sim.core.exit_codes import ExitCode
@@ -226,6 +226,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.out is not None:
+            for bag in (args.bag, args.compare):
+                if bag is not None and within(args.out, bag):
+                    raise OutputError(f"--out {args.out} is the bag {bag} or lies in it: the figures and metrics.json "
+                                      "would be written into the bag; choose a directory outside it")
             output_dir(args.out)
         if unfinished(args.bag):  # the recorder died: read what it flushed, as `ros2 bag reindex` would
             args.bag = recovered(args.bag, "was not finished by its recorder")
