@@ -79,8 +79,8 @@ class LoopNode(ProcessNode):
     passes_stops_on = False
     """True for the plant, which every peer has matched: a peer's stop, heard here, goes on to the rest of the run.
 
-    A stop is volatile: a peer discovered after the stopping node sent it never hears it (once the plant heard a
-    refused recorder's stop and the controller and estimator waited out their 30 s start-up timeout)."""
+    A stop is volatile: a peer discovered after the stopping node sent it would never hear it and would wait out its
+    start-up timeout."""
 
     def __init__(self, **kwargs: Any) -> None:
         """Create the node; raises ParameterError before any step on a bad value."""
