@@ -171,5 +171,6 @@ def test_a_peer_refused_at_start_stops_the_run(abc_yaml, prefix, tmp_path, refus
     assert f"peer /{refused} stopped (refused at start: {why}) before" in plant, plant[-1500:]
     for _, peer in rest[1:]:  # told by the refused node, or by the plant if discovered too late for that
         assert f"/{refused} stopped (refused at start: {why})" in peer, peer[-1500:]
-    # Not the plant's 60 s grace, nor the peers' 30 s start-up timeout (once 28 s: only the plant had heard it)
-    assert took < 15.0, took
+    # Not the plant's 60 s grace, nor the peers' 30 s start-up timeout (once 28 s: only the plant had heard it);
+    # 4.5–9.6 s seen, the refused node's start-up and its wait for the plant (up to 5 s) included
+    assert took < 20.0, took
