@@ -234,8 +234,9 @@ def run_reestimation(bag: Path, params_file: Path, new_bag: Path, overrides: Map
 
     The estimator gets ``params_file`` (the recorded parameters) and ``overrides``;
     a recorder writes state, the new estimates, control and clock to ``new_bag``.
-    ``pick_off``: the run's loop read a pick-off; the measured position is played too and the Kalman filter
-    answers step k's sample with θ̂_k (the other estimators answer state k with θ̂_{k+1}).
+    ``pick_off``: the run's loop read a pick-off; the measured position is played too (and recorded, with the new
+    filter's observed state), and the Kalman filter answers step k's sample with θ̂_k (the other estimators answer
+    state k with θ̂_{k+1}).
 
     Returns:
         The nodes' exit codes.

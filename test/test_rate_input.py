@@ -47,6 +47,7 @@ def ended(driver: subprocess.Popen) -> tuple[str, str]:
         driver.kill()
         return driver.communicate()
 
+
 def test_a_driven_rate_is_recorded_replayable_and_repeatable(tmp_path):
     first = driven_run(tmp_path / "a")
     raw, _ = read_raw(tmp_path / "a", ["angular_rate_input"])

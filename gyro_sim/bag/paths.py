@@ -53,8 +53,7 @@ def within(a: Path, b: Path) -> bool:
 
 def nested(a: Path, b: Path) -> bool:
     """Is ``a`` the path ``b``, or does one lie inside the other (symbolic links resolved)?"""
-    a, b = a.resolve(), b.resolve()
-    return a == b or a in b.parents or b in a.parents
+    return within(a, b) or within(b, a)
 
 
 def remove_earlier_bag(path: Path, keep: Path | None = None) -> None:

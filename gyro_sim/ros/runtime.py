@@ -338,9 +338,10 @@ def main_for(node_class: type[ProcessNode], argv: Sequence[str] | None = None) -
         if STOP_REQUESTED.is_set() and node.exit_code() != ExitCode.OK:
             raise KeyboardInterrupt  # signalled while a peer's stop also arrived: a requested stop
         code = node.exit_code()
-        if code != ExitCode.OK and node.context.ok() and (node.failure_is_cause or node.passed_on):
+        stop_why: str | None = f"failed: {node.failure}" if node.failure_is_cause else node.passed_on
+        if code != ExitCode.OK and stop_why and node.context.ok():
             # Its peers stop within a second instead of waiting for their lockstep timeout.
-            node.announce_stop(f"failed: {node.failure}" if node.failure_is_cause else str(node.passed_on))
+            node.announce_stop(stop_why)
         wait_for_acks([node])
         if code == ExitCode.OK and (line := node.summary_line()):
             node.logger.info(line)
