@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gyro_sim.core.compiled import inline_kernel
+from gyro_sim.core.compiled import cos_sin, inline_kernel
 from gyro_sim.core.model import PlantParameters
 from gyro_sim.core.parameters import ParameterSpec
 
@@ -48,6 +48,7 @@ FtrState = tuple[float, float, float, float, float]
 """The loop's state as a kernel holds it (``STATE`` entries)."""
 GAINS = 8
 """Entries of ``FtrGains.array``."""
+TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
@@ -95,12 +96,13 @@ def ftr_step(x: tuple[float, float, float, float], state: FtrState, gains: NDArr
     phase, w, integral, r_i, r_q = state[PHASE], state[FREQUENCY], state[AMPLITUDE_INTEGRAL], state[REBALANCE], \
         state[QUADRATURE]
     error = math.atan2(x[0] * w, x[2]) - phase
-    error = (error + math.pi) % (2.0 * math.pi) - math.pi
+    if not -math.pi <= error < math.pi:  # ψ and φ are in [−π, π]: one turn, but any for a wild period
+        error = (error + math.pi) % TWO_PI - math.pi
     velocity = x[2] / w
     amplitude_error = gains[_AMPLITUDE] - math.sqrt(x[0] * x[0] + velocity * velocity)
     c, s = math.cos(phase), math.sin(phase)
-    middle = phase + 0.5 * w * h
-    cm, sm = math.cos(middle), math.sin(middle)
+    ch, sh = cos_sin(0.5 * w * h)
+    cm, sm = c * ch - s * sh, s * ch + c * sh  # cos, sin of φ_m = φ + ω̂h/2
     agc = gains[_AGC]
     ux = 2.0 * w * (2.0 * agc * amplitude_error + agc * agc * integral) * cm
     uy = r_i * cm + r_q * sm - gains[_STIFFNESS] * x[1] - gains[_DAMPING] * x[3]
@@ -111,9 +113,9 @@ def ftr_step(x: tuple[float, float, float, float], state: FtrState, gains: NDArr
     pll = gains[_PLL]
     phase = phase + (w + 2.0 * PLL_DAMPING * pll * error) * h
     if phase >= math.pi:  # φ kept in [−π, π): cos and sin keep their precision over 10⁹ periods
-        phase -= 2.0 * math.pi
+        phase -= TWO_PI
     elif phase < -math.pi:
-        phase += 2.0 * math.pi
+        phase += TWO_PI
     w = w + pll * pll * error * h
     integral = integral + amplitude_error * h
     r_i = r_i - gains[_REBALANCE_BW] * stiffness * y_i * h

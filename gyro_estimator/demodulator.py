@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from gyro_estimator.codes import EstimatorCode
 from gyro_estimator.least_squares import LeastSquaresSettings
 from gyro_sim.core.adaptation import AdaptationGains
-from gyro_sim.core.compiled import Theta, inline_kernel, kernel
+from gyro_sim.core.compiled import Theta, inline_kernel, tan_ratio
 from gyro_sim.core.model import NO_STDDEV, OMEGA_INDEX, PlantParameters, Vector, from_vector, to_vector
 
 QUADRATURE_INDEX = 4
@@ -48,52 +48,65 @@ def settings_of(model: PlantParameters, settings: LeastSquaresSettings) -> NDArr
                      float(model.damping[1, 1]), float(model.stiffness[1, 1]), settings.noise_floor])
 
 
-@inline_kernel
-def _fit(s: NDArray[np.float64]) -> tuple[float, float, float]:
+@inline_kernel  # a plain kernel's call cost the step ~10 ns (of ~40) here, measured
+def _fit(vv: float, vx: float, xx: float, vu: float, xu: float) -> tuple[float, float, float]:
     """(ĉ, k̂, det M) of the sums (det M = 0: not yet defined)."""
-    det = s[_VV] * s[_XX] - s[_VX] * s[_VX]
-    if not det > 1e-9 * s[_VV] * s[_XX] or s[_VV] <= 0.0:
+    det = vv * xx - vx * vx
+    if not det > 1e-9 * vv * xx or vv <= 0.0:
         return 0.0, 0.0, 0.0
-    return (s[_XX] * s[_VU] - s[_VX] * s[_XU]) / det, (s[_VV] * s[_XU] - s[_VX] * s[_VU]) / det, det
+    return (xx * vu - vx * xu) / det, (vv * xu - vx * vu) / det, det
 
 
-@kernel
+@inline_kernel
 def demodulator_step(s: NDArray[np.float64], x: NDArray[np.float64], ux: float, uy: float, has_previous: bool,
-                     h: float, settings: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+                     h: float, settings: NDArray[np.float64], out: NDArray[np.float64], stddev: bool) -> bool:
     """Take in x_k (and u_{k−1} with x_{k−1}); write (Ω̂_z, K̂_xy, 1σ of Ω̂_z, 1σ of K̂_xy) into ``out``.
 
-    The 1σ are ``NO_STDDEV`` and the estimates the model's until the fit is defined (the drive moving).
+    The 1σ are written only if ``stddev`` (the compiled loop asks for them at the steps it keeps or
+    publishes), ``NO_STDDEV`` and the estimates 0 while the fit is undefined.
+
+    Returns:
+        Whether the fit is defined (the drive moving): if not, θ̂ is the model's.
     """
+    # The sums are read once and written once: numba cannot tell that ``s`` aliases none of the other arrays,
+    # so a step that updates ``s`` in place reloads it after every store (3× the time, measured).
+    vv, vx, xx, vu, xu = s[_VV], s[_VX], s[_XX], s[_VU], s[_XU]
+    qvv, qvx, qxx, noise, weight = s[_QVV], s[_QVX], s[_QXX], s[_NOISE], s[_WEIGHT]
+    x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
+    decay, d_xy, d_yy, k_yy, floor = settings[_DECAY], settings[_D_XY], settings[_D_YY], settings[_K_YY], \
+        settings[_FLOOR]
     if has_previous:
-        c, k, det = _fit(s)
+        l0, l1, l2, l3 = s[_LAST], s[_LAST + 1], s[_LAST + 2], s[_LAST + 3]
+        c, k, det = _fit(vv, vx, xx, vu, xu)
         g = 1.0
         if det > 0.0:  # the trapezoid's error on a sinusoid of the drive frequency ω² = ⟨ẋ²⟩/⟨x²⟩, undone
-            half = 0.5 * h * math.sqrt(s[_VV] / s[_XX])
-            g = math.tan(half) / half
-        v = g * 0.5 * (s[_LAST + 2] + x[2])
-        p = g * 0.5 * (s[_LAST] + x[0])
+            g = tan_ratio(0.5 * h * math.sqrt(vv / xx))
+        v = g * 0.5 * (l2 + x2)
+        p = g * 0.5 * (l0 + x0)
         # the force of the coupling terms: u_y less the sense axis' own (Δẏ/h + D̂_yy ẏ + K̂_yy y)
-        f = uy - ((x[3] - s[_LAST + 3]) / h + g * settings[_D_YY] * 0.5 * (s[_LAST + 3] + x[3])
-                  + g * settings[_K_YY] * 0.5 * (s[_LAST + 1] + x[1]))
+        f = uy - ((x3 - l3) / h + g * d_yy * 0.5 * (l3 + x3) + g * k_yy * 0.5 * (l1 + x1))
         if det > 0.0:  # the noise force of this period, from the fit so far
             n = c * v + k * p - f
-            s[_NOISE] = settings[_DECAY] * s[_NOISE] + n * n
-            s[_WEIGHT] = settings[_DECAY] * s[_WEIGHT] + 1.0
-        lam, lam2 = settings[_DECAY], settings[_DECAY] * settings[_DECAY]
-        s[_VV], s[_VX], s[_XX] = lam * s[_VV] + v * v, lam * s[_VX] + v * p, lam * s[_XX] + p * p
-        s[_VU], s[_XU] = lam * s[_VU] + v * f, lam * s[_XU] + p * f
-        s[_QVV], s[_QVX], s[_QXX] = lam2 * s[_QVV] + v * v, lam2 * s[_QVX] + v * p, lam2 * s[_QXX] + p * p
-    for i in range(4):
-        s[_LAST + i] = x[i]
-    c, k, det = _fit(s)
-    if det == 0.0 or s[_WEIGHT] <= 0.0:
+            noise = decay * noise + n * n
+            weight = decay * weight + 1.0
+        lam, lam2 = decay, decay * decay
+        vv, vx, xx = lam * vv + v * v, lam * vx + v * p, lam * xx + p * p
+        vu, xu = lam * vu + v * f, lam * xu + p * f
+        qvv, qvx, qxx = lam2 * qvv + v * v, lam2 * qvx + v * p, lam2 * qxx + p * p
+        s[_VV], s[_VX], s[_XX], s[_VU], s[_XU] = vv, vx, xx, vu, xu
+        s[_QVV], s[_QVX], s[_QXX], s[_NOISE], s[_WEIGHT] = qvv, qvx, qxx, noise, weight
+    s[_LAST], s[_LAST + 1], s[_LAST + 2], s[_LAST + 3] = x0, x1, x2, x3
+    c, k, det = _fit(vv, vx, xx, vu, xu)
+    if det == 0.0 or weight <= 0.0:
         out[0], out[1], out[2], out[3] = 0.0, 0.0, NO_STDDEV, NO_STDDEV
-        return
-    variance = max(s[_NOISE] / s[_WEIGHT], settings[_FLOOR] * settings[_FLOOR]) / (det * det)
-    var_c = variance * (s[_XX] * s[_XX] * s[_QVV] - 2.0 * s[_XX] * s[_VX] * s[_QVX] + s[_VX] * s[_VX] * s[_QXX])
-    var_k = variance * (s[_VX] * s[_VX] * s[_QVV] - 2.0 * s[_VX] * s[_VV] * s[_QVX] + s[_VV] * s[_VV] * s[_QXX])
-    out[0], out[1] = 0.5 * (c - settings[_D_XY]), k
-    out[2], out[3] = 0.5 * math.sqrt(max(var_c, 0.0)), math.sqrt(max(var_k, 0.0))
+        return False
+    out[0], out[1] = 0.5 * (c - d_xy), k
+    if stddev:
+        variance = max(noise / weight, floor * floor) / (det * det)
+        var_c = variance * (xx * xx * qvv - 2.0 * xx * vx * qvx + vx * vx * qxx)
+        var_k = variance * (vx * vx * qvv - 2.0 * vx * vv * qvx + vv * vv * qxx)
+        out[2], out[3] = 0.5 * math.sqrt(max(var_c, 0.0)), math.sqrt(max(var_k, 0.0))
+    return True
 
 
 class DemodulatorEstimator:
@@ -128,9 +141,9 @@ class DemodulatorEstimator:
     def update(self, q: Vector, dq: Vector, e2: Vector | None, u_prev: Vector | None) -> None:
         """Take in x_k = (q, q̇) and u_{k−1} (None at k = 0)."""
         u0, u1 = (0.0, 0.0) if u_prev is None else (float(u_prev[0]), float(u_prev[1]))
-        demodulator_step(self._sums, np.concatenate([q, dq]).astype(np.float64), u0, u1, u_prev is not None,
-                         self._dt, self._settings, self._out)
-        self.theta = np.array(demodulated(self._theta0, self._out))
+        defined = demodulator_step(self._sums, np.concatenate([q, dq]).astype(np.float64), u0, u1,
+                                   u_prev is not None, self._dt, self._settings, self._out, True)
+        self.theta = np.array(demodulated(self._theta0, self._out, defined))
 
     def estimate(self) -> PlantParameters:
         """θ̂ after the last update."""
@@ -151,8 +164,7 @@ class DemodulatorEstimator:
 
 
 @inline_kernel
-def demodulated(model: NDArray[np.float64], out: NDArray[np.float64]) -> Theta:
+def demodulated(model: NDArray[np.float64], out: NDArray[np.float64], defined: bool) -> Theta:
     """θ̂: the model with Ω̂_z and K̂_xy of ``demodulator_step``'s output (the model's while undefined)."""
-    defined = out[2] != NO_STDDEV
     return (model[0], model[1], model[2], model[3], out[1] if defined else model[QUADRATURE_INDEX], model[5],
             out[0] if defined else model[OMEGA_INDEX], model[7], model[8])

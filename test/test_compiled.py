@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import hashlib
+import math
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +12,7 @@ import pytest
 from conftest import CONFIG
 
 from gyro_sim.bag.reader import read_raw
+from gyro_sim.core.compiled import SMALL_ANGLE, cos_sin, tan_ratio
 from gyro_sim.core.parameters import as_float
 from gyro_sim.graph import run_graph
 from gyro_sim.loop.batch import summarize_members
@@ -67,6 +70,31 @@ def test_the_compiled_core_reproduces_the_numpy_core(name):
         else:
             scale = np.maximum(np.abs(want).max(axis=0), 1e-300)
             assert (np.abs(got[idx] - want) / scale).max() <= tol, part
+
+
+def _exact_cos_sin(a: float) -> tuple[Fraction, Fraction]:
+    """cos a and sin a of the double a, by 14 terms of their series in rationals (|a| ≤ 0.05: exact to < 1e-40)."""
+    x, c, s, term_c, term_s = Fraction(a), Fraction(0), Fraction(0), Fraction(1), Fraction(a)
+    for n in range(14):
+        c, s = c + term_c, s + term_s
+        term_c = -term_c * x * x / ((2 * n + 1) * (2 * n + 2))
+        term_s = -term_s * x * x / ((2 * n + 2) * (2 * n + 3))
+    return c, s
+
+
+def test_the_small_angle_series_are_within_an_ulp():
+    """cos_sin and tan_ratio (FTR's half-period angle ω̂h/2 ≈ 5e-4): their series below SMALL_ANGLE, libm above."""
+    rng = np.random.default_rng(7)
+    angles = [*rng.uniform(-SMALL_ANGLE, SMALL_ANGLE, 300), *rng.uniform(-1e-4, 1e-4, 100), 5e-4, 1e-300,
+              math.nextafter(SMALL_ANGLE, 0.0), -math.nextafter(SMALL_ANGLE, 0.0), SMALL_ANGLE, -0.05, 0.05]
+    worst = 0.0
+    for a in map(float, angles):
+        exact_c, exact_s = _exact_cos_sin(a)
+        c, s = cos_sin(a)
+        for got, exact in ((c, exact_c), (s, exact_s), (tan_ratio(a), exact_s / exact_c / Fraction(a))):
+            worst = max(worst, abs(float((Fraction(got) - exact) / Fraction(math.ulp(float(exact))))))
+    assert worst <= 1.0, f"{worst:.2f} ulp"
+    assert cos_sin(0.0) == (1.0, 0.0) and tan_ratio(0.0) == 1.0
 
 
 @pytest.mark.parametrize("files,extra", [((ABC,), {}), ((ABC, SCENARIOS / "ls_step_robust.yaml"),

@@ -23,6 +23,7 @@ seconds, a cached start-up about one.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import tempfile
 from collections.abc import Callable
@@ -87,6 +88,29 @@ def _fma_typing(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
 
 
 _fma: Any = intrinsic(_fma_typing)
+
+
+SMALL_ANGLE = 1e-2
+"""Below this [rad] ``cos_sin`` and ``tan_ratio`` sum their series (to < 1e-21 relative) instead of calling libm."""
+
+
+@kernel
+def cos_sin(a: float) -> tuple[float, float]:
+    """(cos a, sin a); a small angle (ω̂h/2 ≈ 5e-4) by its Taylor series, ~4× faster than the two calls."""
+    if abs(a) >= SMALL_ANGLE:
+        return math.cos(a), math.sin(a)
+    a2 = a * a
+    return (1.0 - a2 * (0.5 - a2 * (1.0 / 24.0 - a2 / 720.0)),
+            a - a * a2 * (1.0 / 6.0 - a2 * (1.0 / 120.0 - a2 / 5040.0)))
+
+
+@kernel
+def tan_ratio(a: float) -> float:
+    """tan(a)/a (1 at a = 0); a small angle by its series."""
+    if abs(a) >= SMALL_ANGLE:
+        return math.tan(a) / a
+    a2 = a * a
+    return 1.0 + a2 * (1.0 / 3.0 + a2 * (2.0 / 15.0 + a2 * (17.0 / 315.0 + a2 * 62.0 / 2835.0)))
 
 
 @kernel

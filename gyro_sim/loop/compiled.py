@@ -379,9 +379,13 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
             elif ESTIMATOR == _DEMODULATOR:
                 for n in range(4):
                     xi[n] = xs[n]
-                demodulator_step(demod_i, xi, up[0], up[1], k > 0, dt, demod_settings_i, demodulated_i)
-                ths = demodulated(theta0_i, demodulated_i)  # the model: the initial estimate
-                sdi[QUADRATURE_INDEX], sdi[OMEGA_INDEX] = demodulated_i[3], demodulated_i[2]
+                # the 1σ where it is kept or published (the 1σ of θ_{k+1} for the final step's)
+                with_sd = (record and (keep_sd or keep_out)) or due or k == k1 - 1 or k == steps - 2
+                defined = demodulator_step(demod_i, xi, up[0], up[1], k > 0, dt, demod_settings_i, demodulated_i,
+                                           with_sd)
+                ths = demodulated(theta0_i, demodulated_i, defined)  # the model: the initial estimate
+                if with_sd:
+                    sdi[QUADRATURE_INDEX], sdi[OMEGA_INDEX] = demodulated_i[3], demodulated_i[2]
             if ESTIMATOR != _NONE and (record or every > 0):
                 # the rate output after the data through x_k, as the estimator node publishes it: least
                 # squares' output sampled at the interval's end (its memory is the anti-alias filter), the
