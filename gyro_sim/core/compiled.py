@@ -1,4 +1,4 @@
-"""How the core is compiled: the ``kernel`` decorator and the small products every law uses.
+"""How the core is compiled: the ``kernel`` decorator, the small products every law uses, small-angle series.
 
 Every law of the loop is an ``@kernel`` function (numba ``njit``, ``fastmath`` off, cached on
 disk): the nodes call it once per message, the pure loop and the batch run compiled loops
@@ -96,7 +96,7 @@ SMALL_ANGLE = 1e-2
 
 @kernel
 def cos_sin(a: float) -> tuple[float, float]:
-    """(cos a, sin a); a small angle (ω̂h/2 ≈ 5e-4) by its Taylor series, ~4× faster than the two calls."""
+    """(cos a, sin a); a small angle (law ftr's ω̂h/2 ≈ 5e-4) by its Taylor series instead of two libm calls."""
     if abs(a) >= SMALL_ANGLE:
         return math.cos(a), math.sin(a)
     a2 = a * a
