@@ -73,7 +73,7 @@ def test_the_compiled_core_reproduces_the_numpy_core(name):
 
 
 def _exact_cos_sin(a: float) -> tuple[Fraction, Fraction]:
-    """cos a and sin a of the double a, by 14 terms of their series in rationals (|a| ≤ 0.05: exact to < 1e-40)."""
+    """The cosine and sine of the double a, by 14 terms of their series in rationals (|a| ≤ 0.05: exact to < 1e-40)."""
     x, c, s, term_c, term_s = Fraction(a), Fraction(0), Fraction(0), Fraction(1), Fraction(a)
     for n in range(14):
         c, s = c + term_c, s + term_s
