@@ -208,6 +208,12 @@ def good_bag(tmp_path_factory):
     return bag
 
 
+FIRST_CHUNK_CUT = 16 * 1024
+"""Bytes kept of a truncated bag: less than its first chunk. The recorder closes a chunk every 0.25 s of wall time
+(after >= 256 messages, ~45 KB): half the file held one complete chunk in 1 of 5 bags of this 1 s run, which
+gyro_analyze then recovers and analyses (exit 0), as it should."""
+
+
 def _one_error_line(code, err):
     assert code == 2, err  # bad input: the exit-code convention of every executable
     lines = [line for line in err.splitlines() if line.strip()]
@@ -236,8 +242,8 @@ def test_analysis_rejects_bad_input(good_bag, tmp_path):
         shutil.copytree(good_bag, bad)
         [mcap] = bad.glob("*.mcap")
         data = bytearray(mcap.read_bytes())
-        if damage == "truncate":
-            data = data[: len(data) // 2]
+        if damage == "truncate":  # inside the first chunk: nothing to recover (test_hostile_input recovers a cut)
+            data = data[:FIRST_CHUNK_CUT]
         else:
             data[len(data) // 3 : len(data) // 3 + 4096] = b"\xff" * 4096
         mcap.write_bytes(bytes(data))
