@@ -21,6 +21,7 @@ import numpy as np
 
 from gyro_sim.loop.compiled import RateMeans
 from gyro_sim.loop.live import LiveGyro
+from gyro_sim.loop.members import recording_of
 from gyro_sim.loop.schema import SCHEMA
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -46,12 +47,12 @@ def measure(files: list[Path], axes: list[str], temperature: float, blocks: int)
             start = time.perf_counter()
             inputs.append(members.chunk_inputs(i * block, (i + 1) * block))
             tabulate.append(time.perf_counter() - start)
-        sums, counts = np.zeros(n), np.zeros(n, dtype=np.int64)
+        sums, counts, nothing = np.zeros(n), np.zeros(n, dtype=np.int64), recording_of(n, 0)
         run = []
         for chunk in inputs:
             means, written = np.empty((n, block // gyro.every + 1, 2)), np.zeros(n, dtype=np.int64)
             start = time.perf_counter()
-            members.run_chunk(chunk, members.k + block, gyro._none, RateMeans(gyro.every, sums, counts, means, written))
+            members.run_chunk(chunk, members.k + block, nothing, RateMeans(gyro.every, sums, counts, means, written))
             run.append(time.perf_counter() - start)
     finally:
         gyro.close()

@@ -48,7 +48,6 @@ FtrState = tuple[float, float, float, float, float]
 """The loop's state as a kernel holds it (``STATE`` entries)."""
 GAINS = 8
 """Entries of ``FtrGains.array``."""
-TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
@@ -97,7 +96,7 @@ def ftr_step(x: tuple[float, float, float, float], state: FtrState, gains: NDArr
         state[QUADRATURE]
     error = math.atan2(x[0] * w, x[2]) - phase
     if not -math.pi <= error < math.pi:  # ψ and φ are in [−π, π]: one turn, but any for a wild period
-        error = (error + math.pi) % TWO_PI - math.pi
+        error = (error + math.pi) % math.tau - math.pi
     velocity = x[2] / w
     amplitude_error = gains[_AMPLITUDE] - math.sqrt(x[0] * x[0] + velocity * velocity)
     c, s = math.cos(phase), math.sin(phase)
@@ -113,9 +112,9 @@ def ftr_step(x: tuple[float, float, float, float], state: FtrState, gains: NDArr
     pll = gains[_PLL]
     phase = phase + (w + 2.0 * PLL_DAMPING * pll * error) * h
     if phase >= math.pi:  # φ kept in [−π, π): cos and sin keep their precision over 10⁹ periods
-        phase -= TWO_PI
+        phase -= math.tau
     elif phase < -math.pi:
-        phase += TWO_PI
+        phase += math.tau
     w = w + pll * pll * error * h
     integral = integral + amplitude_error * h
     r_i = r_i - gains[_REBALANCE_BW] * stiffness * y_i * h

@@ -302,6 +302,8 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
         for k in range(k0, k1):
             j = k - k0
             due = every > 0 and means.counts[i] + 1 == every  # the rate output's interval ends at this step
+            # the estimator's 1σ is read at this step: recorded, published, or left for the next chunk
+            sd_read = (record and (keep_sd or keep_out)) or k == k1 - 1 or due
             ref = (inputs.reference[j, 0], inputs.reference[j, 1], inputs.reference[j, 2], inputs.reference[j, 3],
                    inputs.reference[j, 4], inputs.reference[j, 5])
             seen = xs
@@ -317,7 +319,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
                 seen = (kmean_i[0], kmean_i[1], kmean_i[2], kmean_i[3])
                 ths = (kmean_i[4], kmean_i[5], kmean_i[6], kmean_i[7], kmean_i[8], kmean_i[9], kmean_i[10],
                        kmean_i[11], kmean_i[12])
-                if (record and (keep_sd or keep_out)) or k == k1 - 1 or due:
+                if sd_read:
                     kalman_stddev(kcov_i, kf.rate_variance[i], sdi)
             err = errors_of(seen, ref, c1i)
             ux, uy, des = LAW_STEP(seen, err, ths, des, gains_i, dt)
@@ -379,8 +381,7 @@ def _advance(grid: Grid, plant: PlantArrays, law: LawArrays, estimator: Estimato
             elif ESTIMATOR == _DEMODULATOR:
                 for n in range(4):
                     xi[n] = xs[n]
-                # the 1σ where it is kept or published (the 1σ of θ_{k+1} for the final step's)
-                with_sd = (record and (keep_sd or keep_out)) or due or k == k1 - 1 or k == steps - 2
+                with_sd = sd_read or k == steps - 2  # and the 1σ of θ_{k+1}, the final step's
                 defined = demodulator_step(demod_i, xi, up[0], up[1], k > 0, dt, demod_settings_i, demodulated_i,
                                            with_sd)
                 ths = demodulated(theta0_i, demodulated_i, defined)  # the model: the initial estimate
