@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gyro_sim.core.parameters import ParameterError
 from gyro_sim.loop.compiled import RateMeans
 from gyro_sim.loop.live import LiveGyro
 from gyro_sim.loop.members import recording_of
@@ -71,7 +72,10 @@ def main() -> int:
         parser.error(f"--blocks {args.blocks}: a multiple of {GROUP} above {GROUP}")
     print(" ".join(str(f) for f in args.config))
     for axes in args.axes:
-        print(measure(args.config, list(axes), args.temperature, args.blocks), flush=True)
+        try:
+            print(measure(args.config, list(axes), args.temperature, args.blocks), flush=True)
+        except ParameterError as exc:  # a bad --axes, --temperature or file: one line, exit 2
+            parser.error(str(exc))
     return 0
 
 
